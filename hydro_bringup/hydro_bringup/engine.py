@@ -1,0 +1,142 @@
+"""The direct engine: the closed loop of the core objects without DDS, for one run or a batch.
+
+It is the reference the ROS graph must match sample for sample. Per sample k (DESIGN.md, Time):
+the plant's position y_k = x3(t_k) is measured; the observer gives z~_k from z_k and y_k; the
+controller gives u_k from the chosen state source; the plant integrates [t_k, t_k + T_e] under u_k
+(zero-order hold, saturated if u_max > 0); the observer advances z_k -> z_{k+1} with (u_k, y_k).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hydro_controller.laws import Controller, make_controller
+from hydro_msgs_py.scenario import load_params_file, params_for
+from hydro_observer.smo import SlidingModeObserver, observer_from_params
+from hydro_plant.model import Plant, initial_state, plant_from_params
+from hydro_plant.params import Array, ParameterError, require_positive, sample_period
+
+PLANT, OBSERVER, CONTROLLER = "hydro_plant", "hydro_observer", "hydro_controller"
+STATE_SOURCES = ("observer", "full_state")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a run needs, built from a ROS 2 parameter file (config/*.yaml)."""
+
+    te: float
+    duration: float
+    plant: Plant
+    x0: Array
+    observer: SlidingModeObserver
+    z0: Array
+    controller: Controller
+    state_source: str
+    params: Mapping[str, Mapping[str, Any]]
+
+    @property
+    def samples(self) -> int:
+        """Number of control samples in the run, round(duration / T_e)."""
+        return int(round(self.duration / self.te))
+
+    @classmethod
+    def from_params(
+        cls, per_node: Mapping[str, Mapping[str, Any]], duration: float | None = None
+    ) -> Scenario:
+        """From node name -> parameters as a params file holds them ('/**' merged in)."""
+        plant_p = params_for(PLANT, per_node)
+        obs_p = params_for(OBSERVER, per_node)
+        ctrl_p = params_for(CONTROLLER, per_node)
+        source = ctrl_p.get("state_source", "observer")
+        if source not in STATE_SOURCES:
+            raise ParameterError("state_source", source, f"one of {list(STATE_SOURCES)}")
+        te = sample_period(plant_p)
+        for name, p in ((OBSERVER, obs_p), (CONTROLLER, ctrl_p)):
+            if sample_period(p) != te:
+                raise ParameterError(f"{name}.Te", p.get("Te"), f"the plant's Te = {te}")
+        run_time = duration if duration is not None else plant_p.get("duration", 0.5)
+        return cls(
+            te=te,
+            duration=float(require_positive("duration", run_time)),
+            plant=plant_from_params(plant_p),
+            x0=initial_state(plant_p),
+            observer=observer_from_params(obs_p),
+            z0=initial_state(obs_p),
+            controller=make_controller(ctrl_p),
+            state_source=source,
+            params={PLANT: plant_p, OBSERVER: obs_p, CONTROLLER: ctrl_p},
+        )
+
+    @classmethod
+    def from_file(cls, path: str | Path, duration: float | None = None) -> Scenario:
+        """Load config/<name>.yaml."""
+        return cls.from_params(load_params_file(path), duration)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Samples k = 0..K-1 at t_k = k T_e; arrays are time-first: x[k, ..., 3]."""
+
+    t: Array
+    x: Array  # true state at t_k
+    z_hat: Array  # observer estimate z~ at t_k
+    u: Array  # commanded current u_k
+    u_applied: Array  # current the valve got (after saturation)
+    x_final: Array  # state at t_K
+    plant_guards: Array  # per run: square-root guard hits in the plant
+    observer_guards: Array
+    controller_guards: Array
+    saturated: Array  # per run: samples in saturation
+    diverged_at: Array  # per run: first sample whose state is not finite, -1 if none
+
+    def diverged(self) -> bool:
+        """True if any run of the batch left the finite numbers (a failed, not a wrong, run)."""
+        return bool(np.any(self.diverged_at >= 0))
+
+
+def simulate(
+    scenario: Scenario,
+    batch_shape: tuple[int, ...] = (),
+    progress: Callable[[int, int], None] | None = None,
+) -> Trajectory:
+    """Run the closed loop for scenario.samples samples; batch_shape broadcasts the state."""
+    te, n = scenario.te, scenario.samples
+    plant, obs, ctrl = scenario.plant, scenario.observer, scenario.controller
+    x = np.broadcast_to(scenario.x0, (*batch_shape, 3)).astype(np.float64)
+    ostate = obs.start(np.broadcast_to(scenario.z0, (*batch_shape, 3)))
+    use_observer = scenario.state_source == "observer"
+    xs = np.empty((n, *batch_shape, 3))
+    zs = np.empty((n, *batch_shape, 3))
+    us = np.empty((n, *batch_shape))
+    uas = np.empty((n, *batch_shape))
+    counts = {name: np.zeros(batch_shape, dtype=np.int64) for name in ("p", "o", "c", "s")}
+    diverged_at = np.full(batch_shape, -1, dtype=np.int64)
+    with np.errstate(all="ignore"):  # a diverging run is flagged in diverged_at, not warned
+        for k in range(n):
+            t = k * te
+            y = x[..., 2]
+            z_hat = obs.estimate(ostate, y)
+            u, c_guard = ctrl.command(z_hat if use_observer else x, y)
+            u_applied, sat = plant.saturate(u)
+            xs[k], zs[k], us[k], uas[k] = x, z_hat, u, u_applied
+            x, p_guard = plant.step(x, u_applied, t, te)
+            ostate, o_guard = obs.advance(ostate, u, y, te)
+            counts["p"] += p_guard
+            counts["o"] += o_guard
+            counts["c"] += c_guard
+            counts["s"] += sat
+            diverged_at = np.where(
+                (diverged_at < 0) & ~np.all(np.isfinite(x), axis=-1), k + 1, diverged_at
+            )
+            if progress is not None:
+                progress(k + 1, n)
+    return Trajectory(
+        t=np.arange(n) * te, x=xs, z_hat=zs, u=us, u_applied=uas, x_final=x,
+        plant_guards=counts["p"], observer_guards=counts["o"],
+        controller_guards=counts["c"], saturated=counts["s"], diverged_at=diverged_at,
+    )

@@ -1,0 +1,242 @@
+"""The paper's four sliding-mode position controllers as pure functions of a state estimate.
+
+Each law is a frozen dataclass holding gains and the nominal model; `command(xhat, y)` maps the
+state used for feedback xhat = [x1, x2, x3] (true state, or the observer's [z~1, z~2, z3]) and the
+measured rod position y to the valve current u. No law has internal state. Signs: sign(0) = 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from hydro_plant.model import valve_root
+from hydro_plant.params import (
+    Array,
+    ParameterError,
+    Scalar,
+    ServoParams,
+    as_scalar,
+    require_positive,
+)
+
+VARIANTS = ("linear_smc", "second_order_smc", "nested_smc", "nested_smc_tanh")
+Switch = Callable[[Scalar], Scalar]
+
+
+class Controller(Protocol):
+    """What a node or the direct engine needs from a law."""
+
+    servo: ServoParams
+    x3_ref: float
+
+    def command(self, xhat: Array, y: Scalar) -> tuple[Array, Array]:
+        """Valve current u [A] and where the square-root guard acted."""
+        ...
+
+
+def invert_valve(n: Scalar, x1: Scalar, p: ServoParams) -> tuple[Array, Array]:
+    """Solve (4BSk/V_t) sqrt(P_d -+ x1) u = N for u, eqs. (9) and (34).
+
+    The branch follows the sign of N (u has the sign of N): sqrt(P_d - x1) when N >= 0,
+    sqrt(P_d + x1) when N < 0. (9) prints "N <= 0" for the first case; see docs/errata.md, E1.
+    A non-positive root (|x1| >= P_d, possible with an estimate) is floored at 1 Pa^1/2, counted.
+    """
+    root, guarded = valve_root(x1, n, p.Pd)
+    small = root < 1.0
+    root = np.where(small, 1.0, root)
+    return np.asarray(n / (4.0 * p.B * p.S * p.k / p.Vt * root), dtype=np.float64), guarded | small
+
+
+@dataclass(frozen=True)
+class LinearSMC:
+    """First-order SMC on the linear surface, eqs. (4)-(10), poles placed by (7)."""
+
+    servo: ServoParams
+    x3_ref: float
+    lam: float = 50.0
+    W: float = 3.5e6
+
+    @property
+    def C2(self) -> Scalar:
+        """C2 = 2 lambda m_t - b, eq. (7)."""
+        return 2.0 * self.lam * self.servo.mt - self.servo.b
+
+    @property
+    def C3(self) -> Scalar:
+        """C3 = lambda^2 m_t - k_l, eq. (7)."""
+        return self.lam**2 * self.servo.mt - self.servo.kl
+
+    def surface(self, xhat: Array) -> Array:
+        """sigma(x) = S x1 + C2 x2 + C3 (x3 - x3ref) - k_l x3ref, eq. (5)."""
+        p, r = self.servo, self.x3_ref
+        x1, x2, x3 = xhat[..., 0], xhat[..., 1], xhat[..., 2]
+        return np.asarray(p.S * x1 + self.C2 * x2 + self.C3 * (x3 - r) - p.kl * r)
+
+    def command(self, xhat: Array, y: Scalar) -> tuple[Array, Array]:
+        """u from (9) with N(x) of eq. (10)."""
+        p = self.servo
+        x1, x2, x3 = xhat[..., 0], xhat[..., 1], xhat[..., 2]
+        n = (
+            -self.W * np.sign(self.surface(xhat))
+            - self.C2 / p.mt * (p.S * x1 - p.b * x2 - p.kl * x3)
+            - self.C3 * x2
+            + 4.0 * p.B * p.S**2 / p.Vt * x2
+        )
+        return invert_valve(n, x1, p)
+
+
+@dataclass(frozen=True)
+class SecondOrderSMC:
+    """Second-order SMC on sigma_h = h (x3 - x3ref) + x2, eqs. (14)-(22)."""
+
+    servo: ServoParams
+    x3_ref: float
+    lam: float = 50.0
+    h: float = 100.0
+    W1: float = 5.0e4
+    W2: float = 2.5e3
+
+    @property
+    def K1(self) -> float:
+        """K1 = lambda^2, eq. (22)."""
+        return self.lam**2
+
+    @property
+    def K2(self) -> float:
+        """K2 = 2 lambda, eq. (22)."""
+        return 2.0 * self.lam
+
+    def sliding_variables(self, xhat: Array) -> tuple[Array, Array]:
+        """z1 = sigma_h (14) and z2 = its nominal time derivative (d and dk_l unknown)."""
+        p = self.servo
+        x1, x2, x3 = xhat[..., 0], xhat[..., 1], xhat[..., 2]
+        z1 = self.h * (x3 - self.x3_ref) + x2
+        z2 = self.h * x2 + (p.S * x1 - p.b * x2 - p.kl * x3) / p.mt
+        return np.asarray(z1), np.asarray(z2)
+
+    def drift(self, xhat: Array) -> Array:
+        """a1(x, t) of eq. (16): the known part of the second derivative of sigma_h."""
+        p = self.servo
+        x1, x2, x3 = xhat[..., 0], xhat[..., 1], xhat[..., 2]
+        return np.asarray(
+            -4.0 * p.B * p.S / (p.mt * p.Vt) * (p.alpha * x1 + p.S * x2)
+            + (self.h / p.mt - p.b / p.mt**2) * (p.S * x1 - p.b * x2 - p.kl * x3)
+            - p.kl / p.mt * x2
+        )
+
+    def command(self, xhat: Array, y: Scalar) -> tuple[Array, Array]:
+        """u of eq. (19): a2 u = -a1 - K1 z1 - K2 z2 - W1 sign z1 - W2 sign z2.
+
+        a2 = 4BSk sqrt(P_d -+ x1) / (m_t V_t), so u = m_t (...) / ((4BSk/V_t) sqrt(...)).
+        """
+        z1, z2 = self.sliding_variables(xhat)
+        v = (
+            -self.drift(xhat)
+            - self.K1 * z1
+            - self.K2 * z2
+            - self.W1 * np.sign(z1)
+            - self.W2 * np.sign(z2)
+        )
+        return invert_valve(self.servo.mt * v, xhat[..., 0], self.servo)
+
+
+@dataclass(frozen=True)
+class NestedSMC:
+    """Backstepping SMC on the nonlinear surface, eqs. (28)-(36); with `switch` = tanh(mu .)
+    it is the smoothed variant of Section 3 (Figure 5).
+
+    The Dirac terms of (32)-(35) (derivatives of sign) are taken as zero, as the paper does;
+    W4 in (35) is W3 (docs/errata.md, E4).
+    """
+
+    servo: ServoParams
+    x3_ref: float
+    W: float = 3.0e6
+    W1: float = 100.0
+    W2: float = 0.15
+    W3: float = 20.0
+    mu_e: float = 0.0  # 0: sign(); > 0: tanh(mu_e e), [1/m]
+    mu_sigma1: float = 0.0  # tanh slope for sigma_1 [s/m]
+    mu_sigma: float = 0.0  # tanh slope for sigma [1/N]
+
+    def _switch(self, mu: float, s: Array) -> Array:
+        return np.asarray(np.sign(s) if mu == 0.0 else np.tanh(mu * s))
+
+    def sigma1(self, xhat: Array, y: Scalar) -> Array:
+        """sigma_1 = x2 + W3 (x3 - x3ref) + W2 sign(x3 - x3ref), eqs. (31) and (45).
+
+        The position is the measured y, as in (45); with full-state feedback y = x3.
+        """
+        e = y - self.x3_ref
+        return np.asarray(xhat[..., 1] + self.W3 * e + self.W2 * self._switch(self.mu_e, e))
+
+    def surface(self, xhat: Array, y: Scalar) -> Array:
+        """sigma = S x1 + (m_t W3 - b) x2 - k_l x3 + m_t W1 sign(sigma_1), eqs. (33) and (50)."""
+        p = self.servo
+        s1 = self._switch(self.mu_sigma1, self.sigma1(xhat, y))
+        return np.asarray(
+            p.S * xhat[..., 0]
+            + (p.mt * self.W3 - p.b) * xhat[..., 1]
+            - p.kl * xhat[..., 2]
+            + p.mt * self.W1 * s1
+        )
+
+    def command(self, xhat: Array, y: Scalar) -> tuple[Array, Array]:
+        """u from (34) with N_d(x) of eq. (35), W4 = W3, the delta(sigma_1) term zero."""
+        p = self.servo
+        x1, x2, x3 = xhat[..., 0], xhat[..., 1], xhat[..., 2]
+        n = (
+            -self.W * self._switch(self.mu_sigma, self.surface(xhat, y))
+            + (4.0 * p.B * p.S * p.alpha / p.Vt + p.b * p.S / p.mt - p.S * self.W3) * x1
+            + (4.0 * p.B * p.S**2 / p.Vt - p.b**2 / p.mt + p.kl + p.b * self.W3) * x2
+            + (p.kl * self.W3 - p.b * p.kl / p.mt) * x3
+        )
+        return invert_valve(n, x1, p)
+
+
+GAIN_NAMES: dict[str, tuple[str, ...]] = {
+    "linear_smc": ("lambda", "W"),
+    "second_order_smc": ("lambda", "h", "W1", "W2"),
+    "nested_smc": ("W", "W1", "W2", "W3"),
+    "nested_smc_tanh": ("W", "W1", "W2", "W3", "mu_e", "mu_sigma1", "mu_sigma"),
+}
+DEFAULT_TANH_SLOPES = {"mu_e": 2000.0, "mu_sigma1": 50.0, "mu_sigma": 0.01}
+
+
+def make_controller(params: Mapping[str, Any]) -> LinearSMC | SecondOrderSMC | NestedSMC:
+    """Build the law named by 'variant' from flattened controller parameters.
+
+    Gains are read from '<variant>.<gain>'; missing gains keep the defaults above (the paper's
+    where it gives them: lambda = 50, h = 100).
+    """
+    variant = params.get("variant", "nested_smc")
+    if variant not in VARIANTS:
+        raise ParameterError("variant", variant, f"one of {list(VARIANTS)}")
+    servo = ServoParams.from_params(params)
+    x3_ref = float(as_scalar("x3_ref", params.get("x3_ref", 0.2)))
+    gains: dict[str, float] = {}
+    for gain in GAIN_NAMES[variant]:
+        key = f"{variant}.{gain}"
+        if key in params:
+            check = as_scalar if gain.startswith("mu") else require_positive
+            gains[gain] = float(check(key, params[key]))
+            if gain.startswith("mu") and gains[gain] <= 0.0:
+                raise ParameterError(key, params[key], "a finite number > 0")
+    unknown = sorted(k for k in params if k.startswith(f"{variant}.")
+                     and k.split(".", 1)[1] not in GAIN_NAMES[variant])
+    if unknown:
+        raise ParameterError(unknown[0], params[unknown[0]],
+                             f"a gain of {variant}: {list(GAIN_NAMES[variant])}")
+    if "lambda" in gains:
+        gains["lam"] = gains.pop("lambda")
+    if variant == "linear_smc":
+        return LinearSMC(servo, x3_ref, **gains)
+    if variant == "second_order_smc":
+        return SecondOrderSMC(servo, x3_ref, **gains)
+    if variant == "nested_smc_tanh":
+        gains = {**DEFAULT_TANH_SLOPES, **gains}
+    return NestedSMC(servo, x3_ref, **gains)

@@ -1,0 +1,124 @@
+"""The step-by-step sliding-mode observer of eqs. (37)-(40).
+
+Observer state z = [z1, z2, z3] (last axis; leading axes are runs). It sees only the measured rod
+position y = x3 and the commanded valve current u. Its estimate for the controller is
+z~ = [z~1, z~2, z3] of eq. (40) (the paper writes z~ in (44)-(50) and z-bar in (37)-(40) for the
+same quantities; docs/errata.md, E8).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hydro_plant.model import leakage_flow, valve_root
+from hydro_plant.params import (
+    Array,
+    ParameterError,
+    Scalar,
+    ServoParams,
+    require_nonnegative,
+    require_positive,
+)
+
+
+@dataclass(frozen=True)
+class ObserverState:
+    """What the observer carries from sample to sample: z and the filtered injection sign."""
+
+    z: Array
+    s_filtered: Array
+
+
+@dataclass(frozen=True)
+class SlidingModeObserver:
+    """Eqs. (37)-(40), integrated by forward Euler at the sample period T_e (a digital observer).
+
+    Two completions of the printed equations, both off (0) in the literal reading
+    (docs/errata.md, E9 and E10):
+    - `gate_tolerance` [m] > 0: the step-by-step gating of [36, 37]. The injections of z-bar1 and
+      z-bar2 act only once the first step slides, |x3 - z3| <= gate_tolerance; before that the
+      observer runs open loop but for L3 sign(x3 - z3) in (39).
+    - `output_filter_tau` [s] > 0: the estimate z~ handed to the controller uses a first-order
+      low-pass of sign(x3 - z3), its equivalent value of (43)-(44), instead of the raw +/-L3
+      switching. The observer's own dynamics keep the raw sign.
+    """
+
+    servo: ServoParams = field(default_factory=ServoParams)
+    L1: float = 1000.0
+    L2: float = 100.0
+    L3: float = 1.0
+    gate_tolerance: float = 0.0
+    output_filter_tau: float = 0.0
+
+    def gate(self, e3: Array) -> Array:
+        """E = 1 where the first step slides (or always, when gate_tolerance is 0)."""
+        if self.gate_tolerance == 0.0:
+            return np.ones(np.shape(e3))
+        return np.asarray(np.abs(e3) <= self.gate_tolerance, dtype=np.float64)
+
+    def corrected(self, z: Array, y: Scalar, s3: Array) -> tuple[Array, Array]:
+        """z-bar1 and z-bar2 of eq. (40) for a given injection sign s3 (raw or filtered).
+
+        sign(z-bar2 - z2) = sign(E L3 s3) = E s3 for a raw sign and L3 > 0; for the filtered
+        sign the same expression is its equivalent value.
+        """
+        p = self.servo
+        e3 = y - z[..., 2]
+        gate = self.gate(e3)
+        zbar2 = z[..., 1] + self.L3 * gate * s3
+        zbar1 = z[..., 0] + gate * (p.kl / p.S * e3 + p.mt / p.S * self.L2 * s3)
+        return np.asarray(zbar1), np.asarray(zbar2)
+
+    def derivative(self, z: Array, u: Scalar, y: Scalar) -> tuple[Array, Array]:
+        """Right-hand side of (37)-(39), and where the square-root guard acted."""
+        p = self.servo
+        s3 = np.sign(y - z[..., 2])
+        zbar1, zbar2 = self.corrected(z, y, s3)
+        root, guarded = valve_root(zbar1, u, p.Pd)
+        dz1 = p.hydraulic_gain * (
+            p.k * u * root - leakage_flow(zbar1, u, p) - p.S * zbar2
+        ) + self.L1 * np.sign(zbar1 - z[..., 0])
+        dz2 = (p.S * z[..., 0] - p.b * zbar2 - p.kl * z[..., 2]) / p.mt + self.L2 * np.sign(
+            zbar2 - z[..., 1]
+        )
+        dz3 = z[..., 1] + self.L3 * s3
+        return np.stack(np.broadcast_arrays(dz1, dz2, dz3), axis=-1), guarded
+
+    def start(self, z0: Array) -> ObserverState:
+        """The state at sample 0."""
+        z0 = np.asarray(z0, dtype=np.float64)
+        return ObserverState(z0, np.zeros(z0.shape[:-1]))
+
+    def advance(
+        self, state: ObserverState, u: Scalar, y: Scalar, te: float
+    ) -> tuple[ObserverState, Array]:
+        """From sample k to k+1 with u_k and y_k held over T_e."""
+        dz, guarded = self.derivative(state.z, u, y)
+        s_filtered = state.s_filtered
+        if self.output_filter_tau > 0.0:
+            a = te / (self.output_filter_tau + te)
+            s_filtered = s_filtered + a * (np.sign(y - state.z[..., 2]) - s_filtered)
+        return ObserverState(state.z + te * dz, np.asarray(s_filtered)), guarded
+
+    def estimate(self, state: ObserverState, y: Scalar) -> Array:
+        """z~ = [z~1, z~2, z3] for the controller, eqs. (40) and (44)."""
+        z = state.z
+        s3 = state.s_filtered if self.output_filter_tau > 0.0 else np.sign(y - z[..., 2])
+        zt1, zt2 = self.corrected(z, y, np.asarray(s3))
+        return np.stack(np.broadcast_arrays(zt1, zt2, z[..., 2]), axis=-1)
+
+
+def observer_from_params(params: Mapping[str, Any]) -> SlidingModeObserver:
+    """Build the observer from the hydro_observer node's flattened parameters."""
+    gains = {name: float(require_positive(name, params.get(name, default)))
+             for name, default in (("L1", 1000.0), ("L2", 100.0), ("L3", 1.0))}
+    tau = float(require_nonnegative("output_filter_tau", params.get("output_filter_tau", 0.0)))
+    if tau > 1.0:
+        raise ParameterError("output_filter_tau", tau, "a time constant in [0, 1] s")
+    gate = float(require_nonnegative("gate_tolerance", params.get("gate_tolerance", 0.0)))
+    return SlidingModeObserver(ServoParams.from_params(params), gate_tolerance=gate,
+                               output_filter_tau=tau, **gains)

@@ -1,0 +1,126 @@
+"""The plant: eqs. (1)-(3) with the servo-valve leakage model, integrated by RK4 under a zero-order
+hold over each control period T_e.
+
+State x = [x1, x2, x3] = [P1 - P2 (Pa), rod velocity (m/s), rod position (m)], last axis; any
+leading axes are independent runs of a batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hydro_plant.disturbance import Constant, Disturbance, disturbance_from_params
+from hydro_plant.params import (
+    Array,
+    ParameterError,
+    Scalar,
+    ServoParams,
+    as_scalar,
+    require_nonnegative,
+)
+
+# Rated current suggested for `u_max`: a two-stage flow-control servo valve of this size is rated
+# about +/-10 mA (e.g. Moog G761 class); with the paper's k that is ~0.12 m^3/min at full P_d.
+SUGGESTED_RATED_CURRENT = 0.010
+
+
+def valve_root(x1: Scalar, u: Scalar, Pd: Scalar) -> tuple[Array, Array]:
+    """sqrt(P_d - sign(u) x1) of eq. (1), and where its argument was negative (guarded to 0).
+
+    A negative argument means the load pressure exceeds the supply: physically flow reverses
+    through the valve, which the orifice law of (1) does not model, so it is clamped and counted.
+    """
+    arg = np.asarray(Pd - np.sign(u) * x1, dtype=np.float64)
+    guarded = arg < 0.0
+    return np.sqrt(np.maximum(arg, 0.0)), guarded
+
+
+def leakage_flow(x1: Scalar, u: Scalar, p: ServoParams) -> Scalar:
+    """Internal valve leakage alpha x1 / (1 + gamma |u|), eq. (1) and [2]."""
+    return p.alpha * x1 / (1.0 + p.gamma * np.abs(u))
+
+
+def derivative(
+    x: Array, u: Scalar, d: Scalar, p: ServoParams, dk_l: Scalar
+) -> tuple[Array, Array]:
+    """Right-hand side of eqs. (1)-(3) and the square-root guard mask."""
+    x1, x2, x3 = x[..., 0], x[..., 1], x[..., 2]
+    root, guarded = valve_root(x1, u, p.Pd)
+    dx1 = p.hydraulic_gain * (p.k * u * root - leakage_flow(x1, u, p) - p.S * x2)
+    dx2 = (p.S * x1 - p.b * x2 - (p.kl + dk_l) * x3) / p.mt
+    dx3 = x2 + d
+    return np.stack(np.broadcast_arrays(dx1, dx2, dx3), axis=-1), guarded
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The true plant: nominal parameters plus the uncertainty dk_l and the perturbation d(t).
+
+    `u_max` is the valve's current saturation; 0 turns it off (the paper has none).
+    """
+
+    servo: ServoParams = field(default_factory=ServoParams)
+    dk_l: Scalar = 25000.0
+    disturbance: Disturbance = field(default_factory=Constant)
+    substeps: int = 1
+    u_max: float = 0.0
+
+    def __post_init__(self) -> None:
+        as_scalar("dk_l", self.dk_l)
+        if not np.all(np.asarray(self.servo.kl + self.dk_l) > 0.0):
+            raise ParameterError("dk_l", self.dk_l, f"> -model.kl = {-self.servo.kl}")
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) \
+                or not 1 <= self.substeps <= 1000:
+            raise ParameterError("substeps", self.substeps, "an integer in [1, 1000]")
+        require_nonnegative("u_max", self.u_max)
+
+    def saturate(self, u: Scalar) -> tuple[Scalar, Array]:
+        """The current the valve really gets, and where the saturation acted."""
+        if self.u_max <= 0.0:
+            return u, np.zeros(np.shape(u), dtype=bool)
+        clipped = np.clip(u, -self.u_max, self.u_max)
+        return clipped, np.asarray(clipped != u)
+
+    def step(self, x: Array, u: Scalar, t: float, te: float) -> tuple[Array, Array]:
+        """Integrate [t, t + te] under the held current u: `substeps` classic RK4 steps.
+
+        Returns the new state and, per run, how many derivative evaluations hit the guard.
+        """
+        h = te / self.substeps
+        guards = np.zeros(np.shape(x)[:-1], dtype=np.int64)
+        d_of = self.disturbance.value
+        for i in range(self.substeps):
+            ti = t + i * h
+            d_mid = d_of(ti + 0.5 * h)
+            k1, g1 = derivative(x, u, d_of(ti), self.servo, self.dk_l)
+            k2, g2 = derivative(x + 0.5 * h * k1, u, d_mid, self.servo, self.dk_l)
+            k3, g3 = derivative(x + 0.5 * h * k2, u, d_mid, self.servo, self.dk_l)
+            k4, g4 = derivative(x + h * k3, u, d_of(ti + h), self.servo, self.dk_l)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            guards = guards + g1 + g2 + g3 + g4
+        return x, guards
+
+
+def plant_from_params(params: Mapping[str, Any]) -> Plant:
+    """Build the plant from the hydro_plant node's flattened parameters."""
+    substeps = params.get("substeps", 1)
+    return Plant(
+        servo=ServoParams.from_params(params),
+        dk_l=as_scalar("dk_l", params.get("dk_l", 25000.0)),
+        disturbance=disturbance_from_params(params),
+        substeps=substeps,
+        u_max=float(require_nonnegative("u_max", params.get("u_max", 0.0))),
+    )
+
+
+def initial_state(params: Mapping[str, Any], name: str = "initial_state") -> Array:
+    """x(0) (or z(0)) from a 3-element parameter list, [x1 Pa, x2 m/s, x3 m]."""
+    value = params.get(name, [0.0, 0.0, 0.0])
+    arr = np.asarray(as_scalar(name, value), dtype=np.float64)
+    if arr.shape[-1:] != (3,):
+        raise ParameterError(name, value, "a list of 3 numbers [x1 Pa, x2 m/s, x3 m]")
+    return arr

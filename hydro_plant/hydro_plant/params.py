@@ -1,0 +1,167 @@
+"""Physical parameters of the electrohydraulic servo, Section 2 of the paper, and their checks.
+
+Every field may be a float or a numpy array (one value per run of a batch): the cores broadcast
+over a leading "runs" axis, so one code path serves one run and a thousand.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any, Union
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+Scalar = Union[float, Array]
+
+
+class ParameterError(ValueError):
+    """A parameter with a bad value; the message is one line naming it and what is allowed."""
+
+    def __init__(self, name: str, value: object, allowed: str) -> None:
+        super().__init__(f"parameter '{name}' = {value!r} is invalid: allowed {allowed}")
+        self.name = name
+        self.value = value
+        self.allowed = allowed
+
+
+def as_scalar(name: str, value: Any) -> Scalar:
+    """Convert a parameter value to a float (or float array), rejecting non-numbers."""
+    if isinstance(value, bool):
+        raise ParameterError(name, value, "a real number")
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ParameterError(name, value, "a real number") from None
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(name, value, "a finite real number")
+    return float(arr) if arr.ndim == 0 else arr
+
+
+def require_positive(name: str, value: Any) -> Scalar:
+    """A finite number > 0 (all elements, for a batch)."""
+    v = as_scalar(name, value)
+    if not np.all(np.asarray(v) > 0.0):
+        raise ParameterError(name, value, "a finite number > 0")
+    return v
+
+
+def require_nonnegative(name: str, value: Any) -> Scalar:
+    """A finite number >= 0 (all elements, for a batch)."""
+    v = as_scalar(name, value)
+    if not np.all(np.asarray(v) >= 0.0):
+        raise ParameterError(name, value, "a finite number >= 0")
+    return v
+
+
+@dataclass(frozen=True)
+class ServoParams:
+    """Nominal plant parameters of eqs. (1)-(3), SI units, defaults from Section 2.
+
+    The plant adds the stiffness uncertainty dk_l to k_l; the controller and the observer only
+    know these nominal values.
+    """
+
+    B: Scalar = 2.2e9  # effective bulk modulus [Pa]
+    Ps: Scalar = 300e5  # supply pressure [Pa]
+    Pr: Scalar = 1e5  # return pressure [Pa]
+    m: Scalar = 20.0  # rod mass [kg]
+    m0: Scalar = 50.0  # load mass [kg]
+    S: Scalar = 1.5e-3  # piston area [m^2]
+    Vt: Scalar = 9e-4  # total cylinder volume [m^3]
+    b: Scalar = 590.0  # viscous friction [kg/s]
+    kl: Scalar = 125000.0  # nominal spring stiffness k_l [N/m]
+    k: Scalar = 3.62e-5  # valve flow gain [m^3 s^-1 A^-1 Pa^-1/2]
+    alpha: Scalar = 4.1816e-12  # leakage coefficient [m^3 s^-1 Pa^-1]
+    gamma: Scalar = 8571.0  # leakage shape constant [1/A]
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            name = f"model.{f.name}"
+            value = getattr(self, f.name)
+            checked = require_positive(name, value)
+            object.__setattr__(self, f.name, checked)
+        if not np.all(np.asarray(self.Ps) > np.asarray(self.Pr)):
+            raise ParameterError("model.Ps", self.Ps, f"> model.Pr = {self.Pr}")
+
+    @property
+    def mt(self) -> Scalar:
+        """Total moving mass m_t = m + m0."""
+        return self.m + self.m0
+
+    @property
+    def Pd(self) -> Scalar:
+        """Pressure drop available to the valve, P_d = P_s - P_r."""
+        return self.Ps - self.Pr
+
+    @property
+    def hydraulic_gain(self) -> Scalar:
+        """The factor 4B/V_t of eq. (1) [Pa/m^3]."""
+        return 4.0 * self.B / self.Vt
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> ServoParams:
+        """Build from flattened ROS parameters 'model.B', ... (missing ones keep the paper's)."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(
+            key for key in params if key.startswith("model.") and key[6:] not in names
+        )
+        if unknown:
+            raise ParameterError(unknown[0], params[unknown[0]], f"one of model.{sorted(names)}")
+        return cls(**{key[6:]: value for key, value in params.items() if key.startswith("model.")})
+
+
+def sample_period(params: Mapping[str, Any]) -> float:
+    """The control period T_e [s] (20 us in the paper), checked."""
+    te = require_positive("Te", params.get("Te", 2e-5))
+    if np.ndim(te) != 0:
+        raise ParameterError("Te", te, "one number shared by all runs")
+    return float(te)
+
+
+@dataclass(frozen=True)
+class DesignBounds:
+    """The bounds the paper's gain conditions are stated for: |d| <= d_max, |dk_l| <= dk_max,
+    |x3| <= x3_max, |x2| <= v_max. Defaults: the paper's scenario (d = 0.1, dk_l = 25000,
+    x3ref = 0.2) with a 25 % margin on the position and 1 m/s on the velocity.
+    """
+
+    d_max: float = 0.1
+    dk_max: float = 25000.0
+    x3_max: float = 0.25
+    v_max: float = 1.0
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> DesignBounds:
+        """From 'bounds.d_max', ... (missing ones keep the defaults)."""
+        values = {f.name: float(require_nonnegative(f"bounds.{f.name}",
+                                                    params.get(f"bounds.{f.name}", f.default)))
+                  for f in fields(cls)}
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class GainCondition:
+    """One of the paper's gain conditions, evaluated: holds when lhs > rhs."""
+
+    equation: str
+    statement: str
+    lhs: float
+    rhs: float
+
+    @property
+    def margin(self) -> float:
+        """lhs - rhs: positive when the condition holds."""
+        return self.lhs - self.rhs
+
+    @property
+    def holds(self) -> bool:
+        return self.margin > 0.0
+
+    def describe(self) -> str:
+        """One line for a log: the equation, the statement and the margin."""
+        verdict = "holds" if self.holds else "VIOLATED"
+        return (f"{self.equation} {self.statement}: {self.lhs:.6g} > {self.rhs:.6g} {verdict} "
+                f"(margin {self.margin:+.3g})")
