@@ -7,6 +7,7 @@
     Te: 2.0e-05
     x3_ref: 0.2
     duration: 0.5
+    timing: lockstep
     model:
       B: 2200000000.0
       Ps: 30000000.0
@@ -32,7 +33,6 @@ hydro_plant:
     publish_pressure: false
     publish_truth: true
     ideal_state_sensor: false
-    timing: lockstep
 hydro_observer:
   ros__parameters:
     L1: 1000.0

@@ -13,11 +13,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import dataclasses
+
 import numpy as np
 
 from hydro_controller.laws import Controller, make_controller
 from hydro_msgs_py.scenario import load_params_file, params_for
 from hydro_observer.smo import SlidingModeObserver, observer_from_params
+from hydro_plant.disturbance import Constant
 from hydro_plant.model import Plant, initial_state, plant_from_params
 from hydro_plant.params import Array, ParameterError, require_positive, sample_period
 
@@ -97,6 +100,40 @@ class Trajectory:
     def diverged(self) -> bool:
         """True if any run of the batch left the finite numbers (a failed, not a wrong, run)."""
         return bool(np.any(self.diverged_at >= 0))
+
+
+def sweep(
+    scenario: Scenario,
+    *,
+    dk_l: Array | None = None,
+    d: Array | None = None,
+    **gains: Array,
+) -> tuple[Scenario, tuple[int, ...]]:
+    """The scenario with parameters replaced by arrays, one element per run, and the batch shape.
+
+    `d` sweeps a constant perturbation; `gains` are fields of the controller dataclass (e.g.
+    W3=..., lam=...). All arrays broadcast to one batch shape.
+    """
+    named = {"dk_l": dk_l, "d": d, **gains}
+    given = {k: np.asarray(v, dtype=np.float64) for k, v in named.items() if v is not None}
+    shape = np.broadcast_shapes(*(v.shape for v in given.values())) if given else ()
+    plant = scenario.plant
+    if "dk_l" in given:
+        plant = dataclasses.replace(plant, dk_l=np.broadcast_to(given.pop("dk_l"), shape))
+    if "d" in given:
+        plant = dataclasses.replace(plant, disturbance=Constant(np.broadcast_to(given.pop("d"),
+                                                                                shape)))
+    controller = scenario.controller
+    if given:
+        try:
+            controller = dataclasses.replace(
+                controller,  # type: ignore[type-var]
+                **{k: np.broadcast_to(v, shape) for k, v in given.items()},
+            )
+        except TypeError:
+            raise ParameterError(", ".join(given), "sweep", "fields of the controller "
+                                 f"{type(controller).__name__}") from None
+    return dataclasses.replace(scenario, plant=plant, controller=controller), tuple(shape)
 
 
 def simulate(

@@ -1,0 +1,1 @@
+"""hydro-rig contract: topic names, QoS, units, core/message conversion, bag schema."""

@@ -1,0 +1,70 @@
+"""Topic names, message types, joint names and frame ids of the hydro-rig graph.
+
+The single source of these strings: nodes, the recorder and the bag tools import them from
+here and never spell a topic name themselves. Every header.stamp is the sample time
+t_k = k*Te (sim time); units are SI. The content of each topic (docs/interfaces.md):
+
+- /hydro/plant/position, sensor_msgs/JointState: name ['rod'], position [x3 m]; velocity
+  [x2 m/s] only with ideal_state_sensor.
+- /hydro/plant/pressure_difference, sensor_msgs/FluidPressure: fluid_pressure = x1 [Pa].
+- /hydro/plant/truth, sensor_msgs/JointState: name ['rod'], position [x3], velocity [x2],
+  effort [S*x1 N].
+- /hydro/observer/estimate, sensor_msgs/JointState: name ['rod', 'pressure_difference'],
+  position [z3 m, z1 Pa], velocity [z2 m/s, 0.0].
+- /hydro/controller/command, sensor_msgs/JointState: name ['servo_valve'], effort [u A].
+- /clock, rosgraph_msgs/Clock: lockstep only.
+
+x1 travels in Pa (never as S*x1) on the control path, so that the ROS graph is bit-identical
+to the direct engine.
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+POSITION: Final = "/hydro/plant/position"
+"""Measured rod position x3 [m] (and velocity x2 [m/s] with an ideal state sensor)."""
+
+PRESSURE_DIFFERENCE: Final = "/hydro/plant/pressure_difference"
+"""Measured load pressure difference x1 [Pa]."""
+
+TRUTH: Final = "/hydro/plant/truth"
+"""Ground truth for analysis: x3 [m], x2 [m/s], S*x1 [N]; recorded, never subscribed to."""
+
+ESTIMATE: Final = "/hydro/observer/estimate"
+"""Observer estimate [z1 Pa, z2 m/s, z3 m]."""
+
+COMMAND: Final = "/hydro/controller/command"
+"""Servo-valve current command u [A]."""
+
+CLOCK: Final = "/clock"
+"""Simulated time, published by the plant in lockstep mode."""
+
+MESSAGE_TYPES: Final[dict[str, str]] = {
+    POSITION: "sensor_msgs/msg/JointState",
+    PRESSURE_DIFFERENCE: "sensor_msgs/msg/FluidPressure",
+    TRUTH: "sensor_msgs/msg/JointState",
+    ESTIMATE: "sensor_msgs/msg/JointState",
+    COMMAND: "sensor_msgs/msg/JointState",
+    CLOCK: "rosgraph_msgs/msg/Clock",
+}
+"""Topic name -> ROS 2 message type name (the form rosbag2 writes: pkg/msg/Type)."""
+
+ALL_TOPICS: Final[tuple[str, ...]] = tuple(MESSAGE_TYPES)
+"""Every topic of the graph, in the order of the interface table."""
+
+ROD_JOINT: Final = "rod"
+"""Joint name of the cylinder rod (prismatic joint) in the JointState topics."""
+
+PRESSURE_JOINT: Final = "pressure_difference"
+"""Pseudo-joint carrying the estimated pressure difference z1 [Pa] in the estimate topic."""
+
+VALVE_JOINT: Final = "servo_valve"
+"""Pseudo-joint carrying the servo-valve current u [A] in the command topic."""
+
+CYLINDER_FRAME: Final = "hydro_cylinder"
+"""header.frame_id of the plant's and observer's messages: the cylinder the states belong to
+(and, for FluidPressure, the location of the pressure-difference sensor)."""
+
+VALVE_FRAME: Final = "hydro_servo_valve"
+"""header.frame_id of the command message: the servo valve that the current drives."""

@@ -1,0 +1,65 @@
+"""Tests of hydro_msgs_py.qos: the profile of each topic and their mutual compatibility."""
+
+from __future__ import annotations
+
+import pytest
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSCompatibility,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_check_compatible,
+)
+
+from hydro_msgs_py import qos, topics
+
+
+@pytest.mark.parametrize("topic", sorted(qos.CONTROL_PATH))
+def test_lockstep_control_path_is_reliable_with_a_small_history(topic: str) -> None:
+    profile = qos.qos_for(topic, qos.LOCKSTEP)
+    assert profile.reliability == ReliabilityPolicy.RELIABLE  # a lost sample deadlocks lockstep
+    assert profile.history == HistoryPolicy.KEEP_LAST and 1 <= profile.depth <= 10
+    assert profile.durability == DurabilityPolicy.VOLATILE
+
+
+@pytest.mark.parametrize("topic", sorted(qos.CONTROL_PATH))
+def test_realtime_control_path_keeps_only_the_latest_sample(topic: str) -> None:
+    profile = qos.qos_for(topic, qos.REALTIME)
+    assert profile.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert (profile.history, profile.depth) == (HistoryPolicy.KEEP_LAST, 1)
+
+
+@pytest.mark.parametrize("timing", qos.TIMINGS)
+def test_truth_is_reliable_and_clock_follows_the_ros_convention(timing: str) -> None:
+    assert qos.qos_for(topics.TRUTH, timing).reliability == ReliabilityPolicy.RELIABLE
+    clock = qos.qos_for(topics.CLOCK, timing)
+    # rclpy's TimeSource subscribes to /clock with exactly this (time_source.py).
+    rclpy_time_source = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+    assert (clock.reliability, clock.depth) == (rclpy_time_source.reliability, 1)
+    compatibility, reason = qos_check_compatible(clock, rclpy_time_source)
+    # WARNING only because the TimeSource leaves liveliness at "system default".
+    assert compatibility != QoSCompatibility.ERROR, reason
+
+
+@pytest.mark.parametrize("timing", qos.TIMINGS)
+@pytest.mark.parametrize("topic", topics.ALL_TOPICS)
+def test_publishers_subscribers_and_recorder_are_compatible(topic: str, timing: str) -> None:
+    publisher = qos.qos_for(topic, timing)
+    for subscription in (qos.qos_for(topic, timing), qos.recording_qos(topic, timing)):
+        compatibility, reason = qos_check_compatible(publisher, subscription)
+        assert compatibility == QoSCompatibility.OK, reason
+    assert qos.recording_qos(topic, timing).depth == qos.RECORDING_DEPTH
+
+
+def test_each_call_returns_a_new_profile() -> None:
+    first = qos.qos_for(topics.COMMAND, qos.LOCKSTEP)
+    first.depth = 99
+    assert qos.qos_for(topics.COMMAND, qos.LOCKSTEP).depth == qos.LOCKSTEP_DEPTH
+
+
+def test_unknown_topic_or_timing_names_the_allowed_values() -> None:
+    with pytest.raises(ValueError, match="timing must be one of lockstep, realtime"):
+        qos.qos_for(topics.COMMAND, "fast")
+    with pytest.raises(ValueError, match="/hydro/plant/position"):
+        qos.qos_for("/hydro/other", qos.LOCKSTEP)
