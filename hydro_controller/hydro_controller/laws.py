@@ -13,7 +13,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from hydro_plant.model import valve_root
+from hydro_plant.model import Guard, components, valve_root
+from hydro_plant.numeric import sign, tanh
 from hydro_plant.params import (
     Array,
     ParameterError,
@@ -33,12 +34,12 @@ class Controller(Protocol):
     servo: ServoParams
     x3_ref: float
 
-    def command(self, xhat: Array, y: Scalar) -> tuple[Array, Array]:
-        """Valve current u [A] and where the square-root guard acted."""
+    def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
+        """Valve current u [A] (a float for one run) and whether the root guard acted."""
         ...
 
 
-def invert_valve(n: Scalar, x1: Scalar, p: ServoParams) -> tuple[Array, Array]:
+def invert_valve(n: Scalar, x1: Scalar, p: ServoParams) -> tuple[Scalar, Guard]:
     """Solve (4BSk/V_t) sqrt(P_d -+ x1) u = N for u, eqs. (9) and (34).
 
     The branch follows the sign of N (u has the sign of N): sqrt(P_d - x1) when N >= 0,
@@ -46,9 +47,12 @@ def invert_valve(n: Scalar, x1: Scalar, p: ServoParams) -> tuple[Array, Array]:
     A non-positive root (|x1| >= P_d, possible with an estimate) is floored at 1 Pa^1/2, counted.
     """
     root, guarded = valve_root(x1, n, p.Pd)
-    small = root < 1.0
-    root = np.where(small, 1.0, root)
-    return np.asarray(n / (4.0 * p.B * p.S * p.k / p.Vt * root), dtype=np.float64), guarded | small
+    gain = 4.0 * p.B * p.S * p.k / p.Vt
+    if isinstance(root, float):
+        small = root < 1.0
+        return n / (gain * (1.0 if small else root)), bool(guarded) or small
+    small_a = root < 1.0
+    return n / (gain * np.where(small_a, 1.0, root)), guarded | small_a
 
 
 @dataclass(frozen=True)
@@ -70,18 +74,18 @@ class LinearSMC:
         """C3 = lambda^2 m_t - k_l, eq. (7)."""
         return self.lam**2 * self.servo.mt - self.servo.kl
 
-    def surface(self, xhat: Array) -> Array:
+    def surface(self, xhat: Array) -> Scalar:
         """sigma(x) = S x1 + C2 x2 + C3 (x3 - x3ref) - k_l x3ref, eq. (5)."""
         p, r = self.servo, self.x3_ref
-        x1, x2, x3 = xhat[..., 0], xhat[..., 1], xhat[..., 2]
-        return np.asarray(p.S * x1 + self.C2 * x2 + self.C3 * (x3 - r) - p.kl * r)
+        x1, x2, x3 = components(xhat)
+        return p.S * x1 + self.C2 * x2 + self.C3 * (x3 - r) - p.kl * r
 
-    def command(self, xhat: Array, y: Scalar) -> tuple[Array, Array]:
+    def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
         """u from (9) with N(x) of eq. (10)."""
         p = self.servo
-        x1, x2, x3 = xhat[..., 0], xhat[..., 1], xhat[..., 2]
+        x1, x2, x3 = components(xhat)
         n = (
-            -self.W * np.sign(self.surface(xhat))
+            -self.W * sign(self.surface(xhat))
             - self.C2 / p.mt * (p.S * x1 - p.b * x2 - p.kl * x3)
             - self.C3 * x2
             + 4.0 * p.B * p.S**2 / p.Vt * x2
@@ -110,25 +114,25 @@ class SecondOrderSMC:
         """K2 = 2 lambda, eq. (22)."""
         return 2.0 * self.lam
 
-    def sliding_variables(self, xhat: Array) -> tuple[Array, Array]:
+    def sliding_variables(self, xhat: Array) -> tuple[Scalar, Scalar]:
         """z1 = sigma_h (14) and z2 = its nominal time derivative (d and dk_l unknown)."""
         p = self.servo
-        x1, x2, x3 = xhat[..., 0], xhat[..., 1], xhat[..., 2]
+        x1, x2, x3 = components(xhat)
         z1 = self.h * (x3 - self.x3_ref) + x2
         z2 = self.h * x2 + (p.S * x1 - p.b * x2 - p.kl * x3) / p.mt
-        return np.asarray(z1), np.asarray(z2)
+        return z1, z2
 
-    def drift(self, xhat: Array) -> Array:
+    def drift(self, xhat: Array) -> Scalar:
         """a1(x, t) of eq. (16): the known part of the second derivative of sigma_h."""
         p = self.servo
-        x1, x2, x3 = xhat[..., 0], xhat[..., 1], xhat[..., 2]
-        return np.asarray(
+        x1, x2, x3 = components(xhat)
+        return (
             -4.0 * p.B * p.S / (p.mt * p.Vt) * (p.alpha * x1 + p.S * x2)
             + (self.h / p.mt - p.b / p.mt**2) * (p.S * x1 - p.b * x2 - p.kl * x3)
             - p.kl / p.mt * x2
         )
 
-    def command(self, xhat: Array, y: Scalar) -> tuple[Array, Array]:
+    def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
         """u of eq. (19): a2 u = -a1 - K1 z1 - K2 z2 - W1 sign z1 - W2 sign z2.
 
         a2 = 4BSk sqrt(P_d -+ x1) / (m_t V_t), so u = m_t (...) / ((4BSk/V_t) sqrt(...)).
@@ -138,10 +142,10 @@ class SecondOrderSMC:
             -self.drift(xhat)
             - self.K1 * z1
             - self.K2 * z2
-            - self.W1 * np.sign(z1)
-            - self.W2 * np.sign(z2)
+            - self.W1 * sign(z1)
+            - self.W2 * sign(z2)
         )
-        return invert_valve(self.servo.mt * v, xhat[..., 0], self.servo)
+        return invert_valve(self.servo.mt * v, components(xhat)[0], self.servo)
 
 
 @dataclass(frozen=True)
@@ -163,32 +167,28 @@ class NestedSMC:
     mu_sigma1: float = 0.0  # tanh slope for sigma_1 [s/m]
     mu_sigma: float = 0.0  # tanh slope for sigma [1/N]
 
-    def _switch(self, mu: float, s: Array) -> Array:
-        return np.asarray(np.sign(s) if mu == 0.0 else np.tanh(mu * s))
+    def _switch(self, mu: float, s: Scalar) -> Scalar:
+        return sign(s) if mu == 0.0 else tanh(mu * s)
 
-    def sigma1(self, xhat: Array, y: Scalar) -> Array:
+    def sigma1(self, xhat: Array, y: Scalar) -> Scalar:
         """sigma_1 = x2 + W3 (x3 - x3ref) + W2 sign(x3 - x3ref), eqs. (31) and (45).
 
         The position is the measured y, as in (45); with full-state feedback y = x3.
         """
         e = y - self.x3_ref
-        return np.asarray(xhat[..., 1] + self.W3 * e + self.W2 * self._switch(self.mu_e, e))
+        return components(xhat)[1] + self.W3 * e + self.W2 * self._switch(self.mu_e, e)
 
-    def surface(self, xhat: Array, y: Scalar) -> Array:
+    def surface(self, xhat: Array, y: Scalar) -> Scalar:
         """sigma = S x1 + (m_t W3 - b) x2 - k_l x3 + m_t W1 sign(sigma_1), eqs. (33) and (50)."""
         p = self.servo
+        x1, x2, x3 = components(xhat)
         s1 = self._switch(self.mu_sigma1, self.sigma1(xhat, y))
-        return np.asarray(
-            p.S * xhat[..., 0]
-            + (p.mt * self.W3 - p.b) * xhat[..., 1]
-            - p.kl * xhat[..., 2]
-            + p.mt * self.W1 * s1
-        )
+        return p.S * x1 + (p.mt * self.W3 - p.b) * x2 - p.kl * x3 + p.mt * self.W1 * s1
 
-    def command(self, xhat: Array, y: Scalar) -> tuple[Array, Array]:
+    def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
         """u from (34) with N_d(x) of eq. (35), W4 = W3, the delta(sigma_1) term zero."""
         p = self.servo
-        x1, x2, x3 = xhat[..., 0], xhat[..., 1], xhat[..., 2]
+        x1, x2, x3 = components(xhat)
         n = (
             -self.W * self._switch(self.mu_sigma, self.surface(xhat, y))
             + (4.0 * p.B * p.S * p.alpha / p.Vt + p.b * p.S / p.mt - p.S * self.W3) * x1

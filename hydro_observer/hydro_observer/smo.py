@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from hydro_plant.model import leakage_flow, valve_root
+from hydro_plant.model import Guard, components, leakage_flow, pack, valve_root
+from hydro_plant.numeric import sign
 from hydro_plant.params import (
     Array,
     ParameterError,
@@ -30,7 +31,7 @@ class ObserverState:
     """What the observer carries from sample to sample: z and the filtered injection sign."""
 
     z: Array
-    s_filtered: Array
+    s_filtered: Scalar
 
 
 @dataclass(frozen=True)
@@ -54,62 +55,65 @@ class SlidingModeObserver:
     gate_tolerance: float = 0.0
     output_filter_tau: float = 0.0
 
-    def gate(self, e3: Array) -> Array:
+    def gate(self, e3: Scalar) -> Scalar:
         """E = 1 where the first step slides (or always, when gate_tolerance is 0)."""
         if self.gate_tolerance == 0.0:
-            return np.ones(np.shape(e3))
+            return 1.0
+        if isinstance(e3, float):
+            return 1.0 if abs(e3) <= self.gate_tolerance else 0.0
         return np.asarray(np.abs(e3) <= self.gate_tolerance, dtype=np.float64)
 
-    def corrected(self, z: Array, y: Scalar, s3: Array) -> tuple[Array, Array]:
+    def corrected(self, z: Array, y: Scalar, s3: Scalar) -> tuple[Scalar, Scalar]:
         """z-bar1 and z-bar2 of eq. (40) for a given injection sign s3 (raw or filtered).
 
         sign(z-bar2 - z2) = sign(E L3 s3) = E s3 for a raw sign and L3 > 0; for the filtered
         sign the same expression is its equivalent value.
         """
         p = self.servo
-        e3 = y - z[..., 2]
+        z1, z2, z3 = components(z)
+        e3 = y - z3
         gate = self.gate(e3)
-        zbar2 = z[..., 1] + self.L3 * gate * s3
-        zbar1 = z[..., 0] + gate * (p.kl / p.S * e3 + p.mt / p.S * self.L2 * s3)
-        return np.asarray(zbar1), np.asarray(zbar2)
+        zbar2 = z2 + self.L3 * gate * s3
+        zbar1 = z1 + gate * (p.kl / p.S * e3 + p.mt / p.S * self.L2 * s3)
+        return zbar1, zbar2
 
-    def derivative(self, z: Array, u: Scalar, y: Scalar) -> tuple[Array, Array]:
+    def derivative(self, z: Array, u: Scalar, y: Scalar) -> tuple[Array, Guard]:
         """Right-hand side of (37)-(39), and where the square-root guard acted."""
         p = self.servo
-        s3 = np.sign(y - z[..., 2])
+        z1, z2, z3 = components(z)
+        s3 = sign(y - z3)
         zbar1, zbar2 = self.corrected(z, y, s3)
         root, guarded = valve_root(zbar1, u, p.Pd)
         dz1 = p.hydraulic_gain * (
             p.k * u * root - leakage_flow(zbar1, u, p) - p.S * zbar2
-        ) + self.L1 * np.sign(zbar1 - z[..., 0])
-        dz2 = (p.S * z[..., 0] - p.b * zbar2 - p.kl * z[..., 2]) / p.mt + self.L2 * np.sign(
-            zbar2 - z[..., 1]
-        )
-        dz3 = z[..., 1] + self.L3 * s3
-        return np.stack(np.broadcast_arrays(dz1, dz2, dz3), axis=-1), guarded
+        ) + self.L1 * sign(zbar1 - z1)
+        dz2 = (p.S * z1 - p.b * zbar2 - p.kl * z3) / p.mt + self.L2 * sign(zbar2 - z2)
+        dz3 = z2 + self.L3 * s3
+        return pack(dz1, dz2, dz3), guarded
 
     def start(self, z0: Array) -> ObserverState:
         """The state at sample 0."""
         z0 = np.asarray(z0, dtype=np.float64)
-        return ObserverState(z0, np.zeros(z0.shape[:-1]))
+        return ObserverState(z0, 0.0 if z0.ndim == 1 else np.zeros(z0.shape[:-1]))
 
     def advance(
         self, state: ObserverState, u: Scalar, y: Scalar, te: float
-    ) -> tuple[ObserverState, Array]:
+    ) -> tuple[ObserverState, Guard]:
         """From sample k to k+1 with u_k and y_k held over T_e."""
         dz, guarded = self.derivative(state.z, u, y)
         s_filtered = state.s_filtered
         if self.output_filter_tau > 0.0:
             a = te / (self.output_filter_tau + te)
-            s_filtered = s_filtered + a * (np.sign(y - state.z[..., 2]) - s_filtered)
-        return ObserverState(state.z + te * dz, np.asarray(s_filtered)), guarded
+            s_filtered = s_filtered + a * (sign(y - components(state.z)[2]) - s_filtered)
+        return ObserverState(state.z + te * dz, s_filtered), guarded
 
     def estimate(self, state: ObserverState, y: Scalar) -> Array:
         """z~ = [z~1, z~2, z3] for the controller, eqs. (40) and (44)."""
         z = state.z
-        s3 = state.s_filtered if self.output_filter_tau > 0.0 else np.sign(y - z[..., 2])
-        zt1, zt2 = self.corrected(z, y, np.asarray(s3))
-        return np.stack(np.broadcast_arrays(zt1, zt2, z[..., 2]), axis=-1)
+        z3 = components(z)[2]
+        s3 = state.s_filtered if self.output_filter_tau > 0.0 else sign(y - z3)
+        zt1, zt2 = self.corrected(z, y, s3)
+        return pack(zt1, zt2, z3)
 
 
 def observer_from_params(params: Mapping[str, Any]) -> SlidingModeObserver:

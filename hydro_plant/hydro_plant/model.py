@@ -9,11 +9,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Union
 
 import numpy as np
+from numpy.typing import NDArray
 
 from hydro_plant.disturbance import Constant, Disturbance, disturbance_from_params
+from hydro_plant.numeric import absolute, negative_part_clamped, sign, sqrt
 from hydro_plant.params import (
     Array,
     ParameterError,
@@ -23,37 +25,59 @@ from hydro_plant.params import (
     require_nonnegative,
 )
 
+Guard = Union[bool, NDArray[np.bool_]]
+
 # Rated current suggested for `u_max`: a two-stage flow-control servo valve of this size is rated
 # about +/-10 mA (e.g. Moog G761 class); with the paper's k that is ~0.12 m^3/min at full P_d.
 SUGGESTED_RATED_CURRENT = 0.010
 
 
-def valve_root(x1: Scalar, u: Scalar, Pd: Scalar) -> tuple[Array, Array]:
-    """sqrt(P_d - sign(u) x1) of eq. (1), and where its argument was negative (guarded to 0).
+def valve_root(x1: Scalar, u: Scalar, Pd: Scalar) -> tuple[Scalar, Guard]:
+    """sqrt(P_d - sign(u) x1) of eq. (1), and whether its argument was negative (guarded to 0).
 
     A negative argument means the load pressure exceeds the supply: physically flow reverses
     through the valve, which the orifice law of (1) does not model, so it is clamped and counted.
     """
-    arg = np.asarray(Pd - np.sign(u) * x1, dtype=np.float64)
-    guarded = arg < 0.0
-    return np.sqrt(np.maximum(arg, 0.0)), guarded
+    arg, guarded = negative_part_clamped(Pd - sign(u) * x1)
+    return sqrt(arg), guarded
 
 
 def leakage_flow(x1: Scalar, u: Scalar, p: ServoParams) -> Scalar:
     """Internal valve leakage alpha x1 / (1 + gamma |u|), eq. (1) and [2]."""
-    return p.alpha * x1 / (1.0 + p.gamma * np.abs(u))
+    return p.alpha * x1 / (1.0 + p.gamma * absolute(u))
+
+
+def rates(
+    x1: Scalar, x2: Scalar, x3: Scalar, u: Scalar, d: Scalar, p: ServoParams, dk_l: Scalar
+) -> tuple[Scalar, Scalar, Scalar, Guard]:
+    """Right-hand side of eqs. (1)-(3) on the state components, and the guard flag."""
+    root, guarded = valve_root(x1, u, p.Pd)
+    dx1 = p.hydraulic_gain * (p.k * u * root - leakage_flow(x1, u, p) - p.S * x2)
+    dx2 = (p.S * x1 - p.b * x2 - (p.kl + dk_l) * x3) / p.mt
+    return dx1, dx2, x2 + d, guarded
 
 
 def derivative(
     x: Array, u: Scalar, d: Scalar, p: ServoParams, dk_l: Scalar
-) -> tuple[Array, Array]:
-    """Right-hand side of eqs. (1)-(3) and the square-root guard mask."""
-    x1, x2, x3 = x[..., 0], x[..., 1], x[..., 2]
-    root, guarded = valve_root(x1, u, p.Pd)
-    dx1 = p.hydraulic_gain * (p.k * u * root - leakage_flow(x1, u, p) - p.S * x2)
-    dx2 = (p.S * x1 - p.b * x2 - (p.kl + dk_l) * x3) / p.mt
-    dx3 = x2 + d
-    return np.stack(np.broadcast_arrays(dx1, dx2, dx3), axis=-1), guarded
+) -> tuple[Array, Guard]:
+    """Eqs. (1)-(3) on a state array x[..., 3]: (dx/dt, guard mask)."""
+    dx1, dx2, dx3, guarded = rates(*components(x), u, d, p, dk_l)
+    return pack(dx1, dx2, dx3), guarded
+
+
+def pack(a: Scalar, b: Scalar, c: Scalar) -> Array:
+    """The inverse of `components`: one array with the three components on its last axis."""
+    if isinstance(a, float) and isinstance(b, float) and isinstance(c, float):
+        return np.array((a, b, c))
+    return np.stack(np.broadcast_arrays(a, b, c), axis=-1)
+
+
+def components(x: Array) -> tuple[Scalar, Scalar, Scalar]:
+    """(x1, x2, x3) of a state array: Python floats for one run, arrays for a batch."""
+    if x.ndim == 1:
+        a, b, c = x.tolist()
+        return a, b, c
+    return x[..., 0], x[..., 1], x[..., 2]
 
 
 @dataclass(frozen=True)
@@ -78,31 +102,39 @@ class Plant:
             raise ParameterError("substeps", self.substeps, "an integer in [1, 1000]")
         require_nonnegative("u_max", self.u_max)
 
-    def saturate(self, u: Scalar) -> tuple[Scalar, Array]:
-        """The current the valve really gets, and where the saturation acted."""
+    def saturate(self, u: Scalar) -> tuple[Scalar, Guard]:
+        """The current the valve really gets, and whether the saturation acted."""
         if self.u_max <= 0.0:
-            return u, np.zeros(np.shape(u), dtype=bool)
-        clipped = np.clip(u, -self.u_max, self.u_max)
-        return clipped, np.asarray(clipped != u)
+            return u, (False if isinstance(u, float) else np.zeros(np.shape(u), dtype=bool))
+        if isinstance(u, float):
+            clipped = min(max(u, -self.u_max), self.u_max)
+            return clipped, clipped != u
+        clipped_a = np.clip(u, -self.u_max, self.u_max)
+        return clipped_a, np.asarray(clipped_a != u)
 
-    def step(self, x: Array, u: Scalar, t: float, te: float) -> tuple[Array, Array]:
+    def step(self, x: Array, u: Scalar, t: float, te: float) -> tuple[Array, Scalar]:
         """Integrate [t, t + te] under the held current u: `substeps` classic RK4 steps.
 
         Returns the new state and, per run, how many derivative evaluations hit the guard.
         """
         h = te / self.substeps
-        guards = np.zeros(np.shape(x)[:-1], dtype=np.int64)
-        d_of = self.disturbance.value
+        p, dk, d_of = self.servo, self.dk_l, self.disturbance.value
+        x1, x2, x3 = components(x)
+        guards: Scalar = 0
         for i in range(self.substeps):
             ti = t + i * h
             d_mid = d_of(ti + 0.5 * h)
-            k1, g1 = derivative(x, u, d_of(ti), self.servo, self.dk_l)
-            k2, g2 = derivative(x + 0.5 * h * k1, u, d_mid, self.servo, self.dk_l)
-            k3, g3 = derivative(x + 0.5 * h * k2, u, d_mid, self.servo, self.dk_l)
-            k4, g4 = derivative(x + h * k3, u, d_of(ti + h), self.servo, self.dk_l)
-            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            a1, a2, a3, g1 = rates(x1, x2, x3, u, d_of(ti), p, dk)
+            b1, b2, b3, g2 = rates(x1 + 0.5 * h * a1, x2 + 0.5 * h * a2, x3 + 0.5 * h * a3,
+                                   u, d_mid, p, dk)
+            c1, c2, c3, g3 = rates(x1 + 0.5 * h * b1, x2 + 0.5 * h * b2, x3 + 0.5 * h * b3,
+                                   u, d_mid, p, dk)
+            e1, e2, e3, g4 = rates(x1 + h * c1, x2 + h * c2, x3 + h * c3, u, d_of(ti + h), p, dk)
+            x1 = x1 + (h / 6.0) * (a1 + 2.0 * b1 + 2.0 * c1 + e1)
+            x2 = x2 + (h / 6.0) * (a2 + 2.0 * b2 + 2.0 * c2 + e2)
+            x3 = x3 + (h / 6.0) * (a3 + 2.0 * b3 + 2.0 * c3 + e3)
             guards = guards + g1 + g2 + g3 + g4
-        return x, guards
+        return pack(x1, x2, x3), guards
 
 
 def plant_from_params(params: Mapping[str, Any]) -> Plant:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from functools import cached_property
 from typing import Any, Union
 
 import numpy as np
@@ -86,17 +87,17 @@ class ServoParams:
         if not np.all(np.asarray(self.Ps) > np.asarray(self.Pr)):
             raise ParameterError("model.Ps", self.Ps, f"> model.Pr = {self.Pr}")
 
-    @property
+    @cached_property
     def mt(self) -> Scalar:
         """Total moving mass m_t = m + m0."""
         return self.m + self.m0
 
-    @property
+    @cached_property
     def Pd(self) -> Scalar:
         """Pressure drop available to the valve, P_d = P_s - P_r."""
         return self.Ps - self.Pr
 
-    @property
+    @cached_property
     def hydraulic_gain(self) -> Scalar:
         """The factor 4B/V_t of eq. (1) [Pa/m^3]."""
         return 4.0 * self.B / self.Vt

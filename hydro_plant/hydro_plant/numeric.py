@@ -1,0 +1,68 @@
+"""Elementwise functions that take a float or an array and keep its kind.
+
+The cores are written once for one run (floats, fast enough for a 50 kHz ROS loop) and for a
+batch (numpy arrays over runs). numpy's ufuncs cost ~1 us on a scalar; these dispatch a float to
+`math` instead. sqrt and the arithmetic are correctly rounded either way; tanh may differ from
+numpy's in the last bit, so a batch and a single run agree bit for bit only for sign() laws.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import overload
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+
+@overload
+def sign(x: float) -> float: ...
+@overload
+def sign(x: Array) -> Array: ...
+def sign(x: float | Array) -> float | Array:
+    """sign(x) with sign(0) = 0 (and sign(nan) = nan), as numpy's."""
+    if isinstance(x, float):
+        return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else x * 0.0)
+    return np.sign(x)
+
+
+@overload
+def sqrt(x: float) -> float: ...
+@overload
+def sqrt(x: Array) -> Array: ...
+def sqrt(x: float | Array) -> float | Array:
+    """Square root of a non-negative argument."""
+    if isinstance(x, float):
+        return math.sqrt(x)
+    return np.sqrt(x)
+
+
+@overload
+def tanh(x: float) -> float: ...
+@overload
+def tanh(x: Array) -> Array: ...
+def tanh(x: float | Array) -> float | Array:
+    """Hyperbolic tangent."""
+    if isinstance(x, float):
+        return math.tanh(x)
+    return np.tanh(x)
+
+
+@overload
+def absolute(x: float) -> float: ...
+@overload
+def absolute(x: Array) -> Array: ...
+def absolute(x: float | Array) -> float | Array:
+    """|x|."""
+    if isinstance(x, float):
+        return abs(x)
+    return np.abs(x)
+
+
+def negative_part_clamped(arg: float | Array) -> tuple[float | Array, bool | NDArray[np.bool_]]:
+    """(max(arg, 0), arg < 0): the square-root guard."""
+    if isinstance(arg, float):
+        return (0.0, True) if arg < 0.0 else (arg, False)
+    return np.maximum(arg, 0.0), arg < 0.0

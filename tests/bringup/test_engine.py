@@ -1,0 +1,68 @@
+"""The direct engine: batches equal single runs, step halving is bounded, guards are counted."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hydro_bringup.engine import Scenario, simulate, sweep
+from hydro_plant.params import ParameterError
+
+CONFIG = Path(__file__).resolve().parents[2] / "config"
+
+
+def test_batch_equals_single_runs_bit_for_bit() -> None:
+    """One code path for one run and many: the sign() law has no tanh, whose float and numpy
+    implementations may differ in the last bit, so the match must be exact."""
+    sc = Scenario.from_file(CONFIG / "fig4.yaml", duration=0.004)
+    dk = np.array([0.0, 25000.0, -10000.0])
+    batch, shape = sweep(sc, dk_l=dk)
+    together = simulate(batch, shape)
+    for i, value in enumerate(dk):
+        alone = simulate(dataclasses.replace(sc, plant=dataclasses.replace(sc.plant,
+                                                                           dk_l=float(value))))
+        np.testing.assert_array_equal(together.x[:, i], alone.x)
+        np.testing.assert_array_equal(together.u[:, i], alone.u)
+        np.testing.assert_array_equal(together.z_hat[:, i], alone.z_hat)
+
+
+@pytest.mark.parametrize("name", ["fig2", "fig7"])
+def test_halving_the_step_changes_little(name: str) -> None:
+    """Stated bound: over 0.05 s, 2 RK4 substeps instead of 1 move x3 by < 1 nm and x1 by
+    < 1 Pa (of ~2e7 Pa). RK4's 4th order makes each halving ~16x smaller still."""
+    sc = Scenario.from_file(CONFIG / f"{name}.yaml", duration=0.05)
+    one = simulate(sc)
+    two = simulate(dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, substeps=2)))
+    assert np.abs(one.x[:, 2] - two.x[:, 2]).max() < 1e-9
+    assert np.abs(one.x[:, 0] - two.x[:, 0]).max() < 1.0
+
+
+def test_guards_and_saturation_are_counted() -> None:
+    """Start beyond the supply pressure with a positive current: every RK4 stage of the first
+    sample clamps sqrt(P_d - x1); and a 1 mA limit saturates the Figure 2 law."""
+    sc = Scenario.from_file(CONFIG / "fig2.yaml", duration=0.002)
+    sc = dataclasses.replace(sc, x0=np.array([350e5, 0.0, 0.0]),
+                             plant=dataclasses.replace(sc.plant, u_max=1e-3))
+    tr = simulate(sc)
+    assert tr.plant_guards >= 4
+    assert tr.saturated > 0
+    assert np.all(np.abs(tr.u_applied) <= 1e-3)
+
+
+def test_sweep_rejects_unknown_gain() -> None:
+    sc = Scenario.from_file(CONFIG / "fig2.yaml", duration=0.001)
+    with pytest.raises(ParameterError, match="W9"):
+        sweep(sc, W9=np.array([1.0, 2.0]))
+
+
+def test_scenario_rejects_mismatched_sample_periods(tmp_path: Path) -> None:
+    text = (CONFIG / "fig2.yaml").read_text()
+    text = text.replace("hydro_observer:\n  ros__parameters:\n",
+                        "hydro_observer:\n  ros__parameters:\n    Te: 1.0e-4\n")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    with pytest.raises(ParameterError, match="Te"):
+        Scenario.from_file(bad)
