@@ -1,0 +1,61 @@
+"""Speed of the direct engine: one run, a batch of runs, and a plain-Python loop over the same
+cores, all measured in one process so the figures compare (timings here are noisy: compare
+within one run of this script, never across machines)."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hydro_bringup.engine import Scenario, simulate, sweep
+
+
+@dataclasses.dataclass(frozen=True)
+class EngineFigures:
+    """Simulated seconds per wall second, and the batch's wall time."""
+
+    single_sim_s_per_s: float
+    single_samples_per_s: float
+    batch_runs: int
+    batch_duration_s: float
+    batch_wall_s: float
+    batch_sim_s_per_s: float
+    loop_runs_measured: int
+    loop_sim_s_per_s: float
+    loop_wall_s_extrapolated: float
+
+
+def _timed(scenario: Scenario, shape: tuple[int, ...] = ()) -> float:
+    start = time.perf_counter()
+    simulate(scenario, shape)
+    return time.perf_counter() - start
+
+
+def bench_engine(config: Path, runs: int = 1000, duration: float = 0.5,
+                 single_duration: float = 0.5, loop_runs: int = 3) -> EngineFigures:
+    """Time one run of `single_duration`, a batch of `runs` x `duration` (a sweep of dk_l over
+    0..50000 N/m) and a plain loop of `loop_runs` single runs of `duration`, extrapolated to
+    `runs`."""
+    single = Scenario.from_file(config, duration=single_duration)
+    wall_single = _timed(single)
+    base = Scenario.from_file(config, duration=duration)
+    batch, shape = sweep(base, dk_l=np.linspace(0.0, 50000.0, runs))
+    wall_batch = _timed(batch, shape)
+    wall_loop = 0.0
+    for dk in np.linspace(0.0, 50000.0, loop_runs):
+        wall_loop += _timed(dataclasses.replace(
+            base, plant=dataclasses.replace(base.plant, dk_l=float(dk))))
+    return EngineFigures(
+        single_sim_s_per_s=single_duration / wall_single,
+        single_samples_per_s=single.samples / wall_single,
+        batch_runs=runs,
+        batch_duration_s=duration,
+        batch_wall_s=wall_batch,
+        batch_sim_s_per_s=runs * duration / wall_batch,
+        loop_runs_measured=loop_runs,
+        loop_sim_s_per_s=loop_runs * duration / wall_loop,
+        loop_wall_s_extrapolated=wall_loop / loop_runs * runs,
+    )
