@@ -1,0 +1,263 @@
+"""Fault injection for the rig: sensor faults on the published measurement, a coil fault on the
+valve current. Pure (no rclpy), seeded and deterministic, so the plant node and the direct engine
+apply the same code and give the same samples bit for bit.
+
+Parameters (flattened ROS parameters of the hydro_plant node, all optional):
+
+=========================  ======  ======================================================  =======
+name                       unit    meaning                                                  default
+=========================  ======  ======================================================  =======
+faults.seed                -       seed of the random streams, an integer in [0, 2^63)     0
+faults.bias                m       constant offset added to the position                   0.0
+faults.noise_std           m       std of the Gaussian position noise, >= 0                0.0
+faults.quantization        m       encoder resolution q, >= 0; 0 = off                     0.0
+faults.delay_samples       sample  measurement delay d, an integer >= 0                    0
+faults.drop_probability    -       probability that a sample is not published, in [0, 1]   0.0
+faults.coil_open_at        s       from this time the valve current is 0; < 0 = never      -1.0
+faults.pressure_noise_std  Pa      std of the Gaussian pressure-difference noise, >= 0     0.0
+=========================  ======  ======================================================  =======
+
+Sensor chain, per sample k, in this order (each step skipped entirely when its fault is off):
+
+1. true values x3(t_k) [m] and x1(t_k) [Pa];
+2. bias: position + bias;
+3. noise: position + noise_std * n_pos, pressure + pressure_noise_std * n_prs (n ~ N(0, 1));
+4. quantization: position -> q * round(position / q), the nearest multiple of q, ties to even
+   (Python's `round`); the division's own rounding decides values within an ulp of a tie;
+5. delay: the pair (position, pressure) formed at sample max(0, k - d) is the one output at k,
+   i.e. before d samples exist the first sample (k = 0) is repeated;
+6. drop: with probability drop_probability the sample is not published (`measure` gives None).
+   A dropped sample still entered the delay line: the sensor sampled, the transport lost it.
+
+With every sensor fault off, `measure` returns the true values themselves (the same objects, no
+float operation applied), so a rig without faults equals the fault-free engine bit for bit.
+
+Determinism: each random fault has its own stream, a numpy Generator (PCG64) seeded with
+SeedSequence(faults.seed, spawn_key=(i,)): i = 0 position noise, 1 pressure noise, 2 drop. Per
+call of `measure`, each enabled stream draws exactly one number, in the fixed order position
+noise (one standard normal), pressure noise (one standard normal), drop (one uniform in [0, 1)),
+whether or not the sample is then dropped; a disabled fault draws nothing. As the streams are
+separate, one fault's sequence does not depend on which other faults are on (e.g. the position
+noise is the same whether the pressure is noisy or not). The plant node and the engine stay in
+step if both call `measure` once per sample k = 0, 1, 2, ... (enforced: another k raises).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from numbers import Integral
+from typing import Any
+
+import numpy as np
+
+from hydro_plant.params import ParameterError, Scalar, as_scalar
+
+PREFIX = "faults."
+MAX_DELAY_SAMPLES = 1_000_000  # 20 s at T_e = 20 us; bounds the delay line's memory
+STREAM_POSITION_NOISE, STREAM_PRESSURE_NOISE, STREAM_DROP = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """The fault parameters, checked; the defaults turn every fault off."""
+
+    seed: int = 0
+    bias: float = 0.0  # [m]
+    noise_std: float = 0.0  # [m]
+    quantization: float = 0.0  # [m], 0 = off
+    delay_samples: int = 0
+    drop_probability: float = 0.0
+    coil_open_at: float = -1.0  # [s], < 0 = never
+    pressure_noise_std: float = 0.0  # [Pa]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "seed", _integer("faults.seed", self.seed, 0, 2**63 - 1))
+        object.__setattr__(self, "delay_samples", _integer(
+            "faults.delay_samples", self.delay_samples, 0, MAX_DELAY_SAMPLES))
+        object.__setattr__(self, "bias", _real("faults.bias", self.bias))
+        object.__setattr__(self, "coil_open_at", _real("faults.coil_open_at", self.coil_open_at))
+        for name in ("noise_std", "quantization", "pressure_noise_std"):
+            value = _real(PREFIX + name, getattr(self, name))
+            if not value >= 0.0:
+                raise ParameterError(PREFIX + name, getattr(self, name), "a finite number >= 0")
+            object.__setattr__(self, name, value)
+        p = _real("faults.drop_probability", self.drop_probability)
+        if not 0.0 <= p <= 1.0:
+            raise ParameterError("faults.drop_probability", self.drop_probability,
+                                 "a probability in [0, 1]")
+        object.__setattr__(self, "drop_probability", p)
+
+    @property
+    def sensor_active(self) -> bool:
+        """Whether any fault acts on the measurement."""
+        return (self.bias != 0.0 or self.noise_std > 0.0 or self.quantization > 0.0
+                or self.delay_samples > 0 or self.drop_probability > 0.0
+                or self.pressure_noise_std > 0.0)
+
+    @property
+    def actuator_active(self) -> bool:
+        """Whether the coil fault is scheduled."""
+        return self.coil_open_at >= 0.0
+
+    @property
+    def random(self) -> bool:
+        """Whether any fault draws random numbers (only then does the seed matter)."""
+        return self.noise_std > 0.0 or self.pressure_noise_std > 0.0 \
+            or self.drop_probability > 0.0
+
+    def describe(self) -> str:
+        """One line for a log or the bag metadata: 'faults: off' or the active faults."""
+        if not is_active(self):
+            return "faults: off"
+        parts = [f"seed={self.seed}"] if self.random else []
+        if self.bias != 0.0:
+            parts.append(f"bias={self.bias:g} m")
+        if self.noise_std > 0.0:
+            parts.append(f"noise_std={self.noise_std:g} m")
+        if self.quantization > 0.0:
+            parts.append(f"quantization={self.quantization:g} m")
+        if self.delay_samples > 0:
+            parts.append(f"delay={self.delay_samples} samples")
+        if self.drop_probability > 0.0:
+            parts.append(f"drop_probability={self.drop_probability:g}")
+        if self.pressure_noise_std > 0.0:
+            parts.append(f"pressure_noise_std={self.pressure_noise_std:g} Pa")
+        if self.actuator_active:
+            parts.append(f"coil_open_at={self.coil_open_at:g} s")
+        return "faults: " + ", ".join(parts)
+
+    def as_params(self) -> dict[str, Any]:
+        """The flattened parameters 'faults.seed', ... (all of them); the inverse of
+        `faults_from_params`, for the bag metadata."""
+        return {PREFIX + f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def _integer(name: str, value: Any, lo: int, hi: int) -> int:
+    """An integer in [lo, hi]: bools and floats (even 3.0, a ROS double) are rejected."""
+    if isinstance(value, bool) or not isinstance(value, Integral) or not lo <= int(value) <= hi:
+        raise ParameterError(name, value, f"an integer in [{lo}, {hi}]")
+    return int(value)
+
+
+def _real(name: str, value: Any) -> float:
+    """One finite real number."""
+    v = as_scalar(name, value)
+    if np.ndim(v) != 0:
+        raise ParameterError(name, value, "one finite real number")
+    return float(v)
+
+
+def faults_from_params(params: Mapping[str, Any]) -> FaultConfig:
+    """Build the fault configuration from the plant's flattened parameters 'faults.*'.
+
+    Missing parameters keep the defaults (fault off); an unknown 'faults.' name is an error.
+    """
+    names = {f.name for f in fields(FaultConfig)}
+    given = {key[len(PREFIX):]: value for key, value in params.items()
+             if key.startswith(PREFIX)}
+    unknown = sorted(set(given) - names)
+    if unknown:
+        name = PREFIX + unknown[0]
+        raise ParameterError(name, params[name], f"one of {sorted(PREFIX + n for n in names)}")
+    return FaultConfig(**given)
+
+
+def is_active(config: FaultConfig) -> bool:
+    """Whether any fault is on; False means the rig is the fault-free one."""
+    return config.sensor_active or config.actuator_active
+
+
+@dataclass(frozen=True, slots=True)
+class Measurement:
+    """What the plant publishes for sample k: position [m] and pressure difference x1 [Pa].
+
+    `sample` is k; `origin` is the sample whose true values it carries, max(0, k - d).
+    """
+
+    position: float
+    pressure: float
+    sample: int
+    origin: int
+
+
+def _stream(seed: int, index: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
+
+
+class SensorChain:
+    """The faulted position (and pressure) sensor: bias -> noise -> quantization -> delay -> drop.
+
+    State: the three random streams, the delay line and the next expected sample index; all of
+    it is reset by `reset()`. `measure` must be called once per sample, k = 0, 1, 2, ...
+    """
+
+    def __init__(self, config: FaultConfig) -> None:
+        self.config = config
+        self._identity = not config.sensor_active
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the state before sample 0: streams re-seeded, delay line empty."""
+        seed = self.config.seed
+        self._pos_rng = _stream(seed, STREAM_POSITION_NOISE)
+        self._prs_rng = _stream(seed, STREAM_PRESSURE_NOISE)
+        self._drop_rng = _stream(seed, STREAM_DROP)
+        self._line: deque[tuple[float, float, int]] = deque(
+            maxlen=self.config.delay_samples + 1)
+        self._next = 0
+
+    @property
+    def next_sample(self) -> int:
+        """The k that the next call of `measure` must pass."""
+        return self._next
+
+    def measure(self, k: int, x3: float, x1: float) -> Measurement | None:
+        """The measurement published for sample k from the true x3(t_k) [m], x1(t_k) [Pa],
+        or None when the sample is dropped. See the module docstring for the order and draws.
+        """
+        if k != self._next:
+            raise ValueError(f"SensorChain.measure: sample {k} out of order, expected "
+                             f"{self._next} (call once per sample from k = 0, or reset())")
+        self._next = k + 1
+        if self._identity:
+            return Measurement(x3, x1, k, k)
+        c = self.config
+        position, pressure = x3, x1
+        if c.bias != 0.0:
+            position = position + c.bias
+        if c.noise_std > 0.0:
+            position = position + c.noise_std * float(self._pos_rng.standard_normal())
+        if c.pressure_noise_std > 0.0:
+            pressure = pressure + c.pressure_noise_std * float(self._prs_rng.standard_normal())
+        if c.quantization > 0.0:
+            position = quantize(position, c.quantization)
+        dropped = c.drop_probability > 0.0 and \
+            float(self._drop_rng.random()) < c.drop_probability
+        self._line.append((position, pressure, k))
+        position, pressure, origin = self._line[0]  # k - d, or sample 0 while k < d
+        return None if dropped else Measurement(position, pressure, k, origin)
+
+
+def quantize(value: float, q: float) -> float:
+    """The multiple of q nearest to value (ties to even), as an encoder of resolution q reads."""
+    return q * round(value / q)
+
+
+@dataclass(frozen=True)
+class ActuatorChain:
+    """The valve coil: open circuit from t = coil_open_at on (never if < 0), current 0 then."""
+
+    config: FaultConfig
+
+    def apply(self, t: float, u: Scalar) -> tuple[Scalar, bool]:
+        """(current the valve gets, whether the coil is open) at time t for the command u.
+
+        t must be computed as the engine and node do, t_k = k * T_e, so both switch at the same
+        sample. With the fault off, u is returned unchanged.
+        """
+        at = self.config.coil_open_at
+        if at < 0.0 or t < at:
+            return u, False
+        return (0.0 if isinstance(u, float) else np.zeros_like(u)), True
