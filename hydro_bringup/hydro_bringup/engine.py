@@ -4,6 +4,11 @@ It is the reference the ROS graph must match sample for sample. Per sample k (DE
 the plant's position y_k = x3(t_k) is measured; the observer gives z~_k from z_k and y_k; the
 controller gives u_k from the chosen state source; the plant integrates [t_k, t_k + T_e] under u_k
 (zero-order hold, saturated if u_max > 0); the observer advances z_k -> z_{k+1} with (u_k, y_k).
+
+Faults (hydro_plant.faults): y_k and the pressure reading go through the sensor chain; a dropped
+sample k gives the observer and controller nothing new, so the controller's last command is held
+(u_k = u_{k-1}, 0 before the first) and the observer advances on its last y; the coil fault acts
+after the saturation. The ROS plant node applies the same rules.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from hydro_controller.laws import Controller, make_controller
 from hydro_msgs_py.scenario import load_params_file, params_for
 from hydro_observer.smo import SlidingModeObserver, observer_from_params
 from hydro_plant.disturbance import Constant
+from hydro_plant.faults import ActuatorChain, FaultConfig, SensorChain, faults_from_params
 from hydro_plant.model import Plant, initial_state, plant_from_params
 from hydro_plant.params import Array, ParameterError, require_positive, sample_period
 
@@ -41,6 +47,7 @@ class Scenario:
     controller: Controller
     state_source: str
     params: Mapping[str, Mapping[str, Any]]
+    faults: FaultConfig = dataclasses.field(default_factory=FaultConfig)
 
     @property
     def samples(self) -> int:
@@ -73,6 +80,7 @@ class Scenario:
             controller=make_controller(ctrl_p),
             state_source=source,
             params={PLANT: plant_p, OBSERVER: obs_p, CONTROLLER: ctrl_p},
+            faults=faults_from_params(plant_p),
         )
 
     @classmethod
@@ -144,6 +152,11 @@ def simulate(
     """Run the closed loop for scenario.samples samples; batch_shape broadcasts the state."""
     te, n = scenario.te, scenario.samples
     plant, obs, ctrl = scenario.plant, scenario.observer, scenario.controller
+    if scenario.faults.sensor_active and batch_shape:
+        raise ParameterError("faults", scenario.faults.describe(),
+                             "no sensor faults in a batch (sensor chains are per run)")
+    sensors = SensorChain(scenario.faults) if scenario.faults.sensor_active else None
+    coil = ActuatorChain(scenario.faults) if scenario.faults.actuator_active else None
     x = np.broadcast_to(scenario.x0, (*batch_shape, 3)).astype(np.float64)
     ostate = obs.start(np.broadcast_to(scenario.z0, (*batch_shape, 3)))
     use_observer = scenario.state_source == "observer"
@@ -153,19 +166,34 @@ def simulate(
     uas = np.empty((n, *batch_shape))
     counts = {name: np.zeros(batch_shape, dtype=np.int64) for name in ("p", "o", "c", "s")}
     diverged_at = np.full(batch_shape, -1, dtype=np.int64)
+    y: Any = x[..., 2]
+    u: Any = np.zeros(batch_shape)
+    z_hat = obs.estimate(ostate, y)
     with np.errstate(all="ignore"):  # a diverging run is flagged in diverged_at, not warned
         for k in range(n):
             t = k * te
-            y = x[..., 2]
-            z_hat = obs.estimate(ostate, y)
-            u, c_guard = ctrl.command(z_hat if use_observer else x, y)
+            fresh = True
+            if sensors is None:
+                y, pressure = x[..., 2], x[..., 0]
+            else:
+                m = sensors.measure(k, float(x[2]), float(x[0]))
+                fresh = m is not None
+                if m is not None:
+                    y, pressure = m.position, m.pressure
+            if fresh:
+                z_hat = obs.estimate(ostate, y)
+                feedback = z_hat if use_observer else np.stack(
+                    np.broadcast_arrays(pressure, x[..., 1], y), axis=-1)
+                u, c_guard = ctrl.command(feedback, y)
+                counts["c"] += c_guard
             u_applied, sat = plant.saturate(u)
+            if coil is not None:
+                u_applied, _ = coil.apply(t, u_applied)
             xs[k], zs[k], us[k], uas[k] = x, z_hat, u, u_applied
             x, p_guard = plant.step(x, u_applied, t, te)
             ostate, o_guard = obs.advance(ostate, u, y, te)
             counts["p"] += p_guard
             counts["o"] += o_guard
-            counts["c"] += c_guard
             counts["s"] += sat
             diverged_at = np.where(
                 (diverged_at < 0) & ~np.all(np.isfinite(x), axis=-1), k + 1, diverged_at

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from hydro_bringup.engine import Scenario, simulate, sweep
+from hydro_plant.faults import faults_from_params
 from hydro_plant.params import ParameterError
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
@@ -66,3 +67,21 @@ def test_scenario_rejects_mismatched_sample_periods(tmp_path: Path) -> None:
     bad.write_text(text)
     with pytest.raises(ParameterError, match="Te"):
         Scenario.from_file(bad)
+
+
+def test_faults_reach_the_loop_and_off_is_identity() -> None:
+    """Sensor faults change what the loop sees, never the truth; a coil open circuit zeroes the
+    applied current from its time on; dropped samples hold the last command."""
+    sc = Scenario.from_file(CONFIG / "fig4.yaml", duration=0.01)
+    clean = simulate(sc)
+    faulted_params = {**sc.params["hydro_plant"], "faults.drop_probability": 0.3,
+                      "faults.seed": 7, "faults.coil_open_at": 0.008}
+    faulted = simulate(dataclasses.replace(sc, faults=faults_from_params(faulted_params)))
+    k_open = int(round(0.008 / sc.te))
+    assert np.all(faulted.u_applied[k_open:] == 0.0)
+    assert np.any(faulted.u_applied[:k_open] != 0.0)
+    held = faulted.u[1:] == faulted.u[:-1]
+    assert 0.2 < held.mean() < 0.4  # ~30 % of samples dropped, each holds the command
+    assert np.any(faulted.x != clean.x)
+    off = simulate(dataclasses.replace(sc, faults=faults_from_params({})))
+    np.testing.assert_array_equal(off.x, clean.x)
