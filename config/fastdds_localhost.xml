@@ -6,13 +6,20 @@
   with which rmw_fastrtps drops the multicast locators and sends discovery to 127.0.0.1 only.
 
   - transports: shared memory for data between processes on this host, plus UDPv4 restricted
-    to the loopback interface (discovery, and data the SHM transport cannot carry); the builtin
-    transports are off, so no socket is opened on any other interface.
-  - maxInitialPeersRange: in LOCALHOST mode discovery is sent to the unicast ports of
-    participant ids 0..N-1 on 127.0.0.1; the default N=4 would leave a graph of more than four
-    processes (plus the test process's contexts) partly undiscovered.
-  - initialAnnouncements: a new participant announces itself every 20 ms for its first 5
-    announcements instead of every 100 ms, so that peers match sooner.
+    to the loopback interface (discovery, and data the SHM transport cannot carry), instead of
+    the builtin UDPv4 on every interface: all receiving sockets are bound to 127.0.0.1.  (Fast DDS
+    still opens two send-only sockets, on 0.0.0.0 and the host's address, for the any-address
+    locator that rmw adds in LOCALHOST mode; every datagram goes to 127.0.0.1 all the same,
+    checked with strace.)  Discovery is sent to 127.0.0.1 for participant ids 0..31 of the
+    domain, with or without this profile (measured), so up to 32 participants per domain.
+  - initialAnnouncements: a new participant announces itself 20 times every 25 ms instead of
+    5 times every 100 ms: the same 0.5 s window, sooner.  Do not shorten the window: 5 x 20 ms
+    (0.1 s) left peers unmatched until the next periodic announcement in most runs.
+  - leaseAnnouncement: periodic announcements every 1 s instead of 3 s, so that a missed initial
+    exchange costs at most about a second.
+  Measured with scripts/dds_discovery_check.py (two processes, rclpy.init() to publisher
+  matched, 30 runs each): median 201 ms, max 217 ms with this profile; median 232 ms, max 287 ms
+  with Fast DDS's defaults.  Matching time is mostly node and endpoint creation, not announcements.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -24,7 +31,6 @@
       <transport_descriptor>
         <transport_id>hydro_udp_loopback</transport_id>
         <type>UDPv4</type>
-        <maxInitialPeersRange>32</maxInitialPeersRange>
         <interfaceWhiteList>
           <address>127.0.0.1</address>
         </interfaceWhiteList>
@@ -41,12 +47,15 @@
         <builtin>
           <discovery_config>
             <initialAnnouncements>
-              <count>5</count>
+              <count>20</count>
               <period>
                 <sec>0</sec>
-                <nanosec>20000000</nanosec>
+                <nanosec>25000000</nanosec>
               </period>
             </initialAnnouncements>
+            <leaseAnnouncement>
+              <sec>1</sec>
+            </leaseAnnouncement>
           </discovery_config>
         </builtin>
       </rtps>

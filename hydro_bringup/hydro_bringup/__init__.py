@@ -1,0 +1,1 @@
+"""hydro-rig bringup: graph runner, direct engine, metrics and the `hydro` command."""

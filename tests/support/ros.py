@@ -1,0 +1,151 @@
+"""Waiting on ROS conditions without sleeping, and finding leaked Fast DDS shared memory."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+SHM_DIR = Path("/dev/shm")
+# Fast DDS 2.x shared-memory transport: segments fastrtps_<id>, ports fastrtps_port<n>, each
+# with a lock file <name>_el and, for ports, a semaphore sem.<name>_mutex.  Data sharing:
+# fast_datasharing*.
+SHM_PREFIXES = ("fastrtps_", "sem.fastrtps_", "fast_datasharing")
+
+
+class Spinnable(Protocol):
+    def spin_once(self, timeout_sec: float | None = None) -> None: ...
+
+
+def wait_for(predicate: Callable[[], bool], executor: Spinnable, timeout: float) -> bool:
+    """Spin ``executor`` until ``predicate()`` is true; False if ``timeout`` seconds pass first.
+
+    The predicate is checked before each spin, so a condition that already holds costs nothing.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        if predicate():
+            return True
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return False
+        executor.spin_once(timeout_sec=min(0.05, remaining))
+
+
+def matched_count(entity: Any) -> int:
+    """Peers matched with a publisher (its subscriptions) or a subscription (its publishers)."""
+    if hasattr(entity, "get_subscription_count"):
+        return int(entity.get_subscription_count())
+    return int(entity.get_publisher_count())
+
+
+def wait_for_matched(entity: Any, n: int, executor: Spinnable, timeout: float) -> bool:
+    """Spin until publisher/subscription ``entity`` has at least ``n`` matched peers."""
+    return wait_for(lambda: matched_count(entity) >= n, executor, timeout)
+
+
+def shm_entries() -> set[str]:
+    """Names of the Fast DDS files in /dev/shm now."""
+    try:
+        names = os.listdir(SHM_DIR)
+    except FileNotFoundError:
+        return set()
+    return {name for name in names if name.startswith(SHM_PREFIXES)}
+
+
+def shm_base(name: str) -> str:
+    """The mapped segment a Fast DDS shm file belongs to: 'sem.X_mutex' and 'X_el' -> 'X'."""
+    if name.startswith("sem."):
+        name = name[len("sem.") :]
+        name = name.removesuffix("_mutex")
+    return name.removesuffix("_el")
+
+
+def _mapped_shm_by_pid() -> dict[int, set[str]]:
+    """/dev/shm file names mapped by each live process (from /proc/<pid>/maps)."""
+    mapped: dict[int, set[str]] = {}
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            maps = (proc / "maps").read_text()
+        except OSError:
+            continue
+        names = {
+            line.rsplit("/dev/shm/", 1)[1]
+            for line in maps.splitlines()
+            if "/dev/shm/" in line
+        }
+        if names:
+            mapped[int(proc.name)] = names
+    return mapped
+
+
+def _is_self_or_descendant(pid: int, ancestor: int) -> bool:
+    while pid > 1:
+        if pid == ancestor:
+            return True
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text()
+        except OSError:
+            return False
+        pid = int(stat.rsplit(")", 1)[1].split()[1])
+    return pid == ancestor
+
+
+@dataclass(frozen=True)
+class ShmLeak:
+    name: str
+    holders: tuple[int, ...]  # our pid or our children's that still map it; () = nobody
+
+    def __str__(self) -> str:
+        if self.holders:
+            return f"/dev/shm/{self.name} (still mapped by pid {', '.join(map(str, self.holders))})"
+        return f"/dev/shm/{self.name} (mapped by no process: left by a process that died)"
+
+
+def shm_leaks(before: Iterable[str], me: int | None = None) -> list[ShmLeak]:
+    """Fast DDS shm files created since ``before`` that this process tree is responsible for.
+
+    A new file counts as leaked if no live process maps its segment (its creator exited without
+    cleaning up) or if this process or one of its descendants still maps it (a participant or a
+    child process was not shut down).  Files held only by unrelated processes are theirs.
+    """
+    me = os.getpid() if me is None else me
+    before = set(before)
+    leaks = _attribute(shm_entries() - before, me)
+    if leaks:
+        # Another process may be between creating a file and mapping it, or between
+        # unmapping and removing it: look once more before calling it a leak.
+        time.sleep(0.5)
+        leaks = _attribute({leak.name for leak in leaks} & shm_entries(), me)
+    return leaks
+
+
+def _attribute(new: set[str], me: int) -> list[ShmLeak]:
+    if not new:
+        return []
+    by_pid = _mapped_shm_by_pid()
+    leaks: list[ShmLeak] = []
+    for name in sorted(new):
+        base = shm_base(name)
+        holders = [pid for pid, names in by_pid.items() if base in names]
+        ours = tuple(sorted(pid for pid in holders if _is_self_or_descendant(pid, me)))
+        if not holders or ours:
+            leaks.append(ShmLeak(name, ours))
+    return leaks
+
+
+class SpinAll:
+    """Spin several executors (one per context) as one, for ``wait_for`` across contexts."""
+
+    def __init__(self, *executors: Spinnable) -> None:
+        self.executors = executors
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        share = None if timeout_sec is None else timeout_sec / len(self.executors)
+        for executor in self.executors:
+            executor.spin_once(timeout_sec=share)
