@@ -13,12 +13,11 @@ after the saturation. The ROS plant node applies the same rules.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
-import dataclasses
 
 import numpy as np
 
@@ -164,9 +163,11 @@ def simulate(
     zs = np.empty((n, *batch_shape, 3))
     us = np.empty((n, *batch_shape))
     uas = np.empty((n, *batch_shape))
-    counts = {name: np.zeros(batch_shape, dtype=np.int64) for name in ("p", "o", "c", "s")}
+    counts: dict[str, Any] = {name: np.zeros(batch_shape, dtype=np.int64)
+                              for name in ("p", "o", "c", "s")}
     diverged_at = np.full(batch_shape, -1, dtype=np.int64)
     y: Any = x[..., 2]
+    pressure: Any = x[..., 0]
     u: Any = np.zeros(batch_shape)
     z_hat = obs.estimate(ostate, y)
     with np.errstate(all="ignore"):  # a diverging run is flagged in diverged_at, not warned
@@ -186,6 +187,7 @@ def simulate(
                     np.broadcast_arrays(pressure, x[..., 1], y), axis=-1)
                 u, c_guard = ctrl.command(feedback, y)
                 counts["c"] += c_guard
+            u_applied: Any
             u_applied, sat = plant.saturate(u)
             if coil is not None:
                 u_applied, _ = coil.apply(t, u_applied)

@@ -24,8 +24,9 @@ def linear_conditions(c: LinearSMC, bd: DesignBounds) -> list[GainCondition]:
     """(8) printed and derived, (11)."""
     p = c.servo
     c2, c3 = float(c.C2), float(c.C3)
-    printed = abs(c3 * bd.d_max) + leakage_bound(p) + abs(p.Vt * c2 / (p.S * p.mt) * bd.dk_max)
-    derived = abs(c3) * bd.d_max + leakage_bound(p) + abs(c2 / p.mt) * bd.dk_max * bd.x3_max
+    vt, s, mt = float(p.Vt), float(p.S), float(p.mt)
+    printed = abs(c3 * bd.d_max) + leakage_bound(p) + abs(vt * c2 / (s * mt) * bd.dk_max)
+    derived = abs(c3) * bd.d_max + leakage_bound(p) + abs(c2 / mt) * bd.dk_max * bd.x3_max
     return [
         GainCondition("(8)", "W > |C3 d_max| + 4BS alpha P_d/V_t + |V_t C2 dk/(S m_t)| [printed]",
                       c.W, printed),
@@ -73,8 +74,8 @@ def second_order_conditions(c: SecondOrderSMC, bd: DesignBounds) -> list[GainCon
 def nested_conditions(c: NestedSMC, bd: DesignBounds) -> list[GainCondition]:
     """(30), (36) printed and derived, and the reaching condition of (28)."""
     p = c.servo
-    mt, b, kl = float(p.mt), float(p.b), float(p.kl)
-    printed = (abs(b * p.Vt / (p.S * mt) * bd.dk_max) + abs(p.Vt / p.S * c.W3 * bd.dk_max)
+    mt, b, kl, vt, s = float(p.mt), float(p.b), float(p.kl), float(p.Vt), float(p.S)
+    printed = (abs(b * vt / (s * mt) * bd.dk_max) + abs(vt / s * c.W3 * bd.dk_max)
                + abs(kl * bd.d_max))
     derived = (abs(c.W3 - b / mt) * bd.dk_max * bd.x3_max + kl * bd.d_max + leakage_bound(p))
     return [

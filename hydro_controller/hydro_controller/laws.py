@@ -31,8 +31,11 @@ Switch = Callable[[Scalar], Scalar]
 class Controller(Protocol):
     """What a node or the direct engine needs from a law."""
 
-    servo: ServoParams
-    x3_ref: float
+    @property
+    def servo(self) -> ServoParams: ...
+
+    @property
+    def x3_ref(self) -> float: ...
 
     def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
         """Valve current u [A] (a float for one run) and whether the root guard acted."""

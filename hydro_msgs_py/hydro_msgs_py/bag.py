@@ -494,7 +494,9 @@ class BagWriter:
         _write_metadata_file(self.directory, _bag_metadata(self.file_name, topics, self._on_disk))
 
     def add_topic(self, name: str, type_name: str, offered_qos: Sequence[QoSProfile] = ()) -> None:
-        """Declare a topic before its first message; ``type_name`` like 'sensor_msgs/msg/JointState'.
+        """Declare a topic before its first message.
+
+        ``type_name`` is like 'sensor_msgs/msg/JointState'.
 
         offered_qos: the publishers' profiles, recorded for ``ros2 bag play`` to offer again.
         """

@@ -171,7 +171,7 @@ def read_pressure(msg: Any, Te_ns: int) -> tuple[int, float]:
 
 
 def truth_msg(k: int, Te_ns: int, x: ArrayLike, S: float) -> JointState:
-    """Ground truth of state x = [x1 Pa, x2 m/s, x3 m]: position x3, velocity x2, effort S*x1 [N]."""
+    """Ground truth of x = [x1 Pa, x2 m/s, x3 m]: position x3, velocity x2, effort S*x1 [N]."""
     x1, x2, x3 = (float(v) for v in np.asarray(x, dtype=np.float64).reshape(3))
     return _joint_state(k, Te_ns, TRUTH_NAMES, CYLINDER_FRAME, (x3,), (x2,), (S * x1,))
 

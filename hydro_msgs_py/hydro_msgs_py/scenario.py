@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 import re
 import sys
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, Final
 
@@ -153,7 +153,7 @@ def _qualified(name: str) -> str:
 
 
 def _matches(pattern: str, fqn: str) -> bool:
-    """Whether rcl applies the section ``pattern`` to the node ``fqn`` ('*': one token, '**': any)."""
+    """Whether rcl applies section ``pattern`` to node ``fqn`` ('*': one token, '**': any)."""
     regex = "".join(
         "(?:/[A-Za-z0-9_]+)*" if t == "**" else "/[A-Za-z0-9_]+" if t == "*" else "/" + re.escape(t)
         for t in pattern.strip("/").split("/")
@@ -331,7 +331,7 @@ class _Dumper(yaml.SafeDumper):
             return self.represent_scalar(_STR_TAG, data, style="'")
         return super().represent_str(data)
 
-    def represent_list(self, data: list[Any]) -> yaml.SequenceNode:
+    def represent_list(self, data: Iterable[Any]) -> yaml.SequenceNode:
         return self.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=True)
 
 

@@ -60,7 +60,8 @@ class Sine:
     offset: Scalar = 0.0
 
     def value(self, t: float) -> Scalar:
-        return self.offset + self.amplitude * np.sin(2.0 * np.pi * self.frequency * t)
+        value: Scalar = self.offset + self.amplitude * np.sin(2.0 * np.pi * self.frequency * t)
+        return value
 
     @property
     def bound(self) -> Scalar:

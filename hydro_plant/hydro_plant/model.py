@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,7 +25,7 @@ from hydro_plant.params import (
     require_nonnegative,
 )
 
-Guard = Union[bool, NDArray[np.bool_]]
+Guard = bool | NDArray[np.bool_]
 
 # Rated current suggested for `u_max`: a two-stage flow-control servo valve of this size is rated
 # about +/-10 mA (e.g. Moog G761 class); with the paper's k that is ~0.12 m^3/min at full P_d.

@@ -9,12 +9,12 @@ numpy's in the last bit, so a batch and a single run agree bit for bit only for 
 from __future__ import annotations
 
 import math
-from typing import overload
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import NDArray
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]  # float64 in practice; numpy's results type as floating[Any]
 
 
 @overload

@@ -9,13 +9,13 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from functools import cached_property
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-Array = NDArray[np.float64]
-Scalar = Union[float, Array]
+Array = NDArray[Any]  # float64 in practice; numpy's results type as floating[Any]
+Scalar = float | Array
 
 
 class ParameterError(ValueError):

@@ -23,8 +23,9 @@ def test_batch_equals_single_runs_bit_for_bit() -> None:
     batch, shape = sweep(sc, dk_l=dk)
     together = simulate(batch, shape)
     for i, value in enumerate(dk):
-        alone = simulate(dataclasses.replace(sc, plant=dataclasses.replace(sc.plant,
-                                                                           dk_l=float(value))))
+        alone = simulate(
+            dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, dk_l=float(value)))
+        )
         np.testing.assert_array_equal(together.x[:, i], alone.x)
         np.testing.assert_array_equal(together.u[:, i], alone.u)
         np.testing.assert_array_equal(together.z_hat[:, i], alone.z_hat)
@@ -45,8 +46,9 @@ def test_guards_and_saturation_are_counted() -> None:
     """Start beyond the supply pressure with a positive current: every RK4 stage of the first
     sample clamps sqrt(P_d - x1); and a 1 mA limit saturates the Figure 2 law."""
     sc = Scenario.from_file(CONFIG / "fig2.yaml", duration=0.002)
-    sc = dataclasses.replace(sc, x0=np.array([350e5, 0.0, 0.0]),
-                             plant=dataclasses.replace(sc.plant, u_max=1e-3))
+    sc = dataclasses.replace(
+        sc, x0=np.array([350e5, 0.0, 0.0]), plant=dataclasses.replace(sc.plant, u_max=1e-3)
+    )
     tr = simulate(sc)
     assert tr.plant_guards >= 4
     assert tr.saturated > 0
@@ -61,8 +63,10 @@ def test_sweep_rejects_unknown_gain() -> None:
 
 def test_scenario_rejects_mismatched_sample_periods(tmp_path: Path) -> None:
     text = (CONFIG / "fig2.yaml").read_text()
-    text = text.replace("hydro_observer:\n  ros__parameters:\n",
-                        "hydro_observer:\n  ros__parameters:\n    Te: 1.0e-4\n")
+    text = text.replace(
+        "hydro_observer:\n  ros__parameters:\n",
+        "hydro_observer:\n  ros__parameters:\n    Te: 1.0e-4\n",
+    )
     bad = tmp_path / "bad.yaml"
     bad.write_text(text)
     with pytest.raises(ParameterError, match="Te"):
@@ -74,8 +78,12 @@ def test_faults_reach_the_loop_and_off_is_identity() -> None:
     applied current from its time on; dropped samples hold the last command."""
     sc = Scenario.from_file(CONFIG / "fig4.yaml", duration=0.01)
     clean = simulate(sc)
-    faulted_params = {**sc.params["hydro_plant"], "faults.drop_probability": 0.3,
-                      "faults.seed": 7, "faults.coil_open_at": 0.008}
+    faulted_params = {
+        **sc.params["hydro_plant"],
+        "faults.drop_probability": 0.3,
+        "faults.seed": 7,
+        "faults.coil_open_at": 0.008,
+    }
     faulted = simulate(dataclasses.replace(sc, faults=faults_from_params(faulted_params)))
     k_open = int(round(0.008 / sc.te))
     assert np.all(faulted.u_applied[k_open:] == 0.0)

@@ -22,7 +22,6 @@ import numpy as np
 import pytest
 import rclpy
 import yaml
-from hydro_msgs_py.bag import BagError, BagWriter
 from mcap.reader import make_reader
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -35,6 +34,7 @@ from sensor_msgs.msg import JointState
 
 import hydro_msgs_py
 from hydro_msgs_py import bag, convert, qos, topics
+from hydro_msgs_py.bag import BagError, BagWriter
 
 TE_NS = 100_000
 S = 1.1309733552923255e-3

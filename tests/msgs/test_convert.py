@@ -10,12 +10,12 @@ from typing import Any
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
-from hydro_msgs_py.convert import MessageError
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_msgs_py import convert
+from hydro_msgs_py.convert import MessageError
 
 TE_NS = 100_000  # Te = 1e-4 s, the paper's sample period
 

@@ -9,13 +9,14 @@ from typing import Any
 import numpy as np
 import pytest
 import rclpy
+from rclpy.context import Context
+
 from hydro_msgs_py.scenario import (
     ScenarioError,
     dump_params_file,
     load_params_file,
     params_for,
 )
-from rclpy.context import Context
 
 SCENARIO = """\
 /**:

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hydro_bringup.engine import Scenario, simulate
+from hydro_bringup.engine import Scenario, Trajectory, simulate
 from hydro_observer.smo import SlidingModeObserver, observer_from_params
 from hydro_plant.params import ParameterError, ServoParams
 
@@ -15,12 +15,12 @@ CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 
 @pytest.fixture(scope="module")
-def fig7() -> tuple[Scenario, object]:
+def fig7() -> tuple[Scenario, Trajectory]:
     sc = Scenario.from_file(CONFIG / "fig7.yaml")
     return sc, simulate(sc)
 
 
-def test_estimate_offsets_match_eq_49(fig7: tuple[Scenario, object]) -> None:
+def test_estimate_offsets_match_eq_49(fig7: tuple[Scenario, Trajectory]) -> None:
     """At rest with e3 = 0: z~2 = x2 + d (44) and, from e2_dot = 0,
     z~1 - x1 = (b d - dk_l x3)/S (eq. (49) with its sign corrected, docs/errata.md E11):
     -32.9 bar for the paper's scenario, the "33 bar" of Figure 6."""
@@ -39,7 +39,7 @@ def test_estimate_offsets_match_eq_49(fig7: tuple[Scenario, object]) -> None:
     assert np.abs(z[:, 2] - x[:, 2]).max() < sc.observer.gate_tolerance
 
 
-def test_observer_fed_nested_smc_reaches_reference(fig7: tuple[Scenario, object]) -> None:
+def test_observer_fed_nested_smc_reaches_reference(fig7: tuple[Scenario, Trajectory]) -> None:
     """(46): with sigma_1 built on z~2 = x2 + d, x3 -> x3ref despite d (Figure 7)."""
     sc, tr = fig7
     assert not tr.diverged()

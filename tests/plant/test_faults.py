@@ -7,6 +7,7 @@ import struct
 
 import numpy as np
 import pytest
+
 from hydro_plant.faults import (
     ActuatorChain,
     FaultConfig,
@@ -29,7 +30,7 @@ def run(config: FaultConfig, x3: list[float], x1: list[float] | None = None
         ) -> list[Measurement | None]:
     chain = SensorChain(config)
     pressures = x1 if x1 is not None else [1e6] * len(x3)
-    return [chain.measure(k, a, b) for k, (a, b) in enumerate(zip(x3, pressures))]
+    return [chain.measure(k, a, b) for k, (a, b) in enumerate(zip(x3, pressures, strict=True))]
 
 
 def published(ms: list[Measurement | None]) -> list[Measurement]:
@@ -59,7 +60,7 @@ def test_quantization_to_one_micrometre_rounds_to_nearest() -> None:
     cases = [(0.1234564, 123456), (0.1234566, 123457), (-0.0000014, -1), (-0.0000016, -2),
              (0.2, 200000), (0.0000004, 0)]
     ms = published(run(cfg, [v for v, _ in cases]))
-    for (v, n), m in zip(cases, ms):
+    for (_, n), m in zip(cases, ms, strict=True):
         assert m.position == q * n
     # Any value: the output is within q/2 of the input (plus the product's rounding, ~1 ulp)
     # and is an integer multiple of q to the precision of the division.
@@ -126,7 +127,7 @@ def test_streams_are_independent_of_other_faults() -> None:
     alone = as_tuples(run(FaultConfig(seed=3, noise_std=1e-5), x3))
     mixed = as_tuples(run(noisy_dropping(3), x3))
     assert any(m is None for m in mixed)
-    for a, m in zip(alone, mixed):
+    for a, m in zip(alone, mixed, strict=True):
         if m is not None:
             assert a is not None and m[0] == a[0]
 
