@@ -73,3 +73,69 @@ def run_metrics(
         time_in_saturation=saturated_samples * te,
         final_position=float(x3[-1]),
     )
+
+
+def tail_length(samples: int, tail: float = 0.1) -> int:
+    """Samples in the tail window, as run_metrics counts them: max(2, round(tail * samples))."""
+    return max(2, int(round(tail * samples)))
+
+
+def saturated_samples(u: Array, u_max: float) -> int:
+    """Samples whose commanded current the valve clips to +-u_max (0 when u_max <= 0: off).
+
+    The same test as the plant's saturation: the applied current clip(u, -u_max, u_max)
+    differs from u.
+    """
+    if u_max <= 0.0:
+        return 0
+    return int(np.count_nonzero(np.clip(u, -u_max, u_max) != u))
+
+
+PA_PER_BAR = 1.0e5
+
+
+@dataclass(frozen=True)
+class ObserverMetrics:
+    """Estimation errors of the observer against the plant's truth, over the tail window.
+
+    e3 = z3 - x3, e2 = z~2 - x2, e1 = z~1 - x1 (z~ of eq. (40), the estimate the controller
+    gets). Section 4 of the paper predicts z3 -> x3, z~2 -> x2 + d (so the mean e2 is the
+    perturbation d) and z~1 -> x1 with a constant offset (33 bar in Figure 6).
+    """
+
+    position_error_mean_abs: float  # mean |e3| [m]
+    position_error_max_abs: float  # max |e3| [m]
+    velocity_error_mean: float  # mean e2 [m/s]
+    pressure_error_mean_bar: float  # mean e1 [bar]
+    position_error_max_abs_run: float  # max |e3| over the whole run [m]
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def observer_metrics(x: Array, z_hat: Array, tail: float = 0.1) -> ObserverMetrics:
+    """Observer errors from the truth x[k] = [x1, x2, x3] and the estimate z~[k] = [z~1, z~2, z3].
+    """
+    e = np.asarray(z_hat, dtype=np.float64) - np.asarray(x, dtype=np.float64)
+    n_tail = tail_length(e.shape[0], tail)
+    e_tail = e[-n_tail:]
+    return ObserverMetrics(
+        position_error_mean_abs=float(np.mean(np.abs(e_tail[:, 2]))),
+        position_error_max_abs=float(np.max(np.abs(e_tail[:, 2]))),
+        velocity_error_mean=float(np.mean(e_tail[:, 1])),
+        pressure_error_mean_bar=float(np.mean(e_tail[:, 0]) / PA_PER_BAR),
+        position_error_max_abs_run=float(np.max(np.abs(e[:, 2]))),
+    )
+
+
+def current_metrics(u: Array, tail: float = 0.1) -> dict[str, float]:
+    """RMS and peak current [A] and the chattering index of a current alone (as run_metrics)."""
+    u = np.asarray(u, dtype=np.float64)
+    u_tail = u[-tail_length(u.size, tail):]
+    rms_tail = float(np.sqrt(np.mean(u_tail**2)))
+    chatter = float(np.mean(np.abs(np.diff(u_tail))) / rms_tail) if rms_tail > 0 else 0.0
+    return {
+        "rms_current": float(np.sqrt(np.mean(u**2))),
+        "peak_current": float(np.max(np.abs(u))),
+        "chattering_index": chatter,
+    }

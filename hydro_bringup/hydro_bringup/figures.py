@@ -1,0 +1,202 @@
+"""``hydro figures``: regenerate the paper's Figures 2-7 as PNG, from bags or the direct engine.
+
+    hydro figures --bags DIR [--out docs/]             # bags DIR/fig2 ... DIR/fig7
+    hydro figures --from-engine config/ [--out docs/]  # runs config/fig2.yaml ... fig7.yaml
+
+Each figure goes to OUT/figures/figN.png (OUT itself if it is named ``figures``) and shows
+what the paper's figure shows:
+
+- Figures 2-5 (the behaviour of the system under the four controllers): rod position x3 and
+  the reference x3ref, with a zoom of the steady state (the paper zooms in Figure 4), the load
+  pressure difference x1 and the valve current u;
+- Figures 6 and 7 (observer and system, state feedback and estimated-state feedback): x3 and
+  z3, x2 and z~2, x1 and z~1.
+
+Without ROS, ``--from-engine`` runs the direct engine (hydro_bringup.engine), which gives the
+same samples as the graph; ``--duration`` shortens the runs (the files say 0.5 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Final
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+
+from hydro_bringup import plots  # noqa: E402
+from hydro_bringup.bagdata import DataError, RunData, load_bag, run_engine  # noqa: E402
+
+FIGURES: Final = (2, 3, 4, 5, 6, 7)
+HELP = "regenerate the paper's Figures 2-7 as PNG"
+"""One-line help of ``hydro figures``."""
+CAPTIONS: Final[dict[int, str]] = {
+    2: "First-order SMC, linear surface (9), lambda = 50",
+    3: "Second-order SMC (19), lambda = 50, h = 100",
+    4: "SMC on the nonlinear surface (33)",
+    5: "SMC on the nonlinear surface (33) with tanh smoothing",
+    6: "Observer and system, controller with state feedback",
+    7: "Observer and system, controller with estimated-state feedback",
+}
+OBSERVER_FIGURES: Final = frozenset({6, 7})
+
+
+def figure(number: int, run: RunData, path: Path) -> Path:
+    """Draw Figure ``number`` of the paper from ``run`` and write it to ``path``."""
+    if number not in CAPTIONS:
+        raise ValueError(f"the paper has Figures {FIGURES[0]}-{FIGURES[-1]}; got {number}")
+    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    if number in OBSERVER_FIGURES:
+        plots.position_axes(axes[0], [run], zoom=False, estimate=True)
+        axes[0].set_title("x3 and z3")
+        plots.velocity_axes(axes[1], [run])
+        axes[1].set_title("x2 and z~2")
+        plots.pressure_axes(axes[2], [run])
+        axes[2].set_title("x1 and z~1")
+    else:
+        plots.position_axes(axes[0], [run], zoom=True, estimate=False)
+        axes[0].set_title("rod position x3")
+        plots.pressure_axes(axes[1], [_system_only(run)])
+        axes[1].set_title("pressure difference x1")
+        plots.current_axes(axes[2], [run])
+        axes[2].set_title("valve current u")
+    for ax in axes[:-1]:
+        ax.set_xlabel("")
+    fig.suptitle(f"Figure {number}: {CAPTIONS[number]}\n({run.source})", fontsize=10)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=plots.DPI)
+    plt.close(fig)
+    return path
+
+
+def _system_only(run: RunData) -> RunData:
+    """The run without its estimate (Figures 2-5 show the system only)."""
+    return dataclasses.replace(run, z_hat=None)
+
+
+def figure_dir(out: Path) -> Path:
+    """OUT/figures, or OUT itself when it is already a folder named 'figures'
+    (``--out docs`` and ``--out docs/figures`` both write docs/figures/figN.png)."""
+    return out if out.name == "figures" else out / "figures"
+
+
+def find_bag(directory: Path, number: int) -> Path | None:
+    """DIR/figN, the bag of Figure N, if it exists."""
+    candidate = directory / f"fig{number}"
+    return candidate if candidate.is_dir() else None
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``figures`` on the ``hydro`` command's subparsers."""
+    parser = subparsers.add_parser(
+        "figures",
+        help=HELP,
+        description=__doc__.split("\n\n")[0] if __doc__ else None,
+    )
+    configure_parser(parser)
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument(
+        "--bags", type=Path, metavar="DIR", help="directory holding the bags fig2 ... fig7"
+    )
+    source.add_argument(
+        "--from-engine",
+        type=Path,
+        metavar="CONFIG_DIR",
+        help="run the direct engine for CONFIG_DIR/fig2.yaml ... fig7.yaml",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("docs"),
+        help="the PNGs go to OUT/figures/figN.png (default docs/)",
+    )
+    parser.add_argument(
+        "--only",
+        type=int,
+        nargs="+",
+        choices=FIGURES,
+        metavar="N",
+        help="only these figures (default 2-7)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="with --from-engine: run duration [s] (default the file's)",
+    )
+    parser.set_defaults(func=run)
+
+
+def _error(message: str) -> int:
+    print(f"hydro figures: error: {message}", file=sys.stderr)
+    return 2
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``hydro figures``."""
+    numbers = sorted(set(args.only or FIGURES))
+    written: list[Path] = []
+    skipped: list[str] = []
+    for number in numbers:
+        try:
+            if args.from_engine is not None:
+                config = args.from_engine / f"fig{number}.yaml"
+                if not config.is_file():
+                    skipped.append(f"fig{number}: no {config}")
+                    continue
+                data = run_engine(config, args.duration, name=f"fig{number}")
+            else:
+                if not args.bags.is_dir():
+                    return _error(f"{args.bags}: no such directory")
+                found = find_bag(args.bags, number)
+                if found is None:
+                    skipped.append(f"fig{number}: no bag {args.bags / f'fig{number}'}")
+                    continue
+                data = load_bag(found, name=f"fig{number}")
+        except (DataError, ValueError, OSError) as exc:
+            return _error(" ".join(str(exc).split()))
+        path = figure(number, data, figure_dir(args.out) / f"fig{number}.png")
+        written.append(path)
+        print(f"Figure {number}: {path}")
+    for line in skipped:
+        print(f"hydro figures: skipped {line}", file=sys.stderr)
+    if not written:
+        return _error("no figure written")
+    return 0
+
+
+def register() -> None:
+    """Register ``hydro figures`` with the ``hydro`` command (hydro_bringup.cli), once.
+
+    Called on import, so that listing this module in cli._PLUGINS is all the wiring needed.
+    """
+    try:
+        from hydro_bringup import cli
+    except ImportError:  # the command is optional: python -m hydro_bringup.figures works alone
+        return
+    if "figures" not in cli.SUBCOMMANDS:
+        cli.subcommand("figures", HELP, configure_parser)(run)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m hydro_bringup.figures``: the same as ``hydro figures``."""
+    parser = argparse.ArgumentParser(prog="hydro figures", description=__doc__.split("\n\n")[0])
+    configure_parser(parser)
+    return run(parser.parse_args(argv))
+
+
+register()
+
+if __name__ == "__main__":
+    raise SystemExit(main())

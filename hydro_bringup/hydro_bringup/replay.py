@@ -1,0 +1,596 @@
+"""``hydro replay``: play a recorded run back live, or redrive it offline through new cores.
+
+Live replay::
+
+    hydro replay BAG [--topics T ...] [--rate R] [--loop] [--wait-for-subscribers S]
+                     [--step-on TOPIC [--step-timeout S]]
+
+republishes the recorded messages as the CDR bytes they were recorded in (rclpy's
+Publisher.publish accepts bytes and hands them to rmw as a serialized message: nothing is
+decoded and encoded again), each on a publisher of its recorded type and of the contract's QoS
+(hydro_msgs_py.qos, the bag's timing mode; history deepened to qos.RECORDING_DEPTH so that a
+fast replay loses nothing to a slow reader's acknowledgements). /clock is replayed from the bag
+with the rest, so nodes with use_sim_time follow the recorded time. Messages are paced by their
+sample time (header.stamp, or Clock.clock): R = 1 plays in real time, R = 2 twice as fast,
+R = 0 as fast as possible. To run a live observer and controller against the recorded plant,
+replay only the plant's topics, in lockstep with the live controller's answers::
+
+    hydro replay BAG --topics /hydro/plant/position --step-on /hydro/controller/command
+
+(--step-on TOPIC: before sample k+1, wait for TOPIC's message stamped k; without it a replay
+faster than the nodes overruns their lockstep history).
+
+DDS stays on this machine: ROS_AUTOMATIC_DISCOVERY_RANGE defaults to LOCALHOST here.
+
+Offline redrive::
+
+    hydro replay BAG --redrive CONFIG --out DIR
+
+feeds the recorded measurements (position y_k; for state_source full_state also the measured
+pressure difference and the ideal-sensor velocity) and the recorded commands u_k through the
+observer and controller cores built from CONFIG (hydro_bringup.engine.Scenario.from_file), and
+writes a new bag DIR with the recorded topics, the new estimate on /hydro/observer/estimate and
+the new controller output on /hydro/redrive/command. It is an OPEN-LOOP redrive: the plant is
+not re-simulated, the new commands are never applied, and the observer advances with the
+recorded commands (the current the recorded plant really received), so that different
+algorithms are compared on identical data. The recorded /hydro/controller/command stays in the
+new bag as the plant's input. With CONFIG equal to the recording's configuration the new
+estimate and command equal the recorded ones bit for bit (tests/bringup/test_replay.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+
+from hydro_bringup.bagdata import (
+    CONFIG_RECORD,
+    PARAMS_RECORD,
+    REDRIVE_COMMAND,
+    REDRIVE_RECORD,
+    SUMMARY_RECORD,
+    DataError,
+    RawMessage,
+    check_bag,
+    iter_raw,
+    load_bag,
+    read_run_config,
+    sample_time_ns,
+)
+from hydro_bringup.engine import PLANT, Scenario
+from hydro_msgs_py import bag, convert, qos, topics
+
+DISCOVERY_RANGE: Final = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+HELP = "play a bag back live, or redrive it offline through new cores"
+"""One-line help of ``hydro replay``."""
+
+
+def keep_dds_local() -> None:
+    """DDS discovery on this machine only, unless the caller chose otherwise."""
+    if not os.environ.get(DISCOVERY_RANGE):
+        os.environ[DISCOVERY_RANGE] = "LOCALHOST"
+
+
+def message_class(type_name: str) -> Any:
+    """The rclpy message class of 'pkg/msg/Type' (imported from the installed interfaces)."""
+    parts = type_name.split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise DataError(f"{type_name!r} is not a message type name like pkg/msg/Type")
+    package, namespace, name = parts
+    try:
+        module = importlib.import_module(f"{package}.{namespace}")
+        return getattr(module, name)
+    except (ImportError, AttributeError):
+        raise DataError(f"message type {type_name} is not installed") from None
+
+
+def publisher_qos(topic: str, timing: str) -> Any:
+    """The contract's profile of ``topic`` (history deepened for reliable topics)."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    if topic in topics.MESSAGE_TYPES:
+        profile = qos.qos_for(topic, timing)
+        if profile.reliability == ReliabilityPolicy.RELIABLE:
+            profile.depth = max(profile.depth, qos.RECORDING_DEPTH)
+        return profile
+    return QoSProfile(depth=qos.RECORDING_DEPTH)
+
+
+def _bag_topics(directory: Path) -> dict[str, str]:
+    """Topic -> type name, from the bag's metadata.yaml."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((directory / bag.METADATA_FILE).read_text(encoding="utf-8"))
+        entries = info["rosbag2_bagfile_information"]["topics_with_message_count"]
+        return {e["topic_metadata"]["name"]: e["topic_metadata"]["type"] for e in entries}
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+        raise DataError(f"{directory}: unreadable {bag.METADATA_FILE} ({exc})") from None
+
+
+def replay(
+    directory: str | Path,
+    wanted: Iterable[str] | None = None,
+    rate: float = 1.0,
+    loop: bool = False,
+    context: Any = None,
+    wait_for_subscribers: float = 0.0,
+    stop: threading.Event | None = None,
+    on_publish: Callable[[RawMessage], None] | None = None,
+    step_on: str | None = None,
+    step_timeout: float = 10.0,
+) -> int:
+    """Republish a bag's messages (raw CDR) paced by sample time; return how many were sent.
+
+    rate: 1 real time, 0 as fast as possible. context: an initialised rclpy Context to use
+    (one is created and shut down otherwise). wait_for_subscribers: wait up to this many
+    seconds for every publisher to match a subscription before the first message. stop: set
+    it to end a (looping) replay. step_on: a lockstep replay: before the messages of a new
+    sample, wait (up to step_timeout seconds, else DataError) until this topic has answered the
+    previous sample (a message stamped with its sample time), e.g. the live controller's
+    command; lockstep nodes then never lose a sample, however fast the replay.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.duration import Duration
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import ReliabilityPolicy
+
+    if rate < 0.0:
+        raise ValueError(f"rate must be >= 0 (0: as fast as possible); got {rate}")
+    path = check_bag(directory)
+    available = _bag_topics(path)
+    names = list(available) if wanted is None else list(dict.fromkeys(wanted))
+    unknown = [t for t in names if t not in available]
+    if unknown:
+        raise DataError(
+            f"{path}: topics not in the bag: {', '.join(unknown)} "
+            f"(it has {', '.join(sorted(available))})"
+        )
+    timing = str(read_run_config(path).value(PLANT, "timing", qos.LOCKSTEP))
+    timing = timing if timing in qos.TIMINGS else qos.LOCKSTEP
+    classes = {t: message_class(available[t]) for t in names}
+    answer_type = None
+    if step_on is not None:
+        if step_on in names:
+            raise DataError(f"--step-on {step_on} is also replayed; leave it out of --topics")
+        answer_type = topics.MESSAGE_TYPES.get(step_on) or available.get(step_on)
+        if answer_type is None:
+            raise DataError(f"--step-on {step_on}: unknown topic type (not in the contract or bag)")
+    own_context = context is None
+    if own_context:
+        keep_dds_local()
+        context = Context()
+        rclpy.init(context=context)
+    stop = stop or threading.Event()
+    sent = 0
+    try:
+        node = rclpy.create_node("hydro_replay", context=context, start_parameter_services=False)
+        executor = SingleThreadedExecutor(context=context)
+        answered = [-1]  # sample time [ns] of the latest answer on step_on
+
+        def on_answer(msg: Any) -> None:
+            stamp = msg.header.stamp
+            answered[0] = int(stamp.sec) * convert.NS_PER_S + int(stamp.nanosec)
+
+        def wait_for_answer(sample_ns: int) -> None:
+            deadline = time.monotonic() + step_timeout
+            while answered[0] < sample_ns and not stop.is_set():
+                if time.monotonic() > deadline:
+                    raise DataError(
+                        f"no answer on {step_on} for the sample at t = {sample_ns * 1e-9:.6f} s "
+                        f"within {step_timeout:g} s"
+                    )
+                executor.spin_once(timeout_sec=0.005)
+
+        try:
+            publishers = {
+                t: node.create_publisher(classes[t], t, publisher_qos(t, timing)) for t in names
+            }
+            if step_on is not None:
+                profile = (
+                    qos.recording_qos(step_on, timing)
+                    if step_on in topics.MESSAGE_TYPES
+                    else publisher_qos(step_on, timing)
+                )
+                node.create_subscription(
+                    message_class(answer_type or ""), step_on, on_answer, profile
+                )
+                executor.add_node(node)
+            deadline = time.monotonic() + wait_for_subscribers
+            while time.monotonic() < deadline and not stop.is_set():
+                if all(p.get_subscription_count() > 0 for p in publishers.values()):
+                    break
+                time.sleep(0.01)
+            while not stop.is_set():
+                wall0 = time.monotonic()
+                sim0: int | None = None
+                current: int | None = None
+                answered[0] = -1
+                for message in iter_raw(path, names):
+                    if stop.is_set():
+                        break
+                    sim = sample_time_ns(message)
+                    if step_on is not None and current is not None and sim > current:
+                        wait_for_answer(current)
+                    current = sim if current is None else max(current, sim)
+                    if rate > 0.0:
+                        sim0 = sim if sim0 is None else sim0
+                        delay = wall0 + (sim - sim0) / (rate * 1e9) - time.monotonic()
+                        if delay > 0.0 and stop.wait(delay):
+                            break
+                    publishers[message.topic].publish(message.data)
+                    sent += 1
+                    if on_publish is not None:
+                        on_publish(message)
+                if step_on is not None and current is not None and not stop.is_set():
+                    wait_for_answer(current)
+                if not loop:
+                    break
+            for publisher in publishers.values():
+                if publisher.qos_profile.reliability == ReliabilityPolicy.RELIABLE:
+                    publisher.wait_for_all_acked(Duration(seconds=2))
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+    finally:
+        if own_context:
+            context.try_shutdown()
+    return sent
+
+
+# --- offline redrive -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RedriveResult:
+    """What a redrive wrote and how its outputs compare with the recording."""
+
+    out: Path
+    samples: int
+    estimate_max_abs_difference: list[float]  # per component [z~1 Pa, z~2 m/s, z3 m]; NaN if none
+    command_max_abs_difference: float  # |u_redrive - u_recorded|, NaN if not recorded
+    observer_guards: int
+    controller_guards: int
+    warnings: tuple[str, ...]
+
+
+def _finite_column(values: Any, what: str, path: Path) -> Any:
+    if values is None:
+        raise DataError(f"{path}: the redrive needs {what}, which the bag does not hold")
+    missing = np.flatnonzero(~np.isfinite(values))
+    if missing.size:
+        raise DataError(
+            f"{path}: {what} lacks {missing.size} samples (first k = {missing[0]}); "
+            "a redrive needs every sample"
+        )
+    return values
+
+
+def redrive_arrays(
+    scenario: Scenario,
+    y: Any,
+    u_recorded: Any,
+    pressure: Any = None,
+    velocity: Any = None,
+) -> tuple[Any, Any, int, int]:
+    """Run the observer and controller of ``scenario`` over recorded y_k and u_k, open loop.
+
+    Per sample k, in the engine's order: z~_k = estimate(z_k, y_k); u'_k = command(z~_k, or the
+    measured state [x1, x2, y_k] for full_state, y_k); z_{k+1} = advance(z_k, u_k recorded, y_k).
+    Returns (z~ [K, 3], u' [K], observer guard count, controller guard count).
+    """
+    obs, ctrl, te = scenario.observer, scenario.controller, scenario.te
+    full_state = scenario.state_source == "full_state"
+    n = len(y)
+    z_hat = np.empty((n, 3))
+    u_new = np.empty(n)
+    o_guards = c_guards = 0
+    state = obs.start(np.asarray(scenario.z0, dtype=np.float64))
+    for k in range(n):
+        yk = float(y[k])
+        zt = obs.estimate(state, yk)
+        xhat = np.array((float(pressure[k]), float(velocity[k]), yk)) if full_state else zt
+        u, c_guard = ctrl.command(xhat, yk)
+        z_hat[k], u_new[k] = zt, u
+        state, o_guard = obs.advance(state, float(u_recorded[k]), yk, te)
+        o_guards += int(np.sum(o_guard))
+        c_guards += int(np.sum(c_guard))
+    return z_hat, u_new, o_guards, c_guards
+
+
+def _plant_differences(recorded: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
+    """Plant parameters both sides set, to different values (a side's defaults are unknown)."""
+    ignored = {"duration", "use_sim_time", "start_type_description_service"}
+    shared = (set(recorded) & set(new)) - ignored
+    return sorted(k for k in shared if recorded[k] != new[k])
+
+
+def redrive(directory: str | Path, config: str | Path, out: str | Path) -> RedriveResult:
+    """Open-loop redrive of a recorded run through the cores of ``config``; see module doc."""
+    path = check_bag(directory)
+    config = Path(config)
+    out = Path(out)
+    if not config.is_file():
+        raise DataError(f"{config}: no such parameter file")
+    scenario = Scenario.from_file(config)
+    run = load_bag(path)
+    warnings: list[str] = []
+    te_ns = convert.period_ns(scenario.te)
+    if te_ns != convert.period_ns(run.te):
+        raise DataError(
+            f"{path}: recorded at Te = {run.te:g} s, {config} has Te = {scenario.te:g} s"
+        )
+    y = _finite_column(run.y, "the position measurements (/hydro/plant/position)", path)
+    u_rec = _finite_column(run.u, "the recorded commands (/hydro/controller/command)", path)
+    pressure = velocity = None
+    if scenario.state_source == "full_state":
+        pressure = _finite_column(
+            run.pressure,
+            "the measured pressure difference (full_state: publish_pressure or ideal_state_sensor)",
+            path,
+        )
+        velocity = _finite_column(
+            run.y_velocity, "the measured velocity (full_state: ideal_state_sensor)", path
+        )
+    if run.config.known:
+        differing = _plant_differences(run.config.node(PLANT), scenario.params[PLANT])
+        if differing:
+            warnings.append(
+                "the plant section of the redrive config differs from the recording "
+                f"({', '.join(differing)}); the plant is not re-simulated"
+            )
+    z_hat, u_new, o_guards, c_guards = redrive_arrays(scenario, y, u_rec, pressure, velocity)
+
+    source_topics = _bag_topics(path)
+    sample_of: dict[int, int] = {}
+    written_estimates: set[int] = set()
+    n = len(u_new)
+    timing = str(scenario.params[PLANT].get("timing", qos.LOCKSTEP))
+    timing = timing if timing in qos.TIMINGS else qos.LOCKSTEP
+
+    def offered(topic: str) -> list[Any]:
+        return [qos.qos_for(topic, timing)] if topic in topics.MESSAGE_TYPES else []
+
+    copied = [t for t in source_topics if t not in (topics.ESTIMATE, REDRIVE_COMMAND)]
+    with bag.BagWriter(out) as writer:
+        for topic in copied:
+            writer.add_topic(topic, source_topics[topic], offered(topic))
+        writer.add_topic(
+            topics.ESTIMATE, topics.MESSAGE_TYPES[topics.ESTIMATE], offered(topics.ESTIMATE)
+        )
+        writer.add_topic(
+            REDRIVE_COMMAND, topics.MESSAGE_TYPES[topics.COMMAND], offered(topics.COMMAND)
+        )
+        writer.add_metadata(
+            CONFIG_RECORD,
+            {
+                "config_file": str(config),
+                "config_text": config.read_text(encoding="utf-8"),
+                "source": f"open-loop redrive of {path} (hydro replay --redrive)",
+            },
+        )
+        writer.add_metadata(
+            PARAMS_RECORD,
+            {node: json.dumps(dict(params)) for node, params in scenario.params.items()},
+        )
+        summary = {k: v for k, v in run.guards.items() if k.startswith("plant")}
+        summary.update(observer_guards=o_guards, controller_guards=c_guards, samples=n)
+        writer.add_metadata(SUMMARY_RECORD, {k: str(v) for k, v in summary.items()})
+        writer.add_metadata(
+            REDRIVE_RECORD,
+            {
+                "source_bag": str(path),
+                "config_file": str(config),
+                "semantics": "open loop: recorded measurements and commands through new observer "
+                "and controller cores; the plant is not re-simulated; the observer "
+                "advances with the recorded commands; /hydro/redrive/command is "
+                "never applied",
+                "recorded_configuration_origin": run.config.origin,
+            },
+        )
+
+        def write_estimate(k: int, log_time: int) -> None:
+            if k < n and k not in written_estimates:
+                writer.write(
+                    topics.ESTIMATE,
+                    bag.serialize(convert.estimate_msg(k, te_ns, z_hat[k])),
+                    log_time,
+                )
+                written_estimates.add(k)
+
+        last_log = 0
+        for message in iter_raw(path):
+            last_log = max(last_log, message.log_time_ns)
+            if message.topic == REDRIVE_COMMAND:
+                continue
+            k = sample_time_ns(message) // te_ns
+            if message.topic == topics.ESTIMATE:
+                write_estimate(k, message.log_time_ns)
+                continue
+            if message.topic == topics.COMMAND:
+                write_estimate(k, message.log_time_ns)
+            writer.write(message.topic, message.data, message.log_time_ns, message.publish_time_ns)
+            if message.topic == topics.COMMAND and k < n:
+                writer.write(
+                    REDRIVE_COMMAND,
+                    bag.serialize(convert.command_msg(k, te_ns, float(u_new[k]))),
+                    message.log_time_ns,
+                )
+                sample_of[k] = message.log_time_ns
+        for k in range(n):  # samples without a recorded estimate or command
+            write_estimate(k, max(last_log, k * te_ns))
+            if k not in sample_of:
+                writer.write(
+                    REDRIVE_COMMAND,
+                    bag.serialize(convert.command_msg(k, te_ns, float(u_new[k]))),
+                    max(last_log, k * te_ns),
+                )
+    est_diff = (
+        [float(np.max(np.abs(z_hat[:, i] - run.z_hat[:, i]))) for i in range(3)]
+        if run.z_hat is not None
+        else [float("nan")] * 3
+    )
+    return RedriveResult(
+        out=out,
+        samples=n,
+        estimate_max_abs_difference=est_diff,
+        command_max_abs_difference=float(np.max(np.abs(u_new - u_rec))),
+        observer_guards=o_guards,
+        controller_guards=c_guards,
+        warnings=tuple(warnings),
+    )
+
+
+# --- command line ----------------------------------------------------------------------------
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``replay`` on the ``hydro`` command's subparsers."""
+    parser = subparsers.add_parser(
+        "replay",
+        help=HELP,
+        description=__doc__.split("\n\n")[0] if __doc__ else None,
+    )
+    configure_parser(parser)
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bag", metavar="BAG", help="rosbag2 directory")
+    parser.add_argument(
+        "--topics",
+        nargs="+",
+        default=None,
+        metavar="TOPIC",
+        help="replay only these topics (default: all)",
+    )
+    parser.add_argument(
+        "--rate",
+        type=float,
+        default=1.0,
+        help="playback rate in sim time: 1 real time, 0 as fast as possible",
+    )
+    parser.add_argument("--loop", action="store_true", help="play again from the start")
+    parser.add_argument(
+        "--wait-for-subscribers",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="wait up to SECONDS for every topic to have a subscriber",
+    )
+    parser.add_argument(
+        "--step-on",
+        default=None,
+        metavar="TOPIC",
+        help="lockstep replay: before each new sample wait for TOPIC's answer to the previous "
+        "one (e.g. /hydro/controller/command from a live controller)",
+    )
+    parser.add_argument(
+        "--step-timeout",
+        type=float,
+        default=10.0,
+        metavar="SECONDS",
+        help="with --step-on: give up when an answer takes longer (default 10)",
+    )
+    parser.add_argument(
+        "--redrive",
+        type=Path,
+        default=None,
+        metavar="CONFIG",
+        help="offline: run the observer and controller of CONFIG over the "
+        "recorded measurements and commands (open loop)",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="with --redrive: the new bag's directory (must not exist or be empty)",
+    )
+    parser.set_defaults(func=run)
+
+
+def _error(message: str) -> int:
+    print(f"hydro replay: error: {message}", file=sys.stderr)
+    return 2
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``hydro replay``."""
+    try:
+        if args.redrive is not None:
+            if args.out is None:
+                return _error("--redrive needs --out DIR for the new bag")
+            result = redrive(args.bag, args.redrive, args.out)
+            for warning in result.warnings:
+                print(f"hydro replay: warning: {warning}", file=sys.stderr)
+            print(f"redrive: {result.samples} samples -> {result.out}")
+            print(
+                "  max |estimate - recorded| [z~1 Pa, z~2 m/s, z3 m]: "
+                + ", ".join(f"{v:.3g}" for v in result.estimate_max_abs_difference)
+            )
+            print(
+                f"  max |command - recorded| = {result.command_max_abs_difference:.3g} A; "
+                f"guards: observer {result.observer_guards}, "
+                f"controller {result.controller_guards}"
+            )
+            return 0
+        if args.out is not None:
+            return _error("--out is only for --redrive")
+        stop = threading.Event()
+        try:
+            sent = replay(
+                args.bag,
+                args.topics,
+                args.rate,
+                args.loop,
+                wait_for_subscribers=args.wait_for_subscribers,
+                stop=stop,
+                step_on=args.step_on,
+                step_timeout=args.step_timeout,
+            )
+        except KeyboardInterrupt:
+            stop.set()
+            return 0
+        print(f"replayed {sent} messages from {args.bag}")
+        return 0
+    except (DataError, bag.BagError, ValueError, OSError) as exc:
+        return _error(" ".join(str(exc).split()))
+
+
+def register() -> None:
+    """Register ``hydro replay`` with the ``hydro`` command (hydro_bringup.cli), once.
+
+    Called on import, so that listing this module in cli._PLUGINS is all the wiring needed.
+    """
+    try:
+        from hydro_bringup import cli
+    except ImportError:  # the command is optional: python -m hydro_bringup.replay works alone
+        return
+    if "replay" not in cli.SUBCOMMANDS:
+        cli.subcommand("replay", HELP, configure_parser)(run)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m hydro_bringup.replay``: the same as ``hydro replay``."""
+    parser = argparse.ArgumentParser(prog="hydro replay", description=__doc__.split("\n\n")[0])
+    configure_parser(parser)
+    return run(parser.parse_args(argv))
+
+
+register()
+
+if __name__ == "__main__":
+    raise SystemExit(main())
