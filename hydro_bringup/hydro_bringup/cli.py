@@ -1,0 +1,314 @@
+"""The ``hydro`` command: ``hydro run`` now; replay, report, switch and bench register beside it.
+
+Each subcommand is one :class:`Subcommand` in ``SUBCOMMANDS``: a name, a help line, a function
+that adds its arguments to its argparse parser and a function that runs it and returns the exit
+code. A module adds one with the :func:`subcommand` decorator::
+
+    def _replay_arguments(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("bag")
+
+    @subcommand("replay", "play a recorded run back through the graph", _replay_arguments)
+    def replay(args: argparse.Namespace) -> int:
+        ...
+
+and is listed in ``PLUGINS`` (name -> module, imported only when that subcommand or the overall
+help is asked for, so a slow or broken subcommand neither slows nor breaks the others).
+
+Exit codes: 0 done (also after Ctrl-C / SIGTERM, with the bag closed and kept), 1 the run failed
+(diverged, stalled, a node died), 2 bad usage, configuration or parameter (one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class Subcommand:
+    """One ``hydro <name>`` subcommand."""
+
+    name: str
+    help: str
+    configure: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+SUBCOMMANDS: dict[str, Subcommand] = {}
+
+PLUGINS: dict[str, str] = {
+    "replay": "hydro_bringup.replay",
+    "report": "hydro_bringup.report",
+    "figures": "hydro_bringup.figures",
+}
+"""Subcommand -> the module that registers it when imported."""
+
+
+def subcommand(
+    name: str, help: str, configure: Callable[[argparse.ArgumentParser], None]
+) -> Callable[[Callable[[argparse.Namespace], int]], Callable[[argparse.Namespace], int]]:
+    """Register the decorated function as ``hydro <name>``."""
+
+    def register(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+        if name in SUBCOMMANDS:
+            raise ValueError(f"hydro subcommand {name!r} is registered twice")
+        SUBCOMMANDS[name] = Subcommand(name, help, configure, run)
+        return run
+
+    return register
+
+
+def usage_error(message: str) -> int:
+    """Print ``hydro: message`` (one line) on stderr; return the usage exit code."""
+    print(f"hydro: {' '.join(str(message).split())}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+# --- progress and summary ------------------------------------------------------------------
+
+
+class ProgressBar:
+    """``[#####.....] t = 0.0100/0.0200 s  RTF 0.024  1209 loops/s`` on one line of stderr."""
+
+    WIDTH = 24
+
+    def __init__(self, te: float, stream: TextIO | None = None) -> None:
+        self.te = te
+        self.stream = stream if stream is not None else sys.stderr
+        self._shown = False
+
+    def __call__(self, sample: int, samples: int, wall_s: float) -> None:
+        done = min(1.0, sample / samples) if samples else 1.0
+        fill = int(round(done * self.WIDTH))
+        rate = sample / wall_s if wall_s > 0 else 0.0
+        self.stream.write(
+            f"\r[{'#' * fill}{'.' * (self.WIDTH - fill)}] t = {sample * self.te:.4f}/"
+            f"{samples * self.te:.4f} s  RTF {rate * self.te:.3g}  {rate:.0f} loops/s  ")
+        self.stream.flush()
+        self._shown = True
+
+    def end(self) -> None:
+        if self._shown:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._shown = False
+
+
+def _ms(value: float) -> str:
+    return f"{value * 1e3:.4g} ms"
+
+
+def format_summary(result: Any) -> str:
+    """The one-screen summary of a graph run (a hydro_bringup.graph.RunResult)."""
+    from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT
+
+    r = result
+    where = "three processes" if r.processes else "one process"
+    lines = [f"hydro run: {r.config} -> {r.bag or '(no bag)'} ({r.timing}, {where})"]
+    lines.append(
+        f"  samples       {r.completed} / {r.samples} (Te = {r.te:g} s, "
+        f"{r.completed * r.te:.4g} s simulated) in {r.wall_s:.3g} s: {r.loops_per_s:.0f} "
+        f"loops/s, real-time factor {r.realtime_factor:.3g}; start-up {r.setup_s:.2f} s")
+    m = r.metrics
+    if m is not None:
+        settle = "not settled" if math.isnan(m.settling_time_2pct) \
+            else f"{m.settling_time_2pct:.4g} s"
+        lines += [
+            f"  final error   x3 - x3ref = {m.final_position - r.x3_ref:+.4e} m "
+            f"(x3 = {m.final_position:.6g} m, x3ref = {r.x3_ref:g} m)",
+            f"  settling 2 %  {settle}; overshoot {m.overshoot_pct:.3g} %; steady-state error "
+            f"{m.steady_state_error:+.3e} m",
+            f"  current       peak {m.peak_current * 1e3:.4g} mA, rms "
+            f"{m.rms_current * 1e3:.4g} mA; saturated {r.counter(PLANT, 'saturated')} samples "
+            f"({_ms(m.time_in_saturation)})",
+        ]
+    lines.append(
+        f"  guards        plant {r.counter(PLANT, 'guards')}, observer "
+        f"{r.counter(OBSERVER, 'guards')}, controller {r.counter(CONTROLLER, 'guards')}")
+    lines.append(
+        f"  commands      stale {r.counter(PLANT, 'stale_commands')}, rejected non-finite "
+        f"{r.counter(PLANT, 'rejected_commands')}, late {r.counter(PLANT, 'late_commands')}, "
+        f"missing {r.counter(PLANT, 'missing_commands')}"
+        + (f", plant overruns {r.counter(PLANT, 'overruns')}" if r.timing == "realtime" else "")
+        + "; bad messages "
+        + ", ".join(f"{n.removeprefix('hydro_')} {r.counter(n, 'bad_messages')}"
+                    for n in (PLANT, OBSERVER, CONTROLLER)))
+    if r.faults != "faults: off":
+        lines.append(f"  faults        {r.faults.removeprefix('faults: ')}; dropped "
+                     f"{r.counter(PLANT, 'dropped_samples')} samples")
+    violated = [c for c in r.conditions if not c.holds]
+    if violated:
+        lines.append(f"  conditions    {len(violated)} of {len(r.conditions)} VIOLATED:")
+        lines += [f"                {c.describe()}" for c in violated]
+    else:
+        lines.append(f"  conditions    all {len(r.conditions)} of the paper's gain conditions hold")
+    if r.error:
+        status = f"FAILED: {r.error}"
+    elif r.diverged_at >= 0:
+        status = f"DIVERGED at sample {r.diverged_at} (t = {r.diverged_at * r.te:.6g} s)"
+    elif r.interrupted:
+        status = f"INTERRUPTED at sample {r.completed}; the bag is closed and kept"
+    else:
+        status = "OK"
+    lines.append(f"  status        {status}")
+    if r.log_dir is not None:
+        lines.append(f"  node logs     {r.log_dir}")
+    return "\n".join(lines)
+
+
+# --- hydro run -----------------------------------------------------------------------------
+
+
+def _run_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", type=Path, help="scenario parameter file (config/*.yaml)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="bag directory to create (default: bags/<config>-<time>)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="simulated seconds (default: the file's 'duration')")
+    parser.add_argument("--mode", choices=("lockstep", "realtime"), default=None,
+                        help="timing (default: the plant's 'timing' in the file)")
+    parser.add_argument("--processes", action="store_true",
+                        help="run plant, observer and controller as three OS processes")
+    parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+                        help="set a parameter of every node that has it, on top of the file "
+                        "(rcl's -p syntax and typing: 1.0 is a double, 1 an integer)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--verbose", action="store_true",
+                        help="the nodes' info messages too (default: warnings and errors)")
+
+
+def parse_param(text: str) -> tuple[str, Any]:
+    """'name:=value' typed exactly as rcl types ``-p name:=value`` (scenario's parser)."""
+    import tempfile
+
+    from hydro_msgs_py.scenario import ScenarioError, load_params_file
+
+    name, sep, value = text.partition(":=")
+    if not sep or not name:
+        raise ValueError(f"-p {text!r}: expected NAME:=VALUE")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "p.yaml"
+        path.write_text(f"/**:\n  ros__parameters:\n    {name}: {value}\n", encoding="utf-8")
+        try:
+            params = load_params_file(path)
+        except ScenarioError as exc:
+            raise ValueError(f"-p {text!r}: {str(exc).split(': ', 1)[-1]}") from None
+    return name, params["/**"][name]
+
+
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def default_bag(config: Path) -> Path:
+    """bags/<config stem>-<local time> (DESIGN.md: runs are recorded to bags/ by default)."""
+    return Path("bags") / f"{config.stem}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+@subcommand("run", "run a scenario as a ROS 2 graph and record it to a bag", _run_arguments)
+def run(args: argparse.Namespace) -> int:
+    from hydro_bringup.graph import GraphRunner
+    from hydro_msgs_py.bag import BagError
+    from hydro_msgs_py.node_params import ParameterValueError
+    from hydro_msgs_py.scenario import ScenarioError
+    from hydro_plant.params import ParameterError
+
+    out = args.out if args.out is not None else default_bag(args.config)
+    try:
+        params = dict(parse_param(p) for p in args.param)
+    except ValueError as exc:
+        return usage_error(str(exc))
+    # Until the graph runs, Ctrl-C and SIGTERM abort (KeyboardInterrupt); during the run they
+    # ask it to stop, and the bag is closed with what was recorded. Also where a shell started
+    # us with SIGINT ignored (a background job).
+    previous = {sig: signal.signal(sig, _raise_interrupt)
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    bar: ProgressBar | None = None
+    try:
+        try:
+            runner = GraphRunner(args.config, out, duration=args.duration, timing=args.mode,
+                                 processes=args.processes, params=params,
+                                 log_level=None if args.verbose else "warn")
+        except (ParameterError, ScenarioError) as exc:
+            return usage_error(f"{args.config}: {exc}")
+        bar = None if args.quiet else ProgressBar(runner.scenario.te)
+        runner.progress = bar
+        for sig in previous:
+            signal.signal(sig, runner.request_stop)
+        try:
+            with runner:
+                try:
+                    runner.start()
+                except (ParameterError, ParameterValueError, BagError) as exc:
+                    return usage_error(str(exc))
+                result = runner.run()
+        except KeyboardInterrupt:  # during start-up or shutdown: nothing more to report
+            if bar is not None:
+                bar.end()
+            print(f"hydro run: interrupted; the bag {out} is closed", file=sys.stderr)
+            return EXIT_OK
+        if bar is not None:
+            bar.end()
+        print(format_summary(result))
+        if result.usage_error:
+            return EXIT_USAGE
+        failed = result.error is not None or result.diverged_at >= 0
+        return EXIT_FAILED if failed else EXIT_OK
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+# --- the command ---------------------------------------------------------------------------
+
+
+def _load_plugins(argv: Sequence[str] | None) -> None:
+    """Import the module of the subcommand named in ``argv`` (all of them when none is, e.g.
+    for ``hydro --help``). A module that fails to import only loses its own subcommand."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    named = next((a for a in args if not a.startswith("-")), None)
+    if named in SUBCOMMANDS:
+        return
+    wanted = [PLUGINS[named]] if named in PLUGINS else list(PLUGINS.values())
+    for module in wanted:
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            print(f"hydro: {module} is unavailable: {exc}", file=sys.stderr)
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``hydro`` parser with the registered subcommands (see :func:`_load_plugins`)."""
+    _load_plugins(argv)
+    parser = argparse.ArgumentParser(
+        prog="hydro", description="hydro-rig: HIL test rig of an electrohydraulic position servo")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for command in SUBCOMMANDS.values():
+        p = sub.add_parser(command.name, help=command.help, description=command.help)
+        command.configure(p)
+        p.set_defaults(_run=command.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``hydro COMMAND ...``; returns the exit code (the console script exits with it)."""
+    args = build_parser(argv).parse_args(argv)
+    return int(args._run(args))
+
+
+if __name__ == "__main__":
+    # `python -m hydro_bringup.cli`: run the canonical module, the one the subcommand modules
+    # register into (this file runs as __main__, a second copy with its own SUBCOMMANDS).
+    from hydro_bringup.cli import main as _main
+
+    sys.exit(_main())

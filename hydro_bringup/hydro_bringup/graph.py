@@ -1,0 +1,686 @@
+"""The graph runner: our stand-in for ``ros2 launch`` (which has no wheel here).
+
+It starts the plant, the observer and the controller with a scenario's parameter file, and a
+recorder, runs ``duration`` of simulated time and stops everything cleanly:
+
+- in one process (default): the three nodes and the recorder in ONE rclpy Context, spun by ONE
+  EventsExecutor in the calling (main) thread;
+- with ``processes=True``: each node as its own OS process (``python -m <pkg>.node --ros-args
+  --params-file CONFIG --params-file <log dir>/overrides.yaml``; the second file holds the
+  runner's parameters in each node's own section, since a ``-p`` is a '/**' value that a node
+  section of CONFIG would override), the recorder in this process; the run ends with the
+  plant's final /diagnostics report (or its exit). Children get
+  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, this process's ROS_DOMAIN_ID and a ROS_LOG_DIR
+  (their output goes to <log dir>/<node>.log), die with this process (PR_SET_PDEATHSIG) and are
+  stopped with SIGINT (then SIGTERM, then SIGKILL) on every exit path, so nothing is orphaned
+  and Fast DDS removes its /dev/shm segments.
+
+Stopping: :meth:`GraphRunner.request_stop` (a signal handler; ``hydro run`` installs it for
+SIGINT and SIGTERM) ends the run within TICK_S; the bag is closed with what was recorded.
+
+Start-up without sleeping: each node holds its first messages until its publishers have
+matched the subscriptions this runner expects (``expected_subscribers.*`` parameters, from the
+topology below), so sample 0 is published only when every consumer is matched.
+
+Typical use::
+
+    from hydro_bringup.graph import run_graph
+    result = run_graph("config/fig7.yaml", "bags/fig7", duration=0.02)
+    print(result.loops_per_s, result.metrics)
+
+or, to look at the graph before running it, ``with GraphRunner(...) as g: g.start(); ...;
+result = g.run()``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.logging import LoggingSeverity, set_logger_level
+from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+
+from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario
+from hydro_bringup.metrics import RunMetrics, run_metrics
+from hydro_bringup.recorder import NODE_NAME as RECORDER
+from hydro_bringup.recorder import Recorder
+from hydro_controller.conditions import check_conditions
+from hydro_msgs_py import topics
+from hydro_msgs_py.bag import BagWriter
+from hydro_msgs_py.node_params import PARENT_PID_ENV, StopRequest, resolved_parameters
+from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS
+from hydro_msgs_py.scenario import dump_params_file, load_params_file
+from hydro_plant.params import DesignBounds, GainCondition, ParameterError
+
+NODE_MODULES = {PLANT: "hydro_plant.node", OBSERVER: "hydro_observer.node",
+                CONTROLLER: "hydro_controller.node"}
+SPIN_S = 0.1  # longest time the runner spins idle before it looks at progress and children
+TICK_S = 0.1  # period of the runner's checks (progress, errors, children) while it spins
+DRAIN_S = 10.0  # longest wait for the last messages and final reports after the plant finished
+STOP_S = 5.0  # grace before a child gets SIGTERM, then SIGKILL
+
+
+@dataclass(frozen=True)
+class Topology:
+    """What the runner starts for a scenario: per node the parameters it adds to the file's,
+    and the topics it records."""
+
+    timing: str
+    overrides: dict[str, dict[str, Any]]
+    recorded: dict[str, str]  # topic -> type
+
+
+def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None = None
+             ) -> Topology:
+    """Expected subscriptions per published topic: each consumer of the standard graph, and
+    the recorder; the same in one process and in several."""
+    plant_p = scenario.params[PLANT]
+    observer_fb = scenario.state_source == "observer"
+    pressure = bool(plant_p.get("publish_pressure", False) or plant_p.get("ideal_state_sensor",
+                                                                          False))
+    truth = bool(plant_p.get("publish_truth", True))
+    recorded = [topics.POSITION, topics.ESTIMATE, topics.COMMAND]
+    recorded += [topics.TRUTH] if truth else []
+    recorded += [topics.PRESSURE_DIFFERENCE] if pressure else []
+    recorded += [topics.CLOCK] if timing == LOCKSTEP else []
+    common = {**(params or {}), "duration": float(scenario.duration), "timing": timing}
+    overrides = {
+        PLANT: {**common,
+                "expected_subscribers.position": 3,  # observer, controller, recorder
+                "expected_subscribers.pressure_difference":
+                    (1 + (not observer_fb)) if pressure else 0,
+                "expected_subscribers.truth": 1 if truth else 0,
+                "expected_subscribers.clock": 1 if timing == LOCKSTEP else 0},
+        OBSERVER: {**common, "expected_subscribers.estimate": 1 + observer_fb},
+        CONTROLLER: {**common, "expected_subscribers.command": 3},  # plant, observer, recorder
+    }
+    order = [t for t in topics.ALL_TOPICS if t in recorded]
+    return Topology(timing, overrides, {t: topics.MESSAGE_TYPES[t] for t in order})
+
+
+@dataclass
+class RunResult:
+    """What a run did: completion, speed, counters, and the recorded x3_k and u_k (at the
+    samples k the recorder got both of)."""
+
+    config: Path
+    bag: Path | None
+    timing: str
+    processes: bool
+    samples: int
+    completed: int
+    wall_s: float  # from sample 0 to the last sample, as the recorder received them
+    setup_s: float  # from the start of the runner to sample 0
+    te: float
+    x3_ref: float
+    diverged_at: int = -1
+    interrupted: bool = False
+    error: str | None = None
+    reports: dict[str, dict[str, str]] = field(default_factory=dict)
+    parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
+    conditions: list[GainCondition] = field(default_factory=list)
+    counts: dict[str, int] = field(default_factory=dict)
+    usage_error: bool = False  # a node rejected its parameters (exit code 2)
+    log_dir: Path | None = None  # processes: the children's ROS_LOG_DIR and output files
+    faults: str = "faults: off"  # hydro_plant.faults.FaultConfig.describe()
+    k: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    x3: np.ndarray = field(default_factory=lambda: np.empty(0))
+    u: np.ndarray = field(default_factory=lambda: np.empty(0))
+    metrics: RunMetrics | None = None
+
+    @property
+    def loops_per_s(self) -> float:
+        """Closed-loop samples per wall-clock second."""
+        return (self.completed - 1) / self.wall_s if self.wall_s > 0 and self.completed else 0.0
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        return self.loops_per_s * self.te
+
+    @property
+    def ok(self) -> bool:
+        return (self.error is None and not self.interrupted and self.diverged_at < 0
+                and self.completed == self.samples)
+
+    def counter(self, node: str, name: str) -> int:
+        """A counter of a node's final report (0 when absent)."""
+        try:
+            return int(self.reports.get(node, {}).get(name, 0))
+        except ValueError:
+            return 0
+
+
+Progress = Callable[[int, int, float], None]
+"""progress(sample, samples, wall seconds since sample 0)."""
+
+
+class GraphRunner:
+    """One run of the graph; a context manager that always stops what it started."""
+
+    def __init__(
+        self,
+        config: str | Path,
+        out: str | Path | None = None,
+        *,
+        duration: float | None = None,
+        timing: str | None = None,
+        processes: bool = False,
+        params: Mapping[str, Any] | None = None,
+        context: Context | None = None,
+        progress: Progress | None = None,
+        start_timeout_s: float = 60.0,
+        stall_timeout_s: float = 30.0,
+        log_dir: str | Path | None = None,
+        log_level: str | None = None,
+    ) -> None:
+        """Load and check the scenario (ParameterError / ScenarioError: one line, nothing
+        started). ``out``: the bag directory (absent or empty), None for no bag. ``params``:
+        name -> value given to every node on top of the file (like ``-p name:=value``; a node
+        that does not declare a name ignores it), and seen by the direct engine the same way.
+        ``log_level``: the nodes' log level ('warn' keeps start-up info off a progress bar);
+        None: ROS's default (info). ``log_dir``: the children's ROS_LOG_DIR and output files."""
+        self.config = Path(config)
+        self.params = dict(params or {})
+        per_node = load_params_file(self.config)
+        for name in NODE_MODULES:
+            key = next((k for k in per_node if k.strip("/") == name), f"/{name}")
+            per_node[key] = {**per_node.get(key, {}), **self.params}
+        self.scenario = Scenario.from_params(per_node, duration)
+        plant_timing = self.scenario.params[PLANT].get("timing", LOCKSTEP)
+        self.timing = timing or str(plant_timing)
+        if self.timing not in TIMINGS:
+            raise ParameterError("timing", self.timing, f"one of {list(TIMINGS)}")
+        self.topology = topology(self.scenario, self.timing, self.params)
+        self.out = None if out is None else Path(out)
+        self.processes = processes
+        self.progress = progress
+        self.start_timeout_s = start_timeout_s
+        self.stall_timeout_s = stall_timeout_s
+        self.log_dir = None if log_dir is None else Path(log_dir)
+        self.log_level = log_level
+        self.conditions = check_conditions(self.scenario.controller,
+                                           DesignBounds.from_params(self.scenario.params[CONTROLLER]))
+        self._context = context
+        self._owns_context = context is None
+        self._writer: BagWriter | None = None
+        self._executor: Any = None
+        self.nodes: dict[str, Node] = {}
+        self.children: dict[str, subprocess.Popen[bytes]] = {}
+        self._logs: dict[str, Path] = {}
+        self._param_clients: dict[str, AsyncParameterClient] = {}
+        self._param_requests: dict[str, tuple[Future, str, list[str]]] = {}
+        self.usage_error = False
+        self.parameters: dict[str, dict[str, Any]] = {}
+        self.recorder: Recorder | None = None
+        self._t0 = time.monotonic()
+        self._started = False
+        self.stop = StopRequest()
+        self._done: Future = Future()
+        self._result: RunResult | None = None
+        self._last_count, self._last_change = -1, time.monotonic()
+
+    # --- start ---------------------------------------------------------------------------
+
+    def __enter__(self) -> GraphRunner:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+    @property
+    def context(self) -> Context:
+        assert self._context is not None
+        return self._context
+
+    def start(self) -> None:
+        """Create the context, the recorder and the nodes (or child processes)."""
+        if self._started:
+            return
+        self._started = True
+        if self._context is None:
+            self._context = Context()
+            # No rclpy signal handlers: they would shut the context down before the bag is
+            # complete. The caller stops a run with request_stop (hydro run installs it).
+            rclpy.init(context=self._context, signal_handler_options=SignalHandlerOptions.NO)
+        if not self.processes:
+            self._start_nodes()  # first: a parameter a node rejects leaves no bag behind
+        if self.out is not None:
+            self._writer = BagWriter(self.out)
+            self._writer.add_attachment(self.config.name, self.config.read_bytes(),
+                                        "application/yaml")
+            self._writer.add_metadata("hydro_run", self._run_metadata())
+        self.recorder = Recorder(self._writer, self.topology.recorded, self.timing,
+                                 self.scenario.te, context=self.context)
+        self._executor = EventsExecutor(context=self.context)
+        self._executor.add_node(self.recorder)
+        for name, node in self.nodes.items():
+            self._executor.add_node(node)
+            self._store_parameters(name, resolved_parameters(node))
+        if self.processes:
+            self._start_processes()
+
+    def _run_metadata(self) -> dict[str, str]:
+        s = self.scenario
+        return {"config": str(self.config), "timing": self.timing,
+                "processes": json.dumps(self.processes), "duration": repr(s.duration),
+                "Te": repr(s.te), "samples": str(s.samples), "state_source": s.state_source,
+                "controller": type(s.controller).__name__}
+
+    def _node_args(self) -> list[str]:
+        return ["--ros-args", "--params-file", str(self.config)]
+
+    def _start_nodes(self) -> None:
+        from hydro_controller.node import ControllerNode
+        from hydro_observer.node import ObserverNode
+        from hydro_plant.node import PlantNode
+
+        for name, cls in ((PLANT, PlantNode), (OBSERVER, ObserverNode),
+                          (CONTROLLER, ControllerNode)):
+            overrides = [Parameter(k, value=v) for k, v in self.topology.overrides[name].items()]
+            if self.log_level is not None:
+                set_logger_level(name, getattr(LoggingSeverity, self.log_level.upper()))
+            node = cls(context=self.context, cli_args=self._node_args(),
+                       parameter_overrides=overrides)
+            self.nodes[name] = node
+
+    def _child_env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        env["ROS_DOMAIN_ID"] = str(self.context.get_domain_id())
+        env[PARENT_PID_ENV] = str(os.getpid())
+        log_dir = self.log_dir
+        if log_dir is None:
+            base = os.environ.get("ROS_LOG_DIR") or tempfile.gettempdir()
+            log_dir = Path(base) / f"hydro-run-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self.log_dir = log_dir
+        env["ROS_LOG_DIR"] = str(log_dir)
+        env["PYTHONUNBUFFERED"] = "1"
+        here = [str(Path(m.__file__).resolve().parents[1]) for m in _packages() if m.__file__]
+        env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(
+            here + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]))
+        return env
+
+    def _start_processes(self) -> None:
+        env = self._child_env()
+        assert self.log_dir is not None
+        # The runner's parameters go in a second file, in each node's own section: a
+        # `-p name:=value` is a '/**' value, which a node's section of CONFIG would override.
+        overrides = self.log_dir / "overrides.yaml"
+        dump_params_file(self.topology.overrides, overrides)
+        for name, module in NODE_MODULES.items():
+            cmd = [sys.executable, "-m", module, *self._node_args(), "--params-file",
+                   str(overrides)]
+            if self.log_level is not None:
+                cmd += ["--log-level", self.log_level]
+            log = self.log_dir / f"{name}.log"
+            self._logs[name] = log
+            with log.open("wb") as sink:
+                self.children[name] = subprocess.Popen(
+                    cmd, env=env, stdin=subprocess.DEVNULL, stdout=sink,
+                    stderr=subprocess.STDOUT, start_new_session=True)
+            assert self.recorder is not None
+            self._param_clients[name] = AsyncParameterClient(self.recorder, name)
+
+    # --- graph inspection ------------------------------------------------------------------
+
+    def subscribers_of(self, topic: str) -> list[str]:
+        """Names of the nodes subscribed to ``topic``, as the ROS graph shows them."""
+        assert self.recorder is not None
+        return sorted(i.node_name for i in self.recorder.get_subscriptions_info_by_topic(topic))
+
+    def spin_until(self, condition: Callable[[], bool], timeout_s: float) -> bool:
+        """Spin the executor until ``condition()`` or the timeout; True if it held."""
+        deadline = time.monotonic() + timeout_s
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            self._executor.spin_once(timeout_sec=0.01)
+        return True
+
+    # --- run -------------------------------------------------------------------------------
+
+    def run(self) -> RunResult:
+        """Run to the end of ``duration`` (or a divergence, an error, :meth:`request_stop`);
+        never raises for those: the result says what happened."""
+        self.start()
+        assert self.recorder is not None
+        n = self.scenario.samples
+        result = RunResult(self.config, self.out, self.timing, self.processes, n, 0, 0.0, 0.0,
+                           self.scenario.te, self.scenario.controller.x3_ref,
+                           conditions=list(self.conditions))
+        self._result = result
+        done = self._done
+        if not self.processes:
+            plant_finished: Future = self.nodes[PLANT].finished  # type: ignore[attr-defined]
+            plant_finished.add_done_callback(lambda _: done.done() or done.set_result("plant"))
+        # The checks run on a steady timer: spin_until_future_complete's timeout does not
+        # return while the executor is busy, and a timer is an event like any other.
+        timer = self.recorder.create_timer(TICK_S, self._tick,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        try:
+            while not done.done():
+                self._executor.spin_until_future_complete(done, timeout_sec=SPIN_S)
+                self._tick()
+            if self.stop.requested:
+                result.interrupted = True
+            else:
+                self._drain(result)
+            rec = self.recorder
+            if self.progress is not None and rec.first_at is not None and rec.last_at:
+                self.progress(rec.counts[rec.x3_topic], n, rec.last_at - rec.first_at)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            result.interrupted = True
+        finally:
+            self.recorder.destroy_timer(timer)
+        self._collect(result)
+        return result
+
+    def request_stop(self, signum: int = signal.SIGINT, frame: Any = None) -> None:
+        """Stop the run soon (within TICK_S), keeping what was recorded; safe as a signal
+        handler: ``signal.signal(signal.SIGINT, runner.request_stop)``."""
+        self.stop.request(signum, frame)
+
+    def _tick(self) -> None:
+        """Progress, parameters, errors, the end of the plant, a stop request."""
+        assert self.recorder is not None
+        rec, result, done = self.recorder, self._result, self._done
+        if result is None or done.done():
+            return
+        now = time.monotonic()
+        count = rec.counts[rec.x3_topic]
+        if count != self._last_count:
+            self._last_count, self._last_change = count, now
+        if self.progress is not None and rec.first_at is not None:
+            self.progress(count, self.scenario.samples, now - rec.first_at)
+        self._poll_parameters()
+        if self.stop.requested:
+            done.set_result("stop")
+            return
+        result.error = self._check(rec.first_at is not None, now - self._last_change)
+        if result.error is not None:
+            done.set_result("error")
+        elif self.processes and self._plant_done():
+            done.set_result("plant")
+
+    def _plant_done(self) -> bool:
+        """The plant has sent its final report (or, in processes, exited)."""
+        assert self.recorder is not None
+        if self.processes:
+            return PLANT in self.recorder.finals or self.children[PLANT].poll() is not None
+        return bool(self.nodes[PLANT].finished.done())  # type: ignore[attr-defined]
+
+    def _check(self, started: bool, since_progress: float) -> str | None:
+        """An error that ends the run: a node's ERROR report, a dead child, no progress."""
+        assert self.recorder is not None
+        if self.recorder.errors and not self._plant_done():
+            return self.recorder.errors[0]
+        for name, child in self.children.items():
+            code = child.poll()
+            if code is not None and (name != PLANT or code not in (0, 1)):
+                if code == 2:
+                    self.usage_error = True
+                return f"{name} exited with code {code}: {self._log_tail(name)}"
+        if not started and time.monotonic() - self._t0 > self.start_timeout_s:
+            return f"the graph did not start within {self.start_timeout_s:g} s{self._waiting()}"
+        if started and since_progress > self.stall_timeout_s:
+            return (f"no progress for {self.stall_timeout_s:g} s at sample "
+                    f"{self.recorder.counts[self.recorder.x3_topic]}")
+        return None
+
+    def _waiting(self) -> str:
+        plant = self.nodes.get(PLANT)
+        if plant is None:
+            return ""
+        missing = plant.gate.missing()  # type: ignore[attr-defined]
+        return f"; the plant waits for subscribers on {', '.join(missing)}" if missing else ""
+
+    def _log_tail(self, name: str) -> str:
+        """The last line a child wrote (its one-line error, when it failed at start-up)."""
+        try:
+            lines = self._logs[name].read_text(errors="replace").strip().splitlines()
+        except (KeyError, OSError):
+            return "(no log)"
+        return lines[-1] if lines else "(empty log)"
+
+    def _drain(self, result: RunResult) -> None:
+        """After the plant: wait for the recorder's last samples and each node's final report
+        (and, with processes, each child's parameters). Lockstep loses nothing, so it waits for
+        every sample; realtime (best effort) and a failed run only for the plant's report."""
+        assert self.recorder is not None
+        rec = self.recorder
+        n = self.scenario.samples
+        def complete() -> bool:
+            self._poll_parameters()
+            if self.stop.requested:
+                result.interrupted = True
+                return True
+            if PLANT not in rec.finals:
+                return self.processes and self._plant_done() and self._plant_exit_known()
+            if result.error or rec.errors or self._plant_failed() or self.timing == REALTIME:
+                return True
+            # every sample on the truth, every published measurement answered, all reports
+            # (but the observer's and controller's last sample may have been dropped)
+            published, dropped = self._plant_published()
+            needed = {topics.TRUTH: n, topics.POSITION: published, topics.ESTIMATE: published,
+                      topics.COMMAND: published}
+            nodes = list(NODE_MODULES) if not dropped else [PLANT]
+            return (all(rec.counts[t] >= m for t, m in needed.items() if t in rec.counts)
+                    and all(name in rec.finals for name in nodes)
+                    and all(name in self.parameters for name in NODE_MODULES))
+
+        self.spin_until(complete, DRAIN_S)
+
+    def _plant_exit_known(self) -> bool:
+        """Processes: the plant exited (its final report may have been lost with it)."""
+        return self.children[PLANT].poll() is not None
+
+    def _plant_published(self) -> tuple[int, int]:
+        """(measurements published, samples dropped) from the plant's last report."""
+        assert self.recorder is not None
+        report = self.recorder.last_reports().get(PLANT, {})
+        try:
+            dropped = int(report.get("dropped_samples", 0))
+            return int(report.get("published", self.scenario.samples - dropped)), dropped
+        except ValueError:
+            return self.scenario.samples, 0
+
+    def _plant_failed(self) -> bool:
+        """The plant diverged (in processes: exited with 1)."""
+        if self.processes:
+            return self.children[PLANT].poll() == 1
+        return int(self.nodes[PLANT].diverged_at) >= 0  # type: ignore[attr-defined]
+
+    def _poll_parameters(self) -> None:
+        """Processes: ask each child for its resolved parameters once its services are up, and
+        store them in the bag: list_parameters, get_parameter_types (a declared parameter
+        without a value makes get_parameters answer nothing), get_parameters."""
+        for name, client in self._param_clients.items():
+            if name in self.parameters:
+                continue
+            pending = self._param_requests.get(name)
+            if pending is None:
+                if client.services_are_ready():
+                    self._param_requests[name] = (client.list_parameters(), "list", [])
+                continue
+            future, step, names = pending
+            if not future.done() or future.result() is None:
+                continue
+            response = future.result()
+            if step == "list":
+                names = list(response.result.names)
+                self._param_requests[name] = (client.get_parameter_types(names), "types", names)
+            elif step == "types":
+                names = [n for n, t in zip(names, response.types, strict=True)
+                         if t != Parameter.Type.NOT_SET.value]
+                self._param_requests[name] = (client.get_parameters(names), "values", names)
+            else:
+                values = {k: _plain(parameter_value_to_python(v))
+                          for k, v in zip(names, response.values, strict=True)}
+                self._store_parameters(name, dict(sorted(values.items())))
+
+    def _store_parameters(self, name: str, values: dict[str, Any]) -> None:
+        self.parameters[name] = values
+        if self._writer is not None:
+            self._writer.add_metadata(f"parameters/{name}", _metadata(values))
+
+    def _collect(self, result: RunResult) -> None:
+        assert self.recorder is not None
+        rec = self.recorder
+        te, n = self.scenario.te, self.scenario.samples
+        result.usage_error = self.usage_error
+        result.faults = self.scenario.faults.describe()
+        result.log_dir = self.log_dir if self.processes else None
+        result.reports = rec.last_reports()
+        result.parameters = dict(self.parameters)
+        result.counts = dict(rec.counts)
+        if rec.first_at is not None and rec.last_at is not None:
+            result.setup_s = rec.first_at - self._t0
+            result.wall_s = rec.last_at - rec.first_at
+        try:
+            result.diverged_at = int(result.reports.get(PLANT, {}).get("diverged_at", -1))
+        except ValueError:
+            result.diverged_at = -1
+        if self.processes and self.children[PLANT].poll() == 1 and result.diverged_at < 0:
+            result.diverged_at = 0  # diverged, but its report did not come through
+        result.k, result.x3, result.u = rec.series(n)
+        contiguous = int(np.argmin(np.append(result.k == np.arange(result.k.size), False)))
+        published, dropped = self._plant_published()
+        if self.timing == REALTIME:
+            result.completed = int(result.k.size)
+        elif rec.x3_topic == topics.TRUTH or not dropped:
+            result.completed = contiguous
+        else:  # the positions have gaps where samples were dropped: the plant's count
+            result.completed = min(n, result.counter(PLANT, "sample"))
+        if (result.error is None and not result.interrupted and result.diverged_at < 0
+                and self.timing == LOCKSTEP):
+            if result.completed < n:
+                result.error = f"the recorder got {result.completed} of {n} samples"
+            elif rec.counts[topics.COMMAND] < published:
+                result.error = (f"the recorder got {rec.counts[topics.COMMAND]} commands for "
+                                f"{published} published measurements")
+        if result.k.size >= 2:
+            with np.errstate(all="ignore"):  # a diverged run's currents may overflow u**2
+                result.metrics = run_metrics(result.k * te, result.x3, result.u,
+                                             result.x3_ref, te, result.counter(PLANT, "saturated"))
+        if self._writer is not None:
+            self._writer.add_metadata("hydro_summary", summary_metadata(result))
+
+    # --- stop ------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Stop the children, destroy the nodes, close the bag, shut the context down."""
+        try:
+            self._stop_children()
+        finally:
+            for node in self.nodes.values():
+                node.destroy_node()
+            self.nodes.clear()
+            if self.recorder is not None:
+                self.recorder.destroy_node()
+                self.recorder = None
+            if self._executor is not None:
+                self._executor.shutdown()
+                self._executor = None
+            if self._writer is not None:
+                self._writer.close()
+                self._writer = None
+            if self._owns_context and self._context is not None:
+                rclpy.try_shutdown(context=self._context)
+                self._context = None
+
+    def _stop_children(self) -> None:
+        """SIGINT (the nodes exit 0 and Fast DDS cleans up), then SIGTERM, then SIGKILL."""
+        alive = dict(self.children)
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            alive = {n: c for n, c in alive.items() if c.poll() is None}
+            if not alive:
+                return
+            for child in alive.values():
+                try:
+                    child.send_signal(sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + STOP_S
+            for child in alive.values():
+                try:
+                    child.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+                except KeyboardInterrupt:  # a second Ctrl-C: escalate now, never orphan
+                    break
+
+
+def _packages() -> list[Any]:
+    import hydro_bringup
+    import hydro_controller
+    import hydro_msgs_py
+    import hydro_observer
+    import hydro_plant
+
+    return [hydro_plant, hydro_observer, hydro_controller, hydro_msgs_py, hydro_bringup]
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, (str, bool, int, float)) or value is None:
+        return value
+    return list(value)
+
+
+def _metadata(params: Mapping[str, Any]) -> dict[str, str]:
+    """Parameters as an MCAP metadata record: name -> JSON text of the value."""
+    return {k: json.dumps(v) for k, v in params.items()}
+
+
+def summary_metadata(result: RunResult) -> dict[str, str]:
+    """The run's outcome as an MCAP metadata record."""
+    out = {"completed": str(result.completed), "samples": str(result.samples),
+           "diverged_at": str(result.diverged_at), "interrupted": json.dumps(result.interrupted),
+           "error": result.error or "", "loops_per_s": f"{result.loops_per_s:.6g}",
+           "violated_conditions": json.dumps([c.describe() for c in result.conditions
+                                              if not c.holds])}
+    if result.metrics is not None:
+        out.update({k: repr(v) for k, v in result.metrics.as_dict().items()})
+    for node, report in result.reports.items():
+        out[f"report/{node}"] = json.dumps(report, sort_keys=True)
+    return out
+
+
+def run_graph(
+    config: str | Path,
+    out: str | Path | None = None,
+    *,
+    duration: float | None = None,
+    timing: str | None = None,
+    processes: bool = False,
+    context: Context | None = None,
+    progress: Progress | None = None,
+    **options: Any,
+) -> RunResult:
+    """Run the scenario ``config`` as a ROS 2 graph and record it to ``out`` (see GraphRunner)."""
+    with GraphRunner(config, out, duration=duration, timing=timing, processes=processes,
+                     context=context, progress=progress, **options) as runner:
+        return runner.run()
+
+
+__all__ = ["RECORDER", "GraphRunner", "RunResult", "Topology", "run_graph", "topology"]

@@ -1,0 +1,203 @@
+"""A minimal recorder node 'hydro_recorder': raw subscriptions into a rosbag2/MCAP BagWriter.
+
+Messages are written as the CDR bytes they arrived in (raw=True subscriptions, nothing decoded
+and re-encoded). Log time: in lockstep the message's own sample time (header.stamp, or the
+/clock time), so that a lockstep bag is the same from run to run, as ``ros2 bag record
+--use-sim-time`` would stamp it; in realtime the receive time on the system clock.
+
+For the run's progress and summary the recorder also reads x3 per sample (from the truth, or the
+measured position when there is no truth) and u per sample from the command, straight from the
+CDR bytes (:func:`joint_state_cdr`, no message objects). It keeps the last /diagnostics report
+of every node (not recorded: its 1 Hz wall-clock reports would make lockstep bags differ from
+run to run).
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure, JointState
+
+from hydro_msgs_py import convert, topics
+from hydro_msgs_py.bag import BagWriter
+from hydro_msgs_py.node_params import DIAGNOSTICS, DIAGNOSTICS_QOS, FINAL_KEY, status_values
+from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
+
+NODE_NAME = "hydro_recorder"
+MESSAGE_CLASSES: dict[str, type] = {
+    "sensor_msgs/msg/JointState": JointState,
+    "sensor_msgs/msg/FluidPressure": FluidPressure,
+    "rosgraph_msgs/msg/Clock": Clock,
+}
+_STAMP = struct.Struct("<iI")
+_STAMP_BE = struct.Struct(">iI")
+
+
+class _Cdr:
+    """A cursor over CDR (XCDR1) data: alignment counts from the end of the 4-byte header."""
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+        self.little = bool(data[1])
+        self.pos = 4
+
+    def _align(self, n: int) -> None:
+        self.pos += (-(self.pos - 4)) % n
+
+    def u32(self) -> int:
+        self._align(4)
+        (value,) = struct.unpack_from("<I" if self.little else ">I", self.data, self.pos)
+        self.pos += 4
+        return int(value)
+
+    def string(self) -> str:
+        n = self.u32()
+        text = self.data[self.pos:self.pos + n - 1].decode()
+        self.pos += n
+        return text
+
+    def doubles(self) -> tuple[float, ...]:
+        n = self.u32()
+        if not n:
+            return ()
+        self._align(8)
+        values = struct.unpack_from(("<" if self.little else ">") + "d" * n, self.data, self.pos)
+        self.pos += 8 * n
+        return tuple(values)
+
+
+def joint_state_cdr(
+    cdr: bytes,
+) -> tuple[int, tuple[str, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """(stamp [ns], name, position, velocity, effort) of a CDR sensor_msgs/JointState, read
+    without building a message (a few us, where deserialize_message takes some 20)."""
+    c = _Cdr(cdr)
+    stamp = stamp_ns(cdr)
+    c.pos = 12
+    c.string()  # frame_id
+    names = tuple(c.string() for _ in range(c.u32()))
+    return stamp, names, c.doubles(), c.doubles(), c.doubles()
+
+
+def stamp_ns(cdr: bytes) -> int:
+    """The first builtin_interfaces/Time of a CDR message (header.stamp, Clock.clock) in ns.
+
+    Every recorded type starts with one; bytes 0-3 are the CDR encapsulation header (byte 1:
+    1 = little endian, 0 = big endian).
+    """
+    sec, nanosec = (_STAMP if cdr[1] else _STAMP_BE).unpack_from(cdr, 4)
+    return int(sec) * convert.NS_PER_S + int(nanosec)
+
+
+class Recorder(Node):
+    """Records ``topic_types`` (topic -> type name) into ``writer`` (None: count and track only)."""
+
+    def __init__(
+        self,
+        writer: BagWriter | None,
+        topic_types: Mapping[str, str],
+        timing: str,
+        te: float,
+        *,
+        context: Any = None,
+        node_name: str = NODE_NAME,
+    ) -> None:
+        super().__init__(node_name, context=context, start_parameter_services=False,
+                         automatically_declare_parameters_from_overrides=False)
+        self.writer = writer
+        self.timing = timing
+        self.te_ns = convert.period_ns(te)
+        self.counts: dict[str, int] = dict.fromkeys(topic_types, 0)
+        self.x3_topic = topics.TRUTH if topics.TRUTH in self.counts else topics.POSITION
+        """Where x3 and the progress come from: the truth (every sample), else the position."""
+        self.x3: dict[int, float] = {}
+        self.u: dict[int, float] = {}
+        self.reports: dict[str, DiagnosticStatus] = {}
+        self.finals: set[str] = set()  # nodes that have sent their final report
+        self.errors: list[str] = []
+        self.first_at: float | None = None  # monotonic time of the first sample (x3_topic)
+        self.last_at: float | None = None
+        self.subscriptions_by_topic = {}
+        for topic, type_name in topic_types.items():
+            if writer is not None:
+                writer.add_topic(topic, type_name, [qos_for(topic, timing)])
+            self.subscriptions_by_topic[topic] = self.create_subscription(
+                MESSAGE_CLASSES[type_name], topic, self._callback(topic),
+                recording_qos(topic, timing), raw=True)
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics,
+                                 DIAGNOSTICS_QOS)
+
+    def _callback(self, topic: str) -> Any:
+        sim_time = self.timing == LOCKSTEP
+        counts, writer = self.counts, self.writer
+        x3_topic = self.x3_topic
+        track = {x3_topic: self._track_x3, topics.COMMAND: self._track_command}.get(topic)
+        first = topic == x3_topic  # times the run: on every sample, dropped or not
+
+        def on_message(data: bytes) -> None:  # one argument: EventsExecutor's requirement
+            counts[topic] += 1
+            if writer is not None:
+                log_ns = stamp_ns(data) if sim_time else self.get_clock().now().nanoseconds
+                writer.write(topic, data, log_ns)
+            if track is not None:
+                track(data)
+            if first:
+                now = time.monotonic()
+                if self.first_at is None:
+                    self.first_at = now
+                self.last_at = now
+
+        return on_message
+
+    def _sample(self, stamp: int) -> int | None:
+        k, rest = divmod(stamp, self.te_ns)
+        return None if rest or k < 0 else k
+
+    def _track_x3(self, data: bytes) -> None:
+        stamp, _, position, _, _ = joint_state_cdr(data)
+        k = self._sample(stamp)
+        if k is not None and len(position) >= 1:
+            self.x3[k] = position[0]
+
+    def _track_command(self, data: bytes) -> None:
+        stamp, _, _, _, effort = joint_state_cdr(data)
+        k = self._sample(stamp)
+        if k is not None and len(effort) == 1:
+            self.u[k] = effort[0]
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            name = status.hardware_id or status.name
+            self.reports[name] = status
+            if status_values(status).get(FINAL_KEY) == "true":
+                self.finals.add(name)
+            if status.level == DiagnosticStatus.ERROR and status.message not in self.errors:
+                self.errors.append(f"{status.hardware_id}: {status.message}")
+
+    def last_reports(self) -> dict[str, dict[str, str]]:
+        """Node name -> its last report's values (with 'level' and 'message' added)."""
+        out = {}
+        for name, s in self.reports.items():
+            level = int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else s.level
+            out[name] = {**status_values(s), "level": str(level), "message": s.message}
+        return out
+
+    def series(self, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(k, x3_k, u_k) for the samples k < ``samples`` the recorder has x3 of, in order; u_k
+        is the command of sample k, or the one held over it (the plant's rule: the last
+        command, 0 before the first) where there is none (a dropped or lost sample)."""
+        ks = sorted(k for k in self.x3 if k < samples)
+        u, held = [], 0.0
+        for k in ks:
+            held = self.u.get(k, held)
+            u.append(held)
+        return (np.array(ks, dtype=np.int64),
+                np.array([self.x3[k] for k in ks], dtype=np.float64),
+                np.array(u, dtype=np.float64))

@@ -1,0 +1,251 @@
+"""The observer node 'hydro_observer': the sliding-mode observer (37)-(40) on the graph.
+
+At sample k it needs the measurement y_k and, for k > 0, the command u_{k-1}; then, as
+hydro_bringup.engine.simulate does, state_k = obs.advance(state_{k-1}, u_{k-1}, y_{k-1}, Te)
+and z~_k = obs.estimate(state_k, y_k), published on /hydro/observer/estimate stamped k.
+Messages may arrive in any order across the two topics: they are buffered by stamp.
+
+Lockstep waits for u_{k-1}; realtime uses the latest command it has (zero-order hold, like the
+plant). A sample without a measurement (dropped by the plant's sensor fault in lockstep, lost
+in realtime) is stepped over on the held y and u, as the engine does. A non-finite command is
+counted and the last good one held (as the plant does); a non-finite estimate ends the
+observer's run with an error.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+from typing import Any, cast
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from hydro_msgs_py import convert, topics
+from hydro_msgs_py.node_params import (
+    NONNEGATIVE,
+    POSITIVE,
+    Counters,
+    Diagnostics,
+    LiveParameters,
+    MatchGate,
+    Spec,
+    nonfinite_command_index,
+    run_node_main,
+)
+from hydro_msgs_py.qos import LOCKSTEP, TIMINGS, qos_for
+from hydro_observer.smo import ObserverState, SlidingModeObserver, observer_from_params
+from hydro_plant.model import initial_state
+from hydro_plant.node import DEFAULT_DURATION, common_specs, expected_subscribers_spec
+from hydro_plant.params import Array, ParameterError, require_positive, sample_period
+
+NODE_NAME = "hydro_observer"
+
+_DESCRIPTIONS = {
+    "L1": ("injection gain of z1, eq. (37)", POSITIVE),
+    "L2": ("injection gain of z2, eq. (38)", POSITIVE),
+    "L3": ("injection gain of z3, eq. (39)", POSITIVE),
+    "gate_tolerance": ("step-by-step gating: z1, z2 injections act once |x3 - z3| <= this "
+                       "[m]; 0 = always (docs/errata.md, E9)", NONNEGATIVE),
+    "output_filter_tau": ("low-pass time constant of sign(x3 - z3) in the estimate [s]; "
+                          "0 = raw sign (E10)", "a time constant in [0, 1] s"),
+}
+
+
+def observer_specs() -> list[Spec]:
+    """The observer's parameters: the common ones, its gains and z(0)."""
+    defaults = {f.name: f.default for f in fields(SlidingModeObserver) if f.name != "servo"}
+    specs = [*common_specs()]
+    for name, (description, allowed) in _DESCRIPTIONS.items():
+        high = 1.0 if name == "output_filter_tau" else None
+        specs.append(Spec(name, float(cast(float, defaults[name])), description, allowed,
+                          low=0.0, high=high))
+    specs += [
+        Spec("initial_state", [0.0, 0.0, 0.0], "z(0) = [z1 Pa, z2 m/s, z3 m]",
+             "a list of 3 numbers [z1 Pa, z2 m/s, z3 m]", read_only=True),
+        expected_subscribers_spec("estimate", 1),
+    ]
+    return specs
+
+
+@dataclass(frozen=True)
+class ObserverSetup:
+    observer: SlidingModeObserver
+    z0: Array
+    te: float
+    samples: int
+    timing: str
+
+
+def build_observer(values: Mapping[str, Any]) -> ObserverSetup:
+    """Check the parameters through the cores' constructors (ParameterError: one line)."""
+    te = sample_period(values)
+    duration = float(require_positive("duration", values.get("duration", DEFAULT_DURATION)))
+    timing = values.get("timing", LOCKSTEP)
+    if timing not in TIMINGS:
+        raise ParameterError("timing", timing, f"one of {list(TIMINGS)}")
+    return ObserverSetup(observer_from_params(values), initial_state(values), te,
+                         int(round(duration / te)), timing)
+
+
+class ObserverNode(Node):
+    """Estimates [z~1, z~2, z3] from the measured position and the commanded current."""
+
+    obs: SlidingModeObserver
+
+    def __init__(
+        self,
+        node_name: str = NODE_NAME,
+        *,
+        context: Any = None,
+        cli_args: Sequence[str] | None = None,
+        parameter_overrides: Sequence[Parameter] | None = None,
+        namespace: str | None = None,
+    ) -> None:
+        super().__init__(
+            node_name, context=context, cli_args=list(cli_args) if cli_args else None,
+            namespace=namespace, parameter_overrides=list(parameter_overrides or []),
+            automatically_declare_parameters_from_overrides=False,
+        )
+        try:
+            self._setup()
+        except BaseException:
+            self.destroy_node()
+            raise
+
+    def _live(self, setup: ObserverSetup, changed: list[str]) -> None:
+        self.obs = setup.observer  # gains may change live; the state carries on
+
+    def _setup(self) -> None:
+        self.params = LiveParameters(self, observer_specs(), build_observer, self._live,
+                                     (ParameterError,))
+        setup = self.params.built
+        self.obs = setup.observer
+        self.te, self.samples, self.timing = setup.te, setup.samples, setup.timing
+        self.te_ns = convert.period_ns(self.te)
+        self.state: ObserverState = self.obs.start(setup.z0)
+        self.s = 0  # the sample of the observer state
+        self.estimated = -1  # the last sample estimated
+        # Held over samples without a measurement: the last measured y (before any, the
+        # observer's own z3(0), i.e. no correction) and the command that answered it (0 before).
+        self.y_hold = float(setup.z0[2])
+        self.u_hold = 0.0
+        self.ys: dict[int, float] = {}
+        self.us: dict[int, float] = {}
+        self.u_latest, self.u_latest_k = 0.0, -1
+        self.failed = False
+        self.counters = Counters(self, ("guards", "stale_messages", "bad_messages",
+                                        "rejected_commands", "skipped_samples"))
+        t = self.timing
+        self.pub_estimate = self.create_publisher(JointState, topics.ESTIMATE,
+                                                  qos_for(topics.ESTIMATE, t))
+        self.create_subscription(JointState, topics.POSITION, self._on_position,
+                                 qos_for(topics.POSITION, t))
+        self.create_subscription(JointState, topics.COMMAND, self._on_command,
+                                 qos_for(topics.COMMAND, t))
+        self.diagnostics = Diagnostics(self, self._report)
+        self.gate = MatchGate(
+            self, [(self.pub_estimate, self.params.values["expected_subscribers.estimate"])])
+
+    def _report(self) -> dict[str, Any]:
+        return {"sample": self.estimated + 1, "samples": self.samples, **self.counters.counts}
+
+    # --- inputs ----------------------------------------------------------------------------
+
+    def _on_position(self, msg: JointState) -> None:
+        try:
+            k, y, _ = convert.read_position(msg, self.te_ns)
+        except convert.MessageError as exc:
+            self.counters.add("bad_messages", warn=f"ignoring a bad position message: {exc}")
+            return
+        if k < self.s or k <= self.estimated:
+            self.counters.add("stale_messages", warn=f"ignoring a position for sample {k}, "
+                              f"already past it (sample {self.s})")
+            return
+        self.ys[k] = y
+        self._run()
+
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            k, u = convert.read_command(msg, self.te_ns)
+        except convert.MessageError as exc:
+            bad_k = nonfinite_command_index(msg, self.te_ns)
+            if bad_k is None:
+                self.counters.add("bad_messages", warn=f"ignoring a bad command message: {exc}")
+                return
+            self.counters.add("rejected_commands", warn=f"a non-finite command for sample "
+                              f"{bad_k}; holding the last good command (as the plant does)")
+            k, u = bad_k, self.u_hold
+        if k >= self.u_latest_k:
+            self.u_latest, self.u_latest_k = u, k
+        if self.timing == LOCKSTEP:
+            if k < self.s:
+                self.counters.add("stale_messages", warn=f"ignoring a command for sample {k}, "
+                                  f"already past it (sample {self.s})")
+                return
+            self.us[k] = u
+        self._run()
+
+    # --- the estimate ----------------------------------------------------------------------
+
+    def _run(self) -> None:
+        """Estimate and advance as far as the inputs allow (engine.simulate's order).
+
+        State s goes to s + 1 with advance(state_s, u, y): for a measured sample, y_s and (in
+        lockstep, waited for) its command u_s; for a sample that will not come, the held y and
+        u of the last measured one. In lockstep a measurement k > s means sample s was dropped
+        (the plant publishes in order, reliably); in realtime it was lost or late.
+        """
+        if self.failed:
+            return
+        lockstep = self.timing == LOCKSTEP
+        while True:
+            s = self.s
+            fresh = s in self.ys
+            if fresh and self.estimated < s:
+                y = self.ys[s]
+                zhat = self.obs.estimate(self.state, y)
+                if not np.all(np.isfinite(zhat)):
+                    self._fail(s, zhat)
+                    return
+                self.gate.publish(self.pub_estimate, convert.estimate_msg(s, self.te_ns, zhat))
+                self.y_hold, self.estimated = y, s
+                if s + 1 == self.samples:
+                    self.diagnostics.message = f"finished: {self.samples} samples"
+                    self.diagnostics.publish(final=True)
+            later = any(j > s for j in self.ys)
+            if lockstep and fresh:
+                if s not in self.us:
+                    return
+                self.u_hold = self.us.pop(s)
+            elif not later:
+                return
+            elif not lockstep:
+                self.u_hold = self.u_latest
+            if not fresh:
+                self.counters.add("skipped_samples", warn=f"no measurement for sample {s} "
+                                  "(dropped or lost); stepping over it on the held y and u")
+            self.ys.pop(s, None)
+            self.state, guarded = self.obs.advance(self.state, self.u_hold, self.y_hold,
+                                                   self.te)
+            self.counters.add("guards", int(np.sum(guarded)),
+                              warn="the observer's square-root guard acted")
+            self.s = s + 1
+
+    def _fail(self, k: int, zhat: Array) -> None:
+        self.failed = True
+        text = f"the estimate is not finite at sample {k}: {list(map(float, zhat))}; stopped"
+        self.get_logger().error(text)
+        self.diagnostics.fail(text)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``hydro_observer_node [--ros-args --params-file CONFIG -p name:=value ...]``."""
+    return run_node_main(NODE_NAME, ObserverNode, args, (ParameterError,))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,426 @@
+"""The plant node 'hydro_plant': owns simulated time, measures, and integrates under the command.
+
+Lockstep (default; DESIGN.md, Time): publish sample k (position y_k, pressure x1 if enabled,
+truth x_k, /clock t_k), then integrate [t_k, t_k + Te] only once the command stamped k has
+arrived, exactly as hydro_bringup.engine.simulate does (plant.saturate, then plant.step).
+Commands for other samples are counted and ignored; a non-finite command is counted, never
+integrated, and the last good one is held. Faults (hydro_plant.faults, parameters faults.*) act
+as in the engine: the position and pressure published for sample k go through the sensor
+chain; a dropped sample is not published (truth and /clock are), nobody answers it, and the
+plant integrates it at once under the held command (the last one received, 0 before the
+first); the coil fault acts on the current after the saturation. After ``duration``
+(round(duration/Te) samples) the node stops publishing and completes ``finished``. A
+non-finite state ends the run with an error (the engine's diverged_at), never a NaN on a topic.
+
+Realtime: a steady-clock timer at period Te steps the plant with the latest command it has
+(zero-order hold), counting missing (no command for the sample in time) and late (arrived after
+its sample) commands and overruns (a tick more than one period behind its schedule).
+
+No physics here: the cores do it (hydro_plant.model); the messages come from hydro_msgs_py.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+from typing import Any, cast
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import FluidPressure, JointState
+
+from hydro_msgs_py import convert, topics
+from hydro_msgs_py.node_params import (
+    NONNEGATIVE,
+    POSITIVE,
+    Counters,
+    Diagnostics,
+    LiveParameters,
+    MatchGate,
+    Spec,
+    nonfinite_command_index,
+    run_node_main,
+)
+from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS, qos_for
+from hydro_plant.disturbance import DISTURBANCE_KINDS
+from hydro_plant.faults import (
+    MAX_DELAY_SAMPLES,
+    ActuatorChain,
+    FaultConfig,
+    SensorChain,
+    faults_from_params,
+)
+from hydro_plant.model import Plant, initial_state, plant_from_params
+from hydro_plant.params import Array, ParameterError, ServoParams, require_positive, sample_period
+
+NODE_NAME = "hydro_plant"
+DEFAULT_TE = 2e-5  # hydro_plant.params.sample_period's default
+DEFAULT_DURATION = 0.5  # hydro_bringup.engine.Scenario's default
+
+
+def common_specs() -> list[Spec]:
+    """The parameters every node takes (the '/**' section): Te, duration, timing, model.*."""
+    specs = [
+        Spec("Te", DEFAULT_TE, "control/sample period T_e [s] (20 us in the paper)",
+             POSITIVE, read_only=True, low=0.0),
+        Spec("duration", DEFAULT_DURATION, "run length in simulated time [s]",
+             POSITIVE, read_only=True, low=0.0),
+        Spec("timing", LOCKSTEP, "lockstep: the plant waits for each command (deterministic); "
+             "realtime: the plant steps on the wall clock", read_only=True, choices=TIMINGS),
+    ]
+    for f in fields(ServoParams):
+        specs.append(Spec(f"model.{f.name}", float(cast(float, f.default)),
+                          f"nominal model parameter {f.name} of eqs. (1)-(3), SI units",
+                          POSITIVE, read_only=True, low=0.0))
+    return specs
+
+
+def expected_subscribers_spec(short: str, default: int) -> Spec:
+    """How many matched subscriptions a publisher waits for before its first message."""
+    return Spec(f"expected_subscribers.{short}", default,
+                f"hold the first message on this node's {short} topic until this many "
+                "subscriptions are matched (lockstep needs every consumer matched before "
+                "sample 0; the graph runner sets it, a recorder included; the default is the "
+                "standard graph's consumers)", "an integer in [0, 1000]",
+                read_only=True, low=0, high=1000)
+
+
+def plant_specs() -> list[Spec]:
+    """The plant's parameters: the common ones, the true plant and what it publishes."""
+    return [
+        *common_specs(),
+        Spec("dk_l", 25000.0, "stiffness uncertainty added to model.kl [N/m] (true plant only)",
+             "a finite number > -model.kl"),
+        Spec("disturbance.kind", "constant", "velocity perturbation d(t) of eq. (3)",
+             choices=DISTURBANCE_KINDS),
+        Spec("disturbance.value", 0.1, "constant/step level of d [m/s]", "a finite number"),
+        Spec("disturbance.t_step", 0.0, "step time of d [s]", NONNEGATIVE, low=0.0),
+        Spec("disturbance.amplitude", 0.1, "sine amplitude of d [m/s]", "a finite number"),
+        Spec("disturbance.frequency", 1.0, "sine frequency of d [Hz]", NONNEGATIVE, low=0.0),
+        Spec("disturbance.offset", 0.0, "sine offset of d [m/s]", "a finite number"),
+        Spec("disturbance.times", Parameter.Type.DOUBLE_ARRAY,
+             "piecewise d: switching times [s], increasing", "an increasing list of numbers"),
+        Spec("disturbance.values", Parameter.Type.DOUBLE_ARRAY,
+             "piecewise d: levels [m/s], one per time", "a list of numbers"),
+        Spec("substeps", 1, "RK4 steps per control period", "an integer in [1, 1000]",
+             read_only=True, low=1, high=1000),
+        Spec("u_max", 0.0, "valve current saturation [A]; 0 = none (the paper has none)",
+             NONNEGATIVE, low=0.0),
+        Spec("initial_state", [0.0, 0.0, 0.0], "x(0) = [x1 Pa, x2 m/s, x3 m]",
+             "a list of 3 numbers [x1 Pa, x2 m/s, x3 m]", read_only=True),
+        Spec("publish_pressure", False, "publish x1 on /hydro/plant/pressure_difference",
+             read_only=True),
+        Spec("publish_truth", True, "publish the ground truth on /hydro/plant/truth "
+             "(for recording; a real rig has no such topic)", read_only=True),
+        Spec("ideal_state_sensor", False, "measure the whole state: velocity x2 on the position "
+             "topic and x1 on the pressure topic (for full-state feedback)", read_only=True),
+        *fault_specs(),
+        expected_subscribers_spec("position", 2),  # the observer and the controller
+        expected_subscribers_spec("pressure_difference", 0),
+        expected_subscribers_spec("truth", 0),
+        expected_subscribers_spec("clock", 0),
+    ]
+
+
+_FAULTS = {
+    "seed": ("seed of the fault random streams", "an integer in [0, 2^63)", 0, 2**63 - 1),
+    "bias": ("constant offset added to the measured position [m]", "a finite number",
+             None, None),
+    "noise_std": ("std of the Gaussian position noise [m]", NONNEGATIVE, 0.0, None),
+    "quantization": ("encoder resolution q [m]; 0 = off", NONNEGATIVE, 0.0, None),
+    "delay_samples": ("measurement delay [samples]", f"an integer in [0, {MAX_DELAY_SAMPLES}]",
+                      0, MAX_DELAY_SAMPLES),
+    "drop_probability": ("probability that a sample is not published", "a probability in "
+                         "[0, 1]", 0.0, 1.0),
+    "coil_open_at": ("time from which the valve current is 0 [s]; < 0 = never",
+                     "a finite number", None, None),
+    "pressure_noise_std": ("std of the Gaussian pressure-difference noise [Pa]", NONNEGATIVE,
+                           0.0, None),
+}
+
+
+def fault_specs() -> list[Spec]:
+    """faults.* (hydro_plant.faults; defaults: every fault off). Read-only: the sensor chain
+    carries state (delay line, random streams) from sample 0 on."""
+    defaults = {f.name: f.default for f in fields(FaultConfig)}
+    return [Spec(f"faults.{name}", defaults[name], f"fault: {description}", allowed,
+                 read_only=True, low=low, high=high)
+            for name, (description, allowed, low, high) in _FAULTS.items()]
+
+
+@dataclass(frozen=True)
+class PlantSetup:
+    """The core objects and run settings built (and checked) from the plant's parameters."""
+
+    plant: Plant
+    x0: Array
+    te: float
+    samples: int
+    timing: str
+    faults: FaultConfig
+
+
+def build_plant(values: Mapping[str, Any]) -> PlantSetup:
+    """Check the parameters through the cores' constructors (ParameterError: one line)."""
+    te = sample_period(values)
+    duration = float(require_positive("duration", values.get("duration", DEFAULT_DURATION)))
+    timing = values.get("timing", LOCKSTEP)
+    if timing not in TIMINGS:
+        raise ParameterError("timing", timing, f"one of {list(TIMINGS)}")
+    return PlantSetup(plant_from_params(values), initial_state(values), te,
+                      int(round(duration / te)), timing, faults_from_params(values))
+
+
+class PlantNode(Node):
+    """The simulated servo-cylinder (see the module docstring)."""
+
+    plant: Plant
+    x: Array
+
+    def __init__(
+        self,
+        node_name: str = NODE_NAME,
+        *,
+        context: Any = None,
+        cli_args: Sequence[str] | None = None,
+        parameter_overrides: Sequence[Parameter] | None = None,
+        namespace: str | None = None,
+    ) -> None:
+        super().__init__(
+            node_name, context=context, cli_args=list(cli_args) if cli_args else None,
+            namespace=namespace, parameter_overrides=list(parameter_overrides or []),
+            automatically_declare_parameters_from_overrides=False,
+        )
+        try:
+            self._setup()
+        except BaseException:
+            self.destroy_node()
+            raise
+
+    def _live_plant(self, setup: PlantSetup, changed: list[str]) -> None:
+        self.plant = setup.plant  # dk_l, disturbance.*, u_max may change live
+
+    def _setup(self) -> None:
+        self.params = LiveParameters(self, plant_specs(), build_plant, self._live_plant,
+                                     (ParameterError,))
+        setup = self.params.built
+        values = self.params.values
+        self.plant = setup.plant
+        self.te, self.samples, self.timing = setup.te, setup.samples, setup.timing
+        self.te_ns = convert.period_ns(self.te)
+        self.x = np.array(setup.x0, dtype=np.float64)
+        faults = setup.faults
+        self.sensors = SensorChain(faults) if faults.sensor_active else None
+        self.coil = ActuatorChain(faults) if faults.actuator_active else None
+        self.fresh = True  # whether sample k was published (not dropped by the sensor)
+        self.k = 0  # the sample published last, awaiting its command
+        self.u_hold = 0.0  # last good command (held when one is rejected; realtime ZOH)
+        self.u_hold_k = -1
+        self.diverged_at = -1
+        self.exit_code = 0
+        self.finished: Future = Future()
+        self.started = False
+        self.counters = Counters(self, (
+            "guards", "saturated", "stale_commands", "rejected_commands", "bad_messages",
+            "late_commands", "missing_commands", "overruns", "dropped_samples",
+        ))
+        ideal = bool(values["ideal_state_sensor"])
+        self._velocity = ideal
+        t = self.timing
+        self.pub_position = self.create_publisher(JointState, topics.POSITION,
+                                                  qos_for(topics.POSITION, t))
+        self.pub_pressure: Any = None
+        if values["publish_pressure"] or ideal:
+            self.pub_pressure = self.create_publisher(
+                FluidPressure, topics.PRESSURE_DIFFERENCE, qos_for(topics.PRESSURE_DIFFERENCE, t))
+        self.pub_truth: Any = None
+        if values["publish_truth"]:
+            self.pub_truth = self.create_publisher(JointState, topics.TRUTH,
+                                                   qos_for(topics.TRUTH, t))
+        self.pub_clock: Any = None
+        if t == LOCKSTEP:
+            self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK,
+                                                   qos_for(topics.CLOCK, t))
+        self.create_subscription(JointState, topics.COMMAND, self._on_command,
+                                 qos_for(topics.COMMAND, t))
+        self.diagnostics = Diagnostics(self, self._report)
+        wanted = [(self.pub_position, values["expected_subscribers.position"]),
+                  (self.pub_pressure, values["expected_subscribers.pressure_difference"]),
+                  (self.pub_truth, values["expected_subscribers.truth"]),
+                  (self.pub_clock, values["expected_subscribers.clock"])]
+        self.gate = MatchGate(self, [(p, n) for p, n in wanted if p is not None], self._start)
+        self._timer: Any = None
+        self._wall_start = 0.0
+        self.get_logger().info(
+            f"{t}: {self.samples} samples of Te = {self.te:g} s, {faults.describe()}; waiting "
+            "for subscribers: " + (", ".join(self.gate.missing()) or "none"))
+
+    # --- the run ---------------------------------------------------------------------------
+
+    def _report(self) -> dict[str, Any]:
+        published = self.k + (self.started and self.k < self.samples) \
+            - self.counters.counts["dropped_samples"]
+        return {"sample": self.k, "samples": self.samples, "diverged_at": self.diverged_at,
+                "timing": self.timing, "published": published, **self.counters.counts}
+
+    def _start(self) -> None:
+        self.started = True
+        self._wall_start = time.monotonic()
+        if not self._publish_sample(0) and self.timing == LOCKSTEP:
+            self._advance(self.u_hold)
+        if self.timing == REALTIME and not self.finished.done():
+            self._timer = self.create_timer(self.te, self._on_tick,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _publish_sample(self, k: int) -> bool:
+        """Truth x_k, t_k and (unless the sensor drops it) the measurement y_k; the only place
+        the plant publishes. Returns whether the measurement went out."""
+        self.k = k
+        x1, x2, x3 = (float(v) for v in self.x)
+        te_ns = self.te_ns
+        stamp = convert.clock_msg(k, te_ns)
+        self.diagnostics.stamp = stamp.clock
+        if self.pub_truth is not None:
+            self.pub_truth.publish(convert.truth_msg(k, te_ns, self.x, float(self.plant.servo.S)))
+        if self.pub_clock is not None:
+            self.pub_clock.publish(stamp)
+        y, pressure = x3, x1
+        if self.sensors is not None:
+            m = self.sensors.measure(k, x3, x1)
+            if m is None:
+                self.counters.add("dropped_samples", warn="the sensor dropped a sample (fault "
+                                  "injection); the plant holds the last command over it")
+                self.fresh = False
+                return False
+            y, pressure = m.position, m.pressure
+        self.fresh = True
+        if self.pub_pressure is not None:
+            self.pub_pressure.publish(convert.pressure_msg(k, te_ns, pressure))
+        self.pub_position.publish(
+            convert.position_msg(k, te_ns, y, x2 if self._velocity else None))
+        return True
+
+    def _advance(self, u: float) -> None:
+        """Integrate [t_k, t_k + Te] under u (saturated, then the coil), as engine.simulate;
+        then sample k+1. A dropped sample k+1 is integrated at once under the held command."""
+        while True:
+            k = self.k
+            u_applied, saturated = self.plant.saturate(u)
+            if self.coil is not None:
+                u_applied, _ = self.coil.apply(k * self.te, u_applied)
+            with np.errstate(all="ignore"):  # divergence is detected below, not warned
+                x, guards = self.plant.step(self.x, u_applied, k * self.te, self.te)
+            self.counters.add("guards", int(guards), warn="the valve square-root guard acted")
+            self.counters.add("saturated", int(saturated), warn="the valve current saturated")
+            if not np.all(np.isfinite(x)):
+                self._diverged(k + 1, x)
+                return
+            self.x = x
+            if k + 1 >= self.samples:
+                self.k = k + 1
+                self._finish()
+                return
+            if self._publish_sample(k + 1) or self.timing == REALTIME:
+                return
+            u = self.u_hold  # nobody answers a dropped sample: hold the last command
+
+    def _diverged(self, k: int, x: Array) -> None:
+        self.diverged_at = k
+        text = (f"the plant state is not finite at sample {k} (t = {k * self.te:.6g} s): "
+                f"x = {list(map(float, x))}; the run stops (diverged_at = {k})")
+        self.get_logger().error(text)
+        self.exit_code = 1
+        self._stop()
+        self.diagnostics.fail(text)
+        if not self.finished.done():
+            self.finished.set_result(k)
+
+    def _stop(self) -> None:
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+
+    def _finish(self) -> None:
+        self._stop()
+        self.diagnostics.message = f"finished: {self.samples} samples"
+        self.diagnostics.publish(final=True)
+        self.get_logger().info(
+            f"finished after {self.samples} samples, x = {list(map(float, self.x))}")
+        if not self.finished.done():
+            self.finished.set_result(self.samples)
+
+    def _on_command(self, msg: JointState) -> None:
+        if self.finished.done():
+            return
+        try:
+            k, u = convert.read_command(msg, self.te_ns)
+        except convert.MessageError as exc:
+            bad_k = nonfinite_command_index(msg, self.te_ns)
+            if bad_k is None:
+                self.counters.add("bad_messages", warn=f"ignoring a bad command: {exc}")
+                return
+            self.counters.add("rejected_commands",
+                              warn=f"rejected a non-finite command for sample {bad_k}; "
+                              "holding the last good command", error=True)
+            k, u = bad_k, self.u_hold
+        if self.timing == REALTIME:
+            self._realtime_command(k, u)
+            return
+        if not self.started or k != self.k:
+            self.counters.add("stale_commands",
+                              warn=f"ignoring a command for sample {k} while waiting for "
+                              f"sample {self.k}")
+            return
+        self.u_hold = u
+        self._advance(u)
+
+    # --- realtime --------------------------------------------------------------------------
+
+    def _realtime_command(self, k: int, u: float) -> None:
+        if k < self.k:
+            self.counters.add("late_commands", warn=f"a command for sample {k} arrived after "
+                              f"that sample (now {self.k}); applied from now on")
+        if k >= self.u_hold_k:
+            self.u_hold, self.u_hold_k = u, k
+
+    def _on_tick(self) -> None:
+        if self.finished.done():
+            return
+        behind = time.monotonic() - self._wall_start - (self.k + 1) * self.te
+        if behind > self.te:
+            self.counters.add("overruns", warn=f"the plant is {behind:.3g} s behind the wall "
+                              "clock (this machine cannot run the loop in real time)")
+        if self.u_hold_k != self.k and self.fresh:
+            self.counters.add("missing_commands", warn=f"no command for sample {self.k} in time; "
+                              "holding the latest")
+        self._advance(self.u_hold)
+
+    def flush(self, timeout_s: float = 1.0) -> None:
+        """Before the process exits: give the subscribers up to ``timeout_s`` to acknowledge
+        what was published (the last samples and the final report)."""
+        from rclpy.duration import Duration
+
+        deadline = time.monotonic() + timeout_s
+        self.diagnostics.publish(final=True)
+        for pub in (self.pub_truth, self.pub_position, self.pub_pressure, self.diagnostics.pub):
+            left = deadline - time.monotonic()
+            if pub is not None and left > 0 and pub.get_subscription_count() > 0:
+                pub.wait_for_all_acked(Duration(seconds=left))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``hydro_plant_node [--ros-args --params-file CONFIG -p name:=value ...]``.
+
+    Exits 0 when the run finished, 1 when the plant diverged, 2 for a bad parameter.
+    """
+    return run_node_main(NODE_NAME, PlantNode, args, (ParameterError,))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
