@@ -166,7 +166,9 @@ def simulate(
     counts: dict[str, Any] = {name: np.zeros(batch_shape, dtype=np.int64)
                               for name in ("p", "o", "c", "s")}
     diverged_at = np.full(batch_shape, -1, dtype=np.int64)
-    y: Any = x[..., 2]
+    # Until a first measurement arrives the observer holds its own z3(0) (no correction) and
+    # the controller commands 0: what the nodes do when sample 0 is dropped.
+    y: Any = x[..., 2] if sensors is None else float(scenario.z0[2])
     pressure: Any = x[..., 0]
     u: Any = np.zeros(batch_shape)
     z_hat = obs.estimate(ostate, y)
