@@ -17,6 +17,8 @@
     (0.1 s) left peers unmatched until the next periodic announcement in most runs.
   - leaseAnnouncement: periodic announcements every 1 s instead of 3 s, so that a missed initial
     exchange costs at most about a second.
+  - leaseDuration: 4 s instead of 20 s, so that a killed process's endpoints leave discovery
+    within 4 s instead of counting as matched peers of the next run for 20 s.
   Measured with scripts/dds_discovery_check.py (two processes, rclpy.init() to publisher
   matched, 30 runs each): median 201 ms, max 217 ms with this profile; median 232 ms, max 287 ms
   with Fast DDS's defaults.  Matching time is mostly node and endpoint creation, not announcements.
@@ -53,6 +55,9 @@
                 <nanosec>25000000</nanosec>
               </period>
             </initialAnnouncements>
+            <leaseDuration>
+              <sec>4</sec>
+            </leaseDuration>
             <leaseAnnouncement>
               <sec>1</sec>
             </leaseAnnouncement>

@@ -64,6 +64,30 @@ def ros_domain_id(ros_test_env: RosTestEnv) -> int:
 
 
 @pytest.fixture
+def own_domain_context(
+    ros_test_env: RosTestEnv, monkeypatch: pytest.MonkeyPatch
+) -> Iterator[Context]:
+    """A context on a domain of this test alone (its child processes inherit it).
+
+    Multi-process tests use it: a participant that an earlier test killed stays in discovery
+    until its lease expires, and its stale subscriptions would count as matched ones.
+    """
+    import rclpy
+    from rclpy.context import Context
+
+    domain = free_domain_id((ros_test_env.domain_id + os.getpid() + id(monkeypatch)) % 100 + 1)
+    if domain == ros_test_env.domain_id:
+        domain = free_domain_id(domain % 100 + 1)
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
+
+
+@pytest.fixture
 def ros_context(ros_test_env: RosTestEnv) -> Iterator[Context]:
     """An isolated rclpy context on this run's domain; shut down after the test."""
     import rclpy

@@ -50,6 +50,7 @@ PLUGINS: dict[str, str] = {
     "replay": "hydro_bringup.replay",
     "report": "hydro_bringup.report",
     "figures": "hydro_bringup.figures",
+    "bench": "hydro_bringup.bench",
 }
 """Subcommand -> the module that registers it when imported."""
 

@@ -140,12 +140,14 @@ def test_no_observer_or_controller_subscribes_to_the_truth(name: str, ros_contex
         assert graph.run().ok
 
 
-def test_three_processes_are_the_engine_bit_for_bit(tmp_path: Path, ros_context: Any) -> None:
+def test_three_processes_are_the_engine_bit_for_bit(
+    tmp_path: Path, own_domain_context: Any
+) -> None:
     """Plant, observer and controller as three OS processes: the same samples, bit for bit."""
     config, duration = CONFIG / "fig7.yaml", 0.004
     scenario = Scenario.from_file(config, duration)
     with GraphRunner(config, tmp_path / "bag", duration=duration, processes=True,
-                     context=ros_context, log_dir=tmp_path / "log") as graph:
+                     context=own_domain_context, log_dir=tmp_path / "log") as graph:
         result = graph.run()
         assert graph.subscribers_of(topics.TRUTH) == [RECORDER]
         pids = [c.pid for c in graph.children.values()]
