@@ -1,0 +1,175 @@
+"""`hydro bench`: the speed figures of the rig, measured in one run on one machine.
+
+Prints a table and writes JSON: lockstep loops per wall second in one process and in three
+(recording on), the recorder's throughput and the bag's bytes per simulated second, realtime
+mode across processes (the highest sample rate held with under 0.1 % late or missing commands),
+and the direct engine (one run, a batch, a plain loop), with each ROS figure as a ratio to the
+engine measured in the same run. Timings on a shared 2-core machine are noisy: compare figures
+of one run with each other, not across runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from hydro_bringup.bench_engine import bench_engine
+from hydro_bringup.cli import EXIT_FAILED, EXIT_OK, subcommand
+from hydro_bringup.graph import RunResult, run_graph
+from hydro_msgs_py.bag import read_messages
+
+LATE_LIMIT = 0.001  # "held": under 0.1 % of the samples late or missing
+REALTIME_PERIODS_S = (1e-2, 5e-3, 2e-3, 1e-3, 5e-4)
+# Realtime runs measure the transport, not the control: the paper's gains are tuned for
+# Te = 20 us and diverge at 1-5 ms, so these runs use the full-state tanh law (no observer to
+# blow up) with the valve saturated at its rating, which keeps the plant bounded at any rate.
+REALTIME_CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig5.yaml"
+REALTIME_PARAMS = {"u_max": 0.01}
+PLANT = "hydro_plant"
+
+
+@dataclasses.dataclass(frozen=True)
+class GraphFigures:
+    """One lockstep graph run."""
+
+    processes: bool
+    samples: int
+    loops_per_s: float
+    recorded_messages: int
+    recorder_messages_per_s: float
+    bag_bytes_per_sim_s: float
+
+
+@dataclasses.dataclass(frozen=True)
+class RealtimeFigures:
+    """One realtime run at a given sample period."""
+
+    rate_hz: float
+    samples: int
+    late_or_missing: int
+    late_fraction: float
+    plant_overruns: int  # samples the plant itself started behind its wall-clock schedule
+    held: bool
+
+
+def _bag_size(bag: Path) -> int:
+    return sum(f.stat().st_size for f in bag.glob("*.mcap"))
+
+
+def _graph(config: Path, out: Path, duration: float, processes: bool) -> GraphFigures:
+    result = run_graph(config, out, duration=duration, processes=processes)
+    _require(result)
+    messages = sum(1 for _ in read_messages(out))
+    return GraphFigures(
+        processes=processes,
+        samples=result.completed,
+        loops_per_s=result.loops_per_s,
+        recorded_messages=messages,
+        recorder_messages_per_s=messages / result.wall_s,
+        bag_bytes_per_sim_s=_bag_size(out) / (result.completed * result.te),
+    )
+
+
+def _require(result: RunResult) -> None:
+    if not result.ok:
+        raise RuntimeError(f"benchmark run failed: {result.error}")
+
+
+def _realtime(out: Path, period: float, duration: float) -> RealtimeFigures:
+    result = run_graph(REALTIME_CONFIG, out, duration=duration, timing="realtime",
+                       processes=True, params={**REALTIME_PARAMS, "Te": period})
+    if result.error is not None or result.diverged_at >= 0:
+        raise RuntimeError(f"benchmark run failed: {result.error}")
+    # The plant steps on the wall clock whether or not answers come; the samples the recorder
+    # missed (best-effort QoS in realtime) are not the plant's: count from its own report.
+    samples = result.counter(PLANT, "published")
+    if samples == 0:
+        raise RuntimeError(f"no final report from the plant at {1.0 / period:.0f} Hz")
+    bad = sum(result.counter(PLANT, name) for name in ("late_commands", "missing_commands"))
+    fraction = bad / samples
+    return RealtimeFigures(1.0 / period, samples, bad, fraction,
+                           result.counter(PLANT, "overruns"), fraction < LATE_LIMIT)
+
+
+def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
+              realtime_duration: float) -> dict[str, Any]:
+    """Every figure, as one JSON-able dict."""
+    engine = bench_engine(config, runs=batch_runs, duration=0.5, single_duration=duration)
+    one = _graph(config, work / "one", duration, processes=False)
+    three = _graph(config, work / "three", duration, processes=True)
+    realtime = [_realtime(work / f"rt{i}", period, realtime_duration)
+                for i, period in enumerate(REALTIME_PERIODS_S)]
+    held = [r.rate_hz for r in realtime if r.held]
+    return {
+        "config": str(config),
+        "engine": dataclasses.asdict(engine),
+        "lockstep_one_process": dataclasses.asdict(one),
+        "lockstep_three_processes": dataclasses.asdict(three),
+        "ratio_to_engine": {
+            "one_process": one.loops_per_s / engine.single_samples_per_s,
+            "three_processes": three.loops_per_s / engine.single_samples_per_s,
+        },
+        "realtime_three_processes": [dataclasses.asdict(r) for r in realtime],
+        "realtime_highest_rate_held_hz": max(held) if held else 0.0,
+    }
+
+
+def format_table(figures: dict[str, Any]) -> str:
+    """The figures for people, one line each."""
+    e, one, three = (figures["engine"], figures["lockstep_one_process"],
+                     figures["lockstep_three_processes"])
+    ratio = figures["ratio_to_engine"]
+    lines = [
+        f"hydro bench: {figures['config']}",
+        f"  engine, one run          {e['single_samples_per_s']:10.0f} samples/s "
+        f"({e['single_sim_s_per_s']:.3f} sim-s/s)",
+        f"  engine, batch {e['batch_runs']} x {e['batch_duration_s']} s  "
+        f"{e['batch_wall_s']:8.2f} s wall ({e['batch_sim_s_per_s']:.1f} sim-s/s)",
+        f"  plain loop of runs       {e['loop_sim_s_per_s']:10.3f} sim-s/s "
+        f"(batch of {e['batch_runs']} would take {e['loop_wall_s_extrapolated']:.0f} s)",
+        f"  lockstep, one process    {one['loops_per_s']:10.0f} loops/s "
+        f"({ratio['one_process']:.3f} x engine), recording on",
+        f"  lockstep, 3 processes    {three['loops_per_s']:10.0f} loops/s "
+        f"({ratio['three_processes']:.3f} x engine), recording on",
+        f"  recorder                 {one['recorder_messages_per_s']:10.0f} msg/s, no loss "
+        f"({one['recorded_messages']} messages), {one['bag_bytes_per_sim_s'] / 1e6:.2f} MB "
+        "per simulated s",
+    ]
+    for r in figures["realtime_three_processes"]:
+        lines.append(f"  realtime {r['rate_hz']:7.0f} Hz, 3 proc. "
+                     f"{r['late_fraction'] * 100:9.3f} % late or missing, {r['plant_overruns']} plant overruns "
+                     f"({'held' if r['held'] else 'not held'})")
+    lines.append(f"  realtime: highest rate held {figures['realtime_highest_rate_held_hz']:.0f} Hz")
+    return "\n".join(lines)
+
+
+def _arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", type=Path, default=Path("config/fig7.yaml"))
+    parser.add_argument("--duration", type=float, default=0.1,
+                        help="simulated seconds of each lockstep run (default 0.1)")
+    parser.add_argument("--batch-runs", type=int, default=1000)
+    parser.add_argument("--realtime-duration", type=float, default=2.0,
+                        help="wall seconds of each realtime run (default 2)")
+    parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
+
+
+@subcommand("bench", "measure the rig's speed (table and JSON)", _arguments)
+def bench(args: argparse.Namespace) -> int:
+    with tempfile.TemporaryDirectory(prefix="hydro-bench-") as work:
+        try:
+            figures = run_bench(args.config, Path(work), args.duration, args.batch_runs,
+                                args.realtime_duration)
+        except RuntimeError as exc:
+            print(f"hydro bench: {exc}", file=sys.stderr)
+            return EXIT_FAILED
+    print(format_table(figures))
+    text = json.dumps(figures, indent=2)
+    if args.json is not None:
+        args.json.write_text(text + "\n")
+    print(text)
+    return EXIT_OK
