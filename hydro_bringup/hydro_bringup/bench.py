@@ -142,7 +142,8 @@ def format_table(figures: dict[str, Any]) -> str:
     ]
     for r in figures["realtime_three_processes"]:
         lines.append(f"  realtime {r['rate_hz']:7.0f} Hz, 3 proc. "
-                     f"{r['late_fraction'] * 100:9.3f} % late or missing, {r['plant_overruns']} plant overruns "
+                     f"{r['late_fraction'] * 100:9.3f} % late or missing, "
+                     f"{r['plant_overruns']} plant overruns "
                      f"({'held' if r['held'] else 'not held'})")
     lines.append(f"  realtime: highest rate held {figures['realtime_highest_rate_held_hz']:.0f} Hz")
     return "\n".join(lines)
