@@ -24,7 +24,7 @@ from hydro_bringup.graph import RunResult, run_graph
 from hydro_msgs_py.bag import read_messages
 
 LATE_LIMIT = 0.001  # "held": under 0.1 % of the samples late or missing
-REALTIME_PERIODS_S = (1e-2, 5e-3, 2e-3, 1e-3, 5e-4)
+REALTIME_PERIODS_S = (5e-3, 2e-3, 1e-3, 5e-4, 2e-4)  # the observer's Euler step diverges at 10 ms
 # Realtime runs measure the transport, not the control: the paper's gains are tuned for
 # Te = 20 us and diverge at 1-5 ms, so these runs use the full-state tanh law (no observer to
 # blow up) with the valve saturated at its rating, which keeps the plant bounded at any rate.
