@@ -15,6 +15,7 @@ import dataclasses
 import json
 import sys
 import tempfile
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +42,7 @@ class GraphFigures:
     samples: int
     loops_per_s: float
     recorded_messages: int
+    lossless: bool  # every recorded topic holds one message per sample
     recorder_messages_per_s: float
     bag_bytes_per_sim_s: float
 
@@ -64,12 +66,14 @@ def _bag_size(bag: Path) -> int:
 def _graph(config: Path, out: Path, duration: float, processes: bool) -> GraphFigures:
     result = run_graph(config, out, duration=duration, processes=processes)
     _require(result)
-    messages = sum(1 for _ in read_messages(out))
+    per_topic = Counter(m.topic for m in read_messages(out))
+    messages = sum(per_topic.values())
     return GraphFigures(
         processes=processes,
         samples=result.completed,
         loops_per_s=result.loops_per_s,
         recorded_messages=messages,
+        lossless=all(n == result.completed for n in per_topic.values()),
         recorder_messages_per_s=messages / result.wall_s,
         bag_bytes_per_sim_s=_bag_size(out) / (result.completed * result.te),
     )
@@ -136,8 +140,8 @@ def format_table(figures: dict[str, Any]) -> str:
         f"({ratio['one_process']:.3f} x engine), recording on",
         f"  lockstep, 3 processes    {three['loops_per_s']:10.0f} loops/s "
         f"({ratio['three_processes']:.3f} x engine), recording on",
-        f"  recorder                 {one['recorder_messages_per_s']:10.0f} msg/s, no loss "
-        f"({one['recorded_messages']} messages), {one['bag_bytes_per_sim_s'] / 1e6:.2f} MB "
+        f"  recorder                 {one['recorder_messages_per_s']:10.0f} msg/s, "
+        f"{'no loss' if one['lossless'] else 'LOST MESSAGES'} ({one['recorded_messages']} messages), {one['bag_bytes_per_sim_s'] / 1e6:.2f} MB "
         "per simulated s",
     ]
     for r in figures["realtime_three_processes"]:
