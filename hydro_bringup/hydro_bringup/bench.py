@@ -141,8 +141,9 @@ def format_table(figures: dict[str, Any]) -> str:
         f"  lockstep, 3 processes    {three['loops_per_s']:10.0f} loops/s "
         f"({ratio['three_processes']:.3f} x engine), recording on",
         f"  recorder                 {one['recorder_messages_per_s']:10.0f} msg/s, "
-        f"{'no loss' if one['lossless'] else 'LOST MESSAGES'} ({one['recorded_messages']} messages), {one['bag_bytes_per_sim_s'] / 1e6:.2f} MB "
-        "per simulated s",
+        f"{'no loss' if one['lossless'] else 'LOST MESSAGES'} "
+        f"({one['recorded_messages']} messages), "
+        f"{one['bag_bytes_per_sim_s'] / 1e6:.2f} MB per simulated s",
     ]
     for r in figures["realtime_three_processes"]:
         lines.append(f"  realtime {r['rate_hz']:7.0f} Hz, 3 proc. "
