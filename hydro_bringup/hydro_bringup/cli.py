@@ -25,6 +25,7 @@ import importlib
 import math
 import signal
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -171,7 +172,11 @@ def format_summary(result: Any) -> str:
 
 
 def _run_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("config", type=Path, help="scenario parameter file (config/*.yaml)")
+    parser.add_argument("config", type=Path, nargs="?", default=None,
+                        help="scenario parameter file (config/*.yaml)")
+    parser.add_argument("--from-bag", type=Path, default=None, metavar="BAG",
+                        help="run again what BAG recorded: its nodes' parameters, duration, "
+                        "timing and process layout (options given here override them)")
     parser.add_argument("--out", type=Path, default=None,
                         help="bag directory to create (default: bags/<config>-<time>)")
     parser.add_argument("--duration", type=float, default=None,
@@ -224,6 +229,20 @@ def run(args: argparse.Namespace) -> int:
     from hydro_msgs_py.scenario import ScenarioError
     from hydro_plant.params import ParameterError
 
+    if (args.config is None) == (args.from_bag is None):
+        return usage_error("run: give either CONFIG or --from-bag BAG")
+    if args.from_bag is not None:
+        from hydro_bringup.rerun import rerun_config
+
+        try:
+            recorded = rerun_config(args.from_bag, Path(tempfile.mkdtemp(prefix="hydro-rerun-"))
+                                    / f"{args.from_bag.name}.yaml")
+        except BagError as exc:
+            return usage_error(str(exc))
+        args.config = recorded.config
+        args.duration = recorded.duration if args.duration is None else args.duration
+        args.mode = recorded.timing if args.mode is None else args.mode
+        args.processes = args.processes or recorded.processes
     out = args.out if args.out is not None else default_bag(args.config)
     try:
         params = dict(parse_param(p) for p in args.param)

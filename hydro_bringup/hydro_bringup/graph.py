@@ -284,7 +284,7 @@ class GraphRunner:
         return {"config": str(self.config), "timing": self.timing,
                 "processes": json.dumps(self.processes), "duration": repr(s.duration),
                 "Te": repr(s.te), "samples": str(s.samples), "state_source": s.state_source,
-                "controller": type(s.controller).__name__}
+                "controller": type(s.controller).__name__, **provenance()}
 
     def _node_args(self) -> list[str]:
         return ["--ros-args", "--params-file", str(self.config)]
@@ -629,6 +629,28 @@ class GraphRunner:
                     pass
                 except KeyboardInterrupt:  # a second Ctrl-C: escalate now, never orphan
                     break
+
+
+def provenance() -> dict[str, str]:
+    """What made the run, for the bag: git revision of this checkout, Python and key packages."""
+    from importlib import metadata
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        revision = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty",
+                                   "--abbrev=40"], capture_output=True, text=True,
+                                  timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        revision = ""
+    versions = {}
+    for dist in ("ros-jazzy-rclpy", "numpy", "mcap", "hydro_plant", "hydro_controller",
+                 "hydro_observer", "hydro_msgs_py", "hydro_bringup"):
+        try:
+            versions[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            versions[dist] = "not installed"
+    return {"git_revision": revision or "unknown", "python": sys.version.split()[0],
+            "packages": json.dumps(versions)}
 
 
 def _packages() -> list[Any]:

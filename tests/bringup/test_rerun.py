@@ -1,0 +1,45 @@
+"""A bag alone is enough to run it again: `hydro run --from-bag` gives the same decoded content."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hydro_bringup.engine import Scenario
+from hydro_bringup.rerun import rerun_config
+from hydro_msgs_py.bag import BagError, read_messages
+
+ROOT = Path(__file__).resolve().parents[2]
+RECORDED = ROOT / "tests" / "bringup" / "fixtures" / "graph_fig7"  # hydro run config/fig7.yaml
+
+
+def test_the_bag_gives_back_the_scenario(tmp_path: Path) -> None:
+    run = rerun_config(RECORDED, tmp_path / "again.yaml")
+    again = Scenario.from_file(run.config)
+    original = Scenario.from_file(ROOT / "config" / "fig7.yaml", duration=run.duration)
+    assert (again.plant, again.observer, again.controller) == \
+        (original.plant, original.observer, original.controller)
+    assert (again.x0 == original.x0).all() and (again.z0 == original.z0).all()
+    assert (run.timing, run.processes, again.samples) == ("lockstep", False, 200)
+
+
+def test_rerun_from_bag_is_deterministic(tmp_path: Path) -> None:
+    out = tmp_path / "again"
+    done = subprocess.run([sys.executable, "-m", "hydro_bringup.cli", "run", "--from-bag",
+                           str(RECORDED), "--out", str(out), "--quiet"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+
+    def content(bag: Path) -> list[tuple[str, int, str]]:
+        return sorted((m.topic, m.log_time_ns, str(m.message)) for m in read_messages(bag))
+
+    assert content(out) == content(RECORDED)
+
+
+def test_a_bag_without_parameters_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(BagError, match="no recorded parameters"):
+        rerun_config(ROOT / "tests" / "bringup" / "fixtures" / "fig2_full_state",
+                     tmp_path / "x.yaml")
