@@ -25,7 +25,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
-from hydro_msgs_py import convert, topics
+from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.node_params import DIAGNOSTICS, DIAGNOSTICS_QOS, FINAL_KEY, status_values
 from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
@@ -117,6 +117,8 @@ class Recorder(Node):
         self.counts: dict[str, int] = dict.fromkeys(topic_types, 0)
         self.x3_topic = topics.TRUTH if topics.TRUTH in self.counts else topics.POSITION
         """Where x3 and the progress come from: the truth (every sample), else the position."""
+        self._x3_layouts = ((cdr.TRUTH,) if self.x3_topic == topics.TRUTH
+                            else (cdr.POSITION, cdr.POSITION_VELOCITY))
         self.x3: dict[int, float] = {}
         self.u: dict[int, float] = {}
         self.reports: dict[str, DiagnosticStatus] = {}
@@ -161,12 +163,21 @@ class Recorder(Node):
         return None if rest or k < 0 else k
 
     def _track_x3(self, data: bytes) -> None:
+        for layout in self._x3_layouts:  # the graph's own layouts: a few us less per sample
+            got = layout.decode(data, self.te_ns)
+            if got is not None:
+                self.x3[got[0]] = got[1][0]
+                return
         stamp, _, position, _, _ = joint_state_cdr(data)
         k = self._sample(stamp)
         if k is not None and len(position) >= 1:
             self.x3[k] = position[0]
 
     def _track_command(self, data: bytes) -> None:
+        got = cdr.COMMAND.decode(data, self.te_ns)
+        if got is not None:
+            self.u[got[0]] = got[1][0]
+            return
         stamp, _, _, _, effort = joint_state_cdr(data)
         k = self._sample(stamp)
         if k is not None and len(effort) == 1:

@@ -22,6 +22,7 @@ from typing import Any, cast
 import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_controller.conditions import check_conditions
@@ -35,7 +36,7 @@ from hydro_controller.laws import (
     SecondOrderSMC,
     make_controller,
 )
-from hydro_msgs_py import convert, topics
+from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.node_params import (
     NONNEGATIVE,
     POSITIVE,
@@ -168,11 +169,13 @@ class ControllerNode(Node):
         t = self.timing
         self.pub_command = self.create_publisher(JointState, topics.COMMAND,
                                                  qos_for(topics.COMMAND, t))
-        self.create_subscription(JointState, topics.POSITION, self._on_position,
-                                 qos_for(topics.POSITION, t))
+        # raw: the CDR bytes are read directly (hydro_msgs_py.cdr), anything unusual goes
+        # through deserialize_message and the contract's readers
+        self.create_subscription(JointState, topics.POSITION, self._on_position_cdr,
+                                 qos_for(topics.POSITION, t), raw=True)
         if self.state_source == "observer":
-            self.create_subscription(JointState, topics.ESTIMATE, self._on_estimate,
-                                     qos_for(topics.ESTIMATE, t))
+            self.create_subscription(JointState, topics.ESTIMATE, self._on_estimate_cdr,
+                                     qos_for(topics.ESTIMATE, t), raw=True)
         else:
             self.create_subscription(FluidPressure, topics.PRESSURE_DIFFERENCE,
                                      self._on_pressure, qos_for(topics.PRESSURE_DIFFERENCE, t))
@@ -206,12 +209,30 @@ class ControllerNode(Node):
             return False
         return True
 
+    def _on_position_cdr(self, data: bytes) -> None:
+        got = cdr.read_position(data, self.te_ns)
+        if got is None:
+            self._on_position(deserialize_message(data, JointState))
+        else:
+            self._position(*got)
+
+    def _on_estimate_cdr(self, data: bytes) -> None:
+        got = cdr.read_estimate(data, self.te_ns)
+        if got is None:
+            self._on_estimate(deserialize_message(data, JointState))
+        elif self._keep(got[0], "estimate"):
+            self.first[got[0]] = np.array(got[1], dtype=np.float64)
+            self._answer(got[0])
+
     def _on_position(self, msg: JointState) -> None:
         try:
             k, x3, x2 = convert.read_position(msg, self.te_ns)
         except convert.MessageError as exc:
             self.counters.add("bad_messages", warn=f"ignoring a bad position message: {exc}")
             return
+        self._position(k, x3, x2)
+
+    def _position(self, k: int, x3: float, x2: float | None) -> None:
         if self.state_source == "full_state" and x2 is None:
             self.counters.add("bad_messages", warn="full_state feedback needs the velocity on "
                               f"{topics.POSITION} (plant parameter ideal_state_sensor: true)",
@@ -259,7 +280,7 @@ class ControllerNode(Node):
         if not np.isfinite(u):
             self.counters.add("nonfinite_commands", warn=f"the law gave u = {u} at sample {k} "
                               "(the plant rejects it and holds its last command)", error=True)
-        self.gate.publish(self.pub_command, convert.command_msg(k, self.te_ns, u))
+        self.gate.publish(self.pub_command, cdr.command_cdr(k, self.te_ns, u))
         self.answered = max(self.answered, k)
         if self.timing == REALTIME:
             for buffer in (self.first, self.second):

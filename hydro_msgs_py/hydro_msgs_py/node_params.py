@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from typing import Any, Final, Generic, TypeVar, cast
 
 import rclpy
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -348,7 +349,7 @@ class Diagnostics:
         self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.level = DiagnosticStatus.OK
         self.message = "running"
-        self.stamp: Any = None
+        self.stamp: Any = None  # a builtin_interfaces/Time or (sec, nanosec)
         node.create_timer(
             DIAGNOSTICS_PERIOD_S, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
@@ -363,7 +364,9 @@ class Diagnostics:
             + [KeyValue(key=FINAL_KEY, value="true" if final else "false")],
         )
         array = DiagnosticArray(status=[status])
-        if self.stamp is not None:
+        if isinstance(self.stamp, tuple):  # (sec, nanosec), as the plant keeps it per sample
+            array.header.stamp = Time(sec=self.stamp[0], nanosec=self.stamp[1])
+        elif self.stamp is not None:
             array.header.stamp = self.stamp
         self.pub.publish(array)
 

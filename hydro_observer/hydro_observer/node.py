@@ -22,9 +22,10 @@ from typing import Any, cast
 import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
-from hydro_msgs_py import convert, topics
+from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.node_params import (
     NONNEGATIVE,
     POSITIVE,
@@ -142,10 +143,12 @@ class ObserverNode(Node):
         t = self.timing
         self.pub_estimate = self.create_publisher(JointState, topics.ESTIMATE,
                                                   qos_for(topics.ESTIMATE, t))
-        self.create_subscription(JointState, topics.POSITION, self._on_position,
-                                 qos_for(topics.POSITION, t))
-        self.create_subscription(JointState, topics.COMMAND, self._on_command,
-                                 qos_for(topics.COMMAND, t))
+        # raw: the CDR bytes are read directly (hydro_msgs_py.cdr), anything unusual goes
+        # through deserialize_message and the contract's readers
+        self.create_subscription(JointState, topics.POSITION, self._on_position_cdr,
+                                 qos_for(topics.POSITION, t), raw=True)
+        self.create_subscription(JointState, topics.COMMAND, self._on_command_cdr,
+                                 qos_for(topics.COMMAND, t), raw=True)
         self.diagnostics = Diagnostics(self, self._report)
         self.gate = MatchGate(
             self, [(self.pub_estimate, self.params.values["expected_subscribers.estimate"])])
@@ -155,12 +158,29 @@ class ObserverNode(Node):
 
     # --- inputs ----------------------------------------------------------------------------
 
+    def _on_position_cdr(self, data: bytes) -> None:
+        got = cdr.read_position(data, self.te_ns)
+        if got is None:
+            self._on_position(deserialize_message(data, JointState))
+        else:
+            self._position(got[0], got[1])
+
+    def _on_command_cdr(self, data: bytes) -> None:
+        got = cdr.read_command(data, self.te_ns)
+        if got is None:
+            self._on_command(deserialize_message(data, JointState))
+        else:
+            self._command(*got)
+
     def _on_position(self, msg: JointState) -> None:
         try:
             k, y, _ = convert.read_position(msg, self.te_ns)
         except convert.MessageError as exc:
             self.counters.add("bad_messages", warn=f"ignoring a bad position message: {exc}")
             return
+        self._position(k, y)
+
+    def _position(self, k: int, y: float) -> None:
         if k < self.s or k <= self.estimated:
             self.counters.add("stale_messages", warn=f"ignoring a position for sample {k}, "
                               f"already past it (sample {self.s})")
@@ -179,6 +199,9 @@ class ObserverNode(Node):
             self.counters.add("rejected_commands", warn=f"a non-finite command for sample "
                               f"{bad_k}; holding the last good command (as the plant does)")
             k, u = bad_k, self.u_hold
+        self._command(k, u)
+
+    def _command(self, k: int, u: float) -> None:
         if k >= self.u_latest_k:
             self.u_latest, self.u_latest_k = u, k
         if self.timing == LOCKSTEP:
@@ -211,7 +234,8 @@ class ObserverNode(Node):
                 if not np.all(np.isfinite(zhat)):
                     self._fail(s, zhat)
                     return
-                self.gate.publish(self.pub_estimate, convert.estimate_msg(s, self.te_ns, zhat))
+                z1, z2, z3 = (float(v) for v in np.asarray(zhat, dtype=np.float64).reshape(3))
+                self.gate.publish(self.pub_estimate, cdr.estimate_cdr(s, self.te_ns, z1, z2, z3))
                 self.y_hold, self.estimated = y, s
                 if s + 1 == self.samples:
                     self.diagnostics.message = f"finished: {self.samples} samples"

@@ -31,11 +31,12 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import FluidPressure, JointState
 
-from hydro_msgs_py import convert, topics
+from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.node_params import (
     NONNEGATIVE,
     POSITIVE,
@@ -205,6 +206,7 @@ class PlantNode(Node):
 
     def _live_plant(self, setup: PlantSetup, changed: list[str]) -> None:
         self.plant = setup.plant  # dk_l, disturbance.*, u_max may change live
+        self._S = float(self.plant.servo.S)
 
     def _setup(self) -> None:
         self.params = LiveParameters(self, plant_specs(), build_plant, self._live_plant,
@@ -212,6 +214,7 @@ class PlantNode(Node):
         setup = self.params.built
         values = self.params.values
         self.plant = setup.plant
+        self._S = float(self.plant.servo.S)  # for the truth's effort S*x1
         self.te, self.samples, self.timing = setup.te, setup.samples, setup.timing
         self.te_ns = convert.period_ns(self.te)
         self.x = np.array(setup.x0, dtype=np.float64)
@@ -247,8 +250,10 @@ class PlantNode(Node):
         if t == LOCKSTEP:
             self.pub_clock = self.create_publisher(ClockMsg, topics.CLOCK,
                                                    qos_for(topics.CLOCK, t))
-        self.create_subscription(JointState, topics.COMMAND, self._on_command,
-                                 qos_for(topics.COMMAND, t))
+        # raw: the command's CDR bytes are read directly (hydro_msgs_py.cdr), anything
+        # unusual goes through deserialize_message and the contract's reader
+        self.create_subscription(JointState, topics.COMMAND, self._on_command_cdr,
+                                 qos_for(topics.COMMAND, t), raw=True)
         self.diagnostics = Diagnostics(self, self._report)
         wanted = [(self.pub_position, values["expected_subscribers.position"]),
                   (self.pub_pressure, values["expected_subscribers.pressure_difference"]),
@@ -284,12 +289,12 @@ class PlantNode(Node):
         self.k = k
         x1, x2, x3 = (float(v) for v in self.x)
         te_ns = self.te_ns
-        stamp = convert.clock_msg(k, te_ns)
-        self.diagnostics.stamp = stamp.clock
+        sec, nanosec = cdr.stamp(k, te_ns)
+        self.diagnostics.stamp = (sec, nanosec)
         if self.pub_truth is not None:
-            self.pub_truth.publish(convert.truth_msg(k, te_ns, self.x, float(self.plant.servo.S)))
+            self.pub_truth.publish(cdr.truth_cdr(k, te_ns, x1, x2, x3, self._S))
         if self.pub_clock is not None:
-            self.pub_clock.publish(stamp)
+            self.pub_clock.publish(cdr.clock_cdr(sec, nanosec))
         y, pressure = x3, x1
         if self.sensors is not None:
             m = self.sensors.measure(k, x3, x1)
@@ -303,7 +308,7 @@ class PlantNode(Node):
         if self.pub_pressure is not None:
             self.pub_pressure.publish(convert.pressure_msg(k, te_ns, pressure))
         self.pub_position.publish(
-            convert.position_msg(k, te_ns, y, x2 if self._velocity else None))
+            cdr.position_cdr(k, te_ns, float(y), x2 if self._velocity else None))
         return True
 
     def _advance(self, u: float) -> None:
@@ -355,6 +360,15 @@ class PlantNode(Node):
         if not self.finished.done():
             self.finished.set_result(self.samples)
 
+    def _on_command_cdr(self, data: bytes) -> None:
+        if self.finished.done():
+            return
+        got = cdr.read_command(data, self.te_ns)
+        if got is None:
+            self._on_command(deserialize_message(data, JointState))
+        else:
+            self._command(*got)
+
     def _on_command(self, msg: JointState) -> None:
         if self.finished.done():
             return
@@ -369,6 +383,9 @@ class PlantNode(Node):
                               warn=f"rejected a non-finite command for sample {bad_k}; "
                               "holding the last good command", error=True)
             k, u = bad_k, self.u_hold
+        self._command(k, u)
+
+    def _command(self, k: int, u: float) -> None:
         if self.timing == REALTIME:
             self._realtime_command(k, u)
             return

@@ -1,0 +1,224 @@
+"""Hand-rolled CDR (XCDR1, little endian) for the control path's JointState messages.
+
+The lockstep loop in one process spends most of its time building, serializing and
+deserializing ``sensor_msgs/JointState`` objects (docs/performance-profile.md). Everything in
+our messages but the stamp and the doubles is constant for a given (frame_id, names, lengths),
+so a :class:`Layout` precomputes the bytes once and then
+
+- :meth:`Layout.encode` packs (stamp, doubles) into the CDR bytes a publisher sends as is
+  (``Publisher.publish(bytes)``; padding is zero, so the bytes are deterministic);
+- :meth:`Layout.decode` reads (k, doubles) from received CDR bytes (a ``raw=True``
+  subscription) if, and only if, the bytes have exactly this layout, a valid sample stamp and
+  finite values; otherwise it returns None and the caller falls back to
+  ``deserialize_message`` and the contract's readers (hydro_msgs_py.convert), so that every
+  unusual message is still judged (and counted) by the one reader that defines the contract.
+
+The values are the same float64 bits either way.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Sequence
+from typing import Any
+
+from hydro_msgs_py.convert import (
+    COMMAND_NAMES,
+    ESTIMATE_NAMES,
+    INT32_MAX,
+    NS_PER_S,
+    POSITION_NAMES,
+    TRUTH_NAMES,
+)
+from hydro_msgs_py.topics import CYLINDER_FRAME, VALVE_FRAME
+
+_HEADER = b"\x00\x01\x00\x00"  # CDR_LE encapsulation, options 0
+
+
+class Layout:
+    """The CDR layout of a JointState with fixed frame_id, names and array lengths."""
+
+    def __init__(self, frame_id: str, names: Sequence[str], lengths: tuple[int, int, int]
+                 ) -> None:
+        self.frame_id, self.names, self.lengths = frame_id, tuple(names), lengths
+        buf = bytearray(_HEADER)
+        buf += b"\x00" * 8  # stamp: sec int32, nanosec uint32 at offset 4
+        fixed: list[tuple[int, int]] = [(0, 4)]  # constant, non-padding byte ranges
+        doubles: list[int] = []  # offsets of the doubles, in order
+
+        def align(n: int) -> None:
+            buf.extend(b"\x00" * ((-(len(buf) - 4)) % n))
+
+        def u32(value: int) -> None:
+            align(4)
+            start = len(buf)
+            buf.extend(struct.pack("<I", value))
+            fixed.append((start, len(buf)))
+
+        def string(text: str) -> None:
+            raw = text.encode() + b"\x00"
+            u32(len(raw))
+            start = len(buf)
+            buf.extend(raw)
+            fixed.append((start, len(buf)))
+
+        string(frame_id)
+        u32(len(self.names))
+        for name in self.names:
+            string(name)
+        for n in lengths:
+            u32(n)
+            if n:
+                align(8)
+                for _ in range(n):
+                    doubles.append(len(buf))
+                    buf.extend(b"\x00" * 8)
+        self.size = len(buf)
+        self.template = bytes(buf)
+        # merge contiguous constant ranges (after the stamp) into few slice comparisons
+        merged: list[list[int]] = []
+        for a, b in sorted(fixed):
+            if merged and merged[-1][1] == a:
+                merged[-1][1] = b
+            else:
+                merged.append([a, b])
+        self.checks = tuple((a, b, self.template[a:b]) for a, b in merged)
+        # one struct for encode (constant chunks as 's') and one for decode (skipped as 'x')
+        enc: list[str] = ["<"]
+        dec: list[str] = ["<"]
+        plan: list[bytes | None] = []
+        pos = 0
+        points = [(4, "iI", 8)] + [(o, "d", 8) for o in doubles]
+        for offset, code, width in points:
+            if offset > pos:
+                enc.append(f"{offset - pos}s")
+                dec.append(f"{offset - pos}x")
+                plan.append(self.template[pos:offset])
+            enc.append(code)
+            dec.append(code)
+            plan += [None] * len(code)
+            pos = offset + width
+        if self.size > pos:
+            enc.append(f"{self.size - pos}s")
+            dec.append(f"{self.size - pos}x")
+            plan.append(self.template[pos:self.size])
+        self._enc = struct.Struct("".join(enc))
+        self._dec = struct.Struct("".join(dec))
+        self._plan = plan
+        slots = [i for i, item in enumerate(plan) if item is None]
+        self._stamp_slots = (slots[0], slots[1])
+        self._double_slots = tuple(slots[2:])
+        self.count = len(doubles)
+
+    def encode(self, k: int, te_ns: int, values: Sequence[float]) -> bytes:
+        """CDR bytes of the message stamped t_k = k*te_ns with ``values`` (position, then
+        velocity, then effort). Raises ValueError as convert's builders do."""
+        if k < 0:
+            raise ValueError(f"sample index k must be >= 0; got {k}")
+        sec, nanosec = divmod(k * te_ns, NS_PER_S)
+        if sec > INT32_MAX:
+            raise ValueError(f"sample {k} at Te = {te_ns} ns is past the int32 range of "
+                             "stamp.sec")
+        if len(values) != self.count:
+            raise ValueError(f"{self.count} values expected, got {len(values)}")
+        args: list[Any] = list(self._plan)
+        i, j = self._stamp_slots
+        args[i], args[j] = sec, nanosec
+        for slot, v in zip(self._double_slots, values, strict=True):
+            args[slot] = float(v)
+        return self._enc.pack(*args)
+
+    def decode(self, data: bytes, te_ns: int) -> tuple[int, tuple[float, ...]] | None:
+        """(k, values) of CDR bytes of exactly this layout, a sample stamp and finite values;
+        None for anything else (the caller then uses the contract's reader)."""
+        if len(data) < self.size:
+            return None
+        for a, b, expected in self.checks:
+            if data[a:b] != expected:
+                return None
+        sec, nanosec, *values = self._dec.unpack_from(data)
+        if sec < 0 or nanosec >= NS_PER_S:
+            return None
+        k, rest = divmod(sec * NS_PER_S + nanosec, te_ns)
+        if rest:
+            return None
+        for v in values:
+            if not math.isfinite(v):
+                return None
+        return k, tuple(values)
+
+
+
+# --- the graph's messages (the layouts convert's builders produce) --------------------------
+
+POSITION = Layout(CYLINDER_FRAME, POSITION_NAMES, (1, 0, 0))
+POSITION_VELOCITY = Layout(CYLINDER_FRAME, POSITION_NAMES, (1, 1, 0))
+TRUTH = Layout(CYLINDER_FRAME, TRUTH_NAMES, (1, 1, 1))
+ESTIMATE = Layout(CYLINDER_FRAME, ESTIMATE_NAMES, (2, 2, 0))
+COMMAND = Layout(VALVE_FRAME, COMMAND_NAMES, (0, 0, 1))
+_CLOCK = struct.Struct("<4siI")
+
+
+def position_cdr(k: int, te_ns: int, x3: float, x2: float | None = None) -> bytes:
+    """convert.position_msg as CDR bytes."""
+    if x2 is None:
+        return POSITION.encode(k, te_ns, (x3,))
+    return POSITION_VELOCITY.encode(k, te_ns, (x3, x2))
+
+
+def truth_cdr(k: int, te_ns: int, x1: float, x2: float, x3: float, S: float) -> bytes:
+    """convert.truth_msg as CDR bytes: position x3, velocity x2, effort S*x1."""
+    return TRUTH.encode(k, te_ns, (x3, x2, S * x1))
+
+
+def estimate_cdr(k: int, te_ns: int, z1: float, z2: float, z3: float) -> bytes:
+    """convert.estimate_msg as CDR bytes: position [z3, z1], velocity [z2, 0.0]."""
+    return ESTIMATE.encode(k, te_ns, (z3, z1, z2, 0.0))
+
+
+def command_cdr(k: int, te_ns: int, u: float) -> bytes:
+    """convert.command_msg as CDR bytes."""
+    return COMMAND.encode(k, te_ns, (u,))
+
+
+def clock_cdr(sec: int, nanosec: int) -> bytes:
+    """rosgraph_msgs/Clock as CDR bytes."""
+    return _CLOCK.pack(_HEADER, sec, nanosec)
+
+
+def read_position(data: bytes, te_ns: int) -> tuple[int, float, float | None] | None:
+    """convert.read_position of CDR bytes of our layouts; None: use the contract's reader."""
+    got = POSITION.decode(data, te_ns)
+    if got is not None:
+        return got[0], got[1][0], None
+    got = POSITION_VELOCITY.decode(data, te_ns)
+    if got is not None:
+        return got[0], got[1][0], got[1][1]
+    return None
+
+
+def read_command(data: bytes, te_ns: int) -> tuple[int, float] | None:
+    """convert.read_command of CDR bytes of our layout; None: use the contract's reader."""
+    got = COMMAND.decode(data, te_ns)
+    return None if got is None else (got[0], got[1][0])
+
+
+def read_estimate(data: bytes, te_ns: int) -> tuple[int, tuple[float, float, float]] | None:
+    """convert.read_estimate's (k, (z1, z2, z3)) of CDR bytes of our layout (velocity[1] any
+    finite value, as the reader accepts); None: use the contract's reader."""
+    got = ESTIMATE.decode(data, te_ns)
+    if got is None:
+        return None
+    z3, z1, z2, _ = got[1]
+    return got[0], (z1, z2, z3)
+
+
+def stamp(k: int, te_ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of t_k = k*te_ns, checked as convert's builders check it."""
+    if k < 0:
+        raise ValueError(f"sample index k must be >= 0; got {k}")
+    sec, nanosec = divmod(k * te_ns, NS_PER_S)
+    if sec > INT32_MAX:
+        raise ValueError(f"sample {k} at Te = {te_ns} ns is past the int32 range of stamp.sec")
+    return sec, nanosec
