@@ -22,6 +22,7 @@ from typing import Any
 from hydro_bringup.bench_engine import bench_engine
 from hydro_bringup.cli import EXIT_FAILED, EXIT_OK, subcommand
 from hydro_bringup.graph import RunResult, run_graph
+from hydro_msgs_py import topics
 from hydro_msgs_py.bag import read_messages
 
 LATE_LIMIT = 0.001  # "held": under 0.1 % of the samples late or missing
@@ -42,7 +43,7 @@ class GraphFigures:
     samples: int
     loops_per_s: float
     recorded_messages: int
-    lossless: bool  # every recorded topic holds one message per sample
+    lossless: bool  # every recorded rig topic holds one message per sample
     recorder_messages_per_s: float
     bag_bytes_per_sim_s: float
 
@@ -66,7 +67,7 @@ def _bag_size(bag: Path) -> int:
 def _graph(config: Path, out: Path, duration: float, processes: bool) -> GraphFigures:
     result = run_graph(config, out, duration=duration, processes=processes)
     _require(result)
-    per_topic = Counter(m.topic for m in read_messages(out))
+    per_topic = Counter(m.topic for m in read_messages(out, topics=topics.ALL_TOPICS))
     messages = sum(per_topic.values())
     return GraphFigures(
         processes=processes,

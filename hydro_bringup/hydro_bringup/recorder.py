@@ -8,8 +8,13 @@ and re-encoded). Log time: in lockstep the message's own sample time (header.sta
 For the run's progress and summary the recorder also reads x3 per sample (from the truth, or the
 measured position when there is no truth) and u per sample from the command, straight from the
 CDR bytes (:func:`joint_state_cdr`, no message objects). It keeps the last /diagnostics report
-of every node (not recorded: its 1 Hz wall-clock reports would make lockstep bags differ from
-run to run).
+of every node.
+
+Event topics, /diagnostics (each node's health and counters, about 1 Hz of wall time and a final
+report) and /parameter_events (every declaration and live change of a parameter), are recorded
+too, raw, with the log time of the latest sample seen in lockstep. Their content carries
+wall-clock stamps and their number depends on wall time, so a lockstep bag is deterministic on
+the rig topics (topics.ALL_TOPICS), not on these two.
 """
 
 from __future__ import annotations
@@ -21,7 +26,10 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import ParameterEvent
 from rclpy.node import Node
+from rclpy.qos import qos_profile_parameter_events
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
@@ -31,6 +39,7 @@ from hydro_msgs_py.node_params import DIAGNOSTICS, DIAGNOSTICS_QOS, FINAL_KEY, s
 from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
 
 NODE_NAME = "hydro_recorder"
+PARAMETER_EVENTS = "/parameter_events"
 MESSAGE_CLASSES: dict[str, type] = {
     "sensor_msgs/msg/JointState": JointState,
     "sensor_msgs/msg/FluidPressure": FluidPressure,
@@ -133,8 +142,17 @@ class Recorder(Node):
             self.subscriptions_by_topic[topic] = self.create_subscription(
                 MESSAGE_CLASSES[type_name], topic, self._callback(topic),
                 recording_qos(topic, timing), raw=True)
-        self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics,
-                                 DIAGNOSTICS_QOS)
+        self.last_stamp_ns = 0  # latest sample time seen: the log time of event topics
+        self.event_counts: dict[str, int] = {DIAGNOSTICS: 0, PARAMETER_EVENTS: 0}
+        for topic, type_name, msg_type, qos in (
+            (DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", DiagnosticArray,
+             DIAGNOSTICS_QOS),
+            (PARAMETER_EVENTS, "rcl_interfaces/msg/ParameterEvent", ParameterEvent,
+             qos_profile_parameter_events),
+        ):
+            if writer is not None:
+                writer.add_topic(topic, type_name, [qos])
+            self.create_subscription(msg_type, topic, self._event_callback(topic), qos, raw=True)
 
     def _callback(self, topic: str) -> Any:
         sim_time = self.timing == LOCKSTEP
@@ -147,6 +165,7 @@ class Recorder(Node):
             counts[topic] += 1
             if writer is not None:
                 log_ns = stamp_ns(data) if sim_time else self.get_clock().now().nanoseconds
+                self.last_stamp_ns = max(self.last_stamp_ns, log_ns)
                 writer.write(topic, data, log_ns)
             if track is not None:
                 track(data)
@@ -157,6 +176,19 @@ class Recorder(Node):
                 self.last_at = now
 
         return on_message
+
+    def _event_callback(self, topic: str) -> Any:
+        sim_time = self.timing == LOCKSTEP
+
+        def on_event(data: bytes) -> None:
+            self.event_counts[topic] += 1
+            if self.writer is not None:
+                log_ns = self.last_stamp_ns if sim_time else self.get_clock().now().nanoseconds
+                self.writer.write(topic, data, log_ns)
+            if topic == DIAGNOSTICS:
+                self._on_diagnostics(deserialize_message(data, DiagnosticArray))
+
+        return on_event
 
     def _sample(self, stamp: int) -> int | None:
         k, rest = divmod(stamp, self.te_ns)

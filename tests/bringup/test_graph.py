@@ -41,7 +41,7 @@ def _read_bag(directory: Path, te: float) -> dict[str, dict[int, Any]]:
         topics.PRESSURE_DIFFERENCE: lambda m: convert.read_pressure(m, te_ns),
     }
     out: dict[str, dict[int, Any]] = {t: {} for t in [*readers, topics.CLOCK]}
-    for m in bag.read_messages(directory):
+    for m in bag.read_messages(directory, topics=topics.ALL_TOPICS):
         if m.topic == topics.CLOCK:
             k = convert.sample_index(m.message.clock, te_ns)
             out[m.topic][k] = k

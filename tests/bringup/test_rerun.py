@@ -10,7 +10,9 @@ import pytest
 
 from hydro_bringup.engine import Scenario
 from hydro_bringup.rerun import rerun_config
+from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError, read_messages
+from hydro_msgs_py.node_params import DIAGNOSTICS
 
 ROOT = Path(__file__).resolve().parents[2]
 RECORDED = ROOT / "tests" / "bringup" / "fixtures" / "graph_fig7"  # hydro run config/fig7.yaml
@@ -34,9 +36,13 @@ def test_rerun_from_bag_is_deterministic(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
 
     def content(bag: Path) -> list[tuple[str, int, str]]:
-        return sorted((m.topic, m.log_time_ns, str(m.message)) for m in read_messages(bag))
+        return sorted((m.topic, m.log_time_ns, str(m.message))
+                      for m in read_messages(bag, topics=topics.ALL_TOPICS))
 
     assert content(out) == content(RECORDED)
+    # The event topics are recorded too, with wall-clock content (recorder.py): the plant's,
+    # observer's and controller's final reports at least.
+    assert sum(1 for _ in read_messages(out, topics=[DIAGNOSTICS])) >= 3
 
 
 def test_a_bag_without_parameters_is_refused(tmp_path: Path) -> None:
