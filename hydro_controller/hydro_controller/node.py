@@ -20,8 +20,6 @@ from dataclasses import dataclass, fields
 from typing import Any, cast
 
 import numpy as np
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import FluidPressure, JointState
 
@@ -44,6 +42,7 @@ from hydro_msgs_py.node_params import (
     Diagnostics,
     LiveParameters,
     MatchGate,
+    RigNode,
     Spec,
     run_node_main,
 )
@@ -120,30 +119,12 @@ def build_controller(values: Mapping[str, Any]) -> ControllerSetup:
     return ControllerSetup(controller, conditions, source, te, int(round(duration / te)), timing)
 
 
-class ControllerNode(Node):
+class ControllerNode(RigNode):
     """Answers each sample with the valve current u_k (see the module docstring)."""
 
     law: Controller
 
-    def __init__(
-        self,
-        node_name: str = NODE_NAME,
-        *,
-        context: Any = None,
-        cli_args: Sequence[str] | None = None,
-        parameter_overrides: Sequence[Parameter] | None = None,
-        namespace: str | None = None,
-    ) -> None:
-        super().__init__(
-            node_name, context=context, cli_args=list(cli_args) if cli_args else None,
-            namespace=namespace, parameter_overrides=list(parameter_overrides or []),
-            automatically_declare_parameters_from_overrides=False,
-        )
-        try:
-            self._setup()
-        except BaseException:
-            self.destroy_node()
-            raise
+    default_name = NODE_NAME
 
     def _live(self, setup: ControllerSetup, changed: list[str]) -> None:
         self.law = setup.controller

@@ -544,3 +544,34 @@ def run_node_main(
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+class RigNode(Node):
+    """A hydro-rig node: the constructor every node shares (rclpy's arguments, explicit
+    declarations only), then the subclass's `_setup`; a failed setup destroys the node."""
+
+    default_name = "hydro_node"
+
+    def __init__(
+        self,
+        node_name: str | None = None,
+        *,
+        context: Any = None,
+        cli_args: Sequence[str] | None = None,
+        parameter_overrides: Sequence[Parameter] | None = None,
+        namespace: str | None = None,
+    ) -> None:
+        super().__init__(
+            node_name or self.default_name, context=context,
+            cli_args=list(cli_args) if cli_args else None,
+            namespace=namespace, parameter_overrides=list(parameter_overrides or []),
+            automatically_declare_parameters_from_overrides=False,
+        )
+        try:
+            self._setup()
+        except BaseException:
+            self.destroy_node()
+            raise
+
+    def _setup(self) -> None:
+        raise NotImplementedError

@@ -20,8 +20,6 @@ from dataclasses import dataclass, fields
 from typing import Any, cast
 
 import numpy as np
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
@@ -33,6 +31,7 @@ from hydro_msgs_py.node_params import (
     Diagnostics,
     LiveParameters,
     MatchGate,
+    RigNode,
     Spec,
     nonfinite_command_index,
     run_node_main,
@@ -92,30 +91,12 @@ def build_observer(values: Mapping[str, Any]) -> ObserverSetup:
                          int(round(duration / te)), timing)
 
 
-class ObserverNode(Node):
+class ObserverNode(RigNode):
     """Estimates [z~1, z~2, z3] from the measured position and the commanded current."""
 
     obs: SlidingModeObserver
 
-    def __init__(
-        self,
-        node_name: str = NODE_NAME,
-        *,
-        context: Any = None,
-        cli_args: Sequence[str] | None = None,
-        parameter_overrides: Sequence[Parameter] | None = None,
-        namespace: str | None = None,
-    ) -> None:
-        super().__init__(
-            node_name, context=context, cli_args=list(cli_args) if cli_args else None,
-            namespace=namespace, parameter_overrides=list(parameter_overrides or []),
-            automatically_declare_parameters_from_overrides=False,
-        )
-        try:
-            self._setup()
-        except BaseException:
-            self.destroy_node()
-            raise
+    default_name = NODE_NAME
 
     def _live(self, setup: ObserverSetup, changed: list[str]) -> None:
         self.obs = setup.observer  # gains may change live; the state carries on

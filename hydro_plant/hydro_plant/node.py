@@ -29,7 +29,6 @@ from typing import Any, cast
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from rclpy.task import Future
@@ -44,6 +43,7 @@ from hydro_msgs_py.node_params import (
     Diagnostics,
     LiveParameters,
     MatchGate,
+    RigNode,
     Spec,
     nonfinite_command_index,
     run_node_main,
@@ -178,31 +178,13 @@ def build_plant(values: Mapping[str, Any]) -> PlantSetup:
                       int(round(duration / te)), timing, faults_from_params(values))
 
 
-class PlantNode(Node):
+class PlantNode(RigNode):
     """The simulated servo-cylinder (see the module docstring)."""
 
     plant: Plant
     x: Array
 
-    def __init__(
-        self,
-        node_name: str = NODE_NAME,
-        *,
-        context: Any = None,
-        cli_args: Sequence[str] | None = None,
-        parameter_overrides: Sequence[Parameter] | None = None,
-        namespace: str | None = None,
-    ) -> None:
-        super().__init__(
-            node_name, context=context, cli_args=list(cli_args) if cli_args else None,
-            namespace=namespace, parameter_overrides=list(parameter_overrides or []),
-            automatically_declare_parameters_from_overrides=False,
-        )
-        try:
-            self._setup()
-        except BaseException:
-            self.destroy_node()
-            raise
+    default_name = NODE_NAME
 
     def _live_plant(self, setup: PlantSetup, changed: list[str]) -> None:
         self.plant = setup.plant  # dk_l, disturbance.*, u_max may change live
