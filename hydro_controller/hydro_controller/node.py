@@ -46,14 +46,12 @@ from hydro_msgs_py.node_params import (
     Spec,
     run_node_main,
 )
-from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS, qos_for
-from hydro_plant.node import DEFAULT_DURATION, common_specs, expected_subscribers_spec
+from hydro_msgs_py.qos import REALTIME, qos_for
+from hydro_plant.node import common_specs, expected_subscribers_spec, run_settings
 from hydro_plant.params import (
     DesignBounds,
     GainCondition,
     ParameterError,
-    require_positive,
-    sample_period,
 )
 
 NODE_NAME = "hydro_controller"
@@ -106,17 +104,13 @@ class ControllerSetup:
 
 def build_controller(values: Mapping[str, Any]) -> ControllerSetup:
     """Check the parameters through the cores' constructors (ParameterError: one line)."""
-    te = sample_period(values)
-    duration = float(require_positive("duration", values.get("duration", DEFAULT_DURATION)))
-    timing = values.get("timing", LOCKSTEP)
-    if timing not in TIMINGS:
-        raise ParameterError("timing", timing, f"one of {list(TIMINGS)}")
+    te, samples, timing = run_settings(values)
     source = values.get("state_source", "observer")
     if source not in STATE_SOURCES:
         raise ParameterError("state_source", source, f"one of {list(STATE_SOURCES)}")
     controller = cast(Controller, make_controller(values))
     conditions = check_conditions(controller, DesignBounds.from_params(values))
-    return ControllerSetup(controller, conditions, source, te, int(round(duration / te)), timing)
+    return ControllerSetup(controller, conditions, source, te, samples, timing)
 
 
 class ControllerNode(RigNode):

@@ -36,11 +36,11 @@ from hydro_msgs_py.node_params import (
     nonfinite_command_index,
     run_node_main,
 )
-from hydro_msgs_py.qos import LOCKSTEP, TIMINGS, qos_for
+from hydro_msgs_py.qos import LOCKSTEP, qos_for
 from hydro_observer.smo import ObserverState, SlidingModeObserver, observer_from_params
 from hydro_plant.model import initial_state
-from hydro_plant.node import DEFAULT_DURATION, common_specs, expected_subscribers_spec
-from hydro_plant.params import Array, ParameterError, require_positive, sample_period
+from hydro_plant.node import common_specs, expected_subscribers_spec, run_settings
+from hydro_plant.params import Array, ParameterError
 
 NODE_NAME = "hydro_observer"
 
@@ -82,13 +82,8 @@ class ObserverSetup:
 
 def build_observer(values: Mapping[str, Any]) -> ObserverSetup:
     """Check the parameters through the cores' constructors (ParameterError: one line)."""
-    te = sample_period(values)
-    duration = float(require_positive("duration", values.get("duration", DEFAULT_DURATION)))
-    timing = values.get("timing", LOCKSTEP)
-    if timing not in TIMINGS:
-        raise ParameterError("timing", timing, f"one of {list(TIMINGS)}")
-    return ObserverSetup(observer_from_params(values), initial_state(values), te,
-                         int(round(duration / te)), timing)
+    te, samples, timing = run_settings(values)
+    return ObserverSetup(observer_from_params(values), initial_state(values), te, samples, timing)
 
 
 class ObserverNode(RigNode):

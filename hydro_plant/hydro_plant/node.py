@@ -167,15 +167,22 @@ class PlantSetup:
     faults: FaultConfig
 
 
-def build_plant(values: Mapping[str, Any]) -> PlantSetup:
-    """Check the parameters through the cores' constructors (ParameterError: one line)."""
+def run_settings(values: Mapping[str, Any]) -> tuple[float, int, str]:
+    """Te, the number of samples of `duration` and the timing mode, checked: what every node
+    of a run shares ('/**' in the scenario files)."""
     te = sample_period(values)
     duration = float(require_positive("duration", values.get("duration", DEFAULT_DURATION)))
     timing = values.get("timing", LOCKSTEP)
     if timing not in TIMINGS:
         raise ParameterError("timing", timing, f"one of {list(TIMINGS)}")
-    return PlantSetup(plant_from_params(values), initial_state(values), te,
-                      int(round(duration / te)), timing, faults_from_params(values))
+    return te, int(round(duration / te)), timing
+
+
+def build_plant(values: Mapping[str, Any]) -> PlantSetup:
+    """Check the parameters through the cores' constructors (ParameterError: one line)."""
+    te, samples, timing = run_settings(values)
+    return PlantSetup(plant_from_params(values), initial_state(values), te, samples, timing,
+                      faults_from_params(values))
 
 
 class PlantNode(RigNode):
