@@ -63,6 +63,7 @@ from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.metrics import RunMetrics, run_metrics
 from hydro_bringup.recorder import NODE_NAME as RECORDER
 from hydro_bringup.recorder import Recorder
+from hydro_bringup.shm import remove_orphans, shm_entries
 from hydro_controller.conditions import check_conditions
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagWriter
@@ -257,6 +258,7 @@ class GraphRunner:
         if self._started:
             return
         self._started = True
+        self._shm_before = shm_entries()
         if self._context is None:
             self._context = Context()
             # No rclpy signal handlers: they would shut the context down before the bag is
@@ -608,6 +610,11 @@ class GraphRunner:
             if self._owns_context and self._context is not None:
                 rclpy.try_shutdown(context=self._context)
                 self._context = None
+            if self.children and self._started:
+                # A child killed by a signal cannot remove its Fast DDS files; the ports it
+                # listened on stay mapped by this process until its context is shut down, so
+                # with a context of the caller's those are the caller's to clean.
+                remove_orphans(self._shm_before)
 
     def _stop_children(self) -> None:
         """SIGINT (the nodes exit 0 and Fast DDS cleans up), then SIGTERM, then SIGKILL."""

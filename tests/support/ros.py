@@ -9,11 +9,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-SHM_DIR = Path("/dev/shm")
-# Fast DDS 2.x shared-memory transport: segments fastrtps_<id>, ports fastrtps_port<n>, each
-# with a lock file <name>_el and, for ports, a semaphore sem.<name>_mutex.  Data sharing:
-# fast_datasharing*.
-SHM_PREFIXES = ("fastrtps_", "sem.fastrtps_", "fast_datasharing")
+from hydro_bringup.shm import SHM_DIR, mapped_shm_by_pid, shm_base, shm_entries
+
+__all__ = ["SHM_DIR", "shm_base", "shm_entries"]
 
 
 class Spinnable(Protocol):
@@ -45,43 +43,6 @@ def matched_count(entity: Any) -> int:
 def wait_for_matched(entity: Any, n: int, executor: Spinnable, timeout: float) -> bool:
     """Spin until publisher/subscription ``entity`` has at least ``n`` matched peers."""
     return wait_for(lambda: matched_count(entity) >= n, executor, timeout)
-
-
-def shm_entries() -> set[str]:
-    """Names of the Fast DDS files in /dev/shm now."""
-    try:
-        names = os.listdir(SHM_DIR)
-    except FileNotFoundError:
-        return set()
-    return {name for name in names if name.startswith(SHM_PREFIXES)}
-
-
-def shm_base(name: str) -> str:
-    """The mapped segment a Fast DDS shm file belongs to: 'sem.X_mutex' and 'X_el' -> 'X'."""
-    if name.startswith("sem."):
-        name = name[len("sem.") :]
-        name = name.removesuffix("_mutex")
-    return name.removesuffix("_el")
-
-
-def _mapped_shm_by_pid() -> dict[int, set[str]]:
-    """/dev/shm file names mapped by each live process (from /proc/<pid>/maps)."""
-    mapped: dict[int, set[str]] = {}
-    for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit():
-            continue
-        try:
-            maps = (proc / "maps").read_text()
-        except OSError:
-            continue
-        names = {
-            line.rsplit("/dev/shm/", 1)[1]
-            for line in maps.splitlines()
-            if "/dev/shm/" in line
-        }
-        if names:
-            mapped[int(proc.name)] = names
-    return mapped
 
 
 def _is_self_or_descendant(pid: int, ancestor: int) -> bool:
@@ -128,7 +89,7 @@ def shm_leaks(before: Iterable[str], me: int | None = None) -> list[ShmLeak]:
 def _attribute(new: set[str], me: int) -> list[ShmLeak]:
     if not new:
         return []
-    by_pid = _mapped_shm_by_pid()
+    by_pid = mapped_shm_by_pid()
     leaks: list[ShmLeak] = []
     for name in sorted(new):
         base = shm_base(name)
