@@ -16,11 +16,19 @@ Realtime: a steady-clock timer at period Te steps the plant with the latest comm
 (zero-order hold), counting missing (no command for the sample in time) and late (arrived after
 its sample) commands and overruns (a tick more than one period behind its schedule).
 
+Safety (docs/safety.md): in realtime a command watchdog (watchdog.timeout) applies
+watchdog.failsafe_current instead of the held command once no fresh command has come within the
+timeout, until one comes; in lockstep, lockstep.on_timeout says what happens to a sample nobody
+answers within lockstep.timeout of wall time (wait: nothing, the default, bit-exact; hold:
+integrate it under the last command; failsafe: under watchdog.failsafe_current). A steady timer
+counts the publishers of the command topic and reports more than one as a WARN on /diagnostics.
+
 No physics here: the cores do it (hydro_plant.model); the messages come from hydro_msgs_py.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -28,6 +36,7 @@ from dataclasses import dataclass, fields
 from typing import Any, cast
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
@@ -37,6 +46,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.node_params import (
+    FINITE,
     NONNEGATIVE,
     POSITIVE,
     Counters,
@@ -61,6 +71,9 @@ from hydro_plant.model import Plant, initial_state, plant_from_params
 from hydro_plant.params import Array, ParameterError, ServoParams, require_positive, sample_period
 
 NODE_NAME = "hydro_plant"
+ON_TIMEOUT_WAIT, ON_TIMEOUT_HOLD, ON_TIMEOUT_FAILSAFE = "wait", "hold", "failsafe"
+ON_TIMEOUT: tuple[str, ...] = (ON_TIMEOUT_WAIT, ON_TIMEOUT_HOLD, ON_TIMEOUT_FAILSAFE)
+ARBITRATION_PERIOD_S = 0.5  # how often the publishers of the command topic are counted
 DEFAULT_TE = 2e-5  # hydro_plant.params.sample_period's default
 DEFAULT_DURATION = 0.5  # hydro_bringup.engine.Scenario's default
 
@@ -122,6 +135,7 @@ def plant_specs() -> list[Spec]:
         Spec("ideal_state_sensor", False, "measure the whole state: velocity x2 on the position "
              "topic and x1 on the pressure topic (for full-state feedback)", read_only=True),
         *fault_specs(),
+        *safety_specs(),
         expected_subscribers_spec("position", 2),  # the observer and the controller
         expected_subscribers_spec("pressure_difference", 0),
         expected_subscribers_spec("truth", 0),
@@ -155,6 +169,53 @@ def fault_specs() -> list[Spec]:
             for name, (description, allowed, low, high) in _FAULTS.items()]
 
 
+def safety_specs() -> list[Spec]:
+    """watchdog.* (realtime; live) and lockstep.* (read-only): docs/safety.md."""
+    return [
+        Spec("watchdog.timeout", 0.05, "realtime: apply watchdog.failsafe_current when no fresh "
+             "command has arrived for this long [s of wall time]; 0 = no watchdog", NONNEGATIVE,
+             low=0.0),
+        Spec("watchdog.failsafe_current", 0.0, "valve current applied while the watchdog is "
+             "tripped, and by lockstep.on_timeout 'failsafe' [A] (saturated by u_max like any "
+             "command)", FINITE),
+        Spec("lockstep.on_timeout", ON_TIMEOUT_WAIT, "lockstep: what to do with a sample nobody "
+             "answers within lockstep.timeout: wait (for ever; deterministic), hold (integrate "
+             "it under the last command) or failsafe (under watchdog.failsafe_current)",
+             read_only=True, choices=ON_TIMEOUT),
+        Spec("lockstep.timeout", 1.0, "lockstep: wall time a sample waits for its command "
+             "before lockstep.on_timeout acts [s] (unused with 'wait')", POSITIVE,
+             read_only=True, low=0.0),
+    ]
+
+
+@dataclass(frozen=True)
+class Safety:
+    """The plant's safety settings (safety_specs), checked."""
+
+    watchdog_timeout: float = 0.05
+    failsafe_current: float = 0.0
+    on_timeout: str = ON_TIMEOUT_WAIT
+    lockstep_timeout: float = 1.0
+
+
+def safety_from_params(values: Mapping[str, Any]) -> Safety:
+    """Safety from the parameter values (ParameterError: one line)."""
+    d = Safety()
+    watchdog = float(values.get("watchdog.timeout", d.watchdog_timeout))
+    if not (math.isfinite(watchdog) and watchdog >= 0.0):
+        raise ParameterError("watchdog.timeout", watchdog, NONNEGATIVE)
+    failsafe = float(values.get("watchdog.failsafe_current", d.failsafe_current))
+    if not math.isfinite(failsafe):
+        raise ParameterError("watchdog.failsafe_current", failsafe, FINITE)
+    on_timeout = values.get("lockstep.on_timeout", d.on_timeout)
+    if on_timeout not in ON_TIMEOUT:
+        raise ParameterError("lockstep.on_timeout", on_timeout, f"one of {list(ON_TIMEOUT)}")
+    timeout = float(values.get("lockstep.timeout", d.lockstep_timeout))
+    if not (math.isfinite(timeout) and timeout > 0.0):
+        raise ParameterError("lockstep.timeout", timeout, POSITIVE)
+    return Safety(watchdog, failsafe, on_timeout, timeout)
+
+
 @dataclass(frozen=True)
 class PlantSetup:
     """The core objects and run settings built (and checked) from the plant's parameters."""
@@ -165,6 +226,7 @@ class PlantSetup:
     samples: int
     timing: str
     faults: FaultConfig
+    safety: Safety = Safety()
 
 
 def run_settings(values: Mapping[str, Any]) -> tuple[float, int, str]:
@@ -182,7 +244,7 @@ def build_plant(values: Mapping[str, Any]) -> PlantSetup:
     """Check the parameters through the cores' constructors (ParameterError: one line)."""
     te, samples, timing = run_settings(values)
     return PlantSetup(plant_from_params(values), initial_state(values), te, samples, timing,
-                      faults_from_params(values))
+                      faults_from_params(values), safety_from_params(values))
 
 
 class PlantNode(RigNode):
@@ -194,8 +256,9 @@ class PlantNode(RigNode):
     default_name = NODE_NAME
 
     def _live_plant(self, setup: PlantSetup, changed: list[str]) -> None:
-        self.plant = setup.plant  # dk_l, disturbance.*, u_max may change live
+        self.plant = setup.plant  # dk_l, disturbance.*, u_max, watchdog.* may change live
         self._S = float(self.plant.servo.S)
+        self.safety = setup.safety
 
     def _setup(self) -> None:
         self.params = LiveParameters(self, plant_specs(), build_plant, self._live_plant,
@@ -205,6 +268,7 @@ class PlantNode(RigNode):
         self.plant = setup.plant
         self._S = float(self.plant.servo.S)  # for the truth's effort S*x1
         self.te, self.samples, self.timing = setup.te, setup.samples, setup.timing
+        self.safety = setup.safety
         self.te_ns = convert.period_ns(self.te)
         self.x = np.array(setup.x0, dtype=np.float64)
         faults = setup.faults
@@ -221,7 +285,14 @@ class PlantNode(RigNode):
         self.counters = Counters(self, (
             "guards", "saturated", "stale_commands", "rejected_commands", "bad_messages",
             "late_commands", "missing_commands", "overruns", "dropped_samples",
+            "watchdog_trips", "watchdog_recoveries", "lockstep_timeouts",
         ))
+        self.watchdog_tripped = False
+        self._command_wall = -math.inf  # wall time (monotonic) of the last fresh command
+        self._sample_wall = 0.0  # lockstep with a timeout policy: when sample k went out
+        self._lockstep_timer: Any = None
+        self.command_publishers = 0
+        self._publisher_names: tuple[str, ...] = ()
         ideal = bool(values["ideal_state_sensor"])
         self._velocity = ideal
         t = self.timing
@@ -244,6 +315,9 @@ class PlantNode(RigNode):
         self.create_subscription(JointState, topics.COMMAND, self._on_command_cdr,
                                  qos_for(topics.COMMAND, t), raw=True)
         self.diagnostics = Diagnostics(self, self._report)
+        self._arbitration_timer = self.create_timer(
+            ARBITRATION_PERIOD_S, self.check_command_publishers,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
         wanted = [(self.pub_position, values["expected_subscribers.position"]),
                   (self.pub_pressure, values["expected_subscribers.pressure_difference"]),
                   (self.pub_truth, values["expected_subscribers.truth"]),
@@ -261,11 +335,91 @@ class PlantNode(RigNode):
         published = self.k + (self.started and self.k < self.samples) \
             - self.counters.counts["dropped_samples"]
         return {"sample": self.k, "samples": self.samples, "diverged_at": self.diverged_at,
-                "timing": self.timing, "published": published, **self.counters.counts}
+                "timing": self.timing, "published": published,
+                "watchdog_tripped": self.watchdog_tripped,
+                "command_publishers": self.command_publishers, **self.counters.counts}
+
+    # --- safety ----------------------------------------------------------------------------
+
+    def _update_level(self) -> None:
+        """WARN (with the reasons as the message) while the watchdog is tripped or the command
+        topic has more than one publisher; an ERROR (divergence) or a finished run stays."""
+        if self.diagnostics.level == DiagnosticStatus.ERROR or self.finished.done():
+            return
+        reasons = []
+        if self.watchdog_tripped:
+            reasons.append("command watchdog tripped: applying the fail-safe current")
+        if self.command_publishers > 1:
+            reasons.append(f"{self.command_publishers} publishers on {topics.COMMAND}: "
+                           + ", ".join(self._publisher_names))
+        self.diagnostics.level = DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK
+        self.diagnostics.message = "; ".join(reasons) or "running"
+
+    def check_command_publishers(self) -> int:
+        """Count the publishers of the command topic (the arbitration timer); more than one is
+        reported on /diagnostics (WARN) and logged once each time it starts."""
+        infos = self.get_publishers_info_by_topic(topics.COMMAND)
+        n = len(infos)
+        names = tuple(sorted(
+            f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos))
+        if n != self.command_publishers or names != self._publisher_names:
+            if n > 1 and self.command_publishers <= 1:
+                self.get_logger().warning(
+                    f"{n} publishers on {topics.COMMAND} ({', '.join(names)}): more than one "
+                    "node commands the valve; the plant applies whichever command comes")
+            self.command_publishers, self._publisher_names = n, names
+            self._update_level()
+        return n
+
+    def _fresh_command(self) -> None:
+        """Realtime: a fresh command arrived; it feeds the watchdog and clears a trip."""
+        self._command_wall = time.monotonic()
+        if self.watchdog_tripped:
+            self.watchdog_tripped = False
+            self.counters.add("watchdog_recoveries")
+            self.get_logger().info("command watchdog: a fresh command arrived; the plant "
+                                   "applies the commands again")
+            self._update_level()
+
+    def _watchdog(self, now: float) -> bool:
+        """Realtime, each tick: whether the fail-safe current applies (trips the watchdog)."""
+        timeout = self.safety.watchdog_timeout
+        if timeout <= 0.0:
+            if self.watchdog_tripped:  # disabled live while tripped
+                self._fresh_command()
+            return False
+        if not self.watchdog_tripped and now - max(self._command_wall, self._wall_start) > timeout:
+            self.watchdog_tripped = True
+            self.counters.add("watchdog_trips")
+            self.get_logger().warning(
+                f"command watchdog: no fresh command for {timeout:g} s (sample {self.k}); "
+                f"applying the fail-safe current {self.safety.failsafe_current:g} A until one "
+                "arrives")
+            self._update_level()
+        return self.watchdog_tripped
+
+    def _on_lockstep_timer(self) -> None:
+        """Lockstep with on_timeout hold/failsafe: integrate a sample nobody answered in time."""
+        if self.finished.done() or not self.started:
+            return
+        if time.monotonic() - self._sample_wall < self.safety.lockstep_timeout:
+            return
+        failsafe = self.safety.on_timeout == ON_TIMEOUT_FAILSAFE
+        u = self.safety.failsafe_current if failsafe else self.u_hold
+        self.counters.add("lockstep_timeouts", warn=f"no command for sample {self.k} within "
+                          f"{self.safety.lockstep_timeout:g} s; integrating it under the "
+                          + ("fail-safe current" if failsafe else "last command")
+                          + " (lockstep.on_timeout)")
+        self._advance(u)
 
     def _start(self) -> None:
         self.started = True
         self._wall_start = time.monotonic()
+        if self.timing == LOCKSTEP and self.safety.on_timeout != ON_TIMEOUT_WAIT:
+            self._sample_wall = self._wall_start
+            period = min(max(self.safety.lockstep_timeout / 4.0, 1e-3), 0.1)
+            self._lockstep_timer = self.create_timer(
+                period, self._on_lockstep_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if not self._publish_sample(0) and self.timing == LOCKSTEP:
             self._advance(self.u_hold)
         if self.timing == REALTIME and not self.finished.done():
@@ -276,6 +430,8 @@ class PlantNode(RigNode):
         """Truth x_k, t_k and (unless the sensor drops it) the measurement y_k; the only place
         the plant publishes. Returns whether the measurement went out."""
         self.k = k
+        if self._lockstep_timer is not None:
+            self._sample_wall = time.monotonic()
         x1, x2, x3 = (float(v) for v in self.x)
         te_ns = self.te_ns
         sec, nanosec = cdr.stamp(k, te_ns)
@@ -339,6 +495,9 @@ class PlantNode(RigNode):
         if self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = None
+        if self._lockstep_timer is not None:
+            self.destroy_timer(self._lockstep_timer)
+            self._lockstep_timer = None
 
     def _finish(self) -> None:
         self._stop()
@@ -372,6 +531,9 @@ class PlantNode(RigNode):
                               warn=f"rejected a non-finite command for sample {bad_k}; "
                               "holding the last good command", error=True)
             k, u = bad_k, self.u_hold
+            if self.timing == REALTIME:  # holds, but does not feed the watchdog
+                self._realtime_command(k, u, fresh=False)
+                return
         self._command(k, u)
 
     def _command(self, k: int, u: float) -> None:
@@ -388,7 +550,9 @@ class PlantNode(RigNode):
 
     # --- realtime --------------------------------------------------------------------------
 
-    def _realtime_command(self, k: int, u: float) -> None:
+    def _realtime_command(self, k: int, u: float, fresh: bool = True) -> None:
+        if fresh and k > self.u_hold_k:  # a newer sample's command (a repeat is not fresh)
+            self._fresh_command()
         if k < self.k:
             self.counters.add("late_commands", warn=f"a command for sample {k} arrived after "
                               f"that sample (now {self.k}); applied from now on")
@@ -398,14 +562,18 @@ class PlantNode(RigNode):
     def _on_tick(self) -> None:
         if self.finished.done():
             return
-        behind = time.monotonic() - self._wall_start - (self.k + 1) * self.te
+        now = time.monotonic()
+        behind = now - self._wall_start - (self.k + 1) * self.te
         if behind > self.te:
             self.counters.add("overruns", warn=f"the plant is {behind:.3g} s behind the wall "
                               "clock (this machine cannot run the loop in real time)")
         if self.u_hold_k != self.k and self.fresh:
             self.counters.add("missing_commands", warn=f"no command for sample {self.k} in time; "
                               "holding the latest")
-        self._advance(self.u_hold)
+        if self._watchdog(now):
+            self._advance(self.safety.failsafe_current)
+        else:
+            self._advance(self.u_hold)
 
     def flush(self, timeout_s: float = 1.0) -> None:
         """Before the process exits: give the subscribers up to ``timeout_s`` to acknowledge
