@@ -44,6 +44,7 @@ class GraphFigures:
     loops_per_s: float
     recorded_messages: int
     lossless: bool  # every recorded rig topic holds one message per sample
+    latency_us: dict[str, float]  # measurement -> command at the recorder: p50, p99, max
     recorder_messages_per_s: float
     bag_bytes_per_sim_s: float
 
@@ -75,6 +76,7 @@ def _graph(config: Path, out: Path, duration: float, processes: bool) -> GraphFi
         loops_per_s=result.loops_per_s,
         recorded_messages=messages,
         lossless=all(n == result.completed for n in per_topic.values()),
+        latency_us={name: value * 1e6 for name, value in result.latency_s.items()},
         recorder_messages_per_s=messages / result.wall_s,
         bag_bytes_per_sim_s=_bag_size(out) / (result.completed * result.te),
     )
@@ -146,6 +148,11 @@ def format_table(figures: dict[str, Any]) -> str:
         f"({one['recorded_messages']} messages), "
         f"{one['bag_bytes_per_sim_s'] / 1e6:.2f} MB per simulated s",
     ]
+    for name, g in (("one process", one), ("3 processes", three)):
+        lat = g["latency_us"]
+        if lat:
+            lines.append(f"  loop latency, {name:11s} p50 {lat['p50']:7.0f} us, "
+                         f"p99 {lat['p99']:7.0f} us, max {lat['max']:7.0f} us")
     for r in figures["realtime_three_processes"]:
         lines.append(f"  realtime {r['rate_hz']:7.0f} Hz, 3 proc. "
                      f"{r['late_fraction'] * 100:9.3f} % late or missing, "

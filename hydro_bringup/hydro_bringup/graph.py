@@ -147,6 +147,7 @@ class RunResult:
     x3: np.ndarray = field(default_factory=lambda: np.empty(0))
     u: np.ndarray = field(default_factory=lambda: np.empty(0))
     metrics: RunMetrics | None = None
+    latency_s: dict[str, float] = field(default_factory=dict)  # recorder.Recorder.latency_s
 
     @property
     def loops_per_s(self) -> float:
@@ -566,6 +567,7 @@ class GraphRunner:
         if self.processes and self.children[PLANT].poll() == 1 and result.diverged_at < 0:
             result.diverged_at = 0  # diverged, but its report did not come through
         result.k, result.x3, result.u = rec.series(n)
+        result.latency_s = rec.latency_s()
         contiguous = int(np.argmin(np.append(result.k == np.arange(result.k.size), False)))
         published, dropped = self._plant_published()
         if self.timing == REALTIME:

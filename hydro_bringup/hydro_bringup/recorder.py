@@ -130,6 +130,10 @@ class Recorder(Node):
                             else (cdr.POSITION, cdr.POSITION_VELOCITY))
         self.x3: dict[int, float] = {}
         self.u: dict[int, float] = {}
+        # monotonic receive times of sample k's x3 and command: the loop latency as the
+        # recorder sees it (measurement published -> command published, plus delivery)
+        self.t_x3: dict[int, float] = {}
+        self.t_u: dict[int, float] = {}
         self.reports: dict[str, DiagnosticStatus] = {}
         self.finals: set[str] = set()  # nodes that have sent their final report
         self.errors: list[str] = []
@@ -199,6 +203,7 @@ class Recorder(Node):
             got = layout.decode(data, self.te_ns)
             if got is not None:
                 self.x3[got[0]] = got[1][0]
+                self.t_x3[got[0]] = time.monotonic()
                 return
         stamp, _, position, _, _ = joint_state_cdr(data)
         k = self._sample(stamp)
@@ -209,6 +214,7 @@ class Recorder(Node):
         got = cdr.COMMAND.decode(data, self.te_ns)
         if got is not None:
             self.u[got[0]] = got[1][0]
+            self.t_u[got[0]] = time.monotonic()
             return
         stamp, _, _, _, effort = joint_state_cdr(data)
         k = self._sample(stamp)
@@ -231,6 +237,15 @@ class Recorder(Node):
             level = int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else s.level
             out[name] = {**status_values(s), "level": str(level), "message": s.message}
         return out
+
+    def latency_s(self) -> dict[str, float]:
+        """p50, p99 and max of (command k received - x3 k received) [s]; empty if none."""
+        both = [self.t_u[k] - self.t_x3[k] for k in self.t_u.keys() & self.t_x3.keys()]
+        if not both:
+            return {}
+        lat = np.asarray(both)
+        return {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
+                "max": float(lat.max())}
 
     def series(self, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(k, x3_k, u_k) for the samples k < ``samples`` the recorder has x3 of, in order; u_k
