@@ -14,6 +14,7 @@ after the saturation. The ROS plant node applies the same rules.
 from __future__ import annotations
 
 import dataclasses
+import logging
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,15 +22,23 @@ from typing import Any
 
 import numpy as np
 
+from hydro_controller.conditions import check_conditions
 from hydro_controller.laws import Controller, make_controller
 from hydro_msgs_py.scenario import load_params_file, params_for
 from hydro_observer.smo import SlidingModeObserver, observer_from_params
 from hydro_plant.disturbance import Constant
 from hydro_plant.faults import ActuatorChain, FaultConfig, SensorChain, faults_from_params
 from hydro_plant.model import Plant, initial_state, plant_from_params
-from hydro_plant.params import Array, ParameterError, require_positive, sample_period
+from hydro_plant.params import (
+    Array,
+    DesignBounds,
+    ParameterError,
+    require_positive,
+    sample_period,
+)
 
 PLANT, OBSERVER, CONTROLLER = "hydro_plant", "hydro_observer", "hydro_controller"
+LOG = logging.getLogger("hydro.engine")
 STATE_SOURCES = ("observer", "full_state")
 
 
@@ -69,6 +78,10 @@ class Scenario:
             if sample_period(p) != te:
                 raise ParameterError(f"{name}.Te", p.get("Te"), f"the plant's Te = {te}")
         run_time = duration if duration is not None else plant_p.get("duration", 0.5)
+        controller = make_controller(ctrl_p)
+        for condition in check_conditions(controller, DesignBounds.from_params(ctrl_p)):
+            if not condition.holds:  # a warning, never silence: the rig exists to break them
+                LOG.warning("%s: %s", type(controller).__name__, condition.describe())
         return cls(
             te=te,
             duration=float(require_positive("duration", run_time)),
@@ -76,7 +89,7 @@ class Scenario:
             x0=initial_state(plant_p),
             observer=observer_from_params(obs_p),
             z0=initial_state(obs_p),
-            controller=make_controller(ctrl_p),
+            controller=controller,
             state_source=source,
             params={PLANT: plant_p, OBSERVER: obs_p, CONTROLLER: ctrl_p},
             faults=faults_from_params(plant_p),

@@ -93,3 +93,15 @@ def test_faults_reach_the_loop_and_off_is_identity() -> None:
     assert np.any(faulted.x != clean.x)
     off = simulate(dataclasses.replace(sc, faults=faults_from_params({})))
     np.testing.assert_array_equal(off.x, clean.x)
+
+
+def test_violated_gain_conditions_are_logged(caplog: pytest.LogCaptureFixture) -> None:
+    """Building a scenario checks the law's conditions: (26) can never hold (errata E6)."""
+    with caplog.at_level("WARNING", logger="hydro.engine"):
+        Scenario.from_file(CONFIG / "fig3.yaml", duration=0.001)
+    assert any("(26)" in r.getMessage() and "VIOLATED" in r.getMessage()
+               for r in caplog.records)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="hydro.engine"):
+        Scenario.from_file(CONFIG / "fig4.yaml", duration=0.001)
+    assert not caplog.records  # every nested-SMC condition holds with the shipped gains
