@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from hydro_controller.conditions import check_conditions
-from hydro_controller.laws import Controller, make_controller
+from hydro_controller.laws import Controller, make_controller, state_source
 from hydro_msgs_py.scenario import load_params_file, params_for
 from hydro_observer.smo import SlidingModeObserver, observer_from_params
 from hydro_plant.disturbance import Constant
@@ -39,7 +39,6 @@ from hydro_plant.params import (
 
 PLANT, OBSERVER, CONTROLLER = "hydro_plant", "hydro_observer", "hydro_controller"
 LOG = logging.getLogger("hydro.engine")
-STATE_SOURCES = ("observer", "full_state")
 
 
 @dataclass(frozen=True)
@@ -70,9 +69,7 @@ class Scenario:
         plant_p = params_for(PLANT, per_node)
         obs_p = params_for(OBSERVER, per_node)
         ctrl_p = params_for(CONTROLLER, per_node)
-        source = ctrl_p.get("state_source", "observer")
-        if source not in STATE_SOURCES:
-            raise ParameterError("state_source", source, f"one of {list(STATE_SOURCES)}")
+        source = state_source(ctrl_p)
         te = sample_period(plant_p)
         for name, p in ((OBSERVER, obs_p), (CONTROLLER, ctrl_p)):
             if sample_period(p) != te:

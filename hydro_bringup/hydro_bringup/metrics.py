@@ -55,7 +55,7 @@ def run_metrics(
     saturated_samples: int = 0, tail: float = 0.1,
 ) -> RunMetrics:
     """Metrics of one run from its time base, position and commanded current."""
-    n_tail = max(2, int(round(tail * t.size)))
+    n_tail = tail_length(t.size, tail)
     e_tail = x3[-n_tail:] - x3_ref
     u_tail = u[-n_tail:]
     step = x3_ref - x3[0]

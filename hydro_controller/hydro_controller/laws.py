@@ -25,6 +25,7 @@ from hydro_plant.params import (
 )
 
 VARIANTS = ("linear_smc", "second_order_smc", "nested_smc", "nested_smc_tanh")
+STATE_SOURCES = ("observer", "full_state")
 Switch = Callable[[Scalar], Scalar]
 
 
@@ -208,6 +209,14 @@ GAIN_NAMES: dict[str, tuple[str, ...]] = {
     "nested_smc_tanh": ("W", "W1", "W2", "W3", "mu_e", "mu_sigma1", "mu_sigma"),
 }
 DEFAULT_TANH_SLOPES = {"mu_e": 2000.0, "mu_sigma1": 50.0, "mu_sigma": 0.01}
+
+
+def state_source(params: Mapping[str, Any]) -> str:
+    """'state_source': the observer's estimates (45), (50), or the idealised full state."""
+    source = params.get("state_source", "observer")
+    if source not in STATE_SOURCES:
+        raise ParameterError("state_source", source, f"one of {list(STATE_SOURCES)}")
+    return str(source)
 
 
 def make_controller(params: Mapping[str, Any]) -> LinearSMC | SecondOrderSMC | NestedSMC:

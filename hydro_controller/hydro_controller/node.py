@@ -27,12 +27,14 @@ from hydro_controller.conditions import check_conditions
 from hydro_controller.laws import (
     DEFAULT_TANH_SLOPES,
     GAIN_NAMES,
+    STATE_SOURCES,
     VARIANTS,
     Controller,
     LinearSMC,
     NestedSMC,
     SecondOrderSMC,
     make_controller,
+    state_source,
 )
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.node_params import (
@@ -55,7 +57,6 @@ from hydro_plant.params import (
 )
 
 NODE_NAME = "hydro_controller"
-STATE_SOURCES = ("observer", "full_state")
 _LAW_CLASSES = {"linear_smc": LinearSMC, "second_order_smc": SecondOrderSMC,
                 "nested_smc": NestedSMC, "nested_smc_tanh": NestedSMC}
 
@@ -105,9 +106,7 @@ class ControllerSetup:
 def build_controller(values: Mapping[str, Any]) -> ControllerSetup:
     """Check the parameters through the cores' constructors (ParameterError: one line)."""
     te, samples, timing = run_settings(values)
-    source = values.get("state_source", "observer")
-    if source not in STATE_SOURCES:
-        raise ParameterError("state_source", source, f"one of {list(STATE_SOURCES)}")
+    source = state_source(values)
     controller = cast(Controller, make_controller(values))
     conditions = check_conditions(controller, DesignBounds.from_params(values))
     return ControllerSetup(controller, conditions, source, te, samples, timing)
