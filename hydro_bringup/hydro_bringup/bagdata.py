@@ -55,12 +55,8 @@ from hydro_plant.params import ServoParams
 
 Array = NDArray[np.float64]
 
-REDRIVE_COMMAND: Final = "/hydro/redrive/command"
-"""Command computed by an open-loop redrive (hydro replay --redrive); never applied to a plant.
-(Proposed for hydro_msgs_py.topics.)"""
-
-DIAGNOSTICS: Final = "/diagnostics"
-"""Standard diagnostics topic (diagnostic_msgs/msg/DiagnosticArray), read for guard counts."""
+REDRIVE_COMMAND: Final = topics.REDRIVE_COMMAND
+DIAGNOSTICS: Final = topics.DIAGNOSTICS
 
 CONFIG_RECORD: Final = "hydro_config"
 PARAMS_RECORD: Final = "hydro_params"

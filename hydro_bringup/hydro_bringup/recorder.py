@@ -7,7 +7,7 @@ and re-encoded). Log time: in lockstep the message's own sample time (header.sta
 
 For the run's progress and summary the recorder also reads x3 per sample (from the truth, or the
 measured position when there is no truth) and u per sample from the command, straight from the
-CDR bytes (:func:`joint_state_cdr`, no message objects). It keeps the last /diagnostics report
+CDR bytes (:mod:`hydro_msgs_py.cdr`, no message objects). It keeps the last /diagnostics report
 of every node.
 
 Event topics, /diagnostics (each node's health and counters, about 1 Hz of wall time and a final
@@ -19,7 +19,6 @@ the rig topics (topics.ALL_TOPICS), not on these two.
 
 from __future__ import annotations
 
-import struct
 import time
 from collections.abc import Mapping
 from typing import Any
@@ -45,64 +44,6 @@ MESSAGE_CLASSES: dict[str, type] = {
     "sensor_msgs/msg/FluidPressure": FluidPressure,
     "rosgraph_msgs/msg/Clock": Clock,
 }
-_STAMP = struct.Struct("<iI")
-_STAMP_BE = struct.Struct(">iI")
-
-
-class _Cdr:
-    """A cursor over CDR (XCDR1) data: alignment counts from the end of the 4-byte header."""
-
-    def __init__(self, data: bytes) -> None:
-        self.data = data
-        self.little = bool(data[1])
-        self.pos = 4
-
-    def _align(self, n: int) -> None:
-        self.pos += (-(self.pos - 4)) % n
-
-    def u32(self) -> int:
-        self._align(4)
-        (value,) = struct.unpack_from("<I" if self.little else ">I", self.data, self.pos)
-        self.pos += 4
-        return int(value)
-
-    def string(self) -> str:
-        n = self.u32()
-        text = self.data[self.pos:self.pos + n - 1].decode()
-        self.pos += n
-        return text
-
-    def doubles(self) -> tuple[float, ...]:
-        n = self.u32()
-        if not n:
-            return ()
-        self._align(8)
-        values = struct.unpack_from(("<" if self.little else ">") + "d" * n, self.data, self.pos)
-        self.pos += 8 * n
-        return tuple(values)
-
-
-def joint_state_cdr(
-    cdr: bytes,
-) -> tuple[int, tuple[str, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
-    """(stamp [ns], name, position, velocity, effort) of a CDR sensor_msgs/JointState, read
-    without building a message (a few us, where deserialize_message takes some 20)."""
-    c = _Cdr(cdr)
-    stamp = stamp_ns(cdr)
-    c.pos = 12
-    c.string()  # frame_id
-    names = tuple(c.string() for _ in range(c.u32()))
-    return stamp, names, c.doubles(), c.doubles(), c.doubles()
-
-
-def stamp_ns(cdr: bytes) -> int:
-    """The first builtin_interfaces/Time of a CDR message (header.stamp, Clock.clock) in ns.
-
-    Every recorded type starts with one; bytes 0-3 are the CDR encapsulation header (byte 1:
-    1 = little endian, 0 = big endian).
-    """
-    sec, nanosec = (_STAMP if cdr[1] else _STAMP_BE).unpack_from(cdr, 4)
-    return int(sec) * convert.NS_PER_S + int(nanosec)
 
 
 class Recorder(Node):
@@ -168,7 +109,7 @@ class Recorder(Node):
         def on_message(data: bytes) -> None:  # one argument: EventsExecutor's requirement
             counts[topic] += 1
             if writer is not None:
-                log_ns = stamp_ns(data) if sim_time else self.get_clock().now().nanoseconds
+                log_ns = cdr.stamp_ns(data) if sim_time else self.get_clock().now().nanoseconds
                 self.last_stamp_ns = max(self.last_stamp_ns, log_ns)
                 writer.write(topic, data, log_ns)
             if track is not None:
@@ -205,7 +146,7 @@ class Recorder(Node):
                 self.x3[got[0]] = got[1][0]
                 self.t_x3[got[0]] = time.monotonic()
                 return
-        stamp, _, position, _, _ = joint_state_cdr(data)
+        stamp, _, position, _, _ = cdr.joint_state_cdr(data)
         k = self._sample(stamp)
         if k is not None and len(position) >= 1:
             self.x3[k] = position[0]
@@ -216,7 +157,7 @@ class Recorder(Node):
             self.u[got[0]] = got[1][0]
             self.t_u[got[0]] = time.monotonic()
             return
-        stamp, _, _, _, effort = joint_state_cdr(data)
+        stamp, _, _, _, effort = cdr.joint_state_cdr(data)
         k = self._sample(stamp)
         if k is not None and len(effort) == 1:
             self.u[k] = effort[0]

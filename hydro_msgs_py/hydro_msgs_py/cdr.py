@@ -222,3 +222,66 @@ def stamp(k: int, te_ns: int) -> tuple[int, int]:
     if sec > INT32_MAX:
         raise ValueError(f"sample {k} at Te = {te_ns} ns is past the int32 range of stamp.sec")
     return sec, nanosec
+
+
+# Any JointState, whatever its layout (the recorder's fallback for what the layouts above
+# do not decode): a cursor over the CDR, still without building a message.
+
+_STAMP = struct.Struct("<iI")
+_STAMP_BE = struct.Struct(">iI")
+
+
+class _Cdr:
+    """A cursor over CDR (XCDR1) data: alignment counts from the end of the 4-byte header."""
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+        self.little = bool(data[1])
+        self.pos = 4
+
+    def _align(self, n: int) -> None:
+        self.pos += (-(self.pos - 4)) % n
+
+    def u32(self) -> int:
+        self._align(4)
+        (value,) = struct.unpack_from("<I" if self.little else ">I", self.data, self.pos)
+        self.pos += 4
+        return int(value)
+
+    def string(self) -> str:
+        n = self.u32()
+        text = self.data[self.pos:self.pos + n - 1].decode()
+        self.pos += n
+        return text
+
+    def doubles(self) -> tuple[float, ...]:
+        n = self.u32()
+        if not n:
+            return ()
+        self._align(8)
+        values = struct.unpack_from(("<" if self.little else ">") + "d" * n, self.data, self.pos)
+        self.pos += 8 * n
+        return tuple(values)
+
+
+def joint_state_cdr(
+    cdr: bytes,
+) -> tuple[int, tuple[str, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """(stamp [ns], name, position, velocity, effort) of a CDR sensor_msgs/JointState, read
+    without building a message (a few us, where deserialize_message takes some 20)."""
+    c = _Cdr(cdr)
+    stamp = stamp_ns(cdr)
+    c.pos = 12
+    c.string()  # frame_id
+    names = tuple(c.string() for _ in range(c.u32()))
+    return stamp, names, c.doubles(), c.doubles(), c.doubles()
+
+
+def stamp_ns(cdr: bytes) -> int:
+    """The first builtin_interfaces/Time of a CDR message (header.stamp, Clock.clock) in ns.
+
+    Every recorded type starts with one; bytes 0-3 are the CDR encapsulation header (byte 1:
+    1 = little endian, 0 = big endian).
+    """
+    sec, nanosec = (_STAMP if cdr[1] else _STAMP_BE).unpack_from(cdr, 4)
+    return int(sec) * NS_PER_S + int(nanosec)

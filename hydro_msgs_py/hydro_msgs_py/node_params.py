@@ -46,12 +46,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
+from hydro_msgs_py import topics
 from hydro_msgs_py.convert import COMMAND_NAMES, MessageError, sample_index
 
 T = TypeVar("T")
 
-DIAGNOSTICS: Final = "/diagnostics"
-"""ROS convention topic for diagnostic_msgs/DiagnosticArray; each node reports its counters."""
+DIAGNOSTICS: Final = topics.DIAGNOSTICS
 
 DIAGNOSTICS_QOS: Final = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

@@ -53,6 +53,12 @@ MESSAGE_TYPES: Final[dict[str, str]] = {
 ALL_TOPICS: Final[tuple[str, ...]] = tuple(MESSAGE_TYPES)
 """Every topic of the graph, in the order of the interface table."""
 
+DIAGNOSTICS: Final = "/diagnostics"
+"""ROS convention topic for diagnostic_msgs/DiagnosticArray; each node reports its counters."""
+
+REDRIVE_COMMAND: Final = "/hydro/redrive/command"
+"""Command computed by an open-loop redrive (hydro replay --redrive); never applied to a plant."""
+
 ROD_JOINT: Final = "rod"
 """Joint name of the cylinder rod (prismatic joint) in the JointState topics."""
 

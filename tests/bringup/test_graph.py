@@ -254,11 +254,11 @@ def test_faults_act_in_the_graph_as_in_the_engine(
     ],
 )
 def test_the_recorder_reads_joint_states_from_cdr_as_rclpy_does(msg: Any) -> None:
-    """recorder.joint_state_cdr (no message objects) against rclpy's own deserializer."""
+    """cdr.joint_state_cdr (no message objects) against rclpy's own deserializer."""
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import JointState
 
-    from hydro_bringup.recorder import joint_state_cdr
+    from hydro_msgs_py.cdr import joint_state_cdr
 
     data = serialize_message(msg)
     back = deserialize_message(data, JointState)
