@@ -34,7 +34,13 @@ from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.bag import BagWriter
-from hydro_msgs_py.node_params import DIAGNOSTICS, DIAGNOSTICS_QOS, FINAL_KEY, status_values
+from hydro_msgs_py.node_params import (
+    CONTROLLER_STATE_QOS,
+    DIAGNOSTICS,
+    DIAGNOSTICS_QOS,
+    FINAL_KEY,
+    status_values,
+)
 from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
 
 NODE_NAME = "hydro_recorder"
@@ -88,8 +94,11 @@ class Recorder(Node):
                 MESSAGE_CLASSES[type_name], topic, self._callback(topic),
                 recording_qos(topic, timing), raw=True)
         self.last_stamp_ns = 0  # latest sample time seen: the log time of event topics
-        self.event_counts: dict[str, int] = {DIAGNOSTICS: 0, PARAMETER_EVENTS: 0}
+        self.event_counts: dict[str, int] = {DIAGNOSTICS: 0, PARAMETER_EVENTS: 0,
+                                             topics.CONTROLLER_STATE: 0}
         for topic, type_name, msg_type, qos in (
+            (topics.CONTROLLER_STATE, "diagnostic_msgs/msg/DiagnosticStatus", DiagnosticStatus,
+             CONTROLLER_STATE_QOS),
             (DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", DiagnosticArray,
              DIAGNOSTICS_QOS),
             (PARAMETER_EVENTS, "rcl_interfaces/msg/ParameterEvent", ParameterEvent,
@@ -152,10 +161,10 @@ class Recorder(Node):
             self.x3[k] = position[0]
 
     def _track_command(self, data: bytes) -> None:
-        got = cdr.COMMAND.decode(data, self.te_ns)
+        got = cdr.read_command(data, self.te_ns)
         if got is not None:
-            self.u[got[0]] = got[1][0]
-            self.t_u[got[0]] = time.monotonic()
+            self.u[got[1]] = got[2]
+            self.t_u[got[1]] = time.monotonic()
             return
         stamp, _, _, _, effort = cdr.joint_state_cdr(data)
         k = self._sample(stamp)

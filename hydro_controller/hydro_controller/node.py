@@ -10,16 +10,32 @@ command is stamped with the sample k it answers. The node never subscribes to
 At start-up (and after a live change of variant, gains or bounds) the paper's gain conditions
 are evaluated for the configured design bounds: each VIOLATED one is logged as a warning with
 its margin, each holding one at info. A violated condition never stops the node.
+
+A managed (lifecycle) node: unconfigured it only holds its parameters; configure subscribes to
+its inputs; inactive (standby) it tracks the state, computing its law's command at every sample
+without publishing it, and watches the active controller's commands; active it publishes.
+``lifecycle.start`` says how far it goes on its own at start-up (default: active). Each
+transition is announced on /hydro/controller/state (hydro_msgs_py.arbitration), which is what
+the plant and the observer admit commands by; every command names this node in its frame_id.
+On activation the node answers the newest sample it tracked that no controller has answered yet
+(break-before-make switches lose no sample), and reports the handover on /diagnostics: the
+sample, the current just before (the previous controller's), the new law's first current, the
+jump between them and the new law's own step over the same samples (bumpless transfer: the jump
+is the new law's and nothing else, docs/safety.md).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any, cast
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
+from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import FluidPressure, JointState
 
@@ -37,7 +53,9 @@ from hydro_controller.laws import (
     state_source,
 )
 from hydro_msgs_py import cdr, convert, topics
+from hydro_msgs_py.arbitration import ACTIVE, INACTIVE
 from hydro_msgs_py.node_params import (
+    CONTROLLER_STATE_QOS,
     NONNEGATIVE,
     POSITIVE,
     Counters,
@@ -47,6 +65,7 @@ from hydro_msgs_py.node_params import (
     RigNode,
     Spec,
     run_node_main,
+    state_announcement,
 )
 from hydro_msgs_py.qos import REALTIME, qos_for
 from hydro_plant.node import common_specs, expected_subscribers_spec, run_settings
@@ -57,6 +76,7 @@ from hydro_plant.params import (
 )
 
 NODE_NAME = "hydro_controller"
+START_STATES: tuple[str, ...] = (ACTIVE, INACTIVE, "unconfigured")
 _LAW_CLASSES = {"linear_smc": LinearSMC, "second_order_smc": SecondOrderSMC,
                 "nested_smc": NestedSMC, "nested_smc_tanh": NestedSMC}
 
@@ -77,6 +97,9 @@ def controller_specs() -> list[Spec]:
         Spec("x3_ref", 0.2, "position reference x3ref [m] (may change live: a new step)",
              "a finite number"),
         Spec("variant", "nested_smc", "the control law (may change live)", choices=VARIANTS),
+        Spec("lifecycle.start", ACTIVE, "the lifecycle state the node takes on its own at "
+             "start-up: active (drives the valve), inactive (standby: tracks the state), "
+             "unconfigured (waits for configure)", read_only=True, choices=START_STATES),
         Spec("state_source", "observer", "observer: feed back z~ of /hydro/observer/estimate; "
              "full_state: the measured [x1, x2, x3] (needs the plant's ideal_state_sensor)",
              read_only=True, choices=STATE_SOURCES),
@@ -112,12 +135,38 @@ def build_controller(values: Mapping[str, Any]) -> ControllerSetup:
     return ControllerSetup(controller, conditions, source, te, samples, timing)
 
 
-class ControllerNode(RigNode):
+class ControllerNode(LifecycleNodeMixin, RigNode):
     """Answers each sample with the valve current u_k (see the module docstring)."""
 
     law: Controller
 
     default_name = NODE_NAME
+
+    def __init__(
+        self,
+        node_name: str | None = None,
+        *,
+        context: Any = None,
+        cli_args: Sequence[str] | None = None,
+        parameter_overrides: Sequence[Parameter] | None = None,
+        namespace: str | None = None,
+    ) -> None:
+        RigNode.__init__(self, node_name, context=context, cli_args=cli_args,
+                         parameter_overrides=parameter_overrides, namespace=namespace)
+        LifecycleNodeMixin.__init__(self)
+        start = self.params.values["lifecycle.start"]
+        if start != "unconfigured":
+            self.trigger_configure()
+        if start == ACTIVE:
+            self.trigger_activate()
+
+    def destroy_node(self) -> None:
+        """Also the lifecycle state machine, which holds the node's handle (rclpy 7.1 leaves it,
+        and the node's DDS participant with it, alive until the process exits)."""
+        machine = getattr(self, "_state_machine", None)
+        if machine is not None:
+            machine.destroy_when_not_in_use()
+        super().destroy_node()
 
     def _live(self, setup: ControllerSetup, changed: list[str]) -> None:
         self.law = setup.controller
@@ -133,31 +182,134 @@ class ControllerNode(RigNode):
         self.state_source = setup.state_source
         self.te, self.samples, self.timing = setup.te, setup.samples, setup.timing
         self.te_ns = convert.period_ns(self.te)
-        self.answered = -1  # the last sample answered
+        self.sender = self.get_fully_qualified_name()
+        self.lifecycle_state = "unconfigured"
+        self.active = False
+        self.answered = -1  # the last sample this node commanded (published)
+        self.tracked: dict[int, float] = {}  # standby: the last two samples' own commands
+        self.tracked_k = -1  # the last sample computed (published or tracked)
+        self.seen_k, self.seen_u = -1, 0.0  # standby: the newest command of another controller
+        self.handover: dict[str, Any] = {}
+        self._handover_pending = False
         self.counters = Counters(self, ("guards", "stale_messages", "bad_messages",
-                                        "nonfinite_commands"))
+                                        "nonfinite_commands", "handovers"))
         # Inputs waiting for their partner, by sample: observer mode (z~_k, y_k), full-state
         # mode ((x3_k, x2_k), x1_k).
         self.first: dict[int, Any] = {}
         self.second: dict[int, Any] = {}
-        t = self.timing
-        self.pub_command = self.create_publisher(JointState, topics.COMMAND,
-                                                 qos_for(topics.COMMAND, t))
-        # raw: the CDR bytes are read directly (hydro_msgs_py.cdr), anything unusual goes
-        # through deserialize_message and the contract's readers
-        self.create_subscription(JointState, topics.POSITION, self._on_position_cdr,
-                                 qos_for(topics.POSITION, t), raw=True)
-        if self.state_source == "observer":
-            self.create_subscription(JointState, topics.ESTIMATE, self._on_estimate_cdr,
-                                     qos_for(topics.ESTIMATE, t), raw=True)
-        else:
-            self.create_subscription(FluidPressure, topics.PRESSURE_DIFFERENCE,
-                                     self._on_pressure, qos_for(topics.PRESSURE_DIFFERENCE, t))
+        self.pub_command: Any = None
+        self.gate: MatchGate | None = None
+        self._inputs: list[Any] = []
+        self._watch: Any = None
+        self.pub_state = self.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE,
+                                               CONTROLLER_STATE_QOS)
         self.diagnostics = Diagnostics(self, self._report)
-        self.gate = MatchGate(
-            self, [(self.pub_command, self.params.values["expected_subscribers.command"])])
         self.get_logger().info(f"{self.params.values['variant']} on {self.state_source} feedback")
         self._log_conditions()
+
+    # --- lifecycle -------------------------------------------------------------------------
+
+    def _announce(self, state: str) -> None:
+        self.lifecycle_state = state
+        self.pub_state.publish(state_announcement(self, state, self.answered))
+        self.diagnostics.publish()
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Subscribe to the inputs and create the (lifecycle) command publisher."""
+        t = self.timing
+        self.pub_command = self.create_lifecycle_publisher(JointState, topics.COMMAND,
+                                                           qos_for(topics.COMMAND, t))
+        # raw: the CDR bytes are read directly (hydro_msgs_py.cdr), anything unusual goes
+        # through deserialize_message and the contract's readers
+        self._inputs = [self.create_subscription(
+            JointState, topics.POSITION, self._on_position_cdr, qos_for(topics.POSITION, t),
+            raw=True)]
+        if self.state_source == "observer":
+            self._inputs.append(self.create_subscription(
+                JointState, topics.ESTIMATE, self._on_estimate_cdr, qos_for(topics.ESTIMATE, t),
+                raw=True))
+        else:
+            self._inputs.append(self.create_subscription(
+                FluidPressure, topics.PRESSURE_DIFFERENCE, self._on_pressure,
+                qos_for(topics.PRESSURE_DIFFERENCE, t)))
+        self.gate = MatchGate(
+            self, [(self.pub_command, self.params.values["expected_subscribers.command"])])
+        self._watch_commands(True)
+        self._announce(INACTIVE)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Publish from now on; answer the newest tracked sample nobody answered (handover)."""
+        result = super().on_activate(state)  # enables the lifecycle publisher
+        self._watch_commands(False)
+        self.active = True
+        self._announce(ACTIVE)
+        self._handover_pending = True
+        k = self.tracked_k
+        if k > max(self.seen_k, self.answered) and k in self.tracked:
+            self._publish(k, self.tracked[k])
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        result = super().on_deactivate(state)  # disables the lifecycle publisher
+        self.active = False
+        self._watch_commands(True)
+        self._announce(INACTIVE)
+        return result
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        self._announce("unconfigured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self._release()
+        self._announce("finalized")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _release(self) -> None:
+        self._watch_commands(False)
+        for sub in self._inputs:
+            self.destroy_subscription(sub)
+        self._inputs = []
+        if self.pub_command is not None:
+            self.destroy_lifecycle_publisher(self.pub_command)
+            self.pub_command = None
+        self.first.clear()
+        self.second.clear()
+
+    def _watch_commands(self, on: bool) -> None:
+        """Standby: subscribe to the command topic (the active controller's commands tell which
+        samples are answered, and the current a handover starts from)."""
+        if on and self._watch is None:
+            self._watch = self.create_subscription(
+                JointState, topics.COMMAND, self._on_other_command, qos_for(topics.COMMAND,
+                                                                             self.timing),
+                raw=True)
+        elif not on and self._watch is not None:
+            self.destroy_subscription(self._watch)
+            self._watch = None
+
+    def _on_other_command(self, data: bytes) -> None:
+        got = cdr.read_command(data, self.te_ns)
+        if got is not None and got[0] != self.sender and got[1] >= self.seen_k:
+            self.seen_k, self.seen_u = got[1], got[2]
+
+    def _record_handover(self, k: int, u: float) -> None:
+        """The handover figures (module docstring) at the first command after activation."""
+        self._handover_pending = False
+        if self.seen_k < 0:  # nobody commanded before: a start, not a handover
+            return
+        own_before = self.tracked.get(k - 1, math.nan)
+        self.handover = {"handover_sample": k, "handover_previous_sample": self.seen_k,
+                         "handover_previous_command": self.seen_u, "handover_command": u,
+                         "handover_jump": u - self.seen_u, "handover_law_step": u - own_before}
+        self.counters.add("handovers")
+        self.get_logger().info(
+            f"handover at sample {k}: the previous controller's current (sample {self.seen_k}) "
+            f"{self.seen_u:.6g} A, this law's {u:.6g} A: jump {u - self.seen_u:.3g} A, this "
+            f"law's own step {u - own_before:.3g} A")
 
     def _log_conditions(self) -> None:
         logger = self.get_logger()
@@ -170,16 +322,17 @@ class ControllerNode(RigNode):
 
     def _report(self) -> dict[str, Any]:
         return {"sample": self.answered + 1, "samples": self.samples,
-                "variant": self.params.values["variant"],
+                "variant": self.params.values["variant"], "lifecycle": self.lifecycle_state,
+                **self.handover,
                 "violated_conditions": sum(not c.holds for c in self.conditions),
                 **self.counters.counts}
 
     # --- inputs ----------------------------------------------------------------------------
 
     def _keep(self, k: int, kind: str) -> bool:
-        if k <= self.answered:
+        if k <= self.tracked_k:
             self.counters.add("stale_messages", warn=f"ignoring a {kind} for sample {k}, "
-                              f"already answered up to {self.answered}")
+                              f"already answered up to {self.tracked_k}")
             return False
         return True
 
@@ -254,8 +407,11 @@ class ControllerNode(RigNode):
         if not np.isfinite(u):
             self.counters.add("nonfinite_commands", warn=f"the law gave u = {u} at sample {k} "
                               "(the plant rejects it and holds its last command)", error=True)
-        self.gate.publish(self.pub_command, cdr.command_cdr(k, self.te_ns, u))
-        self.answered = max(self.answered, k)
+        self.tracked[k] = u
+        self.tracked.pop(k - 2, None)
+        self.tracked_k = max(self.tracked_k, k)
+        if self.active:
+            self._publish(k, u)
         if self.timing == REALTIME:
             for buffer in (self.first, self.second):
                 for j in [j for j in buffer if j < k]:
@@ -263,6 +419,13 @@ class ControllerNode(RigNode):
         if k + 1 == self.samples:
             self.diagnostics.message = f"finished: {self.samples} samples"
             self.diagnostics.publish(final=True)
+
+    def _publish(self, k: int, u: float) -> None:
+        assert self.gate is not None
+        self.gate.publish(self.pub_command, cdr.command_cdr(k, self.te_ns, u, self.sender))
+        self.answered = max(self.answered, k)
+        if self._handover_pending:
+            self._record_handover(k, u)
 
 
 def main(args: Sequence[str] | None = None) -> int:

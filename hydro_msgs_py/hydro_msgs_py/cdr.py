@@ -18,6 +18,7 @@ The values are the same float64 bits either way.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from collections.abc import Sequence
@@ -31,7 +32,7 @@ from hydro_msgs_py.convert import (
     POSITION_NAMES,
     TRUTH_NAMES,
 )
-from hydro_msgs_py.topics import CYLINDER_FRAME, VALVE_FRAME
+from hydro_msgs_py.topics import CYLINDER_FRAME, DEFAULT_CONTROLLER
 
 _HEADER = b"\x00\x01\x00\x00"  # CDR_LE encapsulation, options 0
 
@@ -156,8 +157,8 @@ POSITION = Layout(CYLINDER_FRAME, POSITION_NAMES, (1, 0, 0))
 POSITION_VELOCITY = Layout(CYLINDER_FRAME, POSITION_NAMES, (1, 1, 0))
 TRUTH = Layout(CYLINDER_FRAME, TRUTH_NAMES, (1, 1, 1))
 ESTIMATE = Layout(CYLINDER_FRAME, ESTIMATE_NAMES, (2, 2, 0))
-COMMAND = Layout(VALVE_FRAME, COMMAND_NAMES, (0, 0, 1))
 _CLOCK = struct.Struct("<4siI")
+_U32 = struct.Struct("<I")
 
 
 def position_cdr(k: int, te_ns: int, x3: float, x2: float | None = None) -> bytes:
@@ -177,9 +178,32 @@ def estimate_cdr(k: int, te_ns: int, z1: float, z2: float, z3: float) -> bytes:
     return ESTIMATE.encode(k, te_ns, (z3, z1, z2, 0.0))
 
 
-def command_cdr(k: int, te_ns: int, u: float) -> bytes:
+MAX_SENDER_BYTES = 256  # longer frame_ids are not a node name: left to the contract's reader
+
+
+@functools.lru_cache(maxsize=64)
+def command_layout(sender: str) -> Layout:
+    """The command's layout for one sender (header.frame_id = the controller's node name)."""
+    return Layout(sender, COMMAND_NAMES, (0, 0, 1))
+
+
+def command_cdr(k: int, te_ns: int, u: float, sender: str = DEFAULT_CONTROLLER) -> bytes:
     """convert.command_msg as CDR bytes."""
-    return COMMAND.encode(k, te_ns, (u,))
+    return command_layout(sender).encode(k, te_ns, (u,))
+
+
+def frame_id(data: bytes) -> str | None:
+    """header.frame_id of little-endian CDR bytes of a message that starts with a Header (None
+    if the bytes are not that, or the text is longer than MAX_SENDER_BYTES)."""
+    if len(data) < 16 or data[:4] != _HEADER:
+        return None
+    (n,) = _U32.unpack_from(data, 12)
+    if not 0 < n <= MAX_SENDER_BYTES or len(data) < 16 + n or data[15 + n] != 0:
+        return None
+    try:
+        return data[16:15 + n].decode()
+    except UnicodeDecodeError:
+        return None
 
 
 def clock_cdr(sec: int, nanosec: int) -> bytes:
@@ -198,10 +222,14 @@ def read_position(data: bytes, te_ns: int) -> tuple[int, float, float | None] | 
     return None
 
 
-def read_command(data: bytes, te_ns: int) -> tuple[int, float] | None:
-    """convert.read_command of CDR bytes of our layout; None: use the contract's reader."""
-    got = COMMAND.decode(data, te_ns)
-    return None if got is None else (got[0], got[1][0])
+def read_command(data: bytes, te_ns: int) -> tuple[str, int, float] | None:
+    """(sender, k, u) as convert.read_command and the frame_id give them, of CDR bytes of our
+    layout; None: use the contract's reader."""
+    sender = frame_id(data)
+    if sender is None:
+        return None
+    got = command_layout(sender).decode(data, te_ns)
+    return None if got is None else (sender, got[0], got[1][0])
 
 
 def read_estimate(data: bytes, te_ns: int) -> tuple[int, tuple[float, float, float]] | None:

@@ -28,7 +28,13 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Header
 
-from hydro_msgs_py.topics import CYLINDER_FRAME, PRESSURE_JOINT, ROD_JOINT, VALVE_FRAME, VALVE_JOINT
+from hydro_msgs_py.topics import (
+    CYLINDER_FRAME,
+    DEFAULT_CONTROLLER,
+    PRESSURE_JOINT,
+    ROD_JOINT,
+    VALVE_JOINT,
+)
 
 NS_PER_S: Final = 1_000_000_000
 INT32_MAX: Final = 2**31 - 1
@@ -199,9 +205,10 @@ def read_estimate(msg: Any, Te_ns: int) -> tuple[int, NDArray[np.float64]]:
     return k, np.array([z1, v["velocity"][0], z3], dtype=np.float64)
 
 
-def command_msg(k: int, Te_ns: int, u: float) -> JointState:
-    """Servo-valve command u_k [A], carried in effort."""
-    return _joint_state(k, Te_ns, COMMAND_NAMES, VALVE_FRAME, effort=(u,))
+def command_msg(k: int, Te_ns: int, u: float, sender: str = DEFAULT_CONTROLLER) -> JointState:
+    """Servo-valve command u_k [A], carried in effort; header.frame_id = ``sender``, the fully
+    qualified name of the controller node (what the plant arbitrates by)."""
+    return _joint_state(k, Te_ns, COMMAND_NAMES, sender, effort=(u,))
 
 
 def read_command(msg: Any, Te_ns: int) -> tuple[int, float]:

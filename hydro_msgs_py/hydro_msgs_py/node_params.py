@@ -47,6 +47,14 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from hydro_msgs_py import topics
+from hydro_msgs_py.arbitration import (
+    ADMITTED,
+    FOREIGN,
+    LAST_ANSWERED_KEY,
+    Announcement,
+    CommandArbiter,
+    announcement_values,
+)
 from hydro_msgs_py.convert import COMMAND_NAMES, MessageError, sample_index
 
 T = TypeVar("T")
@@ -60,6 +68,15 @@ DIAGNOSTICS_QOS: Final = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 """Reliable: the runner reads the final report of each node from it."""
+
+CONTROLLER_STATE_QOS: Final = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=20,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""Transient local: a node that starts after the controllers gets each one's last state (one
+per controller writer; the depth covers many controllers announcing at once)."""
 
 FINAL_KEY: Final = "final"
 """DiagnosticStatus value key: 'true' in a node's last report of a run."""
@@ -384,6 +401,77 @@ def status_values(status: Any) -> dict[str, str]:
 
 
 # --- message helpers the nodes share -------------------------------------------------------
+
+
+class Arbitration:
+    """A node's side of hydro_msgs_py.arbitration: the subscription to the controllers' state
+    announcements, and the refused commands.
+
+    A refusal is counted as 'foreign_commands' (not an announced controller) or
+    'inactive_commands' (an announced one, not active for that sample), and the newest refused
+    command of each sender is kept: commands and announcements travel on different topics, so a
+    controller's first command may arrive before its 'active'. When an announcement admits a
+    kept command, ``on_admitted(k, u)`` gets it (counted as 'readmitted_commands').
+    """
+
+    COUNTERS: Final = ("foreign_commands", "inactive_commands", "readmitted_commands")
+
+    def __init__(self, node: Node, counters: Counters,
+                 on_admitted: Callable[[int, float], None],
+                 on_change: Callable[[], None] | None = None) -> None:
+        self._node = node
+        self._counters = counters
+        self._on_admitted = on_admitted
+        self._on_change = on_change
+        self.arbiter = CommandArbiter()
+        self.refused: dict[str, tuple[int, float]] = {}  # sender -> newest refused (k, u)
+        node.create_subscription(DiagnosticStatus, topics.CONTROLLER_STATE, self._on_state,
+                                 CONTROLLER_STATE_QOS)
+
+    def foreign_senders(self) -> tuple[str, ...]:
+        """Senders of refused commands that are still not announced controllers."""
+        return tuple(sorted(s for s in self.refused if s not in self.arbiter.controllers))
+
+    def _on_state(self, msg: DiagnosticStatus) -> None:
+        values = status_values(msg)
+        if self.arbiter.announce(Announcement(msg.name, msg.message, announcement_values(values))):
+            active = self.arbiter.active()
+            self._node.get_logger().info(
+                f"{msg.name} is {msg.message}; active controllers: {', '.join(active) or 'none'}")
+        for sender, (k, u) in list(self.refused.items()):
+            if self.arbiter.admit(sender, k) == ADMITTED:
+                del self.refused[sender]
+                self._counters.add("readmitted_commands")
+                self._on_admitted(k, u)
+        if self._on_change is not None:
+            self._on_change()
+
+    def admit(self, sender: str, k: int, u: float) -> bool:
+        """Whether the command of ``sender`` for sample ``k`` may be used now."""
+        verdict = self.arbiter.admit(sender, k)
+        if verdict == ADMITTED:
+            return True
+        new_sender = sender not in self.refused
+        self.refused[sender] = (k, u)
+        if verdict == FOREIGN:
+            self._counters.add("foreign_commands", warn=f"refused a command for sample {k} from "
+                               f"{sender!r}: not an announced controller on "
+                               f"{topics.CONTROLLER_STATE} (a rogue publisher?)")
+        else:
+            self._counters.add("inactive_commands", warn=f"refused a command for sample {k} "
+                               f"from {sender}, which is not the active controller")
+        if new_sender and self._on_change is not None:
+            self._on_change()
+        return False
+
+
+def state_announcement(node: Node, state: str, last_answered: int) -> DiagnosticStatus:
+    """A managed controller's announcement of its lifecycle state (hydro_msgs_py.arbitration)."""
+    return DiagnosticStatus(
+        level=DiagnosticStatus.OK, name=node.get_fully_qualified_name(), message=state,
+        hardware_id=topics.VALVE_FRAME,
+        values=[KeyValue(key=LAST_ANSWERED_KEY, value=str(last_answered))])
+
 
 
 def nonfinite_command_index(msg: Any, Te_ns: int) -> int | None:

@@ -11,7 +11,10 @@ t_k = k*Te (sim time); units are SI. The content of each topic (docs/interfaces.
   effort [S*x1 N].
 - /hydro/observer/estimate, sensor_msgs/JointState: name ['rod', 'pressure_difference'],
   position [z3 m, z1 Pa], velocity [z2 m/s, 0.0].
-- /hydro/controller/command, sensor_msgs/JointState: name ['servo_valve'], effort [u A].
+- /hydro/controller/command, sensor_msgs/JointState: name ['servo_valve'], effort [u A];
+  header.frame_id is the fully qualified name of the controller node that sent it.
+- /hydro/controller/state, diagnostic_msgs/DiagnosticStatus (transient local): each managed
+  controller's lifecycle state, announced on every transition (hydro_msgs_py.arbitration).
 - /clock, rosgraph_msgs/Clock: lockstep only.
 
 x1 travels in Pa (never as S*x1) on the control path, so that the ROS graph is bit-identical
@@ -36,6 +39,13 @@ ESTIMATE: Final = "/hydro/observer/estimate"
 
 COMMAND: Final = "/hydro/controller/command"
 """Servo-valve current command u [A]."""
+
+CONTROLLER_STATE: Final = "/hydro/controller/state"
+"""Lifecycle state of each managed controller (name = node, message = state): what the plant
+and the observer arbitrate the command topic by."""
+
+DEFAULT_CONTROLLER: Final = "/hydro_controller"
+"""Fully qualified name of the default controller node (a command's default sender)."""
 
 CLOCK: Final = "/clock"
 """Simulated time, published by the plant in lockstep mode."""
@@ -73,4 +83,4 @@ CYLINDER_FRAME: Final = "hydro_cylinder"
 (and, for FluidPressure, the location of the pressure-difference sensor)."""
 
 VALVE_FRAME: Final = "hydro_servo_valve"
-"""header.frame_id of the command message: the servo valve that the current drives."""
+"""hardware_id of the controllers' state announcements: the servo valve they drive."""

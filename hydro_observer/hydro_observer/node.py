@@ -9,7 +9,8 @@ Lockstep waits for u_{k-1}; realtime uses the latest command it has (zero-order 
 plant). A sample without a measurement (dropped by the plant's sensor fault in lockstep, lost
 in realtime) is stepped over on the held y and u, as the engine does. A non-finite command is
 counted and the last good one held (as the plant does); a non-finite estimate ends the
-observer's run with an error.
+observer's run with an error. Commands are arbitrated as the plant arbitrates them
+(hydro_msgs_py.arbitration), and of two admitted commands for one sample the first is kept.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.node_params import (
     NONNEGATIVE,
     POSITIVE,
+    Arbitration,
     Counters,
     Diagnostics,
     LiveParameters,
@@ -115,7 +117,9 @@ class ObserverNode(RigNode):
         self.u_latest, self.u_latest_k = 0.0, -1
         self.failed = False
         self.counters = Counters(self, ("guards", "stale_messages", "bad_messages",
-                                        "rejected_commands", "skipped_samples"))
+                                        "rejected_commands", "skipped_samples",
+                                        "duplicate_commands", *Arbitration.COUNTERS))
+        self.arbitration = Arbitration(self, self.counters, self._command)
         t = self.timing
         self.pub_estimate = self.create_publisher(JointState, topics.ESTIMATE,
                                                   qos_for(topics.ESTIMATE, t))
@@ -145,8 +149,8 @@ class ObserverNode(RigNode):
         got = cdr.read_command(data, self.te_ns)
         if got is None:
             self._on_command(deserialize_message(data, JointState))
-        else:
-            self._command(*got)
+        elif self.arbitration.admit(*got):
+            self._command(got[1], got[2])
 
     def _on_position(self, msg: JointState) -> None:
         try:
@@ -172,9 +176,14 @@ class ObserverNode(RigNode):
             if bad_k is None:
                 self.counters.add("bad_messages", warn=f"ignoring a bad command message: {exc}")
                 return
+            if not self.arbitration.admit(msg.header.frame_id, bad_k, self.u_hold):
+                return
             self.counters.add("rejected_commands", warn=f"a non-finite command for sample "
                               f"{bad_k}; holding the last good command (as the plant does)")
             k, u = bad_k, self.u_hold
+        else:
+            if not self.arbitration.admit(msg.header.frame_id, k, u):
+                return
         self._command(k, u)
 
     def _command(self, k: int, u: float) -> None:
@@ -184,6 +193,10 @@ class ObserverNode(RigNode):
             if k < self.s:
                 self.counters.add("stale_messages", warn=f"ignoring a command for sample {k}, "
                                   f"already past it (sample {self.s})")
+                return
+            if k in self.us:  # the plant, too, applies the first command of a sample
+                self.counters.add("duplicate_commands", warn=f"a second command for sample {k} "
+                                  "(a controller switch); keeping the first, as the plant does")
                 return
             self.us[k] = u
         self._run()

@@ -21,7 +21,10 @@ watchdog.failsafe_current instead of the held command once no fresh command has 
 timeout, until one comes; in lockstep, lockstep.on_timeout says what happens to a sample nobody
 answers within lockstep.timeout of wall time (wait: nothing, the default, bit-exact; hold:
 integrate it under the last command; failsafe: under watchdog.failsafe_current). A steady timer
-counts the publishers of the command topic and reports more than one as a WARN on /diagnostics.
+counts the publishers of the command topic and reports any that is not an announced controller as
+a WARN on /diagnostics. Arbitration (hydro_msgs_py.arbitration): only commands of the active
+managed controller (announced on /hydro/controller/state, named in header.frame_id) reach the
+valve; every other command is refused and counted.
 
 No physics here: the cores do it (hydro_plant.model); the messages come from hydro_msgs_py.
 """
@@ -49,6 +52,7 @@ from hydro_msgs_py.node_params import (
     FINITE,
     NONNEGATIVE,
     POSITIVE,
+    Arbitration,
     Counters,
     Diagnostics,
     LiveParameters,
@@ -285,14 +289,14 @@ class PlantNode(RigNode):
         self.counters = Counters(self, (
             "guards", "saturated", "stale_commands", "rejected_commands", "bad_messages",
             "late_commands", "missing_commands", "overruns", "dropped_samples",
-            "watchdog_trips", "watchdog_recoveries", "lockstep_timeouts",
+            "watchdog_trips", "watchdog_recoveries", "lockstep_timeouts", *Arbitration.COUNTERS,
         ))
         self.watchdog_tripped = False
         self._command_wall = -math.inf  # wall time (monotonic) of the last fresh command
         self._sample_wall = 0.0  # lockstep with a timeout policy: when sample k went out
         self._lockstep_timer: Any = None
         self.command_publishers = 0
-        self._publisher_names: tuple[str, ...] = ()
+        self.rogue_publishers: tuple[str, ...] = ()
         ideal = bool(values["ideal_state_sensor"])
         self._velocity = ideal
         t = self.timing
@@ -315,6 +319,7 @@ class PlantNode(RigNode):
         self.create_subscription(JointState, topics.COMMAND, self._on_command_cdr,
                                  qos_for(topics.COMMAND, t), raw=True)
         self.diagnostics = Diagnostics(self, self._report)
+        self.arbitration = Arbitration(self, self.counters, self._command, self._update_level)
         self._arbitration_timer = self.create_timer(
             ARBITRATION_PERIOD_S, self.check_command_publishers,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -337,39 +342,46 @@ class PlantNode(RigNode):
         return {"sample": self.k, "samples": self.samples, "diverged_at": self.diverged_at,
                 "timing": self.timing, "published": published,
                 "watchdog_tripped": self.watchdog_tripped,
-                "command_publishers": self.command_publishers, **self.counters.counts}
+                "command_publishers": self.command_publishers,
+                "rogue_publishers": " ".join(self.rogue_publishers) or "none",
+                "active_controllers": " ".join(self.arbitration.arbiter.active()) or "none",
+                **self.counters.counts}
 
     # --- safety ----------------------------------------------------------------------------
 
     def _update_level(self) -> None:
-        """WARN (with the reasons as the message) while the watchdog is tripped or the command
-        topic has more than one publisher; an ERROR (divergence) or a finished run stays."""
+        """WARN (with the reasons as the message) while the watchdog is tripped, a publisher of
+        the command topic is not an announced controller, or commands came from one; an ERROR
+        (divergence) or a finished run stays."""
         if self.diagnostics.level == DiagnosticStatus.ERROR or self.finished.done():
             return
         reasons = []
         if self.watchdog_tripped:
             reasons.append("command watchdog tripped: applying the fail-safe current")
-        if self.command_publishers > 1:
-            reasons.append(f"{self.command_publishers} publishers on {topics.COMMAND}: "
-                           + ", ".join(self._publisher_names))
+        if self.rogue_publishers:
+            reasons.append(f"publishers on {topics.COMMAND} that are not announced controllers: "
+                           + ", ".join(self.rogue_publishers))
+        foreign = self.arbitration.foreign_senders()
+        if foreign:
+            reasons.append("refused commands from " + ", ".join(map(repr, foreign)))
         self.diagnostics.level = DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK
         self.diagnostics.message = "; ".join(reasons) or "running"
 
     def check_command_publishers(self) -> int:
-        """Count the publishers of the command topic (the arbitration timer); more than one is
-        reported on /diagnostics (WARN) and logged once each time it starts."""
+        """Count the publishers of the command topic (the arbitration timer); one whose node is
+        not an announced controller is reported on /diagnostics (WARN) and logged once each
+        time the set changes. Its commands never reach the valve (hydro_msgs_py.arbitration)."""
         infos = self.get_publishers_info_by_topic(topics.COMMAND)
-        n = len(infos)
-        names = tuple(sorted(
-            f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos))
-        if n != self.command_publishers or names != self._publisher_names:
-            if n > 1 and self.command_publishers <= 1:
+        names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
+        rogues = self.arbitration.arbiter.rogues(names)
+        if len(infos) != self.command_publishers or rogues != self.rogue_publishers:
+            if rogues and rogues != self.rogue_publishers:
                 self.get_logger().warning(
-                    f"{n} publishers on {topics.COMMAND} ({', '.join(names)}): more than one "
-                    "node commands the valve; the plant applies whichever command comes")
-            self.command_publishers, self._publisher_names = n, names
+                    f"publishers on {topics.COMMAND} that are not announced controllers: "
+                    f"{', '.join(rogues)}; their commands are refused")
+            self.command_publishers, self.rogue_publishers = len(infos), rogues
             self._update_level()
-        return n
+        return len(infos)
 
     def _fresh_command(self) -> None:
         """Realtime: a fresh command arrived; it feeds the watchdog and clears a trip."""
@@ -514,12 +526,13 @@ class PlantNode(RigNode):
         got = cdr.read_command(data, self.te_ns)
         if got is None:
             self._on_command(deserialize_message(data, JointState))
-        else:
-            self._command(*got)
+        elif self.arbitration.admit(*got):
+            self._command(got[1], got[2])
 
     def _on_command(self, msg: JointState) -> None:
         if self.finished.done():
             return
+        sender = msg.header.frame_id
         try:
             k, u = convert.read_command(msg, self.te_ns)
         except convert.MessageError as exc:
@@ -527,12 +540,17 @@ class PlantNode(RigNode):
             if bad_k is None:
                 self.counters.add("bad_messages", warn=f"ignoring a bad command: {exc}")
                 return
+            if not self.arbitration.admit(sender, bad_k, self.u_hold):
+                return
             self.counters.add("rejected_commands",
                               warn=f"rejected a non-finite command for sample {bad_k}; "
                               "holding the last good command", error=True)
             k, u = bad_k, self.u_hold
             if self.timing == REALTIME:  # holds, but does not feed the watchdog
                 self._realtime_command(k, u, fresh=False)
+                return
+        else:
+            if not self.arbitration.admit(sender, k, u):
                 return
         self._command(k, u)
 

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 
-from hydro_msgs_py import cdr, convert
+from hydro_msgs_py import cdr, convert, topics
 
 TE_NS = 20_000
 
@@ -46,8 +47,13 @@ def test_readers_agree_with_the_contract_on_rclpy_bytes(k: int) -> None:
     est = serialize_message(convert.estimate_msg(k, TE_NS, z))
     assert cdr.read_position(pos, TE_NS) == (k, y, None)
     assert cdr.read_position(posv, TE_NS) == (k, y, 0.5)
-    assert cdr.read_command(cmd, TE_NS) == convert.read_command(
-        deserialize_message(cmd, JointState), TE_NS)
+    assert cdr.read_command(cmd, TE_NS) == (topics.DEFAULT_CONTROLLER, *convert.read_command(
+        deserialize_message(cmd, JointState), TE_NS))
+    other = serialize_message(convert.command_msg(k, TE_NS, u, "/rig/hydro_controller_b"))
+    assert cdr.read_command(other, TE_NS) == ("/rig/hydro_controller_b", k, u)
+    ours = deserialize_message(cdr.command_cdr(k, TE_NS, u, "/rig/hydro_controller_b"), JointState)
+    assert ours.header.frame_id == "/rig/hydro_controller_b"
+    assert convert.read_command(ours, TE_NS) == (k, u)
     k_est, zhat = cdr.read_estimate(est, TE_NS)  # type: ignore[misc]
     k_ref, zref = convert.read_estimate(deserialize_message(est, JointState), TE_NS)
     assert k_est == k_ref and np.array_equal(np.array(zhat), zref)
@@ -58,7 +64,7 @@ def test_anything_unusual_is_left_to_the_contract_s_reader() -> None:
         convert.command_msg(3, TE_NS, math.nan),  # non-finite: the plant's hold rule
         convert.command_msg(3, TE_NS + 1, 0.1),  # not a sample time at TE_NS
         convert.position_msg(3, TE_NS, 0.1),  # another layout
-        JointState(name=["servo_valve"], effort=[0.1]),  # another frame_id
+        JointState(name=["servo_valve"], effort=[0.1], header=Header(frame_id="x" * 300)),
         JointState(name=["servo_valve", "x"], effort=[0.1, 0.2]),
     ]
     for msg in bad:

@@ -24,7 +24,7 @@ from hydro_observer.node import ObserverNode
 from hydro_observer.smo import observer_from_params
 from hydro_plant.model import initial_state
 
-from support.ros import wait_for
+from support.ros import announce_controller, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 FIG7 = ROOT / "config" / "fig7.yaml"  # gated observer, z3(0) = -0.1 m
@@ -41,6 +41,7 @@ def test_estimates_match_the_core_whatever_the_arrival_order(
     ros_executor.add_node(observer)
     try:
         probe = make_node("probe")
+        announce_controller(probe)
         got: dict[int, np.ndarray] = {}
 
         def on_estimate(msg: JointState) -> None:

@@ -24,7 +24,7 @@ from hydro_msgs_py.scenario import load_params_file, params_for
 from hydro_plant.model import initial_state, plant_from_params
 from hydro_plant.node import PlantNode
 
-from support.ros import wait_for
+from support.ros import announce_controller, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 FIG2 = ROOT / "config" / "fig2.yaml"  # no valve saturation, ideal state sensor
@@ -39,6 +39,7 @@ class Probe:
         self.node = make_node("probe")
         self.positions: dict[int, tuple[float, float | None]] = {}
         self.truth: dict[int, tuple[float, float, float]] = {}
+        self.announcement = announce_controller(self.node)
         self.pub = self.node.create_publisher(JointState, topics.COMMAND,
                                               qos_for(topics.COMMAND, LOCKSTEP))
         self.node.create_subscription(JointState, topics.POSITION, self._position,

@@ -23,7 +23,7 @@ from hydro_msgs_py.scenario import load_params_file, params_for
 from hydro_plant.model import initial_state, plant_from_params
 from hydro_plant.node import PlantNode
 
-from support.ros import wait_for, wait_for_matched
+from support.ros import announce_controller, wait_for, wait_for_matched
 
 ROOT = Path(__file__).resolve().parents[2]
 FIG2 = ROOT / "config" / "fig2.yaml"
@@ -89,6 +89,7 @@ def test_the_watchdog_applies_the_failsafe_current_and_recovers_on_a_fresh_comma
     try:
         te_ns = convert.period_ns(RT_TE)
         probe = make_node("controller")
+        announce_controller(probe)
         pub = probe.create_publisher(JointState, topics.COMMAND, qos_for(topics.COMMAND, REALTIME))
         diagnostics = DiagnosticsProbe(make_node)
         counts = plant.counters.counts
@@ -145,6 +146,7 @@ class Controller:
 
     def __init__(self, make_node: Any, u0: float) -> None:
         self.node = make_node("controller")
+        self.announcement = announce_controller(self.node)
         self.te_ns = convert.period_ns(TE)
         self.u0 = u0
         self.pub = self.node.create_publisher(JointState, topics.COMMAND,
@@ -213,7 +215,7 @@ def test_lockstep_advances_with_no_controller_at_all(
         plant.destroy_node()
 
 
-def test_a_second_publisher_on_the_command_topic_is_reported(
+def test_a_publisher_on_the_command_topic_that_is_no_announced_controller_is_reported(
     ros_context: Any, ros_executor: Any, make_node: Any
 ) -> None:
     plant = _plant(ros_context, duration=3 * TE)  # never starts: nobody subscribes
@@ -221,16 +223,23 @@ def test_a_second_publisher_on_the_command_topic_is_reported(
     try:
         diagnostics = DiagnosticsProbe(make_node)
         qos = qos_for(topics.COMMAND, LOCKSTEP)
-        make_node("controller").create_publisher(JointState, topics.COMMAND, qos)
-        assert wait_for(lambda: plant.command_publishers == 1, ros_executor, 5.0)
-        assert plant.diagnostics.level == DiagnosticStatus.OK
+        controller = make_node("controller")
+        announcement = announce_controller(controller, "/controller")
+        controller.create_publisher(JointState, topics.COMMAND, qos)
+        assert wait_for(lambda: plant.command_publishers == 1
+                        and plant.arbitration.arbiter.active() == ("/controller",),
+                        ros_executor, 5.0)
+        plant.check_command_publishers()
+        assert plant.diagnostics.level == DiagnosticStatus.OK, plant.diagnostics.message
 
         make_node("intruder").create_publisher(JointState, topics.COMMAND, qos)
         assert wait_for(lambda: plant.command_publishers == 2, ros_executor, 5.0)
         assert plant.diagnostics.level == DiagnosticStatus.WARN
         assert "/intruder" in plant.diagnostics.message
-        assert wait_for(lambda: diagnostics.value("command_publishers") == "2",
+        assert plant.rogue_publishers == ("/intruder",)
+        assert wait_for(lambda: diagnostics.value("rogue_publishers") == "/intruder",
                         ros_executor, 3.0)
+        assert announcement.get_subscription_count() >= 1
         assert diagnostics.last is not None and diagnostics.last.level == DiagnosticStatus.WARN
     finally:
         ros_executor.remove_node(plant)

@@ -110,3 +110,17 @@ class SpinAll:
         share = None if timeout_sec is None else timeout_sec / len(self.executors)
         for executor in self.executors:
             executor.spin_once(timeout_sec=share)
+
+
+def announce_controller(node: Any, name: str = "/hydro_controller") -> Any:
+    """Announce ``name`` as an active managed controller (hydro_msgs_py.arbitration), so that
+    the plant and the observer admit the commands a test publishes under that sender. Returns
+    the publisher: keep it alive (transient local: late joiners get the announcement)."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from hydro_msgs_py import topics
+    from hydro_msgs_py.node_params import CONTROLLER_STATE_QOS
+
+    pub = node.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE, CONTROLLER_STATE_QOS)
+    pub.publish(DiagnosticStatus(name=name, message="active"))
+    return pub

@@ -1,0 +1,89 @@
+"""Command arbitration: which commands on the command topic may reach the valve.
+
+Every managed controller (a lifecycle node, hydro_controller.node) announces each of its
+lifecycle transitions on topics.CONTROLLER_STATE: DiagnosticStatus name = its fully qualified
+node name, message = the state label, value ``last_answered`` = the last sample it commanded.
+Only an active controller publishes commands (its lifecycle publisher), and each command names
+its sender in header.frame_id. The plant (before the valve) and the observer (before its
+advance) ask one :class:`CommandArbiter` per node whether a command is admitted:
+
+- from a controller whose last announcement is ``active``: admitted;
+- from a controller announced ``inactive`` (deactivated), for a sample it had answered before
+  the transition (``k <= last_answered``: a command still in flight when the state arrived):
+  admitted; any later sample: refused;
+- from any other sender (never announced: a rogue publisher, ``ros2 topic pub``, a test
+  tool): refused, counted, and reported.
+
+The announcements are transient local, so a plant started after its controllers knows them.
+A sender that forges an announced controller's name in frame_id cannot be told apart in rclpy
+7.1 (its message info carries no publisher id); the plant still reports every publisher of the
+command topic whose node is not an announced controller (:meth:`rogues`).
+
+No rclpy here: the nodes wire it to the topic (hydro_msgs_py.node_params.Arbitration).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Final
+
+ACTIVE: Final = "active"
+INACTIVE: Final = "inactive"
+LAST_ANSWERED_KEY: Final = "last_answered"
+
+ADMITTED: Final = "admitted"
+FOREIGN: Final = "foreign"  # not an announced controller
+NOT_ACTIVE: Final = "not_active"  # an announced controller that was not active for this sample
+
+
+@dataclass(frozen=True)
+class Announcement:
+    """One controller's last announced lifecycle state."""
+
+    node: str  # fully qualified node name, e.g. '/hydro_controller'
+    state: str  # lifecycle state label: 'unconfigured', 'inactive', 'active', 'finalized'
+    last_answered: int = -1  # the last sample it commanded before this transition
+
+
+def announcement_values(values: Mapping[str, str]) -> int:
+    """``last_answered`` of an announcement's key/values (-1 when absent or not an integer)."""
+    try:
+        return int(values.get(LAST_ANSWERED_KEY, -1))
+    except ValueError:
+        return -1
+
+
+class CommandArbiter:
+    """The admission rule of the module docstring, for one receiving node."""
+
+    def __init__(self) -> None:
+        self.controllers: dict[str, Announcement] = {}
+
+    def announce(self, announcement: Announcement) -> bool:
+        """Record a controller's state; True when the set of active controllers changed."""
+        before = self.active()
+        self.controllers[announcement.node] = announcement
+        return self.active() != before
+
+    def active(self) -> tuple[str, ...]:
+        """The controllers whose last announcement is 'active', sorted."""
+        return tuple(sorted(n for n, a in self.controllers.items() if a.state == ACTIVE))
+
+    def admit(self, sender: str, k: int) -> str:
+        """ADMITTED, FOREIGN or NOT_ACTIVE for a command of ``sender`` for sample ``k``."""
+        known = self.controllers.get(sender)
+        if known is None:
+            return FOREIGN
+        if known.state == ACTIVE or k <= known.last_answered:
+            return ADMITTED
+        return NOT_ACTIVE
+
+    def rogues(self, publishers: Iterable[str]) -> tuple[str, ...]:
+        """The publishers of the command topic (fully qualified node names) that are not
+        announced controllers, sorted."""
+        return tuple(sorted({p for p in publishers if p not in self.controllers}))
+
+
+__all__ = ["ACTIVE", "ADMITTED", "FOREIGN", "INACTIVE", "LAST_ANSWERED_KEY", "NOT_ACTIVE",
+           "Announcement", "CommandArbiter", "announcement_values"]
