@@ -52,6 +52,7 @@ PLUGINS: dict[str, str] = {
     "report": "hydro_bringup.report",
     "figures": "hydro_bringup.figures",
     "bench": "hydro_bringup.bench",
+    "switch": "hydro_bringup.switch",
 }
 """Subcommand -> the module that registers it when imported."""
 

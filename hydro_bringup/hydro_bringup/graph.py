@@ -6,7 +6,7 @@ recorder, runs ``duration`` of simulated time and stops everything cleanly:
 - in one process (default): the three nodes and the recorder in ONE rclpy Context, spun by ONE
   EventsExecutor in the calling (main) thread;
 - with ``processes=True``: each node as its own OS process (``python -m <pkg>.node --ros-args
-  --params-file CONFIG --params-file <log dir>/overrides.yaml``; the second file holds the
+  --params-file CONFIG --params-file <log dir>/overrides_<node>.yaml``; the second file holds the
   runner's parameters in each node's own section, since a ``-p`` is a '/**' value that a node
   section of CONFIG would override), the recorder in this process; the run ends with the
   plant's final /diagnostics report (or its exit). Children get
@@ -41,7 +41,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -64,8 +64,10 @@ from hydro_bringup.metrics import RunMetrics, run_metrics
 from hydro_bringup.recorder import NODE_NAME as RECORDER
 from hydro_bringup.recorder import Recorder
 from hydro_bringup.shm import remove_orphans, shm_entries
+from hydro_bringup.switch import Switch, SwitchResult
 from hydro_controller.conditions import check_conditions
 from hydro_msgs_py import topics
+from hydro_msgs_py.arbitration import ACTIVE, INACTIVE
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.node_params import PARENT_PID_ENV, StopRequest, resolved_parameters
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS
@@ -116,6 +118,15 @@ def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None =
     }
     order = [t for t in topics.ALL_TOPICS if t in recorded]
     return Topology(timing, overrides, {t: topics.MESSAGE_TYPES[t] for t in order})
+
+
+def controller_params(per_node: Mapping[str, Mapping[str, Any]], name: str) -> dict[str, Any]:
+    """A further controller node's parameters from a params file: the '/**' values, the
+    'hydro_controller' section, then the node's own section on top."""
+    def section(node: str) -> dict[str, Any]:
+        return dict(next((v for k, v in per_node.items() if k.strip("/") == node), {}))
+
+    return {**section("**"), **section(CONTROLLER), **section(name)}
 
 
 @dataclass
@@ -194,16 +205,25 @@ class GraphRunner:
         stall_timeout_s: float = 30.0,
         log_dir: str | Path | None = None,
         log_level: str | None = None,
+        standby: Sequence[str] = (),
     ) -> None:
         """Load and check the scenario (ParameterError / ScenarioError: one line, nothing
         started). ``out``: the bag directory (absent or empty), None for no bag. ``params``:
         name -> value given to every node on top of the file (like ``-p name:=value``; a node
         that does not declare a name ignores it), and seen by the direct engine the same way.
         ``log_level``: the nodes' log level ('warn' keeps start-up info off a progress bar);
-        None: ROS's default (info). ``log_dir``: the children's ROS_LOG_DIR and output files."""
+        None: ROS's default (info). ``log_dir``: the children's ROS_LOG_DIR and output files.
+        ``standby``: names of more controller nodes, started inactive (tracking the state)
+        beside the active 'hydro_controller', each with the controller's section of the file
+        under its own section's values (:meth:`switch_to` makes one the active one)."""
         self.config = Path(config)
         self.params = dict(params or {})
         per_node = load_params_file(self.config)
+        self.standby = [n.strip("/") for n in standby]
+        for name in self.standby:
+            if not name or name in NODE_MODULES or name == RECORDER or self.standby.count(name) > 1:
+                raise ParameterError("standby", name, "distinct node names other than the rig's")
+        self._standby_params = {n: controller_params(per_node, n) for n in self.standby}
         for name in NODE_MODULES:
             key = next((k for k in per_node if k.strip("/") == name), f"/{name}")
             per_node[key] = {**per_node.get(key, {}), **self.params}
@@ -240,6 +260,9 @@ class GraphRunner:
         self._done: Future = Future()
         self._result: RunResult | None = None
         self._last_count, self._last_change = -1, time.monotonic()
+        self._actions: list[tuple[int, Callable[[GraphRunner], Any]]] = []
+        self.switches: list[SwitchResult] = []
+        self.exited: dict[str, int] = {}  # controller children that ended during the run
 
     # --- start ---------------------------------------------------------------------------
 
@@ -305,6 +328,16 @@ class GraphRunner:
             node = cls(context=self.context, cli_args=self._node_args(),
                        parameter_overrides=overrides)
             self.nodes[name] = node
+        for name in self.standby:
+            self.nodes[name] = ControllerNode(
+                name, context=self.context, cli_args=self._node_args(),
+                parameter_overrides=[Parameter(k, value=v)
+                                     for k, v in self._standby_overrides(name).items()])
+
+    def _standby_overrides(self, name: str, start: str = INACTIVE) -> dict[str, Any]:
+        """A further controller's parameters: the controller's, its own, the runner's."""
+        return {**self._standby_params.get(name, {}), **self.topology.overrides[CONTROLLER],
+                "lifecycle.start": start}
 
     def _child_env(self) -> dict[str, str]:
         env = dict(os.environ)
@@ -329,21 +362,76 @@ class GraphRunner:
         assert self.log_dir is not None
         # The runner's parameters go in a second file, in each node's own section: a
         # `-p name:=value` is a '/**' value, which a node's section of CONFIG would override.
-        overrides = self.log_dir / "overrides.yaml"
-        dump_params_file(self.topology.overrides, overrides)
+        self._env = env
         for name, module in NODE_MODULES.items():
-            cmd = [sys.executable, "-m", module, *self._node_args(), "--params-file",
-                   str(overrides)]
-            if self.log_level is not None:
-                cmd += ["--log-level", self.log_level]
-            log = self.log_dir / f"{name}.log"
-            self._logs[name] = log
-            with log.open("wb") as sink:
-                self.children[name] = subprocess.Popen(
-                    cmd, env=env, stdin=subprocess.DEVNULL, stdout=sink,
-                    stderr=subprocess.STDOUT, start_new_session=True)
-            assert self.recorder is not None
-            self._param_clients[name] = AsyncParameterClient(self.recorder, name)
+            self._spawn(name, module, self.topology.overrides[name])
+        for name in self.standby:
+            self._spawn(name, NODE_MODULES[CONTROLLER], self._standby_overrides(name))
+
+    def _spawn(self, name: str, module: str, params: Mapping[str, Any]) -> None:
+        """Start one node process. Its section of a second params file holds the runner's
+        parameters: a `-p name:=value` is a '/**' value, which a node's section of CONFIG
+        would override."""
+        assert self.log_dir is not None and self.recorder is not None
+        overrides = self.log_dir / f"overrides_{name}.yaml"
+        dump_params_file({name: dict(params)}, overrides)
+        cmd = [sys.executable, "-m", module, *self._node_args()]
+        if name not in NODE_MODULES:
+            cmd += ["-r", f"__node:={name}"]
+        cmd += ["--params-file", str(overrides)]
+        if self.log_level is not None:
+            cmd += ["--log-level", self.log_level]
+        log = self.log_dir / f"{name}.log"
+        self._logs[name] = log
+        with log.open("wb") as sink:
+            self.children[name] = subprocess.Popen(
+                cmd, env=self._env, stdin=subprocess.DEVNULL, stdout=sink,
+                stderr=subprocess.STDOUT, start_new_session=True)
+        self._param_clients[name] = AsyncParameterClient(self.recorder, name)
+
+    # --- while it runs: switch, kill, start controllers ----------------------------------
+
+    def at(self, sample: int, action: Callable[[GraphRunner], Any]) -> None:
+        """Run ``action(self)`` once the recorder has seen ``sample`` samples (checked every
+        TICK_S, so it happens a little later, between samples)."""
+        self._actions.append((sample, action))
+        self._actions.sort(key=lambda a: a[0])
+
+    def controllers(self) -> list[str]:
+        """The controller nodes this runner started."""
+        return [CONTROLLER, *self.standby, *(n for n in self.children
+                                             if n not in NODE_MODULES and n not in self.standby)]
+
+    def switch_to(self, name: str) -> Future:
+        """Make ``name`` the active controller (hydro_bringup.switch, break-before-make); the
+        future's result is the SwitchResult, also kept in ``switches``."""
+        assert self.recorder is not None
+        job = Switch(self.recorder, name, self.controllers())
+        job.done.add_done_callback(lambda f: self.switches.append(f.result()))
+        return job.done
+
+    def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
+        """Processes: end a node's process with ``sig`` (default SIGKILL, as a crash). The
+        plant carries on: its watchdog or lockstep.on_timeout decides what the valve gets."""
+        if not self.processes:
+            raise ValueError("kill needs processes=True: nodes in this process cannot die alone")
+        self.children[name].send_signal(sig)
+
+    def spawn_controller(self, name: str, params: Mapping[str, Any] | None = None) -> None:
+        """Processes: start one more controller process (active unless ``params`` say
+        otherwise), as `ros2 run hydro_controller hydro_controller_node --ros-args -r
+        __node:=NAME` would."""
+        if not self.processes:
+            raise ValueError("spawn_controller needs processes=True")
+        if name in self.children and self.children[name].poll() is None:
+            raise ValueError(f"{name} is running")
+        self._standby_params.setdefault(name, {})
+        self._spawn(name, NODE_MODULES[CONTROLLER],
+                    {**self._standby_overrides(name, ACTIVE), **(params or {})})
+
+    def add_node(self, node: Node) -> None:
+        """Spin one more node of this runner's context with the graph (a test's probe)."""
+        self._executor.add_node(node)
 
     # --- graph inspection ------------------------------------------------------------------
 
@@ -417,6 +505,8 @@ class GraphRunner:
         if self.progress is not None and rec.first_at is not None:
             self.progress(count, self.scenario.samples, now - rec.first_at)
         self._poll_parameters()
+        while self._actions and count >= self._actions[0][0]:
+            self._actions.pop(0)[1](self)
         if self.stop.requested:
             done.set_result("stop")
             return
@@ -440,6 +530,12 @@ class GraphRunner:
             return self.recorder.errors[0]
         for name, child in self.children.items():
             code = child.poll()
+            if code is not None and name not in (PLANT, OBSERVER) and code != 2:
+                if name not in self.exited:  # a controller may end: the plant is the safety
+                    self.exited[name] = code
+                    self.recorder.get_logger().warning(
+                        f"controller {name} exited with code {code}; the plant carries on")
+                continue
             if code is not None and (name != PLANT or code not in (0, 1)):
                 if code == 2:
                     self.usage_error = True

@@ -39,6 +39,8 @@ from hydro_msgs_py.node_params import (
     DIAGNOSTICS,
     DIAGNOSTICS_QOS,
     FINAL_KEY,
+    Arbitration,
+    Counters,
     status_values,
 )
 from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
@@ -93,6 +95,8 @@ class Recorder(Node):
             self.subscriptions_by_topic[topic] = self.create_subscription(
                 MESSAGE_CLASSES[type_name], topic, self._callback(topic),
                 recording_qos(topic, timing), raw=True)
+        # u_k as the plant takes it: the first command of an admitted controller
+        self.arbitration = Arbitration(self, Counters(self, Arbitration.COUNTERS), self._command)
         self.last_stamp_ns = 0  # latest sample time seen: the log time of event topics
         self.event_counts: dict[str, int] = {DIAGNOSTICS: 0, PARAMETER_EVENTS: 0,
                                              topics.CONTROLLER_STATE: 0}
@@ -163,13 +167,20 @@ class Recorder(Node):
     def _track_command(self, data: bytes) -> None:
         got = cdr.read_command(data, self.te_ns)
         if got is not None:
-            self.u[got[1]] = got[2]
-            self.t_u[got[1]] = time.monotonic()
+            if self.arbitration.admit(*got):
+                self._command(got[1], got[2])
             return
         stamp, _, _, _, effort = cdr.joint_state_cdr(data)
         k = self._sample(stamp)
-        if k is not None and len(effort) == 1:
-            self.u[k] = effort[0]
+        if k is not None and len(effort) == 1 and self.arbitration.admit(
+                cdr.frame_id(data) or "", k, effort[0]):
+            self._command(k, effort[0])
+
+    def _command(self, k: int, u: float) -> None:
+        """The current the plant applies at sample k: the first admitted command."""
+        if k not in self.u:
+            self.u[k] = u
+            self.t_u[k] = time.monotonic()
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

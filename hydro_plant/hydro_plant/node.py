@@ -292,6 +292,7 @@ class PlantNode(RigNode):
             "watchdog_trips", "watchdog_recoveries", "lockstep_timeouts", *Arbitration.COUNTERS,
         ))
         self.watchdog_tripped = False
+        self.watchdog_trip_sample = -1  # the sample of the last trip
         self._command_wall = -math.inf  # wall time (monotonic) of the last fresh command
         self._sample_wall = 0.0  # lockstep with a timeout policy: when sample k went out
         self._lockstep_timer: Any = None
@@ -342,6 +343,7 @@ class PlantNode(RigNode):
         return {"sample": self.k, "samples": self.samples, "diverged_at": self.diverged_at,
                 "timing": self.timing, "published": published,
                 "watchdog_tripped": self.watchdog_tripped,
+                "watchdog_trip_sample": self.watchdog_trip_sample,
                 "command_publishers": self.command_publishers,
                 "rogue_publishers": " ".join(self.rogue_publishers) or "none",
                 "active_controllers": " ".join(self.arbitration.arbiter.active()) or "none",
@@ -349,12 +351,9 @@ class PlantNode(RigNode):
 
     # --- safety ----------------------------------------------------------------------------
 
-    def _update_level(self) -> None:
-        """WARN (with the reasons as the message) while the watchdog is tripped, a publisher of
-        the command topic is not an announced controller, or commands came from one; an ERROR
-        (divergence) or a finished run stays."""
-        if self.diagnostics.level == DiagnosticStatus.ERROR or self.finished.done():
-            return
+    def _warnings(self) -> list[str]:
+        """What makes the plant's status WARN: the watchdog tripped, a publisher of the command
+        topic that is no announced controller, commands refused from unannounced senders."""
         reasons = []
         if self.watchdog_tripped:
             reasons.append("command watchdog tripped: applying the fail-safe current")
@@ -364,6 +363,14 @@ class PlantNode(RigNode):
         foreign = self.arbitration.foreign_senders()
         if foreign:
             reasons.append("refused commands from " + ", ".join(map(repr, foreign)))
+        return reasons
+
+    def _update_level(self) -> None:
+        """WARN with the reasons (_warnings) as the message, else OK; an ERROR (divergence) or
+        a finished run stays."""
+        if self.diagnostics.level == DiagnosticStatus.ERROR or self.finished.done():
+            return
+        reasons = self._warnings()
         self.diagnostics.level = DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK
         self.diagnostics.message = "; ".join(reasons) or "running"
 
@@ -402,6 +409,7 @@ class PlantNode(RigNode):
             return False
         if not self.watchdog_tripped and now - max(self._command_wall, self._wall_start) > timeout:
             self.watchdog_tripped = True
+            self.watchdog_trip_sample = self.k
             self.counters.add("watchdog_trips")
             self.get_logger().warning(
                 f"command watchdog: no fresh command for {timeout:g} s (sample {self.k}); "
@@ -426,6 +434,7 @@ class PlantNode(RigNode):
 
     def _start(self) -> None:
         self.started = True
+        self.check_command_publishers()
         self._wall_start = time.monotonic()
         if self.timing == LOCKSTEP and self.safety.on_timeout != ON_TIMEOUT_WAIT:
             self._sample_wall = self._wall_start
@@ -513,7 +522,10 @@ class PlantNode(RigNode):
 
     def _finish(self) -> None:
         self._stop()
-        self.diagnostics.message = f"finished: {self.samples} samples"
+        self.check_command_publishers()  # the final report names every rogue publisher
+        reasons = self._warnings()
+        self.diagnostics.level = DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK
+        self.diagnostics.message = "; ".join([f"finished: {self.samples} samples", *reasons])
         self.diagnostics.publish(final=True)
         self.get_logger().info(
             f"finished after {self.samples} samples, x = {list(map(float, self.x))}")

@@ -1,0 +1,215 @@
+"""Switch the active controller at runtime: ``hydro switch --to NODE``.
+
+Only the standard lifecycle services are used (``<node>/get_state``, ``<node>/change_state``),
+so ``ros2 lifecycle set`` does the same from any ROS install. The order is break-before-make:
+every other active controller is deactivated first, then the target is configured (if it was
+unconfigured) and activated. In lockstep the plant waits for the next command meanwhile, so the
+switch falls on a sample boundary and loses no sample; in realtime the gap is one service round
+trip (the plant holds the last command, and its watchdog covers a longer gap). The new
+controller has tracked the state in standby and answers the first unanswered sample
+(hydro_controller.node), and it reports the handover (jump and own step) on /diagnostics.
+
+:class:`Switch` runs on any node's executor without blocking it (the graph runner uses it from
+its own recorder node, between samples); the command below wraps it in a node of its own, and
+finds the controllers from their state announcements (/hydro/controller/state).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+
+from hydro_bringup.cli import EXIT_FAILED, EXIT_OK, subcommand, usage_error
+from hydro_msgs_py import topics
+from hydro_msgs_py.node_params import CONTROLLER_STATE_QOS
+
+POLL_S = 0.01
+TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,
+               "activate": Transition.TRANSITION_ACTIVATE,
+               "deactivate": Transition.TRANSITION_DEACTIVATE}
+
+
+@dataclass
+class SwitchResult:
+    """What a switch did: the transitions, in order, and how long it took."""
+
+    target: str
+    steps: list[str] = field(default_factory=list)  # e.g. '/hydro_controller deactivate'
+    states: dict[str, str] = field(default_factory=dict)  # each controller's state before
+    error: str | None = None
+    wall_s: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+def fully_qualified(name: str) -> str:
+    return name if name.startswith("/") else f"/{name}"
+
+
+class Switch:
+    """One break-before-make switch to ``target`` among ``controllers`` (node names)."""
+
+    def __init__(self, node: Node, target: str, controllers: Sequence[str],
+                 timeout_s: float = 10.0) -> None:
+        self.node = node
+        self.target = fully_qualified(target)
+        self.names = sorted({fully_qualified(n) for n in controllers} | {self.target})
+        self.timeout_s = timeout_s
+        self.result = SwitchResult(self.target)
+        self.done: Future = Future()
+        self._get = {n: node.create_client(GetState, f"{n}/get_state") for n in self.names}
+        self._change = {n: node.create_client(ChangeState, f"{n}/change_state")
+                        for n in self.names}
+        self._t0 = time.monotonic()
+        self._steps: list[tuple[str, str]] = []
+        self._timer: Any = node.create_timer(POLL_S, self._wait_for_services,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _finish(self, error: str | None = None) -> None:
+        if self.done.done():
+            return
+        if self._timer is not None:
+            self.node.destroy_timer(self._timer)
+            self._timer = None
+        for client in [*self._get.values(), *self._change.values()]:
+            self.node.destroy_client(client)
+        self.result.error = error
+        self.result.wall_s = time.monotonic() - self._t0
+        self.done.set_result(self.result)
+
+    def _wait_for_services(self) -> None:
+        missing = [n for n in self.names if not self._get[n].service_is_ready()
+                   or not self._change[n].service_is_ready()]
+        if not missing:
+            assert self._timer is not None
+            self.node.destroy_timer(self._timer)
+            self._timer = None
+            self._ask_states()
+        elif time.monotonic() - self._t0 > self.timeout_s:
+            self._finish(f"no lifecycle services of {', '.join(missing)} within "
+                         f"{self.timeout_s:g} s (is the node running, and a managed controller?)")
+
+    def _ask_states(self) -> None:
+        futures = {n: self._get[n].call_async(GetState.Request()) for n in self.names}
+
+        def collected(_: Future) -> None:
+            if not all(f.done() for f in futures.values()) or self.result.states:
+                return  # each future calls back; the last one to finish goes on
+            states = {n: f.result().current_state for n, f in futures.items()}
+            self.result.states = {n: s.label for n, s in states.items()}
+            for n, s in states.items():
+                if n != self.target and s.id == State.PRIMARY_STATE_ACTIVE:
+                    self._steps.append((n, "deactivate"))
+            target = states[self.target].id
+            if target == State.PRIMARY_STATE_UNCONFIGURED:
+                self._steps.append((self.target, "configure"))
+            elif target not in (State.PRIMARY_STATE_INACTIVE, State.PRIMARY_STATE_ACTIVE):
+                self._finish(f"{self.target} is {states[self.target].label}: it cannot be "
+                             "activated")
+                return
+            if target != State.PRIMARY_STATE_ACTIVE:
+                self._steps.append((self.target, "activate"))
+            self._next()
+
+        for f in futures.values():
+            f.add_done_callback(collected)
+
+    def _next(self) -> None:
+        if not self._steps:
+            self._finish()
+            return
+        name, label = self._steps.pop(0)
+        request = ChangeState.Request()
+        request.transition.id = TRANSITIONS[label]
+        future = self._change[name].call_async(request)
+
+        def answered(f: Future) -> None:
+            response = f.result()
+            if response is None or not response.success:
+                self._finish(f"{name} refused the transition {label}")
+                return
+            self.result.steps.append(f"{name} {label}")
+            self._next()
+
+        future.add_done_callback(answered)
+
+
+class ControllerStates:
+    """The controllers' last announced states (name -> label), from /hydro/controller/state."""
+
+    def __init__(self, node: Node, on_state: Callable[[str, str], None] | None = None) -> None:
+        self.states: dict[str, str] = {}
+        self._on_state = on_state
+        node.create_subscription(DiagnosticStatus, topics.CONTROLLER_STATE, self._on_msg,
+                                 CONTROLLER_STATE_QOS)
+
+    def _on_msg(self, msg: DiagnosticStatus) -> None:
+        self.states[msg.name] = msg.message
+        if self._on_state is not None:
+            self._on_state(msg.name, msg.message)
+
+
+# --- hydro switch --------------------------------------------------------------------------
+
+
+def _arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--to", required=True, metavar="NODE",
+                        help="the controller node to activate (e.g. hydro_controller_b)")
+    parser.add_argument("--timeout", type=float, default=10.0,
+                        help="seconds to wait for the controllers and their services")
+
+
+@subcommand("switch", "make another managed controller the active one (lifecycle services)",
+            _arguments)
+def switch(args: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    if args.timeout <= 0:
+        return usage_error("switch: --timeout must be > 0")
+    target = fully_qualified(args.to)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = Node("hydro_switch")
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        announced = ControllerStates(node)
+        deadline = time.monotonic() + args.timeout
+        # the others' announcements arrive with discovery, as the target's services do
+        probe = node.create_client(GetState, f"{target}/get_state")
+        while not probe.service_is_ready() or "active" not in announced.states.values():
+            if time.monotonic() > deadline:
+                break
+            executor.spin_once(timeout_sec=POLL_S)
+        node.destroy_client(probe)
+        job = Switch(node, target, list(announced.states), max(0.1, deadline - time.monotonic()))
+        executor.spin_until_future_complete(job.done, timeout_sec=args.timeout + 1.0)
+        result = job.result
+        if not job.done.done():
+            result.error = "the lifecycle services did not answer"
+        if result.error is not None:
+            print(f"hydro switch: {result.error}", file=sys.stderr)
+            return EXIT_FAILED
+        before = ", ".join(f"{n} {s}" for n, s in sorted(result.states.items()))
+        print(f"hydro switch: {target} is active ({'; '.join(result.steps) or 'already'}) in "
+              f"{result.wall_s * 1e3:.1f} ms; before: {before}")
+        return EXIT_OK
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+

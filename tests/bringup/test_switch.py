@@ -1,0 +1,245 @@
+"""Managed controllers, arbitration and failure on the live graph (issue: swap the controller at
+runtime without a bump, and fail like a real rig fails).
+
+Lockstep is deterministic, so a switch in the middle of a run is checked against the direct
+engine driven by the same two laws with the same handover sample: every recorded sample, bit for
+bit. A rogue publisher on the command topic must change nothing: the run equals the run without
+it. In realtime across processes, killing the active controller's process trips the plant's
+watchdog within its timeout, and a new controller process resumes control.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from hydro_bringup.engine import CONTROLLER, PLANT, Scenario, simulate
+from hydro_bringup.graph import GraphRunner, controller_params, run_graph
+from hydro_controller.laws import Controller, make_controller
+from hydro_msgs_py import bag, cdr, convert, topics
+from hydro_msgs_py.qos import LOCKSTEP, qos_for
+from hydro_msgs_py.scenario import load_params_file
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "config"
+B = "hydro_controller_b"
+
+
+def _bits(values: Any) -> np.ndarray:
+    return np.asarray(values, dtype=np.float64).view(np.int64)
+
+
+def _with_standby(tmp_path: Path, base: str, section: str) -> Path:
+    config = tmp_path / f"{base}_switch.yaml"
+    config.write_text((CONFIG / f"{base}.yaml").read_text() + f"\n{B}:\n  ros__parameters:\n"
+                      + section)
+    return config
+
+
+@dataclasses.dataclass
+class SwitchAt:
+    """The engine's controller: law ``a`` before sample ``k0``, ``b`` from it on."""
+
+    a: Controller
+    b: Controller
+    k0: int
+    k: int = 0
+
+    def command(self, xhat: Any, y: Any) -> Any:
+        law = self.a if self.k < self.k0 else self.b
+        self.k += 1
+        return law.command(xhat, y)
+
+
+def _commands(directory: Path, te: float) -> list[tuple[int, float, str]]:
+    """(k, u, sender) of every recorded command, in recording order."""
+    te_ns = convert.period_ns(te)
+    return [(*convert.read_command(m.message, te_ns), m.message.header.frame_id)
+            for m in bag.read_messages(directory, topics=[topics.COMMAND])]  # type: ignore[misc]
+
+
+def _series(directory: Path, topic: str, te: float, read: Callable[[Any, int], Any]
+            ) -> dict[int, Any]:
+    te_ns = convert.period_ns(te)
+    out: dict[int, Any] = {}
+    for m in bag.read_messages(directory, topics=[topic]):
+        row = read(m.message, te_ns)
+        out.setdefault(int(row[0]), row[1:])
+    return out
+
+
+def _statuses(directory: Path, topic: str = topics.DIAGNOSTICS) -> list[Any]:
+    out: list[Any] = []
+    for m in bag.read_messages(directory, topics=[topic]):
+        out += list(m.message.status) if hasattr(m.message, "status") else [m.message]
+    return out
+
+
+def test_a_switch_mid_run_is_bumpless_and_is_the_engine_with_the_same_handover(
+    tmp_path: Path, ros_context: Any
+) -> None:
+    """fig7 (observer feedback, tanh law) hands over to the discontinuous nested SMC mid-run."""
+    config = _with_standby(tmp_path, "fig7", "    variant: nested_smc\n")
+    duration, out = 0.03, tmp_path / "bag"
+    with GraphRunner(config, out, duration=duration, context=ros_context,
+                     standby=[B]) as runner:
+        runner.at(500, lambda r: r.switch_to(B))
+        result = runner.run()
+    assert result.ok, result.error
+    assert [s.steps for s in runner.switches] == [
+        [f"/{CONTROLLER} deactivate", f"/{B} activate"]]
+    te = result.te
+    commands = _commands(out, te)
+    senders = [s for _, _, s in commands]
+    k0 = min(k for k, _, s in commands if s == f"/{B}")
+    assert 500 <= k0 < result.samples - 1
+    # each sample answered once, by A before the handover and by B from it on: no gap, no
+    # doubled sample, no fail-safe
+    first: dict[int, tuple[float, str]] = {}
+    for k, u, s in commands:
+        first.setdefault(k, (u, s))
+    assert sorted(first) == list(range(result.samples))
+    assert all(s == f"/{CONTROLLER}" for k, (_, s) in first.items() if k < k0)
+    assert all(s == f"/{B}" for k, (_, s) in first.items() if k >= k0)
+    assert set(senders) == {f"/{CONTROLLER}", f"/{B}"}
+    # the whole recorded run is the engine with the same handover, bit for bit
+    scenario = Scenario.from_file(config, duration)
+    law_b = make_controller(controller_params(load_params_file(config), B))
+    traj = simulate(dataclasses.replace(
+        scenario, controller=SwitchAt(scenario.controller, law_b, k0)))
+    u = np.array([first[k][0] for k in range(result.samples)])
+    np.testing.assert_array_equal(_bits(u), _bits(traj.u))
+    truth = _series(out, topics.TRUTH, te, convert.read_truth)
+    np.testing.assert_array_equal(_bits([truth[k][0] for k in range(result.samples)]),
+                                  _bits(traj.x[:, 2]))
+    # bumpless: the jump at the handover is exactly B's law's own step on the tracked state,
+    # as B reports it on /diagnostics (and the bag holds that report)
+    report = result.reports[B]
+    assert int(report["handover_sample"]) == k0 and report["handovers"] == "1"
+    jump = float(report["handover_jump"])
+    assert jump == u[k0] - u[k0 - 1]
+    own = law_b.command(traj.z_hat[k0 - 1], traj.x[k0 - 1, 2])[0]
+    assert float(report["handover_law_step"]) == u[k0] - float(own)
+    assert result.counter(PLANT, "stale_commands") == 0
+    assert result.counter(PLANT, "foreign_commands") == 0
+    states = [(s.name, s.message) for s in _statuses(out, topics.CONTROLLER_STATE)]
+    assert states[-2:] == [(f"/{CONTROLLER}", "inactive"), (f"/{B}", "active")]
+
+
+class Rogue:
+    """Answers every measured sample with a huge current under its own name, racing the real
+    controller; and once a non-finite one."""
+
+    def __init__(self, node: Node, te: float) -> None:
+        self.te_ns = convert.period_ns(te)
+        self.sent = 0
+        self.pub = node.create_publisher(JointState, topics.COMMAND,
+                                         qos_for(topics.COMMAND, LOCKSTEP))
+        node.create_subscription(JointState, topics.POSITION, self._on_position,
+                                 qos_for(topics.POSITION, LOCKSTEP), raw=True)
+
+    def _on_position(self, data: bytes) -> None:
+        got = cdr.read_position(data, self.te_ns)
+        if got is not None:
+            u = float("nan") if got[0] == 10 else 0.05
+            self.pub.publish(convert.command_msg(got[0], self.te_ns, u, "/rogue"))
+            self.sent += 1
+
+
+def test_a_rogue_publisher_on_the_command_topic_changes_nothing(
+    tmp_path: Path, ros_context: Any
+) -> None:
+    config, duration = CONFIG / "fig7.yaml", 0.01
+    plain = run_graph(config, tmp_path / "plain", duration=duration, context=ros_context)
+    assert plain.ok, plain.error
+    with GraphRunner(config, tmp_path / "rogue", duration=duration,
+                     context=ros_context) as runner:
+        runner.start()
+        node = Node("rogue", context=runner.context)
+        rogue = Rogue(node, runner.scenario.te)
+        runner.add_node(node)
+        result = runner.run()
+        node.destroy_node()
+    assert result.ok, result.error
+    assert rogue.sent >= result.samples - 5
+    te = result.te
+    for topic, read in ((topics.TRUTH, convert.read_truth),
+                        (topics.ESTIMATE, convert.read_estimate)):
+        a, b = _series(tmp_path / "plain", topic, te, read), _series(tmp_path / "rogue", topic,
+                                                                      te, read)
+        assert sorted(a) == sorted(b) == list(range(result.samples))
+        np.testing.assert_array_equal(_bits([np.hstack(a[k]) for k in sorted(a)]),
+                                      _bits([np.hstack(b[k]) for k in sorted(b)]))
+    np.testing.assert_array_equal(_bits(result.u), _bits(plain.u))
+    # refused, counted, reported; the non-finite one never reached the hold rule
+    assert result.counter(PLANT, "foreign_commands") == rogue.sent
+    assert result.counter(PLANT, "rejected_commands") == 0
+    assert result.reports[PLANT]["rogue_publishers"] == "/rogue"
+    warned = [s for s in _statuses(tmp_path / "rogue") if s.hardware_id == PLANT
+              and s.level in (DiagnosticStatus.WARN, 1)]  # rclpy: bytes; the bag: an int
+    assert warned and "'/rogue'" in warned[-1].message
+
+
+def test_hydro_switch_uses_the_lifecycle_services(tmp_path: Path, ros_context: Any) -> None:
+    """`hydro switch --to NODE` from another process, while a lockstep run goes on."""
+    config = _with_standby(tmp_path, "fig7", "    variant: nested_smc\n")
+    started: list[subprocess.Popen[str]] = []
+
+    def switch(_: GraphRunner) -> None:
+        started.append(subprocess.Popen(
+            [sys.executable, "-m", "hydro_bringup.cli", "switch", "--to", B, "--timeout", "20"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+
+    with GraphRunner(config, tmp_path / "bag", duration=0.2, context=ros_context,
+                     standby=[B]) as runner:
+        runner.at(100, switch)
+        result = runner.run()
+    assert started, "not run"
+    stdout, stderr = started[0].communicate(timeout=60)
+    assert started[0].returncode == 0, stderr
+    assert f"/{B} is active" in stdout and "deactivate" in stdout
+    assert result.ok, result.error
+    assert result.reports[PLANT]["active_controllers"] == f"/{B}"
+    assert int(result.reports[B]["handover_sample"]) > 100
+
+
+def test_killing_the_controller_trips_the_watchdog_and_a_new_one_resumes(
+    tmp_path: Path, own_domain_context: Any
+) -> None:
+    """Realtime, three processes: SIGKILL the active controller; the plant applies the
+    fail-safe current within watchdog.timeout; a new controller process takes over."""
+    te, timeout = 0.002, 0.05
+    params = {"Te": te, "u_max": 0.01, "watchdog.timeout": timeout,
+              "watchdog.failsafe_current": 0.0}
+    out = tmp_path / "bag"
+    with GraphRunner(CONFIG / "fig5.yaml", out, duration=5.0, timing="realtime",
+                     processes=True, params=params, context=own_domain_context,
+                     log_dir=tmp_path / "logs") as runner:
+        runner.at(500, lambda r: r.kill(CONTROLLER))  # ~1 s in
+        runner.at(1000, lambda r: r.spawn_controller("hydro_controller_c"))  # ~2 s in
+        result = runner.run()
+    assert result.error is None, result.error
+    assert runner.exited.get(CONTROLLER) == -9
+    plant = result.reports[PLANT]
+    assert int(plant["watchdog_trips"]) >= 1 and int(plant["watchdog_recoveries"]) >= 1
+    assert plant["active_controllers"] == "/hydro_controller_c"
+    commands = _commands(out, te)
+    last_a = max(k for k, _, s in commands if s == f"/{CONTROLLER}")
+    first_c = min(k for k, _, s in commands if s == "/hydro_controller_c")
+    assert first_c > last_a
+    # the trip: the first WARN of the plant that names the watchdog, after the last command
+    trips = [s for s in _statuses(out) if s.hardware_id == PLANT and "watchdog" in s.message]
+    assert trips, "the trip is not on /diagnostics"
+    trip_sample = int(plant["watchdog_trip_sample"])
+    assert last_a < trip_sample <= last_a + round((timeout + 4 * te) / te)
+    # control resumed: the rod is back at the reference at the end
+    assert abs(result.x3[-1] - result.x3_ref) < 2e-3
