@@ -223,6 +223,7 @@ class GraphRunner:
         for name in self.standby:
             if not name or name in NODE_MODULES or name == RECORDER or self.standby.count(name) > 1:
                 raise ParameterError("standby", name, "distinct node names other than the rig's")
+        self._per_node = per_node
         self._standby_params = {n: controller_params(per_node, n) for n in self.standby}
         for name in NODE_MODULES:
             key = next((k for k in per_node if k.strip("/") == name), f"/{name}")
@@ -425,7 +426,7 @@ class GraphRunner:
             raise ValueError("spawn_controller needs processes=True")
         if name in self.children and self.children[name].poll() is None:
             raise ValueError(f"{name} is running")
-        self._standby_params.setdefault(name, {})
+        self._standby_params.setdefault(name, controller_params(self._per_node, name))
         self._spawn(name, NODE_MODULES[CONTROLLER],
                     {**self._standby_overrides(name, ACTIVE), **(params or {})})
 

@@ -34,6 +34,7 @@ from typing import Any, cast
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
@@ -77,6 +78,7 @@ from hydro_plant.params import (
 
 NODE_NAME = "hydro_controller"
 START_STATES: tuple[str, ...] = (ACTIVE, INACTIVE, "unconfigured")
+ANNOUNCE_PERIOD_S = 1.0  # the lifecycle state is announced on each transition and this often
 _LAW_CLASSES = {"linear_smc": LinearSMC, "second_order_smc": SecondOrderSMC,
                 "nested_smc": NestedSMC, "nested_smc_tanh": NestedSMC}
 
@@ -204,10 +206,18 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
         self.pub_state = self.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE,
                                                CONTROLLER_STATE_QOS)
         self.diagnostics = Diagnostics(self, self._report)
+        # the state again every second: a late joiner's transient-local delivery can take a
+        # while on a busy machine, and the plant must not refuse an active controller for long
+        self.create_timer(ANNOUNCE_PERIOD_S, self._reannounce,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"{self.params.values['variant']} on {self.state_source} feedback")
         self._log_conditions()
 
     # --- lifecycle -------------------------------------------------------------------------
+
+    def _reannounce(self) -> None:
+        if self.lifecycle_state != "unconfigured":
+            self.pub_state.publish(state_announcement(self, self.lifecycle_state, self.answered))
 
     def _announce(self, state: str) -> None:
         self.lifecycle_state = state

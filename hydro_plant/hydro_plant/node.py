@@ -292,7 +292,7 @@ class PlantNode(RigNode):
             "watchdog_trips", "watchdog_recoveries", "lockstep_timeouts", *Arbitration.COUNTERS,
         ))
         self.watchdog_tripped = False
-        self.watchdog_trip_sample = -1  # the sample of the last trip
+        self.watchdog_trip_samples: list[int] = []  # the samples of the trips (the last 20)
         self._command_wall = -math.inf  # wall time (monotonic) of the last fresh command
         self._sample_wall = 0.0  # lockstep with a timeout policy: when sample k went out
         self._lockstep_timer: Any = None
@@ -343,7 +343,7 @@ class PlantNode(RigNode):
         return {"sample": self.k, "samples": self.samples, "diverged_at": self.diverged_at,
                 "timing": self.timing, "published": published,
                 "watchdog_tripped": self.watchdog_tripped,
-                "watchdog_trip_sample": self.watchdog_trip_sample,
+                "watchdog_trip_samples": " ".join(map(str, self.watchdog_trip_samples)),
                 "command_publishers": self.command_publishers,
                 "rogue_publishers": " ".join(self.rogue_publishers) or "none",
                 "active_controllers": " ".join(self.arbitration.arbiter.active()) or "none",
@@ -379,7 +379,8 @@ class PlantNode(RigNode):
         not an announced controller is reported on /diagnostics (WARN) and logged once each
         time the set changes. Its commands never reach the valve (hydro_msgs_py.arbitration)."""
         infos = self.get_publishers_info_by_topic(topics.COMMAND)
-        names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
+        names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos
+                 if "_NODE_NAME_UNKNOWN_" not in i.node_name]  # not discovered in full yet
         rogues = self.arbitration.arbiter.rogues(names)
         if len(infos) != self.command_publishers or rogues != self.rogue_publishers:
             if rogues and rogues != self.rogue_publishers:
@@ -409,7 +410,7 @@ class PlantNode(RigNode):
             return False
         if not self.watchdog_tripped and now - max(self._command_wall, self._wall_start) > timeout:
             self.watchdog_tripped = True
-            self.watchdog_trip_sample = self.k
+            self.watchdog_trip_samples = [*self.watchdog_trip_samples[-19:], self.k]
             self.counters.add("watchdog_trips")
             self.get_logger().warning(
                 f"command watchdog: no fresh command for {timeout:g} s (sample {self.k}); "
