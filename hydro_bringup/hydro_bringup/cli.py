@@ -189,6 +189,10 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="set a parameter of every node that has it, on top of the file "
                         "(rcl's -p syntax and typing: 1.0 is a double, 1 an integer)")
+    parser.add_argument("--standby", action="append", default=[], metavar="NODE",
+                        help="start one more controller node NODE, inactive (tracking the "
+                        "state), with the controller's section of the file under NODE's own; "
+                        "`hydro switch --to NODE` makes it the active one")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", action="store_true",
                         help="the nodes' info messages too (default: warnings and errors)")
@@ -259,7 +263,8 @@ def run(args: argparse.Namespace) -> int:
         try:
             runner = GraphRunner(args.config, out, duration=args.duration, timing=args.mode,
                                  processes=args.processes, params=params,
-                                 log_level=None if args.verbose else "warn")
+                                 log_level=None if args.verbose else "warn",
+                                 standby=args.standby)
         except (ParameterError, ScenarioError) as exc:
             return usage_error(f"{args.config}: {exc}")
         bar = None if args.quiet else ProgressBar(runner.scenario.te)

@@ -296,6 +296,8 @@ class GraphRunner:
             self._writer.add_attachment(self.config.name, self.config.read_bytes(),
                                         "application/yaml")
             self._writer.add_metadata("hydro_run", self._run_metadata())
+        if self.log_level is not None:
+            set_logger_level(RECORDER, getattr(LoggingSeverity, self.log_level.upper()))
         self.recorder = Recorder(self._writer, self.topology.recorded, self.timing,
                                  self.scenario.te, context=self.context)
         self._executor = EventsExecutor(context=self.context)
