@@ -19,6 +19,10 @@
     exchange costs at most about a second.
   - leaseDuration: 4 s instead of 20 s, so that a killed process's endpoints leave discovery
     within 4 s instead of counting as matched peers of the next run for 20 s.
+  - heartbeatPeriod of every data writer: 100 ms instead of 3 s.  A reliable reader delivers in
+    order, so a sample it missed while matching (a transient-local announcement published by a
+    node that has just started, hydro_msgs_py.arbitration) holds back every later one until the
+    writer's next heartbeat: with 3 s a new controller's commands were refused for 2 s.
   Measured with scripts/dds_discovery_check.py (two processes, rclpy.init() to publisher
   matched, 30 runs each): median 201 ms, max 217 ms with this profile; median 232 ms, max 287 ms
   with Fast DDS's defaults.  Matching time is mostly node and endpoint creation, not announcements.
@@ -65,5 +69,14 @@
         </builtin>
       </rtps>
     </participant>
+
+    <data_writer profile_name="hydro_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod>
+          <sec>0</sec>
+          <nanosec>100000000</nanosec>
+        </heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>

@@ -47,6 +47,7 @@ from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
 
 NODE_NAME = "hydro_recorder"
 PARAMETER_EVENTS = "/parameter_events"
+KEEP_REFUSED = 100_000  # commands kept per unannounced sender, in case its 'active' comes late
 MESSAGE_CLASSES: dict[str, type] = {
     "sensor_msgs/msg/JointState": JointState,
     "sensor_msgs/msg/FluidPressure": FluidPressure,
@@ -96,7 +97,8 @@ class Recorder(Node):
                 MESSAGE_CLASSES[type_name], topic, self._callback(topic),
                 recording_qos(topic, timing), raw=True)
         # u_k as the plant takes it: the first command of an admitted controller
-        self.arbitration = Arbitration(self, Counters(self, Arbitration.COUNTERS), self._command)
+        self.arbitration = Arbitration(self, Counters(self, Arbitration.COUNTERS), self._command,
+                                       keep=KEEP_REFUSED)
         self.last_stamp_ns = 0  # latest sample time seen: the log time of event topics
         self.event_counts: dict[str, int] = {DIAGNOSTICS: 0, PARAMETER_EVENTS: 0,
                                              topics.CONTROLLER_STATE: 0}

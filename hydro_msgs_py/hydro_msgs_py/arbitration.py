@@ -59,6 +59,7 @@ class CommandArbiter:
 
     def __init__(self) -> None:
         self.controllers: dict[str, Announcement] = {}
+        self._seen: set[str] = set()  # announced controllers seen in the ROS graph
 
     def announce(self, announcement: Announcement) -> bool:
         """Record a controller's state; True when the set of active controllers changed."""
@@ -78,6 +79,19 @@ class CommandArbiter:
         if known.state == ACTIVE or k <= known.last_answered:
             return ADMITTED
         return NOT_ACTIVE
+
+    def forget_absent(self, present: Iterable[str]) -> tuple[str, ...]:
+        """Drop the controllers that were in the ROS graph and have left it (``present``: the
+        fully qualified node names now); returns those dropped. A controller killed without a
+        word stays announced until then (until its participant's lease expires). One not seen
+        in the graph yet is kept: node discovery may lag its announcement."""
+        alive = set(present)
+        self._seen |= alive & set(self.controllers)
+        gone = tuple(sorted(n for n in self.controllers if n in self._seen and n not in alive))
+        for name in gone:
+            del self.controllers[name]
+            self._seen.discard(name)
+        return gone
 
     def rogues(self, publishers: Iterable[str]) -> tuple[str, ...]:
         """The publishers of the command topic (fully qualified node names) that are not

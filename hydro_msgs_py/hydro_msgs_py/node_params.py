@@ -22,6 +22,7 @@ import os
 import re
 import signal
 import sys
+from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Final, Generic, TypeVar, cast
@@ -408,23 +409,26 @@ class Arbitration:
     announcements, and the refused commands.
 
     A refusal is counted as 'foreign_commands' (not an announced controller) or
-    'inactive_commands' (an announced one, not active for that sample), and the newest refused
-    command of each sender is kept: commands and announcements travel on different topics, so a
-    controller's first command may arrive before its 'active'. When an announcement admits a
-    kept command, ``on_admitted(k, u)`` gets it (counted as 'readmitted_commands').
+    'inactive_commands' (an announced one, not active for that sample), and the newest ``keep``
+    refused commands of each sender are kept: commands and announcements travel on different
+    topics, so a controller's first commands may arrive before its 'active'. When an
+    announcement admits kept commands, ``on_admitted(k, u)`` gets each, in order (counted as
+    'readmitted_commands'). The plant and the observer wait for one command at a time and keep
+    one; the recorder keeps a whole run's worth.
     """
 
     COUNTERS: Final = ("foreign_commands", "inactive_commands", "readmitted_commands")
 
     def __init__(self, node: Node, counters: Counters,
                  on_admitted: Callable[[int, float], None],
-                 on_change: Callable[[], None] | None = None) -> None:
+                 on_change: Callable[[], None] | None = None, keep: int = 1) -> None:
         self._node = node
+        self._keep = keep
         self._counters = counters
         self._on_admitted = on_admitted
         self._on_change = on_change
         self.arbiter = CommandArbiter()
-        self.refused: dict[str, tuple[int, float]] = {}  # sender -> newest refused (k, u)
+        self.refused: dict[str, deque[tuple[int, float]]] = {}  # sender -> newest refused
         node.create_subscription(DiagnosticStatus, topics.CONTROLLER_STATE, self._on_state,
                                  CONTROLLER_STATE_QOS)
 
@@ -438,10 +442,13 @@ class Arbitration:
             active = self.arbiter.active()
             self._node.get_logger().info(
                 f"{msg.name} is {msg.message}; active controllers: {', '.join(active) or 'none'}")
-        for sender, (k, u) in list(self.refused.items()):
-            if self.arbiter.admit(sender, k) == ADMITTED:
-                del self.refused[sender]
-                self._counters.add("readmitted_commands")
+        for sender, kept in list(self.refused.items()):
+            admitted = [(k, u) for k, u in kept if self.arbiter.admit(sender, k) == ADMITTED]
+            if not admitted:
+                continue
+            del self.refused[sender]
+            self._counters.add("readmitted_commands", len(admitted))
+            for k, u in admitted:
                 self._on_admitted(k, u)
         if self._on_change is not None:
             self._on_change()
@@ -452,7 +459,7 @@ class Arbitration:
         if verdict == ADMITTED:
             return True
         new_sender = sender not in self.refused
-        self.refused[sender] = (k, u)
+        self.refused.setdefault(sender, deque(maxlen=self._keep)).append((k, u))
         if verdict == FOREIGN:
             self._counters.add("foreign_commands", warn=f"refused a command for sample {k} from "
                                f"{sender!r}: not an announced controller on "

@@ -378,6 +378,10 @@ class PlantNode(RigNode):
         """Count the publishers of the command topic (the arbitration timer); one whose node is
         not an announced controller is reported on /diagnostics (WARN) and logged once each
         time the set changes. Its commands never reach the valve (hydro_msgs_py.arbitration)."""
+        present = [f"{ns.rstrip('/')}/{n}" for n, ns in self.get_node_names_and_namespaces()]
+        for name in self.arbitration.arbiter.forget_absent(present):
+            self.get_logger().warning(f"controller {name} left the ROS graph without a word "
+                                      "(killed?); it is no longer admitted")
         infos = self.get_publishers_info_by_topic(topics.COMMAND)
         names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos
                  if "_NODE_NAME_UNKNOWN_" not in i.node_name]  # not discovered in full yet

@@ -232,8 +232,9 @@ def test_killing_the_controller_trips_the_watchdog_and_a_new_one_resumes(
     assert runner.exited.get(CONTROLLER) == -9
     plant = result.reports[PLANT]
     assert int(plant["watchdog_trips"]) >= 1 and int(plant["watchdog_recoveries"]) >= 1
-    # the dead controller's last announcement stays 'active' (it never said otherwise); it
-    # sends nothing, so only the new one's commands reach the valve
+    # the dead controller never said it stopped; the plant drops it once its node has left
+    # the graph (its participant's lease, 4 s in config/fastdds_localhost.xml: about when this
+    # run ends), and meanwhile it sends nothing
     assert "/hydro_controller_c" in plant["active_controllers"].split()
     commands = _commands(out, te)
     last_a = max(k for k, _, s in commands if s == f"/{CONTROLLER}")
