@@ -273,7 +273,8 @@ class GraphRunner:
                                         "application/yaml")
             self._writer.add_metadata("hydro_run", self._run_metadata())
         self.recorder = Recorder(self._writer, self.topology.recorded, self.timing,
-                                 self.scenario.te, context=self.context)
+                                 self.scenario.te, context=self.context,
+                                 samples=self.scenario.samples)
         self._executor = EventsExecutor(context=self.context)
         self._executor.add_node(self.recorder)
         for name, node in self.nodes.items():

@@ -7,8 +7,10 @@ and re-encoded). Log time: in lockstep the message's own sample time (header.sta
 
 For the run's progress and summary the recorder also reads x3 per sample (from the truth, or the
 measured position when there is no truth) and u per sample from the command, straight from the
-CDR bytes (:mod:`hydro_msgs_py.cdr`, no message objects). It keeps the last /diagnostics report
-of every node.
+CDR bytes (:mod:`hydro_msgs_py.cdr`, no message objects), into :class:`Track` arrays
+preallocated for the run's sample count (17 bytes per sample and series, no Python object per
+sample), so that memory stays flat over a long run. It keeps the last /diagnostics report of
+every node.
 
 Event topics, /diagnostics (each node's health and counters, about 1 Hz of wall time and a final
 report) and /parameter_events (every declaration and live change of a parameter), are recorded
@@ -46,8 +48,39 @@ MESSAGE_CLASSES: dict[str, type] = {
 }
 
 
+class Track:
+    """One float64 value per sample k and the monotonic time it was received, in numpy arrays
+    preallocated for ``capacity`` samples (doubled when a later k comes)."""
+
+    def __init__(self, capacity: int) -> None:
+        capacity = max(1, capacity)
+        self.value = np.zeros(capacity)
+        self.received = np.full(capacity, np.nan)  # NaN: no receive time (fallback decode)
+        self.has = np.zeros(capacity, dtype=bool)
+
+    def put(self, k: int, value: float, received: float | None = None) -> None:
+        """Store sample k's value (the last one wins, as in a dict) and its receive time."""
+        if k >= self.has.size:
+            self._grow(max(2 * self.has.size, k + 1))
+        self.value[k] = value
+        self.has[k] = True
+        if received is not None:
+            self.received[k] = received
+
+    def _grow(self, capacity: int) -> None:
+        extra = capacity - self.has.size
+        self.value = np.append(self.value, np.zeros(extra))
+        self.received = np.append(self.received, np.full(extra, np.nan))
+        self.has = np.append(self.has, np.zeros(extra, dtype=bool))
+
+    def __len__(self) -> int:
+        """The number of samples that have a value."""
+        return int(np.count_nonzero(self.has))
+
+
 class Recorder(Node):
-    """Records ``topic_types`` (topic -> type name) into ``writer`` (None: count and track only)."""
+    """Records ``topic_types`` (topic -> type name) into ``writer`` (None: count and track only);
+    ``samples``: the run's sample count, for which the x3 and u tracks are preallocated."""
 
     def __init__(
         self,
@@ -58,6 +91,7 @@ class Recorder(Node):
         *,
         context: Any = None,
         node_name: str = NODE_NAME,
+        samples: int = 0,
     ) -> None:
         super().__init__(node_name, context=context, start_parameter_services=False,
                          automatically_declare_parameters_from_overrides=False)
@@ -69,12 +103,10 @@ class Recorder(Node):
         """Where x3 and the progress come from: the truth (every sample), else the position."""
         self._x3_layouts = ((cdr.TRUTH,) if self.x3_topic == topics.TRUTH
                             else (cdr.POSITION, cdr.POSITION_VELOCITY))
-        self.x3: dict[int, float] = {}
-        self.u: dict[int, float] = {}
-        # monotonic receive times of sample k's x3 and command: the loop latency as the
+        # x3 and u of sample k, with the monotonic receive times: the loop latency as the
         # recorder sees it (measurement published -> command published, plus delivery)
-        self.t_x3: dict[int, float] = {}
-        self.t_u: dict[int, float] = {}
+        self.x3 = Track(samples + 1)
+        self.u = Track(samples + 1)
         self.reports: dict[str, DiagnosticStatus] = {}
         self.finals: set[str] = set()  # nodes that have sent their final report
         self.errors: list[str] = []
@@ -143,24 +175,22 @@ class Recorder(Node):
         for layout in self._x3_layouts:  # the graph's own layouts: a few us less per sample
             got = layout.decode(data, self.te_ns)
             if got is not None:
-                self.x3[got[0]] = got[1][0]
-                self.t_x3[got[0]] = time.monotonic()
+                self.x3.put(got[0], got[1][0], time.monotonic())
                 return
         stamp, _, position, _, _ = cdr.joint_state_cdr(data)
         k = self._sample(stamp)
         if k is not None and len(position) >= 1:
-            self.x3[k] = position[0]
+            self.x3.put(k, position[0])
 
     def _track_command(self, data: bytes) -> None:
         got = cdr.COMMAND.decode(data, self.te_ns)
         if got is not None:
-            self.u[got[0]] = got[1][0]
-            self.t_u[got[0]] = time.monotonic()
+            self.u.put(got[0], got[1][0], time.monotonic())
             return
         stamp, _, _, _, effort = cdr.joint_state_cdr(data)
         k = self._sample(stamp)
         if k is not None and len(effort) == 1:
-            self.u[k] = effort[0]
+            self.u.put(k, effort[0])
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -181,10 +211,11 @@ class Recorder(Node):
 
     def latency_s(self) -> dict[str, float]:
         """p50, p99 and max of (command k received - x3 k received) [s]; empty if none."""
-        both = [self.t_u[k] - self.t_x3[k] for k in self.t_u.keys() & self.t_x3.keys()]
-        if not both:
+        n = min(self.x3.has.size, self.u.has.size)
+        lat = self.u.received[:n] - self.x3.received[:n]
+        lat = lat[~np.isnan(lat)]  # the samples with both receive times
+        if not lat.size:
             return {}
-        lat = np.asarray(both)
         return {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
                 "max": float(lat.max())}
 
@@ -192,11 +223,15 @@ class Recorder(Node):
         """(k, x3_k, u_k) for the samples k < ``samples`` the recorder has x3 of, in order; u_k
         is the command of sample k, or the one held over it (the plant's rule: the last
         command, 0 before the first) where there is none (a dropped or lost sample)."""
-        ks = sorted(k for k in self.x3 if k < samples)
-        u, held = [], 0.0
-        for k in ks:
-            held = self.u.get(k, held)
-            u.append(held)
-        return (np.array(ks, dtype=np.int64),
-                np.array([self.x3[k] for k in ks], dtype=np.float64),
-                np.array(u, dtype=np.float64))
+        ks = np.flatnonzero(self.x3.has[:samples]).astype(np.int64)
+        n = ks.size
+        if n and ks[-1] == n - 1 and n <= self.u.has.size and self.u.has[:n].all():
+            return ks, self.x3.value[:n].copy(), self.u.value[:n].copy()  # no gap
+        inside = ks < self.u.has.size
+        has_u, u_k = np.zeros(ks.size, dtype=bool), np.zeros(ks.size)
+        has_u[inside] = self.u.has[ks[inside]]
+        u_k[inside] = self.u.value[ks[inside]]
+        # position (in ks) of the last sample up to each one that has a command; -1: none yet
+        last = np.maximum.accumulate(np.where(has_u, np.arange(ks.size), -1))
+        u = np.where(last >= 0, u_k[np.maximum(last, 0)], 0.0)
+        return ks, self.x3.value[ks], u
