@@ -116,6 +116,7 @@ def format_summary(result: Any) -> str:
 
     r = result
     where = "three processes" if r.processes else "one process"
+    where += f", namespace {r.namespace}" if r.namespace else ""
     lines = [f"hydro run: {r.config} -> {r.bag or '(no bag)'} ({r.timing}, {where})"]
     lines.append(
         f"  samples       {r.completed} / {r.samples} (Te = {r.te:g} s, "
@@ -188,6 +189,9 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="set a parameter of every node that has it, on top of the file "
                         "(rcl's -p syntax and typing: 1.0 is a double, 1 an integer)")
+    parser.add_argument("--namespace", default="", metavar="NS",
+                        help="run the rig's nodes and topics under NS ('/rig1'), so that several "
+                        "rigs run side by side on one machine (default: none)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", action="store_true",
                         help="the nodes' info messages too (default: warnings and errors)")
@@ -224,6 +228,7 @@ def default_bag(config: Path) -> Path:
 @subcommand("run", "run a scenario as a ROS 2 graph and record it to a bag", _run_arguments)
 def run(args: argparse.Namespace) -> int:
     from hydro_bringup.graph import GraphRunner
+    from hydro_msgs_py import topics
     from hydro_msgs_py.bag import BagError
     from hydro_msgs_py.node_params import ParameterValueError
     from hydro_msgs_py.scenario import ScenarioError
@@ -246,6 +251,7 @@ def run(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else default_bag(args.config)
     try:
         params = dict(parse_param(p) for p in args.param)
+        namespace = topics.check_namespace(args.namespace)
     except ValueError as exc:
         return usage_error(str(exc))
     # Until the graph runs, Ctrl-C and SIGTERM abort (KeyboardInterrupt); during the run they
@@ -258,7 +264,8 @@ def run(args: argparse.Namespace) -> int:
         try:
             runner = GraphRunner(args.config, out, duration=args.duration, timing=args.mode,
                                  processes=args.processes, params=params,
-                                 log_level=None if args.verbose else "warn")
+                                 log_level=None if args.verbose else "warn",
+                                 namespace=namespace)
         except (ParameterError, ScenarioError) as exc:
             return usage_error(f"{args.config}: {exc}")
         bar = None if args.quiet else ProgressBar(runner.scenario.te)

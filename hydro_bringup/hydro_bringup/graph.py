@@ -18,6 +18,11 @@ recorder, runs ``duration`` of simulated time and stops everything cleanly:
 Stopping: :meth:`GraphRunner.request_stop` (a signal handler; ``hydro run`` installs it for
 SIGINT and SIGTERM) ends the run within TICK_S; the bag is closed with what was recorded.
 
+Namespaced rigs: ``namespace="/rig1"`` starts every node (the recorder too) under /rig1 with
+the rig's topics remapped there (hydro_msgs_py.topics: /rig1/hydro/plant/position, /rig1/clock,
+/rig1/diagnostics) and the parameter file's node sections moved under it, so that rigs run side
+by side in one ROS domain without cross-talk; the bag stores the resolved names.
+
 Start-up without sleeping: each node holds its first messages until its publishers have
 matched the subscriptions this runner expects (``expected_subscribers.*`` parameters, from the
 topology below), so sample 0 is published only when every consumer is matched.
@@ -69,7 +74,7 @@ from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.node_params import PARENT_PID_ENV, StopRequest, resolved_parameters
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS
-from hydro_msgs_py.scenario import dump_params_file, load_params_file
+from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
 from hydro_plant.params import DesignBounds, GainCondition, ParameterError
 
 NODE_MODULES = {PLANT: "hydro_plant.node", OBSERVER: "hydro_observer.node",
@@ -148,6 +153,7 @@ class RunResult:
     u: np.ndarray = field(default_factory=lambda: np.empty(0))
     metrics: RunMetrics | None = None
     latency_s: dict[str, float] = field(default_factory=dict)  # recorder.Recorder.latency_s
+    namespace: str = ""  # the rig's namespace ('' for none)
 
     @property
     def loops_per_s(self) -> float:
@@ -194,14 +200,17 @@ class GraphRunner:
         stall_timeout_s: float = 30.0,
         log_dir: str | Path | None = None,
         log_level: str | None = None,
+        namespace: str = "",
     ) -> None:
         """Load and check the scenario (ParameterError / ScenarioError: one line, nothing
         started). ``out``: the bag directory (absent or empty), None for no bag. ``params``:
         name -> value given to every node on top of the file (like ``-p name:=value``; a node
         that does not declare a name ignores it), and seen by the direct engine the same way.
         ``log_level``: the nodes' log level ('warn' keeps start-up info off a progress bar);
-        None: ROS's default (info). ``log_dir``: the children's ROS_LOG_DIR and output files."""
+        None: ROS's default (info). ``log_dir``: the children's ROS_LOG_DIR and output files.
+        ``namespace``: the rig's namespace ('/rig1'; '' for none; ValueError if malformed)."""
         self.config = Path(config)
+        self.namespace = topics.check_namespace(namespace)
         self.params = dict(params or {})
         per_node = load_params_file(self.config)
         for name in NODE_MODULES:
@@ -224,6 +233,7 @@ class GraphRunner:
                                            DesignBounds.from_params(self.scenario.params[CONTROLLER]))
         self._context = context
         self._owns_context = context is None
+        self._ns_dir: tempfile.TemporaryDirectory[str] | None = None
         self._writer: BagWriter | None = None
         self._executor: Any = None
         self.nodes: dict[str, Node] = {}
@@ -274,7 +284,7 @@ class GraphRunner:
             self._writer.add_metadata("hydro_run", self._run_metadata())
         self.recorder = Recorder(self._writer, self.topology.recorded, self.timing,
                                  self.scenario.te, context=self.context,
-                                 samples=self.scenario.samples)
+                                 samples=self.scenario.samples, namespace=self.namespace)
         self._executor = EventsExecutor(context=self.context)
         self._executor.add_node(self.recorder)
         for name, node in self.nodes.items():
@@ -288,10 +298,23 @@ class GraphRunner:
         return {"config": str(self.config), "timing": self.timing,
                 "processes": json.dumps(self.processes), "duration": repr(s.duration),
                 "Te": repr(s.te), "samples": str(s.samples), "state_source": s.state_source,
-                "controller": type(s.controller).__name__, **provenance()}
+                "controller": type(s.controller).__name__, "namespace": self.namespace,
+                **provenance()}
 
     def _node_args(self) -> list[str]:
-        return ["--ros-args", "--params-file", str(self.config)]
+        return ["--ros-args", "--params-file", str(self._params_file()),
+                *topics.namespace_arguments(self.namespace)]
+
+    def _params_file(self) -> Path:
+        """The scenario's parameter file; under a namespace, a copy with its node sections moved
+        there (written once, removed by close)."""
+        if not self.namespace:
+            return self.config
+        if self._ns_dir is None:
+            self._ns_dir = tempfile.TemporaryDirectory(prefix="hydro-ns-")
+            moved = under_namespace(load_params_file(self.config), self.namespace)
+            dump_params_file(moved, Path(self._ns_dir.name) / self.config.name)
+        return Path(self._ns_dir.name) / self.config.name
 
     def _start_nodes(self) -> None:
         from hydro_controller.node import ControllerNode
@@ -302,7 +325,8 @@ class GraphRunner:
                           (CONTROLLER, ControllerNode)):
             overrides = [Parameter(k, value=v) for k, v in self.topology.overrides[name].items()]
             if self.log_level is not None:
-                set_logger_level(name, getattr(LoggingSeverity, self.log_level.upper()))
+                logger = ".".join([*self.namespace.split("/")[1:], name])
+                set_logger_level(logger, getattr(LoggingSeverity, self.log_level.upper()))
             node = cls(context=self.context, cli_args=self._node_args(),
                        parameter_overrides=overrides)
             self.nodes[name] = node
@@ -331,7 +355,8 @@ class GraphRunner:
         # The runner's parameters go in a second file, in each node's own section: a
         # `-p name:=value` is a '/**' value, which a node's section of CONFIG would override.
         overrides = self.log_dir / "overrides.yaml"
-        dump_params_file(self.topology.overrides, overrides)
+        dump_params_file({f"{self.namespace}/{name}": values
+                          for name, values in self.topology.overrides.items()}, overrides)
         for name, module in NODE_MODULES.items():
             cmd = [sys.executable, "-m", module, *self._node_args(), "--params-file",
                    str(overrides)]
@@ -351,7 +376,9 @@ class GraphRunner:
     def subscribers_of(self, topic: str) -> list[str]:
         """Names of the nodes subscribed to ``topic``, as the ROS graph shows them."""
         assert self.recorder is not None
-        return sorted(i.node_name for i in self.recorder.get_subscriptions_info_by_topic(topic))
+        infos = self.recorder.get_subscriptions_info_by_topic(
+            topics.namespaced(topic, self.namespace))
+        return sorted(i.node_name for i in infos)
 
     def spin_until(self, condition: Callable[[], bool], timeout_s: float) -> bool:
         """Spin the executor until ``condition()`` or the timeout; True if it held."""
@@ -372,7 +399,7 @@ class GraphRunner:
         n = self.scenario.samples
         result = RunResult(self.config, self.out, self.timing, self.processes, n, 0, 0.0, 0.0,
                            self.scenario.te, self.scenario.controller.x3_ref,
-                           conditions=list(self.conditions))
+                           conditions=list(self.conditions), namespace=self.namespace)
         self._result = result
         done = self._done
         if not self.processes:
@@ -613,6 +640,9 @@ class GraphRunner:
             if self._owns_context and self._context is not None:
                 rclpy.try_shutdown(context=self._context)
                 self._context = None
+            if self._ns_dir is not None:
+                self._ns_dir.cleanup()
+                self._ns_dir = None
             if self.children and self._started:
                 # A child killed by a signal cannot remove its Fast DDS files; the ports it
                 # listened on stay mapped by this process until its context is shut down, so

@@ -17,6 +17,10 @@ report) and /parameter_events (every declaration and live change of a parameter)
 too, raw, with the log time of the latest sample seen in lockstep. Their content carries
 wall-clock stamps and their number depends on wall time, so a lockstep bag is deterministic on
 the rig topics (topics.ALL_TOPICS), not on these two.
+
+Under a rig namespace ('/rig1') the recorder node lives there too and subscribes to its rig's
+names (topics.namespaced: /rig1/hydro/plant/position, /rig1/diagnostics, ...), which the bag
+stores; of the global /parameter_events it keeps the events of its own namespace's nodes.
 """
 
 from __future__ import annotations
@@ -92,9 +96,12 @@ class Recorder(Node):
         context: Any = None,
         node_name: str = NODE_NAME,
         samples: int = 0,
+        namespace: str = "",
     ) -> None:
-        super().__init__(node_name, context=context, start_parameter_services=False,
+        super().__init__(node_name, context=context, namespace=namespace,
+                         start_parameter_services=False,
                          automatically_declare_parameters_from_overrides=False)
+        self.namespace = topics.check_namespace(namespace)
         self.writer = writer
         self.timing = timing
         self.te_ns = convert.period_ns(te)
@@ -114,10 +121,11 @@ class Recorder(Node):
         self.last_at: float | None = None
         self.subscriptions_by_topic = {}
         for topic, type_name in topic_types.items():
+            name = topics.namespaced(topic, self.namespace)
             if writer is not None:
-                writer.add_topic(topic, type_name, [qos_for(topic, timing)])
+                writer.add_topic(name, type_name, [qos_for(topic, timing)])
             self.subscriptions_by_topic[topic] = self.create_subscription(
-                MESSAGE_CLASSES[type_name], topic, self._callback(topic),
+                MESSAGE_CLASSES[type_name], name, self._callback(topic, name),
                 recording_qos(topic, timing), raw=True)
         self.last_stamp_ns = 0  # latest sample time seen: the log time of event topics
         self.event_counts: dict[str, int] = {DIAGNOSTICS: 0, PARAMETER_EVENTS: 0}
@@ -127,11 +135,14 @@ class Recorder(Node):
             (PARAMETER_EVENTS, "rcl_interfaces/msg/ParameterEvent", ParameterEvent,
              qos_profile_parameter_events),
         ):
+            name = topics.namespaced(topic, self.namespace) if topic == DIAGNOSTICS else topic
             if writer is not None:
-                writer.add_topic(topic, type_name, [qos])
-            self.create_subscription(msg_type, topic, self._event_callback(topic), qos, raw=True)
+                writer.add_topic(name, type_name, [qos])
+            self.create_subscription(msg_type, name, self._event_callback(topic, name), qos,
+                                     raw=True)
 
-    def _callback(self, topic: str) -> Any:
+    def _callback(self, topic: str, name: str) -> Any:
+        """The callback of rig topic ``topic``, subscribed and recorded as ``name``."""
         sim_time = self.timing == LOCKSTEP
         counts, writer = self.counts, self.writer
         x3_topic = self.x3_topic
@@ -143,7 +154,7 @@ class Recorder(Node):
             if writer is not None:
                 log_ns = cdr.stamp_ns(data) if sim_time else self.get_clock().now().nanoseconds
                 self.last_stamp_ns = max(self.last_stamp_ns, log_ns)
-                writer.write(topic, data, log_ns)
+                writer.write(name, data, log_ns)
             if track is not None:
                 track(data)
             if first:
@@ -154,18 +165,26 @@ class Recorder(Node):
 
         return on_message
 
-    def _event_callback(self, topic: str) -> Any:
+    def _event_callback(self, topic: str, name: str) -> Any:
+        """The callback of event topic ``topic``, subscribed and recorded as ``name``."""
         sim_time = self.timing == LOCKSTEP
 
         def on_event(data: bytes) -> None:
+            if topic == PARAMETER_EVENTS and not self._own_event(data):
+                return
             self.event_counts[topic] += 1
             if self.writer is not None:
                 log_ns = self.last_stamp_ns if sim_time else self.get_clock().now().nanoseconds
-                self.writer.write(topic, data, log_ns)
+                self.writer.write(name, data, log_ns)
             if topic == DIAGNOSTICS:
                 self._on_diagnostics(deserialize_message(data, DiagnosticArray))
 
         return on_event
+
+    def _own_event(self, data: bytes) -> bool:
+        """A parameter event of a node in this recorder's namespace (not of another rig's)."""
+        node = deserialize_message(data, ParameterEvent).node
+        return bool(node.rsplit("/", 1)[0] == self.namespace)
 
     def _sample(self, stamp: int) -> int | None:
         k, rest = divmod(stamp, self.te_ns)

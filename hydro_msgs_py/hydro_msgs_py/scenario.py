@@ -282,6 +282,20 @@ def params_for(node_name: str, file_params: Mapping[str, Mapping[str, Value]]) -
     return merged
 
 
+def under_namespace(
+    file_params: Mapping[str, Mapping[str, Value]], namespace: str
+) -> dict[str, dict[str, Value]]:
+    """The sections of a parameter file (:func:`load_params_file`) for its nodes started under
+    ``namespace`` ('/rig1'): each section moves under the namespace ('/hydro_plant' ->
+    '/rig1/hydro_plant', '/*' -> '/rig1/*') but one that starts with '/**', which matches there
+    as it is. The same parameters then reach the same nodes."""
+    def moved(pattern: str) -> str:
+        name = _qualified(pattern)
+        return name if name == "/**" or name.startswith("/**/") else namespace + name
+
+    return {moved(k): dict(v) for k, v in file_params.items()}
+
+
 def _checked(where: str, value: Any) -> Value:
     """Return ``value`` as a parameter value rcl reads back with the same type, or raise."""
     is_array = isinstance(value, (list, tuple, np.ndarray))

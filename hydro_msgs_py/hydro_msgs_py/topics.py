@@ -16,10 +16,19 @@ t_k = k*Te (sim time); units are SI. The content of each topic (docs/interfaces.
 
 x1 travels in Pa (never as S*x1) on the control path, so that the ROS graph is bit-identical
 to the direct engine.
+
+Namespaced rigs: the names here are those of a rig started without a namespace. A rig started
+under a namespace ('/rig1': ``hydro run --namespace /rig1``) has every name of RIG_TOPICS under
+it, /clock and /diagnostics included ('/rig1/hydro/plant/position', '/rig1/clock',
+'/rig1/diagnostics'), so that rigs side by side on one machine neither share a clock nor read
+each other's reports; its nodes get the namespace and one remap rule per rig topic
+(:func:`namespace_arguments`), as ``ros2 launch`` would do for nodes with absolute names.
+/parameter_events stays global (rcl's), and a recorder keeps only its own rig's events.
 """
 
 from __future__ import annotations
 
+import re
 from typing import Final
 
 POSITION: Final = "/hydro/plant/position"
@@ -74,3 +83,38 @@ CYLINDER_FRAME: Final = "hydro_cylinder"
 
 VALVE_FRAME: Final = "hydro_servo_valve"
 """header.frame_id of the command message: the servo valve that the current drives."""
+
+RIG_TOPICS: Final[tuple[str, ...]] = (*ALL_TOPICS, DIAGNOSTICS)
+"""The topics a rig's nodes use, all of them moved under a rig's namespace."""
+
+_NAMESPACE = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")
+
+
+def check_namespace(namespace: str) -> str:
+    """``namespace`` in the form used here: '' for none ('' or '/'), else '/a' or '/a/b' (a
+    leading '/' added, a trailing one removed). Raises ValueError for anything else."""
+    text = namespace.strip()
+    if text in ("", "/"):
+        return ""
+    text = "/" + text.strip("/")
+    if not _NAMESPACE.fullmatch(text):
+        raise ValueError(f"namespace {namespace!r}: expected '/name' or '/a/b' (letters, digits, "
+                         "'_'; no token starting with a digit)")
+    return text
+
+
+def namespaced(topic: str, namespace: str) -> str:
+    """The name that ``topic`` (an absolute name above) has in the rig under ``namespace``
+    (checked by :func:`check_namespace`; '' leaves it as it is)."""
+    return f"{namespace}{topic}" if namespace else topic
+
+
+def namespace_arguments(namespace: str) -> list[str]:
+    """ROS arguments (after ``--ros-args``) that start a rig node under ``namespace``: the node
+    namespace and each topic of RIG_TOPICS remapped under it; none for ''."""
+    if not namespace:
+        return []
+    args = ["-r", f"__ns:={namespace}"]
+    for topic in RIG_TOPICS:
+        args += ["-r", f"{topic}:={namespaced(topic, namespace)}"]
+    return args

@@ -26,8 +26,8 @@ def _recorder(ros_context: Any, samples: int) -> Recorder:
 def test_tracking_a_long_run_allocates_nothing_per_sample(ros_context: Any) -> None:
     recorder = _recorder(ros_context, SAMPLES)
     try:
-        on_truth = recorder._callback(topics.TRUTH)
-        on_command = recorder._callback(topics.COMMAND)
+        on_truth = recorder._callback(topics.TRUTH, topics.TRUTH)
+        on_command = recorder._callback(topics.COMMAND, topics.COMMAND)
         truth = [cdr.TRUTH.encode(k, TE_NS, (k * 1e-6, 0.0, 1.0)) for k in range(SAMPLES)]
         command = [cdr.COMMAND.encode(k, TE_NS, (-k * 1e-7,)) for k in range(SAMPLES)]
         tracemalloc.start()
