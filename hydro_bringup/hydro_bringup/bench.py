@@ -2,7 +2,9 @@
 
 Prints a table and writes JSON: lockstep loops per wall second in one process and in three
 (recording on), the recorder's throughput and the bag's bytes per simulated second, realtime
-mode across processes (the highest sample rate held with under 0.1 % late or missing commands),
+mode across processes (the highest sample rate held with under 0.1 % late or missing commands,
+and the command latency at each rate), the cost curve of 1, 2, 4 namespaced rigs at once (one
+process per rig: aggregate and per-rig loops/s, max RSS; :mod:`hydro_bringup.bench_rigs`),
 and the direct engine (one run, a batch, a plain loop), with each ROS figure as a ratio to the
 engine measured in the same run. Timings on a shared 2-core machine are noisy: compare figures
 of one run with each other, not across runs.
@@ -16,10 +18,12 @@ import json
 import sys
 import tempfile
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from hydro_bringup.bench_engine import bench_engine
+from hydro_bringup.bench_rigs import cost_point
 from hydro_bringup.cli import EXIT_FAILED, EXIT_OK, subcommand
 from hydro_bringup.graph import RunResult, run_graph
 from hydro_msgs_py import topics
@@ -59,6 +63,9 @@ class RealtimeFigures:
     late_fraction: float
     plant_overruns: int  # samples the plant itself started behind its wall-clock schedule
     held: bool
+    # command k received - truth x_k received, both at the recorder (a fourth process), over
+    # the samples it got both of: p50, p99, max [us]
+    latency_us: dict[str, float]
 
 
 def _bag_size(bag: Path) -> int:
@@ -100,11 +107,12 @@ def _realtime(out: Path, period: float, duration: float) -> RealtimeFigures:
     bad = sum(result.counter(PLANT, name) for name in ("late_commands", "missing_commands"))
     fraction = bad / samples
     return RealtimeFigures(1.0 / period, samples, bad, fraction,
-                           result.counter(PLANT, "overruns"), fraction < LATE_LIMIT)
+                           result.counter(PLANT, "overruns"), fraction < LATE_LIMIT,
+                           {name: value * 1e6 for name, value in result.latency_s.items()})
 
 
 def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
-              realtime_duration: float) -> dict[str, Any]:
+              realtime_duration: float, rigs: Sequence[int] = (1, 2, 4)) -> dict[str, Any]:
     """Every figure, as one JSON-able dict."""
     engine = bench_engine(config, runs=batch_runs, duration=0.5, single_duration=duration)
     one = _graph(config, work / "one", duration, processes=False)
@@ -112,6 +120,7 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
     realtime = [_realtime(work / f"rt{i}", period, realtime_duration)
                 for i, period in enumerate(REALTIME_PERIODS_S)]
     held = [r.rate_hz for r in realtime if r.held]
+    curve = [cost_point(config, work / f"rigs{n}", duration, n) for n in rigs]
     return {
         "config": str(config),
         "engine": dataclasses.asdict(engine),
@@ -123,6 +132,7 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
         },
         "realtime_three_processes": [dataclasses.asdict(r) for r in realtime],
         "realtime_highest_rate_held_hz": max(held) if held else 0.0,
+        "cost_curve": [dataclasses.asdict(point) for point in curve],
     }
 
 
@@ -158,7 +168,18 @@ def format_table(figures: dict[str, Any]) -> str:
                      f"{r['late_fraction'] * 100:9.3f} % late or missing, "
                      f"{r['plant_overruns']} plant overruns "
                      f"({'held' if r['held'] else 'not held'})")
+        lat = r["latency_us"]
+        if lat:
+            lines.append(f"    command latency          p50 {lat['p50']:7.0f} us, "
+                         f"p99 {lat['p99']:7.0f} us, max {lat['max']:7.0f} us")
     lines.append(f"  realtime: highest rate held {figures['realtime_highest_rate_held_hz']:.0f} Hz")
+    if figures["cost_curve"]:
+        lines.append("  cost curve (lockstep, one process per rig, recording on):")
+        lines.append("    rigs  aggregate loops/s  per rig mean   min  overlap  max RSS  total")
+    for c in figures["cost_curve"]:
+        lines.append(f"    {c['rigs']:4d}  {c['aggregate_loops_per_s']:17.0f}  "
+                     f"{c['mean_loops_per_s']:12.0f} {c['min_loops_per_s']:5.0f}  "
+                     f"{c['overlap']:7.2f}  {c['max_rss_mb']:4.0f} MB  {c['total_rss_mb']:3.0f} MB")
     return "\n".join(lines)
 
 
@@ -169,7 +190,21 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-runs", type=int, default=1000)
     parser.add_argument("--realtime-duration", type=float, default=2.0,
                         help="wall seconds of each realtime run (default 2)")
+    parser.add_argument("--rigs", type=_rig_counts, default=(1, 2, 4), metavar="N,N,...",
+                        help="rig counts of the cost curve (default 1,2,4; '' for none)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
+
+
+def _rig_counts(text: str) -> tuple[int, ...]:
+    """'1,2,4' -> (1, 2, 4); '' -> ()."""
+    try:
+        counts = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected N,N,... (positive integers); got {text!r}") from None
+    if any(n < 1 for n in counts):
+        raise argparse.ArgumentTypeError(f"rig counts must be >= 1; got {text!r}")
+    return counts
 
 
 @subcommand("bench", "measure the rig's speed (table and JSON)", _arguments)
@@ -177,7 +212,7 @@ def bench(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="hydro-bench-") as work:
         try:
             figures = run_bench(args.config, Path(work), args.duration, args.batch_runs,
-                                args.realtime_duration)
+                                args.realtime_duration, args.rigs)
         except RuntimeError as exc:
             print(f"hydro bench: {exc}", file=sys.stderr)
             return EXIT_FAILED

@@ -1,0 +1,73 @@
+"""hydro bench's cost curve: N namespaced rigs at once, one process each."""
+
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from hydro_bringup.bench import _rig_counts, format_table
+from hydro_bringup.bench_rigs import RigFigures, _point, cost_point
+
+CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig7.yaml"
+
+
+def test_two_rigs_run_at_once_each_in_its_own_process_and_namespace(tmp_path: Path) -> None:
+    point = cost_point(CONFIG, tmp_path, 0.002, 2)
+    assert point.rigs == 2 and [r.namespace for r in point.per_rig] == ["/rig1", "/rig2"]
+    for rig in point.per_rig:
+        assert rig.samples == 100 and rig.loops_per_s > 0
+        assert 30 < rig.max_rss_mb < 2000  # a Python process with rclpy, not bytes or GB
+        with next((tmp_path / rig.namespace.strip("/")).glob("*.mcap")).open("rb") as stream:
+            counts = Counter(c.topic for _, c, _ in make_reader(stream).iter_messages())
+        assert all(t.startswith(f"{rig.namespace}/") or t == "/parameter_events"
+                   for t in counts), counts
+        assert counts[f"{rig.namespace}/hydro/controller/command"] == 100
+    assert 0 <= point.overlap <= 1 and point.aggregate_loops_per_s > 0  # 2 ms: maybe apart
+    assert point.total_rss_mb == pytest.approx(sum(r.max_rss_mb for r in point.per_rig))
+
+
+def test_aggregate_rate_and_overlap_of_the_rigs_windows() -> None:
+    point = _point([RigFigures("/rig1", 101, 50.0, 80.0, 10.0, 12.0),
+                    RigFigures("/rig2", 101, 50.0, 90.0, 11.0, 13.0)])
+    assert point.aggregate_loops_per_s == pytest.approx(200 / 3)  # 200 loops in [10, 13]
+    assert point.overlap == pytest.approx(1 / 3)  # both ran in [11, 12]
+    assert (point.max_rss_mb, point.total_rss_mb, point.min_loops_per_s) == (90.0, 170.0, 50.0)
+    apart = _point([RigFigures("/rig1", 11, 1.0, 1.0, 0.0, 1.0),
+                    RigFigures("/rig2", 11, 1.0, 1.0, 2.0, 3.0)])
+    assert apart.overlap == 0.0
+
+
+def test_rig_counts_option() -> None:
+    assert _rig_counts("1,2,4") == (1, 2, 4) and _rig_counts("") == ()
+    for bad in ("0", "1,x", "-1"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            _rig_counts(bad)
+
+
+def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
+    graph = {"loops_per_s": 1.0, "recorder_messages_per_s": 1.0, "lossless": True,
+             "recorded_messages": 1, "bag_bytes_per_sim_s": 1.0, "latency_us": {}}
+    rig = {"namespace": "/rig1", "samples": 1, "loops_per_s": 1.0, "max_rss_mb": 1.0,
+           "first_sample_at": 0.0, "last_sample_at": 1.0}
+    figures = {
+        "config": "c", "lockstep_one_process": graph, "lockstep_three_processes": graph,
+        "engine": {"single_samples_per_s": 1.0, "single_sim_s_per_s": 1.0, "batch_runs": 1,
+                   "batch_duration_s": 1.0, "batch_wall_s": 1.0, "batch_sim_s_per_s": 1.0,
+                   "loop_sim_s_per_s": 1.0, "loop_wall_s_extrapolated": 1.0},
+        "ratio_to_engine": {"one_process": 1.0, "three_processes": 1.0},
+        "realtime_three_processes": [{"rate_hz": 1000.0, "late_fraction": 0.5,
+                                      "plant_overruns": 3, "held": False,
+                                      "latency_us": {"p50": 812.0, "p99": 2345.0,
+                                                     "max": 6789.0}}],
+        "realtime_highest_rate_held_hz": 0.0,
+        "cost_curve": [{"rigs": 4, "aggregate_loops_per_s": 2468.0, "overlap": 0.9,
+                        "mean_loops_per_s": 617.0, "min_loops_per_s": 600.0,
+                        "max_rss_mb": 85.0, "total_rss_mb": 340.0, "per_rig": [rig]}],
+    }
+    table = format_table(figures)
+    assert "p50     812 us, p99    2345 us, max    6789 us" in table
+    assert "   4               2468           617   600     0.90    85 MB  340 MB" in table
