@@ -179,7 +179,8 @@ def format_table(figures: dict[str, Any]) -> str:
     for c in figures["cost_curve"]:
         lines.append(f"    {c['rigs']:4d}  {c['aggregate_loops_per_s']:17.0f}  "
                      f"{c['mean_loops_per_s']:12.0f} {c['min_loops_per_s']:5.0f}  "
-                     f"{c['overlap']:7.2f}  {c['max_rss_mb']:4.0f} MB  {c['total_rss_mb']:3.0f} MB")
+                     f"{c['overlap']:7.2f}  {c['max_rss_mb']:3.0f} MiB  "
+                     f"{c['total_rss_mb']:3.0f} MiB")
     return "\n".join(lines)
 
 

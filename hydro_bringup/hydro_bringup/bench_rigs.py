@@ -2,19 +2,19 @@
 
 N rigs run at once, each in its own OS process (the HIL case: one rig per process), each a
 one-process lockstep graph with its recorder, under /rig1 ... /rigN in the same ROS domain.
-Each rig process runs :func:`main` of this module and writes its figures to a JSON file; the
-bench takes its max RSS from ``os.wait4`` (the rig process with all its nodes and its
-recorder). Sample times are CLOCK_MONOTONIC, the same clock in every process, so the rigs'
-windows compare: the aggregate rate is all the rigs' samples over the window from the first
-rig's sample 0 to the last rig's last sample, and ``overlap`` says how much of that window all
-N rigs were running (start-up skew makes it less than 1).
+Each rig process runs :func:`main` of this module and writes its figures to a JSON file, with
+its peak RSS (VmHWM of /proc/self/status at the end: the rig with all its nodes and its
+recorder; not ``ru_maxrss``, which for a child started from a large process counts that
+process's pages at the fork too). Sample times are CLOCK_MONOTONIC, the same clock in every
+process, so the rigs' windows compare: the aggregate rate is all the rigs' samples over the
+window from the first rig's sample 0 to the last rig's last sample, and ``overlap`` says how
+much of that window all N rigs were running (start-up skew makes it less than 1).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -64,14 +64,12 @@ def cost_point(config: Path, work: Path, duration: float, rigs: int) -> CostPoin
                     stdin=subprocess.DEVNULL, stdout=sink, stderr=subprocess.STDOUT)))
         per_rig = []
         for namespace, figures, log, child in children:
-            _, status, usage = os.wait4(child.pid, 0)
-            child.returncode = os.waitstatus_to_exitcode(status)
-            if child.returncode != 0 or not figures.exists():
+            if child.wait() != 0 or not figures.exists():
                 tail = log.read_text(errors="replace")[-500:]
                 raise RuntimeError(f"rig {namespace} failed (exit {child.returncode}): {tail}")
             got = json.loads(figures.read_text())
             per_rig.append(RigFigures(namespace, got["samples"], got["loops_per_s"],
-                                      usage.ru_maxrss / 1024, got["first_sample_at"],
+                                      got["max_rss_mb"], got["first_sample_at"],
                                       got["last_sample_at"]))
     finally:
         for *_, child in children:
@@ -115,8 +113,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     Path(figures).write_text(json.dumps({
         "samples": result.completed, "loops_per_s": result.loops_per_s,
-        "first_sample_at": first, "last_sample_at": last}))
+        "max_rss_mb": peak_rss_mb(), "first_sample_at": first, "last_sample_at": last}))
     return 0
+
+
+def peak_rss_mb() -> float:
+    """This process's peak resident set size [MiB] since its exec (VmHWM)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    raise RuntimeError("no VmHWM in /proc/self/status")
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ import argparse
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 
@@ -16,11 +17,14 @@ CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig7.yaml"
 
 
 def test_two_rigs_run_at_once_each_in_its_own_process_and_namespace(tmp_path: Path) -> None:
+    # A big parent: a rig's RSS must not count the pages of the process that started it.
+    ballast = np.ones(400 * 2**20 // 8)
     point = cost_point(CONFIG, tmp_path, 0.002, 2)
+    del ballast
     assert point.rigs == 2 and [r.namespace for r in point.per_rig] == ["/rig1", "/rig2"]
     for rig in point.per_rig:
         assert rig.samples == 100 and rig.loops_per_s > 0
-        assert 30 < rig.max_rss_mb < 2000  # a Python process with rclpy, not bytes or GB
+        assert 30 < rig.max_rss_mb < 300  # a Python process with rclpy (~80 MiB)
         with next((tmp_path / rig.namespace.strip("/")).glob("*.mcap")).open("rb") as stream:
             counts = Counter(c.topic for _, c, _ in make_reader(stream).iter_messages())
         assert all(t.startswith(f"{rig.namespace}/") or t == "/parameter_events"
@@ -70,4 +74,4 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
     }
     table = format_table(figures)
     assert "p50     812 us, p99    2345 us, max    6789 us" in table
-    assert "   4               2468           617   600     0.90    85 MB  340 MB" in table
+    assert "   4               2468           617   600     0.90   85 MiB  340 MiB" in table
