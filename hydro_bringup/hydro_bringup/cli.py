@@ -117,6 +117,7 @@ def format_summary(result: Any) -> str:
 
     r = result
     where = "three processes" if r.processes else "one process"
+    where += f", namespace {r.namespace}" if r.namespace else ""
     lines = [f"hydro run: {r.config} -> {r.bag or '(no bag)'} ({r.timing}, {where})"]
     lines.append(
         f"  samples       {r.completed} / {r.samples} (Te = {r.te:g} s, "
@@ -193,6 +194,9 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="start one more controller node NODE, inactive (tracking the "
                         "state), with the controller's section of the file under NODE's own; "
                         "`hydro switch --to NODE` makes it the active one")
+    parser.add_argument("--namespace", default="", metavar="NS",
+                        help="run the rig's nodes and topics under NS ('/rig1'), so that several "
+                        "rigs run side by side on one machine (default: none)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", action="store_true",
                         help="the nodes' info messages too (default: warnings and errors)")
@@ -229,6 +233,7 @@ def default_bag(config: Path) -> Path:
 @subcommand("run", "run a scenario as a ROS 2 graph and record it to a bag", _run_arguments)
 def run(args: argparse.Namespace) -> int:
     from hydro_bringup.graph import GraphRunner
+    from hydro_msgs_py import topics
     from hydro_msgs_py.bag import BagError
     from hydro_msgs_py.node_params import ParameterValueError
     from hydro_msgs_py.scenario import ScenarioError
@@ -251,6 +256,7 @@ def run(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else default_bag(args.config)
     try:
         params = dict(parse_param(p) for p in args.param)
+        namespace = topics.check_namespace(args.namespace)
     except ValueError as exc:
         return usage_error(str(exc))
     # Until the graph runs, Ctrl-C and SIGTERM abort (KeyboardInterrupt); during the run they
@@ -264,7 +270,7 @@ def run(args: argparse.Namespace) -> int:
             runner = GraphRunner(args.config, out, duration=args.duration, timing=args.mode,
                                  processes=args.processes, params=params,
                                  log_level=None if args.verbose else "warn",
-                                 standby=args.standby)
+                                 standby=args.standby, namespace=namespace)
         except (ParameterError, ScenarioError) as exc:
             return usage_error(f"{args.config}: {exc}")
         bar = None if args.quiet else ProgressBar(runner.scenario.te)

@@ -7,14 +7,20 @@ and re-encoded). Log time: in lockstep the message's own sample time (header.sta
 
 For the run's progress and summary the recorder also reads x3 per sample (from the truth, or the
 measured position when there is no truth) and u per sample from the command, straight from the
-CDR bytes (:mod:`hydro_msgs_py.cdr`, no message objects). It keeps the last /diagnostics report
-of every node.
+CDR bytes (:mod:`hydro_msgs_py.cdr`, no message objects), into :class:`Track` arrays
+preallocated for the run's sample count (17 bytes per sample and series, no Python object per
+sample), so that memory stays flat over a long run. It keeps the last /diagnostics report of
+every node.
 
 Event topics, /diagnostics (each node's health and counters, about 1 Hz of wall time and a final
 report) and /parameter_events (every declaration and live change of a parameter), are recorded
 too, raw, with the log time of the latest sample seen in lockstep. Their content carries
 wall-clock stamps and their number depends on wall time, so a lockstep bag is deterministic on
 the rig topics (topics.ALL_TOPICS), not on these two.
+
+Under a rig namespace ('/rig1') the recorder node lives there too and subscribes to its rig's
+names (topics.namespaced: /rig1/hydro/plant/position, /rig1/diagnostics, ...), which the bag
+stores; of the global /parameter_events it keeps the events of its own namespace's nodes.
 """
 
 from __future__ import annotations
@@ -55,8 +61,43 @@ MESSAGE_CLASSES: dict[str, type] = {
 }
 
 
+class Track:
+    """One float64 value per sample k and the monotonic time it was received, in numpy arrays
+    preallocated for ``capacity`` samples (doubled when a later k comes)."""
+
+    def __init__(self, capacity: int) -> None:
+        capacity = max(1, capacity)
+        self.value = np.zeros(capacity)
+        self.received = np.full(capacity, np.nan)  # NaN: no receive time (fallback decode)
+        self.has = np.zeros(capacity, dtype=bool)
+
+    def put(self, k: int, value: float, received: float | None = None) -> None:
+        """Store sample k's value (the last one wins, as in a dict) and its receive time."""
+        if k >= self.has.size:
+            self._grow(max(2 * self.has.size, k + 1))
+        self.value[k] = value
+        self.has[k] = True
+        if received is not None:
+            self.received[k] = received
+
+    def holds(self, k: int) -> bool:
+        """Whether sample k has a value."""
+        return k < self.has.size and bool(self.has[k])
+
+    def _grow(self, capacity: int) -> None:
+        extra = capacity - self.has.size
+        self.value = np.append(self.value, np.zeros(extra))
+        self.received = np.append(self.received, np.full(extra, np.nan))
+        self.has = np.append(self.has, np.zeros(extra, dtype=bool))
+
+    def __len__(self) -> int:
+        """The number of samples that have a value."""
+        return int(np.count_nonzero(self.has))
+
+
 class Recorder(Node):
-    """Records ``topic_types`` (topic -> type name) into ``writer`` (None: count and track only)."""
+    """Records ``topic_types`` (topic -> type name) into ``writer`` (None: count and track only);
+    ``samples``: the run's sample count, for which the x3 and u tracks are preallocated."""
 
     def __init__(
         self,
@@ -67,9 +108,13 @@ class Recorder(Node):
         *,
         context: Any = None,
         node_name: str = NODE_NAME,
+        samples: int = 0,
+        namespace: str = "",
     ) -> None:
-        super().__init__(node_name, context=context, start_parameter_services=False,
+        super().__init__(node_name, context=context, namespace=namespace,
+                         start_parameter_services=False,
                          automatically_declare_parameters_from_overrides=False)
+        self.namespace = topics.check_namespace(namespace)
         self.writer = writer
         self.timing = timing
         self.te_ns = convert.period_ns(te)
@@ -78,12 +123,10 @@ class Recorder(Node):
         """Where x3 and the progress come from: the truth (every sample), else the position."""
         self._x3_layouts = ((cdr.TRUTH,) if self.x3_topic == topics.TRUTH
                             else (cdr.POSITION, cdr.POSITION_VELOCITY))
-        self.x3: dict[int, float] = {}
-        self.u: dict[int, float] = {}
-        # monotonic receive times of sample k's x3 and command: the loop latency as the
+        # x3 and u of sample k, with the monotonic receive times: the loop latency as the
         # recorder sees it (measurement published -> command published, plus delivery)
-        self.t_x3: dict[int, float] = {}
-        self.t_u: dict[int, float] = {}
+        self.x3 = Track(samples + 1)
+        self.u = Track(samples + 1)
         self.reports: dict[str, DiagnosticStatus] = {}
         self.finals: set[str] = set()  # nodes that have sent their final report
         self.errors: list[str] = []
@@ -91,14 +134,16 @@ class Recorder(Node):
         self.last_at: float | None = None
         self.subscriptions_by_topic = {}
         for topic, type_name in topic_types.items():
+            name = topics.namespaced(topic, self.namespace)
             if writer is not None:
-                writer.add_topic(topic, type_name, [qos_for(topic, timing)])
+                writer.add_topic(name, type_name, [qos_for(topic, timing)])
             self.subscriptions_by_topic[topic] = self.create_subscription(
-                MESSAGE_CLASSES[type_name], topic, self._callback(topic),
+                MESSAGE_CLASSES[type_name], name, self._callback(topic, name),
                 recording_qos(topic, timing), raw=True)
         # u_k as the plant takes it: the first command of an admitted controller
-        self.arbitration = Arbitration(self, Counters(self, Arbitration.COUNTERS), self._command,
-                                       keep=KEEP_REFUSED)
+        self.arbitration = Arbitration(
+            self, Counters(self, Arbitration.COUNTERS), self._command, keep=KEEP_REFUSED,
+            topic=topics.namespaced(topics.CONTROLLER_STATE, self.namespace))
         self.last_stamp_ns = 0  # latest sample time seen: the log time of event topics
         self.event_counts: dict[str, int] = {DIAGNOSTICS: 0, PARAMETER_EVENTS: 0,
                                              topics.CONTROLLER_STATE: 0}
@@ -110,11 +155,15 @@ class Recorder(Node):
             (PARAMETER_EVENTS, "rcl_interfaces/msg/ParameterEvent", ParameterEvent,
              qos_profile_parameter_events),
         ):
+            name = topics.namespaced(topic, self.namespace) if topic != PARAMETER_EVENTS \
+                else topic
             if writer is not None:
-                writer.add_topic(topic, type_name, [qos])
-            self.create_subscription(msg_type, topic, self._event_callback(topic), qos, raw=True)
+                writer.add_topic(name, type_name, [qos])
+            self.create_subscription(msg_type, name, self._event_callback(topic, name), qos,
+                                     raw=True)
 
-    def _callback(self, topic: str) -> Any:
+    def _callback(self, topic: str, name: str) -> Any:
+        """The callback of rig topic ``topic``, subscribed and recorded as ``name``."""
         sim_time = self.timing == LOCKSTEP
         counts, writer = self.counts, self.writer
         x3_topic = self.x3_topic
@@ -126,7 +175,7 @@ class Recorder(Node):
             if writer is not None:
                 log_ns = cdr.stamp_ns(data) if sim_time else self.get_clock().now().nanoseconds
                 self.last_stamp_ns = max(self.last_stamp_ns, log_ns)
-                writer.write(topic, data, log_ns)
+                writer.write(name, data, log_ns)
             if track is not None:
                 track(data)
             if first:
@@ -137,18 +186,26 @@ class Recorder(Node):
 
         return on_message
 
-    def _event_callback(self, topic: str) -> Any:
+    def _event_callback(self, topic: str, name: str) -> Any:
+        """The callback of event topic ``topic``, subscribed and recorded as ``name``."""
         sim_time = self.timing == LOCKSTEP
 
         def on_event(data: bytes) -> None:
+            if topic == PARAMETER_EVENTS and not self._own_event(data):
+                return
             self.event_counts[topic] += 1
             if self.writer is not None:
                 log_ns = self.last_stamp_ns if sim_time else self.get_clock().now().nanoseconds
-                self.writer.write(topic, data, log_ns)
+                self.writer.write(name, data, log_ns)
             if topic == DIAGNOSTICS:
                 self._on_diagnostics(deserialize_message(data, DiagnosticArray))
 
         return on_event
+
+    def _own_event(self, data: bytes) -> bool:
+        """A parameter event of a node in this recorder's namespace (not of another rig's)."""
+        node = deserialize_message(data, ParameterEvent).node
+        return bool(node.rsplit("/", 1)[0] == self.namespace)
 
     def _sample(self, stamp: int) -> int | None:
         k, rest = divmod(stamp, self.te_ns)
@@ -158,13 +215,12 @@ class Recorder(Node):
         for layout in self._x3_layouts:  # the graph's own layouts: a few us less per sample
             got = layout.decode(data, self.te_ns)
             if got is not None:
-                self.x3[got[0]] = got[1][0]
-                self.t_x3[got[0]] = time.monotonic()
+                self.x3.put(got[0], got[1][0], time.monotonic())
                 return
         stamp, _, position, _, _ = cdr.joint_state_cdr(data)
         k = self._sample(stamp)
         if k is not None and len(position) >= 1:
-            self.x3[k] = position[0]
+            self.x3.put(k, position[0])
 
     def _track_command(self, data: bytes) -> None:
         got = cdr.read_command(data, self.te_ns)
@@ -180,9 +236,8 @@ class Recorder(Node):
 
     def _command(self, k: int, u: float) -> None:
         """The current the plant applies at sample k: the first admitted command."""
-        if k not in self.u:
-            self.u[k] = u
-            self.t_u[k] = time.monotonic()
+        if not self.u.holds(k):
+            self.u.put(k, u, time.monotonic())
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -203,10 +258,11 @@ class Recorder(Node):
 
     def latency_s(self) -> dict[str, float]:
         """p50, p99 and max of (command k received - x3 k received) [s]; empty if none."""
-        both = [self.t_u[k] - self.t_x3[k] for k in self.t_u.keys() & self.t_x3.keys()]
-        if not both:
+        n = min(self.x3.has.size, self.u.has.size)
+        lat = self.u.received[:n] - self.x3.received[:n]
+        lat = lat[~np.isnan(lat)]  # the samples with both receive times
+        if not lat.size:
             return {}
-        lat = np.asarray(both)
         return {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
                 "max": float(lat.max())}
 
@@ -214,11 +270,15 @@ class Recorder(Node):
         """(k, x3_k, u_k) for the samples k < ``samples`` the recorder has x3 of, in order; u_k
         is the command of sample k, or the one held over it (the plant's rule: the last
         command, 0 before the first) where there is none (a dropped or lost sample)."""
-        ks = sorted(k for k in self.x3 if k < samples)
-        u, held = [], 0.0
-        for k in ks:
-            held = self.u.get(k, held)
-            u.append(held)
-        return (np.array(ks, dtype=np.int64),
-                np.array([self.x3[k] for k in ks], dtype=np.float64),
-                np.array(u, dtype=np.float64))
+        ks = np.flatnonzero(self.x3.has[:samples]).astype(np.int64)
+        n = ks.size
+        if n and ks[-1] == n - 1 and n <= self.u.has.size and self.u.has[:n].all():
+            return ks, self.x3.value[:n].copy(), self.u.value[:n].copy()  # no gap
+        inside = ks < self.u.has.size
+        has_u, u_k = np.zeros(ks.size, dtype=bool), np.zeros(ks.size)
+        has_u[inside] = self.u.has[ks[inside]]
+        u_k[inside] = self.u.value[ks[inside]]
+        # position (in ks) of the last sample up to each one that has a command; -1: none yet
+        last = np.maximum.accumulate(np.where(has_u, np.arange(ks.size), -1))
+        u = np.where(last >= 0, u_k[np.maximum(last, 0)], 0.0)
+        return ks, self.x3.value[ks], u

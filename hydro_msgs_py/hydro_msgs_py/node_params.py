@@ -421,7 +421,8 @@ class Arbitration:
 
     def __init__(self, node: Node, counters: Counters,
                  on_admitted: Callable[[int, float], None],
-                 on_change: Callable[[], None] | None = None, keep: int = 1) -> None:
+                 on_change: Callable[[], None] | None = None, keep: int = 1,
+                 topic: str = topics.CONTROLLER_STATE) -> None:
         self._node = node
         self._keep = keep
         self._counters = counters
@@ -429,8 +430,7 @@ class Arbitration:
         self._on_change = on_change
         self.arbiter = CommandArbiter()
         self.refused: dict[str, deque[tuple[int, float]]] = {}  # sender -> newest refused
-        node.create_subscription(DiagnosticStatus, topics.CONTROLLER_STATE, self._on_state,
-                                 CONTROLLER_STATE_QOS)
+        node.create_subscription(DiagnosticStatus, topic, self._on_state, CONTROLLER_STATE_QOS)
 
     def foreign_senders(self) -> tuple[str, ...]:
         """Senders of refused commands that are still not announced controllers."""
