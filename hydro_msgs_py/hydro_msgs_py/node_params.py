@@ -83,6 +83,8 @@ FINAL_KEY: Final = "final"
 """DiagnosticStatus value key: 'true' in a node's last report of a run."""
 
 DIAGNOSTICS_PERIOD_S: Final = 1.0
+ARBITRATION_GRACE_S: Final = 1.0
+"""How long a sender may command before its announcement arrives without being warned about."""
 GATE_POLL_S: Final = 0.002
 PARENT_PID_ENV: Final = "HYDRO_PARENT_PID"
 """Set by the graph runner for its children: a child ends (SIGINT) when the runner dies."""
@@ -408,13 +410,14 @@ class Arbitration:
     """A node's side of hydro_msgs_py.arbitration: the subscription to the controllers' state
     announcements, and the refused commands.
 
-    A refusal is counted as 'foreign_commands' (not an announced controller) or
-    'inactive_commands' (an announced one, not active for that sample), and the newest ``keep``
-    refused commands of each sender are kept: commands and announcements travel on different
-    topics, so a controller's first commands may arrive before its 'active'. When an
-    announcement admits kept commands, ``on_admitted(k, u)`` gets each, in order (counted as
-    'readmitted_commands'). The plant and the observer wait for one command at a time and keep
-    one; the recorder keeps a whole run's worth.
+    Commands and announcements travel on different topics, so a controller's first commands
+    may arrive before its 'active': the newest ``keep`` refused commands of each sender are
+    kept, and when an announcement admits them ``on_admitted(k, u)`` gets each, in order
+    (counted as 'readmitted_commands'). What stays refused is counted as 'foreign_commands' (not
+    an announced controller) or 'inactive_commands' (an announced one, not active for that
+    sample); a sender still unannounced after ARBITRATION_GRACE_S is logged once as a warning.
+    The plant and the observer wait for one command at a time and keep one; the recorder keeps
+    a whole run's worth.
     """
 
     COUNTERS: Final = ("foreign_commands", "inactive_commands", "readmitted_commands")
@@ -429,12 +432,25 @@ class Arbitration:
         self._on_admitted = on_admitted
         self._on_change = on_change
         self.arbiter = CommandArbiter()
-        self.refused: dict[str, deque[tuple[int, float]]] = {}  # sender -> newest refused
+        # sender -> its newest refused (k, u, counter)
+        self.refused: dict[str, deque[tuple[int, float, str]]] = {}
+        self._warned: set[str] = set()
         node.create_subscription(DiagnosticStatus, topic, self._on_state, CONTROLLER_STATE_QOS)
+        node.create_timer(ARBITRATION_GRACE_S, self._warn_foreign,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def foreign_senders(self) -> tuple[str, ...]:
         """Senders of refused commands that are still not announced controllers."""
         return tuple(sorted(s for s in self.refused if s not in self.arbiter.controllers))
+
+    def _warn_foreign(self) -> None:
+        for sender in self.foreign_senders():
+            if sender not in self._warned:
+                self._warned.add(sender)
+                self._node.get_logger().warning(
+                    f"refusing the commands of {sender!r}: not an announced controller on "
+                    f"{topics.CONTROLLER_STATE} (a rogue publisher?); counted as "
+                    "'foreign_commands'")
 
     def _on_state(self, msg: DiagnosticStatus) -> None:
         values = status_values(msg)
@@ -443,12 +459,14 @@ class Arbitration:
             self._node.get_logger().info(
                 f"{msg.name} is {msg.message}; active controllers: {', '.join(active) or 'none'}")
         for sender, kept in list(self.refused.items()):
-            admitted = [(k, u) for k, u in kept if self.arbiter.admit(sender, k) == ADMITTED]
+            admitted = [c for c in kept if self.arbiter.admit(sender, c[0]) == ADMITTED]
             if not admitted:
                 continue
             del self.refused[sender]
-            self._counters.add("readmitted_commands", len(admitted))
-            for k, u in admitted:
+            counts = self._counters.counts
+            for k, u, counter in admitted:
+                counts[counter] -= 1  # not refused after all
+                self._counters.add("readmitted_commands")
                 self._on_admitted(k, u)
         if self._on_change is not None:
             self._on_change()
@@ -459,14 +477,13 @@ class Arbitration:
         if verdict == ADMITTED:
             return True
         new_sender = sender not in self.refused
-        self.refused.setdefault(sender, deque(maxlen=self._keep)).append((k, u))
+        counter = "foreign_commands" if verdict == FOREIGN else "inactive_commands"
+        self.refused.setdefault(sender, deque(maxlen=self._keep)).append((k, u, counter))
         if verdict == FOREIGN:
-            self._counters.add("foreign_commands", warn=f"refused a command for sample {k} from "
-                               f"{sender!r}: not an announced controller on "
-                               f"{topics.CONTROLLER_STATE} (a rogue publisher?)")
+            self._counters.add(counter)  # warned about after the grace (_warn_foreign)
         else:
-            self._counters.add("inactive_commands", warn=f"refused a command for sample {k} "
-                               f"from {sender}, which is not the active controller")
+            self._counters.add(counter, warn=f"refused a command for sample {k} from {sender}, "
+                               "which is not the active controller")
         if new_sender and self._on_change is not None:
             self._on_change()
         return False
