@@ -274,6 +274,7 @@ class GraphRunner:
         self._actions: list[tuple[int, Callable[[GraphRunner], Any]]] = []
         self.switches: list[SwitchResult] = []
         self.exited: dict[str, int] = {}  # controller children that ended during the run
+        self._released: Future | None = None  # processes: the plant's start signal
 
     # --- start ---------------------------------------------------------------------------
 
@@ -396,7 +397,8 @@ class GraphRunner:
         # `-p name:=value` is a '/**' value, which a node's section of CONFIG would override.
         self._env = env
         for name, module in NODE_MODULES.items():
-            self._spawn(name, module, self.topology.overrides[name])
+            held = {"start.hold": True} if name == PLANT else {}  # released by _release_plant
+            self._spawn(name, module, {**self.topology.overrides[name], **held})
         for name in self.standby:
             self._spawn(name, NODE_MODULES[CONTROLLER], self._standby_overrides(name))
 
@@ -541,6 +543,7 @@ class GraphRunner:
         if self.progress is not None and rec.first_at is not None:
             self.progress(count, self.scenario.samples, now - rec.first_at)
         self._poll_parameters()
+        self._release_plant()
         while self._actions and count >= self._actions[0][0]:
             self._actions.pop(0)[1](self)
         if self.stop.requested:
@@ -551,6 +554,26 @@ class GraphRunner:
             done.set_result("error")
         elif self.processes and self._plant_done():
             done.set_result("plant")
+
+    def _release_plant(self) -> None:
+        """Processes: let the plant publish sample 0 once the recorder's subscriptions have
+        matched their publishers (their side of the match too: a reliable sample sent before
+        it is retransmitted only on the writer's next heartbeat, or lost past the history) and
+        every node's parameters are in. In one process the plant is never held."""
+        if not self.processes:
+            return
+        released = self._released
+        if released is not None:
+            if released.done() and (released.result() is None
+                                    or not all(r.successful for r in released.result().results)):
+                self._released = None  # refused or lost: ask again on the next tick
+            return
+        assert self.recorder is not None
+        ready = all(s.get_publisher_count() >= 1
+                    for s in self.recorder.subscriptions_by_topic.values())
+        if ready and all(name in self.parameters for name in NODE_MODULES):
+            self._released = self._param_clients[PLANT].set_parameters(
+                [Parameter("start.hold", value=False)])
 
     def _plant_done(self) -> bool:
         """The plant has sent its final report (or, in processes, exited)."""

@@ -140,6 +140,9 @@ def plant_specs() -> list[Spec]:
              "topic and x1 on the pressure topic (for full-state feedback)", read_only=True),
         *fault_specs(),
         *safety_specs(),
+        Spec("start.hold", False, "hold sample 0 until this is set to false (the graph runner's "
+             "start signal, once its recorder has matched every publisher and it has each "
+             "node's parameters)"),
         expected_subscribers_spec("position", 2),  # the observer and the controller
         expected_subscribers_spec("pressure_difference", 0),
         expected_subscribers_spec("truth", 0),
@@ -263,6 +266,13 @@ class PlantNode(RigNode):
         self.plant = setup.plant  # dk_l, disturbance.*, u_max, watchdog.* may change live
         self._S = float(self.plant.servo.S)
         self.safety = setup.safety
+        if "start.hold" in changed:
+            self._ready()
+
+    def _ready(self) -> None:
+        """Start once the subscribers are matched and nobody holds the start."""
+        if not self.started and self.gate.open and not self.params.values["start.hold"]:
+            self._start()
 
     def _setup(self) -> None:
         self.params = LiveParameters(self, plant_specs(), build_plant, self._live_plant,
@@ -328,7 +338,7 @@ class PlantNode(RigNode):
                   (self.pub_pressure, values["expected_subscribers.pressure_difference"]),
                   (self.pub_truth, values["expected_subscribers.truth"]),
                   (self.pub_clock, values["expected_subscribers.clock"])]
-        self.gate = MatchGate(self, [(p, n) for p, n in wanted if p is not None], self._start)
+        self.gate = MatchGate(self, [(p, n) for p, n in wanted if p is not None], self._ready)
         self._timer: Any = None
         self._wall_start = 0.0
         self.get_logger().info(
