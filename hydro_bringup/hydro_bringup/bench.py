@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from hydro_bringup.bench_engine import bench_engine
+from hydro_bringup.bench_floor import TOPOLOGIES, measure_floor
 from hydro_bringup.bench_rigs import cost_point
 from hydro_bringup.cli import EXIT_FAILED, EXIT_OK, subcommand
 from hydro_bringup.graph import RunResult, run_graph
@@ -121,6 +122,7 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
                 for i, period in enumerate(REALTIME_PERIODS_S)]
     held = [r.rate_hz for r in realtime if r.held]
     curve = [cost_point(config, work / f"rigs{n}", duration, n) for n in rigs]
+    floor = [measure_floor(t) for t in TOPOLOGIES]
     return {
         "config": str(config),
         "engine": dataclasses.asdict(engine),
@@ -133,6 +135,8 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
         "realtime_three_processes": [dataclasses.asdict(r) for r in realtime],
         "realtime_highest_rate_held_hz": max(held) if held else 0.0,
         "cost_curve": [dataclasses.asdict(point) for point in curve],
+        "rclpy_floor": [dataclasses.asdict(f) for f in floor],
+        "ratio_to_floor": {"one_process": one.loops_per_s / floor[0].loops_per_s},
     }
 
 
@@ -181,6 +185,13 @@ def format_table(figures: dict[str, Any]) -> str:
                      f"{c['mean_loops_per_s']:12.0f} {c['min_loops_per_s']:5.0f}  "
                      f"{c['overlap']:7.2f}  {c['max_rss_mb']:3.0f} MiB  "
                      f"{c['total_rss_mb']:3.0f} MiB")
+    lines.append("  rclpy floor (the same topics and QoS in one process, no work; bench_floor):")
+    for f in figures["rclpy_floor"]:
+        lines.append(f"    {f['topology']:16s} {f['loops_per_s']:8.0f} loops/s "
+                     f"({f['publishes_per_sample']} publishes, {f['deliveries_per_sample']} "
+                     "deliveries per sample)")
+    lines.append(f"  lockstep, one process, as a fraction of the rig floor: "
+                 f"{figures['ratio_to_floor']['one_process']:.2f}")
     return "\n".join(lines)
 
 

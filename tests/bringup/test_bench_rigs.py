@@ -71,7 +71,12 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
         "cost_curve": [{"rigs": 4, "aggregate_loops_per_s": 2468.0, "overlap": 0.9,
                         "mean_loops_per_s": 617.0, "min_loops_per_s": 600.0,
                         "max_rss_mb": 85.0, "total_rss_mb": 340.0, "per_rig": [rig]}],
+        "rclpy_floor": [{"topology": "rig", "loops_per_s": 5123.0, "publishes_per_sample": 5,
+                         "deliveries_per_sample": 10, "samples": 1}],
+        "ratio_to_floor": {"one_process": 0.5},
     }
     table = format_table(figures)
     assert "p50     812 us, p99    2345 us, max    6789 us" in table
+    assert "rig                  5123 loops/s (5 publishes, 10 deliveries per sample)" in table
+    assert "fraction of the rig floor: 0.50" in table
     assert "   4               2468           617   600     0.90   85 MiB  340 MiB" in table

@@ -1,0 +1,23 @@
+"""The rclpy floor benchmark (hydro_bringup.bench_floor): each topology closes its loop."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from hydro_bringup.bench_floor import TOPOLOGIES, measure_floor
+
+
+@pytest.mark.parametrize("topology", TOPOLOGIES)
+def test_every_topology_runs_its_samples(topology: str, ros_context: Any) -> None:
+    figures = measure_floor(topology, samples=300, context=ros_context)
+    assert figures.topology == topology and figures.samples == 300
+    assert figures.loops_per_s > 0
+    assert figures.deliveries_per_sample >= figures.publishes_per_sample == (
+        3 if topology in ("ring", "rig_no_recorder") else 5)
+
+
+def test_an_unknown_topology_is_refused() -> None:
+    with pytest.raises(ValueError, match="topology must be one of"):
+        measure_floor("star")
