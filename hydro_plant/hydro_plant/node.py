@@ -14,7 +14,8 @@ non-finite state ends the run with an error (the engine's diverged_at), never a 
 
 Realtime: a steady-clock timer at period Te steps the plant with the latest command it has
 (zero-order hold), counting missing (no command for the sample in time) and late (arrived after
-its sample) commands and overruns (a tick more than one period behind its schedule).
+its sample) commands and overruns (samples integrated unpublished because the plant was more
+than a period behind the wall clock: simulated time stays the wall clock's).
 
 Safety (docs/safety.md): in realtime a command watchdog (watchdog.timeout) applies
 watchdog.failsafe_current instead of the held command once no fresh command has come within the
@@ -349,7 +350,7 @@ class PlantNode(RigNode):
 
     def _report(self) -> dict[str, Any]:
         published = self.k + (self.started and self.k < self.samples) \
-            - self.counters.counts["dropped_samples"]
+            - self.counters.counts["dropped_samples"] - self.counters.counts["overruns"]
         return {"sample": self.k, "samples": self.samples, "diverged_at": self.diverged_at,
                 "timing": self.timing, "published": published,
                 "watchdog_tripped": self.watchdog_tripped,
@@ -495,26 +496,31 @@ class PlantNode(RigNode):
     def _advance(self, u: float) -> None:
         """Integrate [t_k, t_k + Te] under u (saturated, then the coil), as engine.simulate;
         then sample k+1. A dropped sample k+1 is integrated at once under the held command."""
-        while True:
-            k = self.k
-            u_applied, saturated = self.plant.saturate(u)
-            if self.coil is not None:
-                u_applied, _ = self.coil.apply(k * self.te, u_applied)
-            with np.errstate(all="ignore"):  # divergence is detected below, not warned
-                x, guards = self.plant.step(self.x, u_applied, k * self.te, self.te)
-            self.counters.add("guards", int(guards), warn="the valve square-root guard acted")
-            self.counters.add("saturated", int(saturated), warn="the valve current saturated")
-            if not np.all(np.isfinite(x)):
-                self._diverged(k + 1, x)
-                return
-            self.x = x
-            if k + 1 >= self.samples:
-                self.k = k + 1
-                self._finish()
-                return
-            if self._publish_sample(k + 1) or self.timing == REALTIME:
+        while self._step(u):
+            if self._publish_sample(self.k + 1) or self.timing == REALTIME:
                 return
             u = self.u_hold  # nobody answers a dropped sample: hold the last command
+
+    def _step(self, u: float) -> bool:
+        """Integrate sample k's interval; False when that ended the run (the last sample, or a
+        divergence)."""
+        k = self.k
+        u_applied, saturated = self.plant.saturate(u)
+        if self.coil is not None:
+            u_applied, _ = self.coil.apply(k * self.te, u_applied)
+        with np.errstate(all="ignore"):  # divergence is detected below, not warned
+            x, guards = self.plant.step(self.x, u_applied, k * self.te, self.te)
+        self.counters.add("guards", int(guards), warn="the valve square-root guard acted")
+        self.counters.add("saturated", int(saturated), warn="the valve current saturated")
+        if not np.all(np.isfinite(x)):
+            self._diverged(k + 1, x)
+            return False
+        self.x = x
+        if k + 1 >= self.samples:
+            self.k = k + 1
+            self._finish()
+            return False
+        return True
 
     def _diverged(self, k: int, x: Array) -> None:
         self.diverged_at = k
@@ -605,20 +611,28 @@ class PlantNode(RigNode):
             self.u_hold, self.u_hold_k = u, k
 
     def _on_tick(self) -> None:
+        """Realtime: the wall clock is at sample ``due``; the plant steps to it. Behind by more
+        than a period (the process was not scheduled in time), it integrates the samples it
+        missed under the same current without publishing them (counted as 'overruns'), so that
+        simulated time stays the wall clock's; then it publishes the sample that is due."""
         if self.finished.done():
             return
         now = time.monotonic()
-        behind = now - self._wall_start - (self.k + 1) * self.te
-        if behind > self.te:
-            self.counters.add("overruns", warn=f"the plant is {behind:.3g} s behind the wall "
-                              "clock (this machine cannot run the loop in real time)")
         if self.u_hold_k != self.k and self.fresh:
             self.counters.add("missing_commands", warn=f"no command for sample {self.k} in time; "
                               "holding the latest")
-        if self._watchdog(now):
-            self._advance(self.safety.failsafe_current)
-        else:
-            self._advance(self.u_hold)
+        u = self.safety.failsafe_current if self._watchdog(now) else self.u_hold
+        due = int((now - self._wall_start) / self.te)
+        behind = due - (self.k + 1)
+        if behind > 0:
+            self.counters.add("overruns", behind, warn=f"the plant was {behind} samples behind "
+                              "the wall clock; it integrates them without publishing (this "
+                              "machine cannot run the loop in real time)")
+        for _ in range(behind):
+            if not self._step(u):
+                return
+            self.k += 1
+        self._advance(u)
 
     def flush(self, timeout_s: float = 1.0) -> None:
         """Before the process exits: give the subscribers up to ``timeout_s`` to acknowledge

@@ -8,6 +8,7 @@ integrates); lockstep states are compared bit for bit with the core, as in test_
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 from typing import Any
 
@@ -265,4 +266,30 @@ def test_the_safety_parameters_are_declared_with_descriptors(ros_context: Any) -
         [neg] = plant.set_parameters([Parameter("watchdog.timeout", value=-1.0)])
         assert not neg.successful and plant.safety.watchdog_timeout == 0.05
     finally:
+        plant.destroy_node()
+
+
+def test_a_stalled_realtime_plant_catches_up_with_the_wall_clock(
+    ros_context: Any, ros_executor: Any
+) -> None:
+    """Realtime: after a stall (the process not scheduled: here the executor not spun for
+    60 ms) the plant integrates the missed samples unpublished, counts them as overruns, and
+    simulated time is the wall clock's again; it never runs slow."""
+    duration, stall = 0.3, 0.06
+    plant = _plant(ros_context, timing=REALTIME, Te=RT_TE, duration=duration,
+                   **{"expected_subscribers.position": 0, "watchdog.timeout": 0.0})
+    ros_executor.add_node(plant)
+    try:
+        assert wait_for(lambda: plant.k >= 20, ros_executor, 5.0)
+        start, k0 = plant._wall_start, plant.k  # noqa: SLF001
+        time.sleep(stall)  # the stall under test: nothing runs meanwhile
+        assert wait_for(lambda: plant.k > k0, ros_executor, 1.0)
+        lag = (time.monotonic() - start) / RT_TE - plant.k
+        assert lag < 5, f"{lag:.1f} samples behind the wall clock after the stall"
+        assert plant.counters.counts["overruns"] >= stall / RT_TE - 10
+        assert wait_for(lambda: plant.finished.done(), ros_executor, 5.0)
+        report = plant._report()  # noqa: SLF001
+        assert report["published"] == round(duration / RT_TE) - plant.counters.counts["overruns"]
+    finally:
+        ros_executor.remove_node(plant)
         plant.destroy_node()
