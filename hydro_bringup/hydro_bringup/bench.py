@@ -122,7 +122,7 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
                 for i, period in enumerate(REALTIME_PERIODS_S)]
     held = [r.rate_hz for r in realtime if r.held]
     curve = [cost_point(config, work / f"rigs{n}", duration, n) for n in rigs]
-    floor = [measure_floor(t) for t in TOPOLOGIES]
+    floor = [measure_floor(t, processes=p) for p in (False, True) for t in TOPOLOGIES]
     return {
         "config": str(config),
         "engine": dataclasses.asdict(engine),
@@ -136,7 +136,9 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
         "realtime_highest_rate_held_hz": max(held) if held else 0.0,
         "cost_curve": [dataclasses.asdict(point) for point in curve],
         "rclpy_floor": [dataclasses.asdict(f) for f in floor],
-        "ratio_to_floor": {"one_process": one.loops_per_s / floor[0].loops_per_s},
+        "ratio_to_floor": {"one_process": one.loops_per_s / floor[0].loops_per_s,
+                           "three_processes":
+                               three.loops_per_s / floor[len(TOPOLOGIES)].loops_per_s},
     }
 
 
@@ -185,13 +187,16 @@ def format_table(figures: dict[str, Any]) -> str:
                      f"{c['mean_loops_per_s']:12.0f} {c['min_loops_per_s']:5.0f}  "
                      f"{c['overlap']:7.2f}  {c['max_rss_mb']:3.0f} MiB  "
                      f"{c['total_rss_mb']:3.0f} MiB")
-    lines.append("  rclpy floor (the same topics and QoS in one process, no work; bench_floor):")
+    lines.append("  rclpy floor (the rig's topics, QoS and messages, no work; bench_floor):")
     for f in figures["rclpy_floor"]:
-        lines.append(f"    {f['topology']:16s} {f['loops_per_s']:8.0f} loops/s "
-                     f"({f['publishes_per_sample']} publishes, {f['deliveries_per_sample']} "
-                     "deliveries per sample)")
-    lines.append(f"  lockstep, one process, as a fraction of the rig floor: "
-                 f"{figures['ratio_to_floor']['one_process']:.2f}")
+        lat = f["latency_us"]
+        where = "processes" if f["processes"] else "1 process"
+        lines.append(f"    {f['topology']:16s} {where:9s} {f['loops_per_s']:8.0f} loops/s "
+                     f"({f['publishes_per_sample']} pub., {f['deliveries_per_sample']:2d} "
+                     f"deliveries), round trip p50 {lat['p50']:5.0f} us, p99 {lat['p99']:6.0f} us")
+    ratio = figures["ratio_to_floor"]
+    lines.append(f"  lockstep as a fraction of the rig floor: one process "
+                 f"{ratio['one_process']:.2f}, processes {ratio['three_processes']:.2f}")
     return "\n".join(lines)
 
 

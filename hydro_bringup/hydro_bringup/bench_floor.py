@@ -1,11 +1,12 @@
 """The rclpy floor of the lockstep loop: the graph's own topics, QoS and messages, no work.
 
-Three stand-in nodes forward CDR bytes exactly as the rig's nodes do in one process (one
-Context, one EventsExecutor, raw subscriptions, Fast DDS), but compute nothing: the plant
+Stand-in nodes forward CDR bytes exactly as the rig's nodes do (raw subscriptions, the
+EventsExecutor, Fast DDS, `config/fastdds_localhost.xml`), but compute nothing: the plant
 answers command k with sample k+1's messages, the observer answers position k with estimate
 k, the controller answers (position k, estimate k) with command k. Whatever loops/s this
 reaches is the most the rig can reach in rclpy with that topology, whatever its Python does;
-``hydro bench`` prints it beside the rig's figure (docs/performance.md, where the time goes).
+``hydro bench`` prints it beside the rig's figures (docs/performance.md, where the time goes).
+The loop latency is the plant's: command k received minus sample k published.
 
 Topologies (messages published, deliveries per sample):
 
@@ -15,20 +16,30 @@ Topologies (messages published, deliveries per sample):
 - ``rig_tap``: the rig with a recorder that subscribes to the command topic only (truth and
   /clock are still published, to nobody): what a recorder fed in-process with the other
   topics would leave (5 publishes, 6 deliveries);
-- ``rig_no_recorder``: the same without the recorder and the topics only it reads (3, 5): what
-  a recorder fed in-process (not over DDS) would leave;
+- ``rig_no_recorder``: the same without the recorder and the topics only it reads (3, 5);
 - ``ring``: plant -> observer -> controller -> plant, one topic each (3, 3).
+
+``processes=True``: observer, controller and recorder each in a process of their own (``python
+-m hydro_bringup.bench_floor --role ROLE --topology T``), the plant in the calling one: the
+layout of ``hydro run --processes`` (there the recorder is in the runner's process).
 """
 
 from __future__ import annotations
 
+import argparse
+import os
+import signal
+import subprocess
+import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import rclpy
 from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -38,16 +49,20 @@ from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
 
 TOPOLOGIES: tuple[str, ...] = ("rig", "rig_tap", "rig_no_recorder", "ring")
+COUNTS = {"rig": (5, 10), "rig_tap": (5, 6), "rig_no_recorder": (3, 5), "ring": (3, 3)}
 TE_NS = convert.period_ns(2e-5)
+MATCH_TIMEOUT_S = 20.0
 
 
 @dataclass(frozen=True)
 class FloorFigures:
     topology: str
+    processes: bool
     samples: int
     loops_per_s: float
     publishes_per_sample: int
     deliveries_per_sample: int
+    latency_us: dict[str, float] = field(default_factory=dict)  # p50, p99, max
 
 
 def _wait(executor: Any, done: Callable[[], bool], timeout_s: float) -> bool:
@@ -59,8 +74,125 @@ def _wait(executor: Any, done: Callable[[], bool], timeout_s: float) -> bool:
     return True
 
 
-def measure_floor(topology: str, samples: int = 5000, context: Context | None = None
-                  ) -> FloorFigures:
+def _ignore(_: bytes) -> None:
+    pass
+
+
+def _observer(ctx: Context, topology: str) -> Node:
+    node = Node("floor_observer", context=ctx)
+    q = qos_for(topics.ESTIMATE, LOCKSTEP)
+    pub = node.create_publisher(JointState, topics.ESTIMATE, q)
+
+    def on_position(data: bytes) -> None:
+        got = cdr.read_position(data, TE_NS)
+        if got is not None:
+            pub.publish(cdr.estimate_cdr(got[0], TE_NS, 1.0, 0.0, 0.1))
+
+    node.create_subscription(JointState, topics.POSITION, on_position, q, raw=True)
+    if topology != "ring":
+        node.create_subscription(JointState, topics.COMMAND, _ignore, q, raw=True)
+    return node
+
+
+def _controller(ctx: Context, topology: str) -> Node:
+    node = Node("floor_controller", context=ctx)
+    q = qos_for(topics.COMMAND, LOCKSTEP)
+    pub = node.create_publisher(JointState, topics.COMMAND, q)
+    ring = topology == "ring"
+    seen: dict[int, int] = {}
+
+    def answer(k: int) -> None:
+        seen[k] = seen.get(k, 0) + 1
+        if ring or seen[k] == 2:
+            del seen[k]
+            pub.publish(cdr.command_cdr(k, TE_NS, 0.0))
+
+    def on_estimate(data: bytes) -> None:
+        got = cdr.read_estimate(data, TE_NS)
+        if got is not None:
+            answer(got[0])
+
+    def on_position(data: bytes) -> None:
+        got = cdr.read_position(data, TE_NS)
+        if got is not None:
+            answer(got[0])
+
+    node.create_subscription(JointState, topics.ESTIMATE, on_estimate, q, raw=True)
+    if not ring:
+        node.create_subscription(JointState, topics.POSITION, on_position, q, raw=True)
+    return node
+
+
+def _recorder(ctx: Context, topology: str) -> Node:
+    node = Node("floor_recorder", context=ctx)
+    wanted = (topics.POSITION, topics.TRUTH, topics.CLOCK, topics.ESTIMATE, topics.COMMAND) \
+        if topology == "rig" else (topics.COMMAND,)
+    for topic in wanted:
+        node.create_subscription(Clock if topic == topics.CLOCK else JointState, topic, _ignore,
+                                 recording_qos(topic, LOCKSTEP), raw=True)
+    return node
+
+
+ROLES: dict[str, Callable[[Context, str], Node]] = {
+    "observer": _observer, "controller": _controller, "recorder": _recorder}
+
+
+class _Plant:
+    """Publishes sample k+1 when command k comes; times the loop."""
+
+    def __init__(self, ctx: Context, topology: str, samples: int) -> None:
+        self.node = Node("floor_plant", context=ctx)
+        q = {t: qos_for(t, LOCKSTEP) for t in topics.ALL_TOPICS}
+        extra = topology in ("rig", "rig_tap")
+        self.samples, self.k, self.done = samples, 0, False
+        self.sent = np.zeros(samples)
+        self.latency = np.zeros(samples)
+        self.position = self.node.create_publisher(JointState, topics.POSITION,
+                                                   q[topics.POSITION])
+        self.truth = self.node.create_publisher(JointState, topics.TRUTH, q[topics.TRUTH]) \
+            if extra else None
+        self.clock = self.node.create_publisher(Clock, topics.CLOCK, q[topics.CLOCK]) \
+            if extra else None
+        self.command = self.node.create_subscription(JointState, topics.COMMAND,
+                                                     self._on_command, q[topics.COMMAND],
+                                                     raw=True)
+        record, ring = topology == "rig", topology == "ring"
+        self.wanted = [(self.position, 1 if ring else 2 + record)]
+        if record and self.truth is not None and self.clock is not None:
+            self.wanted += [(self.truth, 1), (self.clock, 1)]
+
+    def ready(self) -> bool:
+        return self.command.get_publisher_count() >= 1 and all(
+            p.get_subscription_count() >= n for p, n in self.wanted)
+
+    def publish(self, k: int) -> None:
+        if self.truth is not None and self.clock is not None:
+            self.truth.publish(cdr.truth_cdr(k, TE_NS, 1.0, 0.0, 0.1, 1.0))
+            self.clock.publish(cdr.clock_cdr(*cdr.stamp(k, TE_NS)))
+        self.sent[k] = time.perf_counter()
+        self.position.publish(cdr.position_cdr(k, TE_NS, 0.1))
+
+    def _on_command(self, data: bytes) -> None:
+        got = cdr.read_command(data, TE_NS)
+        if got is None or got[1] != self.k:
+            return
+        self.latency[self.k] = time.perf_counter() - self.sent[self.k]
+        if self.k + 1 >= self.samples:
+            self.done = True
+            return
+        self.k += 1
+        self.publish(self.k)
+
+
+def _child_env(ctx: Context) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(ctx.get_domain_id())
+    return env
+
+
+def measure_floor(topology: str, samples: int = 5000, context: Context | None = None,
+                  processes: bool = False) -> FloorFigures:
     """Run ``samples`` loops of ``topology`` (TOPOLOGIES) and time them."""
     if topology not in TOPOLOGIES:
         raise ValueError(f"topology must be one of {TOPOLOGIES}; got {topology!r}")
@@ -68,112 +200,79 @@ def measure_floor(topology: str, samples: int = 5000, context: Context | None = 
     ctx = Context() if context is None else context
     if own:
         rclpy.init(context=ctx)
-    q = {t: qos_for(t, LOCKSTEP) for t in topics.ALL_TOPICS}
-    nodes = [Node(f"floor_{n}", context=ctx) for n in ("plant", "observer", "controller")]
-    plant, observer, controller = nodes
-    ring = topology == "ring"
-    record = topology == "rig"
-    tap = topology == "rig_tap"
-    state = {"k": 0, "done": False}
-    estimates: dict[int, bool] = {}
-    positions: dict[int, bool] = {}
-    pub_position = plant.create_publisher(JointState, topics.POSITION, q[topics.POSITION])
-    pub_truth = plant.create_publisher(JointState, topics.TRUTH, q[topics.TRUTH]) \
-        if record or tap else None
-    pub_clock = plant.create_publisher(Clock, topics.CLOCK, q[topics.CLOCK]) \
-        if record or tap else None
-    pub_estimate = observer.create_publisher(JointState, topics.ESTIMATE, q[topics.ESTIMATE])
-    pub_command = controller.create_publisher(JointState, topics.COMMAND, q[topics.COMMAND])
-
-    def publish_sample(k: int) -> None:
-        if pub_truth is not None and pub_clock is not None:
-            pub_truth.publish(cdr.truth_cdr(k, TE_NS, 1.0, 0.0, 0.1, 1.0))
-            pub_clock.publish(cdr.clock_cdr(*cdr.stamp(k, TE_NS)))
-        pub_position.publish(cdr.position_cdr(k, TE_NS, 0.1))
-
-    def on_command(data: bytes) -> None:
-        got = cdr.read_command(data, TE_NS)
-        if got is None or got[1] != state["k"]:
-            return
-        if got[1] + 1 >= samples:
-            state["done"] = True
-            return
-        state["k"] = got[1] + 1
-        publish_sample(state["k"])
-
-    def on_position_observer(data: bytes) -> None:
-        got = cdr.read_position(data, TE_NS)
-        if got is not None:
-            pub_estimate.publish(cdr.estimate_cdr(got[0], TE_NS, 1.0, 0.0, 0.1))
-
-    def answer(k: int) -> None:
-        if ring or (estimates.pop(k, False) and positions.pop(k, False)):
-            pub_command.publish(cdr.command_cdr(k, TE_NS, 0.0))
-
-    def on_estimate(data: bytes) -> None:
-        got = cdr.read_estimate(data, TE_NS)
-        if got is not None:
-            estimates[got[0]] = True
-            answer(got[0])
-
-    def on_position_controller(data: bytes) -> None:
-        got = cdr.read_position(data, TE_NS)
-        if got is not None:
-            positions[got[0]] = True
-            answer(got[0])
-
-    def ignore(_: bytes) -> None:
-        pass
-
-    plant.create_subscription(JointState, topics.COMMAND, on_command, q[topics.COMMAND],
-                              raw=True)
-    observer.create_subscription(JointState, topics.POSITION, on_position_observer,
-                                 q[topics.POSITION], raw=True)
-    if ring:
-        controller.create_subscription(JointState, topics.ESTIMATE, on_estimate,
-                                       q[topics.ESTIMATE], raw=True)
-    else:
-        observer.create_subscription(JointState, topics.COMMAND, ignore, q[topics.COMMAND],
-                                     raw=True)
-        controller.create_subscription(JointState, topics.POSITION, on_position_controller,
-                                       q[topics.POSITION], raw=True)
-        controller.create_subscription(JointState, topics.ESTIMATE, on_estimate,
-                                       q[topics.ESTIMATE], raw=True)
-    if record or tap:
-        recorder = Node("floor_recorder", context=ctx)
-        nodes.append(recorder)
-        for topic in ((topics.POSITION, topics.TRUTH, topics.CLOCK, topics.ESTIMATE,
-                       topics.COMMAND) if record else (topics.COMMAND,)):
-            msg_type = Clock if topic == topics.CLOCK else JointState
-            recorder.create_subscription(msg_type, topic, ignore,
-                                         recording_qos(topic, LOCKSTEP), raw=True)
+    roles = ["observer", "controller"] + (["recorder"] if topology in ("rig", "rig_tap")
+                                          else [])
+    plant = _Plant(ctx, topology, samples)
+    nodes = [plant.node] + ([] if processes else [ROLES[r](ctx, topology) for r in roles])
+    children = [subprocess.Popen(
+        [sys.executable, "-m", "hydro_bringup.bench_floor", "--role", role, "--topology",
+         topology], env=_child_env(ctx), stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        for role in roles] if processes else []
     executor = EventsExecutor(context=ctx)
     for node in nodes:
         executor.add_node(node)
-    want = {pub_position: 1 if ring else 2 + record, pub_estimate: 1 + record,
-            pub_command: 1 if ring else 2 + (record or tap)}
-    if pub_truth is not None and pub_clock is not None and record:
-        want.update({pub_truth: 1, pub_clock: 1})
     try:
-        if not _wait(executor, lambda: all(p.get_subscription_count() >= n
-                                           for p, n in want.items()), 10.0):
+        if not _wait(executor, plant.ready, MATCH_TIMEOUT_S):
             raise RuntimeError("the floor benchmark's nodes did not match")
         t0 = time.perf_counter()
-        publish_sample(0)
-        if not _wait(executor, lambda: bool(state["done"]), 120.0):
-            raise RuntimeError(f"the floor benchmark stalled at sample {state['k']}")
+        plant.publish(0)
+        if not _wait(executor, lambda: plant.done, 120.0):
+            raise RuntimeError(f"the floor benchmark stalled at sample {plant.k}")
         wall = time.perf_counter() - t0
     finally:
         executor.shutdown()
         for node in nodes:
             node.destroy_node()
+        for child in children:
+            child.send_signal(signal.SIGINT)
+        for child in children:
+            try:
+                child.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                child.wait()
         if own:
             rclpy.try_shutdown(context=ctx)
-    pubs, deliveries = {"rig": (5, 10), "rig_tap": (5, 6), "rig_no_recorder": (3, 5),
-                        "ring": (3, 3)}[topology]
-    return FloorFigures(topology, samples, samples / wall, pubs, deliveries)
+    lat = plant.latency * 1e6
+    pubs, deliveries = COUNTS[topology]
+    return FloorFigures(topology, processes, samples, samples / wall, pubs, deliveries,
+                        {"p50": float(np.percentile(lat, 50)),
+                         "p99": float(np.percentile(lat, 99)), "max": float(lat.max())})
+
+
+def _child(role: str, topology: str) -> int:
+    """A stand-in node in a process of its own, until SIGINT."""
+    rclpy.init()
+    node = ROLES[role](rclpy.get_default_context(), topology)
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--role", choices=sorted(ROLES), default=None,
+                        help="run one stand-in node (used by processes=True)")
+    parser.add_argument("--topology", choices=TOPOLOGIES, default=None)
+    parser.add_argument("--processes", action="store_true")
+    parser.add_argument("--samples", type=int, default=5000)
+    args = parser.parse_args(argv)
+    if args.role is not None:
+        return _child(args.role, args.topology or "rig")
+    for name in [args.topology] if args.topology else TOPOLOGIES:
+        print(measure_floor(name, args.samples, processes=args.processes))
+    return 0
 
 
 if __name__ == "__main__":
-    for name in TOPOLOGIES:
-        print(measure_floor(name))
+    sys.exit(main())

@@ -14,6 +14,7 @@ def test_every_topology_runs_its_samples(topology: str, ros_context: Any) -> Non
     figures = measure_floor(topology, samples=300, context=ros_context)
     assert figures.topology == topology and figures.samples == 300
     assert figures.loops_per_s > 0
+    assert 0 < figures.latency_us["p50"] <= figures.latency_us["p99"] <= figures.latency_us["max"]
     assert figures.deliveries_per_sample >= figures.publishes_per_sample == (
         3 if topology in ("ring", "rig_no_recorder") else 5)
 
@@ -21,3 +22,8 @@ def test_every_topology_runs_its_samples(topology: str, ros_context: Any) -> Non
 def test_an_unknown_topology_is_refused() -> None:
     with pytest.raises(ValueError, match="topology must be one of"):
         measure_floor("star")
+
+
+def test_the_processes_layout_closes_the_loop_across_processes(own_domain_context: Any) -> None:
+    figures = measure_floor("rig", samples=200, context=own_domain_context, processes=True)
+    assert figures.processes and figures.samples == 200 and figures.loops_per_s > 0

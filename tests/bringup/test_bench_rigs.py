@@ -71,12 +71,14 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
         "cost_curve": [{"rigs": 4, "aggregate_loops_per_s": 2468.0, "overlap": 0.9,
                         "mean_loops_per_s": 617.0, "min_loops_per_s": 600.0,
                         "max_rss_mb": 85.0, "total_rss_mb": 340.0, "per_rig": [rig]}],
-        "rclpy_floor": [{"topology": "rig", "loops_per_s": 5123.0, "publishes_per_sample": 5,
-                         "deliveries_per_sample": 10, "samples": 1}],
-        "ratio_to_floor": {"one_process": 0.5},
+        "rclpy_floor": [{"topology": "rig", "processes": True, "loops_per_s": 5123.0,
+                         "publishes_per_sample": 5, "deliveries_per_sample": 10, "samples": 1,
+                         "latency_us": {"p50": 450.0, "p99": 1100.0, "max": 2000.0}}],
+        "ratio_to_floor": {"one_process": 0.5, "three_processes": 0.25},
     }
     table = format_table(figures)
     assert "p50     812 us, p99    2345 us, max    6789 us" in table
-    assert "rig                  5123 loops/s (5 publishes, 10 deliveries per sample)" in table
-    assert "fraction of the rig floor: 0.50" in table
+    assert ("rig              processes     5123 loops/s (5 pub., 10 deliveries), round trip "
+            "p50   450 us, p99   1100 us") in table
+    assert "rig floor: one process 0.50, processes 0.25" in table
     assert "   4               2468           617   600     0.90   85 MiB  340 MiB" in table
