@@ -85,6 +85,7 @@ SPIN_S = 0.1  # longest time the runner spins idle before it looks at progress a
 TICK_S = 0.1  # period of the runner's checks (progress, errors, children) while it spins
 DRAIN_S = 10.0  # longest wait for the last messages and final reports after the plant finished
 STOP_S = 5.0  # grace before a child gets SIGTERM, then SIGKILL
+PARAM_RETRY_S = 2.0  # a parameter request unanswered this long is sent again
 
 
 @dataclass(frozen=True)
@@ -261,7 +262,8 @@ class GraphRunner:
         self.children: dict[str, subprocess.Popen[bytes]] = {}
         self._logs: dict[str, Path] = {}
         self._param_clients: dict[str, AsyncParameterClient] = {}
-        self._param_requests: dict[str, tuple[Future, str, list[str]]] = {}
+        # node -> (request, step, names, monotonic time sent)
+        self._param_requests: dict[str, tuple[Future, str, list[str], float]] = {}
         self.usage_error = False
         self.parameters: dict[str, dict[str, Any]] = {}
         self.recorder: Recorder | None = None
@@ -274,7 +276,7 @@ class GraphRunner:
         self._actions: list[tuple[int, Callable[[GraphRunner], Any]]] = []
         self.switches: list[SwitchResult] = []
         self.exited: dict[str, int] = {}  # controller children that ended during the run
-        self._released: Future | None = None  # processes: the plant's start signal
+        self._released: tuple[Future, float] | None = None  # processes: the start signal
 
     # --- start ---------------------------------------------------------------------------
 
@@ -310,7 +312,8 @@ class GraphRunner:
         self._set_log_level(RECORDER)
         self.recorder = Recorder(self._writer, self.topology.recorded, self.timing,
                                  self.scenario.te, context=self.context,
-                                 samples=self.scenario.samples, namespace=self.namespace)
+                                 samples=self.scenario.samples, namespace=self.namespace,
+                                 x3_ref=self.scenario.controller.x3_ref)
         self._executor = EventsExecutor(context=self.context)
         self._executor.add_node(self.recorder)
         for name, node in self.nodes.items():
@@ -426,8 +429,9 @@ class GraphRunner:
     # --- while it runs: switch, kill, start controllers ----------------------------------
 
     def at(self, sample: int, action: Callable[[GraphRunner], Any]) -> None:
-        """Run ``action(self)`` once the recorder has seen ``sample`` samples (checked every
-        TICK_S, so it happens a little later, between samples)."""
+        """Run ``action(self)`` once the recorder has seen a sample k >= ``sample`` (simulated
+        time: in realtime the plant may skip publishing samples; checked every TICK_S, so it
+        happens a little later, between samples)."""
         self._actions.append((sample, action))
         self._actions.sort(key=lambda a: a[0])
 
@@ -544,7 +548,7 @@ class GraphRunner:
             self.progress(count, self.scenario.samples, now - rec.first_at)
         self._poll_parameters()
         self._release_plant()
-        while self._actions and count >= self._actions[0][0]:
+        while self._actions and rec.newest_sample >= self._actions[0][0]:
             self._actions.pop(0)[1](self)
         if self.stop.requested:
             done.set_result("stop")
@@ -564,16 +568,18 @@ class GraphRunner:
             return
         released = self._released
         if released is not None:
-            if released.done() and (released.result() is None
-                                    or not all(r.successful for r in released.result().results)):
+            future, sent = released
+            failed = future.done() and (future.result() is None
+                                        or not all(r.successful for r in future.result().results))
+            if failed or (not future.done() and time.monotonic() - sent > PARAM_RETRY_S):
                 self._released = None  # refused or lost: ask again on the next tick
             return
         assert self.recorder is not None
         ready = all(s.get_publisher_count() >= 1
                     for s in self.recorder.subscriptions_by_topic.values())
         if ready and all(name in self.parameters for name in NODE_MODULES):
-            self._released = self._param_clients[PLANT].set_parameters(
-                [Parameter("start.hold", value=False)])
+            self._released = (self._param_clients[PLANT].set_parameters(
+                [Parameter("start.hold", value=False)]), time.monotonic())
 
     def _plant_done(self) -> bool:
         """The plant has sent its final report (or, in processes, exited)."""
@@ -672,26 +678,32 @@ class GraphRunner:
     def _poll_parameters(self) -> None:
         """Processes: ask each child for its resolved parameters once its services are up, and
         store them in the bag: list_parameters, get_parameter_types (a declared parameter
-        without a value makes get_parameters answer nothing), get_parameters."""
+        without a value makes get_parameters answer nothing), get_parameters. A request not
+        answered within PARAM_RETRY_S is sent again (a response can be lost while the
+        service's side of the match is not complete)."""
+        now = time.monotonic()
         for name, client in self._param_clients.items():
             if name in self.parameters:
                 continue
             pending = self._param_requests.get(name)
             if pending is None:
                 if client.services_are_ready():
-                    self._param_requests[name] = (client.list_parameters(), "list", [])
+                    self._param_requests[name] = (client.list_parameters(), "list", [], now)
                 continue
-            future, step, names = pending
+            future, step, names, sent = pending
             if not future.done() or future.result() is None:
+                if now - sent > PARAM_RETRY_S:
+                    del self._param_requests[name]  # start over on the next tick
                 continue
             response = future.result()
             if step == "list":
                 names = list(response.result.names)
-                self._param_requests[name] = (client.get_parameter_types(names), "types", names)
+                self._param_requests[name] = (client.get_parameter_types(names), "types", names,
+                                              now)
             elif step == "types":
                 names = [n for n, t in zip(names, response.types, strict=True)
                          if t != Parameter.Type.NOT_SET.value]
-                self._param_requests[name] = (client.get_parameters(names), "values", names)
+                self._param_requests[name] = (client.get_parameters(names), "values", names, now)
             else:
                 values = {k: _plain(parameter_value_to_python(v))
                           for k, v in zip(names, response.values, strict=True)}
@@ -721,12 +733,14 @@ class GraphRunner:
             result.diverged_at = -1
         if self.processes and self.children[PLANT].poll() == 1 and result.diverged_at < 0:
             result.diverged_at = 0  # diverged, but its report did not come through
-        result.k, result.x3, result.u = rec.series(n)
+        result.k, result.x3, result.u = rec.series(n)  # the window: a long run's last samples
         result.latency_s = rec.latency_s()
-        contiguous = int(np.argmin(np.append(result.k == np.arange(result.k.size), False)))
+        before = rec.evicted_contiguous  # samples summarised before the window, from 0 on
+        contiguous = before + int(np.argmin(np.append(
+            result.k == before + np.arange(result.k.size), False)))
         published, dropped = self._plant_published()
         if self.timing == REALTIME:
-            result.completed = int(result.k.size)
+            result.completed = int(result.k.size) + (rec.summary.count if rec.summary else 0)
         elif rec.x3_topic == topics.TRUTH or not dropped:
             result.completed = contiguous
         else:  # the positions have gaps where samples were dropped: the plant's count
@@ -738,10 +752,16 @@ class GraphRunner:
             elif rec.counts[topics.COMMAND] < published:
                 result.error = (f"the recorder got {rec.counts[topics.COMMAND]} commands for "
                                 f"{published} published measurements")
-        if result.k.size >= 2:
+        saturated = result.counter(PLANT, "saturated")
+        if rec.summary is not None:  # longer than the window: the summary, and the window
+            for k, x3, u in zip(result.k.tolist(), result.x3.tolist(), result.u.tolist(),
+                                strict=True):
+                rec.summary.add(k, x3, u)
+            result.metrics = rec.summary.result(saturated)
+        elif result.k.size >= 2:
             with np.errstate(all="ignore"):  # a diverged run's currents may overflow u**2
                 result.metrics = run_metrics(result.k * te, result.x3, result.u,
-                                             result.x3_ref, te, result.counter(PLANT, "saturated"))
+                                             result.x3_ref, te, saturated)
         if self._writer is not None:
             self._writer.add_metadata("hydro_summary", summary_metadata(result))
 

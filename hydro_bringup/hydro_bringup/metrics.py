@@ -13,6 +13,7 @@ Definitions (also in docs/analysis.md):
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -139,3 +140,76 @@ def current_metrics(u: Array, tail: float = 0.1) -> dict[str, float]:
         "peak_current": float(np.max(np.abs(u))),
         "chattering_index": chatter,
     }
+
+
+class RunningMetrics:
+    """:func:`run_metrics` in one pass and constant memory, for runs too long to keep.
+
+    Fed the run's series in order (``add(k, x3, u)``: the sample, its position, its current as
+    run_metrics gets them); the time base is t = k Te and the tail window is the last
+    ``tail_length(samples)`` of the ``samples`` the run was planned for (run_metrics counts the
+    recorded ones: the same in lockstep). Sums are accumulated one by one, so the results agree
+    with run_metrics to rounding (numpy sums pairwise), not bit for bit.
+    """
+
+    def __init__(self, samples: int, x3_ref: float, te: float, tail: float = 0.1) -> None:
+        self.x3_ref, self.te = x3_ref, te
+        self.tail_from = samples - tail_length(samples, tail)
+        self.count = 0
+        self.first_k = 0
+        self.step = 0.0
+        self.final = math.nan
+        self.sum_u2, self.peak = 0.0, 0.0
+        self.over = -math.inf
+        self.tail_n, self.tail_e, self.tail_u2, self.tail_du, self.tail_dn = 0, 0.0, 0.0, 0.0, 0
+        self.prev_u: float | None = None
+        # per band: (outside now, k of the first sample back inside after the last excursion)
+        self.bands = {0.02: [False, -1, False], 0.05: [False, -1, False]}  # [out, k, ever out]
+
+    def add(self, k: int, x3: float, u: float) -> None:
+        if self.count == 0:
+            self.first_k, self.step = k, self.x3_ref - x3
+        self.count += 1
+        self.final = x3
+        self.sum_u2 += u * u
+        self.peak = max(self.peak, abs(u))
+        if self.step != 0.0:
+            self.over = max(self.over, (x3 - self.x3_ref) * math.copysign(1.0, self.step))
+        for band, state in self.bands.items():
+            if abs(x3 - self.x3_ref) > band * abs(self.step):
+                state[0], state[2] = True, True
+            elif state[0]:
+                state[0], state[1] = False, k
+        if k >= self.tail_from:
+            self.tail_n += 1
+            self.tail_e += x3 - self.x3_ref
+            self.tail_u2 += u * u
+            if self.prev_u is not None and self.tail_n > 1:
+                self.tail_du += abs(u - self.prev_u)
+                self.tail_dn += 1
+        self.prev_u = u
+
+    def _settling(self, band: float) -> float:
+        out, back, ever = self.bands[band]
+        if self.step == 0.0:
+            return 0.0
+        if not ever:
+            return self.first_k * self.te
+        return math.nan if out else back * self.te
+
+    def result(self, saturated_samples: int = 0) -> RunMetrics:
+        rms_tail = math.sqrt(self.tail_u2 / self.tail_n) if self.tail_n else 0.0
+        chatter = (self.tail_du / self.tail_dn / rms_tail) if rms_tail > 0 and self.tail_dn \
+            else 0.0
+        step = self.step
+        return RunMetrics(
+            steady_state_error=self.tail_e / self.tail_n if self.tail_n else math.nan,
+            settling_time_2pct=self._settling(0.02),
+            settling_time_5pct=self._settling(0.05),
+            overshoot_pct=max(0.0, self.over) / abs(step) * 100.0 if step != 0.0 else 0.0,
+            rms_current=math.sqrt(self.sum_u2 / self.count) if self.count else 0.0,
+            peak_current=self.peak,
+            chattering_index=chatter,
+            time_in_saturation=saturated_samples * self.te,
+            final_position=self.final,
+        )

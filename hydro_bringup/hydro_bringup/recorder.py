@@ -7,9 +7,10 @@ and re-encoded). Log time: in lockstep the message's own sample time (header.sta
 
 For the run's progress and summary the recorder also reads x3 per sample (from the truth, or the
 measured position when there is no truth) and u per sample from the command, straight from the
-CDR bytes (:mod:`hydro_msgs_py.cdr`, no message objects), into :class:`Track` arrays
-preallocated for the run's sample count (17 bytes per sample and series, no Python object per
-sample), so that memory stays flat over a long run. It keeps the last /diagnostics report of
+CDR bytes (:mod:`hydro_msgs_py.cdr`, no message objects), into a window
+kept for the last WINDOW samples (:class:`SampleWindow`, numpy ring buffers, no Python object
+per sample); a longer run is summarised on the way (metrics.RunningMetrics), so memory stays
+flat however long the run. It keeps the last /diagnostics report of
 every node.
 
 Event topics, /diagnostics (each node's health and counters, about 1 Hz of wall time and a final
@@ -26,8 +27,8 @@ stores; of the global /parameter_events it keeps the events of its own namespace
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Callable, Mapping
+from typing import Any, Final
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -38,6 +39,7 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
+from hydro_bringup.metrics import RunningMetrics
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.node_params import (
@@ -61,38 +63,75 @@ MESSAGE_CLASSES: dict[str, type] = {
 }
 
 
-class Track:
-    """One float64 value per sample k and the monotonic time it was received, in numpy arrays
-    preallocated for ``capacity`` samples (doubled when a later k comes)."""
+WINDOW: Final = 1 << 17
+"""Samples the recorder keeps per run (131 072, 2.6 s at Te = 20 us; ~4.5 MB): a longer run
+keeps its last WINDOW samples and summarises the rest on the way (metrics.RunningMetrics)."""
 
-    def __init__(self, capacity: int) -> None:
-        capacity = max(1, capacity)
-        self.value = np.zeros(capacity)
-        self.received = np.full(capacity, np.nan)  # NaN: no receive time (fallback decode)
-        self.has = np.zeros(capacity, dtype=bool)
 
-    def put(self, k: int, value: float, received: float | None = None) -> None:
-        """Store sample k's value (the last one wins, as in a dict) and its receive time."""
-        if k >= self.has.size:
-            self._grow(max(2 * self.has.size, k + 1))
-        self.value[k] = value
-        self.has[k] = True
-        if received is not None:
-            self.received[k] = received
+class SampleWindow:
+    """x3_k, u_k and their monotonic receive times for the last ``capacity`` samples, in numpy
+    ring buffers: constant memory whatever the run's length. A sample leaves the window when a
+    sample ``capacity`` later takes its slot; ``evicted(k, x3, u)`` then gets it if it has an x3,
+    with the current held over it (the plant's rule: the last command, 0 before the first) if
+    it has none."""
 
-    def holds(self, k: int) -> bool:
-        """Whether sample k has a value."""
-        return k < self.has.size and bool(self.has[k])
+    def __init__(self, capacity: int, evicted: Callable[[int, float, float], None]) -> None:
+        self.capacity = max(1, capacity)
+        self.k = np.full(self.capacity, -1, dtype=np.int64)  # the sample in each slot
+        self.x3 = np.zeros(self.capacity)
+        self.u = np.zeros(self.capacity)
+        self.t_x3 = np.full(self.capacity, np.nan)  # NaN: no receive time (fallback decode)
+        self.t_u = np.full(self.capacity, np.nan)
+        self.has_x3 = np.zeros(self.capacity, dtype=bool)
+        self.has_u = np.zeros(self.capacity, dtype=bool)
+        self.u_held = 0.0  # the current held at the window's start (of the evicted samples)
+        self.evicted_count = 0
+        self.too_old = 0  # values that came for a sample that had left the window
+        self._evicted = evicted
 
-    def _grow(self, capacity: int) -> None:
-        extra = capacity - self.has.size
-        self.value = np.append(self.value, np.zeros(extra))
-        self.received = np.append(self.received, np.full(extra, np.nan))
-        self.has = np.append(self.has, np.zeros(extra, dtype=bool))
+    def _slot(self, k: int) -> int | None:
+        i = k % self.capacity
+        old = int(self.k[i])
+        if old == k:
+            return i
+        if old > k:
+            self.too_old += 1
+            return None
+        if old >= 0:
+            if self.has_u[i]:
+                self.u_held = float(self.u[i])
+            if self.has_x3[i]:
+                self._evicted(old, float(self.x3[i]), self.u_held)
+            self.evicted_count += 1
+        self.k[i] = k
+        self.has_x3[i] = self.has_u[i] = False
+        self.t_x3[i] = self.t_u[i] = np.nan
+        return i
 
-    def __len__(self) -> int:
-        """The number of samples that have a value."""
-        return int(np.count_nonzero(self.has))
+    def put_x3(self, k: int, value: float, received: float | None = None) -> None:
+        """Sample k's position (the last one wins) and its receive time."""
+        i = self._slot(k)
+        if i is not None:
+            self.x3[i], self.has_x3[i] = value, True
+            if received is not None:
+                self.t_x3[i] = received
+
+    def put_u(self, k: int, value: float, received: float | None = None) -> None:
+        """Sample k's current: the first one only (what the plant applies)."""
+        i = self._slot(k)
+        if i is not None and not self.has_u[i]:
+            self.u[i], self.has_u[i] = value, True
+            if received is not None:
+                self.t_u[i] = received
+
+    def holds_u(self, k: int) -> bool:
+        i = k % self.capacity
+        return bool(self.k[i] == k and self.has_u[i])
+
+    def retained(self) -> np.ndarray:
+        """The slots of the samples in the window, in sample order."""
+        slots = np.flatnonzero(self.k >= 0)
+        return slots[np.argsort(self.k[slots], kind="stable")]
 
 
 class Recorder(Node):
@@ -110,6 +149,8 @@ class Recorder(Node):
         node_name: str = NODE_NAME,
         samples: int = 0,
         namespace: str = "",
+        window: int = WINDOW,
+        x3_ref: float = 0.0,
     ) -> None:
         super().__init__(node_name, context=context, namespace=namespace,
                          start_parameter_services=False,
@@ -125,8 +166,12 @@ class Recorder(Node):
                             else (cdr.POSITION, cdr.POSITION_VELOCITY))
         # x3 and u of sample k, with the monotonic receive times: the loop latency as the
         # recorder sees it (measurement published -> command published, plus delivery)
-        self.x3 = Track(samples + 1)
-        self.u = Track(samples + 1)
+        self.window = SampleWindow(min(samples + 1, window), self._evicted)
+        self.summary: RunningMetrics | None = None  # a run longer than the window: its summary
+        self._summary_args = (samples, te)
+        self.x3_ref = x3_ref  # the summary's reference (metrics.RunningMetrics)
+        self.evicted_contiguous = 0  # samples 0, 1, ... that left the window with an x3
+        self.newest_sample = -1  # the latest k of an x3: where simulated time is
         self.reports: dict[str, DiagnosticStatus] = {}
         self.finals: set[str] = set()  # nodes that have sent their final report
         self.errors: list[str] = []
@@ -215,29 +260,32 @@ class Recorder(Node):
         for layout in self._x3_layouts:  # the graph's own layouts: a few us less per sample
             got = layout.decode(data, self.te_ns)
             if got is not None:
-                self.x3.put(got[0], got[1][0], time.monotonic())
+                self.window.put_x3(got[0], got[1][0], time.monotonic())
+                self.newest_sample = max(self.newest_sample, got[0])
                 return
         stamp, _, position, _, _ = cdr.joint_state_cdr(data)
         k = self._sample(stamp)
         if k is not None and len(position) >= 1:
-            self.x3.put(k, position[0])
+            self.window.put_x3(k, position[0])
+            self.newest_sample = max(self.newest_sample, k)
 
     def _track_command(self, data: bytes) -> None:
         got = cdr.read_command(data, self.te_ns)
         if got is not None:
             if self.arbitration.admit(*got):
-                self._command(got[1], got[2])
+                self._command(got[1], got[2], time.monotonic())
             return
         stamp, _, _, _, effort = cdr.joint_state_cdr(data)
         k = self._sample(stamp)
         if k is not None and len(effort) == 1 and self.arbitration.admit(
                 cdr.frame_id(data) or "", k, effort[0]):
-            self._command(k, effort[0])
+            self._command(k, effort[0], None)
 
-    def _command(self, k: int, u: float) -> None:
-        """The current the plant applies at sample k: the first admitted command."""
-        if not self.u.holds(k):
-            self.u.put(k, u, time.monotonic())
+    def _command(self, k: int, u: float, received: float | None) -> None:
+        """The current the plant applies at sample k: the first admitted command (``received``:
+        when it arrived; None: not timed, a message of another layout)."""
+        if not self.window.holds_u(k):
+            self.window.put_u(k, u, received)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -257,28 +305,34 @@ class Recorder(Node):
         return out
 
     def latency_s(self) -> dict[str, float]:
-        """p50, p99 and max of (command k received - x3 k received) [s]; empty if none."""
-        n = min(self.x3.has.size, self.u.has.size)
-        lat = self.u.received[:n] - self.x3.received[:n]
+        """p50, p99 and max of (command k received - x3 k received) [s] over the samples in the
+        window; empty if none."""
+        w = self.window
+        lat = w.t_u - w.t_x3
         lat = lat[~np.isnan(lat)]  # the samples with both receive times
         if not lat.size:
             return {}
         return {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
                 "max": float(lat.max())}
 
+    def _evicted(self, k: int, x3: float, u: float) -> None:
+        if k == self.evicted_contiguous:
+            self.evicted_contiguous += 1
+        if self.summary is None:
+            samples, te = self._summary_args
+            self.summary = RunningMetrics(samples, self.x3_ref, te)
+        self.summary.add(k, x3, u)
+
     def series(self, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(k, x3_k, u_k) for the samples k < ``samples`` the recorder has x3 of, in order; u_k
+        """(k, x3_k, u_k) for the samples k < ``samples`` the window has x3 of, in order; u_k
         is the command of sample k, or the one held over it (the plant's rule: the last
         command, 0 before the first) where there is none (a dropped or lost sample)."""
-        ks = np.flatnonzero(self.x3.has[:samples]).astype(np.int64)
-        n = ks.size
-        if n and ks[-1] == n - 1 and n <= self.u.has.size and self.u.has[:n].all():
-            return ks, self.x3.value[:n].copy(), self.u.value[:n].copy()  # no gap
-        inside = ks < self.u.has.size
-        has_u, u_k = np.zeros(ks.size, dtype=bool), np.zeros(ks.size)
-        has_u[inside] = self.u.has[ks[inside]]
-        u_k[inside] = self.u.value[ks[inside]]
+        w = self.window
+        slots = w.retained()
+        slots = slots[w.has_x3[slots] & (w.k[slots] < samples)]
+        ks = w.k[slots].copy()
+        has_u, u_k = w.has_u[slots], w.u[slots]
         # position (in ks) of the last sample up to each one that has a command; -1: none yet
         last = np.maximum.accumulate(np.where(has_u, np.arange(ks.size), -1))
-        u = np.where(last >= 0, u_k[np.maximum(last, 0)], 0.0)
-        return ks, self.x3.value[ks], u
+        u = np.where(last >= 0, u_k[np.maximum(last, 0)], w.u_held)
+        return ks, w.x3[slots].copy(), u

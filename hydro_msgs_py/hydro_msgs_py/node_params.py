@@ -22,6 +22,7 @@ import os
 import re
 import signal
 import sys
+import time
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -412,7 +413,8 @@ class Arbitration:
 
     Commands and announcements travel on different topics, so a controller's first commands
     may arrive before its 'active': the newest ``keep`` refused commands of each sender are
-    kept, and when an announcement admits them ``on_admitted(k, u)`` gets each, in order
+    kept, and when an announcement admits them ``on_admitted(k, u, received)`` gets each, in
+    order, with the monotonic time it arrived
     (counted as 'readmitted_commands'). What stays refused is counted as 'foreign_commands' (not
     an announced controller) or 'inactive_commands' (an announced one, not active for that
     sample); a sender still unannounced after ARBITRATION_GRACE_S is logged once as a warning.
@@ -423,7 +425,7 @@ class Arbitration:
     COUNTERS: Final = ("foreign_commands", "inactive_commands", "readmitted_commands")
 
     def __init__(self, node: Node, counters: Counters,
-                 on_admitted: Callable[[int, float], None],
+                 on_admitted: Callable[[int, float, float], None],
                  on_change: Callable[[], None] | None = None, keep: int = 1,
                  topic: str = topics.CONTROLLER_STATE) -> None:
         self._node = node
@@ -432,8 +434,8 @@ class Arbitration:
         self._on_admitted = on_admitted
         self._on_change = on_change
         self.arbiter = CommandArbiter()
-        # sender -> its newest refused (k, u, counter)
-        self.refused: dict[str, deque[tuple[int, float, str]]] = {}
+        # sender -> its newest refused (k, u, counter, monotonic arrival time)
+        self.refused: dict[str, deque[tuple[int, float, str, float]]] = {}
         self._warned: set[str] = set()
         node.create_subscription(DiagnosticStatus, topic, self._on_state, CONTROLLER_STATE_QOS)
         node.create_timer(ARBITRATION_GRACE_S, self._warn_foreign,
@@ -464,10 +466,10 @@ class Arbitration:
                 continue
             del self.refused[sender]
             counts = self._counters.counts
-            for k, u, counter in admitted:
+            for k, u, counter, received in admitted:
                 counts[counter] -= 1  # not refused after all
                 self._counters.add("readmitted_commands")
-                self._on_admitted(k, u)
+                self._on_admitted(k, u, received)
         if self._on_change is not None:
             self._on_change()
 
@@ -478,7 +480,8 @@ class Arbitration:
             return True
         new_sender = sender not in self.refused
         counter = "foreign_commands" if verdict == FOREIGN else "inactive_commands"
-        self.refused.setdefault(sender, deque(maxlen=self._keep)).append((k, u, counter))
+        self.refused.setdefault(sender, deque(maxlen=self._keep)).append(
+            (k, u, counter, time.monotonic()))
         if verdict == FOREIGN:
             self._counters.add(counter)  # warned about after the grace (_warn_foreign)
         else:

@@ -119,7 +119,7 @@ class ObserverNode(RigNode):
         self.counters = Counters(self, ("guards", "stale_messages", "bad_messages",
                                         "rejected_commands", "skipped_samples",
                                         "duplicate_commands", *Arbitration.COUNTERS))
-        self.arbitration = Arbitration(self, self.counters, self._command)
+        self.arbitration = Arbitration(self, self.counters, self._readmitted)
         t = self.timing
         self.pub_estimate = self.create_publisher(JointState, topics.ESTIMATE,
                                                   qos_for(topics.ESTIMATE, t))
@@ -184,6 +184,9 @@ class ObserverNode(RigNode):
         else:
             if not self.arbitration.admit(msg.header.frame_id, k, u):
                 return
+        self._command(k, u)
+
+    def _readmitted(self, k: int, u: float, _received: float) -> None:
         self._command(k, u)
 
     def _command(self, k: int, u: float) -> None:

@@ -331,7 +331,7 @@ class PlantNode(RigNode):
         self.create_subscription(JointState, topics.COMMAND, self._on_command_cdr,
                                  qos_for(topics.COMMAND, t), raw=True)
         self.diagnostics = Diagnostics(self, self._report)
-        self.arbitration = Arbitration(self, self.counters, self._command, self._update_level)
+        self.arbitration = Arbitration(self, self.counters, self._readmitted, self._update_level)
         self._arbitration_timer = self.create_timer(
             ARBITRATION_PERIOD_S, self.check_command_publishers,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -585,6 +585,9 @@ class PlantNode(RigNode):
         else:
             if not self.arbitration.admit(sender, k, u):
                 return
+        self._command(k, u)
+
+    def _readmitted(self, k: int, u: float, _received: float) -> None:
         self._command(k, u)
 
     def _command(self, k: int, u: float) -> None:

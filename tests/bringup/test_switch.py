@@ -245,5 +245,8 @@ def test_killing_the_controller_trips_the_watchdog_and_a_new_one_resumes(
     assert trips, "the trip is not on /diagnostics"
     trip_sample = min(k for k in map(int, plant["watchdog_trip_samples"].split()) if k > last_a)
     assert trip_sample <= last_a + round((timeout + 4 * te) / te)  # within the timeout
-    # control resumed: the rod is back at the reference at the end
-    assert abs(result.x3[-1] - result.x3_ref) < 2e-3
+    # the rod drifted off under the fail-safe current, and is back at the reference at the end
+    # (within the tanh law's chattering band at Te = 1 ms, ~2 mm)
+    off = np.abs(result.x3 - result.x3_ref)
+    assert off[(result.k > trip_sample) & (result.k < first_c)].max() > 0.01
+    assert off[-1] < 5e-3
