@@ -287,6 +287,7 @@ class PlantNode(RigNode):
         self.te_ns = convert.period_ns(self.te)
         self.x = np.array(setup.x0, dtype=np.float64)
         faults = setup.faults
+        self.faults = faults
         self.sensors = SensorChain(faults) if faults.sensor_active else None
         self.coil = ActuatorChain(faults) if faults.actuator_active else None
         self.fresh = True  # whether sample k was published (not dropped by the sensor)
@@ -357,6 +358,9 @@ class PlantNode(RigNode):
                 "watchdog_trip_samples": " ".join(map(str, self.watchdog_trip_samples)),
                 "command_publishers": self.command_publishers,
                 "rogue_publishers": " ".join(self.rogue_publishers) or "none",
+                "faults": self.faults.describe().removeprefix("faults: "),
+                "coil_open": bool(self.faults.actuator_active
+                                  and self.k * self.te >= self.faults.coil_open_at),
                 "active_controllers": " ".join(self.arbitration.arbiter.active()) or "none",
                 **self.counters.counts}
 

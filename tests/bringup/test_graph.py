@@ -224,6 +224,16 @@ def test_faults_act_in_the_graph_as_in_the_engine(
     result = run_graph(config, tmp_path / "bag", duration=0.01, context=ros_context)
     assert result.ok, result.error
     assert result.counter(PLANT, "dropped_samples") == scenario.samples - len(fresh)
+    # each fault is named on /diagnostics, and the bag holds those reports
+    report = result.reports[PLANT]
+    for fault in ("bias=0.0001 m", "noise_std=1e-05 m", "quantization=1e-06 m",
+                  "delay=2 samples", "drop_probability=0.2", "coil_open_at=0.006 s"):
+        assert fault in report["faults"], fault
+    assert report["coil_open"] == "True"
+    recorded = [{kv.key: kv.value for kv in s.values}
+                for m in bag.read_messages(tmp_path / "bag", topics=[topics.DIAGNOSTICS])
+                for s in m.message.status if s.hardware_id == PLANT]
+    assert recorded and recorded[-1]["faults"] == report["faults"]
     got = _read_bag(tmp_path / "bag", scenario.te)
     truth = np.array(_rows(got[topics.TRUTH], scenario.samples))
     np.testing.assert_array_equal(_bits(truth[:, 0]), _bits(traj.x[:, 2]))
