@@ -754,9 +754,7 @@ class GraphRunner:
                                 f"{published} published measurements")
         saturated = result.counter(PLANT, "saturated")
         if rec.summary is not None:  # longer than the window: the summary, and the window
-            for k, x3, u in zip(result.k.tolist(), result.x3.tolist(), result.u.tolist(),
-                                strict=True):
-                rec.summary.add(k, x3, u)
+            rec.summary.extend(result.k, result.x3, result.u)
             result.metrics = rec.summary.result(saturated)
         elif result.k.size >= 2:
             with np.errstate(all="ignore"):  # a diverged run's currents may overflow u**2

@@ -189,6 +189,42 @@ class RunningMetrics:
                 self.tail_dn += 1
         self.prev_u = u
 
+    def extend(self, ks: Array, x3s: Array, us: Array) -> None:
+        """``add`` for each sample of ordered arrays, in numpy (no Python object per sample)."""
+        ks, x3s, us = (np.asarray(a) for a in (ks, x3s, us))
+        if not ks.size:
+            return
+        if self.count == 0:
+            self.first_k, self.step = int(ks[0]), self.x3_ref - float(x3s[0])
+        self.count += int(ks.size)
+        self.final = float(x3s[-1])
+        self.sum_u2 += float(np.sum(us * us))
+        self.peak = max(self.peak, float(np.max(np.abs(us))))
+        e = x3s - self.x3_ref
+        if self.step != 0.0:
+            self.over = max(self.over, float(np.max(e * math.copysign(1.0, self.step))))
+        for band, state in self.bands.items():
+            outside = np.flatnonzero(np.abs(e) > band * abs(self.step))
+            if outside.size:
+                last = int(outside[-1])
+                state[2] = True
+                state[0] = last == ks.size - 1
+                if not state[0]:
+                    state[1] = int(ks[last + 1])
+            elif state[0]:
+                state[0], state[1] = False, int(ks[0])
+        tail = ks >= self.tail_from
+        if tail.any():
+            ut = us[tail]
+            prev = self.prev_u if self.tail_n > 0 else None  # the tail is a suffix
+            self.tail_n += int(ut.size)
+            self.tail_e += float(np.sum(e[tail]))
+            self.tail_u2 += float(np.sum(ut * ut))
+            steps = np.abs(np.diff(ut if prev is None else np.concatenate((np.array([prev]), ut))))
+            self.tail_du += float(np.sum(steps))
+            self.tail_dn += int(steps.size)
+        self.prev_u = float(us[-1])
+
     def _settling(self, band: float) -> float:
         out, back, ever = self.bands[band]
         if self.step == 0.0:

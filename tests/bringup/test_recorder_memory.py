@@ -67,8 +67,7 @@ def test_a_long_run_takes_constant_memory_and_keeps_its_metrics(ros_context: Any
         assert recorder.evicted_contiguous == SAMPLES - WINDOW
         summary = recorder.summary
         assert summary is not None and summary.count == SAMPLES - WINDOW
-        for j, a, b in zip(k.tolist(), x3.tolist(), u.tolist(), strict=True):
-            summary.add(j, a, b)
+        summary.extend(k, x3, u)
         t = np.arange(SAMPLES) * TE
         every = run_metrics(t, np.array([_x3(j) for j in range(SAMPLES)]),
                             np.array([_u(j) for j in range(SAMPLES)]), X3_REF, TE, 3)
@@ -150,9 +149,11 @@ def test_running_metrics_agree_with_run_metrics_on_a_noisy_step() -> None:
     x3 = X3_REF * (1 - np.exp(-t / 0.01)) + 1e-4 * rng.standard_normal(n)
     u = 0.01 * np.sign(rng.standard_normal(n))
     every = run_metrics(t, x3, u, X3_REF, TE, 7)
-    running = RunningMetrics(n, X3_REF, TE)
+    one_by_one, in_chunks = RunningMetrics(n, X3_REF, TE), RunningMetrics(n, X3_REF, TE)
     for k in range(n):
-        running.add(k, float(x3[k]), float(u[k]))
-    got = running.result(7)
-    for name, value in every.as_dict().items():
-        assert math.isclose(getattr(got, name), value, rel_tol=1e-9, abs_tol=1e-15), name
+        one_by_one.add(k, float(x3[k]), float(u[k]))
+    for lo in range(0, n, 777):  # chunk edges across the settling and the tail's start
+        in_chunks.extend(np.arange(lo, min(n, lo + 777)), x3[lo:lo + 777], u[lo:lo + 777])
+    for got in (one_by_one.result(7), in_chunks.result(7)):
+        for name, value in every.as_dict().items():
+            assert math.isclose(getattr(got, name), value, rel_tol=1e-9, abs_tol=1e-15), name
