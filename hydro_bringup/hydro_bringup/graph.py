@@ -641,15 +641,21 @@ class GraphRunner:
                 return True
             if PLANT not in rec.finals:
                 return self.processes and self._plant_done() and self._plant_exit_known()
-            if result.error or rec.errors or self._plant_failed() or self.timing == REALTIME:
+            if result.error or rec.errors or self._plant_failed():
                 return True
+            # the recorder takes u_k from the commands of announced controllers only: it may
+            # hold a controller's commands until its (transient-local) announcement comes
+            announced = bool(rec.arbitration.arbiter.controllers)
+            if self.timing == REALTIME:
+                return announced
             # every sample on the truth, every published measurement answered, all reports
             # (but the observer's and controller's last sample may have been dropped)
             published, dropped = self._plant_published()
             needed = {topics.TRUTH: n, topics.POSITION: published, topics.ESTIMATE: published,
                       topics.COMMAND: published}
             nodes = list(NODE_MODULES) if not dropped else [PLANT]
-            return (all(rec.counts[t] >= m for t, m in needed.items() if t in rec.counts)
+            return (announced
+                    and all(rec.counts[t] >= m for t, m in needed.items() if t in rec.counts)
                     and all(name in rec.finals for name in nodes)
                     and all(name in self.parameters for name in NODE_MODULES))
 

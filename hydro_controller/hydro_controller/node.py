@@ -36,7 +36,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
-from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import FluidPressure, JointState
 
@@ -144,17 +143,10 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
 
     default_name = NODE_NAME
 
-    def __init__(
-        self,
-        node_name: str | None = None,
-        *,
-        context: Any = None,
-        cli_args: Sequence[str] | None = None,
-        parameter_overrides: Sequence[Parameter] | None = None,
-        namespace: str | None = None,
-    ) -> None:
-        RigNode.__init__(self, node_name, context=context, cli_args=cli_args,
-                         parameter_overrides=parameter_overrides, namespace=namespace)
+    __init__ = RigNode.__init__  # not LifecycleNodeMixin's, first in the method order
+
+    def _after_setup(self) -> None:
+        """The lifecycle state machine (it needs the node built), then ``lifecycle.start``."""
         LifecycleNodeMixin.__init__(self)
         start = self.params.values["lifecycle.start"]
         if start != "unconfigured":

@@ -663,7 +663,8 @@ def run_node_main(
 
 class RigNode(Node):
     """A hydro-rig node: the constructor every node shares (rclpy's arguments, explicit
-    declarations only), then the subclass's `_setup`; a failed setup destroys the node."""
+    declarations only), then the subclass's `_setup` and `_after_setup`; a failed setup
+    destroys the node."""
 
     default_name = "hydro_node"
 
@@ -684,9 +685,13 @@ class RigNode(Node):
         )
         try:
             self._setup()
+            self._after_setup()
         except BaseException:
             self.destroy_node()
             raise
 
     def _setup(self) -> None:
         raise NotImplementedError
+
+    def _after_setup(self) -> None:
+        """Once the node is built (a managed node starts its state machine here)."""

@@ -132,7 +132,8 @@ def test_a_switch_mid_run_is_bumpless_and_is_the_engine_with_the_same_handover(
     assert result.counter(PLANT, "stale_commands") == 0
     assert result.counter(PLANT, "foreign_commands") == 0
     states = [(s.name, s.message) for s in _statuses(out, topics.CONTROLLER_STATE)]
-    assert states[-2:] == [(f"/{CONTROLLER}", "inactive"), (f"/{B}", "active")]
+    assert dict(states) == {f"/{CONTROLLER}": "inactive", f"/{B}": "active"}  # the last of each
+    assert states.index((f"/{CONTROLLER}", "inactive")) < states.index((f"/{B}", "active"))
 
 
 class Rogue:
@@ -180,6 +181,8 @@ def test_a_rogue_publisher_on_the_command_topic_changes_nothing(
         np.testing.assert_array_equal(_bits([np.hstack(a[k]) for k in sorted(a)]),
                                       _bits([np.hstack(b[k]) for k in sorted(b)]))
     np.testing.assert_array_equal(_bits(result.u), _bits(plain.u))
+    scenario = Scenario.from_file(config, duration)  # both are the engine's currents
+    np.testing.assert_array_equal(_bits(plain.u), _bits(simulate(scenario).u))
     # refused, counted, reported; the non-finite one never reached the hold rule
     assert result.counter(PLANT, "foreign_commands") == rogue.sent
     assert result.counter(PLANT, "rejected_commands") == 0
