@@ -147,6 +147,17 @@ def format_summary(result: Any) -> str:
         + "; bad messages "
         + ", ".join(f"{n.removeprefix('hydro_')} {r.counter(n, 'bad_messages')}"
                     for n in (PLANT, OBSERVER, CONTROLLER)))
+    for node, report in sorted(r.reports.items()):
+        if report.get("handover_sample"):
+            lines.append(
+                f"  handover      {node} active from sample {report['handover_sample']}: jump "
+                f"{float(report['handover_jump']) * 1e3:+.4g} mA, its law's own step "
+                f"{float(report['handover_law_step']) * 1e3:+.4g} mA")
+    foreign = r.counter(PLANT, "foreign_commands")
+    rogues = r.reports.get(PLANT, {}).get("rogue_publishers", "none")
+    if foreign or rogues != "none":
+        lines.append(f"  arbitration   refused {foreign} commands of unannounced senders; rogue "
+                     f"publishers: {rogues}")
     if r.faults != "faults: off":
         lines.append(f"  faults        {r.faults.removeprefix('faults: ')}; dropped "
                      f"{r.counter(PLANT, 'dropped_samples')} samples")

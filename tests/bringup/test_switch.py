@@ -253,3 +253,22 @@ def test_killing_the_controller_trips_the_watchdog_and_a_new_one_resumes(
     off = np.abs(result.x3 - result.x3_ref)
     assert off[(result.k > trip_sample) & (result.k < first_c)].max() > 0.01
     assert off[-1] < 5e-3
+
+
+def test_the_run_summary_shows_the_handover_and_the_refused_commands(tmp_path: Path) -> None:
+    from hydro_bringup.cli import format_summary
+    from hydro_bringup.graph import RunResult
+
+    result = RunResult(CONFIG / "fig7.yaml", None, "lockstep", False, 10, 10, 1.0, 0.1, 2e-5,
+                       0.2)
+    result.reports = {
+        PLANT: {"foreign_commands": "7", "rogue_publishers": "/rogue"},
+        B: {"handover_sample": "2093", "handover_jump": "9.743e-06",
+            "handover_law_step": "9.743e-06"},
+    }
+    text = format_summary(result)
+    assert f"handover      {B} active from sample 2093: jump +0.009743 mA" in text
+    assert "refused 7 commands of unannounced senders; rogue publishers: /rogue" in text
+    quiet = format_summary(RunResult(CONFIG / "fig7.yaml", None, "lockstep", False, 10, 10, 1.0,
+                                     0.1, 2e-5, 0.2))
+    assert "handover" not in quiet and "arbitration" not in quiet
