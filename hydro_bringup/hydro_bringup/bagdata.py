@@ -49,6 +49,7 @@ from mcap_ros2.decoder import DecoderFactory
 from numpy.typing import NDArray
 
 from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario, Trajectory
+from hydro_msgs_py import arbitration as arbitration_
 from hydro_msgs_py import bag, convert, qos, topics
 from hydro_msgs_py.scenario import ScenarioError, load_params_file, params_for
 from hydro_plant.params import ServoParams
@@ -486,6 +487,33 @@ def _diagnostic_counts(messages: Iterable[Any]) -> dict[str, int]:
     return counts
 
 
+def _applied_commands(arbitration: list[Any], te_ns: int, notes: list[str]
+                      ) -> list[tuple[Any, ...]]:
+    """The commands the plant applied, from the controllers' recorded announcements
+    (/hydro/controller/state) and the commands in the bag's order: per sample the first of an
+    admitted controller, as the plant takes them (hydro_msgs_py.arbitration.replay). A command
+    the contract's reader refuses (a non-finite current, which the plant does not apply) is left
+    out. A bag without announcements (older, or written from the engine) keeps every command."""
+    events: list[arbitration_.Announcement | arbitration_.Command] = []
+    for m in arbitration:
+        if hasattr(m, "hardware_id"):
+            values = {kv.key: kv.value for kv in m.values}
+            events.append(arbitration_.Announcement(m.name, m.message,
+                                                    arbitration_.announcement_values(values)))
+        else:
+            try:
+                k, u = convert.read_command(m, te_ns)
+            except convert.MessageError:
+                notes.append(f"{topics.COMMAND}: a command the plant does not apply left out")
+                continue
+            events.append((m.header.frame_id, k, u))
+    applied, refused = arbitration_.replay(events)
+    if refused:
+        notes.append("commands not applied (not from the active controller): " + ", ".join(
+            f"{n} from {sender!r}" for sender, n in sorted(refused.items())))
+    return sorted(applied.items())
+
+
 def load_bag(
     directory: str | Path, name: str | None = None, x3_ref: float | None = None
 ) -> RunData:
@@ -503,11 +531,14 @@ def load_bag(
         notes.append(f"configuration: {config.origin}")
     by_topic: dict[str, list[Any]] = {t: [] for t in (*_LOOP_TOPICS, DIAGNOSTICS)}
     counts: dict[str, int] = {}
+    arbitration: list[Any] = []  # announcements and commands, in the bag's order
     try:
         for message in bag.read_messages(path):
             counts[message.topic] = counts.get(message.topic, 0) + 1
             if message.topic in by_topic:
                 by_topic[message.topic].append(message.message)
+            if message.topic in (topics.CONTROLLER_STATE, topics.COMMAND):
+                arbitration.append(message.message)
     except bag.BagError as exc:
         raise DataError(str(exc)) from None
     except Exception as exc:  # noqa: BLE001 - a decoder failure means a corrupt bag
@@ -547,7 +578,9 @@ def load_bag(
     position = read_all(topics.POSITION, convert.read_position)
     pressure = read_all(topics.PRESSURE_DIFFERENCE, convert.read_pressure)
     estimate = read_all(topics.ESTIMATE, convert.read_estimate)
-    command = read_all(topics.COMMAND, convert.read_command)
+    command = (_applied_commands(arbitration, te_ns, notes)
+               if any(hasattr(m, "hardware_id") for m in arbitration)
+               else read_all(topics.COMMAND, convert.read_command))
     redrive = read_all(REDRIVE_COMMAND, convert.read_command)
     every = (truth, position, pressure, estimate, command, redrive)
     n = 1 + max(int(r[0]) for rows in every for r in rows)

@@ -99,5 +99,35 @@ class CommandArbiter:
         return tuple(sorted({p for p in publishers if p not in self.controllers}))
 
 
+Command = tuple[str, int, float]
+"""(sender, k, u) of one recorded command."""
+
+
+def replay(events: Iterable[Announcement | Command]) -> tuple[dict[int, float], dict[str, int]]:
+    """The currents the plant applied, from a recording's announcements and commands in order:
+    per sample the first admitted command; a refused one is kept and admitted if its sender's
+    announcement comes later (as the nodes do). Returns (k -> u, sender -> commands refused
+    for good)."""
+    arbiter = CommandArbiter()
+    applied: dict[int, float] = {}
+    kept: dict[str, list[tuple[int, float]]] = {}
+
+    def offer(sender: str, k: int, u: float) -> bool:
+        if arbiter.admit(sender, k) != ADMITTED:
+            return False
+        applied.setdefault(k, u)
+        return True
+
+    for event in events:
+        if isinstance(event, Announcement):
+            arbiter.announce(event)
+            for sender, commands in list(kept.items()):
+                left = [(k, u) for k, u in commands if not offer(sender, k, u)]
+                kept[sender] = left
+        elif not offer(*event):
+            kept.setdefault(event[0], []).append((event[1], event[2]))
+    return applied, {sender: len(c) for sender, c in kept.items() if c}
+
+
 __all__ = ["ACTIVE", "ADMITTED", "FOREIGN", "INACTIVE", "LAST_ANSWERED_KEY", "NOT_ACTIVE",
-           "Announcement", "CommandArbiter", "announcement_values"]
+           "Announcement", "Command", "CommandArbiter", "announcement_values", "replay"]

@@ -22,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from hydro_bringup import bagdata
 from hydro_bringup.engine import CONTROLLER, PLANT, Scenario, simulate
 from hydro_bringup.graph import GraphRunner, controller_params, run_graph
 from hydro_controller.laws import Controller, make_controller
@@ -118,6 +119,9 @@ def test_a_switch_mid_run_is_bumpless_and_is_the_engine_with_the_same_handover(
         scenario, controller=SwitchAt(scenario.controller, law_b, k0)))
     u = np.array([first[k][0] for k in range(result.samples)])
     np.testing.assert_array_equal(_bits(u), _bits(traj.u))
+    loaded = bagdata.load_bag(out)  # hydro report's reading: the applied currents too
+    assert loaded.u is not None
+    np.testing.assert_array_equal(_bits(loaded.u), _bits(traj.u))
     truth = _series(out, topics.TRUTH, te, convert.read_truth)
     np.testing.assert_array_equal(_bits([truth[k][0] for k in range(result.samples)]),
                                   _bits(traj.x[:, 2]))
@@ -183,6 +187,11 @@ def test_a_rogue_publisher_on_the_command_topic_changes_nothing(
     np.testing.assert_array_equal(_bits(result.u), _bits(plain.u))
     scenario = Scenario.from_file(config, duration)  # both are the engine's currents
     np.testing.assert_array_equal(_bits(plain.u), _bits(simulate(scenario).u))
+    # the analysis of the bag applies the same arbitration: the rogue is not the current
+    loaded = bagdata.load_bag(tmp_path / "rogue")
+    assert loaded.u is not None
+    np.testing.assert_array_equal(_bits(loaded.u), _bits(plain.u))
+    assert any("from '/rogue'" in note for note in loaded.notes), loaded.notes
     # refused, counted, reported; the non-finite one never reached the hold rule
     assert result.counter(PLANT, "foreign_commands") == rogue.sent
     assert result.counter(PLANT, "rejected_commands") == 0

@@ -9,6 +9,7 @@ from hydro_msgs_py.arbitration import (
     Announcement,
     CommandArbiter,
     announcement_values,
+    replay,
 )
 
 
@@ -55,3 +56,20 @@ def test_last_answered_is_read_leniently() -> None:
     assert announcement_values({"last_answered": "17"}) == 17
     assert announcement_values({"last_answered": "x"}) == -1
     assert announcement_values({}) == -1
+
+
+def test_replay_gives_the_currents_the_plant_applied() -> None:
+    events = [
+        ("/a", 0, 1.0),  # before its announcement: kept, then admitted
+        Announcement("/a", "active"),
+        ("/rogue", 1, 99.0),  # first, but never announced: refused for good
+        ("/a", 1, 2.0),
+        ("/a", 1, 2.5),  # a second command for sample 1: the first one stays
+        Announcement("/a", "inactive", last_answered=1),
+        ("/a", 2, 3.0),  # after its deactivation
+        Announcement("/b", "active"),
+        ("/b", 2, 4.0),
+    ]
+    applied, refused = replay(events)
+    assert applied == {0: 1.0, 1: 2.0, 2: 4.0}
+    assert refused == {"/rogue": 1, "/a": 1}
