@@ -412,6 +412,7 @@ class RunData:
     notes: tuple[str, ...]
     has_truth: bool = True
     topic_counts: Mapping[str, int] = field(default_factory=dict)
+    controllers: tuple[tuple[str, int, int], ...] = ()  # (node, first k, last k) it drove
 
     @property
     def samples(self) -> int:
@@ -488,12 +489,13 @@ def _diagnostic_counts(messages: Iterable[Any]) -> dict[str, int]:
 
 
 def _applied_commands(arbitration: list[Any], te_ns: int, notes: list[str]
-                      ) -> list[tuple[Any, ...]]:
+                      ) -> tuple[list[tuple[Any, ...]], tuple[tuple[str, int, int], ...]]:
     """The commands the plant applied, from the controllers' recorded announcements
     (/hydro/controller/state) and the commands in the bag's order: per sample the first of an
     admitted controller, as the plant takes them (hydro_msgs_py.arbitration.replay). A command
     the contract's reader refuses (a non-finite current, which the plant does not apply) is left
-    out. A bag without announcements (older, or written from the engine) keeps every command."""
+    out. A bag without announcements (older, or written from the engine) keeps every command.
+    Also returns which controller drove which samples: (node, first k, last k) spans."""
     events: list[arbitration_.Announcement | arbitration_.Command] = []
     for m in arbitration:
         if hasattr(m, "hardware_id"):
@@ -511,7 +513,13 @@ def _applied_commands(arbitration: list[Any], te_ns: int, notes: list[str]
     if refused:
         notes.append("commands not applied (not from the active controller): " + ", ".join(
             f"{n} from {sender!r}" for sender, n in sorted(refused.items())))
-    return sorted(applied.items())
+    spans: list[tuple[str, int, int]] = []
+    for k, (_, sender) in sorted(applied.items()):
+        if spans and spans[-1][0] == sender:
+            spans[-1] = (sender, spans[-1][1], k)
+        else:
+            spans.append((sender, k, k))
+    return [(k, u) for k, (u, _) in sorted(applied.items())], tuple(spans)
 
 
 def load_bag(
@@ -578,9 +586,11 @@ def load_bag(
     position = read_all(topics.POSITION, convert.read_position)
     pressure = read_all(topics.PRESSURE_DIFFERENCE, convert.read_pressure)
     estimate = read_all(topics.ESTIMATE, convert.read_estimate)
-    command = (_applied_commands(arbitration, te_ns, notes)
-               if any(hasattr(m, "hardware_id") for m in arbitration)
-               else read_all(topics.COMMAND, convert.read_command))
+    controllers: tuple[tuple[str, int, int], ...] = ()
+    if any(hasattr(m, "hardware_id") for m in arbitration):
+        command, controllers = _applied_commands(arbitration, te_ns, notes)
+    else:
+        command = read_all(topics.COMMAND, convert.read_command)
     redrive = read_all(REDRIVE_COMMAND, convert.read_command)
     every = (truth, position, pressure, estimate, command, redrive)
     n = 1 + max(int(r[0]) for rows in every for r in rows)
@@ -677,6 +687,7 @@ def load_bag(
         notes=tuple(dict.fromkeys(notes)),
         has_truth=has_truth,
         topic_counts=counts,
+        controllers=controllers,
     )
 
 

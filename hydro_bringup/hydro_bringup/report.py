@@ -104,6 +104,8 @@ def run_summary(run: RunData, tail: float = DEFAULT_TAIL) -> dict[str, Any]:
         "guards": dict(run.guards),
         "missing_samples": dict(run.missing),
         "notes": list(run.notes),
+        "controllers": [{"node": node, "from_sample": a, "to_sample": b, "from_s": a * run.te,
+                         "to_s": (b + 1) * run.te} for node, a, b in run.controllers],
     }
     if run.z_hat is not None and run.has_truth:
         summary["observer"] = observer_metrics(run.x, run.z_hat, tail).as_dict()
@@ -191,6 +193,12 @@ def _run_markdown(summary: dict[str, Any], images: dict[str, Path], out: Path) -
                 f"- max abs(u_redrive - u_recorded) = "
                 f"{r['max_abs_difference_to_recorded'] * 1e3:.4g} mA"
             )
+        lines.append("")
+    if summary["controllers"]:
+        lines += ["## Controllers (who drove the valve)", "",
+                  "| controller | samples | time [s] |", "|---|---|---|"]
+        lines += [f"| {c['node']} | {c['from_sample']}-{c['to_sample']} | "
+                  f"{c['from_s']:.6g}-{c['to_s']:.6g} |" for c in summary["controllers"]]
         lines.append("")
     guards = summary["guards"]
     lines += ["## Guards and event counters", ""]

@@ -103,19 +103,20 @@ Command = tuple[str, int, float]
 """(sender, k, u) of one recorded command."""
 
 
-def replay(events: Iterable[Announcement | Command]) -> tuple[dict[int, float], dict[str, int]]:
+def replay(events: Iterable[Announcement | Command]
+           ) -> tuple[dict[int, tuple[float, str]], dict[str, int]]:
     """The currents the plant applied, from a recording's announcements and commands in order:
     per sample the first admitted command; a refused one is kept and admitted if its sender's
-    announcement comes later (as the nodes do). Returns (k -> u, sender -> commands refused
-    for good)."""
+    announcement comes later (as the nodes do). Returns (k -> (u, sender), sender -> commands
+    refused for good)."""
     arbiter = CommandArbiter()
-    applied: dict[int, float] = {}
+    applied: dict[int, tuple[float, str]] = {}
     kept: dict[str, list[tuple[int, float]]] = {}
 
     def offer(sender: str, k: int, u: float) -> bool:
         if arbiter.admit(sender, k) != ADMITTED:
             return False
-        applied.setdefault(k, u)
+        applied.setdefault(k, (u, sender))
         return True
 
     for event in events:

@@ -122,6 +122,11 @@ def test_a_switch_mid_run_is_bumpless_and_is_the_engine_with_the_same_handover(
     loaded = bagdata.load_bag(out)  # hydro report's reading: the applied currents too
     assert loaded.u is not None
     np.testing.assert_array_equal(_bits(loaded.u), _bits(traj.u))
+    assert loaded.controllers == ((f"/{CONTROLLER}", 0, k0 - 1), (f"/{B}", k0, result.samples - 1))
+    from hydro_bringup.report import _run_markdown, run_summary
+
+    text = _run_markdown(run_summary(loaded), {}, tmp_path)
+    assert f"| /{B} | {k0}-{result.samples - 1} |" in text
     truth = _series(out, topics.TRUTH, te, convert.read_truth)
     np.testing.assert_array_equal(_bits([truth[k][0] for k in range(result.samples)]),
                                   _bits(traj.x[:, 2]))

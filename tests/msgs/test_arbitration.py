@@ -71,5 +71,5 @@ def test_replay_gives_the_currents_the_plant_applied() -> None:
         ("/b", 2, 4.0),
     ]
     applied, refused = replay(events)
-    assert applied == {0: 1.0, 1: 2.0, 2: 4.0}
+    assert applied == {0: (1.0, "/a"), 1: (2.0, "/a"), 2: (4.0, "/b")}
     assert refused == {"/rogue": 1, "/a": 1}
