@@ -488,7 +488,7 @@ def _diagnostic_counts(messages: Iterable[Any]) -> dict[str, int]:
     return counts
 
 
-def _applied_commands(arbitration: list[Any], te_ns: int, notes: list[str]
+def _applied_commands(arbitration: list[tuple[str, Any]], te_ns: int, notes: list[str]
                       ) -> tuple[list[tuple[Any, ...]], tuple[tuple[str, int, int], ...]]:
     """The commands the plant applied, from the controllers' recorded announcements
     (/hydro/controller/state) and the commands in the bag's order: per sample the first of an
@@ -497,8 +497,8 @@ def _applied_commands(arbitration: list[Any], te_ns: int, notes: list[str]
     out. A bag without announcements (older, or written from the engine) keeps every command.
     Also returns which controller drove which samples: (node, first k, last k) spans."""
     events: list[arbitration_.Announcement | arbitration_.Command] = []
-    for m in arbitration:
-        if hasattr(m, "hardware_id"):
+    for topic, m in arbitration:
+        if topic == topics.CONTROLLER_STATE:
             values = {kv.key: kv.value for kv in m.values}
             events.append(arbitration_.Announcement(m.name, m.message,
                                                     arbitration_.announcement_values(values)))
@@ -539,14 +539,14 @@ def load_bag(
         notes.append(f"configuration: {config.origin}")
     by_topic: dict[str, list[Any]] = {t: [] for t in (*_LOOP_TOPICS, DIAGNOSTICS)}
     counts: dict[str, int] = {}
-    arbitration: list[Any] = []  # announcements and commands, in the bag's order
+    arbitration: list[tuple[str, Any]] = []  # (topic, message): announcements and commands
     try:
         for message in bag.read_messages(path):
             counts[message.topic] = counts.get(message.topic, 0) + 1
             if message.topic in by_topic:
                 by_topic[message.topic].append(message.message)
             if message.topic in (topics.CONTROLLER_STATE, topics.COMMAND):
-                arbitration.append(message.message)
+                arbitration.append((message.topic, message.message))
     except bag.BagError as exc:
         raise DataError(str(exc)) from None
     except Exception as exc:  # noqa: BLE001 - a decoder failure means a corrupt bag
@@ -587,7 +587,7 @@ def load_bag(
     pressure = read_all(topics.PRESSURE_DIFFERENCE, convert.read_pressure)
     estimate = read_all(topics.ESTIMATE, convert.read_estimate)
     controllers: tuple[tuple[str, int, int], ...] = ()
-    if any(hasattr(m, "hardware_id") for m in arbitration):
+    if counts.get(topics.CONTROLLER_STATE):
         command, controllers = _applied_commands(arbitration, te_ns, notes)
     else:
         command = read_all(topics.COMMAND, convert.read_command)

@@ -234,7 +234,6 @@ class GraphRunner:
             if not name or name in NODE_MODULES or name == RECORDER or self.standby.count(name) > 1:
                 raise ParameterError("standby", name, "distinct node names other than the rig's")
         self._per_node = per_node
-        self._standby_params = {n: controller_params(per_node, n) for n in self.standby}
         for name in NODE_MODULES:
             key = next((k for k in per_node if k.strip("/") == name), f"/{name}")
             per_node[key] = {**per_node.get(key, {}), **self.params}
@@ -372,7 +371,7 @@ class GraphRunner:
 
     def _standby_overrides(self, name: str, start: str = INACTIVE) -> dict[str, Any]:
         """A further controller's parameters: the controller's, its own, the runner's."""
-        return {**self._standby_params.get(name, {}), **self.topology.overrides[CONTROLLER],
+        return {**controller_params(self._per_node, name), **self.topology.overrides[CONTROLLER],
                 "lifecycle.start": start}
 
     def _child_env(self) -> dict[str, str]:
@@ -394,11 +393,7 @@ class GraphRunner:
         return env
 
     def _start_processes(self) -> None:
-        env = self._child_env()
-        assert self.log_dir is not None
-        # The runner's parameters go in a second file, in each node's own section: a
-        # `-p name:=value` is a '/**' value, which a node's section of CONFIG would override.
-        self._env = env
+        self._env = self._child_env()
         for name, module in NODE_MODULES.items():
             held = {"start.hold": True} if name == PLANT else {}  # released by _release_plant
             self._spawn(name, module, {**self.topology.overrides[name], **held})
@@ -465,7 +460,6 @@ class GraphRunner:
             raise ValueError("spawn_controller needs processes=True")
         if name in self.children and self.children[name].poll() is None:
             raise ValueError(f"{name} is running")
-        self._standby_params.setdefault(name, controller_params(self._per_node, name))
         self._spawn(name, NODE_MODULES[CONTROLLER],
                     {**self._standby_overrides(name, ACTIVE), **(params or {})})
 

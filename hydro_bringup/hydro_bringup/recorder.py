@@ -186,9 +186,10 @@ class Recorder(Node):
                 MESSAGE_CLASSES[type_name], name, self._callback(topic, name),
                 recording_qos(topic, timing), raw=True)
         # u_k as the plant takes it: the first command of an admitted controller
+        # (fed by the recorder's own subscription to the announcements, below)
         self.arbitration = Arbitration(
             self, Counters(self, Arbitration.COUNTERS), self._command, keep=KEEP_REFUSED,
-            topic=topics.namespaced(topics.CONTROLLER_STATE, self.namespace))
+            topic=None)
         self.last_stamp_ns = 0  # latest sample time seen: the log time of event topics
         self.event_counts: dict[str, int] = {DIAGNOSTICS: 0, PARAMETER_EVENTS: 0,
                                              topics.CONTROLLER_STATE: 0}
@@ -244,6 +245,8 @@ class Recorder(Node):
                 self.writer.write(name, data, log_ns)
             if topic == DIAGNOSTICS:
                 self._on_diagnostics(deserialize_message(data, DiagnosticArray))
+            elif topic == topics.CONTROLLER_STATE:
+                self.arbitration.on_state(deserialize_message(data, DiagnosticStatus))
 
         return on_event
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -150,16 +150,13 @@ class Switch:
 class ControllerStates:
     """The controllers' last announced states (name -> label), from /hydro/controller/state."""
 
-    def __init__(self, node: Node, on_state: Callable[[str, str], None] | None = None) -> None:
+    def __init__(self, node: Node) -> None:
         self.states: dict[str, str] = {}
-        self._on_state = on_state
         node.create_subscription(DiagnosticStatus, topics.CONTROLLER_STATE, self._on_msg,
                                  CONTROLLER_STATE_QOS)
 
     def _on_msg(self, msg: DiagnosticStatus) -> None:
         self.states[msg.name] = msg.message
-        if self._on_state is not None:
-            self._on_state(msg.name, msg.message)
 
 
 # --- hydro switch --------------------------------------------------------------------------

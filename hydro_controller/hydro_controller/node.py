@@ -178,7 +178,6 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
         self.te_ns = convert.period_ns(self.te)
         self.sender = self.get_fully_qualified_name()
         self.lifecycle_state = "unconfigured"
-        self.active = False
         self.answered = -1  # the last sample this node commanded (published)
         self.tracked: dict[int, float] = {}  # standby: the last two samples' own commands
         self.tracked_k = -1  # the last sample computed (published or tracked)
@@ -206,6 +205,11 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
         self._log_conditions()
 
     # --- lifecycle -------------------------------------------------------------------------
+
+    @property
+    def active(self) -> bool:
+        """Whether this node drives the valve (its last announced state is 'active')."""
+        return self.lifecycle_state == ACTIVE
 
     def _reannounce(self) -> None:
         if self.lifecycle_state != "unconfigured":
@@ -244,7 +248,6 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
         """Publish from now on; answer the newest tracked sample nobody answered (handover)."""
         result = super().on_activate(state)  # enables the lifecycle publisher
         self._watch_commands(False)
-        self.active = True
         self._announce(ACTIVE)
         self._handover_pending = True
         k = self.tracked_k
@@ -254,7 +257,6 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         result = super().on_deactivate(state)  # disables the lifecycle publisher
-        self.active = False
         self._watch_commands(True)
         self._announce(INACTIVE)
         return result
@@ -265,7 +267,6 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.active = False
         self._release()
         self._announce("finalized")
         return TransitionCallbackReturn.SUCCESS

@@ -427,7 +427,9 @@ class Arbitration:
     def __init__(self, node: Node, counters: Counters,
                  on_admitted: Callable[[int, float, float], None],
                  on_change: Callable[[], None] | None = None, keep: int = 1,
-                 topic: str = topics.CONTROLLER_STATE) -> None:
+                 topic: str | None = topics.CONTROLLER_STATE) -> None:
+        """``topic``: the announcements' topic to subscribe to; None: the node already takes
+        them (the recorder records them) and hands each to :meth:`on_state`."""
         self._node = node
         self._keep = keep
         self._counters = counters
@@ -437,7 +439,9 @@ class Arbitration:
         # sender -> its newest refused (k, u, counter, monotonic arrival time)
         self.refused: dict[str, deque[tuple[int, float, str, float]]] = {}
         self._warned: set[str] = set()
-        node.create_subscription(DiagnosticStatus, topic, self._on_state, CONTROLLER_STATE_QOS)
+        if topic is not None:
+            node.create_subscription(DiagnosticStatus, topic, self.on_state,
+                                     CONTROLLER_STATE_QOS)
         node.create_timer(ARBITRATION_GRACE_S, self._warn_foreign,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -454,7 +458,8 @@ class Arbitration:
                     f"{topics.CONTROLLER_STATE} (a rogue publisher?); counted as "
                     "'foreign_commands'")
 
-    def _on_state(self, msg: DiagnosticStatus) -> None:
+    def on_state(self, msg: DiagnosticStatus) -> None:
+        """One controller's announcement."""
         values = status_values(msg)
         if self.arbiter.announce(Announcement(msg.name, msg.message, announcement_values(values))):
             active = self.arbiter.active()
