@@ -637,9 +637,11 @@ class GraphRunner:
                 return self.processes and self._plant_done() and self._plant_exit_known()
             if result.error or rec.errors or self._plant_failed():
                 return True
-            # the recorder takes u_k from the commands of announced controllers only: it may
-            # hold a controller's commands until its (transient-local) announcement comes
-            announced = bool(rec.arbitration.arbiter.controllers)
+            # the recorder takes u_k from the commands of active controllers only: it holds
+            # refused commands until an 'active' announcement admits them (the transient-local
+            # history may bring a controller's 'inactive' first, its 'active' a moment later)
+            arbitration = rec.arbitration
+            announced = bool(arbitration.arbiter.active()) or not arbitration.refused
             if self.timing == REALTIME:
                 return announced
             # every sample on the truth, every published measurement answered, all reports
