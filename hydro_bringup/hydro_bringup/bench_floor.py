@@ -45,6 +45,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from hydro_bringup.shm import remove_orphans, shm_entries
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
 
@@ -202,6 +203,7 @@ def measure_floor(topology: str, samples: int = 5000, context: Context | None = 
         rclpy.init(context=ctx)
     roles = ["observer", "controller"] + (["recorder"] if topology in ("rig", "rig_tap")
                                           else [])
+    shm_before = shm_entries()
     plant = _Plant(ctx, topology, samples)
     nodes = [plant.node] + ([] if processes else [ROLES[r](ctx, topology) for r in roles])
     children = [subprocess.Popen(
@@ -232,6 +234,8 @@ def measure_floor(topology: str, samples: int = 5000, context: Context | None = 
             except subprocess.TimeoutExpired:
                 child.kill()
                 child.wait()
+        if children:  # a child that died without cleaning up leaves its Fast DDS files
+            remove_orphans(shm_before)
         if own:
             rclpy.try_shutdown(context=ctx)
     lat = plant.latency * 1e6
