@@ -1,0 +1,18 @@
+# rosdep keys that rosdistro's python.yaml does not define (yet), in its `-pip` convention:
+#   echo "yaml file://$PWD/rosdep/hydro.yaml" | sudo tee /etc/ros/rosdep/sources.list.d/50-hydro.list
+#   rosdep update && rosdep install --from-paths . --ignore-src -y
+# Versions are pinned in requirements.txt.
+python3-mcap-pip:
+  debian:
+    pip:
+      packages: [mcap]
+  ubuntu:
+    pip:
+      packages: [mcap]
+python3-mcap-ros2-support-pip:
+  debian:
+    pip:
+      packages: [mcap-ros2-support]
+  ubuntu:
+    pip:
+      packages: [mcap-ros2-support]
