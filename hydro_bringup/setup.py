@@ -1,5 +1,7 @@
 """ament_python / pip packaging for hydro_bringup."""
 
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = "hydro_bringup"
@@ -11,6 +13,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        # config/ is the repository's top-level config/ (a symlink): the scenarios, found by
+        # name (`hydro run fig7`) and usable with `ros2 run ... --params-file`.
+        ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
+        ("share/" + package_name + "/launch", ["launch/rig.launch.py"]),
     ],
     # ROS and sibling hydro_* packages are declared in package.xml (and pinned in the
     # top-level requirements.txt); they are not listed here so that pip never looks

@@ -36,7 +36,8 @@ inputs=(requirements.txt scripts/setup.sh scripts/link_data_files.py)
 for pkg in "${packages[@]}"; do
   inputs+=("$pkg/setup.py" "$pkg/setup.cfg" "$pkg/package.xml")
 done
-want="$(cat "${inputs[@]}" | sha256sum | cut -d' ' -f1) $root"
+# config/'s file names too: hydro_bringup installs config/*.yaml (a new scenario is linked in).
+want="$( (cat "${inputs[@]}"; ls config) | sha256sum | cut -d' ' -f1) $root"
 stamp="$venv/.hydro-setup-stamp"
 
 installed=1

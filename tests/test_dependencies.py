@@ -35,12 +35,15 @@ THIRD_PARTY = {
     "mcap_ros2": ("python3-mcap-ros2-support-pip", "mcap-ros2-support"),
     "tqdm": ("python3-tqdm", "tqdm"),
 }
+# ROS packages with no wheel here (so not in the venv's ament index): the launch file's.
+ROS_WITHOUT_WHEEL = {"launch", "launch_ros"}
 
 
 def imported_modules(package: str) -> set[str]:
-    """Top-level names of the absolute imports in the package's modules."""
+    """Top-level names of the absolute imports in the package's modules and launch files."""
     names: set[str] = set()
-    for path in sorted((REPO / package / package).rglob("*.py")):
+    sources = [*(REPO / package / package).rglob("*.py"), *(REPO / package).glob("launch/*.py")]
+    for path in sorted(sources):
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Import):
                 names.update(alias.name.split(".")[0] for alias in node.names)
@@ -79,7 +82,7 @@ def required_key(package: str, module: str) -> tuple[str, str | None]:
     """(rosdep key, PyPI name or None for a ROS package) that an import of module needs."""
     if module in THIRD_PARTY:
         return THIRD_PARTY[module]
-    if is_ros_package(module):
+    if module in ROS_WITHOUT_WHEEL or is_ros_package(module):
         return module, None
     raise AssertionError(
         f"{package} imports {module!r}, which is neither a ROS package nor in THIRD_PARTY: "

@@ -186,7 +186,8 @@ def format_summary(result: Any) -> str:
 
 def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", type=Path, nargs="?", default=None,
-                        help="scenario parameter file (config/*.yaml)")
+                        help="scenario parameter file, or the name of an installed one "
+                        "(fig7: share/hydro_bringup/config/fig7.yaml)")
     parser.add_argument("--from-bag", type=Path, default=None, metavar="BAG",
                         help="run again what BAG recorded: its nodes' parameters, duration, "
                         "timing and process layout (options given here override them)")
@@ -244,6 +245,7 @@ def default_bag(config: Path) -> Path:
 @subcommand("run", "run a scenario as a ROS 2 graph and record it to a bag", _run_arguments)
 def run(args: argparse.Namespace) -> int:
     from hydro_bringup.graph import GraphRunner
+    from hydro_bringup.scenarios import ScenarioNotFound, resolve_scenario
     from hydro_msgs_py import topics
     from hydro_msgs_py.bag import BagError
     from hydro_msgs_py.node_params import ParameterValueError
@@ -264,6 +266,10 @@ def run(args: argparse.Namespace) -> int:
         args.duration = recorded.duration if args.duration is None else args.duration
         args.mode = recorded.timing if args.mode is None else args.mode
         args.processes = args.processes or recorded.processes
+    try:
+        args.config = resolve_scenario(args.config)
+    except ScenarioNotFound as exc:
+        return usage_error(str(exc))
     out = args.out if args.out is not None else default_bag(args.config)
     try:
         params = dict(parse_param(p) for p in args.param)

@@ -75,6 +75,16 @@ def test_ament_index_marker(install_base: Path, package: str) -> None:
     assert (prefix / "share" / package / "package.xml").is_file()
 
 
+def test_scenarios_and_launch_file_installed(install_base: Path) -> None:
+    """share/hydro_bringup holds config/*.yaml (copies of the top-level config/) and
+    launch/rig.launch.py, where `ros2 launch` and `--params-file` find them."""
+    share = install_base / "hydro_bringup" / "share" / "hydro_bringup"
+    for source in sorted((REPO / "config").glob("*.yaml")):
+        assert (share / "config" / source.name).read_bytes() == source.read_bytes()
+    launch = share / "launch" / "rig.launch.py"
+    assert launch.read_bytes() == (REPO / "hydro_bringup/launch/rig.launch.py").read_bytes()
+
+
 @pytest.mark.parametrize(("package", "exe"), PACKAGE_EXES)
 def test_executable_in_lib_package(install_base: Path, package: str, exe: str) -> None:
     path = install_base / package / "lib" / package / exe

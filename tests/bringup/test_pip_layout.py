@@ -80,6 +80,15 @@ def test_pip_installs_ament_index(pip_prefix: Path, package: str) -> None:
     assert (pip_prefix / "share" / package / "package.xml").is_file()
 
 
+def test_pip_installs_scenarios_and_launch_file(pip_prefix: Path) -> None:
+    share = pip_prefix / "share" / "hydro_bringup"
+    scenarios = sorted((REPO / "config").glob("*.yaml"))
+    assert scenarios
+    for source in scenarios:
+        assert (share / "config" / source.name).read_bytes() == source.read_bytes()
+    assert (share / "launch" / "rig.launch.py").is_file()
+
+
 @pytest.mark.parametrize(("package", "exe"), PACKAGE_EXES)
 def test_venv_has_console_scripts(package: str, exe: str) -> None:
     """scripts/setup.sh's editable install: the commands are on the venv's bin/."""

@@ -1,0 +1,50 @@
+"""Scenario files by name: `hydro run fig7` finds share/hydro_bringup/config/fig7.yaml.
+
+hydro_bringup installs the repository's config/*.yaml to share/hydro_bringup/config (setup.py's
+data_files; colcon copies them, scripts/setup.sh links them into the venv). A name is looked up
+there through the ament index (AMENT_PREFIX_PATH), then in this interpreter's own prefix (a
+plain venv that nobody sourced anything in); a path that exists is taken as it is.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+PACKAGE = "hydro_bringup"
+
+
+class ScenarioNotFound(ValueError):
+    """Neither a file nor the name of an installed scenario."""
+
+
+def config_directory() -> Path | None:
+    """share/hydro_bringup/config of the installed package, or None when it is not installed."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+    try:
+        share = Path(get_package_share_directory(PACKAGE))
+    except PackageNotFoundError:
+        share = Path(sys.prefix, "share", PACKAGE)
+    config = share / "config"
+    return config if config.is_dir() else None
+
+
+def installed_scenarios() -> list[str]:
+    """Names of the installed scenarios (fig2, fig3, ...), sorted."""
+    config = config_directory()
+    return sorted(p.stem for p in config.glob("*.yaml")) if config is not None else []
+
+
+def resolve_scenario(given: Path) -> Path:
+    """The scenario file that ``given`` names: ``given`` itself unless it is a bare name ('fig7'
+    or 'fig7.yaml') that is no file here, which is then share/hydro_bringup/config/<name>.yaml.
+    Raises ScenarioNotFound, listing the installed scenarios, for a bare name found nowhere."""
+    bare = given.parent == Path(".") and given.suffix in ("", ".yaml")
+    if given.is_file() or not bare:
+        return given
+    config = config_directory()
+    if config is not None and (config / f"{given.stem}.yaml").is_file():
+        return config / f"{given.stem}.yaml"
+    names = ", ".join(installed_scenarios()) or "none installed"
+    raise ScenarioNotFound(f"{given}: neither a file nor an installed scenario ({names})")

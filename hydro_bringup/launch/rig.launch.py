@@ -1,0 +1,60 @@
+"""The rig: plant, observer and controller (a lifecycle node) with one scenario parameter file.
+
+    ros2 launch hydro_bringup rig.launch.py                          # fig7, no namespace
+    ros2 launch hydro_bringup rig.launch.py params_file:=fig4 namespace:=/rig1
+    ros2 launch hydro_bringup rig.launch.py params_file:=/path/to/my.yaml
+
+params_file: a path, or the name of an installed scenario (share/hydro_bringup/config/<name>.yaml).
+namespace: the rig's namespace; its nodes, topics and the file's node sections move there, as
+`hydro run --namespace` does. Record it with `hydro record --out DIR [--namespace NS]`; for a
+bag with every sample in lockstep, launch with hold:=true and start `hydro record`, which
+releases the plant once it has matched every topic.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from launch import LaunchContext, LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import LifecycleNode, Node
+
+from hydro_bringup.scenarios import resolve_scenario
+from hydro_msgs_py import topics
+from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
+
+
+def _rig(context: LaunchContext) -> list[Node]:
+    namespace = topics.check_namespace(LaunchConfiguration("namespace").perform(context))
+    params_file = resolve_scenario(Path(LaunchConfiguration("params_file").perform(context)))
+    hold = LaunchConfiguration("hold").perform(context).lower() == "true"
+    remappings = []
+    if namespace:  # the node sections moved under the namespace, as the graph runner does
+        moved = Path(tempfile.mkdtemp(prefix="hydro-launch-")) / params_file.name
+        dump_params_file(under_namespace(load_params_file(params_file), namespace), moved)
+        params_file = moved
+        remappings = [(t, topics.namespaced(t, namespace)) for t in topics.RIG_TOPICS]
+    common = {"namespace": namespace, "remappings": remappings, "output": "screen"}
+    return [
+        Node(package="hydro_plant", executable="hydro_plant_node", name="hydro_plant",
+             parameters=[str(params_file), {"start.hold": hold}], **common),
+        Node(package="hydro_observer", executable="hydro_observer_node", name="hydro_observer",
+             parameters=[str(params_file)], **common),
+        LifecycleNode(package="hydro_controller", executable="hydro_controller_node",
+                      name="hydro_controller", parameters=[str(params_file)], **common),
+    ]
+
+
+def generate_launch_description() -> LaunchDescription:
+    return LaunchDescription([
+        DeclareLaunchArgument("params_file", default_value="fig7",
+                              description="scenario parameter file, or an installed one's name"),
+        DeclareLaunchArgument("namespace", default_value="",
+                              description="the rig's namespace ('/rig1'); '' for none"),
+        DeclareLaunchArgument("hold", default_value="false",
+                              description="true: the plant holds sample 0 until `hydro record` "
+                              "releases it (a complete bag in lockstep)"),
+        OpaqueFunction(function=_rig),
+    ])
