@@ -318,6 +318,28 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(sig, handler)
 
 
+# --- hydro repair --------------------------------------------------------------------------
+
+
+def _repair_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bag", type=Path, help="bag directory (metadata.yaml and one .mcap)")
+
+
+@subcommand("repair", "make a bag torn by a crash (cut inside a chunk) complete again",
+            _repair_arguments)
+def repair(args: argparse.Namespace) -> int:
+    """Rewrite the bag's MCAP file from its whole records and rebuild metadata.yaml
+    (hydro_msgs_py.bag.repair_bag); the chunk a crash cut off is lost."""
+    from hydro_msgs_py.bag import BagError, repair_bag
+
+    try:
+        kept = repair_bag(args.bag)
+    except BagError as exc:
+        return usage_error(f"repair: {exc}")
+    print(f"hydro repair: {args.bag} holds {kept} messages; metadata.yaml counts them")
+    return EXIT_OK
+
+
 # --- the command ---------------------------------------------------------------------------
 
 

@@ -20,13 +20,16 @@ uninitialised trailing bytes. ROS and mcap_ros2 ignore them; rosbags refuses the
 ("CDR message size mismatch"). :func:`serialize` cuts them off; DDS delivers the exact length.
 
 Crash safety: a run that dies must leave a bag that opens. The writer closes a chunk when it
-reaches ``chunk_size`` bytes and at least every ``flush_interval_s`` seconds, and after each
-chunk it ends the file with a provisional DataEnd, Footer and magic (overwritten by the next
-chunk) and rewrites metadata.yaml (atomically) with the counts on disk. A process killed
-between chunks leaves a valid MCAP file without a summary that rosbags and the mcap readers
-open; one killed while writing a chunk leaves a truncated file, which :func:`repair_bag`
-turns back into a complete bag, losing only the chunk that was being written. This protects
-against the death of the process, not of the machine (the writer never calls fsync).
+reaches ``chunk_size`` bytes and at least every ``flush_interval_s`` seconds; each chunk goes
+to the file in one write together with a provisional summary (the chunk indexes, statistics
+and footer of what is on disk, overwritten by the next chunk's), and metadata.yaml (written
+before, renamed in right after) counts the same messages. A process killed between chunks
+leaves a complete, indexed MCAP file that rosbags, the mcap reader and mcap_ros2 open as it
+is, with the counts of metadata.yaml (an unindexed file would not do: rosbags reads one only
+if its log times are in file order, and a late message breaks that). A process killed inside
+that one write leaves a torn file, which ``hydro repair BAG`` (:func:`repair_bag`) turns
+back into a complete bag, losing only the chunk being written. This protects against the
+death of the process, not of the machine (the writer never calls fsync).
 """
 
 from __future__ import annotations
@@ -34,15 +37,18 @@ from __future__ import annotations
 import json
 import os
 import re
+import struct
 import sys
 import time
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+import zlib
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any, Final, NamedTuple, Self, cast
 
 import yaml
 from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import (
     Attachment,
@@ -54,6 +60,8 @@ from mcap.records import (
     Message,
     Metadata,
     Schema,
+    Statistics,
+    SummaryOffset,
 )
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC, CompressionType, Writer
@@ -375,64 +383,124 @@ def _bag_metadata(file_name: str, topics: Sequence[_Topic], counts: _Counts) -> 
     }
 
 
+def _metadata_file_text(metadata: Mapping[str, Any]) -> str:
+    return "rosbag2_bagfile_information:\n" + "\n".join(_yaml_lines(metadata, 2))
+
+
 def _write_metadata_file(directory: Path, metadata: Mapping[str, Any]) -> None:
     """Replace metadata.yaml atomically: a reader never sees half a file."""
-    text = "rosbag2_bagfile_information:\n" + "\n".join(_yaml_lines(metadata, 2))
     temporary = directory / f".{METADATA_FILE}.tmp"
-    temporary.write_text(text, encoding="utf-8")
+    temporary.write_text(_metadata_file_text(metadata), encoding="utf-8")
     os.replace(temporary, directory / METADATA_FILE)
 
 
 # --- writing -------------------------------------------------------------------------------
 
 
-def _trailer() -> bytes:
-    """DataEnd, a Footer without summary, and the closing magic: a valid end of an MCAP file."""
-    builder = RecordBuilder()
-    DataEnd(data_section_crc=0).write(builder)
-    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(builder)
-    return bytes(builder.end()) + MCAP0_MAGIC
+def _summary_and_footer(writer: Writer, data_end: int, counts: Mapping[int, int],
+                        start: int, end: int) -> bytes:
+    """DataEnd, the summary section (schemas, channels, statistics, chunk, attachment and
+    metadata indexes, summary offsets), Footer and magic for a file whose data so far ends at
+    ``data_end``, holding ``counts`` messages per channel logged from ``start`` to ``end``:
+    what Writer.finish writes, of the chunks already written. Readers then use the indexes
+    (rosbags needs them where log times are not in file order: a late message of a topic)."""
+    try:
+        state: dict[str, Any] = {name: getattr(writer, f"_Writer__{name}")
+                                 for name in _WRITER_STATE}
+    except AttributeError:
+        raise BagError(f"{LIBRARY_IDENTIFIER} hides the writer's indexes (mcap 1.6 has them)"
+                       ) from None
+    total = sum(counts.values())
+    statistics = Statistics(
+        attachment_count=len(state["attachment_indexes"]),
+        channel_count=len(state["channels"]), channel_message_counts=dict(counts),
+        chunk_count=len(state["chunk_indices"]), message_count=total,
+        message_end_time=end if total else 0, message_start_time=start if total else 0,
+        metadata_count=len(state["metadata_indexes"]), schema_count=len(state["schemas"]))
+    head = RecordBuilder()
+    DataEnd(data_section_crc=0).write(head)
+    summary_start = data_end + head.count
+    body = RecordBuilder()
+    offsets: list[SummaryOffset] = []
+    groups: list[tuple[Opcode, Iterable[Any]]] = [
+        (Opcode.SCHEMA, state["schemas"].values()),
+        (Opcode.CHANNEL, state["channels"].values()),
+        (Opcode.STATISTICS, [statistics]),
+        (Opcode.CHUNK_INDEX, state["chunk_indices"]),
+        (Opcode.ATTACHMENT_INDEX, state["attachment_indexes"]),
+        (Opcode.METADATA_INDEX, state["metadata_indexes"]),
+    ]
+    for opcode, records in groups:
+        start = body.count
+        for record in records:
+            record.write(body)
+        offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
+                                     group_length=body.count - start))
+    summary_offset_start = summary_start + body.count
+    for offset in offsets:
+        offset.write(body)
+    summary = bytes(body.end())
+    crc = zlib.crc32(summary + struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start,
+                                           summary_offset_start))
+    tail = RecordBuilder()
+    Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
+           summary_crc=crc).write(tail)
+    return bytes(head.end()) + summary + bytes(tail.end()) + MCAP0_MAGIC
+
+
+_WRITER_STATE: Final = ("schemas", "channels", "chunk_indices", "attachment_indexes",
+                        "metadata_indexes")
+"""The mcap Writer's records (its private attributes, mcap 1.6) that its summary is made of."""
 
 
 class _SealedFile:
-    """The stream the MCAP writer writes to; :meth:`seal` makes what is on disk a valid MCAP.
-
-    The trailer sits past the logical end of the data and the next write replaces it.
-    """
+    """The stream the MCAP writer writes to: it keeps what the writer wrote since the last
+    :meth:`seal` in memory, and a seal writes it with a new summary and footer in one write at
+    the end of the data, over the previous summary, so that the file is a complete, indexed
+    MCAP between seals (a process killed inside that one write leaves a torn file)."""
 
     def __init__(self, path: Path) -> None:
-        self._file = path.open("xb")
-        self._end = 0
-        self._sealed = False
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self._end = 0  # data on disk (the summary after it is replaced by the next seal)
+        self._size = 0  # the file's size
+        self._buffer = bytearray()
         self.dirty = False
 
     def write(self, data: bytes) -> int:
-        if self._sealed:
-            self._file.seek(self._end)
-            self._file.truncate()
-            self._sealed = False
-        written = self._file.write(data)
-        self._end += written
-        self.dirty = True
-        return written
+        if data:
+            self._buffer += data
+            self.dirty = True
+        return len(data)
 
     def tell(self) -> int:
-        return self._end
+        return self._end + len(self._buffer)
 
     def flush(self) -> None:
-        self._file.flush()
+        """Nothing: what the writer wrote reaches the file with the next seal or close."""
 
-    def seal(self) -> None:
-        self._file.write(_TRAILER)
-        self._file.flush()
-        self._sealed = True
+    def _write_at_end(self, trailer: bytes) -> None:
+        data = memoryview(bytes(self._buffer) + trailer)
+        offset = self._end
+        while data:
+            written = os.pwrite(self._fd, data, offset)
+            data, offset = data[written:], offset + written
+        if offset < self._size:
+            os.ftruncate(self._fd, offset)
+        self._size = offset
+        self._end += len(self._buffer)
+        self._buffer.clear()
         self.dirty = False
 
+    def seal(self, trailer: Callable[[int], bytes]) -> None:
+        """Write the buffered data followed by ``trailer(end of the data)``."""
+        self._write_at_end(trailer(self.tell()))
+
     def close(self) -> None:
-        self._file.close()
-
-
-_TRAILER: Final = _trailer()
+        """Write what is buffered (Writer.finish's own summary and footer) and close."""
+        try:
+            self._write_at_end(b"")
+        finally:
+            os.close(self._fd)
 
 
 class BagWriter:
@@ -473,7 +541,6 @@ class BagWriter:
         self._schemas: dict[str, int] = {}
         self._metadata_names: set[str] = set()
         self._added = _Counts()
-        self._on_disk = _Counts()
         self._flush_interval_s = flush_interval_s
         self._last_flush = time.monotonic()
         self._pending: list[tuple[_Topic, bytes, int, int]] = []  # not yet given to the writer
@@ -491,11 +558,18 @@ class BagWriter:
             raise BagError(f"{self.directory}: the bag is closed")
 
     def _seal(self) -> None:
-        """Make the file on disk a valid MCAP and metadata.yaml describe what is in it."""
-        self._stream.seal()
-        self._on_disk = _Counts(dict(self._added.per_topic), self._added.start, self._added.end)
-        topics = list(self._topics.values())
-        _write_metadata_file(self.directory, _bag_metadata(self.file_name, topics, self._on_disk))
+        """Write what the MCAP writer wrote (every message added: the chunk builder is empty
+        whenever the stream is dirty) with a summary of it, then metadata.yaml with the same
+        counts. The new metadata.yaml is ready before the file is written and replaces the old
+        one right after, so that both describe the file but for one rename's time."""
+        added, topics = self._added, list(self._topics.values())
+        counts = {t.channel_id: t.count for t in topics if t.count}
+        metadata = _metadata_file_text(_bag_metadata(self.file_name, topics, added))
+        temporary = self.directory / f".{METADATA_FILE}.tmp"
+        temporary.write_text(metadata, encoding="utf-8")
+        self._stream.seal(lambda data_end: _summary_and_footer(
+            self._writer, data_end, counts, added.start, added.end))
+        os.replace(temporary, self.directory / METADATA_FILE)
 
     def add_topic(self, name: str, type_name: str, offered_qos: Sequence[QoSProfile] = ()) -> None:
         """Declare a topic before its first message.
@@ -554,6 +628,7 @@ class BagWriter:
         code hot: half the time per message of one call at a time, between DDS callbacks)."""
         pending, self._pending = self._pending, []
         added, add = self._added, self._writer.add_message
+        stream = self._stream
         for entry, data, log_time_ns, publish_time_ns in pending:
             add(channel_id=entry.channel_id, log_time=log_time_ns, data=data,
                 publish_time=publish_time_ns, sequence=entry.count % 2**32)
@@ -561,6 +636,8 @@ class BagWriter:
             added.per_topic[entry.name] = entry.count
             added.start = min(added.start, log_time_ns)
             added.end = max(added.end, log_time_ns)
+            if stream.dirty:  # this message closed a chunk: seal it, with these counts
+                self._seal()
         if (
             self._flush_interval_s is not None
             and time.monotonic() - self._last_flush >= self._flush_interval_s
@@ -581,28 +658,31 @@ class BagWriter:
         if not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
             raise BagError(f"{self.directory}: metadata {name!r} must map strings to strings")
         self._metadata_names.add(name)
-        if self._pending:
-            self._write_pending()
+        self._close_chunk()
         self._writer.add_metadata(name, dict(data))
         self._after_write()
 
     def add_attachment(self, name: str, data: bytes, media_type: str) -> None:
         """Add an MCAP attachment (e.g. the scenario file, media type 'application/yaml')."""
         self._check_open()
-        if self._pending:
-            self._write_pending()
+        self._close_chunk()
         self._writer.add_attachment(
             create_time=0, log_time=0, name=name, media_type=media_type, data=bytes(data)
         )
         self._after_write()
 
-    def flush(self) -> None:
-        """Close the current chunk and bring the file and metadata.yaml up to date on disk."""
-        self._check_open()
+    def _close_chunk(self) -> None:
+        """Write the messages so far as a chunk (before a record outside chunks, so that a
+        seal never counts messages still in the chunk builder)."""
         if self._pending:
             self._write_pending()
         self._writer.flush()
         self._last_flush = time.monotonic()
+
+    def flush(self) -> None:
+        """Close the current chunk and bring the file and metadata.yaml up to date on disk."""
+        self._check_open()
+        self._close_chunk()
         self._after_write()
 
     def close(self) -> None:
@@ -632,7 +712,8 @@ def _bag_files(directory: Path) -> list[Path]:
         names = info["rosbag2_bagfile_information"]["relative_file_paths"]
     except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
         raise BagError(
-            f"{directory}: no readable {METADATA_FILE} ({exc}); try repair_bag"
+            f"{directory}: no readable {METADATA_FILE} ({exc}); run `hydro repair "
+            f"{directory}`"
         ) from None
     return [directory / Path(name).name for name in names]
 
@@ -642,7 +723,8 @@ def _open_reader(path: Path, stream: IO[bytes]) -> Any:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         reader.get_summary()
     except Exception as exc:  # noqa: BLE001 - any failure here means the file is unfinished
-        raise BagError(f"{path}: not a readable MCAP file ({exc}); try repair_bag") from None
+        raise BagError(f"{path}: not a readable MCAP file ({exc}); run `hydro repair "
+                       f"{path.parent}`") from None
     return reader
 
 

@@ -8,6 +8,7 @@ tests compare decoded values (bit for bit), never bytes.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import struct
 import subprocess
@@ -35,6 +36,8 @@ from sensor_msgs.msg import JointState
 import hydro_msgs_py
 from hydro_msgs_py import bag, convert, qos, topics
 from hydro_msgs_py.bag import BagError, BagWriter
+
+from support.bags import metadata_counts, reader_counts
 
 TE_NS = 100_000
 S = 1.1309733552923255e-3
@@ -426,7 +429,7 @@ def test_file_cut_mid_chunk_is_repaired_to_the_complete_chunks(tmp_path: Path) -
         stream.truncate(cut.chunk_start_offset + cut.chunk_length // 2)
     (tmp_path / "run" / "metadata.yaml").unlink()
 
-    with pytest.raises(BagError, match="repair_bag"):
+    with pytest.raises(BagError, match=r"run `hydro repair .*run`"):
         list(bag.read_messages(tmp_path / "run"))
     kept = bag.repair_bag(tmp_path / "run")
     assert 0 < kept < len(messages)
@@ -459,3 +462,27 @@ def test_repair_of_a_file_cut_inside_its_header_says_so(tmp_path: Path) -> None:
         stream.truncate(12)
     with pytest.raises(BagError, match="no readable MCAP header"):
         bag.repair_bag(tmp_path / "run")
+
+
+def test_a_bag_killed_between_chunks_with_late_messages_opens_in_every_reader(
+    tmp_path: Path,
+) -> None:
+    """Commands logged 30 samples late (as a recorder receives a slower topic): log times are
+    not in file order across chunks, which rosbags reads only from an indexed file. Chunks
+    close inside the writer's batches, so metadata.yaml must count the chunks, not the batch.
+    The directory is copied while the writer is open: what a kill between chunks leaves."""
+    messages = sample_messages(600, seed=3)
+    late = [(t, k, m) for t, k, m in messages if t == topics.COMMAND]
+    writer = write_bag(tmp_path / "run", [m for m in messages if m[0] != topics.COMMAND],
+                       chunk_size=16 * 1024, flush_interval_s=None)
+    for topic, k, msg in late:
+        writer.write(topic, bag.serialize(msg), log_time_ns=k * TE_NS)
+    for topic, k, msg in sample_messages(20, seed=4):  # past the last chunk: not on disk
+        writer.write(topic, bag.serialize(msg), log_time_ns=(600 + k) * TE_NS)
+    killed = tmp_path / "killed"
+    shutil.copytree(tmp_path / "run", killed)
+    writer.close()
+    claimed = metadata_counts(killed)
+    assert 0 < sum(claimed.values()) < len(messages) + 120
+    assert reader_counts(killed) == dict.fromkeys(("rosbags", "mcap", "mcap_ros2"), claimed)
+    assert reader_counts(tmp_path / "run")["rosbags"] == metadata_counts(tmp_path / "run")

@@ -1,0 +1,34 @@
+"""What each standard reader finds in a bag, next to what its metadata.yaml claims."""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2.reader import read_ros2_messages
+from rosbags.highlevel import AnyReader
+
+
+def metadata_counts(directory: Path) -> dict[str, int]:
+    """Topic -> message count, as metadata.yaml says (topics without messages left out)."""
+    info = yaml.safe_load((directory / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in info["topics_with_message_count"] if t["message_count"]}
+    assert sum(counts.values()) == info["message_count"]
+    return counts
+
+
+def reader_counts(directory: Path) -> dict[str, dict[str, int]]:
+    """Topic -> messages read, by rosbags (AnyReader, over metadata.yaml), by the mcap reader
+    (in log-time order) and by mcap_ros2 (decoding each message); a reader that refuses the
+    bag raises."""
+    (mcap_file,) = directory.glob("*.mcap")
+    with AnyReader([directory]) as reader:
+        rosbags = Counter(c.topic for c, _, _ in reader.messages())
+    with mcap_file.open("rb") as stream:
+        mcap = Counter(c.topic for _, c, _ in make_reader(stream).iter_messages(
+            log_time_order=True))
+    decoded = Counter(m.channel.topic for m in read_ros2_messages(str(mcap_file)))
+    return {"rosbags": dict(rosbags), "mcap": dict(mcap), "mcap_ros2": dict(decoded)}
