@@ -3,7 +3,8 @@
 It is the reference the ROS graph must match sample for sample. Per sample k (DESIGN.md, Time):
 the plant's position y_k = x3(t_k) is measured; the observer gives z~_k from z_k and y_k; the
 controller gives u_k from the chosen state source; the plant integrates [t_k, t_k + T_e] under u_k
-(zero-order hold, saturated if u_max > 0); the observer advances z_k -> z_{k+1} with (u_k, y_k).
+(zero-order hold, saturated at the valve's rated current, and at u_max if set); the observer
+advances z_k -> z_{k+1} with (u_k, y_k). A state not finite or beyond the stroke is diverged_at.
 
 Faults (hydro_plant.faults): y_k and the pressure reading go through the sensor chain; a dropped
 sample k gives the observer and controller nothing new, so the controller's last command is held
@@ -112,7 +113,7 @@ class Trajectory:
     observer_guards: Array
     controller_guards: Array
     saturated: Array  # per run: samples in saturation
-    diverged_at: Array  # per run: first sample whose state is not finite, -1 if none
+    diverged_at: Array  # per run: first sample not finite or beyond the stroke, -1 if none
 
     def diverged(self) -> bool:
         """True if any run of the batch left the finite numbers (a failed, not a wrong, run)."""
@@ -210,7 +211,7 @@ def simulate(
             counts["o"] += o_guard
             counts["s"] += sat
             diverged_at = np.where(
-                (diverged_at < 0) & ~np.all(np.isfinite(x), axis=-1), k + 1, diverged_at
+                (diverged_at < 0) & ~plant.physical(x), k + 1, diverged_at
             )
             if progress is not None:
                 progress(k + 1, n)

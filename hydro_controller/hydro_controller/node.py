@@ -5,7 +5,8 @@ measured position y_k (sigma_1 of (45) uses y). state_source 'full_state': u_k =
 law.command([x1, x2, x3]_k, x3_k) from the position topic (with its velocity, i.e. the plant's
 ideal_state_sensor) and /hydro/plant/pressure_difference. Inputs are paired by stamp; the
 command is stamped with the sample k it answers. The node never subscribes to
-/hydro/plant/truth.
+/hydro/plant/truth. A measurement outside its physical range (the rod beyond the stroke, a
+pressure difference beyond +-P_s: hydro_plant.limits) is counted as 'out_of_range' and ignored.
 
 At start-up (and after a live change of variant, gains or bounds) the paper's gain conditions
 are evaluated for the configured design bounds: each VIOLATED one is logged as a warning with
@@ -68,6 +69,7 @@ from hydro_msgs_py.node_params import (
     state_announcement,
 )
 from hydro_msgs_py.qos import REALTIME, qos_for
+from hydro_plant.limits import MeasurementRanges
 from hydro_plant.node import common_specs, expected_subscribers_spec, run_settings
 from hydro_plant.params import (
     DesignBounds,
@@ -185,7 +187,8 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
         self.handover: dict[str, Any] = {}
         self._handover_pending = False
         self.counters = Counters(self, ("guards", "stale_messages", "bad_messages",
-                                        "nonfinite_commands", "handovers"))
+                                        "nonfinite_commands", "handovers", "out_of_range"))
+        self.ranges = MeasurementRanges.of(self.law.servo)
         # Inputs waiting for their partner, by sample: observer mode (z~_k, y_k), full-state
         # mode ((x3_k, x2_k), x1_k).
         self.first: dict[int, Any] = {}
@@ -362,7 +365,17 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
             return
         self._position(k, x3, x2)
 
+    def _in_range(self, k: int, wrong: str | None) -> bool:
+        """Count a measurement outside its physical range (hydro_plant.limits)."""
+        if wrong is None:
+            return True
+        self.counters.add("out_of_range", warn=f"ignoring a measurement for sample {k}: {wrong}",
+                          error=True)
+        return False
+
     def _position(self, k: int, x3: float, x2: float | None) -> None:
+        if not self._in_range(k, self.ranges.position_error(x3)):
+            return
         if self.state_source == "full_state" and x2 is None:
             self.counters.add("bad_messages", warn="full_state feedback needs the velocity on "
                               f"{topics.POSITION} (plant parameter ideal_state_sensor: true)",
@@ -388,7 +401,7 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
         except convert.MessageError as exc:
             self.counters.add("bad_messages", warn=f"ignoring a bad pressure message: {exc}")
             return
-        if self._keep(k, "pressure"):
+        if self._in_range(k, self.ranges.pressure_error(x1)) and self._keep(k, "pressure"):
             self.first[k] = x1
             self._answer(k)
 

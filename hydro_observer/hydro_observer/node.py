@@ -8,7 +8,8 @@ Messages may arrive in any order across the two topics: they are buffered by sta
 Lockstep waits for u_{k-1}; realtime uses the latest command it has (zero-order hold, like the
 plant). A sample without a measurement (dropped by the plant's sensor fault in lockstep, lost
 in realtime) is stepped over on the held y and u, as the engine does. A non-finite command is
-counted and the last good one held (as the plant does); a non-finite estimate ends the
+counted and the last good one held (as the plant does); a position outside the stroke
+(hydro_plant.limits) is counted as 'out_of_range' and ignored; a non-finite estimate ends the
 observer's run with an error. Commands are arbitrated as the plant arbitrates them
 (hydro_msgs_py.arbitration), and of two admitted commands for one sample the first is kept.
 """
@@ -40,6 +41,7 @@ from hydro_msgs_py.node_params import (
 )
 from hydro_msgs_py.qos import LOCKSTEP, qos_for
 from hydro_observer.smo import ObserverState, SlidingModeObserver, observer_from_params
+from hydro_plant.limits import MeasurementRanges
 from hydro_plant.model import initial_state
 from hydro_plant.node import common_specs, expected_subscribers_spec, run_settings
 from hydro_plant.params import Array, ParameterError
@@ -118,7 +120,9 @@ class ObserverNode(RigNode):
         self.failed = False
         self.counters = Counters(self, ("guards", "stale_messages", "bad_messages",
                                         "rejected_commands", "skipped_samples",
-                                        "duplicate_commands", *Arbitration.COUNTERS))
+                                        "duplicate_commands", "out_of_range",
+                                        *Arbitration.COUNTERS))
+        self.ranges = MeasurementRanges.of(self.obs.servo)
         self.arbitration = Arbitration(self, self.counters, self._readmitted)
         t = self.timing
         self.pub_estimate = self.create_publisher(JointState, topics.ESTIMATE,
@@ -161,6 +165,11 @@ class ObserverNode(RigNode):
         self._position(k, y)
 
     def _position(self, k: int, y: float) -> None:
+        wrong = self.ranges.position_error(y)
+        if wrong is not None:
+            self.counters.add("out_of_range", warn=f"ignoring a position for sample {k}: "
+                              f"{wrong}", error=True)
+            return
         if k < self.s or k <= self.estimated:
             self.counters.add("stale_messages", warn=f"ignoring a position for sample {k}, "
                               f"already past it (sample {self.s})")

@@ -7,6 +7,7 @@ leading axes are independent runs of a batch.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -15,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hydro_plant.disturbance import Constant, Disturbance, disturbance_from_params
+from hydro_plant.limits import RATED_CURRENT, physical_state
 from hydro_plant.numeric import absolute, negative_part_clamped, sign, sqrt
 from hydro_plant.params import (
     Array,
@@ -84,7 +86,8 @@ def components(x: Array) -> tuple[Scalar, Scalar, Scalar]:
 class Plant:
     """The true plant: nominal parameters plus the uncertainty dk_l and the perturbation d(t).
 
-    `u_max` is the valve's current saturation; 0 turns it off (the paper has none).
+    `u_max` is the paper's optional current saturation; 0 turns it off (the paper has none).
+    `rated_current` is the valve's physical limit (hydro_plant.limits), always on.
     """
 
     servo: ServoParams = field(default_factory=ServoParams)
@@ -92,6 +95,7 @@ class Plant:
     disturbance: Disturbance = field(default_factory=Constant)
     substeps: int = 1
     u_max: float = 0.0
+    rated_current: float = RATED_CURRENT
 
     def __post_init__(self) -> None:
         as_scalar("dk_l", self.dk_l)
@@ -101,16 +105,28 @@ class Plant:
                 or not 1 <= self.substeps <= 1000:
             raise ParameterError("substeps", self.substeps, "an integer in [1, 1000]")
         require_nonnegative("u_max", self.u_max)
+        if not (math.isfinite(self.rated_current) and self.rated_current > 0.0):
+            raise ParameterError("rated_current", self.rated_current, "a finite number > 0")
+
+    @property
+    def current_limit(self) -> float:
+        """The saturation that acts: u_max when set below the rated current, else the rated."""
+        return self.u_max if 0.0 < self.u_max < self.rated_current else self.rated_current
 
     def saturate(self, u: Scalar) -> tuple[Scalar, Guard]:
-        """The current the valve really gets, and whether the saturation acted."""
-        if self.u_max <= 0.0:
-            return u, (False if isinstance(u, float) else np.zeros(np.shape(u), dtype=bool))
+        """The current the valve really gets, and whether a saturation (u_max or the rated
+        current, always on) acted. A current within both comes back unchanged, bit for bit."""
+        limit = self.current_limit
         if isinstance(u, float):
-            clipped = min(max(u, -self.u_max), self.u_max)
+            clipped = min(max(u, -limit), limit)
             return clipped, clipped != u
-        clipped_a = np.clip(u, -self.u_max, self.u_max)
+        clipped_a = np.clip(u, -limit, limit)
         return clipped_a, np.asarray(clipped_a != u)
+
+    def physical(self, x: Array) -> Any:
+        """Per run, whether state x[..., 3] is finite with the rod within the stroke: the run
+        fails at the first sample where it is not (hydro_plant.limits)."""
+        return physical_state(x, self.servo)
 
     def step(self, x: Array, u: Scalar, t: float, te: float) -> tuple[Array, Scalar]:
         """Integrate [t, t + te] under the held current u: `substeps` classic RK4 steps.
@@ -146,6 +162,8 @@ def plant_from_params(params: Mapping[str, Any]) -> Plant:
         disturbance=disturbance_from_params(params),
         substeps=substeps,
         u_max=float(require_nonnegative("u_max", params.get("u_max", 0.0))),
+        rated_current=float(as_scalar("rated_current", params.get("rated_current",
+                                                                  RATED_CURRENT))),
     )
 
 

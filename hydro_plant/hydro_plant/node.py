@@ -9,8 +9,10 @@ as in the engine: the position and pressure published for sample k go through th
 chain; a dropped sample is not published (truth and /clock are), nobody answers it, and the
 plant integrates it at once under the held command (the last one received, 0 before the
 first); the coil fault acts on the current after the saturation. After ``duration``
-(round(duration/Te) samples) the node stops publishing and completes ``finished``. A
-non-finite state ends the run with an error (the engine's diverged_at), never a NaN on a topic.
+(round(duration/Te) samples) the node stops publishing and completes ``finished``. Whatever
+arrives, the valve never gets more than its rated current (hydro_plant.limits; commands beyond
+it are counted), and a state that is not finite or has the rod beyond the stroke ends the run
+with an error (the engine's diverged_at), never a NaN on a topic.
 
 Realtime: a steady-clock timer at period Te steps the plant with the latest command it has
 (zero-order hold), counting missing (no command for the sample in time) and late (arrived after
@@ -72,6 +74,7 @@ from hydro_plant.faults import (
     SensorChain,
     faults_from_params,
 )
+from hydro_plant.limits import RATED_CURRENT, state_fault
 from hydro_plant.model import Plant, initial_state, plant_from_params
 from hydro_plant.params import Array, ParameterError, ServoParams, require_positive, sample_period
 
@@ -131,6 +134,8 @@ def plant_specs() -> list[Spec]:
              read_only=True, low=1, high=1000),
         Spec("u_max", 0.0, "valve current saturation [A]; 0 = none (the paper has none)",
              NONNEGATIVE, low=0.0),
+        Spec("rated_current", RATED_CURRENT, "the valve's physical current limit [A], always "
+             "applied before u_max (docs/safety.md)", POSITIVE, read_only=True, low=0.0),
         Spec("initial_state", [0.0, 0.0, 0.0], "x(0) = [x1 Pa, x2 m/s, x3 m]",
              "a list of 3 numbers [x1 Pa, x2 m/s, x3 m]", read_only=True),
         Spec("publish_pressure", False, "publish x1 on /hydro/plant/pressure_difference",
@@ -301,7 +306,8 @@ class PlantNode(RigNode):
         self.counters = Counters(self, (
             "guards", "saturated", "stale_commands", "rejected_commands", "bad_messages",
             "late_commands", "missing_commands", "overruns", "dropped_samples",
-            "watchdog_trips", "watchdog_recoveries", "lockstep_timeouts", *Arbitration.COUNTERS,
+            "watchdog_trips", "watchdog_recoveries", "lockstep_timeouts", "over_rated_commands",
+            *Arbitration.COUNTERS,
         ))
         self.watchdog_tripped = False
         self.watchdog_trip_samples: list[int] = []  # the samples of the trips (the last 20)
@@ -509,6 +515,10 @@ class PlantNode(RigNode):
         """Integrate sample k's interval; False when that ended the run (the last sample, or a
         divergence)."""
         k = self.k
+        if abs(u) > self.plant.rated_current:
+            self.counters.add("over_rated_commands", warn=f"a current of {u:g} A for sample {k}, "
+                              f"beyond the valve's rated {self.plant.rated_current:g} A: the "
+                              "plant applies the rated current", error=True)
         u_applied, saturated = self.plant.saturate(u)
         if self.coil is not None:
             u_applied, _ = self.coil.apply(k * self.te, u_applied)
@@ -516,7 +526,7 @@ class PlantNode(RigNode):
             x, guards = self.plant.step(self.x, u_applied, k * self.te, self.te)
         self.counters.add("guards", int(guards), warn="the valve square-root guard acted")
         self.counters.add("saturated", int(saturated), warn="the valve current saturated")
-        if not np.all(np.isfinite(x)):
+        if not self.plant.physical(x):
             self._diverged(k + 1, x)
             return False
         self.x = x
@@ -528,7 +538,8 @@ class PlantNode(RigNode):
 
     def _diverged(self, k: int, x: Array) -> None:
         self.diverged_at = k
-        text = (f"the plant state is not finite at sample {k} (t = {k * self.te:.6g} s): "
+        reason = state_fault(x, self.plant.servo) or "the plant state is not physical"
+        text = (f"{reason} at sample {k} (t = {k * self.te:.6g} s): "
                 f"x = {list(map(float, x))}; the run stops (diverged_at = {k})")
         self.get_logger().error(text)
         self.exit_code = 1

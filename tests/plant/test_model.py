@@ -93,8 +93,9 @@ def test_saturation_clips_and_flags() -> None:
     u, sat = plant.saturate(np.array([0.02, -0.05, 0.005]))
     np.testing.assert_array_equal(u, [0.01, -0.01, 0.005])
     np.testing.assert_array_equal(sat, [True, True, False])
-    off = Plant(P, 0.0, Constant(0.0))
-    assert off.saturate(np.array(5.0))[0] == 5.0
+    off = Plant(P, 0.0, Constant(0.0))  # u_max off: only the rated current (1 A) acts
+    assert off.saturate(np.array(0.5))[0] == 0.5
+    assert off.saturate(np.array(5.0))[0] == 1.0
 
 
 def test_disturbance_shapes() -> None:

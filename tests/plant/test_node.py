@@ -124,7 +124,8 @@ def test_lockstep_handshake_counts_bad_commands_and_holds_the_last_good_one(
 def test_a_non_finite_state_stops_the_run_and_is_never_published(
     ros_context: Any, ros_executor: Any, make_node: Any
 ) -> None:
-    plant = _plant(ros_context, samples=10)
+    # a valve rated for 1e300 A: the only way left to overflow the state
+    plant = _plant(ros_context, samples=10, rated_current=1e300)
     ros_executor.add_node(plant)
     try:
         probe = Probe(make_node)
@@ -132,8 +133,44 @@ def test_a_non_finite_state_stops_the_run_and_is_never_published(
         probe.command(0, 1e300)  # finite, but the state overflows
         assert wait_for(lambda: plant.finished.done(), ros_executor, 2.0)
         assert plant.diverged_at == 1 and plant.exit_code == 1
+        assert "not finite" in plant.diagnostics.message
         wait_for(lambda: 1 in probe.positions, ros_executor, 0.2)
         assert sorted(probe.positions) == [0]
+    finally:
+        ros_executor.remove_node(plant)
+        plant.destroy_node()
+
+
+def test_an_absurd_current_is_integrated_at_the_rated_current_and_counted(
+    ros_context: Any, ros_executor: Any, make_node: Any
+) -> None:
+    plant = _plant(ros_context, samples=3)
+    ros_executor.add_node(plant)
+    try:
+        probe = Probe(make_node)
+        for k, u in enumerate((1e300, -1e6, 0.002)):
+            assert wait_for(lambda k=k: k in probe.positions, ros_executor, 5.0)
+            probe.command(k, u)
+        assert wait_for(lambda: plant.finished.done(), ros_executor, 2.0)
+        assert plant.exit_code == 0 and plant.counters.counts["over_rated_commands"] == 2
+        np.testing.assert_array_equal(plant.x, _core_states([1.0, -1.0, 0.002])[3])
+    finally:
+        ros_executor.remove_node(plant)
+        plant.destroy_node()
+
+
+def test_the_rod_beyond_the_stroke_stops_the_run(
+    ros_context: Any, ros_executor: Any, make_node: Any
+) -> None:
+    plant = _plant(ros_context, samples=10, initial_state=[0.0, 10.0, 0.2999])
+    ros_executor.add_node(plant)
+    try:
+        probe = Probe(make_node)
+        assert wait_for(lambda: 0 in probe.positions, ros_executor, 5.0)
+        probe.command(0, 0.0)  # 10 m/s for 20 us: 0.2 mm, past the 0.3 m half stroke
+        assert wait_for(lambda: plant.finished.done(), ros_executor, 2.0)
+        assert plant.diverged_at == 1 and plant.exit_code == 1
+        assert "stroke" in plant.diagnostics.message
     finally:
         ros_executor.remove_node(plant)
         plant.destroy_node()

@@ -1,0 +1,82 @@
+"""The servo's physical limits, whatever arrives: the valve's rated current, the stroke and the
+pressure range of a measurement (docs/safety.md, "Physical limits").
+
+- Rated current: the torque-motor coil and its amplifier cannot pass more than RATED_CURRENT.
+  The plant applies it always, before the paper's optional ``u_max`` (errata E16), so that no
+  command, however absurd, is integrated beyond it. The paper's laws command at most 116 mA
+  (fig3, the direct engine over config/fig2-fig7), so 1 A never acts in their runs.
+- Stroke: with the rod at x3 the chamber volumes are V_t/2 +- S x3 (x3 = 0 at mid-stroke), both
+  >= 0 only for |x3| <= V_t / (2 S) = 0.3 m with the paper's values. Beyond it eqs. (1)-(3) do
+  not describe a cylinder: the plant stops the run there, as for a non-finite state.
+- Pressure difference: P1, P2 lie between 0 and the supply P_s, so |x1| <= P_s.
+
+No rclpy: the plant, the observer and the controller nodes call these on what they receive.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Final
+
+import numpy as np
+
+from hydro_plant.params import ServoParams
+
+RATED_CURRENT: Final = 1.0
+"""The valve's physical current limit [A]: 8.6 x the largest current the paper's laws command
+(116 mA, fig3), far above a real two-stage valve's +-10 mA (model.SUGGESTED_RATED_CURRENT)."""
+
+
+def stroke(servo: ServoParams) -> Any:
+    """Half stroke V_t / (2 S) [m]: the rod positions where both chamber volumes are >= 0."""
+    return servo.Vt / (2.0 * servo.S)
+
+
+def physical_state(x: Any, servo: ServoParams) -> Any:
+    """Whether each state x[..., 3] is finite with the rod within the stroke (per run)."""
+    x = np.asarray(x)
+    if x.ndim == 1:  # one run: math on floats, ~10 x faster than numpy on a 50 kHz loop
+        x1, x2, x3 = x.tolist()
+        return (math.isfinite(x1) and math.isfinite(x2) and math.isfinite(x3)
+                and abs(x3) <= stroke(servo))
+    with np.errstate(invalid="ignore"):
+        return np.all(np.isfinite(x), axis=-1) & (np.abs(x[..., 2]) <= stroke(servo))
+
+
+def state_fault(x: Any, servo: ServoParams) -> str | None:
+    """Why a single run's state x = [x1, x2, x3] is not physical, or None."""
+    values = [float(v) for v in np.asarray(x, dtype=np.float64).reshape(3)]
+    if not all(math.isfinite(v) for v in values):
+        return "the plant state is not finite"
+    half = float(stroke(servo))
+    if abs(values[2]) > half:
+        return f"the rod left the stroke (|x3| = {abs(values[2]):.6g} m > {half:.6g} m)"
+    return None
+
+
+@dataclass(frozen=True)
+class MeasurementRanges:
+    """The physical ranges of the measurements a node receives: |x3| <= stroke, |x1| <= P_s."""
+
+    stroke: float
+    pressure: float
+
+    @classmethod
+    def of(cls, servo: ServoParams) -> MeasurementRanges:
+        return cls(float(stroke(servo)), float(servo.Ps))
+
+    def position_error(self, x3: float) -> str | None:
+        """Why a measured rod position x3 [m] is impossible, or None."""
+        if abs(x3) <= self.stroke:
+            return None
+        return f"rod position {x3:.6g} m outside the stroke [-{self.stroke:g}, {self.stroke:g}] m"
+
+    def pressure_error(self, x1: float) -> str | None:
+        """Why a measured pressure difference x1 [Pa] is impossible, or None."""
+        if abs(x1) <= self.pressure:
+            return None
+        return (f"pressure difference {x1:.6g} Pa beyond +-P_s = +-{self.pressure:g} Pa")
+
+
+__all__ = ["RATED_CURRENT", "MeasurementRanges", "physical_state", "state_fault", "stroke"]
