@@ -163,8 +163,9 @@ def test_three_processes_are_the_engine_bit_for_bit(
 def test_a_diverging_plant_stops_the_run_at_the_engine_s_sample(
     tmp_path: Path, ros_context: Any
 ) -> None:
-    """A near-massless rod (plant only) makes RK4 blow up: the engine flags diverged_at = 11;
-    the graph stops there with an error and never publishes a non-finite sample."""
+    """A near-massless rod (plant only) is thrown beyond the stroke at once (before, RK4 blew
+    up at sample 11): the engine flags diverged_at = 1; the graph stops there with an error and
+    never publishes a sample beyond the physical limits."""
     text = (CONFIG / "fig2.yaml").read_text()
     config = tmp_path / "diverge.yaml"
     config.write_text(text.replace("hydro_plant:\n  ros__parameters:\n",
@@ -172,11 +173,11 @@ def test_a_diverging_plant_stops_the_run_at_the_engine_s_sample(
                                    "    model: {m: 1.0e-06, m0: 1.0e-06}\n"))
     scenario = Scenario.from_file(config, 0.01)
     traj = simulate(scenario)
-    assert traj.diverged_at == 11
+    assert traj.diverged_at == 1
     result = run_graph(config, tmp_path / "bag", duration=0.01, context=ros_context)
-    assert result.diverged_at == 11 and not result.ok
-    assert result.completed == 11
-    assert_bag_is_the_engine(tmp_path / "bag", scenario, traj, n=11)
+    assert result.diverged_at == 1 and not result.ok
+    assert result.completed == 1
+    assert_bag_is_the_engine(tmp_path / "bag", scenario, traj, n=1)
 
 
 def test_realtime_mode_steps_on_the_wall_clock(tmp_path: Path, ros_context: Any) -> None:
