@@ -540,13 +540,19 @@ def load_bag(
     by_topic: dict[str, list[Any]] = {t: [] for t in (*_LOOP_TOPICS, DIAGNOSTICS)}
     counts: dict[str, int] = {}
     arbitration: list[tuple[str, Any]] = []  # (topic, message): announcements and commands
+    # a rig run under a namespace ('/rig1') stores /rig1/hydro/plant/position, ...: read as the
+    # rig's own names
+    namespace = bag.read_metadata(path).get("hydro_run", {}).get("namespace", "")
     try:
         for message in bag.read_messages(path):
-            counts[message.topic] = counts.get(message.topic, 0) + 1
-            if message.topic in by_topic:
-                by_topic[message.topic].append(message.message)
-            if message.topic in (topics.CONTROLLER_STATE, topics.COMMAND):
-                arbitration.append((message.topic, message.message))
+            topic = message.topic
+            if namespace and topic.startswith(namespace + "/"):
+                topic = topic.removeprefix(namespace)
+            counts[topic] = counts.get(topic, 0) + 1
+            if topic in by_topic:
+                by_topic[topic].append(message.message)
+            if topic in (topics.CONTROLLER_STATE, topics.COMMAND):
+                arbitration.append((topic, message.message))
     except bag.BagError as exc:
         raise DataError(str(exc)) from None
     except Exception as exc:  # noqa: BLE001 - a decoder failure means a corrupt bag

@@ -53,6 +53,7 @@ PLUGINS: dict[str, str] = {
     "figures": "hydro_bringup.figures",
     "bench": "hydro_bringup.bench",
     "switch": "hydro_bringup.switch",
+    "record": "hydro_bringup.record",
 }
 """Subcommand -> the module that registers it when imported."""
 

@@ -579,7 +579,7 @@ class GraphRunner:
         """The plant has sent its final report (or, in processes, exited)."""
         assert self.recorder is not None
         if self.processes:
-            return PLANT in self.recorder.finals or self.children[PLANT].poll() is not None
+            return PLANT in self.recorder.finals or self._plant_exit_code() is not None
         return bool(self.nodes[PLANT].finished.done())  # type: ignore[attr-defined]
 
     def _check(self, started: bool, since_progress: float) -> str | None:
@@ -659,7 +659,13 @@ class GraphRunner:
 
     def _plant_exit_known(self) -> bool:
         """Processes: the plant exited (its final report may have been lost with it)."""
-        return self.children[PLANT].poll() is not None
+        return self._plant_exit_code() is not None
+
+    def _plant_exit_code(self) -> int | None:
+        """Processes: the plant child's exit code, None while it runs (or, for a rig this
+        runner did not start, always: hydro_bringup.record)."""
+        child = self.children.get(PLANT)
+        return None if child is None else child.poll()
 
     def _plant_published(self) -> tuple[int, int]:
         """(measurements published, samples dropped) from the plant's last report."""
@@ -674,7 +680,7 @@ class GraphRunner:
     def _plant_failed(self) -> bool:
         """The plant diverged (in processes: exited with 1)."""
         if self.processes:
-            return self.children[PLANT].poll() == 1
+            return self._plant_exit_code() == 1
         return int(self.nodes[PLANT].diverged_at) >= 0  # type: ignore[attr-defined]
 
     def _poll_parameters(self) -> None:
@@ -733,7 +739,7 @@ class GraphRunner:
             result.diverged_at = int(result.reports.get(PLANT, {}).get("diverged_at", -1))
         except ValueError:
             result.diverged_at = -1
-        if self.processes and self.children[PLANT].poll() == 1 and result.diverged_at < 0:
+        if self.processes and self._plant_exit_code() == 1 and result.diverged_at < 0:
             result.diverged_at = 0  # diverged, but its report did not come through
         result.k, result.x3, result.u = rec.series(n)  # the window: a long run's last samples
         result.latency_s = rec.latency_s()

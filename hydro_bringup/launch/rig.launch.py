@@ -6,9 +6,10 @@
 
 params_file: a path, or the name of an installed scenario (share/hydro_bringup/config/<name>.yaml).
 namespace: the rig's namespace; its nodes, topics and the file's node sections move there, as
-`hydro run --namespace` does. Record it with `hydro record --out DIR [--namespace NS]`; for a
-bag with every sample in lockstep, launch with hold:=true and start `hydro record`, which
-releases the plant once it has matched every topic.
+`hydro run --namespace` does.
+record: true makes the rig wait for `hydro record --out DIR [--namespace NS]`: each publisher
+counts the recorder among its subscribers and the plant holds sample 0 until the recorder
+releases it, so that a lockstep bag has every sample.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
 
+from hydro_bringup.record import recording_overrides
 from hydro_bringup.scenarios import resolve_scenario
 from hydro_msgs_py import topics
 from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
@@ -29,7 +31,8 @@ from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_nam
 def _rig(context: LaunchContext) -> list[Node]:
     namespace = topics.check_namespace(LaunchConfiguration("namespace").perform(context))
     params_file = resolve_scenario(Path(LaunchConfiguration("params_file").perform(context)))
-    hold = LaunchConfiguration("hold").perform(context).lower() == "true"
+    wait = LaunchConfiguration("record").perform(context).lower() == "true"
+    overrides = recording_overrides(params_file) if wait else {}
     remappings = []
     if namespace:  # the node sections moved under the namespace, as the graph runner does
         moved = Path(tempfile.mkdtemp(prefix="hydro-launch-")) / params_file.name
@@ -39,11 +42,13 @@ def _rig(context: LaunchContext) -> list[Node]:
     common = {"namespace": namespace, "remappings": remappings, "output": "screen"}
     return [
         Node(package="hydro_plant", executable="hydro_plant_node", name="hydro_plant",
-             parameters=[str(params_file), {"start.hold": hold}], **common),
+             parameters=[str(params_file), overrides.get("hydro_plant", {})], **common),
         Node(package="hydro_observer", executable="hydro_observer_node", name="hydro_observer",
-             parameters=[str(params_file)], **common),
+             parameters=[str(params_file), overrides.get("hydro_observer", {})], **common),
         LifecycleNode(package="hydro_controller", executable="hydro_controller_node",
-                      name="hydro_controller", parameters=[str(params_file)], **common),
+                      name="hydro_controller",
+                      parameters=[str(params_file), overrides.get("hydro_controller", {})],
+                      **common),
     ]
 
 
@@ -53,8 +58,8 @@ def generate_launch_description() -> LaunchDescription:
                               description="scenario parameter file, or an installed one's name"),
         DeclareLaunchArgument("namespace", default_value="",
                               description="the rig's namespace ('/rig1'); '' for none"),
-        DeclareLaunchArgument("hold", default_value="false",
-                              description="true: the plant holds sample 0 until `hydro record` "
-                              "releases it (a complete bag in lockstep)"),
+        DeclareLaunchArgument("record", default_value="false",
+                              description="true: the rig waits for `hydro record` (every "
+                              "sample in the bag)"),
         OpaqueFunction(function=_rig),
     ])

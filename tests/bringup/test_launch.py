@@ -21,6 +21,7 @@ from unittest import mock
 import pytest
 
 from hydro_bringup.graph import NODE_MODULES
+from hydro_bringup.record import recording_overrides
 from hydro_bringup.scenarios import resolve_scenario
 from hydro_msgs_py import topics
 from hydro_msgs_py.scenario import load_params_file
@@ -108,15 +109,14 @@ def test_default_launch_is_fig7_without_namespace(monkeypatch: pytest.MonkeyPatc
     for node in nodes:
         assert node.kwargs["namespace"] == "" and node.kwargs["remappings"] == []
         assert node.kwargs["parameters"][0] == fig7
-    plant = next(n for n in nodes if n.kwargs["name"] == "hydro_plant")
-    assert plant.kwargs["parameters"][1] == {"start.hold": False}
+        assert node.kwargs["parameters"][1] == {}
 
 
 def test_namespaced_launch_moves_what_the_runner_moves(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     config = ROOT / "config" / "fig4.yaml"
-    nodes = launch_nodes(monkeypatch, params_file=str(config), namespace="rig1", hold="true")
+    nodes = launch_nodes(monkeypatch, params_file=str(config), namespace="rig1", record="true")
     # the runner's node arguments under /rig1: -r __ns:=/rig1 and one remap per rig topic
     runner = topics.namespace_arguments("/rig1")
     assert runner[:2] == ["-r", "__ns:=/rig1"]
@@ -127,5 +127,8 @@ def test_namespaced_launch_moves_what_the_runner_moves(
         moved = load_params_file(node.kwargs["parameters"][0])
         assert "/rig1/hydro_plant" in moved and "/hydro_plant" not in moved
         assert moved["/rig1/hydro_plant"] == load_params_file(config)["/hydro_plant"]
-    plant = next(n for n in nodes if n.kwargs["name"] == "hydro_plant")
-    assert plant.kwargs["parameters"][1] == {"start.hold": True}
+    # record:=true: the runner's own overrides for its children (the recorder counted)
+    overrides = {n.kwargs["name"]: n.kwargs["parameters"][1] for n in nodes}
+    assert overrides == recording_overrides(config)
+    assert overrides["hydro_plant"]["start.hold"] is True
+    assert overrides["hydro_plant"]["expected_subscribers.position"] == 3

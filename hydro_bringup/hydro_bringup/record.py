@@ -1,0 +1,193 @@
+"""``hydro record --out DIR [--namespace NS]``: record a rig that something else started.
+
+The rig's nodes (hydro_plant, hydro_observer, hydro_controller) may come from ``ros2 run``,
+``ros2 launch hydro_bringup rig.launch.py``, their console scripts or a ``hydro run`` elsewhere.
+``hydro record`` waits for their parameter services, reads their resolved parameters (what the
+nodes run with: Te, duration, timing, what the plant publishes), and from them the topics the
+runner would record; then the graph runner's own recorder and bookkeeping record them, with
+/diagnostics, /parameter_events and each node's parameters, in the bag layout ``hydro run``
+writes, so that ``hydro report``, ``hydro replay`` and ``hydro run --from-bag`` take the bag.
+It stops when the plant sends its final report (the end of its ``duration``), or on Ctrl-C /
+SIGTERM with the bag closed and kept.
+
+Lockstep loses no sample only if the nodes count the recorder among their subscribers before
+sample 0. A plant started with ``start.hold:=true`` holds sample 0 until ``hydro record`` has
+matched every rig topic and read the parameters, and then releases it (the runner's start
+signal); the launch file's ``record:=true`` sets that and the recorder-inclusive
+``expected_subscribers.*``. A plant that is already running is recorded from where the
+recorder joined, and the summary says how many samples the bag lacks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+
+from hydro_bringup.cli import (
+    EXIT_FAILED,
+    EXIT_OK,
+    ProgressBar,
+    _raise_interrupt,
+    default_bag,
+    format_summary,
+    subcommand,
+    usage_error,
+)
+from hydro_bringup.engine import PLANT, Scenario
+from hydro_bringup.graph import NODE_MODULES, GraphRunner, _plain, topology
+from hydro_msgs_py import topics
+from hydro_msgs_py.bag import BagError
+from hydro_msgs_py.qos import LOCKSTEP
+from hydro_msgs_py.scenario import ScenarioError, dump_params_file, load_params_file
+from hydro_plant.params import ParameterError
+
+WAIT_LOG_S = 5.0  # how often the wait for the rig's nodes says what it waits for
+REQUEST_S = 2.0  # a parameter request unanswered this long is sent again
+
+
+class RigRecorder(GraphRunner):
+    """A GraphRunner that starts nothing: its recorder joins the rig's running nodes (in
+    ``processes`` mode, the children being someone else's)."""
+
+    def _start_processes(self) -> None:
+        assert self.recorder is not None
+        for name in NODE_MODULES:
+            self._param_clients[name] = AsyncParameterClient(self.recorder, name)
+
+    def _release_plant(self) -> None:
+        """Release a plant that holds sample 0 for us; never touch one that does not."""
+        if self.parameters.get(PLANT, {}).get("start.hold"):
+            super()._release_plant()
+
+    def _plant_failed(self) -> bool:
+        return int(self.recorder.last_reports().get(PLANT, {}).get("diverged_at", -1)) >= 0 \
+            if self.recorder is not None else False
+
+    def _run_metadata(self) -> dict[str, str]:
+        return {**super()._run_metadata(), "recorded_by": "hydro record"}
+
+
+def recording_overrides(config: Path, duration: float | None = None) -> dict[str, dict[str, Any]]:
+    """Per node, the parameters that make a rig started from ``config`` wait for ``hydro
+    record`` (the graph runner's own for its children): every publisher counts the recorder
+    among its expected subscribers, the plant holds sample 0 until the recorder releases it."""
+    scenario = Scenario.from_params(load_params_file(config), duration)
+    timing = str(scenario.params[PLANT].get("timing", LOCKSTEP))
+    overrides = topology(scenario, timing).overrides
+    return {name: {**overrides[name], **({"start.hold": True} if name == PLANT else {})}
+            for name in NODE_MODULES}
+
+
+def _answer(executor: SingleThreadedExecutor, request: Callable[[], Future]) -> Any:
+    """The response to a parameter service request, sent again until one comes (a response
+    can be lost while the service's side of the match is not complete)."""
+    while True:
+        future = request()
+        executor.spin_until_future_complete(future, timeout_sec=REQUEST_S)
+        if future.done() and future.result() is not None:
+            return future.result()
+
+
+def _fetch(node: Node, executor: SingleThreadedExecutor, name: str) -> dict[str, Any]:
+    """The resolved parameters of node ``name`` (list, types, then values: a declared
+    parameter without a value makes get_parameters answer nothing); waits for its services."""
+    client = AsyncParameterClient(node, name)
+    waited = time.monotonic()
+    while not client.services_are_ready():
+        executor.spin_once(timeout_sec=0.1)
+        if time.monotonic() - waited > WAIT_LOG_S:
+            print(f"hydro record: waiting for {node.get_namespace().rstrip('/')}/{name}",
+                  file=sys.stderr)
+            waited = time.monotonic()
+    names = list(_answer(executor, client.list_parameters).result.names)
+    types = _answer(executor, lambda: client.get_parameter_types(names)).types
+    names = [n for n, t in zip(names, types, strict=True) if t != Parameter.Type.NOT_SET.value]
+    values = _answer(executor, lambda: client.get_parameters(names)).values
+    return {k: _plain(parameter_value_to_python(v)) for k, v in zip(names, values, strict=True)}
+
+
+def rig_parameters(context: Context, namespace: str) -> dict[str, dict[str, Any]]:
+    """'/<node>' -> resolved parameters of each of the rig's three nodes (waits for them)."""
+    node = Node("hydro_record_probe", namespace=namespace or None, context=context,
+                start_parameter_services=False)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        return {f"/{name}": _fetch(node, executor, name) for name in NODE_MODULES}
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+
+
+def _arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=None,
+                        help="bag directory to create (default: bags/record-<time>)")
+    parser.add_argument("--namespace", default="", metavar="NS",
+                        help="the rig's namespace ('/rig1'; default: none)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--verbose", action="store_true",
+                        help="the recorder's info messages too (default: warnings and errors)")
+
+
+@subcommand("record", "record a running rig (however it was started) to a bag", _arguments)
+def main(args: argparse.Namespace) -> int:
+    try:
+        namespace = topics.check_namespace(args.namespace)
+    except ValueError as exc:
+        return usage_error(str(exc))
+    out = args.out if args.out is not None else default_bag(Path("record"))
+    previous = {sig: signal.signal(sig, _raise_interrupt)
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    context = Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    bar: ProgressBar | None = None
+    try:
+        with tempfile.TemporaryDirectory(prefix="hydro-record-") as tmp:
+            config = Path(tmp) / "recorded_parameters.yaml"
+            dump_params_file(rig_parameters(context, namespace), config)
+            try:
+                runner = RigRecorder(config, out, processes=True, context=context,
+                                     namespace=namespace,
+                                     log_level=None if args.verbose else "warn")
+            except (ParameterError, ScenarioError) as exc:
+                return usage_error(f"the rig's parameters: {exc}")
+            bar = None if args.quiet else ProgressBar(runner.scenario.te)
+            runner.progress = bar
+            for sig in previous:
+                signal.signal(sig, runner.request_stop)
+            with runner:
+                try:
+                    runner.start()
+                except BagError as exc:
+                    return usage_error(str(exc))
+                result = runner.run()
+        if bar is not None:
+            bar.end()
+        result.config = Path(f"the rig under {namespace}" if namespace else "the rig")
+        print(format_summary(result).replace("hydro run:", "hydro record:", 1))
+        return EXIT_FAILED if result.error is not None or result.diverged_at >= 0 else EXIT_OK
+    except KeyboardInterrupt:  # before the rig was found, or while closing
+        if bar is not None:
+            bar.end()
+        print(f"hydro record: interrupted; {out if out.exists() else 'nothing recorded'}",
+              file=sys.stderr)
+        return EXIT_OK
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        rclpy.try_shutdown(context=context)

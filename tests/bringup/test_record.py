@@ -1,0 +1,157 @@
+"""``hydro record`` beside a rig started by hand: the three nodes from their console scripts (as
+``ros2 run`` starts them), the way the launch file's record:=true starts them (the recorder
+counted among the subscribers, the plant holding sample 0 until the recorder releases it).
+
+The bag holds every sample of every reliable rig topic (/clock is best effort by design), the
+nodes' resolved parameters and the bag layout `hydro run` writes: its report equals the
+report of `hydro run` for the same scenario and duration, figure for figure.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hydro_bringup import replay
+from hydro_bringup.bagdata import load_bag, read_run_config
+from hydro_bringup.record import recording_overrides
+from hydro_bringup.report import run_summary
+from hydro_msgs_py import bag, topics
+from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "config" / "fig7.yaml"
+DURATION = 0.004  # 200 samples of Te = 20 us
+SAMPLES = 200
+EXES = {"hydro_plant": "hydro_plant_node", "hydro_observer": "hydro_observer_node",
+        "hydro_controller": "hydro_controller_node"}
+RECORDED = (topics.POSITION, topics.TRUTH, topics.ESTIMATE, topics.COMMAND)
+# what differs between a `hydro run` and a `hydro record` of one scenario: where it came from
+PROVENANCE = ("run", "source", "config_origin", "notes")
+
+
+def _hydro(*args: str) -> list[str]:
+    return [sys.executable, "-m", "hydro_bringup.cli", *args]
+
+
+def _stop(children: list[subprocess.Popen[bytes]]) -> None:
+    for child in children:
+        if child.poll() is None:
+            child.send_signal(signal.SIGINT)
+    for child in children:
+        try:
+            child.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+
+
+@dataclass(frozen=True)
+class Recorded:
+    namespace: str
+    run_bag: Path  # `hydro run` of the scenario
+    record_bag: Path  # `hydro record` of the same scenario started by hand
+    stdout: str  # hydro record's summary
+
+
+@pytest.fixture(scope="module", params=["", "/rig1"])
+def recorded(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+             ) -> Recorded:
+    namespace = request.param
+    tmp = tmp_path_factory.mktemp("record")
+    run_bag, record_bag = tmp / "run", tmp / "record"
+    done = subprocess.run(_hydro("run", str(CONFIG), "--out", str(run_bag), "--quiet",
+                                 "--duration", str(DURATION), "--namespace", namespace),
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    config = tmp / CONFIG.name  # the file's node sections under the namespace, as ros2 wants
+    dump_params_file(under_namespace(load_params_file(CONFIG), namespace) if namespace
+                     else load_params_file(CONFIG), config)
+    children: list[subprocess.Popen[bytes]] = []
+    try:
+        for name, params in recording_overrides(CONFIG, DURATION).items():
+            overrides = tmp / f"overrides_{name}.yaml"
+            dump_params_file({f"{namespace}/{name}": params}, overrides)
+            log = (tmp / f"{name}.log").open("wb")
+            children.append(subprocess.Popen(
+                [str(Path(sys.prefix) / "bin" / EXES[name]), "--ros-args", "--params-file",
+                 str(config), "--params-file", str(overrides), "--log-level", "warn",
+                 *topics.namespace_arguments(namespace)],
+                stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT))
+        rec = subprocess.run(_hydro("record", "--out", str(record_bag), "--quiet",
+                                    "--namespace", namespace),
+                             capture_output=True, text=True, timeout=180)
+        assert rec.returncode == 0, rec.stdout + rec.stderr
+        assert children[0].wait(timeout=30) == 0  # the plant ends with its duration
+    finally:
+        _stop(children)
+    return Recorded(namespace, run_bag, record_bag, rec.stdout)
+
+
+def test_every_sample_of_every_rig_topic_is_in_the_bag(recorded: Recorded) -> None:
+    stdout = recorded.stdout
+    assert f"samples       {SAMPLES} / {SAMPLES}" in stdout
+    assert "status        OK" in stdout
+    assert stdout.startswith("hydro record: ")
+    names = [topics.namespaced(t, recorded.namespace) for t in RECORDED]
+    stamps: dict[str, list[int]] = {t: [] for t in names}
+    for m in bag.read_messages(recorded.record_bag, topics=names):
+        stamps[m.topic].append(m.log_time_ns)
+    for topic in names:
+        assert len(stamps[topic]) == SAMPLES, topic
+        assert len(set(stamps[topic])) == SAMPLES, topic  # each sample once
+
+
+def test_the_bag_holds_each_nodes_resolved_parameters(recorded: Recorded) -> None:
+    record_bag = recorded.record_bag
+    records = bag.read_metadata(record_bag)
+    for name in EXES:
+        assert f"parameters/{name}" in records
+    assert records["hydro_run"]["recorded_by"] == "hydro record"
+    config = read_run_config(record_bag)
+    assert config.known
+    assert "resolved parameters" in config.origin
+
+
+def test_the_report_equals_that_of_hydro_run(recorded: Recorded) -> None:
+    of_run, of_record = (run_summary(load_bag(b)) for b in (recorded.run_bag,
+                                                              recorded.record_bag))
+    for key in PROVENANCE:
+        of_run.pop(key), of_record.pop(key)
+    assert of_record == of_run
+    assert of_record["samples"] == SAMPLES and of_record["missing_samples"] == of_run[
+        "missing_samples"]
+
+
+def test_no_rig_then_ctrl_c_records_nothing(tmp_path: Path) -> None:
+    """Waiting for a rig that is not there, Ctrl-C ends `hydro record` cleanly: exit 0, no bag."""
+    child = subprocess.Popen(_hydro("record", "--out", str(tmp_path / "b"), "--namespace",
+                                    "/nobody_here"),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        with pytest.raises(subprocess.TimeoutExpired):
+            child.wait(timeout=3)
+        child.send_signal(signal.SIGINT)
+        out, err = child.communicate(timeout=30)
+    finally:
+        _stop([child])  # type: ignore[list-item]
+    assert child.returncode == 0, err
+    assert "nothing recorded" in err
+    assert not (tmp_path / "b").exists()
+
+
+def test_replay_redrives_its_bag_bit_for_bit(recorded: Recorded, tmp_path: Path) -> None:
+    """`hydro replay --redrive` takes the bag: the cores, run offline on its measurements,
+    give its estimates and commands bit for bit."""
+    result = replay.redrive(recorded.record_bag, CONFIG, tmp_path / "out")
+    assert result.warnings == ()
+    old, new = load_bag(recorded.record_bag), load_bag(tmp_path / "out")
+    assert old.z_hat is not None and new.z_hat is not None and new.u_redrive is not None
+    np.testing.assert_array_equal(new.z_hat.view(np.uint64), old.z_hat.view(np.uint64))
+    np.testing.assert_array_equal(new.u_redrive.view(np.uint64), old.u.view(np.uint64))
