@@ -77,7 +77,10 @@ class Scenario:
                 raise ParameterError(f"{name}.Te", p.get("Te"), f"the plant's Te = {te}")
         run_time = duration if duration is not None else plant_p.get("duration", 0.5)
         controller = make_controller(ctrl_p)
-        for condition in check_conditions(controller, DesignBounds.from_params(ctrl_p)):
+        observer = observer_from_params(obs_p)
+        for condition in check_conditions(controller, DesignBounds.from_params(ctrl_p),
+                                          observer_fed=source == "observer",
+                                          observer_l1=observer.L1):
             if not condition.holds:  # a warning, never silence: the rig exists to break them
                 LOG.warning("%s: %s", type(controller).__name__, condition.describe())
         return cls(
@@ -85,7 +88,7 @@ class Scenario:
             duration=float(require_positive("duration", run_time)),
             plant=plant_from_params(plant_p),
             x0=initial_state(plant_p),
-            observer=observer_from_params(obs_p),
+            observer=observer,
             z0=initial_state(obs_p),
             controller=controller,
             state_source=source,

@@ -250,8 +250,10 @@ class GraphRunner:
         self.stall_timeout_s = stall_timeout_s
         self.log_dir = None if log_dir is None else Path(log_dir)
         self.log_level = log_level
-        self.conditions = check_conditions(self.scenario.controller,
-                                           DesignBounds.from_params(self.scenario.params[CONTROLLER]))
+        self.conditions = check_conditions(
+            self.scenario.controller, DesignBounds.from_params(self.scenario.params[CONTROLLER]),
+            observer_fed=self.scenario.state_source == "observer",
+            observer_l1=self.scenario.observer.L1)
         self._context = context
         self._owns_context = context is None
         self._ns_dir: tempfile.TemporaryDirectory[str] | None = None

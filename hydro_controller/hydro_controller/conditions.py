@@ -1,4 +1,5 @@
-"""The paper's gain conditions, evaluated for a built controller: (8), (11), (26), (30), (36).
+"""The paper's gain conditions, evaluated for a built controller: (8), (11), (26), (30), (36);
+with the observer in the loop also (52) on L1 and (50') on W (docs/errata.md, E19, E20).
 
 Where a printed condition is dimensionally wrong (8, 36) both the printed and the derived one are
 reported; docs/errata.md says why. A violated condition is a warning, never silence, never an error:
@@ -71,8 +72,42 @@ def second_order_conditions(c: SecondOrderSMC, bd: DesignBounds) -> list[GainCon
     ]
 
 
-def nested_conditions(c: NestedSMC, bd: DesignBounds) -> list[GainCondition]:
-    """(30), (36) printed and derived, and the reaching condition of (28)."""
+def pressure_offset_bound(p: ServoParams, bd: DesignBounds) -> float:
+    """max |z~1 - x1| = |b d - dk_l x3|/S of (49) (E11) over the design bounds [Pa]."""
+    return (float(p.b) * bd.d_max + bd.dk_max * bd.x3_max) / float(p.S)
+
+
+def observer_conditions(L1: float, p: ServoParams, bd: DesignBounds) -> list[GainCondition]:
+    """(52): L1 > |f1(x) - f1(z)| once steps 1-2 slide (e3 = 0, z~2 = x2 + d).
+
+    Then z-bar2 - x2 = d and z-bar1 - x1 is the offset of (49), so (1) - (37) leaves
+    (4B/V_t)(S d + alpha (z-bar1 - x1)/(1 + gamma |u|)) plus the valve term
+    k u (sqrt(P_d -+ x1) - sqrt(P_d -+ z-bar1)), small at the holding current (~0.5 mA: 3 % of
+    the first term in Figure 7). The printed L1 = 1000 is six orders of magnitude short.
+    """
+    hg = 4.0 * float(p.B) / float(p.Vt)
+    bound = hg * (float(p.S) * bd.d_max + float(p.alpha) * pressure_offset_bound(p, bd))
+    return [GainCondition("(52)", "L1 > 4BS d_max/V_t + 4B alpha max|z~1 - x1|/V_t", L1, bound)]
+
+
+def estimate_feedback_bound(p: ServoParams, bd: DesignBounds) -> float:
+    """What W must dominate at rest when z~ replaces x in (50) (E20) [N/s].
+
+    At rest (x2 = -d, x3 = x3ref) the observer's offsets cancel in the x2 and x3 terms of
+    sigma_dot ((44) and (49) make S z~1 - b z~2 - k_l z3 = S x1 - b x2 - (k_l + dk_l) x3) but
+    not in the flow balance the law inverts: the law computes S (4B/V_t)(k u sqrt(.) - alpha z~1
+    - S z~2) with z~2 = x2 + d, while the plant's flow balances at x2. The mismatch is
+    (4BS/V_t)(S d r + alpha z~1 - alpha x1 r/(1 + gamma |u|)), r = sqrt(P_d -+ z~1)/sqrt(P_d -+ x1)
+    (0.97 in Figure 7, <= 1 for a negative offset), bounded by 4BS^2 d_max/V_t + 4BS alpha P_d/V_t.
+    """
+    return float(4.0 * p.B * p.S**2 / p.Vt * bd.d_max) + leakage_bound(p)
+
+
+def nested_conditions(
+    c: NestedSMC, bd: DesignBounds, observer_fed: bool = False
+) -> list[GainCondition]:
+    """(30), (36) printed and derived, the reaching condition of (28), and with the observer's
+    estimates in (45)/(50) the condition (50') of estimate feedback."""
     p = c.servo
     mt, b, kl, vt, s = float(p.mt), float(p.b), float(p.kl), float(p.Vt), float(p.S)
     printed = (abs(b * vt / (s * mt) * bd.dk_max) + abs(vt / s * c.W3 * bd.dk_max)
@@ -87,15 +122,26 @@ def nested_conditions(c: NestedSMC, bd: DesignBounds) -> list[GainCondition]:
                       c.W, printed),
         GainCondition("(36')", "W > |W3 - b/m_t| dk_max x3_max + k_l d_max + 4BS alpha P_d/V_t",
                       c.W, derived),
+        *([GainCondition("(50')", "W > 4BS^2 d_max/V_t + 4BS alpha P_d/V_t (z~ in sigma, "
+                         "offsets (44), (49))", c.W, estimate_feedback_bound(p, bd))]
+          if observer_fed else []),
     ]
 
 
-def check_conditions(c: Controller, bd: DesignBounds) -> list[GainCondition]:
-    """Every condition the paper states (or implies) for this law, evaluated."""
+def check_conditions(
+    c: Controller, bd: DesignBounds, *, observer_fed: bool = False,
+    observer_l1: float | None = None,
+) -> list[GainCondition]:
+    """Every condition the paper states (or implies) for this law, evaluated; `observer_fed`:
+    the law is fed the observer's estimates; `observer_l1`: the observer's L1, for (52)."""
     if isinstance(c, LinearSMC):
-        return linear_conditions(c, bd)
-    if isinstance(c, SecondOrderSMC):
-        return second_order_conditions(c, bd)
-    if isinstance(c, NestedSMC):
-        return nested_conditions(c, bd)
-    raise TypeError(f"no conditions known for {type(c).__name__}")
+        found = linear_conditions(c, bd)
+    elif isinstance(c, SecondOrderSMC):
+        found = second_order_conditions(c, bd)
+    elif isinstance(c, NestedSMC):
+        found = nested_conditions(c, bd, observer_fed)
+    else:
+        raise TypeError(f"no conditions known for {type(c).__name__}")
+    if observer_l1 is not None:
+        found += observer_conditions(observer_l1, c.servo, bd)
+    return found

@@ -134,7 +134,8 @@ def build_controller(values: Mapping[str, Any]) -> ControllerSetup:
     te, samples, timing = run_settings(values)
     source = state_source(values)
     controller = cast(Controller, make_controller(values))
-    conditions = check_conditions(controller, DesignBounds.from_params(values))
+    conditions = check_conditions(controller, DesignBounds.from_params(values),
+                                  observer_fed=source == "observer")
     return ControllerSetup(controller, conditions, source, te, samples, timing)
 
 

@@ -49,3 +49,32 @@ def test_nested_conditions() -> None:
     bad = check_conditions(NestedSMC(P, 0.2, W2=0.05), B)
     w2 = next(c for c in bad if c.statement == "W2 > d_max")
     assert not w2.holds and w2.margin == pytest.approx(-0.05)
+
+
+def test_condition_52_on_the_observer_gain() -> None:
+    """(52): L1 > |f1(x) - f1(z)| with e3 = 0 and z~2 = x2 + d: the velocity offset d times
+    4BS/V_t = 1.4667e9 Pa/s, plus the leakage at the (49) offset, 4B alpha (b d_max +
+    dk_max x3_max)/(S V_t) = 4B/V_t * 4.1816e-12 * 4.206e6 = 1.72e8 Pa/s: 1.6386e9 in all.
+    The printed L1 = 1000 misses it by six orders of magnitude (errata E19)."""
+    offset = (590.0 * 0.1 + 25000.0 * 0.25) / 1.5e-3
+    expected = 4 * 2.2e9 / 9e-4 * (1.5e-3 * 0.1 + 4.1816e-12 * offset)
+    assert expected == pytest.approx(1.6386e9, rel=1e-4)
+    printed = by_eq(check_conditions(NestedSMC(P, 0.2), B, observer_l1=1000.0), "(52)")
+    assert printed.rhs == pytest.approx(expected, rel=1e-12)
+    assert not printed.holds and printed.margin == pytest.approx(1000.0 - expected)
+    assert by_eq(check_conditions(NestedSMC(P, 0.2), B, observer_l1=2e9), "(52)").holds
+    assert all(c.equation != "(52)" for c in check_conditions(NestedSMC(P, 0.2), B))
+
+
+def test_condition_of_estimate_feedback_on_w() -> None:
+    """(50'): with z~ in (50) the law inverts a flow balance at z~2 = x2 + d and at the law's
+    leakage alpha z~1: W > 4BS^2 d_max/V_t + 4BS alpha P_d/V_t = 2.2e6 + 1.8338e6 = 4.0338e6
+    (errata E20). Reported only for a law fed the observer's estimates."""
+    leakage = 4 * 2.2e9 * 1.5e-3 / 9e-4 * 4.1816e-12 * 299e5
+    expected = 4 * 2.2e9 * 1.5e-3**2 / 9e-4 * 0.1 + leakage
+    assert expected == pytest.approx(4.0338e6, rel=1e-4)
+    fed = by_eq(check_conditions(NestedSMC(P, 0.2, W=3e6), B, observer_fed=True), "(50')")
+    assert fed.rhs == pytest.approx(expected, rel=1e-12) and not fed.holds
+    assert by_eq(check_conditions(NestedSMC(P, 0.2, W=4.5e6), B, observer_fed=True),
+                 "(50')").holds
+    assert all(c.equation != "(50')" for c in check_conditions(NestedSMC(P, 0.2), B))
