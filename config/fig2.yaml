@@ -34,12 +34,15 @@ hydro_plant:
     ideal_state_sensor: true
 hydro_observer:
   ros__parameters:
-    L1: 1000.0
+    L1: 2000000000.0
     L2: 100.0
     L3: 1.0
     initial_state: [0.0, 0.0, 0.1]
-    gate_tolerance: 0.0
+    gate_tolerance: 0.001
     output_filter_tau: 0.0
+    phi1: 1000000.0
+    phi2: 0.1
+    phi3: 0.0001
 hydro_controller:
   ros__parameters:
     variant: linear_smc

@@ -1,5 +1,6 @@
-# Figure 6, CORRECTED: observer (37)-(40) with the step-by-step gating of [36, 37]
-# (gate_tolerance, docs/errata.md E9) beside the full-state nested SMC (tanh). z3(0) = 10 cm.
+# Figure 6: the observer (37)-(40) beside the full-state nested SMC (tanh), z3(0) = 10 cm. Gains
+# from the conditions: L1 > 1.64e9 (52), boundary-layer injections tanh(./phi) (E18), step-by-step
+# gating (E9). docs/reproduction.md gives the numbers and the alternatives (fig6_*.yaml).
 # Scenario: x3ref = 0.20 m, d = 0.1 m/s, dk_l = 25000 N/m, Te = 20 us (the paper's).
 # ROS 2 parameter file: usable with --ros-args --params-file and with `hydro run`.
 /**:
@@ -35,12 +36,15 @@ hydro_plant:
     ideal_state_sensor: true
 hydro_observer:
   ros__parameters:
-    L1: 1000.0
+    L1: 2000000000.0
     L2: 100.0
     L3: 1.0
     initial_state: [0.0, 0.0, 0.1]
     gate_tolerance: 0.001
     output_filter_tau: 0.0
+    phi1: 1000000.0
+    phi2: 0.1
+    phi3: 0.0001
 hydro_controller:
   ros__parameters:
     variant: nested_smc_tanh

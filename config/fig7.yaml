@@ -1,6 +1,8 @@
-# Figure 7, CORRECTED: nested SMC (tanh) fed by the gated observer (45), (50), valve
-# current saturated at the suggested 10 mA rating (the paper's introduction names actuator
-# saturation but gives no value). z3(0) = -10 cm. THE MAIN JOB's scenario.
+# Figure 7, the main job: nested SMC (tanh) fed by the observer (45), (50). The observer's gains
+# come from the conditions: L1 > 1.64e9 (52), boundary-layer injections tanh(./phi) in (37)-(39)
+# (E18), step-by-step gating (E9); W = 4.5e6 > 4.03e6 (50'). The valve is rated 10 mA and the law
+# limits its own command to it (anti-windup: plant, observer and controller see one current).
+# z3(0) = -10 cm. docs/reproduction.md gives the numbers and the alternatives (fig7_*.yaml).
 # Scenario: x3ref = 0.20 m, d = 0.1 m/s, dk_l = 25000 N/m, Te = 20 us (the paper's).
 # ROS 2 parameter file: usable with --ros-args --params-file and with `hydro run`.
 /**:
@@ -36,16 +38,20 @@ hydro_plant:
     ideal_state_sensor: false
 hydro_observer:
   ros__parameters:
-    L1: 1000.0
+    L1: 2000000000.0
     L2: 100.0
     L3: 1.0
     initial_state: [0.0, 0.0, -0.1]
     gate_tolerance: 0.001
     output_filter_tau: 0.0
+    phi1: 1000000.0
+    phi2: 0.1
+    phi3: 0.0001
 hydro_controller:
   ros__parameters:
     variant: nested_smc_tanh
     state_source: observer
+    u_max: 0.01
     linear_smc:
       lambda: 50.0
       W: 3500000.0
@@ -55,12 +61,12 @@ hydro_controller:
       W1: 50000.0
       W2: 2500.0
     nested_smc:
-      W: 3000000.0
+      W: 4500000.0
       W1: 100.0
       W2: 0.15
       W3: 20.0
     nested_smc_tanh:
-      W: 3000000.0
+      W: 4500000.0
       W1: 100.0
       W2: 0.15
       W3: 20.0

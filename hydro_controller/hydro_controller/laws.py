@@ -3,6 +3,10 @@
 Each law is a frozen dataclass holding gains and the nominal model; `command(xhat, y)` maps the
 state used for feedback xhat = [x1, x2, x3] (true state, or the observer's [z~1, z~2, z3]) and the
 measured rod position y to the valve current u. No law has internal state. Signs: sign(0) = 0.
+
+`u_max` > 0 is the valve's rating: the law limits its own command to +-u_max (the standard
+anti-windup arrangement), so the command the observer advances with is the current the valve
+gets (docs/errata.md, E16).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from hydro_plant.params import (
     Scalar,
     ServoParams,
     as_scalar,
+    require_nonnegative,
     require_positive,
 )
 
@@ -41,6 +46,15 @@ class Controller(Protocol):
     def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
         """Valve current u [A] (a float for one run) and whether the root guard acted."""
         ...
+
+
+def limit_command(u: Scalar, u_max: float) -> Scalar:
+    """u clipped to +-u_max, the valve's rating (u itself when u_max is 0: no limit)."""
+    if u_max <= 0.0:
+        return u
+    if isinstance(u, float):
+        return min(max(u, -u_max), u_max)
+    return np.clip(u, -u_max, u_max)
 
 
 def invert_valve(n: Scalar, x1: Scalar, p: ServoParams) -> tuple[Scalar, Guard]:
@@ -67,6 +81,7 @@ class LinearSMC:
     x3_ref: float
     lam: float = 50.0
     W: float = 3.5e6
+    u_max: float = 0.0
 
     @property
     def C2(self) -> Scalar:
@@ -94,7 +109,8 @@ class LinearSMC:
             - self.C3 * x2
             + 4.0 * p.B * p.S**2 / p.Vt * x2
         )
-        return invert_valve(n, x1, p)
+        u, guarded = invert_valve(n, x1, p)
+        return limit_command(u, self.u_max), guarded
 
 
 @dataclass(frozen=True)
@@ -107,6 +123,7 @@ class SecondOrderSMC:
     h: float = 100.0
     W1: float = 5.0e4
     W2: float = 2.5e3
+    u_max: float = 0.0
 
     @property
     def K1(self) -> float:
@@ -149,7 +166,8 @@ class SecondOrderSMC:
             - self.W1 * sign(z1)
             - self.W2 * sign(z2)
         )
-        return invert_valve(self.servo.mt * v, components(xhat)[0], self.servo)
+        u, guarded = invert_valve(self.servo.mt * v, components(xhat)[0], self.servo)
+        return limit_command(u, self.u_max), guarded
 
 
 @dataclass(frozen=True)
@@ -170,6 +188,7 @@ class NestedSMC:
     mu_e: float = 0.0  # 0: sign(); > 0: tanh(mu_e e), [1/m]
     mu_sigma1: float = 0.0  # tanh slope for sigma_1 [s/m]
     mu_sigma: float = 0.0  # tanh slope for sigma [1/N]
+    u_max: float = 0.0  # the valve's rating [A]; 0: no limit
 
     def _switch(self, mu: float, s: Scalar) -> Scalar:
         return sign(s) if mu == 0.0 else tanh(mu * s)
@@ -199,7 +218,8 @@ class NestedSMC:
             + (4.0 * p.B * p.S**2 / p.Vt - p.b**2 / p.mt + p.kl + p.b * self.W3) * x2
             + (p.kl * self.W3 - p.b * p.kl / p.mt) * x3
         )
-        return invert_valve(n, x1, p)
+        u, guarded = invert_valve(n, x1, p)
+        return limit_command(u, self.u_max), guarded
 
 
 GAIN_NAMES: dict[str, tuple[str, ...]] = {
@@ -245,6 +265,7 @@ def make_controller(params: Mapping[str, Any]) -> LinearSMC | SecondOrderSMC | N
                              f"a gain of {variant}: {list(GAIN_NAMES[variant])}")
     if "lambda" in gains:
         gains["lam"] = gains.pop("lambda")
+    gains["u_max"] = float(require_nonnegative("u_max", params.get("u_max", 0.0)))
     if variant == "linear_smc":
         return LinearSMC(servo, x3_ref, **gains)
     if variant == "second_order_smc":

@@ -111,6 +111,9 @@ def controller_specs() -> list[Spec]:
         for gain, default in gain_defaults(variant).items():
             specs.append(Spec(f"{variant}.{gain}", default, f"gain {gain} of {variant}",
                               POSITIVE, low=0.0))
+    specs.append(Spec("u_max", 0.0, "the valve's rating [A]: the law limits its command to "
+                      "+-u_max (anti-windup; the plant's u_max); 0 = no limit", NONNEGATIVE,
+                      low=0.0))
     for f in fields(DesignBounds):
         specs.append(Spec(f"bounds.{f.name}", float(cast(float, f.default)),
                           f"design bound {f.name} the gain conditions are checked for",

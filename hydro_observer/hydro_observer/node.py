@@ -56,6 +56,10 @@ _DESCRIPTIONS = {
                        "[m]; 0 = always (docs/errata.md, E9)", NONNEGATIVE),
     "output_filter_tau": ("low-pass time constant of sign(x3 - z3) in the estimate [s]; "
                           "0 = raw sign (E10)", "a time constant in [0, 1] s"),
+    "phi1": ("boundary layer of the z1 injection of (37), sign -> tanh(./phi1) [Pa]; "
+             "0 = sign (E18)", NONNEGATIVE),
+    "phi2": ("boundary layer of the z2 injection of (38) [m/s]; 0 = sign (E18)", NONNEGATIVE),
+    "phi3": ("boundary layer of the z3 injection of (39) [m]; 0 = sign (E18)", NONNEGATIVE),
 }
 
 

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from hydro_plant.model import Guard, components, leakage_flow, pack, valve_root
-from hydro_plant.numeric import sign
+from hydro_plant.numeric import sign, tanh
 from hydro_plant.params import (
     Array,
     ParameterError,
@@ -38,14 +38,20 @@ class ObserverState:
 class SlidingModeObserver:
     """Eqs. (37)-(40), integrated by forward Euler at the sample period T_e (a digital observer).
 
-    Two completions of the printed equations, both off (0) in the literal reading
-    (docs/errata.md, E9 and E10):
+    Three completions of the printed equations, all off (0) in the literal reading
+    (docs/errata.md, E9, E10 and E18):
     - `gate_tolerance` [m] > 0: the step-by-step gating of [36, 37]. The injections of z-bar1 and
       z-bar2 act only once the first step slides, |x3 - z3| <= gate_tolerance; before that the
       observer runs open loop but for L3 sign(x3 - z3) in (39).
     - `output_filter_tau` [s] > 0: the estimate z~ handed to the controller uses a first-order
       low-pass of sign(x3 - z3), its equivalent value of (43)-(44), instead of the raw +/-L3
       switching. The observer's own dynamics keep the raw sign.
+    - `phi1`, `phi2`, `phi3` > 0: boundary layers of the three injections, sign(s) -> tanh(s/phi)
+      (phi3 [m] for e3 in (39), phi2 [m/s] for z-bar2 - z2 in (38), phi1 [Pa] for z-bar1 - z1
+      in (37)), as the paper smooths the controller for Figure 5. At rest every injection then
+      settles at its equivalent value and z~ is constant: z~2 - x2 = d (44) and
+      z~1 - x1 = (b d - dk_l x3)/S (49) hold exactly, whatever the phi. Forward Euler needs
+      L_i T_e / phi_i < 2 for each.
     """
 
     servo: ServoParams = field(default_factory=ServoParams)
@@ -54,6 +60,9 @@ class SlidingModeObserver:
     L3: float = 1.0
     gate_tolerance: float = 0.0
     output_filter_tau: float = 0.0
+    phi1: float = 0.0
+    phi2: float = 0.0
+    phi3: float = 0.0
 
     def gate(self, e3: Scalar) -> Scalar:
         """E = 1 where the first step slides (or always, when gate_tolerance is 0)."""
@@ -63,31 +72,39 @@ class SlidingModeObserver:
             return 1.0 if abs(e3) <= self.gate_tolerance else 0.0
         return np.asarray(np.abs(e3) <= self.gate_tolerance, dtype=np.float64)
 
-    def corrected(self, z: Array, y: Scalar, s3: Scalar) -> tuple[Scalar, Scalar]:
-        """z-bar1 and z-bar2 of eq. (40) for a given injection sign s3 (raw or filtered).
+    def switch3(self, e3: Scalar) -> Scalar:
+        """The injection of (39): sign(e3), or tanh(e3/phi3) in its boundary layer."""
+        return sign(e3) if self.phi3 == 0.0 else tanh(e3 / self.phi3)
 
-        sign(z-bar2 - z2) = sign(E L3 s3) = E s3 for a raw sign and L3 > 0; for the filtered
-        sign the same expression is its equivalent value.
+    def corrected(self, z: Array, y: Scalar, s3: Scalar) -> tuple[Scalar, Scalar, Scalar]:
+        """z-bar1 and z-bar2 of eq. (40) for a given injection s3 (raw, filtered or tanh), and
+        the injection s2 of (38).
+
+        s2 = sign(z-bar2 - z2) = sign(E L3 s3) = E s3 for a raw sign and L3 > 0; for the filtered
+        sign the same expression is its equivalent value; with phi2 > 0 it is
+        tanh((z-bar2 - z2)/phi2).
         """
         p = self.servo
         z1, z2, z3 = components(z)
         e3 = y - z3
         gate = self.gate(e3)
         zbar2 = z2 + self.L3 * gate * s3
-        zbar1 = z1 + gate * (p.kl / p.S * e3 + p.mt / p.S * self.L2 * s3)
-        return zbar1, zbar2
+        s2 = gate * s3 if self.phi2 == 0.0 else tanh(self.L3 * gate * s3 / self.phi2)
+        zbar1 = z1 + gate * (p.kl / p.S * e3 + p.mt / p.S * self.L2 * s2)
+        return zbar1, zbar2, s2
 
     def derivative(self, z: Array, u: Scalar, y: Scalar) -> tuple[Array, Guard]:
         """Right-hand side of (37)-(39), and where the square-root guard acted."""
         p = self.servo
         z1, z2, z3 = components(z)
-        s3 = sign(y - z3)
-        zbar1, zbar2 = self.corrected(z, y, s3)
+        s3 = self.switch3(y - z3)
+        zbar1, zbar2, s2 = self.corrected(z, y, s3)
         root, guarded = valve_root(zbar1, u, p.Pd)
+        s1 = sign(zbar1 - z1) if self.phi1 == 0.0 else tanh((zbar1 - z1) / self.phi1)
         dz1 = p.hydraulic_gain * (
             p.k * u * root - leakage_flow(zbar1, u, p) - p.S * zbar2
-        ) + self.L1 * sign(zbar1 - z1)
-        dz2 = (p.S * z1 - p.b * zbar2 - p.kl * z3) / p.mt + self.L2 * sign(zbar2 - z2)
+        ) + self.L1 * s1
+        dz2 = (p.S * z1 - p.b * zbar2 - p.kl * z3) / p.mt + self.L2 * s2
         dz3 = z2 + self.L3 * s3
         return pack(dz1, dz2, dz3), guarded
 
@@ -111,8 +128,8 @@ class SlidingModeObserver:
         """z~ = [z~1, z~2, z3] for the controller, eqs. (40) and (44)."""
         z = state.z
         z3 = components(z)[2]
-        s3 = state.s_filtered if self.output_filter_tau > 0.0 else sign(y - z3)
-        zt1, zt2 = self.corrected(z, y, s3)
+        s3 = state.s_filtered if self.output_filter_tau > 0.0 else self.switch3(y - z3)
+        zt1, zt2, _ = self.corrected(z, y, s3)
         return pack(zt1, zt2, z3)
 
 
@@ -124,5 +141,7 @@ def observer_from_params(params: Mapping[str, Any]) -> SlidingModeObserver:
     if tau > 1.0:
         raise ParameterError("output_filter_tau", tau, "a time constant in [0, 1] s")
     gate = float(require_nonnegative("gate_tolerance", params.get("gate_tolerance", 0.0)))
+    layers = {name: float(require_nonnegative(name, params.get(name, 0.0)))
+              for name in ("phi1", "phi2", "phi3")}
     return SlidingModeObserver(ServoParams.from_params(params), gate_tolerance=gate,
-                               output_filter_tau=tau, **gains)
+                               output_filter_tau=tau, **gains, **layers)

@@ -42,6 +42,28 @@ def test_halving_the_step_changes_little(name: str) -> None:
     assert np.abs(one.x[:, 0] - two.x[:, 0]).max() < 1.0
 
 
+@pytest.mark.parametrize("name", ["fig2", "fig3", "fig4", "fig5", "fig7"])
+def test_halving_the_step_over_the_whole_run(name: str) -> None:
+    """Over the full 0.5 s the bound depends on the law (docs/reproduction.md). A sign() law
+    (fig2-4) switches on sample boundaries: halving the step may shift a switch by one sample,
+    which moves x3 by at most one sample of its fastest motion, max |x3_{k+1} - x3_k|
+    (72, 140, 54 um; measured 0.5, 35, 4 um); the shifts average out in the tail mean, which
+    moves by < 2 um (measured 0.06, 0.47, 0.99 um). A smooth law (fig5, fig7; fig6 runs fig5's
+    loop) has no switching phase: RK4's own error stays < 10 nm (measured 1 nm, 6 nm)."""
+    sc = Scenario.from_file(CONFIG / f"{name}.yaml")
+    one = simulate(sc)
+    two = simulate(dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, substeps=2)))
+    moved = np.abs(one.x[:, 2] - two.x[:, 2]).max()
+    n = one.t.size // 10
+    tail_shift = abs(one.x[-n:, 2].mean() - two.x[-n:, 2].mean())
+    if name in ("fig5", "fig7"):
+        assert moved < 1e-8
+        assert tail_shift < 1e-9
+    else:
+        assert moved <= np.abs(np.diff(one.x[:, 2])).max()
+        assert tail_shift < 2e-6
+
+
 def test_guards_and_saturation_are_counted() -> None:
     """Start beyond the supply pressure with a positive current: every RK4 stage of the first
     sample clamps sqrt(P_d - x1); and a 1 mA limit saturates the Figure 2 law."""

@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config"
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-DURATION = 0.02  # fig7 first saturates at k = 758 (15 ms)
+DURATION = 0.02  # fig7 first reaches its 10 mA rating at k = 769 (15 ms)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,11 +67,13 @@ def test_metrics_equal_those_of_the_engine_trajectory(
         else:
             assert got["metrics"][key] == value, key
     # time in saturation: the report counts clip(u) != u from u_max in the bag's config; the
-    # engine counted the plant's saturation while it ran. Both must agree (fig7 does saturate).
+    # engine counted the plant's saturation while it ran. Both must agree. fig7's law limits
+    # its own command to the valve's rating (anti-windup), so the valve never clips: 0, while
+    # the command does reach the rating.
     assert got["saturated_samples"] == int(tr.saturated)
     assert got["metrics"]["time_in_saturation"] == int(tr.saturated) * sc.te
     if sc.plant.u_max > 0:
-        assert tr.saturated > 0
+        assert tr.saturated == 0 and np.abs(tr.u).max() == sc.plant.u_max
     obs = observer_metrics(tr.x, tr.z_hat).as_dict()
     for key, value in obs.items():
         # x1 comes back as effort / S: within one rounding of the plant's x1 (topics.py)
@@ -142,7 +144,7 @@ def test_engine_option_gives_the_numbers_of_the_bag(
     assert rc == 0, err
     runs = json.loads((tmp_path / "r" / "metrics.json").read_text())["runs"]
     assert runs[0]["metrics"] == runs[1]["metrics"]
-    assert runs[0]["saturated_samples"] == runs[1]["saturated_samples"] > 0
+    assert runs[0]["saturated_samples"] == runs[1]["saturated_samples"] == 0  # anti-windup
 
 
 def test_comparison_of_two_bags(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

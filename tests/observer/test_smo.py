@@ -29,12 +29,12 @@ def test_estimate_offsets_match_eq_49(fig7: tuple[Scenario, Trajectory]) -> None
     x, z = tr.x[-n:], tr.z_hat[-n:]
     d, dk, p = 0.1, 25000.0, sc.plant.servo
     predicted = (p.b * d - dk * x[:, 2].mean()) / p.S
-    # 1 bar (3 %): z~1 carries the L2 m_t/S sign injection (47 bar peak) whose duty cycle
-    # averages it out only to within the chattering of e3.
-    assert (z[:, 0] - x[:, 0]).mean() == pytest.approx(predicted, abs=1e5)
+    # The boundary-layer injections (E18) settle at their equivalent values: at rest (49)
+    # holds exactly; 0.01 bar is what the last nanometres of motion in the tail leave.
+    assert np.abs(z[:, 0] - x[:, 0] - predicted).max() < 1e3
     assert (p.b * d - dk * 0.2) / p.S == pytest.approx(-32.94e5, abs=0.01e5)
-    # 1 % of d: z~2 is z2 + L3 sign(e3), whose mean over the tail is the equivalent value.
-    assert (z[:, 1] - x[:, 1]).mean() == pytest.approx(d, abs=1e-3)
+    # z~2 = z2 + L3 tanh(e3/phi3): its equivalent value x2 + d, to 1e-5 m/s at every sample.
+    assert np.abs(z[:, 1] - x[:, 1] - d).max() < 1e-5
     # The first step slides: e3 within the gate tolerance for the whole tail.
     assert np.abs(z[:, 2] - x[:, 2]).max() < sc.observer.gate_tolerance
 
@@ -44,8 +44,8 @@ def test_observer_fed_nested_smc_reaches_reference(fig7: tuple[Scenario, Traject
     sc, tr = fig7
     assert not tr.diverged()
     n = tr.x.shape[0] // 10
-    # 2 mm (1 % of the step): the tanh residual of the nested law plus the estimate's chattering.
-    assert abs(tr.x[-n:, 2].mean() - 0.2) < 2e-3
+    # 0.05 mm: the target (the closed form, 0.69 um: test_figures_6_7.py).
+    assert abs(tr.x[-n:, 2].mean() - 0.2) < 0.05e-3
     assert tr.x[0, 2] == 0.0 and tr.z_hat[0, 2] == -0.1  # started apart, as in the paper
 
 
