@@ -8,6 +8,9 @@ command is stamped with the sample k it answers. The node never subscribes to
 /hydro/plant/truth. A measurement outside its physical range (the rod beyond the stroke, a
 pressure difference beyond +-P_s: hydro_plant.limits) is counted as 'out_of_range' and ignored.
 
+With `u_max` > 0 (the valve's rating, the plant's u_max) the law limits its own command to
++-u_max: the anti-windup arrangement, so the observer advances with the current the valve gets.
+
 At start-up (and after a live change of variant, gains or bounds) the paper's gain conditions
 are evaluated for the configured design bounds: each VIOLATED one is logged as a warning with
 its margin, each holding one at info. A violated condition never stops the node.
