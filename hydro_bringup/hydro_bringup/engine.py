@@ -5,7 +5,8 @@ the plant's position y_k = x3(t_k) is measured; the observer gives z~_k from z_k
 controller gives u_k from the chosen state source; the plant integrates [t_k, t_k + T_e] under u_k
 (zero-order hold, saturated at the valve's rated current, and at u_max if set); the observer
 advances z_k -> z_{k+1} with (u_k, y_k). With the controller's u_max set to the valve's rating
-the law limits u_k itself (anti-windup), so the observer's u_k is the valve's current. A state not finite or beyond the stroke is diverged_at.
+the law limits u_k itself (anti-windup), so the observer's u_k is the valve's current. A state
+not finite or beyond the stroke is diverged_at.
 
 Faults (hydro_plant.faults): y_k and the pressure reading go through the sensor chain; a dropped
 sample k gives the observer and controller nothing new, so the controller's last command is held
