@@ -439,6 +439,7 @@ class Arbitration:
         # sender -> its newest refused (k, u, counter, monotonic arrival time)
         self.refused: dict[str, deque[tuple[int, float, str, float]]] = {}
         self._warned: set[str] = set()
+        self._first_refused: dict[str, float] = {}  # sender -> monotonic time, while refused
         if topic is not None:
             node.create_subscription(DiagnosticStatus, topic, self.on_state,
                                      CONTROLLER_STATE_QOS)
@@ -450,8 +451,12 @@ class Arbitration:
         return tuple(sorted(s for s in self.refused if s not in self.arbiter.controllers))
 
     def _warn_foreign(self) -> None:
+        """Warn once of each sender refused for ARBITRATION_GRACE_S and still unannounced: a
+        controller's first commands, ahead of its announcement at start, log nothing."""
+        now = time.monotonic()
         for sender in self.foreign_senders():
-            if sender not in self._warned:
+            if sender not in self._warned \
+                    and now - self._first_refused[sender] >= ARBITRATION_GRACE_S:
                 self._warned.add(sender)
                 self._node.get_logger().warning(
                     f"refusing the commands of {sender!r}: not an announced controller on "
@@ -470,6 +475,7 @@ class Arbitration:
             if not admitted:
                 continue
             del self.refused[sender]
+            self._first_refused.pop(sender, None)
             counts = self._counters.counts
             for k, u, counter, received in admitted:
                 counts[counter] -= 1  # not refused after all
@@ -484,6 +490,8 @@ class Arbitration:
         if verdict == ADMITTED:
             return True
         new_sender = sender not in self.refused
+        if new_sender:
+            self._first_refused[sender] = time.monotonic()
         counter = "foreign_commands" if verdict == FOREIGN else "inactive_commands"
         self.refused.setdefault(sender, deque(maxlen=self._keep)).append(
             (k, u, counter, time.monotonic()))

@@ -52,6 +52,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.node_params import (
+    ARBITRATION_GRACE_S,
     FINITE,
     NONNEGATIVE,
     POSITIVE,
@@ -316,6 +317,8 @@ class PlantNode(RigNode):
         self._lockstep_timer: Any = None
         self.command_publishers = 0
         self.rogue_publishers: tuple[str, ...] = ()
+        self._rogue_since: dict[str, float] = {}  # rogue -> when first seen (monotonic)
+        self._rogues_logged: set[str] = set()
         ideal = bool(values["ideal_state_sensor"])
         self._velocity = ideal
         t = self.timing
@@ -397,8 +400,9 @@ class PlantNode(RigNode):
 
     def check_command_publishers(self) -> int:
         """Count the publishers of the command topic (the arbitration timer); one whose node is
-        not an announced controller is reported on /diagnostics (WARN) and logged once each
-        time the set changes. Its commands never reach the valve (hydro_msgs_py.arbitration)."""
+        not an announced controller is reported on /diagnostics (WARN), and logged once it has
+        been one for ARBITRATION_GRACE_S (a controller's publisher is seen a moment before its
+        announcement at start). Its commands never reach the valve (hydro_msgs_py.arbitration)."""
         present = [f"{ns.rstrip('/')}/{n}" for n, ns in self.get_node_names_and_namespaces()]
         for name in self.arbitration.arbiter.forget_absent(present):
             self.get_logger().warning(f"controller {name} left the ROS graph without a word "
@@ -407,11 +411,17 @@ class PlantNode(RigNode):
         names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos
                  if "_NODE_NAME_UNKNOWN_" not in i.node_name]  # not discovered in full yet
         rogues = self.arbitration.arbiter.rogues(names)
+        now = time.monotonic()
+        self._rogue_since = {r: self._rogue_since.get(r, now) for r in rogues}
+        self._rogues_logged &= set(rogues)
+        overdue = [r for r in rogues if r not in self._rogues_logged
+                   and now - self._rogue_since[r] >= ARBITRATION_GRACE_S]
+        if overdue:
+            self._rogues_logged.update(overdue)
+            self.get_logger().warning(
+                f"publishers on {topics.COMMAND} that are not announced controllers: "
+                f"{', '.join(overdue)}; their commands are refused")
         if len(infos) != self.command_publishers or rogues != self.rogue_publishers:
-            if rogues and rogues != self.rogue_publishers:
-                self.get_logger().warning(
-                    f"publishers on {topics.COMMAND} that are not announced controllers: "
-                    f"{', '.join(rogues)}; their commands are refused")
             self.command_publishers, self.rogue_publishers = len(infos), rogues
             self._update_level()
         return len(infos)

@@ -1,0 +1,120 @@
+"""No false alarm at start: a controller's commands (and its publisher) seen before its
+announcement, within ARBITRATION_GRACE_S, log nothing; a sender still unannounced after the
+grace is logged once. The log is the node's real rclpy output (stderr, captured by capfd);
+the monotonic clock the grace reads is stepped by hand, so no test waits for it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from hydro_msgs_py import node_params, topics
+from hydro_msgs_py.node_params import (
+    ARBITRATION_GRACE_S,
+    Arbitration,
+    Counters,
+    state_announcement,
+)
+from hydro_msgs_py.qos import qos_for
+from hydro_plant import node as plant_node
+
+from support.ros import wait_for
+
+ROOT = Path(__file__).resolve().parents[2]
+CONTROLLER = "/hydro_controller"
+
+
+class Clock:
+    """A monotonic clock stepped by hand, standing in for the modules' ``time``."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+
+@pytest.fixture
+def clock(monkeypatch: pytest.MonkeyPatch) -> Clock:
+    c = Clock()
+    stand_in = SimpleNamespace(monotonic=c.monotonic)
+    monkeypatch.setattr(node_params, "time", stand_in)
+    monkeypatch.setattr(plant_node, "time", stand_in)
+    return c
+
+
+def _arbitration(make_node: Callable[..., Node]) -> tuple[Node, Arbitration, list[int]]:
+    node = make_node("hydro_plant_probe")
+    admitted: list[int] = []
+    arbitration = Arbitration(node, Counters(node, Arbitration.COUNTERS),
+                              lambda k, u, t: admitted.append(k))
+    return node, arbitration, admitted
+
+
+def test_commands_ahead_of_the_announcement_log_nothing(
+    make_node: Callable[..., Node], clock: Clock, capfd: pytest.CaptureFixture[str]
+) -> None:
+    _, arbitration, admitted = _arbitration(make_node)
+    assert not arbitration.admit(CONTROLLER, 0, 0.001)  # before its 'active'
+    clock.now += ARBITRATION_GRACE_S / 2
+    arbitration._warn_foreign()  # the grace timer fires meanwhile
+    controller = make_node("hydro_controller")
+    arbitration.on_state(state_announcement(controller, "active", -1))
+    assert admitted == [0]  # readmitted: it was a normal start
+    clock.now += 10 * ARBITRATION_GRACE_S
+    arbitration._warn_foreign()
+    assert "refusing" not in capfd.readouterr().err
+
+
+def test_a_sender_unannounced_past_the_grace_is_logged_once(
+    make_node: Callable[..., Node], clock: Clock, capfd: pytest.CaptureFixture[str]
+) -> None:
+    _, arbitration, _ = _arbitration(make_node)
+    assert not arbitration.admit("/rogue", 0, 0.001)
+    clock.now += ARBITRATION_GRACE_S / 2
+    arbitration._warn_foreign()
+    assert "refusing" not in capfd.readouterr().err
+    clock.now += ARBITRATION_GRACE_S
+    arbitration._warn_foreign()
+    arbitration._warn_foreign()
+    err = capfd.readouterr().err
+    assert err.count("refusing the commands of '/rogue': not an announced controller") == 1
+
+
+def test_the_plant_logs_a_command_publisher_only_after_the_grace(
+    ros_context: Any, ros_executor: Any, make_node: Callable[..., Node], clock: Clock,
+    capfd: pytest.CaptureFixture[str],
+) -> None:
+    """A controller's publisher is seen a moment before its announcement: the plant counts it
+    as a rogue publisher (for /diagnostics) but logs it only if it stays one past the grace."""
+    plant = plant_node.PlantNode(
+        context=ros_context,
+        cli_args=["--ros-args", "--params-file", str(ROOT / "config" / "fig2.yaml")],
+        parameter_overrides=[Parameter("expected_subscribers.position", value=1)])
+    try:
+        other = make_node("hydro_controller")
+        other.create_publisher(plant_node.JointState, topics.COMMAND,
+                               qos_for(topics.COMMAND, "lockstep"))
+        ros_executor.add_node(plant)
+        seen = wait_for(lambda: plant.check_command_publishers() == 1
+                        and plant.rogue_publishers == (CONTROLLER,), ros_executor, timeout=30)
+        assert seen, plant.rogue_publishers
+        assert plant.rogue_publishers == (CONTROLLER,)
+        clock.now += ARBITRATION_GRACE_S / 2
+        plant.check_command_publishers()
+        assert "not announced controllers" not in capfd.readouterr().err
+        clock.now += ARBITRATION_GRACE_S
+        plant.check_command_publishers()
+        plant.check_command_publishers()
+        err = capfd.readouterr().err
+        assert err.count(f"that are not announced controllers: {CONTROLLER}") == 1
+    finally:
+        ros_executor.remove_node(plant)
+        plant.destroy_node()
