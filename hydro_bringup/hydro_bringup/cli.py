@@ -30,7 +30,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -79,33 +79,6 @@ def usage_error(message: str) -> int:
 
 
 # --- progress and summary ------------------------------------------------------------------
-
-
-class ProgressBar:
-    """``[#####.....] t = 0.0100/0.0200 s  RTF 0.024  1209 loops/s`` on one line of stderr."""
-
-    WIDTH = 24
-
-    def __init__(self, te: float, stream: TextIO | None = None) -> None:
-        self.te = te
-        self.stream = stream if stream is not None else sys.stderr
-        self._shown = False
-
-    def __call__(self, sample: int, samples: int, wall_s: float) -> None:
-        done = min(1.0, sample / samples) if samples else 1.0
-        fill = int(round(done * self.WIDTH))
-        rate = sample / wall_s if wall_s > 0 else 0.0
-        self.stream.write(
-            f"\r[{'#' * fill}{'.' * (self.WIDTH - fill)}] t = {sample * self.te:.4f}/"
-            f"{samples * self.te:.4f} s  RTF {rate * self.te:.3g}  {rate:.0f} loops/s  ")
-        self.stream.flush()
-        self._shown = True
-
-    def end(self) -> None:
-        if self._shown:
-            self.stream.write("\n")
-            self.stream.flush()
-            self._shown = False
 
 
 def _ms(value: float) -> str:
@@ -246,6 +219,7 @@ def default_bag(config: Path) -> Path:
 @subcommand("run", "run a scenario as a ROS 2 graph and record it to a bag", _run_arguments)
 def run(args: argparse.Namespace) -> int:
     from hydro_bringup.graph import GraphRunner
+    from hydro_bringup.progress import ProgressBar
     from hydro_bringup.scenarios import ScenarioNotFound, resolve_scenario
     from hydro_msgs_py import topics
     from hydro_msgs_py.bag import BagError

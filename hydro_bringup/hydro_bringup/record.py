@@ -41,7 +41,6 @@ from rclpy.task import Future
 from hydro_bringup.cli import (
     EXIT_FAILED,
     EXIT_OK,
-    ProgressBar,
     _raise_interrupt,
     default_bag,
     format_summary,
@@ -50,6 +49,7 @@ from hydro_bringup.cli import (
 )
 from hydro_bringup.engine import PLANT, Scenario
 from hydro_bringup.graph import NODE_MODULES, GraphRunner, _plain, topology
+from hydro_bringup.progress import ProgressBar
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError
 from hydro_msgs_py.qos import LOCKSTEP

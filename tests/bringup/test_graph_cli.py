@@ -7,11 +7,14 @@ the bag is closed and kept, nothing is orphaned.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import re
 import signal
+import struct
 import subprocess
 import sys
+import termios
 import time
 from pathlib import Path
 
@@ -34,7 +37,7 @@ def test_hydro_run_records_a_bag_and_prints_a_summary(tmp_path: Path) -> None:
                                  "--duration", "0.004"),
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
-    assert "loops/s" in done.stderr and "[####" in done.stderr  # the progress bar
+    assert "\r" not in done.stderr  # stderr is a pipe here: no progress bar (test_progress)
     assert "[INFO]" not in done.stderr  # node info is off the terminal (--verbose has it)
     summary = done.stdout
     for line in ("samples       200 / 200", "final error", "settling 2 %", "current       peak",
@@ -77,7 +80,7 @@ def test_a_bad_p_option_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[st
 
 def _progress(stderr: str) -> float:
     """The simulated time the last progress bar shows, 0 before the first."""
-    times = re.findall(r"t = ([0-9.]+)/", stderr)
+    times = re.findall(r"t=([0-9.]+)/", stderr)
     return float(times[-1]) if times else 0.0
 
 
@@ -102,23 +105,33 @@ def test_a_signal_stops_the_run_with_the_bag_closed_and_kept(
 ) -> None:
     out = tmp_path / "run"
     args = ["run", str(CONFIG / "fig7.yaml"), "--out", str(out), "--duration", "0.5"]
+    # stderr a terminal, where the progress bar shows (a 120-column pseudo-terminal)
+    terminal, stderr = os.openpty()
+    fcntl.ioctl(stderr, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 120, 0, 0))
     child = subprocess.Popen(_hydro(*args, *(["--processes"] if processes else [])),
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             stdout=subprocess.PIPE, stderr=stderr, text=True,
                              start_new_session=True)
+    os.close(stderr)
     try:
-        assert child.stderr is not None
         seen = ""
         deadline = time.monotonic() + 30
         while _progress(seen) < 0.002 and time.monotonic() < deadline:  # 100 samples done
-            seen += os.read(child.stderr.fileno(), 4096).decode(errors="replace")
+            seen += os.read(terminal, 4096).decode(errors="replace")
         assert _progress(seen) >= 0.002
         grandchildren = _children(child.pid)
         child.send_signal(sig)
+        while True:  # drain the terminal to the end, so that the child never blocks on it
+            try:
+                if not os.read(terminal, 4096):
+                    break
+            except OSError:  # EIO: the child closed it
+                break
         stdout, _ = child.communicate(timeout=30)
     finally:
         if child.poll() is None:
             child.kill()
             child.wait()
+        os.close(terminal)
     assert child.returncode == 0
     assert "INTERRUPTED at sample" in stdout
     recorded = sum(1 for m in bag.read_messages(out, [topics.COMMAND]))
