@@ -10,7 +10,8 @@ what the paper's figure shows:
   the reference x3ref, with a zoom of the steady state (the paper zooms in Figure 4), the load
   pressure difference x1 and the valve current u;
 - Figures 6 and 7 (observer and system, state feedback and estimated-state feedback): x3 and
-  z3, x2 and z~2, x1 and z~1.
+  z3, x2 and z~2, x1 and z~1, each with its estimation error over the last 10 % zoomed, and
+  the valve current u with its tail zoomed (a band in the steady state reads as a band).
 
 Without ROS, ``--from-engine`` runs the direct engine (hydro_bringup.engine), which gives the
 same samples as the graph; ``--duration`` shortens the runs (the files say 0.5 s).
@@ -52,14 +53,30 @@ def figure(number: int, run: RunData, path: Path) -> Path:
     """Draw Figure ``number`` of the paper from ``run`` and write it to ``path``."""
     if number not in CAPTIONS:
         raise ValueError(f"the paper has Figures {FIGURES[0]}-{FIGURES[-1]}; got {number}")
-    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
-    if number in OBSERVER_FIGURES:
+    observer = number in OBSERVER_FIGURES
+    fig, axes = plt.subplots(4 if observer else 3, 1, figsize=(8, 12 if observer else 9),
+                             sharex=True)
+    if observer:
         plots.position_axes(axes[0], [run], zoom=False, estimate=True)
         axes[0].set_title("x3 and z3")
         plots.velocity_axes(axes[1], [run])
         axes[1].set_title("x2 and z~2")
         plots.pressure_axes(axes[2], [run])
         axes[2].set_title("x1 and z~1")
+        axes[2].legend(loc="upper left", fontsize=8)  # the zoom takes the lower right
+        errors = plots.estimation_errors(run)
+        if errors is not None:
+            um = [((run.position - run.x3_ref) * 1e6, "C0"), (errors[:, 2] * 1e6, "C3")]
+            for ax, series, label, span in (
+                (axes[0], um, "x3 - x3ref (blue), z3 - x3 (red) [um]", 1.0),
+                (axes[1], [(errors[:, 1], "C3")], "z~2 - x2 [m/s]", 1e-3),
+                (axes[2], [(errors[:, 0] * 1e-5, "C3")], "z~1 - x1 [bar]", 0.1),
+            ):
+                inset = plots.series_inset(ax, run.t, series, span)
+                if inset is not None:
+                    inset.set_title(f"{label}, last 10 % (zoom)", fontsize=7)
+        plots.current_axes(axes[3], [run], zoom=True)
+        axes[3].set_title("valve current u")
     else:
         plots.position_axes(axes[0], [run], zoom=True, estimate=False)
         axes[0].set_title("rod position x3")

@@ -92,6 +92,24 @@ def saturated_samples(u: Array, u_max: float) -> int:
     return int(np.count_nonzero(np.clip(u, -u_max, u_max) != u))
 
 
+def tail_variation(signal: Array, tail: float = 0.1) -> dict[str, float]:
+    """How still a signal is over the tail: its mean and peak to peak, and the peak to peak and
+    RMS of its sample-to-sample change s_k - s_{k-1} (a band that switches every sample has a
+    step peak to peak of twice its width; a smooth signal's is ~0). Missing samples (NaN) are
+    left out; NaN where nothing is left."""
+    s = np.asarray(signal, dtype=np.float64)
+    s_tail = s[-tail_length(s.size, tail):]
+    steps = np.diff(s_tail)
+    kept, moved = s_tail[np.isfinite(s_tail)], steps[np.isfinite(steps)]
+    nan = math.nan
+    return {
+        "mean": float(np.mean(kept)) if kept.size else nan,
+        "peak_to_peak": float(np.ptp(kept)) if kept.size else nan,
+        "step_peak_to_peak": float(np.ptp(moved)) if moved.size else nan,
+        "step_rms": float(np.sqrt(np.mean(moved**2))) if moved.size else nan,
+    }
+
+
 PA_PER_BAR = 1.0e5
 
 

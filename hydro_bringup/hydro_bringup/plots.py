@@ -81,6 +81,41 @@ def zoom_inset(ax: Axes, runs: Sequence[RunData], fraction: float = ZOOM_FRACTIO
     return inset
 
 
+TAIL_FRACTION = 0.1
+"""The steady-state plots show the report's tail window, the last 10 % of the run."""
+
+
+def series_inset(
+    ax: Axes, t: Array, series: Sequence[tuple[Array, str]], min_span: float,
+    fraction: float = TAIL_FRACTION, bounds: tuple[float, float, float, float] = (
+        0.5, 0.12, 0.47, 0.42),
+) -> Axes | None:
+    """An inset of (values, colour) series over the last ``fraction`` of t, its y range fitted
+    to them (at least ``min_span``), so that a band or a drift in the steady state shows;
+    ``bounds``: where in ``ax`` (axes fractions x, y, width, height)."""
+    if t.size < 10:
+        return None
+    start = int((1.0 - fraction) * t.size)
+    inset = ax.inset_axes(bounds)
+    low, high = math.inf, -math.inf
+    for values, colour in series:
+        window = values[start:]
+        inset.plot(t[start:], window, color=colour, lw=0.7)
+        finite = window[np.isfinite(window)]
+        if finite.size:
+            low, high = min(low, float(finite.min())), max(high, float(finite.max()))
+    if not math.isfinite(low):
+        inset.remove()
+        return None
+    middle, half = 0.5 * (low + high), max(0.6 * (high - low), 0.5 * min_span)
+    inset.set_xlim(float(t[start]), float(t[-1]))
+    inset.set_ylim(middle - half, middle + half)
+    inset.ticklabel_format(useOffset=False)
+    inset.tick_params(labelsize=7)
+    inset.set_title(f"last {fraction * 100:g} % (zoom)", fontsize=7)
+    return inset
+
+
 def position_axes(
     ax: Axes, runs: Sequence[RunData], zoom: bool = True, estimate: bool = True
 ) -> None:
@@ -112,7 +147,8 @@ def position_plot(runs: Sequence[RunData], path: Path, zoom: bool = True) -> Pat
     return _save(fig, path)
 
 
-def current_axes(ax: Axes, runs: Sequence[RunData]) -> bool:
+def current_axes(ax: Axes, runs: Sequence[RunData], zoom: bool = False) -> bool:
+    """u commanded (applied, redrive) in mA; ``zoom``: an inset of the tail (one run)."""
     several = len(runs) > 1
     drawn = False
     for i, run in enumerate(runs):
@@ -149,16 +185,19 @@ def current_axes(ax: Axes, runs: Sequence[RunData]) -> bool:
     ax.set_xlabel("t [s]")
     ax.grid(True, alpha=0.3)
     if drawn:
-        ax.legend(loc="best", fontsize=8)
+        ax.legend(loc="upper left", fontsize=8)
+        u = runs[0].u
+        if zoom and not several and u is not None:
+            series_inset(ax, runs[0].t, [(u * MA, _colour(0))], min_span=0.01)
     return drawn
 
 
 def current_plot(runs: Sequence[RunData], path: Path) -> Path | None:
-    """Commanded (and, with a saturation, applied) valve current."""
+    """Commanded (and, with a saturation, applied) valve current, the tail zoomed."""
     if all(r.u is None for r in runs):
         return None
     fig, ax = plt.subplots(figsize=(8, 4))
-    current_axes(ax, runs)
+    current_axes(ax, runs, zoom=True)
     ax.set_title("Servo-valve current")
     return _save(fig, path)
 
@@ -266,12 +305,47 @@ def error_plot(runs: Sequence[RunData], path: Path) -> Path | None:
     return _save(fig, path)
 
 
+def steady_plot(runs: Sequence[RunData], path: Path,
+                fraction: float = TAIL_FRACTION) -> Path | None:
+    """The tail window alone, each panel on its own scale: x3 - x3ref [um], u [mA] and, with
+    an estimate and the truth, z~2 - x2 [m/s] and z~1 - x1 [bar]. A constant reads as a line,
+    a band as a band."""
+    longest = max(runs, key=lambda r: r.samples)
+    if longest.samples < 10:
+        return None
+    panels: list[tuple[str, list[tuple[RunData, Array]]]] = [
+        ("x3 - x3ref [um]", [(r, (r.position - r.x3_ref) * 1e6) for r in runs])]
+    if any(r.u is not None for r in runs):
+        panels.append(("u commanded [mA]", [(r, r.u * MA) for r in runs if r.u is not None]))
+    errors = [(r, e) for r in runs if (e := estimation_errors(r)) is not None]
+    if errors:
+        panels.append(("z~2 - x2 [m/s]", [(r, e[:, 1]) for r, e in errors]))
+        panels.append(("z~1 - x1 [bar]", [(r, e[:, 0] / PA_PER_BAR) for r, e in errors]))
+    several = len(runs) > 1
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.1 * len(panels) + 0.6), sharex=True)
+    for ax, (label, lines) in zip(np.atleast_1d(axes), panels, strict=True):
+        for run, values in lines:
+            start = int((1.0 - fraction) * run.samples)
+            ax.plot(run.t[start:], values[start:], color=_colour(runs.index(run)), lw=0.7,
+                    label=run.name if several else None)
+        ax.ticklabel_format(useOffset=False)
+        ax.set_ylabel(label, fontsize=8)
+        ax.grid(True, alpha=0.3)
+    first = np.atleast_1d(axes)
+    if several:
+        first[0].legend(fontsize=8)
+    first[-1].set_xlabel("t [s]")
+    first[0].set_title(f"Steady state: the last {fraction * 100:g} % of the run, sample by sample")
+    return _save(fig, path)
+
+
 PLOTS = {
     "position": position_plot,
     "current": current_plot,
     "pressure": pressure_plot,
     "velocity": velocity_plot,
     "errors": error_plot,
+    "steady": steady_plot,
 }
 """Plot name -> function, in the order a report shows them."""
 

@@ -10,7 +10,9 @@ parameter file, so a report also serves without a recording.
 The metrics are those of hydro_bringup.metrics (definitions in docs/analysis.md), computed
 from the truth topic: steady-state error, 2 % / 5 % settling time, overshoot, RMS and peak
 current, chattering index, time in saturation (needs u_max from the bag's configuration),
-observer errors against the truth, and the guard counts the bag records.
+observer errors against the truth, the guard counts the bag records, and over the tail the mean,
+peak to peak and sample-to-sample change (peak to peak, RMS) of the current, the position and
+each estimate (``tail_variation``).
 
 Exit status 0; 2 with one line on stderr for a missing or unreadable bag or bad arguments.
 """
@@ -31,9 +33,11 @@ import numpy as np
 from hydro_bringup import plots
 from hydro_bringup.bagdata import DataError, RunData, load_bag, run_engine
 from hydro_bringup.metrics import (
+    PA_PER_BAR,
     current_metrics,
     observer_metrics,
     run_metrics,
+    tail_variation,
 )
 
 DEFAULT_TAIL = 0.1
@@ -58,6 +62,15 @@ OBSERVER_ROWS: tuple[tuple[str, str, str, float, str], ...] = (
     ("position_error_max_abs_run", "max abs(z3 - x3), run", "mm", 1e3, ".3g"),
     ("velocity_error_mean", "mean z~2 - x2, tail", "m/s", 1.0, ".4g"),
     ("pressure_error_mean_bar", "mean z~1 - x1, tail", "bar", 1.0, ".4g"),
+)
+
+# (key in metrics.json "tail_variation", label, unit, scale to the shown unit)
+TAIL_SIGNALS: tuple[tuple[str, str, str, float], ...] = (
+    ("u", "u commanded", "mA", 1e3),
+    ("x3", "x3 - x3ref", "um", 1e6),
+    ("z3", "z3 (estimate)", "mm", 1e3),
+    ("z~2", "z~2 (estimate)", "m/s", 1.0),
+    ("z~1", "z~1 (estimate)", "bar", 1.0 / PA_PER_BAR),
 )
 
 
@@ -109,12 +122,36 @@ def run_summary(run: RunData, tail: float = DEFAULT_TAIL) -> dict[str, Any]:
     }
     if run.z_hat is not None and run.has_truth:
         summary["observer"] = observer_metrics(run.x, run.z_hat, tail).as_dict()
+    summary["tail_variation"] = tail_signals(run, tail)
     if run.u_redrive is not None:
         redrive = current_metrics(run.u_redrive, tail)
         if run.u is not None:
             redrive["max_abs_difference_to_recorded"] = float(np.max(np.abs(run.u_redrive - run.u)))
         summary["redrive"] = redrive
     return dict(_finite_or_none(summary))
+
+
+def tail_signals(run: RunData, tail: float = DEFAULT_TAIL) -> dict[str, dict[str, float]]:
+    """tail_variation of the commanded current, of x3 - x3ref and of each estimate [SI units]:
+    the report never hides chattering behind a mean."""
+    signals: dict[str, Any] = {"x3": run.position - run.x3_ref}
+    if run.u is not None:
+        signals["u"] = run.u
+    if run.z_hat is not None:
+        signals.update({"z3": run.z_hat[:, 2], "z~2": run.z_hat[:, 1], "z~1": run.z_hat[:, 0]})
+    return {key: tail_variation(signals[key], tail) for key, *_ in TAIL_SIGNALS if key in signals}
+
+
+def _tail_table(variation: dict[str, dict[str, float | None]]) -> list[str]:
+    lines = ["| signal | unit | mean | peak to peak | step peak to peak | step RMS |",
+             "|---|---|---:|---:|---:|---:|"]
+    for key, label, unit, scale in TAIL_SIGNALS:
+        if key in variation:
+            v = variation[key]
+            cells = [_fmt(v[k], scale, ".4g")
+                     for k in ("mean", "peak_to_peak", "step_peak_to_peak", "step_rms")]
+            lines.append(f"| {label} | {unit} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def _fmt(value: Any, scale: float, spec: str) -> str:
@@ -180,6 +217,14 @@ def _run_markdown(summary: dict[str, Any], images: dict[str, Path], out: Path) -
             *_table(OBSERVER_ROWS, [summary["observer"]], ["value"]),
             "",
         ]
+    lines += [
+        "## Steady state, sample to sample (tail)",
+        "",
+        "A mean can hide a band: the step columns are over s_k - s_(k-1) in the tail window.",
+        "",
+        *_tail_table(summary["tail_variation"]),
+        "",
+    ]
     if summary["redrive"] is not None:
         r = summary["redrive"]
         lines += [

@@ -18,7 +18,7 @@ import pytest
 
 from hydro_bringup import bagdata, report
 from hydro_bringup.engine import Scenario, Trajectory, simulate
-from hydro_bringup.metrics import observer_metrics, run_metrics
+from hydro_bringup.metrics import observer_metrics, run_metrics, tail_variation
 from hydro_msgs_py import bag, convert, topics
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -86,6 +86,9 @@ def test_metrics_equal_those_of_the_engine_trajectory(
         "observer_guards": int(tr.observer_guards),
         "controller_guards": int(tr.controller_guards),
     }
+    # the tail's stillness, from the same samples (report.tail_signals)
+    for key, series in (("u", tr.u), ("z~1", tr.z_hat[:, 0]), ("z~2", tr.z_hat[:, 1])):
+        assert got["tail_variation"][key] == pytest.approx(tail_variation(series), abs=1e-300)
     assert got["samples"] == sc.samples
     assert got["Te"] == sc.te
     assert got["variant"] == sc.params["hydro_controller"]["variant"]
@@ -112,12 +115,13 @@ def test_report_writes_markdown_json_and_plots(
     assert rc == 0, err
     assert str(tmp_path / "report.md") in out
     text = (tmp_path / "report.md").read_text()
-    for name in ("position", "current", "pressure", "velocity", "errors"):
+    for name in ("position", "current", "pressure", "velocity", "errors", "steady"):
         png = tmp_path / f"{name}.png"
         assert png.read_bytes()[:8] == PNG_MAGIC, name
         assert png.stat().st_size > 5000, name
         assert f"]({name}.png)" in text
     assert "steady-state error" in text and "chattering index" in text
+    assert "| u commanded | mA |" in text and "step peak to peak" in text
     assert "nested_smc_tanh" in text and "valve saturation 10 mA" in text
     json.loads((tmp_path / "metrics.json").read_text())  # strict JSON: no NaN
 
@@ -320,3 +324,18 @@ def test_a_graph_recording_is_read_with_its_configuration_and_counters() -> None
         assert run.guards[f"{node}_guards"] == 0
     assert run.config.scenario().samples == 200  # the stored duration, 0.004 s
     assert run.has_truth and run.z_hat is not None and run.u is not None
+
+
+def test_tail_variation_shows_a_band() -> None:
+    """A current that switches between 0 and 2 mA every sample has a mean of 1 mA but a step
+    peak to peak of 4 mA and a step RMS of 2 mA; a constant one has 0 for all three."""
+    band = np.tile([0.0, 2e-3], 500)
+    v = tail_variation(band, tail=1.0)
+    assert v["mean"] == pytest.approx(1e-3)
+    assert v["peak_to_peak"] == pytest.approx(2e-3)
+    assert v["step_peak_to_peak"] == pytest.approx(4e-3)
+    assert v["step_rms"] == pytest.approx(2e-3)
+    still = tail_variation(np.full(1000, -0.5e-3))
+    assert (still["peak_to_peak"], still["step_peak_to_peak"], still["step_rms"]) == (0, 0, 0)
+    gap = tail_variation(np.array([1.0, np.nan, 1.0, 1.0]), tail=1.0)
+    assert gap["mean"] == 1.0 and gap["step_rms"] == 0.0
