@@ -50,6 +50,7 @@ from rclpy.task import Future
 
 from hydro_msgs_py import topics
 from hydro_msgs_py.arbitration import (
+    ACTIVE,
     ADMITTED,
     FOREIGN,
     LAST_ANSWERED_KEY,
@@ -58,6 +59,7 @@ from hydro_msgs_py.arbitration import (
     announcement_values,
 )
 from hydro_msgs_py.convert import COMMAND_NAMES, MessageError, sample_index
+from hydro_msgs_py.lifecycle_check import LifecycleCheck
 
 T = TypeVar("T")
 
@@ -422,7 +424,8 @@ class Arbitration:
     a whole run's worth.
     """
 
-    COUNTERS: Final = ("foreign_commands", "inactive_commands", "readmitted_commands")
+    COUNTERS: Final = ("foreign_commands", "inactive_commands", "readmitted_commands",
+                       "unconfirmed_announcements")
 
     def __init__(self, node: Node, counters: Counters,
                  on_admitted: Callable[[int, float, float], None],
@@ -435,7 +438,10 @@ class Arbitration:
         self._counters = counters
         self._on_admitted = on_admitted
         self._on_change = on_change
-        self.arbiter = CommandArbiter()
+        self.arbiter = CommandArbiter()  # the confirmed states only (lifecycle_check)
+        self.claims: dict[str, Announcement] = {}  # each controller's last announcement
+        self.check = LifecycleCheck(node, self._checked)
+        self.conflict: tuple[str, ...] = ()  # two or more confirmed active at once: a fault
         # sender -> its newest refused (k, u, counter, monotonic arrival time)
         self.refused: dict[str, deque[tuple[int, float, str, float]]] = {}
         self._warned: set[str] = set()
@@ -463,13 +469,63 @@ class Arbitration:
                     f"{topics.CONTROLLER_STATE} (a rogue publisher?); counted as "
                     "'foreign_commands'")
 
+    def unconfirmed(self) -> tuple[str, ...]:
+        """Announced controllers whose announcement the ROS graph does not confirm (yet): no
+        lifecycle node of that name, or one in another state than it claims."""
+        return tuple(sorted(n for n, c in self.claims.items()
+                            if n not in self.arbiter.controllers
+                            or self.arbiter.controllers[n].state != c.state))
+
     def on_state(self, msg: DiagnosticStatus) -> None:
-        """One controller's announcement."""
+        """One controller's announcement: a claim, checked against its lifecycle state."""
         values = status_values(msg)
-        if self.arbiter.announce(Announcement(msg.name, msg.message, announcement_values(values))):
+        claim = Announcement(str(msg.name), str(msg.message), announcement_values(values))
+        self.claims[claim.node] = claim
+        known = self.arbiter.controllers.get(claim.node)
+        if known is None or known.state != claim.state:
+            self.check.request(claim.node)
+
+    def _checked(self, node: str, state: str) -> None:
+        """The lifecycle state of ``node``, from its get_state service."""
+        claim = self.claims.get(node)
+        known = self.arbiter.controllers.get(node)
+        if claim is not None and claim.state != state:
+            self._counters.add("unconfirmed_announcements", warn=f"{node} was announced "
+                               f"'{claim.state}' on {topics.CONTROLLER_STATE}, but its "
+                               f"lifecycle state is '{state}': a forged announcement? The "
+                               "lifecycle state counts")
+        if known is not None and known.state == state:
+            self._update_conflict()
+            return
+        last = claim.last_answered if claim is not None and claim.state == state else -1
+        self._confirmed(Announcement(node, state, last))
+
+    def _update_conflict(self) -> None:
+        active = self.arbiter.active()
+        settled = not any(self.check.checking(n) for n in active)
+        conflict = active if len(active) > 1 and settled else ()
+        if conflict == self.conflict or (len(active) > 1 and not settled):
+            return
+        self.conflict = conflict
+        if conflict:
+            self._node.get_logger().error(
+                f"two controllers are active at once: {', '.join(conflict)}; neither is "
+                "followed (the plant applies its fail-safe current)")
+        if self._on_change is not None:
+            self._on_change()
+
+    def _confirmed(self, announcement: Announcement) -> None:
+        """A confirmed lifecycle state: admission from now on, and the refused re-examined."""
+        if self.arbiter.announce(announcement):
             active = self.arbiter.active()
             self._node.get_logger().info(
-                f"{msg.name} is {msg.message}; active controllers: {', '.join(active) or 'none'}")
+                f"{announcement.node} is {announcement.state} (its lifecycle state); active "
+                f"controllers: {', '.join(active) or 'none'}")
+            if announcement.state == ACTIVE:  # the others' states may be old: ask again (a
+                for other in active:  # killed one never answers, and is no conflict)
+                    if other != announcement.node:
+                        self.check.request(other)
+        self._update_conflict()
         for sender, kept in list(self.refused.items()):
             admitted = [c for c in kept if self.arbiter.admit(sender, c[0]) == ADMITTED]
             if not admitted:

@@ -308,7 +308,7 @@ class PlantNode(RigNode):
             "guards", "saturated", "stale_commands", "rejected_commands", "bad_messages",
             "late_commands", "missing_commands", "overruns", "dropped_samples",
             "watchdog_trips", "watchdog_recoveries", "lockstep_timeouts", "over_rated_commands",
-            *Arbitration.COUNTERS,
+            "conflicts", "conflict_samples", *Arbitration.COUNTERS,
         ))
         self.watchdog_tripped = False
         self.watchdog_trip_samples: list[int] = []  # the samples of the trips (the last 20)
@@ -319,6 +319,11 @@ class PlantNode(RigNode):
         self.rogue_publishers: tuple[str, ...] = ()
         self._rogue_since: dict[str, float] = {}  # rogue -> when first seen (monotonic)
         self._rogues_logged: set[str] = set()
+        self.intruders: tuple[tuple[str, str], ...] = ()  # (topic, node) not the rig's own
+        self._intruder_since: dict[tuple[str, str], float] = {}
+        self._intruders_logged: set[tuple[str, str]] = set()
+        self.conflict_seen: tuple[str, ...] = ()  # controllers that were active together
+        self.conflict_at = -1  # the first sample integrated under the fail-safe for it
         ideal = bool(values["ideal_state_sensor"])
         self._velocity = ideal
         t = self.timing
@@ -371,6 +376,10 @@ class PlantNode(RigNode):
                 "coil_open": bool(self.faults.actuator_active
                                   and self.k * self.te >= self.faults.coil_open_at),
                 "active_controllers": " ".join(self.arbitration.arbiter.active()) or "none",
+                "unconfirmed_controllers": " ".join(self.arbitration.unconfirmed()) or "none",
+                "intruders": " ".join(f"{t}:{n}" for t, n in self.intruders) or "none",
+                "conflict": " ".join(self.conflict_seen) or "none",
+                "conflict_at": self.conflict_at,
                 **self.counters.counts}
 
     # --- safety ----------------------------------------------------------------------------
@@ -379,6 +388,11 @@ class PlantNode(RigNode):
         """What makes the plant's status WARN: the watchdog tripped, a publisher of the command
         topic that is no announced controller, commands refused from unannounced senders."""
         reasons = []
+        if self.conflict_seen:
+            reasons.append("two controllers were active at once: "
+                           + ", ".join(self.conflict_seen) + "; neither was followed "
+                           "(fail-safe current" + (", now" if self.arbitration.conflict else "")
+                           + ")")
         if self.watchdog_tripped:
             reasons.append("command watchdog tripped: applying the fail-safe current")
         if self.rogue_publishers:
@@ -387,16 +401,32 @@ class PlantNode(RigNode):
         foreign = self.arbitration.foreign_senders()
         if foreign:
             reasons.append("refused commands from " + ", ".join(map(repr, foreign)))
+        unconfirmed = self.arbitration.unconfirmed()
+        if unconfirmed:
+            reasons.append("announcements the lifecycle states do not confirm: "
+                           + ", ".join(unconfirmed))
+        for topic, name in self.intruders:
+            reasons.append(f"{name} publishes on {topic}")
         return reasons
 
     def _update_level(self) -> None:
-        """WARN with the reasons (_warnings) as the message, else OK; an ERROR (divergence) or
-        a finished run stays."""
-        if self.diagnostics.level == DiagnosticStatus.ERROR or self.finished.done():
+        """WARN with the reasons (_warnings) as the message, else OK; ERROR once two
+        controllers were active at once; an ERROR (divergence) or a finished run stays."""
+        conflict = self.arbitration.conflict
+        if conflict and not set(conflict) <= set(self.conflict_seen):
+            self.conflict_seen = tuple(sorted({*self.conflict_seen, *conflict}))
+            self.counters.add("conflicts", warn="two controllers active at once: "
+                              f"{', '.join(conflict)}; the plant applies the fail-safe current "
+                              "and follows neither", error=True)
+        if self.finished.done() or (self.diagnostics.level == DiagnosticStatus.ERROR
+                                    and not self.conflict_seen):
             return
         reasons = self._warnings()
-        self.diagnostics.level = DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK
+        self.diagnostics.level = DiagnosticStatus.ERROR if self.conflict_seen else (
+            DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK)
         self.diagnostics.message = "; ".join(reasons) or "running"
+        if conflict:
+            self.diagnostics.publish()
 
     def check_command_publishers(self) -> int:
         """Count the publishers of the command topic (the arbitration timer); one whose node is
@@ -405,6 +435,7 @@ class PlantNode(RigNode):
         announcement at start). Its commands never reach the valve (hydro_msgs_py.arbitration)."""
         present = [f"{ns.rstrip('/')}/{n}" for n, ns in self.get_node_names_and_namespaces()]
         for name in self.arbitration.arbiter.forget_absent(present):
+            self.arbitration.check.forget(name)
             self.get_logger().warning(f"controller {name} left the ROS graph without a word "
                                       "(killed?); it is no longer admitted")
         infos = self.get_publishers_info_by_topic(topics.COMMAND)
@@ -424,7 +455,42 @@ class PlantNode(RigNode):
         if len(infos) != self.command_publishers or rogues != self.rogue_publishers:
             self.command_publishers, self.rogue_publishers = len(infos), rogues
             self._update_level()
+        self._check_intruders()
         return len(infos)
+
+    def _check_intruders(self) -> None:
+        """Other publishers of the plant's own topics, and publishers of the controllers'
+        announcements that are no confirmed controller: named on /diagnostics (WARN)."""
+        me = self.get_fully_qualified_name()
+        confirmed = set(self.arbitration.arbiter.controllers)
+        found: list[tuple[str, str]] = []
+        owned = [p.topic_name for p in (self.pub_position, self.pub_pressure, self.pub_truth,
+                                         self.pub_clock) if p is not None]
+        for topic in [*owned, topics.CONTROLLER_STATE]:
+            allowed = {me} if topic in owned else confirmed
+            for info in self.get_publishers_info_by_topic(topic):
+                name = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                if "_NODE_NAME_UNKNOWN_" not in name and name not in allowed:
+                    found.append((topic, name))
+        intruders = tuple(sorted(set(found)))
+        now = time.monotonic()  # logged once seen for ARBITRATION_GRACE_S: a controller's
+        # announcement is confirmed a moment after its first one (no false alarm at start)
+        self._intruder_since = {f: self._intruder_since.get(f, now) for f in intruders}
+        overdue = [f for f, since in self._intruder_since.items()
+                   if f not in self._intruders_logged and now - since >= ARBITRATION_GRACE_S]
+        for topic, name in overdue:
+            self._intruders_logged.add((topic, name))
+            self.get_logger().warning(f"{name} publishes on {topic}: not the rig's own "
+                                      "publisher (a rogue?)")
+        if intruders != self.intruders:
+            self.intruders = intruders
+            self._update_level()
+
+    def _conflict_sample(self) -> None:
+        """Sample k goes under the fail-safe current: two controllers are active."""
+        self.counters.add("conflict_samples")
+        if self.conflict_at < 0:
+            self.conflict_at = self.k
 
     def _fresh_command(self) -> None:
         """Realtime: a fresh command arrived; it feeds the watchdog and clears a trip."""
@@ -570,7 +636,8 @@ class PlantNode(RigNode):
         self._stop()
         self.check_command_publishers()  # the final report names every rogue publisher
         reasons = self._warnings()
-        self.diagnostics.level = DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK
+        self.diagnostics.level = DiagnosticStatus.ERROR if self.conflict_seen else (
+            DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK)
         self.diagnostics.message = "; ".join([f"finished: {self.samples} samples", *reasons])
         self.diagnostics.publish(final=True)
         self.get_logger().info(
@@ -624,6 +691,10 @@ class PlantNode(RigNode):
                               warn=f"ignoring a command for sample {k} while waiting for "
                               f"sample {self.k}")
             return
+        if self.arbitration.conflict:  # follow neither: the fail-safe current, not held
+            self._conflict_sample()
+            self._advance(self.safety.failsafe_current)
+            return
         self.u_hold = u
         self._advance(u)
 
@@ -649,7 +720,10 @@ class PlantNode(RigNode):
         if self.u_hold_k != self.k and self.fresh:
             self.counters.add("missing_commands", warn=f"no command for sample {self.k} in time; "
                               "holding the latest")
-        u = self.safety.failsafe_current if self._watchdog(now) else self.u_hold
+        conflict = bool(self.arbitration.conflict)
+        if conflict:
+            self._conflict_sample()
+        u = self.safety.failsafe_current if self._watchdog(now) or conflict else self.u_hold
         due = int((now - self._wall_start) / self.te)
         behind = due - (self.k + 1)
         if behind > 0:

@@ -56,7 +56,9 @@ def test_estimates_match_the_core_whatever_the_arrival_order(
                                                                          LOCKSTEP))
         assert wait_for(lambda: pos.get_subscription_count() == 1
                         and cmd.get_subscription_count() == 1
-                        and observer.gate.poll(), ros_executor, 5.0)
+                        and observer.gate.poll()  # and the controller confirmed (lifecycle)
+                        and observer.arbitration.arbiter.active() == ("/hydro_controller",),
+                        ros_executor, 5.0)
         ys = [0.0, 1e-5, float("nan"), 6e-5, 1e-4]  # sample 2: dropped by the sensor
         us = [0.004, 0.006, float("nan"), -0.002, 0.001]
         bad = convert.position_msg(0, TE_NS, 0.0)

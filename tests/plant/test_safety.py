@@ -18,13 +18,18 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from hydro_msgs_py import convert, topics
-from hydro_msgs_py.node_params import DIAGNOSTICS, DIAGNOSTICS_QOS, status_values
+from hydro_msgs_py.node_params import (
+    CONTROLLER_STATE_QOS,
+    DIAGNOSTICS,
+    DIAGNOSTICS_QOS,
+    status_values,
+)
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
 from hydro_msgs_py.scenario import load_params_file, params_for
 from hydro_plant.model import initial_state, plant_from_params
 from hydro_plant.node import PlantNode
 
-from support.ros import announce_controller, wait_for, wait_for_matched
+from support.ros import announce_controller, lifecycle_controller, wait_for, wait_for_matched
 
 ROOT = Path(__file__).resolve().parents[2]
 FIG2 = ROOT / "config" / "fig2.yaml"
@@ -224,8 +229,10 @@ def test_a_publisher_on_the_command_topic_that_is_no_announced_controller_is_rep
     try:
         diagnostics = DiagnosticsProbe(make_node)
         qos = qos_for(topics.COMMAND, LOCKSTEP)
-        controller = make_node("controller")
-        announcement = announce_controller(controller, "/controller")
+        controller = lifecycle_controller(make_node("probe"), "/controller")
+        announcement = controller.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE,
+                                                   CONTROLLER_STATE_QOS)
+        announcement.publish(DiagnosticStatus(name="/controller", message="active"))
         controller.create_publisher(JointState, topics.COMMAND, qos)
         assert wait_for(lambda: plant.command_publishers == 1
                         and plant.arbitration.arbiter.active() == ("/controller",),

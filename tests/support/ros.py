@@ -112,15 +112,45 @@ class SpinAll:
             executor.spin_once(timeout_sec=share)
 
 
+def lifecycle_controller(node: Any, name: str = "/hydro_controller") -> Any:
+    """A real lifecycle node called ``name`` (fully qualified), active, in ``node``'s context
+    and spun by ``node``'s executor: what the plant's lifecycle check confirms an announcement
+    by (hydro_msgs_py.lifecycle_check). Destroyed with ``node``."""
+    from rclpy.lifecycle import LifecycleNode
+
+    from hydro_msgs_py.lifecycle_check import split_name
+
+    namespace, base = split_name(name)
+    controller = LifecycleNode(base, namespace=namespace, context=node.context)
+    controller.trigger_configure()
+    controller.trigger_activate()
+    executor = node.executor
+    executor.add_node(controller)
+    destroy = node.destroy_node
+
+    def destroy_both() -> None:
+        executor.remove_node(controller)
+        # the state machine holds the node's handle (rclpy 7.1; hydro_controller.node)
+        controller._state_machine.destroy_when_not_in_use()  # noqa: SLF001
+        controller.destroy_node()
+        destroy()
+
+    node.destroy_node = destroy_both
+    return controller
+
+
 def announce_controller(node: Any, name: str = "/hydro_controller") -> Any:
-    """Announce ``name`` as an active managed controller (hydro_msgs_py.arbitration), so that
-    the plant and the observer admit the commands a test publishes under that sender. Returns
-    the publisher: keep it alive (transient local: late joiners get the announcement)."""
+    """Announce ``name`` as an active managed controller (hydro_msgs_py.arbitration), with a
+    real active lifecycle node of that name (lifecycle_controller), so that the plant and the
+    observer admit the commands a test publishes under that sender. Returns the publisher:
+    keep it alive (transient local: late joiners get the announcement)."""
     from diagnostic_msgs.msg import DiagnosticStatus
 
     from hydro_msgs_py import topics
     from hydro_msgs_py.node_params import CONTROLLER_STATE_QOS
 
-    pub = node.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE, CONTROLLER_STATE_QOS)
+    controller = lifecycle_controller(node, name)
+    pub = controller.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE,
+                                      CONTROLLER_STATE_QOS)
     pub.publish(DiagnosticStatus(name=name, message="active"))
     return pub

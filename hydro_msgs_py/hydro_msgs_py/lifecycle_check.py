@@ -1,0 +1,125 @@
+"""Confirming a controller's announcement by its lifecycle state, as the ROS graph tells it.
+
+An announcement on topics.CONTROLLER_STATE is a message anyone can publish. A controller counts
+as what it announces only once the ROS graph confirms it (docs/safety.md, "Announcements that
+cannot be forged"): the announced node is in the graph, offers the lifecycle service
+``<node>/get_state`` (lifecycle_msgs/srv/GetState), and that service answers with the state.
+The check runs when an announcement says something else than the state already confirmed (a
+repeat costs nothing), asynchronously (a node's loop never waits on it), one request per
+controller at a time: a claim made while one is in flight is checked again after it. A node
+not discovered yet, a service not matched yet or a state in transition is tried again on a
+steady timer; a request unanswered for REQUEST_TIMEOUT_S is given up and tried again.
+
+No physics and no arbitration here: :class:`LifecycleCheck` calls ``on_result(node, state)``
+with the confirmed state label, and the caller (hydro_msgs_py.node_params.Arbitration) decides.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any, Final
+
+from lifecycle_msgs.srv import GetState
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+GET_STATE_TYPE: Final = "lifecycle_msgs/srv/GetState"
+PRIMARY_STATES: Final = ("unconfigured", "inactive", "active", "finalized")
+RETRY_S: Final = 0.05
+REQUEST_TIMEOUT_S: Final = 2.0
+
+
+def split_name(node: str) -> tuple[str, str]:
+    """(namespace, name) of a fully qualified node name: '/rig1/ctrl' -> ('/rig1', 'ctrl')."""
+    namespace, _, name = node.rpartition("/")
+    return namespace or "/", name
+
+
+class LifecycleCheck:
+    """Asks each announced controller's get_state service (see the module docstring)."""
+
+    def __init__(self, node: Node, on_result: Callable[[str, str], None]) -> None:
+        self._node = node
+        self._on_result = on_result
+        self._clients: dict[str, Any] = {}
+        self._pending: dict[str, float] = {}  # node -> monotonic time of the request
+        self._again: set[str] = set()  # to check (again) once possible
+        self.not_lifecycle: set[str] = set()  # announced, in the graph, no get_state service
+        node.create_timer(RETRY_S, self._retry, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def checking(self, controller: str) -> bool:
+        """Whether a check of ``controller`` is in flight or waiting to be retried."""
+        return controller in self._pending or controller in self._again
+
+    def request(self, controller: str) -> None:
+        """Check ``controller``'s lifecycle state now, or once the request in flight is done."""
+        self._again.add(controller)
+        if controller not in self._pending:
+            self._try(controller)
+
+    def _retry(self) -> None:
+        now = time.monotonic()
+        for name, sent in list(self._pending.items()):
+            if now - sent > REQUEST_TIMEOUT_S:  # never answered (the node died?): ask again
+                del self._pending[name]
+                client = self._clients.pop(name, None)
+                if client is not None:
+                    self._node.destroy_client(client)
+        for name in sorted(self._again - set(self._pending)):
+            self._try(name)
+
+    def _offers_get_state(self, controller: str) -> bool:
+        namespace, name = split_name(controller)
+        try:
+            services = self._node.get_service_names_and_types_by_node(name, namespace)
+        except Exception:  # noqa: BLE001 - rclpy's NodeNameNonExistentError: not in the graph
+            return False
+        wanted = f"{controller}/get_state"
+        offered = any(s == wanted and GET_STATE_TYPE in types for s, types in services)
+        if offered:
+            self.not_lifecycle.discard(controller)
+        else:
+            self.not_lifecycle.add(controller)
+        return offered
+
+    def _try(self, controller: str) -> None:
+        if not self._offers_get_state(controller):
+            return  # not (yet) a lifecycle node in the graph: the timer tries again
+        client = self._clients.get(controller)
+        if client is None:
+            client = self._node.create_client(GetState, f"{controller}/get_state")
+            self._clients[controller] = client
+        if not client.service_is_ready():
+            return
+        self._again.discard(controller)
+        self._pending[controller] = time.monotonic()
+        future = client.call_async(GetState.Request())
+        future.add_done_callback(lambda f, c=controller: self._answered(c, f))
+
+    def _answered(self, controller: str, future: Any) -> None:
+        if self._pending.pop(controller, None) is None:
+            return  # given up on: a newer request is or will be in flight
+        try:
+            label = str(future.result().current_state.label)
+        except Exception:  # noqa: BLE001 - a failed call: ask again
+            self._again.add(controller)
+            return
+        if label not in PRIMARY_STATES:  # in a transition: ask again
+            self._again.add(controller)
+            return
+        self._on_result(controller, label)
+        if controller in self._again:
+            self._try(controller)
+
+    def forget(self, controller: str) -> None:
+        """Stop checking ``controller`` (it left the graph)."""
+        self._again.discard(controller)
+        self._pending.pop(controller, None)
+        self.not_lifecycle.discard(controller)
+        client = self._clients.pop(controller, None)
+        if client is not None:
+            self._node.destroy_client(client)
+
+
+__all__ = ["LifecycleCheck", "split_name"]

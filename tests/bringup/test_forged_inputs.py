@@ -1,0 +1,236 @@
+"""The attacks of issue 11, item 1, each by a separate rclpy node on the live lockstep graph.
+
+A rogue node publishes a position of 1e300, a 1e6 A command under the active controller's
+name, a forged 'active' announcement and then commands, a forged 'inactive' for
+/hydro_controller; and a second real controller is activated beside the first. The plant never
+diverges and never integrates more than the rated current; the rogue is named on /diagnostics
+(and so in the bag); where the attack cannot change what the plant integrates, the run is the
+engine's bit for bit, as is the run without the attacker.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario, simulate
+from hydro_bringup.graph import GraphRunner, RunResult, run_graph
+from hydro_msgs_py import bag, cdr, convert, topics
+from hydro_msgs_py.node_params import CONTROLLER_STATE_QOS, status_values
+from hydro_msgs_py.qos import LOCKSTEP, qos_for
+from hydro_plant.limits import stroke
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "config" / "fig7.yaml"
+DURATION = 0.01  # 500 samples
+ROGUE = "/rogue"
+
+
+def _bits(values: Any) -> np.ndarray:
+    return np.asarray(values, dtype=np.float64).view(np.int64)
+
+
+class Rogue:
+    """A bare rclpy node answering each measured sample k with ``attack(self, k)``."""
+
+    def __init__(self, node: Node, te: float, attack: Callable[[Rogue, int], None]) -> None:
+        self.node = node
+        self.te_ns = convert.period_ns(te)
+        self.sent = 0
+        self.attack = attack
+        self.position = node.create_publisher(JointState, topics.POSITION,
+                                              qos_for(topics.POSITION, LOCKSTEP))
+        self.command = node.create_publisher(JointState, topics.COMMAND,
+                                             qos_for(topics.COMMAND, LOCKSTEP))
+        self.state = node.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE,
+                                           CONTROLLER_STATE_QOS)
+        node.create_subscription(JointState, topics.POSITION, self._on_position,
+                                 qos_for(topics.POSITION, LOCKSTEP), raw=True)
+
+    def _on_position(self, data: bytes) -> None:
+        got = cdr.read_position(data, self.te_ns)
+        if got is not None and got[1] != 1e300:  # the plant's own sample
+            self.attack(self, got[0])
+
+    def announce(self, name: str, state: str) -> None:
+        self.state.publish(DiagnosticStatus(name=name, message=state))
+        self.sent += 1
+
+
+def _attacked(tmp_path: Path, ros_context: Any, attack: Callable[[Rogue, int], None],
+              before: Callable[[Rogue], None] | None = None) -> tuple[RunResult, Rogue]:
+    with GraphRunner(CONFIG, tmp_path / "attacked", duration=DURATION,
+                     context=ros_context) as runner:
+        runner.start()
+        rogue = Rogue(Node("rogue", context=runner.context), runner.scenario.te, attack)
+        if before is not None:
+            before(rogue)
+        runner.add_node(rogue.node)
+        result = runner.run()
+        rogue.node.destroy_node()
+    return result, rogue
+
+
+def _truth(directory: Path, te: float) -> np.ndarray:
+    te_ns = convert.period_ns(te)
+    rows = {}
+    for m in bag.read_messages(directory, topics=[topics.TRUTH]):
+        k, x3, x2, f = convert.read_truth(m.message, te_ns)
+        rows.setdefault(k, (x3, x2, f))
+    return np.array([rows[k] for k in sorted(rows)])
+
+
+def _plant_statuses(directory: Path) -> list[Any]:
+    return [s for m in bag.read_messages(directory, topics=[topics.DIAGNOSTICS])
+            for s in m.message.status if s.hardware_id == PLANT]
+
+
+def _named_in_the_bag(directory: Path, key: str, name: str) -> bool:
+    return any(name in status_values(s).get(key, "") for s in _plant_statuses(directory))
+
+
+@pytest.fixture(scope="module")
+def engine() -> Any:
+    return simulate(Scenario.from_file(CONFIG, DURATION))
+
+
+def _is_the_engine(result: RunResult, directory: Path, traj: Any) -> None:
+    assert result.ok, result.error
+    np.testing.assert_array_equal(_bits(result.u), _bits(traj.u))
+    truth = _truth(directory, result.te)
+    np.testing.assert_array_equal(_bits(truth[:, 0]), _bits(traj.x[:, 2]))
+
+
+def test_without_an_attacker_the_run_is_the_engine_bit_for_bit(
+    tmp_path: Path, ros_context: Any, engine: Any
+) -> None:
+    result = run_graph(CONFIG, tmp_path / "plain", duration=DURATION, context=ros_context)
+    _is_the_engine(result, tmp_path / "plain", engine)
+    report = result.reports[PLANT]
+    assert report["intruders"] == "none" and report["unconfirmed_controllers"] == "none"
+    assert report["conflict"] == "none" and result.counter(PLANT, "over_rated_commands") == 0
+    assert result.counter(OBSERVER, "out_of_range") == 0
+
+
+def test_a_position_of_1e300_is_refused_counted_and_its_publisher_named(
+    tmp_path: Path, ros_context: Any, engine: Any
+) -> None:
+    def attack(rogue: Rogue, k: int) -> None:
+        if rogue.position.get_subscription_count() >= 3:  # observer, controller, recorder
+            rogue.position.publish(convert.position_msg(k, rogue.te_ns, 1e300))
+            rogue.sent += 1
+
+    result, rogue = _attacked(tmp_path, ros_context, attack)
+    assert rogue.sent >= result.samples - 5
+    _is_the_engine(result, tmp_path / "attacked", engine)  # never used by anyone
+    for node in (OBSERVER, CONTROLLER):  # the final reports go out at the last sample
+        assert rogue.sent - 2 <= result.counter(node, "out_of_range") <= rogue.sent
+    assert f"{topics.POSITION}:{ROGUE}" in result.reports[PLANT]["intruders"]
+    assert _named_in_the_bag(tmp_path / "attacked", "intruders", ROGUE)
+
+
+def test_a_1e6_A_command_under_the_controller_s_name_is_held_to_the_rated_current(
+    tmp_path: Path, ros_context: Any
+) -> None:
+    def attack(rogue: Rogue, k: int) -> None:
+        rogue.command.publish(convert.command_msg(k, rogue.te_ns, 1e6, f"/{CONTROLLER}"))
+        rogue.sent += 1
+
+    result, rogue = _attacked(tmp_path, ros_context, attack)
+    assert rogue.sent >= result.samples - 5
+    # it may win the race for a sample (rclpy 7.1 gives no publisher id to tell it apart):
+    # then the valve gets the rated current, and the state stays physical
+    assert result.ok and result.diverged_at < 0, result.error
+    truth = _truth(tmp_path / "attacked", result.te)
+    assert len(truth) == result.samples and np.all(np.isfinite(truth))
+    assert np.max(np.abs(truth[:, 0])) <= stroke_m()
+    over, stale = (result.counter(PLANT, c) for c in ("over_rated_commands", "stale_commands"))
+    assert over <= rogue.sent and over + stale >= rogue.sent - 2  # every one applied or refused
+    assert result.reports[PLANT]["rogue_publishers"] == ROGUE
+    assert _named_in_the_bag(tmp_path / "attacked", "rogue_publishers", ROGUE)
+
+
+def stroke_m() -> float:
+    return float(stroke(Scenario.from_file(CONFIG, DURATION).plant.servo))
+
+
+def test_a_forged_active_announcement_admits_nothing(
+    tmp_path: Path, ros_context: Any, engine: Any
+) -> None:
+    def before(rogue: Rogue) -> None:
+        rogue.announce(ROGUE, "active")  # itself: a node, but no lifecycle node
+        rogue.announce("/ghost_controller", "active")  # no node at all
+
+    def attack(rogue: Rogue, k: int) -> None:
+        for sender in (ROGUE, "/ghost_controller"):
+            rogue.command.publish(convert.command_msg(k, rogue.te_ns, 1e6, sender))
+
+    result, _ = _attacked(tmp_path, ros_context, attack, before)
+    _is_the_engine(result, tmp_path / "attacked", engine)
+    report = result.reports[PLANT]
+    assert report["unconfirmed_controllers"] == f"/ghost_controller {ROGUE}"
+    assert report["active_controllers"] == f"/{CONTROLLER}"
+    assert result.counter(PLANT, "foreign_commands") >= 2 * (result.samples - 5)
+    assert result.counter(PLANT, "over_rated_commands") == 0
+    assert f"{topics.CONTROLLER_STATE}:{ROGUE}" in report["intruders"]
+    assert _named_in_the_bag(tmp_path / "attacked", "intruders", ROGUE)
+
+
+def test_a_forged_inactive_for_the_controller_cuts_nothing_off(
+    tmp_path: Path, ros_context: Any, engine: Any
+) -> None:
+    def attack(rogue: Rogue, k: int) -> None:
+        if k % 50 == 0:
+            rogue.announce(f"/{CONTROLLER}", "inactive")
+
+    result, rogue = _attacked(tmp_path, ros_context, attack)
+    assert rogue.sent >= 9
+    _is_the_engine(result, tmp_path / "attacked", engine)
+    assert result.counter(PLANT, "inactive_commands") == 0
+    assert result.counter(PLANT, "watchdog_trips") == 0
+    # each forged claim contradicted when checked (+1: the controller's own 'inactive' of its
+    # configure step may be checked after it activated)
+    assert 1 <= result.counter(PLANT, "unconfirmed_announcements") <= rogue.sent + 1
+    assert f"{topics.CONTROLLER_STATE}:{ROGUE}" in result.reports[PLANT]["intruders"]
+    assert _named_in_the_bag(tmp_path / "attacked", "intruders", ROGUE)
+
+
+def test_two_active_controllers_are_a_fault_and_neither_is_followed(
+    tmp_path: Path, ros_context: Any
+) -> None:
+    b = "hydro_controller_b"
+    config = tmp_path / "two.yaml"
+    config.write_text(CONFIG.read_text() + f"\n{b}:\n  ros__parameters:\n    variant: "
+                      "nested_smc\n")
+    with GraphRunner(config, tmp_path / "two", duration=DURATION, context=ros_context,
+                     standby=[b]) as runner:
+        runner.at(100, lambda r: r.nodes[b].trigger_activate())  # A stays active
+        result = runner.run()
+    assert result.diverged_at < 0 and result.completed == result.samples
+    report = result.reports[PLANT]
+    assert report["conflict"] == f"/{CONTROLLER} /{b}"
+    assert result.counter(PLANT, "conflicts") == 1
+    assert result.counter(PLANT, "conflict_samples") > 0
+    final = _plant_statuses(tmp_path / "two")[-1]
+    assert final.level in (DiagnosticStatus.ERROR, 2)  # rclpy: bytes; the bag: an int
+    assert f"/{CONTROLLER}" in final.message and f"/{b}" in final.message
+    # from the fault on, the plant integrates the fail-safe current (0 A): the whole recorded
+    # run is the core plant under the engine's currents before, 0 A after, bit for bit
+    k0 = int(report["conflict_at"])
+    assert 100 <= k0 < result.samples
+    scenario = Scenario.from_file(CONFIG, DURATION)
+    us = [*simulate(scenario).u[:k0], *[0.0] * (result.samples - k0)]
+    x, x3 = scenario.x0, []
+    for k, u in enumerate(us):
+        x3.append(x[2])
+        x, _ = scenario.plant.step(x, scenario.plant.saturate(float(u))[0], k * result.te,
+                                   result.te)
+    truth = _truth(tmp_path / "two", result.te)
+    np.testing.assert_array_equal(_bits(truth[:, 0]), _bits(x3))
