@@ -297,6 +297,22 @@ def read_run_config(directory: str | Path) -> RunConfig:
     return config_from_records(records, _attachments(directory))
 
 
+def run_status(records: Mapping[str, Mapping[str, str]], missing: Mapping[str, int],
+               samples: int) -> str:
+    """The run's status line: the runner's (``hydro_summary``'s ``status_line``: every sample
+    of every rig topic accounted for, graph.RunResult.status_line); for a bag without one
+    (killed before its end, older, the engine's) the samples it lacks between 0 and its last."""
+    summary = records.get(SUMMARY_RECORD, {})
+    if summary.get("status_line"):
+        return summary["status_line"]
+    if "hydro_run" in records and not summary:
+        return "FAILED: the run did not end (no summary in the bag: killed?)"
+    if missing:
+        return "DEGRADED: " + "; ".join(f"{topic} lost {n} of {samples} samples"
+                                        for topic, n in missing.items())
+    return "OK"
+
+
 # --- raw access (replay, redrive) ------------------------------------------------------------
 
 
@@ -413,6 +429,7 @@ class RunData:
     has_truth: bool = True
     topic_counts: Mapping[str, int] = field(default_factory=dict)
     controllers: tuple[tuple[str, int, int], ...] = ()  # (node, first k, last k) it drove
+    status: str = "OK"  # the run's status line: OK, DEGRADED: ..., FAILED: ... (run_status)
 
     @property
     def samples(self) -> int:
@@ -671,6 +688,10 @@ def load_bag(
     if saturated is None and recorded_saturation is not None:
         saturated = recorded_saturation
         notes.append("time in saturation from the bag's summary record")
+    try:
+        status = run_status(bag.read_metadata(path), missing, n)
+    except bag.BagError as exc:
+        raise DataError(str(exc)) from None
     return RunData(
         name=label,
         source=str(path),
@@ -694,6 +715,7 @@ def load_bag(
         has_truth=has_truth,
         topic_counts=counts,
         controllers=controllers,
+        status=status,
     )
 
 

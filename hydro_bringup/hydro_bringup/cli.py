@@ -15,7 +15,8 @@ and is listed in ``PLUGINS`` (name -> module, imported only when that subcommand
 help is asked for, so a slow or broken subcommand neither slows nor breaks the others).
 
 Exit codes: 0 done (also after Ctrl-C / SIGTERM, with the bag closed and kept), 1 the run failed
-(diverged, stalled, a node died), 2 bad usage, configuration or parameter (one line on stderr).
+(diverged, stalled, a node died) or is DEGRADED (samples missing from the bag), 2 bad usage,
+configuration or parameter (one line on stderr).
 """
 
 from __future__ import annotations
@@ -141,15 +142,11 @@ def format_summary(result: Any) -> str:
         lines += [f"                {c.describe()}" for c in violated]
     else:
         lines.append(f"  conditions    all {len(r.conditions)} of the paper's gain conditions hold")
-    if r.error:
-        status = f"FAILED: {r.error}"
-    elif r.diverged_at >= 0:
-        status = f"DIVERGED at sample {r.diverged_at} (t = {r.diverged_at * r.te:.6g} s)"
-    elif r.interrupted:
-        status = f"INTERRUPTED at sample {r.completed}; the bag is closed and kept"
-    else:
-        status = "OK"
-    lines.append(f"  status        {status}")
+    if r.accounted:
+        lost = sum(loss.lost for loss in r.losses)
+        lines.append(f"  recorded      {len(r.accounted)} topics checked for every sample: "
+                     + (f"{lost} samples missing" if lost else "none missing"))
+    lines.append(f"  status        {r.status_line()}")
     if r.log_dir is not None:
         lines.append(f"  node logs     {r.log_dir}")
     return "\n".join(lines)
@@ -286,8 +283,7 @@ def run(args: argparse.Namespace) -> int:
         print(format_summary(result))
         if result.usage_error:
             return EXIT_USAGE
-        failed = result.error is not None or result.diverged_at >= 0
-        return EXIT_FAILED if failed else EXIT_OK
+        return EXIT_FAILED if result.status in ("FAILED", "DEGRADED") else EXIT_OK
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)

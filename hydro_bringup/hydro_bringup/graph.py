@@ -65,6 +65,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario
+from hydro_bringup.ledger import Loss, SampleLedger, losses
 from hydro_bringup.metrics import RunMetrics, run_metrics
 from hydro_bringup.recorder import NODE_NAME as RECORDER
 from hydro_bringup.recorder import Recorder
@@ -84,6 +85,7 @@ NODE_MODULES = {PLANT: "hydro_plant.node", OBSERVER: "hydro_observer.node",
 SPIN_S = 0.1  # longest time the runner spins idle before it looks at progress and children
 TICK_S = 0.1  # period of the runner's checks (progress, errors, children) while it spins
 DRAIN_S = 10.0  # longest wait for the last messages and final reports after the plant finished
+STOP_DRAIN_S = 2.0  # stopped run: longest wait for every topic up to the sample it stopped at
 STOP_S = 5.0  # grace before a child gets SIGTERM, then SIGKILL
 PARAM_RETRY_S = 2.0  # a parameter request unanswered this long is sent again
 
@@ -112,14 +114,17 @@ def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None =
     recorded += [topics.PRESSURE_DIFFERENCE] if pressure else []
     recorded += [topics.CLOCK] if timing == LOCKSTEP else []
     common = {**(params or {}), "duration": float(scenario.duration), "timing": timing}
+    # lockstep with the observer beside the loop (the controller does not wait for it): the
+    # plant waits for its estimates too, or it falls behind and loses samples
+    paced = timing == LOCKSTEP and not observer_fb
     overrides = {
-        PLANT: {**common,
+        PLANT: {**common, "lockstep.await_estimate": paced,
                 "expected_subscribers.position": 3,  # observer, controller, recorder
                 "expected_subscribers.pressure_difference":
                     (1 + (not observer_fb)) if pressure else 0,
                 "expected_subscribers.truth": 1 if truth else 0,
                 "expected_subscribers.clock": 1 if timing == LOCKSTEP else 0},
-        OBSERVER: {**common, "expected_subscribers.estimate": 1 + observer_fb},
+        OBSERVER: {**common, "expected_subscribers.estimate": 1 + observer_fb + paced},
         CONTROLLER: {**common, "expected_subscribers.command": 3},  # plant, observer, recorder
     }
     order = [t for t in topics.ALL_TOPICS if t in recorded]
@@ -166,6 +171,8 @@ class RunResult:
     metrics: RunMetrics | None = None
     latency_s: dict[str, float] = field(default_factory=dict)  # recorder.Recorder.latency_s
     namespace: str = ""  # the rig's namespace ('' for none)
+    losses: list[Loss] = field(default_factory=list)  # samples k < completed not in the bag
+    accounted: list[str] = field(default_factory=list)  # the topics checked for every sample
 
     @property
     def loops_per_s(self) -> float:
@@ -179,8 +186,40 @@ class RunResult:
 
     @property
     def ok(self) -> bool:
-        return (self.error is None and not self.interrupted and self.diverged_at < 0
-                and self.completed == self.samples)
+        """Finished, every sample in the bag (realtime too: none lost to an overrun)."""
+        return self.status == "OK" and self.completed == self.samples
+
+    @property
+    def status(self) -> str:
+        """FAILED (an error, a divergence, samples short), DEGRADED (samples missing from the
+        bag), INTERRUPTED (stopped, complete up to where it stopped) or OK."""
+        if self.error is not None or self.diverged_at >= 0:
+            return "FAILED"
+        if self.losses:
+            return "DEGRADED"
+        if self.interrupted:
+            return "INTERRUPTED"
+        # realtime: a sample an overrun skipped is counted there, not a failure
+        return "OK" if self.completed == self.samples or self.timing == REALTIME else "FAILED"
+
+    def status_line(self) -> str:
+        """The status word and why, in one line (the summary's, metrics.json's, the report's)."""
+        status = self.status
+        if self.error is not None:
+            return f"FAILED: {self.error}"
+        if self.diverged_at >= 0:
+            return (f"FAILED: diverged at sample {self.diverged_at} "
+                    f"(t = {self.diverged_at * self.te:.6g} s)")
+        stopped = f"interrupted at sample {self.completed}; the bag is closed and kept"
+        if status == "DEGRADED":
+            return "DEGRADED: " + "; ".join(
+                [loss.describe() for loss in self.losses] + ([stopped] if self.interrupted
+                                                              else []))
+        if status == "INTERRUPTED":
+            return f"INTERRUPTED at sample {self.completed}; the bag is closed and kept"
+        if status == "FAILED":
+            return f"FAILED: {self.completed} of {self.samples} samples"
+        return "OK"
 
     def counter(self, node: str, name: str) -> int:
         """A counter of a node's final report (0 when absent)."""
@@ -278,6 +317,7 @@ class GraphRunner:
         self.switches: list[SwitchResult] = []
         self.exited: dict[str, int] = {}  # controller children that ended during the run
         self._released: tuple[Future, float] | None = None  # processes: the start signal
+        self._stopped_at: int | None = None  # a stopped run: the samples it reports
 
     # --- start ---------------------------------------------------------------------------
 
@@ -513,6 +553,7 @@ class GraphRunner:
                 self._tick()
             if self.stop.requested:
                 result.interrupted = True
+                self._drain_stopped()
             else:
                 self._drain(result)
             rec = self.recorder
@@ -659,6 +700,41 @@ class GraphRunner:
 
         self.spin_until(complete, DRAIN_S)
 
+    def _drain_stopped(self) -> None:
+        """A stopped run reports the samples 0..R-1 its x3 topic had without a hole when it
+        stopped: wait (STOP_DRAIN_S at most) for every accounted topic to have them too (the
+        answers to the last samples are on their way)."""
+        assert self.recorder is not None
+        rec = self.recorder
+        self._stopped_at = rec.ledgers[rec.x3_topic].contiguous()
+        accounted = self._accounted()
+        self.spin_until(lambda: not losses(accounted, self._stopped_at or 0,
+                                           self._unpublished()), STOP_DRAIN_S)
+
+    def _accounted(self) -> dict[str, SampleLedger]:
+        """The rig topics whose every published sample must be in the bag: all of them in
+        lockstep; in realtime the truth only (the control path is best effort there: a lost
+        sample is an event of the rig, which the plant counts as missing commands)."""
+        assert self.recorder is not None
+        ledgers = self.recorder.ledgers
+        if self.timing == LOCKSTEP:
+            return dict(ledgers)
+        return {t: ledgers[t] for t in (topics.TRUTH,) if t in ledgers}
+
+    def _unpublished(self) -> dict[str, int]:
+        """Samples of each topic the run never published (plant's last report): a sensor's
+        dropped samples are not measured, estimated nor answered; a realtime overrun's not even
+        published on the truth."""
+        assert self.recorder is not None
+        report = self.recorder.last_reports().get(PLANT, {})
+        try:
+            dropped = int(report.get("dropped_samples", 0))
+            overruns = int(report.get("overruns", 0))
+        except ValueError:
+            dropped = overruns = 0
+        measured = (topics.POSITION, topics.PRESSURE_DIFFERENCE, topics.ESTIMATE, topics.COMMAND)
+        return {t: overruns + (dropped if t in measured else 0) for t in self.recorder.ledgers}
+
     def _plant_exit_known(self) -> bool:
         """Processes: the plant exited (its final report may have been lost with it)."""
         return self._plant_exit_code() is not None
@@ -748,20 +824,23 @@ class GraphRunner:
         before = rec.evicted_contiguous  # samples summarised before the window, from 0 on
         contiguous = before + int(np.argmin(np.append(
             result.k == before + np.arange(result.k.size), False)))
-        published, dropped = self._plant_published()
+        _, dropped = self._plant_published()
         if self.timing == REALTIME:
             result.completed = int(result.k.size) + (rec.summary.count if rec.summary else 0)
         elif rec.x3_topic == topics.TRUTH or not dropped:
             result.completed = contiguous
         else:  # the positions have gaps where samples were dropped: the plant's count
             result.completed = min(n, result.counter(PLANT, "sample"))
-        if (result.error is None and not result.interrupted and result.diverged_at < 0
-                and self.timing == LOCKSTEP):
-            if result.completed < n:
-                result.error = f"the recorder got {result.completed} of {n} samples"
-            elif rec.counts[topics.COMMAND] < published:
-                result.error = (f"the recorder got {rec.counts[topics.COMMAND]} commands for "
-                                f"{published} published measurements")
+        if self._stopped_at is not None:
+            result.completed = min(result.completed, self._stopped_at)
+        # every sample the run reports, of every accounted topic, is in the bag: a finished run
+        # all n of them, an ended one those before where it ended
+        finished = (result.error is None and not result.interrupted and result.diverged_at < 0
+                    and PLANT in rec.finals)
+        accounted = self._accounted()
+        result.accounted = list(accounted)
+        result.losses = losses(accounted, n if finished else result.completed,
+                               self._unpublished())
         saturated = result.counter(PLANT, "saturated")
         if rec.summary is not None:  # longer than the window: the summary, and the window
             rec.summary.extend(result.k, result.x3, result.u)
@@ -874,6 +953,9 @@ def summary_metadata(result: RunResult) -> dict[str, str]:
     out = {"completed": str(result.completed), "samples": str(result.samples),
            "diverged_at": str(result.diverged_at), "interrupted": json.dumps(result.interrupted),
            "error": result.error or "", "loops_per_s": f"{result.loops_per_s:.6g}",
+           "status": result.status, "status_line": result.status_line(),
+           "losses": json.dumps({loss.topic: loss.lost for loss in result.losses}),
+           "accounted_topics": json.dumps(result.accounted),
            "violated_conditions": json.dumps([c.describe() for c in result.conditions
                                               if not c.holds])}
     if result.metrics is not None:

@@ -39,6 +39,7 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
+from hydro_bringup.ledger import SampleLedger
 from hydro_bringup.metrics import RunningMetrics
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.bag import BagWriter
@@ -160,6 +161,8 @@ class Recorder(Node):
         self.timing = timing
         self.te_ns = convert.period_ns(te)
         self.counts: dict[str, int] = dict.fromkeys(topic_types, 0)
+        self.ledgers = {topic: SampleLedger() for topic in topic_types}
+        """Per rig topic, the samples k recorded (ledger.py: what the run's verdict checks)."""
         self.x3_topic = topics.TRUTH if topics.TRUTH in self.counts else topics.POSITION
         """Where x3 and the progress come from: the truth (every sample), else the position."""
         self._x3_layouts = ((cdr.TRUTH,) if self.x3_topic == topics.TRUTH
@@ -211,15 +214,20 @@ class Recorder(Node):
     def _callback(self, topic: str, name: str) -> Any:
         """The callback of rig topic ``topic``, subscribed and recorded as ``name``."""
         sim_time = self.timing == LOCKSTEP
-        counts, writer = self.counts, self.writer
+        counts, writer, te_ns = self.counts, self.writer, self.te_ns
+        ledger = self.ledgers[topic]
         x3_topic = self.x3_topic
         track = {x3_topic: self._track_x3, topics.COMMAND: self._track_command}.get(topic)
         first = topic == x3_topic  # times the run: on every sample, dropped or not
 
         def on_message(data: bytes) -> None:  # one argument: EventsExecutor's requirement
             counts[topic] += 1
+            stamp = cdr.stamp_ns(data) if len(data) >= 12 else -1  # -1: no stamp in it
+            k, rest = divmod(stamp, te_ns)
+            if not rest and k >= 0:
+                ledger.add(k)
             if writer is not None:
-                log_ns = cdr.stamp_ns(data) if sim_time else self.get_clock().now().nanoseconds
+                log_ns = max(stamp, 0) if sim_time else self.get_clock().now().nanoseconds
                 self.last_stamp_ns = max(self.last_stamp_ns, log_ns)
                 writer.write(name, data, log_ns)
             if track is not None:

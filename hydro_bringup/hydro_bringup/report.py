@@ -101,6 +101,8 @@ def run_summary(run: RunData, tail: float = DEFAULT_TAIL) -> dict[str, Any]:
     summary: dict[str, Any] = {
         "run": run.name,
         "source": run.source,
+        "status": run.status.split(":")[0],
+        "status_line": run.status,
         "samples": run.samples,
         "Te": run.te,
         "duration": run.samples * run.te,
@@ -196,6 +198,7 @@ def _run_markdown(summary: dict[str, Any], images: dict[str, Path], out: Path) -
     lines = [
         f"# Run report: {summary['run']}",
         "",
+        f"- status: {summary['status_line']}",
         f"- source: `{summary['source']}`",
         f"- samples: {summary['samples']} at Te = {summary['Te'] * 1e6:g} us "
         f"({summary['duration']:g} s)",

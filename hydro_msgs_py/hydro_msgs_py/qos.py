@@ -6,12 +6,15 @@ subscription never match (rclpy reports an incompatible-QoS event and no sample 
 
 Lockstep (deterministic, the plant waits for the answer to each sample)
     Control path (position, pressure difference, estimate, command): RELIABLE, VOLATILE,
-    KEEP_LAST(10). Every sample must arrive: one lost sample leaves its consumer waiting for a
-    sample that never comes, and the whole loop deadlocks. The handshake allows at most one
-    unanswered sample per topic (the plant publishes y_{k+1} only after u_k arrived), so a small
-    history is lossless; 10 leaves room for the recorder's subscription. VOLATILE, not
-    TRANSIENT_LOCAL: a late joiner must not be handed an old sample and answer it; nodes wait
-    for matched subscriptions before sample 0 instead.
+    KEEP_LAST(1000). Every sample must arrive: one lost sample leaves its consumer waiting for
+    a sample that never comes, and the whole loop deadlocks. The handshake allows at most one
+    unanswered sample per consumer in the loop (the plant publishes y_{k+1} only after u_k
+    arrived), but the recorder is not paced: a reliable writer resends a sample a reader missed
+    (a shared-memory transport drops what a CPU-starved process does not take in time) only
+    while its history holds it, so the history covers LOCKSTEP_DEPTH samples of a lagging
+    recorder (depth 10 lost ~60 samples of each topic after a 2 s stall of the recorder's
+    process; 1000 none). VOLATILE, not TRANSIENT_LOCAL: a late joiner must not be handed an
+    old sample and answer it; nodes wait for matched subscriptions before sample 0 instead.
 
 Realtime (the plant steps on the wall clock, zero-order hold on the latest command)
     Control path: BEST_EFFORT, VOLATILE, KEEP_LAST(1), the sensor-data convention. A consumer
@@ -21,12 +24,13 @@ Realtime (the plant steps on the wall clock, zero-order hold on the latest comma
     exercise, and the plant's watchdog handles it.
 
 Both modes
-    Truth: RELIABLE, VOLATILE, KEEP_LAST(100). It is recorded for analysis, never used in the
-    loop, so it may lag but should not lose samples; the deeper history covers a briefly busy
-    recorder.
-    /clock: BEST_EFFORT, VOLATILE, KEEP_LAST(1), the ROS convention (rclcpp's ClockQoS, and
-    the subscription rclpy's TimeSource creates for use_sim_time). Only the latest time
-    matters; the control path never reads /clock, it reads header.stamp.
+    Truth: RELIABLE, VOLATILE, KEEP_LAST(1000). It is recorded for analysis, never used in the
+    loop, so it may lag but must not lose samples (the control path's reasoning).
+    /clock in lockstep: RELIABLE, VOLATILE, KEEP_LAST(1000), so that the bag has every sample's
+    time (a best-effort /clock lost ~70 samples at the recorder after a 2 s stall); a RELIABLE
+    writer serves the BEST_EFFORT KEEP_LAST(1) subscription of the ROS convention (rclcpp's
+    ClockQoS, rclpy's TimeSource for use_sim_time) as well. In realtime (not published by the
+    plant): that convention. The control path never reads /clock, it reads header.stamp.
 """
 
 from __future__ import annotations
@@ -52,14 +56,17 @@ REALTIME: Final = "realtime"
 TIMINGS: Final[tuple[str, ...]] = (LOCKSTEP, REALTIME)
 """The allowed values of the plant's ``timing`` parameter."""
 
-LOCKSTEP_DEPTH: Final = 10
-"""History depth of the control-path topics in lockstep (any depth >= 1 is lossless)."""
+LOCKSTEP_DEPTH: Final = 1000
+"""History depth of the control-path topics and /clock in lockstep: what a writer can resend
+to a recorder that missed samples."""
 
-TRUTH_DEPTH: Final = 100
+TRUTH_DEPTH: Final = 1000
 """History depth of the truth topic (recorded; lags a busy recorder without loss)."""
 
-RECORDING_DEPTH: Final = 1000
-"""History depth of a recorder's subscriptions: samples wait there while Python writes."""
+RECORDING_DEPTH: Final = 50_000
+"""History depth of a recorder's subscriptions: samples wait there while Python writes or its
+process waits for a CPU (1000 lost ~600 samples of each topic in a 2 s stall at ~800 loops/s;
+50 000 is 10 s at 5 k loops/s)."""
 
 CONTROL_PATH: Final[frozenset[str]] = frozenset(
     {topics.POSITION, topics.PRESSURE_DIFFERENCE, topics.ESTIMATE, topics.COMMAND}
@@ -96,7 +103,7 @@ def qos_for(topic: str, timing: str) -> QoSProfile:
     _check(topic, timing)
     if topic == topics.TRUTH:
         return _profile(ReliabilityPolicy.RELIABLE, TRUTH_DEPTH)
-    if topic == topics.CLOCK:
+    if topic == topics.CLOCK and timing == REALTIME:
         return _profile(ReliabilityPolicy.BEST_EFFORT, 1)
     if timing == LOCKSTEP:
         return _profile(ReliabilityPolicy.RELIABLE, LOCKSTEP_DEPTH)

@@ -199,6 +199,10 @@ def safety_specs() -> list[Spec]:
         Spec("lockstep.timeout", 1.0, "lockstep: wall time a sample waits for its command "
              "before lockstep.on_timeout acts [s] (unused with 'wait')", POSITIVE,
              read_only=True, low=0.0),
+        Spec("lockstep.await_estimate", False, "lockstep: also wait for the observer's estimate "
+             "of each sample before the next one, where the observer runs beside the loop (the "
+             "graph runner sets it): unpaced, it falls behind on a busy machine and loses "
+             "samples", read_only=True),
     ]
 
 
@@ -345,6 +349,14 @@ class PlantNode(RigNode):
         # unusual goes through deserialize_message and the contract's reader
         self.create_subscription(JointState, topics.COMMAND, self._on_command_cdr,
                                  qos_for(topics.COMMAND, t), raw=True)
+        # lockstep beside an observer outside the loop: sample k's command waits here for the
+        # estimate of k (lockstep.await_estimate)
+        self._await_estimate = t == LOCKSTEP and bool(values["lockstep.await_estimate"])
+        self._estimated = -1  # the latest sample whose estimate arrived
+        self._answer: float | None = None
+        if self._await_estimate:
+            self.create_subscription(JointState, topics.ESTIMATE, self._on_estimate_cdr,
+                                     qos_for(topics.ESTIMATE, t), raw=True)
         self.diagnostics = Diagnostics(self, self._report)
         self.arbitration = Arbitration(self, self.counters, self._readmitted, self._update_level)
         self._arbitration_timer = self.create_timer(
@@ -526,6 +538,13 @@ class PlantNode(RigNode):
             return
         if time.monotonic() - self._sample_wall < self.safety.lockstep_timeout:
             return
+        if self._answer is not None:  # the command came, the estimate did not
+            u, self._answer = self._answer, None
+            self.counters.add("lockstep_timeouts", warn=f"no estimate for sample {self.k} "
+                              f"within {self.safety.lockstep_timeout:g} s; integrating it "
+                              "under its command (lockstep.on_timeout)")
+            self._advance(u)
+            return
         failsafe = self.safety.on_timeout == ON_TIMEOUT_FAILSAFE
         u = self.safety.failsafe_current if failsafe else self.u_hold
         self.counters.add("lockstep_timeouts", warn=f"no command for sample {self.k} within "
@@ -686,7 +705,7 @@ class PlantNode(RigNode):
         if self.timing == REALTIME:
             self._realtime_command(k, u)
             return
-        if not self.started or k != self.k:
+        if not self.started or k != self.k or self._answer is not None:
             self.counters.add("stale_commands",
                               warn=f"ignoring a command for sample {k} while waiting for "
                               f"sample {self.k}")
@@ -696,7 +715,22 @@ class PlantNode(RigNode):
             self._advance(self.safety.failsafe_current)
             return
         self.u_hold = u
+        if self._await_estimate and self._estimated < k:
+            self._answer = u  # applied when the estimate of k arrives
+            return
         self._advance(u)
+
+    def _on_estimate_cdr(self, data: bytes) -> None:
+        """lockstep.await_estimate: the estimate of sample k lets k's command be applied."""
+        if self.finished.done() or len(data) < 12:
+            return
+        k, rest = divmod(cdr.stamp_ns(data), self.te_ns)
+        if rest or k <= self._estimated:
+            return
+        self._estimated = k
+        if self._answer is not None and k >= self.k:
+            u, self._answer = self._answer, None
+            self._advance(u)
 
     # --- realtime --------------------------------------------------------------------------
 

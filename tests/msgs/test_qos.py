@@ -16,10 +16,11 @@ from hydro_msgs_py import qos, topics
 
 
 @pytest.mark.parametrize("topic", sorted(qos.CONTROL_PATH))
-def test_lockstep_control_path_is_reliable_with_a_small_history(topic: str) -> None:
+def test_lockstep_control_path_is_reliable_with_a_history_for_the_recorder(topic: str) -> None:
     profile = qos.qos_for(topic, qos.LOCKSTEP)
     assert profile.reliability == ReliabilityPolicy.RELIABLE  # a lost sample deadlocks lockstep
-    assert profile.history == HistoryPolicy.KEEP_LAST and 1 <= profile.depth <= 10
+    # bounded, and deep enough to resend what a lagging recorder missed (qos.py)
+    assert profile.history == HistoryPolicy.KEEP_LAST and 1000 <= profile.depth <= 10_000
     assert profile.durability == DurabilityPolicy.VOLATILE
 
 
@@ -31,12 +32,15 @@ def test_realtime_control_path_keeps_only_the_latest_sample(topic: str) -> None:
 
 
 @pytest.mark.parametrize("timing", qos.TIMINGS)
-def test_truth_is_reliable_and_clock_follows_the_ros_convention(timing: str) -> None:
+def test_truth_is_reliable_and_clock_serves_the_ros_convention(timing: str) -> None:
     assert qos.qos_for(topics.TRUTH, timing).reliability == ReliabilityPolicy.RELIABLE
     clock = qos.qos_for(topics.CLOCK, timing)
     # rclpy's TimeSource subscribes to /clock with exactly this (time_source.py).
     rclpy_time_source = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-    assert (clock.reliability, clock.depth) == (rclpy_time_source.reliability, 1)
+    if timing == qos.REALTIME:
+        assert (clock.reliability, clock.depth) == (rclpy_time_source.reliability, 1)
+    else:  # every sample's time in the bag; a reliable writer serves a best-effort reader
+        assert clock.reliability == ReliabilityPolicy.RELIABLE
     compatibility, reason = qos_check_compatible(clock, rclpy_time_source)
     # WARNING only because the TimeSource leaves liveliness at "system default".
     assert compatibility != QoSCompatibility.ERROR, reason
