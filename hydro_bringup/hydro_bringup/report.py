@@ -53,7 +53,8 @@ RUN_ROWS: tuple[tuple[str, str, str, float, str], ...] = (
     ("rms_current", "RMS current", "mA", 1e3, ".4g"),
     ("peak_current", "peak current", "mA", 1e3, ".4g"),
     ("chattering_index", "chattering index", "-", 1.0, ".3g"),
-    ("time_in_saturation", "time in saturation", "ms", 1e3, ".4g"),
+    ("time_in_saturation", "time in saturation (valve clips)", "ms", 1e3, ".4g"),
+    ("time_at_rating", "time at the rating (abs(u) = u_max)", "ms", 1e3, ".4g"),
     ("final_position", "final position", "cm", 1e2, ".5g"),
 )
 OBSERVER_ROWS: tuple[tuple[str, str, str, float, str], ...] = (
@@ -98,6 +99,11 @@ def run_summary(run: RunData, tail: float = DEFAULT_TAIL) -> dict[str, Any]:
     metrics: dict[str, float | None] = dict(m)
     if run.saturated_samples is None:
         metrics["time_in_saturation"] = None
+    # With the anti-windup the law limits its own command, so the valve never clips: the time
+    # the command sits at the rating tells how long the current was limited.
+    metrics["time_at_rating"] = (None if run.u_max is None or run.u is None else
+                                 float(np.count_nonzero(np.abs(run.u) >= run.u_max)) * run.te
+                                 if run.u_max > 0 else 0.0)
     summary: dict[str, Any] = {
         "run": run.name,
         "source": run.source,

@@ -74,6 +74,9 @@ def test_metrics_equal_those_of_the_engine_trajectory(
     assert got["metrics"]["time_in_saturation"] == int(tr.saturated) * sc.te
     if sc.plant.u_max > 0:
         assert tr.saturated == 0 and np.abs(tr.u).max() == sc.plant.u_max
+    at_rating = np.count_nonzero(np.abs(tr.u) >= sc.plant.u_max) if sc.plant.u_max > 0 else 0
+    assert got["metrics"]["time_at_rating"] == at_rating * sc.te
+    assert (at_rating > 0) == (sc.plant.u_max > 0)  # fig7 reaches its rating at k = 769
     obs = observer_metrics(tr.x, tr.z_hat).as_dict()
     for key, value in obs.items():
         # x1 comes back as effort / S: within one rounding of the plant's x1 (topics.py)
