@@ -380,7 +380,8 @@ def iter_raw(directory: str | Path, wanted: Iterable[str] | None = None) -> Iter
             except DataError:
                 raise
             except Exception as exc:  # noqa: BLE001 - any decoding failure: a corrupt file
-                raise DataError(f"{file}: not a readable MCAP bag ({exc})") from None
+                raise DataError(f"{file}: not a readable MCAP bag ({exc}); run `hydro repair "
+                                f"{path}`") from None
 
 
 def sample_time_ns(message: RawMessage) -> int:
@@ -573,7 +574,8 @@ def load_bag(
     except bag.BagError as exc:
         raise DataError(str(exc)) from None
     except Exception as exc:  # noqa: BLE001 - a decoder failure means a corrupt bag
-        raise DataError(f"{path}: not a readable bag ({type(exc).__name__}: {exc})") from None
+        raise DataError(f"{path}: not a readable bag ({type(exc).__name__}: {exc}); run "
+                        f"`hydro repair {path}`") from None
     if not any(by_topic[t] for t in _LOOP_TOPICS):
         raise DataError(
             f"{path}: no hydro-rig topics in the bag (found {sorted(counts) or 'none'})"

@@ -118,7 +118,8 @@ def _bag_topics(directory: Path) -> dict[str, str]:
         entries = info["rosbag2_bagfile_information"]["topics_with_message_count"]
         return {e["topic_metadata"]["name"]: e["topic_metadata"]["type"] for e in entries}
     except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
-        raise DataError(f"{directory}: unreadable {bag.METADATA_FILE} ({exc})") from None
+        raise DataError(f"{directory}: unreadable {bag.METADATA_FILE} ({exc}); run `hydro "
+                        f"repair {directory}`") from None
 
 
 def replay(

@@ -16,6 +16,7 @@ import yaml
 from mcap.reader import make_reader
 
 from hydro_bringup import cli
+from hydro_bringup.bagdata import DataError, load_bag
 from hydro_bringup.shm import remove_orphans, shm_entries
 from hydro_msgs_py import bag, convert, qos, topics
 
@@ -73,6 +74,7 @@ def test_a_killed_run_leaves_a_bag_that_every_reader_opens_as_metadata_says(
     ks = [convert.sample_index(m.message.header.stamp, 20_000)
           for m in bag.read_messages(out, [topics.TRUTH])]
     assert ks == list(range(len(ks)))  # complete from sample 0, no hole
+    assert load_bag(out).status.startswith("FAILED: the run did not end")  # hydro report's
     # a SIGKILLed runner cannot remove its own Fast DDS files; nothing of it is alive now
     remove_orphans(before)
 
@@ -98,6 +100,8 @@ def test_a_torn_bag_names_hydro_repair_and_opens_after_it(
 
     with pytest.raises(bag.BagError, match=f"run `hydro repair {out}`"):
         list(bag.read_messages(out))
+    with pytest.raises(DataError, match=f"run `hydro repair {out}`"):  # hydro report's
+        load_bag(out)
     assert cli.main(["repair", str(out)]) == cli.EXIT_OK
     claimed = metadata_counts(out)
     assert claimed == {topics.COMMAND: chunks[2].message_end_time // 20_000 + 1}  # 3 chunks
