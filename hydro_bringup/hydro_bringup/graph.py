@@ -85,7 +85,7 @@ NODE_MODULES = {PLANT: "hydro_plant.node", OBSERVER: "hydro_observer.node",
 SPIN_S = 0.1  # longest time the runner spins idle before it looks at progress and children
 TICK_S = 0.1  # period of the runner's checks (progress, errors, children) while it spins
 DRAIN_S = 10.0  # longest wait for the last messages and final reports after the plant finished
-STOP_DRAIN_S = 2.0  # stopped run: longest wait for every topic up to the sample it stopped at
+STOP_DRAIN_S = 5.0  # stopped run: longest wait for every topic up to the sample it stopped at
 STOP_S = 5.0  # grace before a child gets SIGTERM, then SIGKILL
 PARAM_RETRY_S = 2.0  # a parameter request unanswered this long is sent again
 
