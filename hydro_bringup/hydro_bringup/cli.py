@@ -144,7 +144,8 @@ def format_summary(result: Any) -> str:
         lines.append(f"  conditions    all {len(r.conditions)} of the paper's gain conditions hold")
     if r.accounted:
         lost = sum(loss.lost for loss in r.losses)
-        lines.append(f"  recorded      {len(r.accounted)} topics checked for every sample: "
+        lines.append(f"  recorded      {len(r.accounted)} topic{'s' * (len(r.accounted) != 1)} "
+                     "checked for every sample: "
                      + (f"{lost} samples missing" if lost else "none missing"))
     lines.append(f"  status        {r.status_line()}")
     if r.log_dir is not None:
