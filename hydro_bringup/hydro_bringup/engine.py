@@ -82,7 +82,7 @@ class Scenario:
         observer = observer_from_params(obs_p)
         for condition in check_conditions(controller, DesignBounds.from_params(ctrl_p),
                                           observer_fed=source == "observer",
-                                          observer_l1=observer.L1):
+                                          observer=observer, te=te):
             if not condition.holds:  # a warning, never silence: the rig exists to break them
                 LOG.warning("%s: %s", type(controller).__name__, condition.describe())
         return cls(

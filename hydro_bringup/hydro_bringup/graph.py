@@ -292,7 +292,7 @@ class GraphRunner:
         self.conditions = check_conditions(
             self.scenario.controller, DesignBounds.from_params(self.scenario.params[CONTROLLER]),
             observer_fed=self.scenario.state_source == "observer",
-            observer_l1=self.scenario.observer.L1)
+            observer=self.scenario.observer, te=self.scenario.te)
         self._context = context
         self._owns_context = context is None
         self._ns_dir: tempfile.TemporaryDirectory[str] | None = None

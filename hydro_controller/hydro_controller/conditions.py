@@ -9,6 +9,7 @@ the rig exists to try gains that break them.
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 import numpy as np
 
@@ -77,6 +78,33 @@ def pressure_offset_bound(p: ServoParams, bd: DesignBounds) -> float:
     return (float(p.b) * bd.d_max + bd.dk_max * bd.x3_max) / float(p.S)
 
 
+class ObserverGains(Protocol):
+    """What the observer's conditions need of hydro_observer.smo.SlidingModeObserver."""
+
+    @property
+    def L1(self) -> float: ...
+    @property
+    def L2(self) -> float: ...
+    @property
+    def L3(self) -> float: ...
+    @property
+    def phi1(self) -> float: ...
+    @property
+    def phi2(self) -> float: ...
+    @property
+    def phi3(self) -> float: ...
+
+
+def boundary_layer_conditions(obs: ObserverGains, te: float) -> list[GainCondition]:
+    """Forward Euler at T_e inside a boundary layer tanh(s/phi): the injection's slope L/phi
+    must satisfy L T_e/phi < 2, or the sampled observer oscillates inside its layer (E18).
+    Only for the layers in use (phi > 0)."""
+    layers = (("phi1", obs.L1, obs.phi1), ("phi2", obs.L2, obs.phi2), ("phi3", obs.L3, obs.phi3))
+    return [GainCondition(f"(E18) {name}", f"L T_e/{name} < 2 (forward Euler in the layer)",
+                          2.0, gain * te / phi)
+            for name, gain, phi in layers if phi > 0.0]
+
+
 def observer_conditions(L1: float, p: ServoParams, bd: DesignBounds) -> list[GainCondition]:
     """(52): L1 > |f1(x) - f1(z)| once steps 1-2 slide (e3 = 0, z~2 = x2 + d).
 
@@ -130,10 +158,11 @@ def nested_conditions(
 
 def check_conditions(
     c: Controller, bd: DesignBounds, *, observer_fed: bool = False,
-    observer_l1: float | None = None,
+    observer: ObserverGains | None = None, te: float = 0.0,
 ) -> list[GainCondition]:
     """Every condition the paper states (or implies) for this law, evaluated; `observer_fed`:
-    the law is fed the observer's estimates; `observer_l1`: the observer's L1, for (52)."""
+    the law is fed the observer's estimates; `observer` (and the sample period `te`): the
+    observer running beside, for (52) and its boundary layers."""
     if isinstance(c, LinearSMC):
         found = linear_conditions(c, bd)
     elif isinstance(c, SecondOrderSMC):
@@ -142,6 +171,7 @@ def check_conditions(
         found = nested_conditions(c, bd, observer_fed)
     else:
         raise TypeError(f"no conditions known for {type(c).__name__}")
-    if observer_l1 is not None:
-        found += observer_conditions(observer_l1, c.servo, bd)
+    if observer is not None:
+        found += observer_conditions(observer.L1, c.servo, bd)
+        found += boundary_layer_conditions(observer, te)
     return found

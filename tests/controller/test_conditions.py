@@ -7,6 +7,7 @@ import pytest
 
 from hydro_controller.conditions import check_conditions, lyapunov_p
 from hydro_controller.laws import LinearSMC, NestedSMC, SecondOrderSMC
+from hydro_observer.smo import SlidingModeObserver
 from hydro_plant.params import DesignBounds, ServoParams
 
 P = ServoParams()
@@ -59,10 +60,12 @@ def test_condition_52_on_the_observer_gain() -> None:
     offset = (590.0 * 0.1 + 25000.0 * 0.25) / 1.5e-3
     expected = 4 * 2.2e9 / 9e-4 * (1.5e-3 * 0.1 + 4.1816e-12 * offset)
     assert expected == pytest.approx(1.6386e9, rel=1e-4)
-    printed = by_eq(check_conditions(NestedSMC(P, 0.2), B, observer_l1=1000.0), "(52)")
+    printed = by_eq(check_conditions(NestedSMC(P, 0.2), B, observer=SlidingModeObserver(L1=1000.0)),
+                    "(52)")
     assert printed.rhs == pytest.approx(expected, rel=1e-12)
     assert not printed.holds and printed.margin == pytest.approx(1000.0 - expected)
-    assert by_eq(check_conditions(NestedSMC(P, 0.2), B, observer_l1=2e9), "(52)").holds
+    assert by_eq(check_conditions(NestedSMC(P, 0.2), B, observer=SlidingModeObserver(L1=2e9)),
+                 "(52)").holds
     assert all(c.equation != "(52)" for c in check_conditions(NestedSMC(P, 0.2), B))
 
 
@@ -78,3 +81,16 @@ def test_condition_of_estimate_feedback_on_w() -> None:
     assert by_eq(check_conditions(NestedSMC(P, 0.2, W=4.5e6), B, observer_fed=True),
                  "(50')").holds
     assert all(c.equation != "(50')" for c in check_conditions(NestedSMC(P, 0.2), B))
+
+
+def test_boundary_layers_must_be_wider_than_one_euler_step() -> None:
+    """E18: L Te/phi < 2. The shipped layers at Te = 20 us: L1 Te/phi1 = 2e9 * 2e-5/1e6 = 0.04,
+    L2 Te/phi2 = 0.02, L3 Te/phi3 = 0.2; at Te = 1 ms the z3 layer (10) is too thin."""
+    obs = SlidingModeObserver(L1=2e9, phi1=1e6, phi2=0.1, phi3=1e-4)
+    layers = [c for c in check_conditions(NestedSMC(P, 0.2), B, observer=obs, te=2e-5)
+              if c.equation.startswith("(E18)")]
+    assert [round(c.rhs, 12) for c in layers] == [0.04, 0.02, 0.2] and all(c.holds for c in layers)
+    slow = check_conditions(NestedSMC(P, 0.2), B, observer=obs, te=1e-3)
+    assert not by_eq(slow, "(E18) phi3").holds and by_eq(slow, "(E18) phi3").rhs == 10.0
+    assert not any(c.equation.startswith("(E18)")
+                   for c in check_conditions(NestedSMC(P, 0.2), B, observer=SlidingModeObserver()))
