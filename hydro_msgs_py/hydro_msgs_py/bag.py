@@ -397,55 +397,69 @@ def _write_metadata_file(directory: Path, metadata: Mapping[str, Any]) -> None:
 # --- writing -------------------------------------------------------------------------------
 
 
-def _summary_and_footer(writer: Writer, data_end: int, counts: Mapping[int, int],
-                        start: int, end: int) -> bytes:
+class _Summary:
     """DataEnd, the summary section (schemas, channels, statistics, chunk, attachment and
-    metadata indexes, summary offsets), Footer and magic for a file whose data so far ends at
-    ``data_end``, holding ``counts`` messages per channel logged from ``start`` to ``end``:
-    what Writer.finish writes, of the chunks already written. Readers then use the indexes
-    (rosbags needs them where log times are not in file order: a late message of a topic)."""
-    try:
-        state: dict[str, Any] = {name: getattr(writer, f"_Writer__{name}")
-                                 for name in _WRITER_STATE}
-    except AttributeError:
-        raise BagError(f"{LIBRARY_IDENTIFIER} hides the writer's indexes (mcap 1.6 has them)"
-                       ) from None
-    total = sum(counts.values())
-    statistics = Statistics(
-        attachment_count=len(state["attachment_indexes"]),
-        channel_count=len(state["channels"]), channel_message_counts=dict(counts),
-        chunk_count=len(state["chunk_indices"]), message_count=total,
-        message_end_time=end if total else 0, message_start_time=start if total else 0,
-        metadata_count=len(state["metadata_indexes"]), schema_count=len(state["schemas"]))
-    head = RecordBuilder()
-    DataEnd(data_section_crc=0).write(head)
-    summary_start = data_end + head.count
-    body = RecordBuilder()
-    offsets: list[SummaryOffset] = []
-    groups: list[tuple[Opcode, Iterable[Any]]] = [
-        (Opcode.SCHEMA, state["schemas"].values()),
-        (Opcode.CHANNEL, state["channels"].values()),
-        (Opcode.STATISTICS, [statistics]),
-        (Opcode.CHUNK_INDEX, state["chunk_indices"]),
-        (Opcode.ATTACHMENT_INDEX, state["attachment_indexes"]),
-        (Opcode.METADATA_INDEX, state["metadata_indexes"]),
-    ]
-    for opcode, records in groups:
-        start = body.count
-        for record in records:
-            record.write(body)
-        offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
-                                     group_length=body.count - start))
-    summary_offset_start = summary_start + body.count
-    for offset in offsets:
-        offset.write(body)
-    summary = bytes(body.end())
-    crc = zlib.crc32(summary + struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start,
-                                           summary_offset_start))
-    tail = RecordBuilder()
-    Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
-           summary_crc=crc).write(tail)
-    return bytes(head.end()) + summary + bytes(tail.end()) + MCAP0_MAGIC
+    metadata indexes, summary offsets), Footer and magic of the chunks written so far: what
+    Writer.finish writes, for a file that goes on. Readers then use the indexes (rosbags needs
+    them where log times are not in file order: a late message of a topic). The chunk indexes,
+    the one group that grows with the run, are serialized once each."""
+
+    def __init__(self, writer: Writer) -> None:
+        try:
+            self._state: dict[str, Any] = {name: getattr(writer, f"_Writer__{name}")
+                                           for name in _WRITER_STATE}
+        except AttributeError:
+            raise BagError(f"{LIBRARY_IDENTIFIER} hides the writer's indexes (mcap 1.6 has "
+                           "them)") from None
+        self._chunk_indexes = bytearray()
+        self._chunks = 0
+
+    def trailer(self, data_end: int, counts: Mapping[int, int], start: int, end: int) -> bytes:
+        """The end of a file whose data ends at ``data_end``, holding ``counts`` messages per
+        channel logged from ``start`` to ``end``."""
+        state = self._state
+        chunk_indices = state["chunk_indices"]
+        if self._chunks < len(chunk_indices):
+            builder = RecordBuilder()
+            for index in chunk_indices[self._chunks :]:
+                index.write(builder)
+            self._chunk_indexes += builder.end()
+            self._chunks = len(chunk_indices)
+        total = sum(counts.values())
+        statistics = Statistics(
+            attachment_count=len(state["attachment_indexes"]),
+            channel_count=len(state["channels"]), channel_message_counts=dict(counts),
+            chunk_count=self._chunks, message_count=total,
+            message_end_time=end if total else 0, message_start_time=start if total else 0,
+            metadata_count=len(state["metadata_indexes"]), schema_count=len(state["schemas"]))
+        groups: list[tuple[Opcode, bytes]] = [
+            (Opcode.SCHEMA, _records(state["schemas"].values())),
+            (Opcode.CHANNEL, _records(state["channels"].values())),
+            (Opcode.STATISTICS, _records([statistics])),
+            (Opcode.CHUNK_INDEX, bytes(self._chunk_indexes)),
+            (Opcode.ATTACHMENT_INDEX, _records(state["attachment_indexes"])),
+            (Opcode.METADATA_INDEX, _records(state["metadata_indexes"])),
+        ]
+        head = _records([DataEnd(data_section_crc=0)])
+        summary_start = data_end + len(head)
+        offsets, position = [], summary_start
+        for opcode, data in groups:
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=position,
+                                         group_length=len(data)))
+            position += len(data)
+        summary = b"".join(data for _, data in groups) + _records(offsets)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, position),
+                         zlib.crc32(summary))
+        footer = _records([Footer(summary_start=summary_start, summary_offset_start=position,
+                                  summary_crc=crc)])
+        return head + summary + footer + MCAP0_MAGIC
+
+
+def _records(records: Iterable[Any]) -> bytes:
+    builder = RecordBuilder()
+    for record in records:
+        record.write(builder)
+    return bytes(builder.end())
 
 
 _WRITER_STATE: Final = ("schemas", "channels", "chunk_indices", "attachment_indexes",
@@ -465,11 +479,13 @@ class _SealedFile:
         self._size = 0  # the file's size
         self._buffer = bytearray()
         self.dirty = False
+        self.writes = 0  # how many writes the MCAP writer made (a new one: a chunk or a record)
 
     def write(self, data: bytes) -> int:
         if data:
             self._buffer += data
             self.dirty = True
+            self.writes += 1
         return len(data)
 
     def tell(self) -> int:
@@ -537,6 +553,7 @@ class BagWriter:
             compression=_COMPRESSION[compression],
         )
         self._writer.start(profile="ros2", library=_LIBRARY)
+        self._summary = _Summary(self._writer)
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
         self._metadata_names: set[str] = set()
@@ -545,6 +562,9 @@ class BagWriter:
         self._last_flush = time.monotonic()
         self._pending: list[tuple[_Topic, bytes, int, int]] = []  # not yet given to the writer
         self._closed = False
+        self._last_seal = 0.0
+        self._writes = 0
+        self._written: tuple[dict[int, int], _Counts] = ({}, _Counts())
         self._seal()
 
     def __enter__(self) -> Self:
@@ -558,18 +578,20 @@ class BagWriter:
             raise BagError(f"{self.directory}: the bag is closed")
 
     def _seal(self) -> None:
-        """Write what the MCAP writer wrote (every message added: the chunk builder is empty
-        whenever the stream is dirty) with a summary of it, then metadata.yaml with the same
-        counts. The new metadata.yaml is ready before the file is written and replaces the old
-        one right after, so that both describe the file but for one rename's time."""
-        added, topics = self._added, list(self._topics.values())
-        counts = {t.channel_id: t.count for t in topics if t.count}
-        metadata = _metadata_file_text(_bag_metadata(self.file_name, topics, added))
+        """Write what the MCAP writer wrote with a summary of it, then metadata.yaml with the
+        same counts (those of the last chunk closed: _chunk_closed). The new metadata.yaml is
+        ready before the file is written and replaces the old one right after, so that both
+        describe the file but for one rename's time. A chunk closed by size less than
+        flush_interval_s after the last seal waits for the next one (a long run has thousands
+        of chunks, and each seal writes all their indexes)."""
+        counts, written = self._written
+        metadata = _bag_metadata(self.file_name, list(self._topics.values()), written)
         temporary = self.directory / f".{METADATA_FILE}.tmp"
-        temporary.write_text(metadata, encoding="utf-8")
-        self._stream.seal(lambda data_end: _summary_and_footer(
-            self._writer, data_end, counts, added.start, added.end))
+        temporary.write_text(_metadata_file_text(metadata), encoding="utf-8")
+        self._stream.seal(lambda data_end: self._summary.trailer(
+            data_end, counts, written.start, written.end))
         os.replace(temporary, self.directory / METADATA_FILE)
+        self._last_seal = time.monotonic()
 
     def add_topic(self, name: str, type_name: str, offered_qos: Sequence[QoSProfile] = ()) -> None:
         """Declare a topic before its first message.
@@ -636,15 +658,24 @@ class BagWriter:
             added.per_topic[entry.name] = entry.count
             added.start = min(added.start, log_time_ns)
             added.end = max(added.end, log_time_ns)
-            if stream.dirty:  # this message closed a chunk: seal it, with these counts
-                self._seal()
+            if stream.writes != self._writes:  # this message closed a chunk
+                self._chunk_closed()
+                if self._flush_interval_s is None or (
+                        time.monotonic() - self._last_seal >= self._flush_interval_s):
+                    self._seal()
         if (
             self._flush_interval_s is not None
             and time.monotonic() - self._last_flush >= self._flush_interval_s
         ):
             self.flush()
-        else:
-            self._after_write()
+
+    def _chunk_closed(self) -> None:
+        """Every message added so far is in the data written (the chunk builder is empty):
+        the counts the next seal writes."""
+        self._writes = self._stream.writes
+        added = self._added
+        self._written = ({t.channel_id: t.count for t in self._topics.values() if t.count},
+                         _Counts(dict(added.per_topic), added.start, added.end))
 
     def _after_write(self) -> None:
         if self._stream.dirty:  # the MCAP writer closed a chunk or wrote a record
@@ -677,6 +708,7 @@ class BagWriter:
         if self._pending:
             self._write_pending()
         self._writer.flush()
+        self._chunk_closed()
         self._last_flush = time.monotonic()
 
     def flush(self) -> None:
