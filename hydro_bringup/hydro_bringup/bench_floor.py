@@ -53,6 +53,7 @@ TOPOLOGIES: tuple[str, ...] = ("rig", "rig_tap", "rig_no_recorder", "ring")
 COUNTS = {"rig": (5, 10), "rig_tap": (5, 6), "rig_no_recorder": (3, 5), "ring": (3, 3)}
 TE_NS = convert.period_ns(2e-5)
 MATCH_TIMEOUT_S = 20.0
+RESEND_S = 0.5  # sample 0 unanswered this long is sent again
 
 
 @dataclass(frozen=True)
@@ -185,6 +186,21 @@ class _Plant:
         self.publish(self.k)
 
 
+def _start(executor: Any, plant: _Plant) -> float:
+    """Publish sample 0 until it is answered; return the time of the last send. The plant's
+    endpoints matching says nothing of the children's among themselves (the observer's
+    estimate to the controller): a sample 0 sent before those match is lost (reliable, but
+    volatile), so it is sent again every RESEND_S until command 0 comes back. A repeated
+    sample 0 is harmless: the plant takes the first command 0 and ignores any other."""
+    deadline = time.perf_counter() + MATCH_TIMEOUT_S
+    while time.perf_counter() < deadline:
+        t0 = time.perf_counter()
+        plant.publish(0)
+        if _wait(executor, lambda: plant.k > 0 or plant.done, RESEND_S):
+            return t0
+    raise RuntimeError("the floor benchmark's sample 0 was never answered")
+
+
 def _child_env(ctx: Context) -> dict[str, str]:
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -217,8 +233,7 @@ def measure_floor(topology: str, samples: int = 5000, context: Context | None = 
     try:
         if not _wait(executor, plant.ready, MATCH_TIMEOUT_S):
             raise RuntimeError("the floor benchmark's nodes did not match")
-        t0 = time.perf_counter()
-        plant.publish(0)
+        t0 = _start(executor, plant)
         if not _wait(executor, lambda: plant.done, 120.0):
             raise RuntimeError(f"the floor benchmark stalled at sample {plant.k}")
         wall = time.perf_counter() - t0

@@ -218,6 +218,7 @@ def default_bag(config: Path) -> Path:
 def run(args: argparse.Namespace) -> int:
     from hydro_bringup.graph import GraphRunner
     from hydro_bringup.progress import ProgressBar
+    from hydro_bringup.rig_lock import RigCollision
     from hydro_bringup.scenarios import ScenarioNotFound, resolve_scenario
     from hydro_msgs_py import topics
     from hydro_msgs_py.bag import BagError
@@ -271,7 +272,7 @@ def run(args: argparse.Namespace) -> int:
             with runner:
                 try:
                     runner.start()
-                except (ParameterError, ParameterValueError, BagError) as exc:
+                except (ParameterError, ParameterValueError, BagError, RigCollision) as exc:
                     return usage_error(str(exc))
                 result = runner.run()
         except KeyboardInterrupt:  # during start-up or shutdown: nothing more to report

@@ -69,7 +69,8 @@ from hydro_bringup.ledger import Loss, SampleLedger, losses
 from hydro_bringup.metrics import RunMetrics, run_metrics
 from hydro_bringup.recorder import NODE_NAME as RECORDER
 from hydro_bringup.recorder import Recorder
-from hydro_bringup.shm import remove_orphans, shm_entries
+from hydro_bringup.rig_lock import RigLock
+from hydro_bringup.shm import remove_orphans, shm_entries, sweep
 from hydro_bringup.switch import Switch, SwitchResult
 from hydro_controller.conditions import check_conditions
 from hydro_msgs_py import topics
@@ -316,6 +317,8 @@ class GraphRunner:
         self._actions: list[tuple[int, Callable[[GraphRunner], Any]]] = []
         self.switches: list[SwitchResult] = []
         self.exited: dict[str, int] = {}  # controller children that ended during the run
+        self._killed: set[str] = set()  # children ended by kill(): their end is no failure
+        self._lock: RigLock | None = None  # this rig's claim of its node names (rig_lock)
         self._released: tuple[Future, float] | None = None  # processes: the start signal
         self._stopped_at: int | None = None  # a stopped run: the samples it reports
 
@@ -337,12 +340,14 @@ class GraphRunner:
         if self._started:
             return
         self._started = True
+        sweep()  # what a runner killed earlier left in /dev/shm (only a later run can)
         self._shm_before = shm_entries()
         if self._context is None:
             self._context = Context()
             # No rclpy signal handlers: they would shut the context down before the bag is
             # complete. The caller stops a run with request_stop (hydro run installs it).
             rclpy.init(context=self._context, signal_handler_options=SignalHandlerOptions.NO)
+        self._claim()  # before any node: a refused rig sends nothing, not even an announcement
         if not self.processes:
             self._start_nodes()  # first: a parameter a node rejects leaves no bag behind
         if self.out is not None:
@@ -362,6 +367,18 @@ class GraphRunner:
             self._store_parameters(name, resolved_parameters(node))
         if self.processes:
             self._start_processes()
+
+    def _claim(self) -> None:
+        """Claim this rig's node names on its domain (hydro_bringup.rig_lock); RigCollision
+        (one line: how to run beside it) if another rig holds them."""
+        names = [*NODE_MODULES, *self.standby, RECORDER]
+        self._lock = RigLock(self.context.get_domain_id(), self.namespace, names,
+                             str(self.config))
+        try:
+            self._lock.acquire()
+        except BaseException:
+            self._lock = None
+            raise
 
     def _run_metadata(self) -> dict[str, str]:
         s = self.scenario
@@ -492,6 +509,7 @@ class GraphRunner:
         plant carries on: its watchdog or lockstep.on_timeout decides what the valve gets."""
         if not self.processes:
             raise ValueError("kill needs processes=True: nodes in this process cannot die alone")
+        self._killed.add(name)
         self.children[name].send_signal(sig)
 
     def spawn_controller(self, name: str, params: Mapping[str, Any] | None = None) -> None:
@@ -502,6 +520,7 @@ class GraphRunner:
             raise ValueError("spawn_controller needs processes=True")
         if name in self.children and self.children[name].poll() is None:
             raise ValueError(f"{name} is running")
+        self._killed.discard(name)  # the new process's own end is a death again
         self._spawn(name, NODE_MODULES[CONTROLLER],
                     {**self._standby_overrides(name, ACTIVE), **(params or {})})
 
@@ -632,22 +651,31 @@ class GraphRunner:
             return self.recorder.errors[0]
         for name, child in self.children.items():
             code = child.poll()
-            if code is not None and name not in (PLANT, OBSERVER) and code != 2:
-                if name not in self.exited:  # a controller may end: the plant is the safety
-                    self.exited[name] = code
-                    self.recorder.get_logger().warning(
-                        f"controller {name} exited with code {code}; the plant carries on")
+            if code is None or name in self.exited or (name == PLANT and code in (0, 1)):
+                continue  # alive, known, or the plant's end (1: diverged)
+            if name in self._killed:  # kill(): the plant is the safety, the run carries on
+                self.exited[name] = code
+                self.recorder.get_logger().warning(
+                    f"{name} ended by kill ({_exit_words(code)}); the plant carries on")
                 continue
-            if code is not None and (name != PLANT or code not in (0, 1)):
-                if code == 2:
-                    self.usage_error = True
-                return f"{name} exited with code {code}: {self._log_tail(name)}"
+            if code == 2:
+                self.usage_error = True
+            return self._death(name, code)
         if not started and time.monotonic() - self._t0 > self.start_timeout_s:
             return f"the graph did not start within {self.start_timeout_s:g} s{self._waiting()}"
         if started and since_progress > self.stall_timeout_s:
             return (f"no progress for {self.stall_timeout_s:g} s at sample "
                     f"{self.recorder.counts[self.recorder.x3_topic]}")
         return None
+
+    def _death(self, name: str, code: int) -> str:
+        """A child's unexpected end, named at once (which node, how, at which sample)."""
+        assert self.recorder is not None
+        k = self.recorder.newest_sample
+        at = f"at sample {k}" if k >= 0 else "before sample 0"
+        if code < 0:
+            return f"{name} {_exit_words(code)} {at} (its log: {self._logs.get(name)})"
+        return f"{name} {_exit_words(code)} {at}: {self._log_tail(name)}"
 
     def _waiting(self) -> str:
         plant = self.nodes.get(PLANT)
@@ -676,9 +704,11 @@ class GraphRunner:
             if self.stop.requested:
                 result.interrupted = True
                 return True
+            if result.error:  # a dead node, no progress: nothing more is coming
+                return True
             if PLANT not in rec.finals:
                 return self.processes and self._plant_done() and self._plant_exit_known()
-            if result.error or rec.errors or self._plant_failed():
+            if rec.errors or self._plant_failed():
                 return True
             # the recorder takes u_k from the commands of active controllers only: it holds
             # refused commands until an 'active' announcement admits them (the transient-local
@@ -878,10 +908,13 @@ class GraphRunner:
                 self._ns_dir.cleanup()
                 self._ns_dir = None
             if self.children and self._started:
-                # A child killed by a signal cannot remove its Fast DDS files; the ports it
-                # listened on stay mapped by this process until its context is shut down, so
-                # with a context of the caller's those are the caller's to clean.
+                # A child killed by a signal cannot remove its Fast DDS files, and this
+                # process may still map them (a caller's context notices the death ~3 s
+                # later): those whose owner's lock is free go now (hydro_bringup.shm).
                 remove_orphans(self._shm_before)
+            if self._lock is not None:
+                self._lock.release()
+                self._lock = None
 
     def _stop_children(self) -> None:
         """SIGINT (the nodes exit 0 and Fast DDS cleans up), then SIGTERM, then SIGKILL."""
@@ -935,6 +968,16 @@ def _packages() -> list[Any]:
     import hydro_plant
 
     return [hydro_plant, hydro_observer, hydro_controller, hydro_msgs_py, hydro_bringup]
+
+
+def _exit_words(code: int) -> str:
+    """'exited with code 3' or 'died of SIGKILL' for a Popen return code."""
+    if code >= 0:
+        return f"exited with code {code}"
+    try:
+        return f"died of {signal.Signals(-code).name}"
+    except ValueError:
+        return f"died of signal {-code}"
 
 
 def _plain(value: Any) -> Any:

@@ -315,7 +315,7 @@ class PlantNode(RigNode):
             "conflicts", "conflict_samples", *Arbitration.COUNTERS,
         ))
         self.watchdog_tripped = False
-        self.watchdog_trip_samples: list[int] = []  # the samples of the trips (the last 20)
+        self.watchdog_trip_samples: list[int] = []  # the sample of every trip (one per timeout)
         self._command_wall = -math.inf  # wall time (monotonic) of the last fresh command
         self._sample_wall = 0.0  # lockstep with a timeout policy: when sample k went out
         self._lockstep_timer: Any = None
@@ -523,7 +523,7 @@ class PlantNode(RigNode):
             return False
         if not self.watchdog_tripped and now - max(self._command_wall, self._wall_start) > timeout:
             self.watchdog_tripped = True
-            self.watchdog_trip_samples = [*self.watchdog_trip_samples[-19:], self.k]
+            self.watchdog_trip_samples.append(self.k)
             self.counters.add("watchdog_trips")
             self.get_logger().warning(
                 f"command watchdog: no fresh command for {timeout:g} s (sample {self.k}); "

@@ -300,3 +300,21 @@ def test_a_stalled_realtime_plant_catches_up_with_the_wall_clock(
     finally:
         ros_executor.remove_node(plant)
         plant.destroy_node()
+
+
+def test_every_watchdog_trip_is_kept(ros_context: Any) -> None:
+    """The report lists the sample of every trip, not the last few: under load the trip after
+    a controller's death may follow many others (tests/bringup/test_switch.py looks it up)."""
+    plant = _plant(ros_context, timing=REALTIME, Te=RT_TE, duration=60.0,
+                   **{"expected_subscribers.position": 0, "watchdog.timeout": 0.05})
+    try:
+        trips = [100 * i for i in range(45)]
+        for k in trips:
+            plant.k = k
+            assert plant._watchdog(time.monotonic() + 1.0)  # noqa: SLF001 - no command for 1 s
+            plant._fresh_command()  # noqa: SLF001
+        assert plant.watchdog_trip_samples == trips
+        assert plant._report()["watchdog_trip_samples"].split() == [str(k) for k in trips]  # noqa: SLF001
+        assert plant.counters.counts["watchdog_trips"] == len(trips)
+    finally:
+        plant.destroy_node()

@@ -1,0 +1,164 @@
+"""Rigs on one ROS domain: a second rig with the same node names is refused before it creates a
+node (hydro_bringup.rig_lock), and the first runs exactly as alone; a node that dies is named
+in the run's failure at once; nothing of a killed process is left in /dev/shm.
+
+(Rigs under different namespaces on one domain: tests/bringup/test_namespace.py.)
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario, simulate
+from hydro_bringup.graph import GraphRunner, RunResult
+from hydro_bringup.rig_lock import RigCollision, held
+from hydro_bringup.shm import SHM_DIR, YOUNG_S, shm_entries
+
+from support.ros import shm_leaks
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "config" / "fig7.yaml"
+
+
+def _bits(values: Any) -> np.ndarray:
+    return np.asarray(values, dtype=np.float64).view(np.int64)
+
+
+def _assert_is_the_engine(result: RunResult, duration: float) -> None:
+    scenario = Scenario.from_file(CONFIG, duration)
+    traj, n = simulate(scenario), scenario.samples
+    assert result.ok, result.error
+    np.testing.assert_array_equal(result.k, np.arange(n))
+    np.testing.assert_array_equal(_bits(result.x3), _bits(traj.x[:n, 2]))
+    np.testing.assert_array_equal(_bits(result.u), _bits(traj.u[:n]))
+
+
+@pytest.mark.parametrize(("first", "second"), [(False, True), (True, False)],
+                         ids=["one-process-then-processes", "processes-then-one-process"])
+def test_a_second_rig_with_the_same_names_is_refused_and_the_first_runs_as_alone(
+    first: bool, second: bool, tmp_path: Path, own_domain_context: Any
+) -> None:
+    """Rig B tries to start while rig A runs (at sample 100, from A's own loop): B raises
+    RigCollision with the line naming the way out, before any node or bag of its own; A's
+    samples are the engine's bit for bit, as when it runs alone."""
+    duration, refusals = 0.005, []
+
+    def start_b(_: GraphRunner) -> None:
+        with GraphRunner(CONFIG, tmp_path / "b", duration=duration, processes=second,
+                         context=own_domain_context, log_dir=tmp_path / "b_log") as b:
+            with pytest.raises(RigCollision) as refused:
+                b.start()
+            refusals.append(str(refused.value))
+            assert not b.nodes and not b.children and b.recorder is None
+
+    with GraphRunner(CONFIG, tmp_path / "a", duration=duration, processes=first,
+                     context=own_domain_context, log_dir=tmp_path / "a_log") as a:
+        a.at(100, start_b)
+        result = a.run()
+    assert len(refusals) == 1
+    line = refusals[0]
+    assert len(line.splitlines()) == 1
+    assert "another rig runs with these node names (/hydro_plant, /hydro_observer" in line
+    assert f"on ROS domain {own_domain_context.get_domain_id()} (pid {os.getpid()}" in line
+    assert "--namespace /rig1" in line and "ROS_DOMAIN_ID" in line
+    assert not (tmp_path / "b").exists()
+    _assert_is_the_engine(result, duration)
+    assert not held(own_domain_context.get_domain_id(), "")  # released by close
+
+
+def test_hydro_run_beside_a_running_rig_exits_2_with_the_line(
+    tmp_path: Path, ros_context: Any
+) -> None:
+    with GraphRunner(CONFIG, None, duration=0.001, context=ros_context) as running:
+        running.start()
+        env = {**os.environ, "ROS_DOMAIN_ID": str(ros_context.get_domain_id())}
+        done = subprocess.run([sys.executable, "-m", "hydro_bringup.cli", "run", str(CONFIG),
+                               "--out", str(tmp_path / "b"), "--duration", "0.001", "--quiet"],
+                              capture_output=True, text=True, timeout=60, env=env)
+        # the way out it names works: the same rig under that namespace runs
+        beside = subprocess.run([sys.executable, "-m", "hydro_bringup.cli", "run", str(CONFIG),
+                                 "--out", str(tmp_path / "c"), "--duration", "0.001", "--quiet",
+                                 "--namespace", "/rig1"],
+                                capture_output=True, text=True, timeout=60, env=env)
+    assert done.returncode == 2, done.stderr
+    err = done.stderr.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("hydro: another rig runs"), err
+    assert "--namespace /rig1" in err
+    assert not (tmp_path / "b").exists()
+    assert beside.returncode == 0, beside.stderr
+    assert "status        OK" in beside.stdout
+
+
+@pytest.mark.parametrize(("node", "sig", "words"), [
+    (CONTROLLER, signal.SIGKILL, "died of SIGKILL"),
+    (OBSERVER, signal.SIGTERM, "exited with code 0"),  # stopped cleanly, but not by us
+    (PLANT, signal.SIGKILL, "died of SIGKILL"),
+])
+def test_a_node_that_dies_is_named_at_once_and_leaves_nothing_in_dev_shm(
+    node: str, sig: signal.Signals, words: str, tmp_path: Path, own_domain_context: Any
+) -> None:
+    """Lockstep, three processes: a node process ends at sample 100 (not by GraphRunner.kill).
+    The run fails at once with which node, how and at which sample (not 'no progress' 30 s
+    later); after close, with this process's context still up (it maps the dead node's
+    segments until it notices the death), nothing of the dead node is left in /dev/shm."""
+    before = shm_entries()
+    ended: list[float] = []
+
+    def end(runner: GraphRunner) -> None:
+        runner.children[node].send_signal(sig)
+        ended.append(time.monotonic())
+
+    with GraphRunner(CONFIG, tmp_path / "bag", duration=0.2, processes=True,
+                     context=own_domain_context, log_dir=tmp_path / "log") as runner:
+        runner.at(100, end)
+        result = runner.run()
+        named_after = time.monotonic() - ended[0]
+    assert result.error is not None and not result.ok
+    assert f"{node} {words} at sample " in result.error, result.error
+    sample = int(result.error.split(" at sample ")[1].split()[0].rstrip(":"))
+    assert 100 <= sample < result.samples
+    assert named_after < 5.0, named_after  # measured ~0.1-0.3 s; the stall timeout is 30 s
+    assert shm_leaks(before) == []
+
+
+def test_a_killed_runner_s_files_are_removed_by_the_next_run(
+    tmp_path: Path, ros_domain_id: int, own_domain_context: Any
+) -> None:
+    """One process: SIGKILL of `hydro run` itself leaves its Fast DDS files (nothing of it is
+    left to remove them); the next runner's start removes them (their owner's lock is free
+    and nobody maps them)."""
+    before = shm_entries()
+    child = subprocess.Popen([sys.executable, "-m", "hydro_bringup.cli", "run", str(CONFIG),
+                              "--out", str(tmp_path / "killed"), "--duration", "5", "--quiet"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             env={**os.environ, "ROS_DOMAIN_ID": str(ros_domain_id)})
+    try:
+        deadline = time.monotonic() + 60
+        theirs: set[str] = set()
+        while time.monotonic() < deadline:  # its participant's files, old enough to judge
+            maps = Path(f"/proc/{child.pid}/maps").read_text()
+            theirs = {line.rsplit("/dev/shm/", 1)[1] for line in maps.splitlines()
+                      if "/dev/shm/fastrtps_" in line} - before
+            ages = [time.time() - (SHM_DIR / f"{n}_el").stat().st_mtime for n in theirs
+                    if (SHM_DIR / f"{n}_el").exists()]
+            if ages and min(ages) > 2 * YOUNG_S and (tmp_path / "killed").exists():
+                break
+            time.sleep(0.05)
+        assert theirs, "the run never mapped its shared memory"
+    finally:
+        child.send_signal(signal.SIGKILL)
+        child.wait()
+    assert theirs & shm_entries(), "nothing was left behind: the test tests nothing"
+    with GraphRunner(CONFIG, None, duration=0.001, context=own_domain_context) as runner:
+        runner.start()
+        assert not theirs & shm_entries()
+        assert runner.run().ok
