@@ -316,6 +316,7 @@ class PlantNode(RigNode):
         ))
         self.watchdog_tripped = False
         self.watchdog_trip_samples: list[int] = []  # the sample of every trip (one per timeout)
+        self.watchdog_fed_samples: list[int] = []  # per trip: the sample its last feed came at
         self._command_wall = -math.inf  # wall time (monotonic) of the last fresh command
         self._sample_wall = 0.0  # lockstep with a timeout policy: when sample k went out
         self._lockstep_timer: Any = None
@@ -382,6 +383,7 @@ class PlantNode(RigNode):
                 "timing": self.timing, "published": published,
                 "watchdog_tripped": self.watchdog_tripped,
                 "watchdog_trip_samples": " ".join(map(str, self.watchdog_trip_samples)),
+                "watchdog_fed_samples": " ".join(map(str, self.watchdog_fed_samples)),
                 "command_publishers": self.command_publishers,
                 "rogue_publishers": " ".join(self.rogue_publishers) or "none",
                 "faults": self.faults.describe().removeprefix("faults: "),
@@ -514,23 +516,31 @@ class PlantNode(RigNode):
                                    "applies the commands again")
             self._update_level()
 
-    def _watchdog(self, now: float) -> bool:
-        """Realtime, each tick: whether the fail-safe current applies (trips the watchdog)."""
+    def _watchdog(self, now: float) -> int | None:
+        """Realtime, each tick: the sample from which the fail-safe current applies (None: the
+        watchdog has not tripped). The trip is where the timeout ran out on the sample clock
+        (the sample due at the last feed plus the timeout), not where a tick noticed it: a
+        tick that comes late under load integrates the samples it missed under the fail-safe
+        from that sample on, so the trip's sample does not depend on the machine's load."""
         timeout = self.safety.watchdog_timeout
         if timeout <= 0.0:
             if self.watchdog_tripped:  # disabled live while tripped
                 self._fresh_command()
-            return False
-        if not self.watchdog_tripped and now - max(self._command_wall, self._wall_start) > timeout:
+            return None
+        fed = max(self._command_wall, self._wall_start)
+        if not self.watchdog_tripped and now - fed > timeout:
             self.watchdog_tripped = True
-            self.watchdog_trip_samples.append(self.k)
+            due = int((now - self._wall_start) / self.te)
+            trip = min(max(int((fed + timeout - self._wall_start) / self.te), self.k), due)
+            self.watchdog_trip_samples.append(trip)
+            self.watchdog_fed_samples.append(int((fed - self._wall_start) / self.te))
             self.counters.add("watchdog_trips")
             self.get_logger().warning(
-                f"command watchdog: no fresh command for {timeout:g} s (sample {self.k}); "
+                f"command watchdog: no fresh command for {timeout:g} s (sample {trip}); "
                 f"applying the fail-safe current {self.safety.failsafe_current:g} A until one "
                 "arrives")
             self._update_level()
-        return self.watchdog_tripped
+        return self.watchdog_trip_samples[-1] if self.watchdog_tripped else None
 
     def _on_lockstep_timer(self) -> None:
         """Lockstep with on_timeout hold/failsafe: integrate a sample nobody answered in time."""
@@ -746,8 +756,9 @@ class PlantNode(RigNode):
     def _on_tick(self) -> None:
         """Realtime: the wall clock is at sample ``due``; the plant steps to it. Behind by more
         than a period (the process was not scheduled in time), it integrates the samples it
-        missed under the same current without publishing them (counted as 'overruns'), so that
-        simulated time stays the wall clock's; then it publishes the sample that is due."""
+        missed without publishing them (counted as 'overruns'; under the held current, and
+        under the fail-safe one from the watchdog's trip sample on), so that simulated time
+        stays the wall clock's; then it publishes the sample that is due."""
         if self.finished.done():
             return
         now = time.monotonic()
@@ -757,18 +768,23 @@ class PlantNode(RigNode):
         conflict = bool(self.arbitration.conflict)
         if conflict:
             self._conflict_sample()
-        u = self.safety.failsafe_current if self._watchdog(now) or conflict else self.u_hold
+        trip = self._watchdog(now)
+        failsafe = self.safety.failsafe_current
         due = int((now - self._wall_start) / self.te)
         behind = due - (self.k + 1)
         if behind > 0:
             self.counters.add("overruns", behind, warn=f"the plant was {behind} samples behind "
                               "the wall clock; it integrates them without publishing (this "
                               "machine cannot run the loop in real time)")
+
+        def current() -> float:
+            return failsafe if conflict or (trip is not None and self.k >= trip) else self.u_hold
+
         for _ in range(behind):
-            if not self._step(u):
+            if not self._step(current()):
                 return
             self.k += 1
-        self._advance(u)
+        self._advance(current())
 
     def flush(self, timeout_s: float = 1.0) -> None:
         """Before the process exits: give the subscribers up to ``timeout_s`` to acknowledge

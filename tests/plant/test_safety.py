@@ -302,19 +302,32 @@ def test_a_stalled_realtime_plant_catches_up_with_the_wall_clock(
         plant.destroy_node()
 
 
-def test_every_watchdog_trip_is_kept(ros_context: Any) -> None:
-    """The report lists the sample of every trip, not the last few: under load the trip after
-    a controller's death may follow many others (tests/bringup/test_switch.py looks it up)."""
+def test_every_watchdog_trip_is_kept_at_the_sample_its_timeout_ran_out(
+    ros_context: Any
+) -> None:
+    """The report lists every trip, not the last few (under load, the trip after a
+    controller's death may follow many others), each at the sample where the timeout ran out
+    after the last feed, however late the tick that notices it (load)."""
+    timeout = 0.0502  # a feed 0.4 ms into sample 0 runs out 0.6 ms into sample 50
     plant = _plant(ros_context, timing=REALTIME, Te=RT_TE, duration=60.0,
-                   **{"expected_subscribers.position": 0, "watchdog.timeout": 0.05})
+                   **{"expected_subscribers.position": 0, "watchdog.timeout": timeout})
     try:
-        trips = [100 * i for i in range(45)]
-        for k in trips:
-            plant.k = k
-            assert plant._watchdog(time.monotonic() + 1.0)  # noqa: SLF001 - no command for 1 s
+        t0 = plant._wall_start = time.monotonic() - 100.0  # noqa: SLF001 - started 100 s ago
+        fed, trips = [], []
+        for i in range(45):
+            plant._command_wall = t0 + 2.0 * i + 4e-4  # noqa: SLF001 - a feed at sample 2000 i
+            late = 0.02 * (i % 7)  # the tick that notices: 0 to 120 ms late, the plant still
+            plant.k = 2000 * i + 49  # at the sample before (it integrates the rest now)
+            trip = plant._watchdog(t0 + 2.0 * i + 4e-4 + timeout + late + 1e-4)  # noqa: SLF001
+            assert trip == 2000 * i + 50
             plant._fresh_command()  # noqa: SLF001
+            fed.append(2000 * i)
+            trips.append(trip)
         assert plant.watchdog_trip_samples == trips
-        assert plant._report()["watchdog_trip_samples"].split() == [str(k) for k in trips]  # noqa: SLF001
+        assert plant.watchdog_fed_samples == fed
+        report = plant._report()  # noqa: SLF001
+        assert report["watchdog_trip_samples"].split() == [str(k) for k in trips]
+        assert report["watchdog_fed_samples"].split() == [str(k) for k in fed]
         assert plant.counters.counts["watchdog_trips"] == len(trips)
     finally:
         plant.destroy_node()
