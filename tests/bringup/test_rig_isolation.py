@@ -47,12 +47,13 @@ def _assert_is_the_engine(result: RunResult, duration: float) -> None:
 def test_a_second_rig_with_the_same_names_is_refused_and_the_first_runs_as_alone(
     first: bool, second: bool, tmp_path: Path, own_domain_context: Any
 ) -> None:
-    """Rig B tries to start while rig A runs (at sample 100, from A's own loop): B raises
-    RigCollision with the line naming the way out, before any node or bag of its own; A's
-    samples are the engine's bit for bit, as when it runs alone."""
+    """Rig B tries to start once rig A's nodes are up: B raises RigCollision with the line
+    naming the way out, before any node or bag of its own; A's samples are the engine's bit
+    for bit, as when it runs alone. (A holds its claim from start to close, and the start
+    order does not matter: whichever claims first runs.)"""
     duration, refusals = 0.005, []
 
-    def start_b(_: GraphRunner) -> None:
+    def start_b() -> None:
         with GraphRunner(CONFIG, tmp_path / "b", duration=duration, processes=second,
                          context=own_domain_context, log_dir=tmp_path / "b_log") as b:
             with pytest.raises(RigCollision) as refused:
@@ -62,7 +63,8 @@ def test_a_second_rig_with_the_same_names_is_refused_and_the_first_runs_as_alone
 
     with GraphRunner(CONFIG, tmp_path / "a", duration=duration, processes=first,
                      context=own_domain_context, log_dir=tmp_path / "a_log") as a:
-        a.at(100, start_b)
+        a.start()
+        start_b()
         result = a.run()
     assert len(refusals) == 1
     line = refusals[0]
