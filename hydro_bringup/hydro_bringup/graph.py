@@ -237,6 +237,8 @@ Progress = Callable[[int, int, float], None]
 class GraphRunner:
     """One run of the graph; a context manager that always stops what it started."""
 
+    claims_rig = True  # claim the rig's names on its domain at start (rig_lock)
+
     def __init__(
         self,
         config: str | Path,
@@ -371,6 +373,8 @@ class GraphRunner:
     def _claim(self) -> None:
         """Claim this rig's node names on its domain (hydro_bringup.rig_lock); RigCollision
         (one line: how to run beside it) if another rig holds them."""
+        if not self.claims_rig:
+            return
         names = [*NODE_MODULES, *self.standby, RECORDER]
         self._lock = RigLock(self.context.get_domain_id(), self.namespace, names,
                              str(self.config))

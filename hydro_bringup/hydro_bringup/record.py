@@ -64,6 +64,8 @@ class RigRecorder(GraphRunner):
     """A GraphRunner that starts nothing: its recorder joins the rig's running nodes (in
     ``processes`` mode, the children being someone else's)."""
 
+    claims_rig = False  # it joins a rig: the rig's names are its starter's to claim
+
     def _start_processes(self) -> None:
         assert self.recorder is not None
         for name in NODE_MODULES:

@@ -132,6 +132,19 @@ def test_a_node_that_dies_is_named_at_once_and_leaves_nothing_in_dev_shm(
     assert shm_leaks(before) == []
 
 
+def _files(names: set[str]) -> set[tuple[str, int]]:
+    """(name, inode) of each Fast DDS file of these segments (with its lock file and semaphore)
+    that exists now: a name can be taken again by a new file (a port number is reused)."""
+    out = set()
+    for base in names:
+        for name in (base, f"{base}_el", f"sem.{base}_mutex"):
+            try:
+                out.add((name, (SHM_DIR / name).stat().st_ino))
+            except FileNotFoundError:
+                pass
+    return out
+
+
 def test_a_killed_runner_s_files_are_removed_by_the_next_run(
     tmp_path: Path, ros_domain_id: int, own_domain_context: Any
 ) -> None:
@@ -156,11 +169,12 @@ def test_a_killed_runner_s_files_are_removed_by_the_next_run(
                 break
             time.sleep(0.05)
         assert theirs, "the run never mapped its shared memory"
+        files = _files(theirs)
     finally:
         child.send_signal(signal.SIGKILL)
         child.wait()
-    assert theirs & shm_entries(), "nothing was left behind: the test tests nothing"
+    assert files & _files(theirs), "nothing was left behind: the test tests nothing"
     with GraphRunner(CONFIG, None, duration=0.001, context=own_domain_context) as runner:
         runner.start()
-        assert not theirs & shm_entries()
+        assert not files & _files(theirs)
         assert runner.run().ok
