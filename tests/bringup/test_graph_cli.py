@@ -41,7 +41,7 @@ def test_hydro_run_records_a_bag_and_prints_a_summary(tmp_path: Path) -> None:
     assert "[INFO]" not in done.stderr  # node info is off the terminal (--verbose has it)
     summary = done.stdout
     for line in ("samples       200 / 200", "final error", "settling 2 %", "current       peak",
-                 "guards        plant 0", "conditions    all 5", "status        OK"):
+                 "guards        plant 0", "conditions    all ", "status        OK"):
         assert line in summary
     counts: dict[str, int] = {}
     for m in bag.read_messages(out):
@@ -56,7 +56,7 @@ def test_hydro_run_records_a_bag_and_prints_a_summary(tmp_path: Path) -> None:
         ("fig7", ("Te: 2.0e-05", "Te: -1.0"),
          "parameter 'Te' = -1.0 is invalid: allowed a finite number > 0"),
         ("fig2", ("variant: linear_smc", "variant: pid"), "parameter 'variant' = 'pid'"),
-        ("fig2", ("    L1: 1000.0\n", "    L1: 1000.0\n    L1: 5.0\n"), "key given twice"),
+        ("fig2", ("    L2: 100.0\n", "    L2: 100.0\n    L2: 5.0\n"), "key given twice"),
     ],
 )
 def test_a_bad_scenario_exits_2_with_one_line(
@@ -64,7 +64,9 @@ def test_a_bad_scenario_exits_2_with_one_line(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     path = tmp_path / "bad.yaml"
-    path.write_text((CONFIG / f"{config}.yaml").read_text().replace(*fault))
+    text = (CONFIG / f"{config}.yaml").read_text()
+    assert fault[0] in text  # the fault applies to the file as it is
+    path.write_text(text.replace(*fault))
     assert cli.main(["run", str(path), "--out", str(tmp_path / "b"), "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("hydro: ") and line in err

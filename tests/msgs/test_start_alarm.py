@@ -25,7 +25,7 @@ from hydro_msgs_py.node_params import (
 from hydro_msgs_py.qos import qos_for
 from hydro_plant import node as plant_node
 
-from support.ros import wait_for
+from support.ros import lifecycle_controller, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 CONTROLLER = "/hydro_controller"
@@ -59,15 +59,17 @@ def _arbitration(make_node: Callable[..., Node]) -> tuple[Node, Arbitration, lis
 
 
 def test_commands_ahead_of_the_announcement_log_nothing(
-    make_node: Callable[..., Node], clock: Clock, capfd: pytest.CaptureFixture[str]
+    make_node: Callable[..., Node], ros_executor: Any, clock: Clock,
+    capfd: pytest.CaptureFixture[str],
 ) -> None:
-    _, arbitration, admitted = _arbitration(make_node)
+    node, arbitration, admitted = _arbitration(make_node)
     assert not arbitration.admit(CONTROLLER, 0, 0.001)  # before its 'active'
     clock.now += ARBITRATION_GRACE_S / 2
     arbitration._warn_foreign()  # the grace timer fires meanwhile
-    controller = make_node("hydro_controller")
+    controller = lifecycle_controller(node, CONTROLLER)  # its get_state confirms 'active'
     arbitration.on_state(state_announcement(controller, "active", -1))
-    assert admitted == [0]  # readmitted: it was a normal start
+    # readmitted once the lifecycle state confirms the announcement: it was a normal start
+    assert wait_for(lambda: admitted == [0], ros_executor, timeout=30), admitted
     clock.now += 10 * ARBITRATION_GRACE_S
     arbitration._warn_foreign()
     assert "refusing" not in capfd.readouterr().err
