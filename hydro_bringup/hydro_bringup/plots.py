@@ -313,21 +313,31 @@ def steady_plot(runs: Sequence[RunData], path: Path,
     longest = max(runs, key=lambda r: r.samples)
     if longest.samples < 10:
         return None
-    panels: list[tuple[str, list[tuple[RunData, Array]]]] = [
-        ("x3 - x3ref [um]", [(r, (r.position - r.x3_ref) * 1e6) for r in runs])]
+    # (label, smallest y span shown: rounding-level wiggles stay flat, (runs' series))
+    panels: list[tuple[str, float, list[tuple[RunData, Array]]]] = [
+        ("x3 - x3ref [um]", 0.1, [(r, (r.position - r.x3_ref) * 1e6) for r in runs])]
     if any(r.u is not None for r in runs):
-        panels.append(("u commanded [mA]", [(r, r.u * MA) for r in runs if r.u is not None]))
+        panels.append(("u commanded [mA]", 0.01,
+                       [(r, r.u * MA) for r in runs if r.u is not None]))
     errors = [(r, e) for r in runs if (e := estimation_errors(r)) is not None]
     if errors:
-        panels.append(("z~2 - x2 [m/s]", [(r, e[:, 1]) for r, e in errors]))
-        panels.append(("z~1 - x1 [bar]", [(r, e[:, 0] / PA_PER_BAR) for r, e in errors]))
+        panels.append(("z~2 - x2 [m/s]", 1e-4, [(r, e[:, 1]) for r, e in errors]))
+        panels.append(("z~1 - x1 [bar]", 0.01, [(r, e[:, 0] / PA_PER_BAR) for r, e in errors]))
     several = len(runs) > 1
     fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.1 * len(panels) + 0.6), sharex=True)
-    for ax, (label, lines) in zip(np.atleast_1d(axes), panels, strict=True):
+    for ax, (label, span, lines) in zip(np.atleast_1d(axes), panels, strict=True):
+        low, high = math.inf, -math.inf
         for run, values in lines:
             start = int((1.0 - fraction) * run.samples)
-            ax.plot(run.t[start:], values[start:], color=_colour(runs.index(run)), lw=0.7,
+            window = values[start:]
+            ax.plot(run.t[start:], window, color=_colour(runs.index(run)), lw=0.7,
                     label=run.name if several else None)
+            finite = window[np.isfinite(window)]
+            if finite.size:
+                low, high = min(low, float(finite.min())), max(high, float(finite.max()))
+        if math.isfinite(low):
+            middle, half = 0.5 * (low + high), max(0.55 * (high - low), 0.5 * span)
+            ax.set_ylim(middle - half, middle + half)
         ax.ticklabel_format(useOffset=False)
         ax.set_ylabel(label, fontsize=8)
         ax.grid(True, alpha=0.3)
