@@ -23,6 +23,15 @@ the rig's topics remapped there (hydro_msgs_py.topics: /rig1/hydro/plant/positio
 /rig1/diagnostics) and the parameter file's node sections moved under it, so that rigs run side
 by side in one ROS domain without cross-talk; the bag stores the resolved names.
 
+One rig per domain and namespace: before it creates a node, the runner claims its node names
+on its ROS domain (hydro_bringup.rig_lock, an flock the kernel releases when the runner dies);
+a second rig with the same names on the same domain creates nothing and raises RigCollision,
+one line saying how to run beside it (``--namespace``, another domain).
+
+Deaths: a child that ends during the run, but by :meth:`GraphRunner.kill`, fails the run at the
+next tick (TICK_S), naming the node, its exit code or signal and the sample; close() removes the
+Fast DDS files a dead child left (hydro_bringup.shm), and start() those of a killed runner.
+
 Start-up without sleeping: each node holds its first messages until its publishers have
 matched the subscriptions this runner expects (``expected_subscribers.*`` parameters, from the
 topology below), so sample 0 is published only when every consumer is matched.

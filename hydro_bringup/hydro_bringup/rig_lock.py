@@ -74,7 +74,7 @@ class RigLock:
         names = ", ".join(f"{self.namespace}/{n}" for n in self.nodes)
         who = (f" (pid {holder.get('pid', '?')}, {holder.get('config', '?')}, since "
                f"{holder.get('since', '?')})") if holder else ""
-        free = free_namespace(self.domain, self.namespace)
+        free = free_namespace(self.domain)
         return (f"another rig runs with these node names ({names}) on ROS domain {self.domain}"
                 f"{who}; run this one beside it under its own namespace (--namespace {free}) "
                 "or on another domain (ROS_DOMAIN_ID)")
@@ -100,13 +100,12 @@ def held(domain: int, namespace: str) -> bool:
     return any(f.split()[1:2] == ["FLOCK"] and inode in f.split() for f in locks.splitlines())
 
 
-def free_namespace(domain: int, under: str = "") -> str:
-    """A namespace '/rigN' (under ``under``) that no runner of ``domain`` claims now."""
+def free_namespace(domain: int) -> str:
+    """A namespace '/rigN' that no runner of ``domain`` claims now."""
     for n in range(1, SUGGESTIONS + 1):
-        candidate = f"{under}/rig{n}"
-        if not held(domain, candidate):
-            return candidate
-    return f"{under}/rig{os.getpid()}"
+        if not held(domain, f"/rig{n}"):
+            return f"/rig{n}"
+    return f"/rig{os.getpid()}"
 
 
 __all__ = ["RigCollision", "RigLock", "free_namespace", "held", "lock_path"]

@@ -178,3 +178,18 @@ def test_a_killed_runner_s_files_are_removed_by_the_next_run(
         runner.start()
         assert not files & _files(theirs)
         assert runner.run().ok
+
+
+def test_the_refusal_suggests_a_namespace_no_rig_claims(ros_context: Any) -> None:
+    domain = ros_context.get_domain_id()
+    with GraphRunner(CONFIG, None, duration=0.001, context=ros_context) as plain, \
+            GraphRunner(CONFIG, None, duration=0.001, context=ros_context,
+                        namespace="/rig1") as rig1:
+        plain.start()
+        rig1.start()
+        assert held(domain, "") and held(domain, "/rig1") and not held(domain, "/rig2")
+        for namespace in ("", "/rig1"):
+            with GraphRunner(CONFIG, None, duration=0.001, context=ros_context,
+                             namespace=namespace) as again:
+                with pytest.raises(RigCollision, match=r"--namespace /rig2\)"):
+                    again.start()
