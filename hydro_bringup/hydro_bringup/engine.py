@@ -31,6 +31,7 @@ from hydro_msgs_py.scenario import load_params_file, params_for
 from hydro_observer.smo import SlidingModeObserver, observer_from_params
 from hydro_plant.disturbance import Constant
 from hydro_plant.faults import ActuatorChain, FaultConfig, SensorChain, faults_from_params
+from hydro_plant.limits import rated
 from hydro_plant.model import Plant, initial_state, plant_from_params
 from hydro_plant.params import (
     Array,
@@ -211,7 +212,7 @@ def simulate(
                 u_applied, _ = coil.apply(t, u_applied)
             xs[k], zs[k], us[k], uas[k] = x, z_hat, u, u_applied
             x, p_guard = plant.step(x, u_applied, t, te)
-            ostate, o_guard = obs.advance(ostate, u, y, te)
+            ostate, o_guard = obs.advance(ostate, rated(u), y, te)
             counts["p"] += p_guard
             counts["o"] += o_guard
             counts["s"] += sat

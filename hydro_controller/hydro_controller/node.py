@@ -343,6 +343,8 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
     # --- inputs ----------------------------------------------------------------------------
 
     def _keep(self, k: int, kind: str) -> bool:
+        if not self._in_range(k, self._past(k)):
+            return False
         if k <= self.tracked_k:
             self.counters.add("stale_messages", warn=f"ignoring a {kind} for sample {k}, "
                               f"already answered up to {self.tracked_k}")
@@ -372,6 +374,11 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
             return
         self._position(k, x3, x2)
 
+    def _past(self, k: int) -> str | None:
+        """Why sample k cannot be one of this run's (a stamp past its end), or None."""
+        return f"sample {k} is past the run's {self.samples} samples" if k >= self.samples \
+            else None
+
     def _in_range(self, k: int, wrong: str | None) -> bool:
         """Count a measurement outside its physical range (hydro_plant.limits)."""
         if wrong is None:
@@ -381,7 +388,7 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
         return False
 
     def _position(self, k: int, x3: float, x2: float | None) -> None:
-        if not self._in_range(k, self.ranges.position_error(x3)):
+        if not self._in_range(k, self._past(k) or self.ranges.position_error(x3)):
             return
         if self.state_source == "full_state" and x2 is None:
             self.counters.add("bad_messages", warn="full_state feedback needs the velocity on "
@@ -408,7 +415,8 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
         except convert.MessageError as exc:
             self.counters.add("bad_messages", warn=f"ignoring a bad pressure message: {exc}")
             return
-        if self._in_range(k, self.ranges.pressure_error(x1)) and self._keep(k, "pressure"):
+        if self._in_range(k, self._past(k) or self.ranges.pressure_error(x1)) \
+                and self._keep(k, "pressure"):
             self.first[k] = x1
             self._answer(k)
 

@@ -8,7 +8,8 @@ The check runs when an announcement says something else than the state already c
 repeat costs nothing), asynchronously (a node's loop never waits on it), one request per
 controller at a time: a claim made while one is in flight is checked again after it. A node
 not discovered yet, a service not matched yet or a state in transition is tried again on a
-steady timer; a request unanswered for REQUEST_TIMEOUT_S is given up and tried again.
+steady timer (for GIVE_UP_S at most); a request unanswered for REQUEST_TIMEOUT_S is given up
+and tried again.
 
 No physics and no arbitration here: :class:`LifecycleCheck` calls ``on_result(node, state)``
 with the confirmed state label, and the caller (hydro_msgs_py.node_params.Arbitration) decides.
@@ -28,6 +29,9 @@ GET_STATE_TYPE: Final = "lifecycle_msgs/srv/GetState"
 PRIMARY_STATES: Final = ("unconfigured", "inactive", "active", "finalized")
 RETRY_S: Final = 0.05
 REQUEST_TIMEOUT_S: Final = 2.0
+GIVE_UP_S: Final = 10.0
+"""How long a claim for a node that is not (yet) a lifecycle node in the graph is tried again:
+a new process is discovered within 1.5-2 s here; a new claim starts it over."""
 
 
 def split_name(node: str) -> tuple[str, str]:
@@ -44,7 +48,7 @@ class LifecycleCheck:
         self._on_result = on_result
         self._clients: dict[str, Any] = {}
         self._pending: dict[str, float] = {}  # node -> monotonic time of the request
-        self._again: set[str] = set()  # to check (again) once possible
+        self._again: dict[str, float] = {}  # to check (again) once possible -> since when
         self.not_lifecycle: set[str] = set()  # announced, in the graph, no get_state service
         node.create_timer(RETRY_S, self._retry, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -54,7 +58,7 @@ class LifecycleCheck:
 
     def request(self, controller: str) -> None:
         """Check ``controller``'s lifecycle state now, or once the request in flight is done."""
-        self._again.add(controller)
+        self._again.setdefault(controller, time.monotonic())
         if controller not in self._pending:
             self._try(controller)
 
@@ -63,11 +67,17 @@ class LifecycleCheck:
         for name, sent in list(self._pending.items()):
             if now - sent > REQUEST_TIMEOUT_S:  # never answered (the node died?): ask again
                 del self._pending[name]
+                self._again.setdefault(name, now)
                 client = self._clients.pop(name, None)
                 if client is not None:
                     self._node.destroy_client(client)
-        for name in sorted(self._again - set(self._pending)):
-            self._try(name)
+        for name, since in sorted(self._again.items()):
+            if name in self._pending:
+                continue
+            if now - since > GIVE_UP_S:
+                del self._again[name]  # not a lifecycle node: stays unconfirmed
+            else:
+                self._try(name)
 
     def _offers_get_state(self, controller: str) -> bool:
         namespace, name = split_name(controller)
@@ -92,7 +102,7 @@ class LifecycleCheck:
             self._clients[controller] = client
         if not client.service_is_ready():
             return
-        self._again.discard(controller)
+        self._again.pop(controller, None)
         self._pending[controller] = time.monotonic()
         future = client.call_async(GetState.Request())
         future.add_done_callback(lambda f, c=controller: self._answered(c, f))
@@ -103,10 +113,10 @@ class LifecycleCheck:
         try:
             label = str(future.result().current_state.label)
         except Exception:  # noqa: BLE001 - a failed call: ask again
-            self._again.add(controller)
+            self._again.setdefault(controller, time.monotonic())
             return
         if label not in PRIMARY_STATES:  # in a transition: ask again
-            self._again.add(controller)
+            self._again.setdefault(controller, time.monotonic())
             return
         self._on_result(controller, label)
         if controller in self._again:
@@ -114,7 +124,7 @@ class LifecycleCheck:
 
     def forget(self, controller: str) -> None:
         """Stop checking ``controller`` (it left the graph)."""
-        self._again.discard(controller)
+        self._again.pop(controller, None)
         self._pending.pop(controller, None)
         self.not_lifecycle.discard(controller)
         client = self._clients.pop(controller, None)

@@ -9,8 +9,9 @@ Lockstep waits for u_{k-1}; realtime uses the latest command it has (zero-order 
 plant). A sample without a measurement (dropped by the plant's sensor fault in lockstep, lost
 in realtime) is stepped over on the held y and u, as the engine does. A non-finite command is
 counted and the last good one held (as the plant does); a position outside the stroke
-(hydro_plant.limits) is counted as 'out_of_range' and ignored; a non-finite estimate ends the
-observer's run with an error. Commands are arbitrated as the plant arbitrates them
+(hydro_plant.limits) is counted as 'out_of_range' and ignored, a command beyond the valve's
+rated current advances the observer with the rated current (as the engine); a non-finite
+estimate ends the observer's run with an error. Commands are arbitrated as the plant arbitrates them
 (hydro_msgs_py.arbitration), and of two admitted commands for one sample the first is kept.
 """
 
@@ -41,7 +42,7 @@ from hydro_msgs_py.node_params import (
 )
 from hydro_msgs_py.qos import LOCKSTEP, qos_for
 from hydro_observer.smo import ObserverState, SlidingModeObserver, observer_from_params
-from hydro_plant.limits import MeasurementRanges
+from hydro_plant.limits import RATED_CURRENT, MeasurementRanges, rated
 from hydro_plant.model import initial_state
 from hydro_plant.node import common_specs, expected_subscribers_spec, run_settings
 from hydro_plant.params import Array, ParameterError
@@ -125,6 +126,7 @@ class ObserverNode(RigNode):
         self.counters = Counters(self, ("guards", "stale_messages", "bad_messages",
                                         "rejected_commands", "skipped_samples",
                                         "duplicate_commands", "out_of_range",
+                                        "over_rated_commands",
                                         *Arbitration.COUNTERS))
         self.ranges = MeasurementRanges.of(self.obs.servo)
         self.arbitration = Arbitration(self, self.counters, self._readmitted)
@@ -169,7 +171,8 @@ class ObserverNode(RigNode):
         self._position(k, y)
 
     def _position(self, k: int, y: float) -> None:
-        wrong = self.ranges.position_error(y)
+        wrong = self.ranges.position_error(y) if k < self.samples else (
+            f"sample {k} is past the run's {self.samples} samples")  # nothing to step over to
         if wrong is not None:
             self.counters.add("out_of_range", warn=f"ignoring a position for sample {k}: "
                               f"{wrong}", error=True)
@@ -203,6 +206,10 @@ class ObserverNode(RigNode):
         self._command(k, u)
 
     def _command(self, k: int, u: float) -> None:
+        if abs(u) > RATED_CURRENT:  # the valve cannot get more (hydro_plant.limits)
+            self.counters.add("over_rated_commands", warn=f"a command of {u:g} A for sample "
+                              f"{k}; the observer advances with the rated {RATED_CURRENT:g} A")
+            u = rated(u)
         if k >= self.u_latest_k:
             self.u_latest, self.u_latest_k = u, k
         if self.timing == LOCKSTEP:

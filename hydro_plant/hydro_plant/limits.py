@@ -28,6 +28,14 @@ RATED_CURRENT: Final = 1.0
 (116 mA, fig3), far above a real two-stage valve's +-10 mA (model.SUGGESTED_RATED_CURRENT)."""
 
 
+def rated(u: Any) -> Any:
+    """u limited to +-RATED_CURRENT: what the valve can get, whatever was commanded (a float
+    for a float, bit for bit within the limit)."""
+    if isinstance(u, float):
+        return min(max(u, -RATED_CURRENT), RATED_CURRENT)
+    return np.clip(u, -RATED_CURRENT, RATED_CURRENT)
+
+
 def stroke(servo: ServoParams) -> Any:
     """Half stroke V_t / (2 S) [m]: the rod positions where both chamber volumes are >= 0."""
     return servo.Vt / (2.0 * servo.S)
@@ -79,4 +87,5 @@ class MeasurementRanges:
         return (f"pressure difference {x1:.6g} Pa beyond +-P_s = +-{self.pressure:g} Pa")
 
 
-__all__ = ["RATED_CURRENT", "MeasurementRanges", "physical_state", "state_fault", "stroke"]
+__all__ = ["RATED_CURRENT", "MeasurementRanges", "physical_state", "rated", "state_fault",
+           "stroke"]
