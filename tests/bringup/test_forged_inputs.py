@@ -213,24 +213,13 @@ def test_two_active_controllers_are_a_fault_and_neither_is_followed(
                      standby=[b]) as runner:
         runner.at(100, lambda r: r.nodes[b].trigger_activate())  # A stays active
         result = runner.run()
-    assert result.diverged_at < 0 and result.completed == result.samples
+    # the plant's ERROR ends the run (the runner stops on a node's ERROR report), named
+    assert result.diverged_at < 0 and not result.ok
+    assert f"/{CONTROLLER}" in str(result.error) and f"/{b}" in str(result.error)
     report = result.reports[PLANT]
     assert report["conflict"] == f"/{CONTROLLER} /{b}"
     assert result.counter(PLANT, "conflicts") == 1
-    assert result.counter(PLANT, "conflict_samples") > 0
-    final = _plant_statuses(tmp_path / "two")[-1]
+    final = _plant_statuses(tmp_path / "two")[-1]  # in the bag
     assert final.level in (DiagnosticStatus.ERROR, 2)  # rclpy: bytes; the bag: an int
     assert f"/{CONTROLLER}" in final.message and f"/{b}" in final.message
-    # from the fault on, the plant integrates the fail-safe current (0 A): the whole recorded
-    # run is the core plant under the engine's currents before, 0 A after, bit for bit
-    k0 = int(report["conflict_at"])
-    assert 100 <= k0 < result.samples
-    scenario = Scenario.from_file(CONFIG, DURATION)
-    us = [*simulate(scenario).u[:k0], *[0.0] * (result.samples - k0)]
-    x, x3 = scenario.x0, []
-    for k, u in enumerate(us):
-        x3.append(x[2])
-        x, _ = scenario.plant.step(x, scenario.plant.saturate(float(u))[0], k * result.te,
-                                   result.te)
-    truth = _truth(tmp_path / "two", result.te)
-    np.testing.assert_array_equal(_bits(truth[:, 0]), _bits(x3))
+    # what the plant integrates meanwhile: tests/plant/test_safety.py (the fail-safe current)

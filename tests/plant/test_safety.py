@@ -331,3 +331,39 @@ def test_every_watchdog_trip_is_kept_at_the_sample_its_timeout_ran_out(
         assert plant.counters.counts["watchdog_trips"] == len(trips)
     finally:
         plant.destroy_node()
+
+
+def test_two_active_controllers_are_a_fault_the_plant_follows_neither(
+    ros_context: Any, ros_executor: Any, make_node: Any
+) -> None:
+    """Both confirmed active by their lifecycle state: ERROR naming both, and every sample is
+    integrated under the fail-safe current, whoever commands it."""
+    plant = _plant(ros_context, duration=4 * TE,
+                   **{"expected_subscribers.position": 1, "watchdog.failsafe_current": -0.001})
+    applied = _record_applied(plant)
+    ros_executor.add_node(plant)
+    try:
+        probe = make_node("probe")
+        announcements = [announce_controller(probe, name) for name in ("/ctrl_a", "/ctrl_b")]
+        assert wait_for(lambda: plant.arbitration.conflict == ("/ctrl_a", "/ctrl_b"),
+                        ros_executor, 5.0)
+        te_ns = convert.period_ns(TE)
+        pub = probe.create_publisher(JointState, topics.COMMAND, qos_for(topics.COMMAND,
+                                                                         LOCKSTEP))
+        got: list[int] = []
+        probe.create_subscription(JointState, topics.POSITION,
+                                  lambda m: got.append(convert.read_position(m, te_ns)[0]),
+                                  qos_for(topics.POSITION, LOCKSTEP))
+        for k in range(4):
+            assert wait_for(lambda k=k: k in got, ros_executor, 5.0)
+            pub.publish(convert.command_msg(k, te_ns, 0.002, "/ctrl_a" if k % 2 else "/ctrl_b"))
+        assert wait_for(lambda: plant.finished.done(), ros_executor, 5.0)
+        assert applied == [-0.001] * 4
+        np.testing.assert_array_equal(plant.x, _core_states(applied)[4])
+        assert plant.counters.counts["conflicts"] == 1 and plant.conflict_at == 0
+        assert plant.diagnostics.level == DiagnosticStatus.ERROR
+        assert "/ctrl_a" in plant.diagnostics.message and "/ctrl_b" in plant.diagnostics.message
+        assert all(a.get_subscription_count() >= 1 for a in announcements)
+    finally:
+        ros_executor.remove_node(plant)
+        plant.destroy_node()
