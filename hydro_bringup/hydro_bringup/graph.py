@@ -18,8 +18,9 @@ recorder, runs ``duration`` of simulated time and stops everything cleanly:
 Stopping: :meth:`GraphRunner.request_stop` (a signal handler; ``hydro run`` installs it for
 SIGINT and SIGTERM) ends the run within TICK_S; the bag is closed with what was recorded.
 
-Namespaced rigs: ``namespace="/rig1"`` starts every node (the recorder too) under /rig1 with
-the rig's topics remapped there (hydro_msgs_py.topics: /rig1/hydro/plant/position, /rig1/clock,
+Namespaced rigs: ``namespace="/rig1"`` starts every node (the recorder too) under /rig1 (``-r
+__ns:=/rig1``), which moves the rig's topics, relative names in every node, there
+(hydro_msgs_py.topics.relative: /rig1/hydro/plant/position, /rig1/clock,
 /rig1/diagnostics) and the parameter file's node sections moved under it, so that rigs run side
 by side in one ROS domain without cross-talk; the bag stores the resolved names.
 

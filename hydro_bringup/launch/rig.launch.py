@@ -33,13 +33,12 @@ def _rig(context: LaunchContext) -> list[Node]:
     params_file = resolve_scenario(Path(LaunchConfiguration("params_file").perform(context)))
     wait = LaunchConfiguration("record").perform(context).lower() == "true"
     overrides = recording_overrides(params_file) if wait else {}
-    remappings = []
     if namespace:  # the node sections moved under the namespace, as the graph runner does
         moved = Path(tempfile.mkdtemp(prefix="hydro-launch-")) / params_file.name
         dump_params_file(under_namespace(load_params_file(params_file), namespace), moved)
         params_file = moved
-        remappings = [(t, topics.namespaced(t, namespace)) for t in topics.RIG_TOPICS]
-    common = {"namespace": namespace, "remappings": remappings, "output": "screen"}
+    # the nodes' topic names are relative: the namespace moves them (topics.relative)
+    common = {"namespace": namespace, "output": "screen"}
     return [
         Node(package="hydro_plant", executable="hydro_plant_node", name="hydro_plant",
              parameters=[str(params_file), overrides.get("hydro_plant", {})], **common),

@@ -233,8 +233,10 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Subscribe to the inputs and create the (lifecycle) command publisher."""
         t = self.timing
-        self.pub_command = self.create_lifecycle_publisher(JointState, topics.COMMAND,
-                                                           qos_for(topics.COMMAND, t))
+        # relative, as RigNode makes every other endpoint (rclpy's lifecycle publisher goes
+        # around the node's create_publisher)
+        self.pub_command = self.create_lifecycle_publisher(
+            JointState, topics.relative(topics.COMMAND), qos_for(topics.COMMAND, t))
         # raw: the CDR bytes are read directly (hydro_msgs_py.cdr), anything unusual goes
         # through deserialize_message and the contract's readers
         self._inputs = [self.create_subscription(

@@ -759,6 +759,17 @@ class RigNode(Node):
             self.destroy_node()
             raise
 
+    # The rig's topics are relative names under the node's namespace (topics.relative): the
+    # nodes spell them as in hydro_msgs_py.topics, and `-r __ns:=/rig1` moves them all.
+    def create_publisher(self, msg_type: Any, topic: str, *args: Any, **kwargs: Any) -> Any:
+        return super().create_publisher(msg_type, topics.relative(topic), *args, **kwargs)
+
+    def create_subscription(self, msg_type: Any, topic: str, *args: Any, **kwargs: Any) -> Any:
+        return super().create_subscription(msg_type, topics.relative(topic), *args, **kwargs)
+
+    def get_publishers_info_by_topic(self, topic_name: str, no_mangle: bool = False) -> Any:
+        return super().get_publishers_info_by_topic(topics.relative(topic_name), no_mangle)
+
     def _setup(self) -> None:
         raise NotImplementedError
 

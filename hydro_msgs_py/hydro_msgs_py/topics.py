@@ -24,8 +24,10 @@ Namespaced rigs: the names here are those of a rig started without a namespace. 
 under a namespace ('/rig1': ``hydro run --namespace /rig1``) has every name of RIG_TOPICS under
 it, /clock and /diagnostics included ('/rig1/hydro/plant/position', '/rig1/clock',
 '/rig1/diagnostics'), so that rigs side by side on one machine neither share a clock nor read
-each other's reports; its nodes get the namespace and one remap rule per rig topic
-(:func:`namespace_arguments`), as ``ros2 launch`` would do for nodes with absolute names.
+each other's reports. The rig's nodes name their topics relative (:func:`relative`: the
+names here without the leading '/'), so the node namespace alone moves them, as in any ROS
+package: ``--ros-args -r __ns:=/rig1`` (:func:`namespace_arguments`), ``ros2 launch``'s
+namespace. The names here are what a rig without a namespace, and a bag, show.
 /parameter_events stays global (rcl's), and a recorder keeps only its own rig's events.
 """
 
@@ -119,12 +121,14 @@ def namespaced(topic: str, namespace: str) -> str:
     return f"{namespace}{topic}" if namespace else topic
 
 
+def relative(topic: str) -> str:
+    """The name a rig node gives its endpoint of ``topic``: relative for a rig topic
+    ('hydro/plant/position'), so that the node's namespace moves it (``-r __ns:=/rig1``: to
+    /rig1/hydro/plant/position); any other name as given."""
+    return topic[1:] if topic in RIG_TOPICS else topic
+
+
 def namespace_arguments(namespace: str) -> list[str]:
-    """ROS arguments (after ``--ros-args``) that start a rig node under ``namespace``: the node
-    namespace and each topic of RIG_TOPICS remapped under it; none for ''."""
-    if not namespace:
-        return []
-    args = ["-r", f"__ns:={namespace}"]
-    for topic in RIG_TOPICS:
-        args += ["-r", f"{topic}:={namespaced(topic, namespace)}"]
-    return args
+    """ROS arguments (after ``--ros-args``) that start a rig node under ``namespace``: its
+    namespace, which moves its relative topic names (:func:`relative`); none for ''."""
+    return ["-r", f"__ns:={namespace}"] if namespace else []

@@ -4,7 +4,8 @@
 parses; its nodes are the runner's three, each with the package, executable and name the
 runner starts (the controller a LifecycleNode); and its OpaqueFunction, run with minimal
 stand-ins for the launch classes (recording their arguments), gives each node the resolved
-parameter file, under a namespace the runner's moved sections and topic remappings.
+parameter file, under a namespace the runner's moved sections (and no remapping: the
+nodes' topic names are relative, the namespace moves them).
 """
 
 from __future__ import annotations
@@ -107,7 +108,7 @@ def test_default_launch_is_fig7_without_namespace(monkeypatch: pytest.MonkeyPatc
     nodes = launch_nodes(monkeypatch)
     fig7 = str(resolve_scenario(Path("fig7")))
     for node in nodes:
-        assert node.kwargs["namespace"] == "" and node.kwargs["remappings"] == []
+        assert node.kwargs["namespace"] == "" and "remappings" not in node.kwargs
         assert node.kwargs["parameters"][0] == fig7
         assert node.kwargs["parameters"][1] == {}
 
@@ -117,13 +118,10 @@ def test_namespaced_launch_moves_what_the_runner_moves(
 ) -> None:
     config = ROOT / "config" / "fig4.yaml"
     nodes = launch_nodes(monkeypatch, params_file=str(config), namespace="rig1", record="true")
-    # the runner's node arguments under /rig1: -r __ns:=/rig1 and one remap per rig topic
-    runner = topics.namespace_arguments("/rig1")
-    assert runner[:2] == ["-r", "__ns:=/rig1"]
-    remaps = [tuple(r.split(":=")) for r in runner[3::2]]
+    # the runner's node arguments under /rig1: its namespace only, as the launch file's
+    assert topics.namespace_arguments("/rig1") == ["-r", "__ns:=/rig1"]
     for node in nodes:
-        assert node.kwargs["namespace"] == "/rig1"
-        assert node.kwargs["remappings"] == remaps
+        assert node.kwargs["namespace"] == "/rig1" and "remappings" not in node.kwargs
         moved = load_params_file(node.kwargs["parameters"][0])
         assert "/rig1/hydro_plant" in moved and "/hydro_plant" not in moved
         assert moved["/rig1/hydro_plant"] == load_params_file(config)["/hydro_plant"]

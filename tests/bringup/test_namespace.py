@@ -124,8 +124,10 @@ def test_malformed_namespaces_are_refused(bad: str) -> None:
         topics.check_namespace(bad)
 
 
-def test_namespace_arguments_remap_every_rig_topic() -> None:
+def test_the_namespace_alone_moves_a_node() -> None:
+    """The rig's nodes name their topics relative, so `-r __ns:=/rig1` is all it takes."""
     assert topics.namespace_arguments("") == []
-    args = topics.namespace_arguments("/rig1")
-    assert args[:2] == ["-r", "__ns:=/rig1"]
-    assert args[2:] == [a for t in topics.RIG_TOPICS for a in ("-r", f"{t}:=/rig1{t}")]
+    assert topics.namespace_arguments("/rig1") == ["-r", "__ns:=/rig1"]
+    for topic in topics.RIG_TOPICS:
+        assert topics.relative(topic) == topic.removeprefix("/")
+    assert topics.relative("/parameter_events") == "/parameter_events"
