@@ -9,9 +9,15 @@ report of `hydro run` for the same scenario and duration, figure for figure.
 
 from __future__ import annotations
 
+import fcntl
+import os
+import re
 import signal
+import struct
 import subprocess
 import sys
+import termios
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,6 +58,25 @@ def _stop(children: list[subprocess.Popen[bytes]]) -> None:
             child.wait()
 
 
+def _start_rig(tmp: Path, namespace: str, duration: float) -> list[subprocess.Popen[bytes]]:
+    """The three nodes from their console scripts, as the launch file's record:=true starts
+    them, under ``namespace`` (the file's node sections moved there, as ros2 wants them)."""
+    config = tmp / CONFIG.name
+    dump_params_file(under_namespace(load_params_file(CONFIG), namespace) if namespace
+                     else load_params_file(CONFIG), config)
+    children = []
+    for name, params in recording_overrides(CONFIG, duration).items():
+        overrides = tmp / f"overrides_{name}.yaml"
+        dump_params_file({f"{namespace}/{name}": params}, overrides)
+        with (tmp / f"{name}.log").open("wb") as log:
+            children.append(subprocess.Popen(
+                [str(Path(sys.prefix) / "bin" / EXES[name]), "--ros-args", "--params-file",
+                 str(config), "--params-file", str(overrides), "--log-level", "warn",
+                 *topics.namespace_arguments(namespace)],
+                stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT))
+    return children
+
+
 @dataclass(frozen=True)
 class Recorded:
     namespace: str
@@ -70,20 +95,9 @@ def recorded(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFa
                                  "--duration", str(DURATION), "--namespace", namespace),
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
-    config = tmp / CONFIG.name  # the file's node sections under the namespace, as ros2 wants
-    dump_params_file(under_namespace(load_params_file(CONFIG), namespace) if namespace
-                     else load_params_file(CONFIG), config)
     children: list[subprocess.Popen[bytes]] = []
     try:
-        for name, params in recording_overrides(CONFIG, DURATION).items():
-            overrides = tmp / f"overrides_{name}.yaml"
-            dump_params_file({f"{namespace}/{name}": params}, overrides)
-            log = (tmp / f"{name}.log").open("wb")
-            children.append(subprocess.Popen(
-                [str(Path(sys.prefix) / "bin" / EXES[name]), "--ros-args", "--params-file",
-                 str(config), "--params-file", str(overrides), "--log-level", "warn",
-                 *topics.namespace_arguments(namespace)],
-                stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT))
+        children = _start_rig(tmp, namespace, DURATION)
         rec = subprocess.run(_hydro("record", "--out", str(record_bag), "--quiet",
                                     "--namespace", namespace),
                              capture_output=True, text=True, timeout=180)
@@ -155,3 +169,41 @@ def test_replay_redrives_its_bag_bit_for_bit(recorded: Recorded, tmp_path: Path)
     assert old.z_hat is not None and new.z_hat is not None and new.u_redrive is not None
     np.testing.assert_array_equal(new.z_hat.view(np.uint64), old.z_hat.view(np.uint64))
     np.testing.assert_array_equal(new.u_redrive.view(np.uint64), old.u.view(np.uint64))
+
+
+def test_ctrl_c_closes_the_bag_with_what_was_recorded(tmp_path: Path) -> None:
+    """SIGINT while it records: exit 0, the summary says INTERRUPTED, the bag is closed and
+    holds what came. (stderr a pseudo-terminal, where the progress bar tells how far it is.)"""
+    out = tmp_path / "bag"
+    children = _start_rig(tmp_path, "", 0.5)
+    terminal, stderr = os.openpty()
+    fcntl.ioctl(stderr, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 120, 0, 0))
+    try:
+        child = subprocess.Popen(_hydro("record", "--out", str(out)), stdout=subprocess.PIPE,
+                                 stderr=stderr, text=True)
+        os.close(stderr)
+        seen, deadline = "", time.monotonic() + 60
+        while _progress(seen) < 0.002 and time.monotonic() < deadline:  # 100 samples in
+            seen += os.read(terminal, 4096).decode(errors="replace")
+        child.send_signal(signal.SIGINT)
+        while True:  # drain the terminal, so that the child never blocks on it
+            try:
+                if not os.read(terminal, 4096):
+                    break
+            except OSError:
+                break
+        stdout, _ = child.communicate(timeout=60)
+    finally:
+        _stop(children)
+        os.close(terminal)
+    assert child.returncode == 0, stdout
+    assert "INTERRUPTED at sample" in stdout
+    assert bag.read_metadata(out)["hydro_summary"]["interrupted"] == "true"
+    recorded = sum(1 for _ in bag.read_messages(out, [topics.TRUTH]))
+    assert 100 <= recorded < 25000
+
+
+def _progress(stderr: str) -> float:
+    """The simulated time the last progress bar shows, 0 before the first."""
+    times = re.findall(r"t=([0-9.]+)/", stderr)
+    return float(times[-1]) if times else 0.0
