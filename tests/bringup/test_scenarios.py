@@ -19,7 +19,8 @@ def test_every_scenario_is_installed() -> None:
     """scripts/setup.sh linked each config/*.yaml into the venv's share/hydro_bringup/config."""
     config = config_directory()
     assert config is not None
-    assert sorted(p.stem for p in config.glob("*.yaml")) == SCENARIOS
+    installed = sorted(p.stem for p in config.glob("*.yaml"))
+    assert installed == SCENARIOS, "run `bash scripts/setup.sh`: it links config/*.yaml there"
     for name in SCENARIOS:
         source = ROOT / "config" / f"{name}.yaml"
         assert (config / f"{name}.yaml").read_bytes() == source.read_bytes()
