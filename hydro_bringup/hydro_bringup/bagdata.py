@@ -515,7 +515,13 @@ def _applied_commands(arbitration: list[tuple[str, Any]], te_ns: int, notes: lis
     out. A bag without announcements (older, or written from the engine) keeps every command.
     Also returns which controller drove which samples: (node, first k, last k) spans."""
     events: list[arbitration_.Announcement | arbitration_.Command] = []
+    # the plant's confirmations, when the bag has them, not the claims anyone can publish
+    confirmed = any(t == topics.CONTROLLER_STATE and arbitration_.is_confirmation(m)
+                    for t, m in arbitration)
     for topic, m in arbitration:
+        if topic == topics.CONTROLLER_STATE and confirmed \
+                and not arbitration_.is_confirmation(m):
+            continue
         if topic == topics.CONTROLLER_STATE:
             values = {kv.key: kv.value for kv in m.values}
             events.append(arbitration_.Announcement(m.name, m.message,

@@ -34,6 +34,11 @@ ACTIVE: Final = "active"
 INACTIVE: Final = "inactive"
 LAST_ANSWERED_KEY: Final = "last_answered"
 
+CONFIRMED_PREFIX: Final = "confirmed:"
+"""hardware_id of a confirmation: the plant republishes each state it confirmed (by the
+controller's lifecycle service) on the announcements' topic, hardware_id 'confirmed:<plant>',
+so that a bag's analysis replays what the plant admitted, not what anyone claimed."""
+
 ADMITTED: Final = "admitted"
 FOREIGN: Final = "foreign"  # not an announced controller
 NOT_ACTIVE: Final = "not_active"  # an announced controller that was not active for this sample
@@ -54,6 +59,11 @@ def announcement_values(values: Mapping[str, str]) -> int:
         return int(values.get(LAST_ANSWERED_KEY, -1))
     except ValueError:
         return -1
+
+
+def is_confirmation(status: object) -> bool:
+    """Whether an announcement (a DiagnosticStatus) is a plant's confirmation."""
+    return str(getattr(status, "hardware_id", "")).startswith(CONFIRMED_PREFIX)
 
 
 class CommandArbiter:
@@ -132,5 +142,6 @@ def replay(events: Iterable[Announcement | Command]
     return applied, {sender: len(c) for sender, c in kept.items() if c}
 
 
-__all__ = ["ACTIVE", "ADMITTED", "FOREIGN", "INACTIVE", "LAST_ANSWERED_KEY", "NOT_ACTIVE",
-           "Announcement", "Command", "CommandArbiter", "announcement_values", "replay"]
+__all__ = ["ACTIVE", "ADMITTED", "CONFIRMED_PREFIX", "FOREIGN", "INACTIVE", "LAST_ANSWERED_KEY",
+           "NOT_ACTIVE", "Announcement", "Command", "CommandArbiter", "announcement_values",
+           "is_confirmation", "replay"]

@@ -42,7 +42,7 @@ from dataclasses import dataclass, fields
 from typing import Any, cast
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
@@ -51,8 +51,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_msgs_py import cdr, convert, topics
+from hydro_msgs_py.arbitration import CONFIRMED_PREFIX, LAST_ANSWERED_KEY
 from hydro_msgs_py.node_params import (
     ARBITRATION_GRACE_S,
+    CONTROLLER_STATE_QOS,
     FINITE,
     NONNEGATIVE,
     POSITIVE,
@@ -360,6 +362,10 @@ class PlantNode(RigNode):
                                      qos_for(topics.ESTIMATE, t), raw=True)
         self.diagnostics = Diagnostics(self, self._report)
         self.arbitration = Arbitration(self, self.counters, self._readmitted, self._update_level)
+        # what it confirmed, republished for the record (hydro_msgs_py.arbitration)
+        self.pub_confirmed = self.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE,
+                                                   CONTROLLER_STATE_QOS)
+        self._confirmed_sent: dict[str, tuple[str, int]] = {}
         self._arbitration_timer = self.create_timer(
             ARBITRATION_PERIOD_S, self.check_command_publishers,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -423,9 +429,21 @@ class PlantNode(RigNode):
             reasons.append(f"{name} publishes on {topic}")
         return reasons
 
+    def _publish_confirmations(self) -> None:
+        """Each controller state newly confirmed, on the announcements' topic as a
+        confirmation (arbitration.CONFIRMED_PREFIX): what a bag's analysis replays."""
+        for name, a in sorted(self.arbitration.arbiter.controllers.items()):
+            if self._confirmed_sent.get(name) != (a.state, a.last_answered):
+                self._confirmed_sent[name] = (a.state, a.last_answered)
+                self.pub_confirmed.publish(DiagnosticStatus(
+                    name=name, message=a.state, hardware_id=CONFIRMED_PREFIX
+                    + self.get_fully_qualified_name(),
+                    values=[KeyValue(key=LAST_ANSWERED_KEY, value=str(a.last_answered))]))
+
     def _update_level(self) -> None:
         """WARN with the reasons (_warnings) as the message, else OK; ERROR once two
         controllers were active at once; an ERROR (divergence) or a finished run stays."""
+        self._publish_confirmations()
         conflict = self.arbitration.conflict
         if conflict and not set(conflict) <= set(self.conflict_seen):
             self.conflict_seen = tuple(sorted({*self.conflict_seen, *conflict}))
@@ -481,7 +499,7 @@ class PlantNode(RigNode):
         owned = [p.topic_name for p in (self.pub_position, self.pub_pressure, self.pub_truth,
                                          self.pub_clock) if p is not None]
         for topic in [*owned, topics.CONTROLLER_STATE]:
-            allowed = {me} if topic in owned else confirmed
+            allowed = {me} if topic in owned else {me, *confirmed}
             for info in self.get_publishers_info_by_topic(topic):
                 name = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
                 if "_NODE_NAME_UNKNOWN_" not in name and name not in allowed:

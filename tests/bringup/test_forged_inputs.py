@@ -20,6 +20,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from hydro_bringup import bagdata
 from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario, simulate
 from hydro_bringup.graph import GraphRunner, RunResult, run_graph
 from hydro_msgs_py import bag, cdr, convert, topics
@@ -106,6 +107,10 @@ def _is_the_engine(result: RunResult, directory: Path, traj: Any) -> None:
     np.testing.assert_array_equal(_bits(result.u), _bits(traj.u))
     truth = _truth(directory, result.te)
     np.testing.assert_array_equal(_bits(truth[:, 0]), _bits(traj.x[:, 2]))
+    # hydro report's reading replays the plant's confirmations, not the forged claims
+    loaded = bagdata.load_bag(directory)
+    assert loaded.u is not None
+    np.testing.assert_array_equal(_bits(loaded.u), _bits(traj.u))
 
 
 def test_without_an_attacker_the_run_is_the_engine_bit_for_bit(
