@@ -105,7 +105,9 @@ def orphans(before: set[str], *, anyone: bool = False) -> tuple[set[str], bool]:
     live process outside this process tree maps it (this process may still map a dead peer's
     segment: its context has not noticed the death yet), or when it has no lock file and no
     live process maps it at all. ``anyone``: files of any process (not only those created
-    since ``before``, not only this tree's): only those with a free lock that nobody maps."""
+    since ``before``, not only this tree's) that nobody maps: with a free lock, or without a
+    lock file and older than YOUNG_S (the ports a node that exited cleanly leaves when its
+    peers still mapped them, as when its runner was SIGKILLed)."""
     new = shm_entries() - before
     if not new:
         return set(), False
@@ -120,9 +122,17 @@ def orphans(before: set[str], *, anyone: bool = False) -> tuple[set[str], bool]:
         if state == "young":
             young = True
         elif (state == "dead" and base not in mapped_by_others) or (
-                state == "none" and base not in mapped and not anyone):
+                state == "none" and base not in mapped and not (anyone and _young(base))):
             left.add(base)
     return left, young
+
+
+def _young(base: str) -> bool:
+    """A file without a lock file may be between its creation and its lock (or its mapping)."""
+    try:
+        return time.time() - (SHM_DIR / base).stat().st_mtime < YOUNG_S
+    except OSError:
+        return False
 
 
 def remove_orphans(before: set[str], *, anyone: bool = False) -> list[str]:
@@ -146,7 +156,8 @@ def remove_orphans(before: set[str], *, anyone: bool = False) -> list[str]:
 
 
 def sweep() -> list[str]:
-    """Remove what dead Fast DDS participants of any process left (a free lock, mapped by
-    nobody): a runner killed with SIGKILL leaves its own files, which only a later run can
-    remove. Return their names."""
+    """Remove what dead Fast DDS participants of any process left (mapped by nobody; a free
+    lock, or no lock file): a runner killed with SIGKILL leaves its own files (and its nodes,
+    stopped by its death, their ports), which only a later run can remove. Return their
+    names."""
     return remove_orphans(set(), anyone=True)

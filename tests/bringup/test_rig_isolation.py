@@ -145,27 +145,52 @@ def _files(names: set[str]) -> set[tuple[str, int]]:
     return out
 
 
+def _tree(pid: int) -> list[int]:
+    """``pid`` and its children (a runner's node processes)."""
+    try:
+        return [pid, *(int(c) for t in Path(f"/proc/{pid}/task").iterdir()
+                       for c in (t / "children").read_text().split())]
+    except OSError:
+        return [pid]
+
+
+def _mapped(pids: list[int]) -> set[str]:
+    names: set[str] = set()
+    for pid in pids:
+        try:
+            maps = Path(f"/proc/{pid}/maps").read_text()
+        except OSError:
+            continue
+        names |= {line.rsplit("/dev/shm/", 1)[1] for line in maps.splitlines()
+                  if "/dev/shm/fastrtps_" in line and not line.endswith("(deleted)")}
+    return names
+
+
+@pytest.mark.parametrize("processes", [False, True], ids=["one_process", "processes"])
 def test_a_killed_runner_s_files_are_removed_by_the_next_run(
-    tmp_path: Path, ros_domain_id: int, own_domain_context: Any
+    processes: bool, tmp_path: Path, ros_domain_id: int, own_domain_context: Any
 ) -> None:
-    """One process: SIGKILL of `hydro run` itself leaves its Fast DDS files (nothing of it is
-    left to remove them); the next runner's start removes them (their owner's lock is free
-    and nobody maps them)."""
+    """SIGKILL of `hydro run` itself leaves its Fast DDS files (nothing of it is left to remove
+    them), and with --processes its nodes, stopped by its death, leave their ports (their
+    peers still mapped them); the next runner's start removes them (nobody maps them, and
+    their owners' locks are free or gone)."""
     before = shm_entries()
     child = subprocess.Popen([sys.executable, "-m", "hydro_bringup.cli", "run", str(CONFIG),
-                              "--out", str(tmp_path / "killed"), "--duration", "5", "--quiet"],
+                              "--out", str(tmp_path / "killed"), "--duration", "5", "--quiet",
+                              *(["--processes"] if processes else [])],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                              env={**os.environ, "ROS_DOMAIN_ID": str(ros_domain_id)})
+    pids = [child.pid]
     try:
         deadline = time.monotonic() + 60
         theirs: set[str] = set()
-        while time.monotonic() < deadline:  # its participant's files, old enough to judge
-            maps = Path(f"/proc/{child.pid}/maps").read_text()
-            theirs = {line.rsplit("/dev/shm/", 1)[1] for line in maps.splitlines()
-                      if "/dev/shm/fastrtps_" in line} - before
+        while time.monotonic() < deadline:  # its participants' files, old enough to judge
+            pids = _tree(child.pid)
+            theirs = _mapped(pids) - before
             ages = [time.time() - (SHM_DIR / f"{n}_el").stat().st_mtime for n in theirs
                     if (SHM_DIR / f"{n}_el").exists()]
-            if ages and min(ages) > 2 * YOUNG_S and (tmp_path / "killed").exists():
+            if (ages and min(ages) > 2 * YOUNG_S and (tmp_path / "killed").exists()
+                    and len(pids) >= 1 + 3 * processes):
                 break
             time.sleep(0.05)
         assert theirs, "the run never mapped its shared memory"
@@ -173,7 +198,10 @@ def test_a_killed_runner_s_files_are_removed_by_the_next_run(
     finally:
         child.send_signal(signal.SIGKILL)
         child.wait()
-    assert files & _files(theirs), "nothing was left behind: the test tests nothing"
+    deadline = time.monotonic() + 30
+    while any(Path(f"/proc/{pid}").exists() for pid in pids[1:]) and time.monotonic() < deadline:
+        time.sleep(0.05)  # the nodes stop on their parent's death (PR_SET_PDEATHSIG)
+    # (on a machine shared with other runs, another runner's start may remove them first)
     with GraphRunner(CONFIG, None, duration=0.001, context=own_domain_context) as runner:
         runner.start()
         assert not files & _files(theirs)
