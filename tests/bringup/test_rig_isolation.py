@@ -21,7 +21,14 @@ import pytest
 from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario, simulate
 from hydro_bringup.graph import GraphRunner, RunResult
 from hydro_bringup.rig_lock import RigCollision, held
-from hydro_bringup.shm import SHM_DIR, YOUNG_S, shm_entries
+from hydro_bringup.shm import (
+    SHM_DIR,
+    YOUNG_S,
+    mapped_shm_by_pid,
+    owner_state,
+    shm_base,
+    shm_entries,
+)
 
 from support.ros import shm_leaks
 
@@ -204,7 +211,11 @@ def test_a_killed_runner_s_files_are_removed_by_the_next_run(
     # (on a machine shared with other runs, another runner's start may remove them first)
     with GraphRunner(CONFIG, None, duration=0.001, context=own_domain_context) as runner:
         runner.start()
-        assert not files & _files(theirs)
+        # what is still there has a new owner (a port number is taken again by a live
+        # participant, which reclaims the file), or a live process maps it
+        mapped = {shm_base(n) for names in mapped_shm_by_pid().values() for n in names}
+        still = {shm_base(name) for name, _ in files & _files(theirs)}
+        assert all(owner_state(b) == "alive" or b in mapped for b in still), still
         assert runner.run().ok
 
 
