@@ -25,10 +25,20 @@ from typing import Any
 from hydro_bringup.bench_engine import bench_engine
 from hydro_bringup.bench_floor import TOPOLOGIES, measure_floor
 from hydro_bringup.bench_rigs import cost_point
-from hydro_bringup.cli import EXIT_FAILED, EXIT_OK, subcommand
+from hydro_bringup.cli import (
+    EXIT_FAILED,
+    EXIT_OK,
+    positive_float,
+    positive_int,
+    subcommand,
+    usage_error,
+)
 from hydro_bringup.graph import RunResult, run_graph
+from hydro_bringup.strict import load_scenario
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import read_messages
+from hydro_msgs_py.scenario import ScenarioError
+from hydro_plant.params import ParameterError
 
 LATE_LIMIT = 0.001  # "held": under 0.1 % of the samples late or missing
 REALTIME_PERIODS_S = (5e-3, 2e-3, 1e-3, 5e-4, 2e-4)  # the observer's Euler step diverges at 10 ms
@@ -202,10 +212,10 @@ def format_table(figures: dict[str, Any]) -> str:
 
 def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, default=Path("config/fig7.yaml"))
-    parser.add_argument("--duration", type=float, default=0.1,
+    parser.add_argument("--duration", type=positive_float, default=0.1,
                         help="simulated seconds of each lockstep run (default 0.1)")
-    parser.add_argument("--batch-runs", type=int, default=1000)
-    parser.add_argument("--realtime-duration", type=float, default=2.0,
+    parser.add_argument("--batch-runs", type=positive_int, default=1000)
+    parser.add_argument("--realtime-duration", type=positive_float, default=2.0,
                         help="wall seconds of each realtime run (default 2)")
     parser.add_argument("--rigs", type=_rig_counts, default=(1, 2, 4), metavar="N,N,...",
                         help="rig counts of the cost curve (default 1,2,4; '' for none)")
@@ -226,6 +236,13 @@ def _rig_counts(text: str) -> tuple[int, ...]:
 
 @subcommand("bench", "measure the rig's speed (table and JSON)", _arguments)
 def bench(args: argparse.Namespace) -> int:
+    try:
+        load_scenario(args.config, args.duration)
+    except (ScenarioError, ParameterError) as exc:
+        return usage_error(f"bench: {exc}" if isinstance(exc, ScenarioError)
+                           else f"bench: {args.config}: {exc}")
+    if args.json is not None and (args.json.is_dir() or not args.json.absolute().parent.is_dir()):
+        return usage_error(f"bench: --json {args.json}: not a file in an existing directory")
     with tempfile.TemporaryDirectory(prefix="hydro-bench-") as work:
         try:
             figures = run_bench(args.config, Path(work), args.duration, args.batch_runs,

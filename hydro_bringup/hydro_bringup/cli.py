@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import re
 import signal
 import sys
 import tempfile
@@ -34,6 +35,12 @@ from pathlib import Path
 from typing import Any
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+NODE_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+"""rcl's rule for a node's name (and each token of a namespace)."""
+LOCKSTEP_LOOPS_PER_S = {False: 2855, True: 1089}
+"""Lockstep loops/s with recording, one process / three processes (docs/performance.md)."""
+REALTIME_HELD_HZ = 200.0
+"""The highest realtime rate held across processes, 0 % late (docs/performance.md)."""
 
 
 @dataclass(frozen=True)
@@ -73,10 +80,64 @@ def subcommand(
     return register
 
 
+def describe(exc: BaseException) -> str:
+    """An exception as one line: an OSError as 'file: reason', anything else as its text."""
+    if isinstance(exc, OSError) and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}" if exc.filename else exc.strerror
+    return " ".join(str(exc).split())
+
+
 def usage_error(message: str) -> int:
     """Print ``hydro: message`` (one line) on stderr; return the usage exit code."""
     print(f"hydro: {' '.join(str(message).split())}", file=sys.stderr)
     return EXIT_USAGE
+
+
+def _number(text: str, kind: type, test: Callable[[Any], bool], allowed: str) -> Any:
+    try:
+        value = kind(text)
+    except ValueError:
+        value = None
+    if value is None or not math.isfinite(value) or not test(value):
+        raise argparse.ArgumentTypeError(f"expected {allowed}; got {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    return float(_number(text, float, lambda v: v > 0, "a finite number > 0"))
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite number."""
+    return float(_number(text, float, lambda v: True, "a finite number"))
+
+
+def nonnegative_float(text: str) -> float:
+    """argparse type: a finite number >= 0."""
+    return float(_number(text, float, lambda v: v >= 0, "a finite number >= 0"))
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    return int(_number(text, int, lambda v: v >= 1, "an integer >= 1"))
+
+
+def node_name(text: str) -> str:
+    """argparse type: a ROS node name, optionally qualified ('hydro_controller_b', '/rig1/b')."""
+    tokens = text.strip("/").split("/")
+    if not text.strip("/") or not all(NODE_TOKEN.fullmatch(t) for t in tokens):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is no node name (letters, digits and '_', not starting with a digit)")
+    return text
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argparse parser whose usage errors are one line: ``hydro run: error: ...``."""
+
+    def error(self, message: str) -> Any:  # argparse's is typed NoReturn
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())} "
+                              f"(see {self.prog} --help)\n")
 
 
 # --- progress and summary ------------------------------------------------------------------
@@ -165,7 +226,7 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
                         "timing and process layout (options given here override them)")
     parser.add_argument("--out", type=Path, default=None,
                         help="bag directory to create (default: bags/<config>-<time>)")
-    parser.add_argument("--duration", type=float, default=None,
+    parser.add_argument("--duration", type=positive_float, default=None,
                         help="simulated seconds (default: the file's 'duration')")
     parser.add_argument("--mode", choices=("lockstep", "realtime"), default=None,
                         help="timing (default: the plant's 'timing' in the file)")
@@ -174,7 +235,7 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="set a parameter of every node that has it, on top of the file "
                         "(rcl's -p syntax and typing: 1.0 is a double, 1 an integer)")
-    parser.add_argument("--standby", action="append", default=[], metavar="NODE",
+    parser.add_argument("--standby", action="append", default=[], metavar="NODE", type=node_name,
                         help="start one more controller node NODE, inactive (tracking the "
                         "state), with the controller's section of the file under NODE's own; "
                         "`hydro switch --to NODE` makes it the active one")
@@ -202,6 +263,9 @@ def parse_param(text: str) -> tuple[str, Any]:
             params = load_params_file(path)
         except ScenarioError as exc:
             raise ValueError(f"-p {text!r}: {str(exc).split(': ', 1)[-1]}") from None
+    if list(params["/**"]) != [name]:
+        raise ValueError(f"-p {text!r}: expected one value, not a mapping "
+                         f"(it would set {', '.join(params['/**'])})")
     return name, params["/**"][name]
 
 
@@ -214,6 +278,49 @@ def default_bag(config: Path) -> Path:
     return Path("bags") / f"{config.stem}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
+def check_new_directory(path: Path, option: str = "--out") -> None:
+    """Refuse (ValueError, one line) an output directory that cannot be created or would hide
+    what is there: an existing file or non-empty directory, or a place nothing can be created
+    (tried with a temporary directory in the nearest existing parent, removed at once)."""
+    if path.is_dir():
+        if any(path.iterdir()):
+            raise ValueError(f"{option} {path}: the directory is not empty (give a new or "
+                             "empty one; nothing is overwritten)")
+        return
+    if path.exists() or path.is_symlink():
+        raise ValueError(f"{option} {path}: exists and is not a directory")
+    parent = path.absolute().parent
+    while not parent.exists() and not parent.is_symlink():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"{option} {path}: {parent} is not a directory")
+    try:
+        Path(tempfile.mkdtemp(prefix=".hydro-probe-", dir=parent)).rmdir()
+    except OSError as exc:
+        raise ValueError(f"{option} {path}: cannot create a directory in {parent}: "
+                         f"{exc.strerror or exc}") from None
+
+
+def realtime_warning(te: float, processes: bool) -> str | None:
+    """Whether a realtime run at ``te`` can be held by the layout, from the rates measured on
+    this machine (docs/performance.md): ValueError where the loop cannot run that fast even in
+    lockstep; the warning to print where it is beyond what realtime held; else None."""
+    rate = 1.0 / te
+    layout = "across processes" if processes else "in one process"
+    most = LOCKSTEP_LOOPS_PER_S[processes]
+    if rate > most:
+        raise ValueError(
+            f"realtime at Te = {te:g} s ({rate:.4g} Hz) cannot be held: the loop runs at most "
+            f"~{most} samples/s {layout}, even in lockstep (docs/performance.md); use --mode "
+            f"lockstep (any Te, deterministic) or Te >= {1.0 / REALTIME_HELD_HZ:g} s "
+            f"({REALTIME_HELD_HZ:g} Hz, held across processes)")
+    if rate > REALTIME_HELD_HZ:
+        return (f"warning: realtime at {rate:.4g} Hz {layout}: realtime held {REALTIME_HELD_HZ:g}"
+                " Hz across processes, with 2.3 % late at 500 Hz and 57 % at 1 kHz "
+                "(docs/performance.md); expect late commands and overruns")
+    return None
+
+
 @subcommand("run", "run a scenario as a ROS 2 graph and record it to a bag", _run_arguments)
 def run(args: argparse.Namespace) -> int:
     from hydro_bringup.graph import GraphRunner
@@ -223,6 +330,7 @@ def run(args: argparse.Namespace) -> int:
     from hydro_msgs_py import topics
     from hydro_msgs_py.bag import BagError
     from hydro_msgs_py.node_params import ParameterValueError
+    from hydro_msgs_py.qos import REALTIME
     from hydro_msgs_py.scenario import ScenarioError
     from hydro_plant.params import ParameterError
 
@@ -234,8 +342,12 @@ def run(args: argparse.Namespace) -> int:
         try:
             recorded = rerun_config(args.from_bag, Path(tempfile.mkdtemp(prefix="hydro-rerun-"))
                                     / f"{args.from_bag.name}.yaml")
-        except BagError as exc:
-            return usage_error(str(exc))
+        except OSError as exc:  # a file its metadata.yaml names
+            name = Path(exc.filename).name if exc.filename else "a file"
+            return usage_error(f"--from-bag {args.from_bag}: cannot read {name}: "
+                               f"{exc.strerror or exc}")
+        except (BagError, ValueError) as exc:
+            return usage_error(f"--from-bag {args.from_bag}: {describe(exc)}")
         args.config = recorded.config
         args.duration = recorded.duration if args.duration is None else args.duration
         args.mode = recorded.timing if args.mode is None else args.mode
@@ -262,8 +374,18 @@ def run(args: argparse.Namespace) -> int:
                                  processes=args.processes, params=params,
                                  log_level=None if args.verbose else "warn",
                                  standby=args.standby, namespace=namespace)
-        except (ParameterError, ScenarioError) as exc:
+        except ScenarioError as exc:  # names its file already
+            return usage_error(str(exc))
+        except ParameterError as exc:
             return usage_error(f"{args.config}: {exc}")
+        try:
+            check_new_directory(out)
+            warning = realtime_warning(runner.scenario.te, args.processes) \
+                if runner.timing == REALTIME else None
+        except ValueError as exc:
+            return usage_error(str(exc))
+        if warning is not None:
+            print(f"hydro: {warning}", file=sys.stderr)
         bar = None if args.quiet else ProgressBar(runner.scenario.te)
         runner.progress = bar
         for sig in previous:
@@ -334,7 +456,7 @@ def _load_plugins(argv: Sequence[str] | None) -> None:
 def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     """The ``hydro`` parser with the registered subcommands (see :func:`_load_plugins`)."""
     _load_plugins(argv)
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="hydro", description="hydro-rig: HIL test rig of an electrohydraulic position servo")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for command in SUBCOMMANDS.values():

@@ -34,6 +34,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from hydro_bringup import plots  # noqa: E402
 from hydro_bringup.bagdata import DataError, RunData, load_bag, run_engine  # noqa: E402
+from hydro_bringup.cli import describe, positive_float  # noqa: E402
 
 FIGURES: Final = (2, 3, 4, 5, 6, 7)
 HELP = "regenerate the paper's Figures 2-7 as PNG"
@@ -148,7 +149,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--duration",
-        type=float,
+        type=positive_float,
         default=None,
         help="with --from-engine: run duration [s] (default the file's)",
     )
@@ -181,9 +182,9 @@ def run(args: argparse.Namespace) -> int:
                     skipped.append(f"fig{number}: no bag {args.bags / f'fig{number}'}")
                     continue
                 data = load_bag(found, name=f"fig{number}")
+            path = figure(number, data, figure_dir(args.out) / f"fig{number}.png")
         except (DataError, ValueError, OSError) as exc:
-            return _error(" ".join(str(exc).split()))
-        path = figure(number, data, figure_dir(args.out) / f"fig{number}.png")
+            return _error(describe(exc))
         written.append(path)
         print(f"Figure {number}: {path}")
     for line in skipped:

@@ -74,6 +74,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
+from hydro_bringup.cli import NODE_TOKEN
 from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.ledger import Loss, SampleLedger, losses
 from hydro_bringup.metrics import RunMetrics, run_metrics
@@ -81,6 +82,7 @@ from hydro_bringup.recorder import NODE_NAME as RECORDER
 from hydro_bringup.recorder import Recorder
 from hydro_bringup.rig_lock import RigLock
 from hydro_bringup.shm import remove_orphans, shm_entries, sweep
+from hydro_bringup.strict import check_file, check_scenario, rig_specs
 from hydro_bringup.switch import Switch, SwitchResult
 from hydro_controller.conditions import check_conditions
 from hydro_msgs_py import topics
@@ -138,6 +140,9 @@ def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None =
         OBSERVER: {**common, "expected_subscribers.estimate": 1 + observer_fb + paced},
         CONTROLLER: {**common, "expected_subscribers.command": 3},  # plant, observer, recorder
     }
+    declared = rig_specs()  # a node's own section holds only its own parameters (strict)
+    overrides = {node: {k: v for k, v in o.items() if k in declared[f"/{node}"]}
+                 for node, o in overrides.items()}
     order = [t for t in topics.ALL_TOPICS if t in recorded]
     return Topology(timing, overrides, {t: topics.MESSAGE_TYPES[t] for t in order})
 
@@ -283,13 +288,18 @@ class GraphRunner:
         per_node = load_params_file(self.config)
         self.standby = [n.strip("/") for n in standby]
         for name in self.standby:
-            if not name or name in NODE_MODULES or name == RECORDER or self.standby.count(name) > 1:
+            if not NODE_TOKEN.fullmatch(name):
+                raise ParameterError("standby", name, "a node name: letters, digits and '_', "
+                                     "not starting with a digit")
+            if name in NODE_MODULES or name == RECORDER or self.standby.count(name) > 1:
                 raise ParameterError("standby", name, "distinct node names other than the rig's")
+        check_file(self.config, per_node, self.params, self.standby)
         self._per_node = per_node
         for name in NODE_MODULES:
             key = next((k for k in per_node if k.strip("/") == name), f"/{name}")
             per_node[key] = {**per_node.get(key, {}), **self.params}
         self.scenario = Scenario.from_params(per_node, duration)
+        check_scenario(self.scenario)
         plant_timing = self.scenario.params[PLANT].get("timing", LOCKSTEP)
         self.timing = timing or str(plant_timing)
         if self.timing not in TIMINGS:
@@ -444,8 +454,10 @@ class GraphRunner:
 
     def _standby_overrides(self, name: str, start: str = INACTIVE) -> dict[str, Any]:
         """A further controller's parameters: the controller's, its own, the runner's."""
-        return {**controller_params(self._per_node, name), **self.topology.overrides[CONTROLLER],
-                "lifecycle.start": start}
+        declared = rig_specs()[f"/{CONTROLLER}"]
+        return {**{k: v for k, v in controller_params(self._per_node, name).items()
+                   if k in declared},
+                **self.topology.overrides[CONTROLLER], "lifecycle.start": start}
 
     def _child_env(self) -> dict[str, str]:
         env = dict(os.environ)

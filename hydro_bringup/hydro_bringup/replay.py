@@ -68,6 +68,7 @@ from hydro_bringup.bagdata import (
     read_run_config,
     sample_time_ns,
 )
+from hydro_bringup.cli import nonnegative_float, positive_float
 from hydro_bringup.engine import PLANT, Scenario
 from hydro_msgs_py import bag, convert, qos, topics
 
@@ -154,6 +155,9 @@ def replay(
         raise ValueError(f"rate must be >= 0 (0: as fast as possible); got {rate}")
     path = check_bag(directory)
     available = _bag_topics(path)
+    if not any(t.endswith(tuple(topics.ALL_TOPICS)) for t in available):
+        raise DataError(f"{path}: not a rig bag (none of its topics is the rig's: "
+                        f"{', '.join(sorted(available)) or 'no topics'})")
     names = list(available) if wanted is None else list(dict.fromkeys(wanted))
     unknown = [t for t in names if t not in available]
     if unknown:
@@ -480,14 +484,14 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--rate",
-        type=float,
+        type=nonnegative_float,
         default=1.0,
         help="playback rate in sim time: 1 real time, 0 as fast as possible",
     )
     parser.add_argument("--loop", action="store_true", help="play again from the start")
     parser.add_argument(
         "--wait-for-subscribers",
-        type=float,
+        type=nonnegative_float,
         default=0.0,
         metavar="SECONDS",
         help="wait up to SECONDS for every topic to have a subscriber",
@@ -501,7 +505,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--step-timeout",
-        type=float,
+        type=positive_float,
         default=10.0,
         metavar="SECONDS",
         help="with --step-on: give up when an answer takes longer (default 10)",
@@ -565,6 +569,8 @@ def run(args: argparse.Namespace) -> int:
         except KeyboardInterrupt:
             stop.set()
             return 0
+        if sent == 0:
+            return _error(f"{args.bag}: no message to replay (an empty bag?)")
         print(f"replayed {sent} messages from {args.bag}")
         return 0
     except (DataError, bag.BagError, ValueError, OSError) as exc:

@@ -32,6 +32,7 @@ import numpy as np
 
 from hydro_bringup import plots
 from hydro_bringup.bagdata import DataError, RunData, load_bag, run_engine
+from hydro_bringup.cli import check_new_directory, finite_float, positive_float
 from hydro_bringup.metrics import (
     PA_PER_BAR,
     current_metrics,
@@ -399,24 +400,29 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--duration",
-        type=float,
+        type=positive_float,
         default=None,
         help="duration [s] of --engine runs (default: the file's)",
     )
     parser.add_argument(
         "--tail",
-        type=float,
+        type=finite_float,
         default=DEFAULT_TAIL,
         help="steady-state window, fraction of the run (default 0.1)",
     )
     parser.add_argument(
         "--x3-ref",
-        type=float,
+        type=finite_float,
         default=None,
         help="reference [m] when a bag does not store its configuration",
     )
     parser.add_argument(
         "--no-plots", action="store_true", help="metrics.json and report.md only (faster)"
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an --out directory that is not empty (its report files are replaced)",
     )
     parser.set_defaults(func=run)
 
@@ -443,6 +449,11 @@ def run(args: argparse.Namespace) -> int:
     except (DataError, ValueError, OSError) as exc:
         return _error(" ".join(str(exc).split()))
     out = args.out if args.out is not None else default_out([*args.bags, *args.engine])
+    try:
+        if not (args.force and out.is_dir()):
+            check_new_directory(out)
+    except ValueError as exc:
+        return _error(f"{exc}{'' if out.is_file() else '; --force writes into it'}")
     try:
         summaries = make_report(runs, out, args.tail, not args.no_plots)
     except (ReportError, OSError) as exc:

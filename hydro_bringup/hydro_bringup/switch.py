@@ -30,7 +30,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 
-from hydro_bringup.cli import EXIT_FAILED, EXIT_OK, subcommand, usage_error
+from hydro_bringup.cli import (
+    EXIT_FAILED,
+    EXIT_OK,
+    EXIT_USAGE,
+    node_name,
+    positive_float,
+    subcommand,
+)
 from hydro_msgs_py import topics
 from hydro_msgs_py.node_params import CONTROLLER_STATE_QOS
 
@@ -99,8 +106,8 @@ class Switch:
             self._timer = None
             self._ask_states()
         elif time.monotonic() - self._t0 > self.timeout_s:
-            self._finish(f"no lifecycle services of {', '.join(missing)} within "
-                         f"{self.timeout_s:g} s (is the node running, and a managed controller?)")
+            self._finish(f"no lifecycle services of {', '.join(missing)} (is the node running, "
+                         "and a managed controller?)")
 
     def _ask_states(self) -> None:
         futures = {n: self._get[n].call_async(GetState.Request()) for n in self.names}
@@ -162,10 +169,14 @@ class ControllerStates:
 # --- hydro switch --------------------------------------------------------------------------
 
 
+ANNOUNCE_GRACE_S = 1.0
+"""How long after the first controller's announcement the target may still be discovered."""
+
+
 def _arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--to", required=True, metavar="NODE",
+    parser.add_argument("--to", required=True, metavar="NODE", type=node_name,
                         help="the controller node to activate (e.g. hydro_controller_b)")
-    parser.add_argument("--timeout", type=float, default=10.0,
+    parser.add_argument("--timeout", type=positive_float, default=10.0,
                         help="seconds to wait for the controllers and their services")
 
 
@@ -176,8 +187,6 @@ def switch(args: argparse.Namespace) -> int:
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    if args.timeout <= 0:
-        return usage_error("switch: --timeout must be > 0")
     target = fully_qualified(args.to)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = Node("hydro_switch")
@@ -185,21 +194,39 @@ def switch(args: argparse.Namespace) -> int:
     executor.add_node(node)
     try:
         announced = ControllerStates(node)
-        deadline = time.monotonic() + args.timeout
+        start = time.monotonic()
+        deadline = start + args.timeout
+        first: float | None = None  # when the first controller was announced
         # the others' announcements arrive with discovery, as the target's services do
         probe = node.create_client(GetState, f"{target}/get_state")
         while not probe.service_is_ready() or "active" not in announced.states.values():
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if first is None and announced.states:
+                first = now
+            if now > deadline:
                 break
+            if first is not None and now - first > ANNOUNCE_GRACE_S \
+                    and target not in announced.states and not probe.service_is_ready():
+                print(f"hydro switch: no controller {target}: the controllers announced on "
+                      f"{topics.CONTROLLER_STATE} are {', '.join(sorted(announced.states))}",
+                      file=sys.stderr)
+                return EXIT_USAGE
             executor.spin_once(timeout_sec=POLL_S)
+        ready = probe.service_is_ready()
         node.destroy_client(probe)
+        if not announced.states and not ready:
+            print(f"hydro switch: no controller announced itself on {topics.CONTROLLER_STATE} "
+                  f"and no {target}/get_state within {args.timeout:g} s (is a rig running?)",
+                  file=sys.stderr)
+            return EXIT_USAGE
         job = Switch(node, target, list(announced.states), max(0.1, deadline - time.monotonic()))
         executor.spin_until_future_complete(job.done, timeout_sec=args.timeout + 1.0)
         result = job.result
         if not job.done.done():
             result.error = "the lifecycle services did not answer"
         if result.error is not None:
-            print(f"hydro switch: {result.error}", file=sys.stderr)
+            print(f"hydro switch: {result.error} (after {time.monotonic() - start:.3g} s)",
+                  file=sys.stderr)
             return EXIT_FAILED
         before = ", ".join(f"{n} {s}" for n, s in sorted(result.states.items()))
         print(f"hydro switch: {target} is active ({'; '.join(result.steps) or 'already'}) in "

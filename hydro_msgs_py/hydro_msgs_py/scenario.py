@@ -152,8 +152,9 @@ def _qualified(name: str) -> str:
     return "/" + name.strip("/")
 
 
-def _matches(pattern: str, fqn: str) -> bool:
+def matches(pattern: str, fqn: str) -> bool:
     """Whether rcl applies section ``pattern`` to node ``fqn`` ('*': one token, '**': any)."""
+    fqn = _qualified(fqn)
     regex = "".join(
         "(?:/[A-Za-z0-9_]+)*" if t == "**" else "/[A-Za-z0-9_]+" if t == "*" else "/" + re.escape(t)
         for t in pattern.strip("/").split("/")
@@ -253,6 +254,9 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Value]]:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.start}: "
+                            f"{exc.object[exc.start:exc.start + 1]!r})") from None
     loader = _Loader(text)
     try:
         root = loader.get_single_node()
@@ -277,7 +281,7 @@ def params_for(node_name: str, file_params: Mapping[str, Mapping[str, Value]]) -
     fqn = _qualified(node_name)
     merged: dict[str, Value] = {}
     for pattern, params in file_params.items():
-        if _matches(_qualified(pattern), fqn):
+        if matches(pattern, fqn):
             merged.update({k: v.copy() if isinstance(v, list) else v for k, v in params.items()})
     return merged
 

@@ -1,0 +1,190 @@
+"""Strict parameters: a scenario is checked as a whole before any node starts.
+
+A typo must never pass silently (issue 11): every section of a parameter file must apply to a
+node of the rig, every key must be a parameter that one of the nodes it applies to declares,
+every ``-p`` name a parameter of some node of the rig; the error names the closest known one
+(difflib)::
+
+    config/f.yaml: /hydro_plant watchdog.timout: unknown parameter; did you mean watchdog.timeout?
+
+Each value then gets the checks its node would make at declaration (rclpy's types: 1.0 is a
+double, 1 an integer; the descriptor's range and choices; and finite, which every double of the
+rig must be), so that the direct engine never builds from a value a node would refuse. After the
+cores are built (:class:`hydro_bringup.engine.Scenario`) :func:`check_scenario` refuses what is
+valid per parameter but not as a run: fewer than one sample, a period below the 1 ns of the
+stamps, a run past the stamps' int32 seconds, a reference or an initial state outside the
+cylinder (:func:`half_stroke`) or a pressure difference beyond the supply's.
+
+Every refusal is a ScenarioError or a ParameterError: one line, which ``hydro run`` prints with
+exit code 2.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+
+from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario
+from hydro_msgs_py import node_params
+from hydro_msgs_py.convert import INT32_MAX, NS_PER_S
+from hydro_msgs_py.node_params import TYPE_WORDS, Spec
+from hydro_msgs_py.scenario import ScenarioError, Value, load_params_file, matches
+from hydro_plant.params import ParameterError, ServoParams
+
+ROS_OWN: Final = frozenset(node_params.ROS_OWN_PARAMETERS)
+
+_PYTHON_TYPES: Final = {"BOOL": bool, "INTEGER": int, "DOUBLE": float, "STRING": str}
+
+
+def rig_specs(standby: Iterable[str] = ()) -> dict[str, dict[str, Spec]]:
+    """Fully qualified node name -> its declared parameters, for the rig's nodes (and the
+    standby controllers, which declare the controller's)."""
+    nodes = {f"/{n}": {s.name: s for s in specs} for n, specs in node_params.rig_specs().items()}
+    nodes.update({f"/{name.strip('/')}": nodes[f"/{CONTROLLER}"] for name in standby})
+    return nodes
+
+
+def _did_you_mean(name: str, known: Collection[str]) -> str:
+    """'; did you mean X?' for the closest of ``known`` to ``name`` (difflib), else ''."""
+    return node_params.unknown_parameter("", name, known).removeprefix(
+        f"{name}: unknown parameter")
+
+
+def check_names(path: object, file_params: Mapping[str, Mapping[str, Value]],
+                nodes: Mapping[str, Collection[str]], overrides: Iterable[str] = ()) -> None:
+    """Refuse a section of ``file_params`` (:func:`hydro_msgs_py.scenario.load_params_file`)
+    that applies to none of ``nodes`` (fully qualified name -> declared names), a key that no
+    node it applies to declares, and an ``overrides`` name (``-p``) that no node declares."""
+    for pattern, params in file_params.items():
+        applies = [fqn for fqn in nodes if matches(pattern, fqn)]
+        if not applies:
+            hint = _did_you_mean(pattern.strip("/"), [n.strip("/") for n in nodes])
+            raise ScenarioError(f"{path}: {pattern}: no node of the rig has this name{hint} "
+                                f"(the rig's nodes: {', '.join(n.strip('/') for n in nodes)})")
+        known = ROS_OWN.union(*(nodes[fqn] for fqn in applies))
+        for key in params:
+            if key not in known:
+                raise ScenarioError(node_params.unknown_parameter(f"{path}: {pattern} ", key,
+                                                                  known))
+    everything = ROS_OWN.union(*nodes.values())
+    for name in overrides:
+        if name not in everything:
+            raise ScenarioError(node_params.unknown_parameter("-p ", name, everything))
+
+
+def check_value(spec: Spec, value: Any) -> None:
+    """The checks a node makes when it declares ``spec`` with ``value`` (type, finite, range,
+    choices); ParameterError (one line) where it would refuse it."""
+    kind = spec.type.name
+    scalar = kind.removesuffix("_ARRAY")
+    items = value if isinstance(value, list) else [value]
+    expected = _PYTHON_TYPES.get(scalar)
+    # type(), not isinstance: a bool is an int in Python, not in rcl
+    if expected is None or isinstance(value, list) != kind.endswith("_ARRAY") \
+            or any(type(v) is not expected for v in items):
+        raise ParameterError(spec.name, value, TYPE_WORDS.get(spec.type, kind.lower()))
+    if scalar == "DOUBLE" and not all(math.isfinite(v) for v in items):
+        raise ParameterError(spec.name, value, spec.allowed or "a finite number")
+    low = -math.inf if spec.low is None else spec.low
+    high = math.inf if spec.high is None else spec.high
+    if scalar in ("DOUBLE", "INTEGER") and not all(low <= v <= high for v in items):
+        raise ParameterError(spec.name, value, spec.allowed or f"in [{low}, {high}]")
+    if spec.choices and value not in spec.choices:
+        raise ParameterError(spec.name, value, f"one of {list(spec.choices)}")
+
+
+def check_values(file_params: Mapping[str, Mapping[str, Value]],
+                 nodes: Mapping[str, Mapping[str, Spec]],
+                 overrides: Mapping[str, Any] | None = None) -> None:
+    """Each value of ``file_params`` and ``overrides`` (``-p``, ScenarioError) checked as every
+    node it reaches would check it at declaration (:func:`check_value`)."""
+    for pattern, params in file_params.items():
+        for fqn, specs in nodes.items():
+            if matches(pattern, fqn):
+                for key, value in params.items():
+                    if key in specs:
+                        check_value(specs[key], value)
+    for name, value in (overrides or {}).items():
+        for specs in nodes.values():
+            if name in specs:
+                try:
+                    check_value(specs[name], value)
+                except ParameterError as exc:
+                    raise ScenarioError(f"-p {exc}") from None
+
+
+def check_sections(path: object, file_params: Mapping[str, Mapping[str, Value]],
+                   needed: Sequence[str]) -> None:
+    """Refuse a file without its own section for each node in ``needed`` (the rig's nodes):
+    a run that would start a node on defaults alone is not the scenario the file describes."""
+    own = {k.strip("/") for k in file_params}
+    missing = [n for n in needed if n not in own]
+    if missing:
+        raise ScenarioError(f"{path}: no section for {', '.join(missing)}: the rig needs "
+                            f"its parameters (a '{missing[0]}:' section with ros__parameters)")
+
+
+def check_file(path: object, file_params: Mapping[str, Mapping[str, Value]],
+               overrides: Mapping[str, Any] | None = None, standby: Sequence[str] = ()) -> None:
+    """Everything :mod:`strict` checks before the cores are built: names, sections, values."""
+    nodes = rig_specs(standby)
+    check_names(path, file_params, nodes, overrides or {})
+    check_sections(path, file_params, (PLANT, OBSERVER, CONTROLLER))
+    check_values(file_params, nodes, overrides)
+
+
+def half_stroke(servo: ServoParams) -> float:
+    """The rod's travel either side of the middle [m]: V_t / (2 S).
+
+    The paper gives no stroke, but eq. (1) takes the chambers' volumes V_t/2 +- S x3 at
+    x3 = 0 (the middle), so a chamber is empty at |x3| = V_t / (2 S): 0.3 m with the paper's
+    V_t = 9e-4 m^3 and S = 1.5e-3 m^2.
+    """
+    return float(np.min(np.asarray(servo.Vt) / (2.0 * np.asarray(servo.S))))
+
+
+def _state(name: str, state: Any, stroke: float, pd: float, what: str) -> None:
+    x = np.asarray(state, dtype=np.float64)
+    if np.any(np.abs(x[..., 2]) > stroke):
+        raise ParameterError(name, state.tolist(), f"{what}3 within the stroke, |{what}3| <= "
+                             f"V_t/(2 S) = {stroke:g} m")
+    if np.any(np.abs(x[..., 0]) > pd):
+        raise ParameterError(name, state.tolist(), f"{what}1 within the supply, |{what}1| <= "
+                             f"Ps - Pr = {pd:g} Pa")
+
+
+def check_scenario(scenario: Scenario) -> None:
+    """What is refused of a scenario whose every parameter is valid: fewer than one sample, a
+    period below the stamps' 1 ns, stamps past int32 seconds, x3_ref or an initial state out
+    of the cylinder (:func:`half_stroke`), a pressure difference beyond Ps - Pr."""
+    te, duration = scenario.te, scenario.duration
+    if round(te * NS_PER_S) < 1:
+        raise ParameterError("Te", te, "a sample period >= 1e-09 s (stamps count nanoseconds)")
+    if scenario.samples < 1:
+        raise ParameterError("duration", duration,
+                             f">= Te / 2 = {te / 2:g} s (at least one sample of Te = {te:g} s)")
+    if duration > INT32_MAX:
+        raise ParameterError("duration", duration,
+                             f"<= {INT32_MAX} s (the stamps' int32 seconds)")
+    servo = scenario.plant.servo
+    stroke = half_stroke(servo)
+    pd = float(np.min(np.asarray(servo.Pd)))
+    x3_ref = float(scenario.controller.x3_ref)
+    if abs(x3_ref) > stroke:
+        raise ParameterError("x3_ref", x3_ref,
+                             f"a position within the stroke, |x3_ref| <= V_t/(2 S) = {stroke:g} m")
+    _state(f"{PLANT}.initial_state", scenario.x0, stroke, pd, "x")
+    _state(f"{OBSERVER}.initial_state", scenario.z0, stroke, pd, "z")
+
+
+def load_scenario(path: str | Path, duration: float | None = None) -> Scenario:
+    """A parameter file as a Scenario, checked as ``hydro run`` checks it (no ``-p``)."""
+    per_node = load_params_file(path)
+    check_file(path, per_node)
+    scenario = Scenario.from_params(per_node, duration)
+    check_scenario(scenario)
+    return scenario

@@ -1,0 +1,231 @@
+"""Every bad invocation of issue 11 (and its kind): exit code 2, one line on stderr that names
+the problem, no traceback, and nothing on disk touched.
+
+One table: each row is an argv (``{tmp}`` is the test's directory, ``{config}`` the repository's
+config/), the files the row needs, and a piece of the line it must print. Rows run in-process
+through ``cli.main`` where nothing but Python runs before the refusal (faithful: the console
+script is ``sys.exit(main())``); rows marked ``subprocess`` run as a child (the console script,
+a node started by hand, a command that starts DDS).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shlex
+import shutil
+import subprocess
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from hydro_bringup import cli
+from hydro_msgs_py.bag import BagWriter
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "config"
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+BAG = FIXTURES / "graph_fig7"
+FIG7 = (CONFIG / "fig7.yaml").read_text()
+UNWRITABLE = Path("/sys")  # mkdir fails there for root too (chmod cannot refuse root)
+
+
+def _config(tmp: Path, old: str = "", new: str = "") -> None:
+    assert old in FIG7
+    (tmp / "f.yaml").write_text(FIG7.replace(old, new, 1) if old else FIG7)
+
+
+def _without_plant(tmp: Path) -> None:
+    start, end = FIG7.index("hydro_plant:"), FIG7.index("hydro_observer:")
+    (tmp / "f.yaml").write_text(FIG7[:start] + FIG7[end:])
+
+
+def _latin1(tmp: Path) -> None:
+    (tmp / "f.yaml").write_bytes(FIG7.replace("# Figure 7", "# Figure \xa77").encode("latin-1"))
+
+
+def _bag_missing_file(tmp: Path) -> None:
+    shutil.copytree(BAG, tmp / "bag")
+    meta = tmp / "bag" / "metadata.yaml"
+    meta.write_text(meta.read_text().replace("graph_fig7_0.mcap", "gone_0.mcap"))
+
+
+def _chatter_bag(tmp: Path) -> None:
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    with BagWriter(tmp / "chatter") as writer:
+        writer.add_topic("/chatter", "std_msgs/msg/String")
+        writer.write("/chatter", serialize_message(String(data="hello")), 0)
+
+
+def _files(tmp: Path) -> None:
+    _config(tmp)
+    (tmp / "existing").write_text("mine\n")
+    (tmp / "full").mkdir()
+    (tmp / "full" / "report.md").write_text("my own notes\n")
+
+
+@dataclass(frozen=True)
+class Bad:
+    """One bad invocation: ``argv``, extra ``setup`` of its files, a piece of its line."""
+
+    argv: str
+    says: str
+    setup: Callable[[Path], None] | None = None
+    subprocess: bool = False
+    cwd: Path | None = None  # default: the test's directory
+
+
+RUN = "run {tmp}/f.yaml --duration 0.001 --quiet"
+CASES: dict[str, Bad] = {
+    # --- hydro run: where the bag goes
+    "out-existing-file": Bad(RUN + " --out {tmp}/existing", "exists and is not a directory"),
+    "out-non-empty-dir": Bad(RUN + " --out {tmp}/full", "the directory is not empty"),
+    "out-read-only-dir": Bad(RUN + f" --out {UNWRITABLE}/hydro-bag",
+                             f"cannot create a directory in {UNWRITABLE}"),
+    "out-proc": Bad(RUN + " --out /proc/x", "cannot create a directory in /proc"),
+    "out-dev-null": Bad(RUN + " --out /dev/null/x", "/dev/null is not a directory"),
+    "default-bags-read-only-cwd": Bad(RUN, f"cannot create a directory in {UNWRITABLE}",
+                                      cwd=UNWRITABLE),
+    # --- hydro run: the parameter file
+    "config-missing": Bad("run {tmp}/nothing.yaml", "nothing.yaml: cannot read"),
+    "config-not-utf8": Bad(RUN, "not UTF-8 text", _latin1, subprocess=True),
+    "x3_ref-array": Bad(RUN, "parameter 'x3_ref' = [0.1, 0.2]",
+                        lambda t: _config(t, "x3_ref: 0.2", "x3_ref: [0.1, 0.2]")),
+    "x3_ref-below-stroke": Bad(RUN, "parameter 'x3_ref' = -5.0 is invalid: allowed a position "
+                               "within the stroke", lambda t: _config(t, "x3_ref: 0.2",
+                                                                      "x3_ref: -5.0")),
+    "x3_ref-1e300": Bad(RUN, "within the stroke", lambda t: _config(t, "x3_ref: 0.2",
+                                                                     "x3_ref: 1e300")),
+    "initial_state-1e300": Bad(RUN, "hydro_plant.initial_state",
+                               lambda t: _config(t, "initial_state: [0.0, 0.0, 0.0]",
+                                                 "initial_state: [0.0, 0.0, 1.0e300]")),
+    "observer-initial-beyond-stroke": Bad(RUN, "hydro_observer.initial_state",
+                                          lambda t: _config(t, "initial_state: [0.0, 0.0, -0.1]",
+                                                            "initial_state: [0.0, 0.0, -0.4]")),
+    "section-typo": Bad(RUN, "/hydro_observr: no node of the rig has this name; did you mean "
+                        "hydro_observer?", lambda t: _config(t, "hydro_observer:",
+                                                             "hydro_observr:")),
+    "unknown-key": Bad(RUN, "/hydro_plant foo: unknown parameter",
+                       lambda t: _config(t, "    dk_l: 25000.0\n",
+                                         "    dk_l: 25000.0\n    foo: 1.0\n")),
+    "key-typo-in-section": Bad(RUN, "watchdog.timout: unknown parameter; did you mean "
+                               "watchdog.timeout?",
+                               lambda t: _config(t, "    dk_l: 25000.0\n", "    dk_l: 25000.0\n"
+                                                 "    watchdog: {timout: 0.2}\n")),
+    "controller-key-in-plant": Bad(RUN, "/hydro_plant x3_ref: unknown parameter",
+                                   lambda t: _config(t, "    dk_l: 25000.0\n",
+                                                     "    dk_l: 25000.0\n    x3_ref: 0.1\n")),
+    "plant-section-deleted": Bad(RUN, "no section for hydro_plant", _without_plant),
+    "int-for-double": Bad(RUN, "parameter 'u_max' = 1 is invalid: allowed a floating-point",
+                          lambda t: _config(t, "u_max: 0.01", "u_max: 1")),
+    # --- hydro run: -p and other options
+    "p-typo": Bad(RUN + " -p watchdog.timout:=0.2",
+                  "-p watchdog.timout: unknown parameter; did you mean watchdog.timeout?"),
+    "p-unknown": Bad(RUN + " -p no_such:=1.0", "-p no_such: unknown parameter"),
+    "p-Te-1e6": Bad(RUN.replace(" --duration 0.001", "") + " -p Te:=1.0e6",
+                    "at least one sample"),
+    "duration-1e-9": Bad(RUN.replace("0.001", "1e-9"), "at least one sample"),
+    "duration-nan": Bad(RUN.replace("0.001", "nan"), "argument --duration"),
+    "p-Te-1e-15": Bad(RUN + " -p Te:=1.0e-15", "parameter 'Te' = 1e-15"),
+    "p-mapping": Bad(RUN + " -p 'x3_ref:={{a: 1.0}}'", "expected one value, not a mapping"),
+    "p-nan": Bad(RUN + " -p u_max:=nan", "-p parameter 'u_max' = nan"),
+    "standby-bad-name": Bad(RUN + " --standby 'bad name'", "'bad name' is no node name"),
+    "realtime-20us": Bad("run {config}/fig5.yaml --mode realtime --out {tmp}/rt",
+                         "realtime at Te = 2e-05 s (5e+04 Hz) cannot be held"),
+    "from-bag-missing-file": Bad("run --from-bag {tmp}/bag --out {tmp}/rerun",
+                                 "cannot read gone_0.mcap: No such file", _bag_missing_file),
+    # --- the other subcommands
+    "bench-negative-runs": Bad("bench --batch-runs -1", "argument --batch-runs"),
+    "bench-missing-config": Bad("bench --config /missing", "/missing: cannot read"),
+    "report-x3-ref-nan": Bad(f"report {BAG} --x3-ref nan", "argument --x3-ref"),
+    "report-into-a-report": Bad(f"report {BAG} --out {{tmp}}/full --no-plots",
+                                "the directory is not empty"),
+    "report-into-a-file": Bad(f"report {BAG} --out {{tmp}}/existing --force --no-plots",
+                              "exists and is not a directory"),
+    "replay-no-rig-bag": Bad("replay {tmp}/chatter", "not a rig bag", _chatter_bag),
+    "replay-rate-nan": Bad(f"replay {BAG} --rate nan", "argument --rate"),
+    "switch-bad-name": Bad("switch --to 'bad name'", "'bad name' is no node name"),
+    "switch-no-rig": Bad("switch --to ghost --timeout 0.5", "within 0.5 s", subprocess=True),
+    "figures-into-a-file": Bad("figures --from-engine {config} --only 2 --duration 0.001 "
+                               "--out {tmp}/existing", "existing/figures: Not a directory"),
+    # --- nodes started by hand
+    "node-p-unknown": Bad("hydro_plant.node --ros-args --params-file {tmp}/f.yaml -p foo:=1",
+                          "hydro_plant: -p foo: unknown parameter", subprocess=True),
+    "node-section-typo": Bad("hydro_plant.node --ros-args --params-file {tmp}/f.yaml",
+                             "watchdog.timout: unknown parameter; did you mean "
+                             "watchdog.timeout?",
+                             lambda t: _config(t, "    dk_l: 25000.0\n", "    dk_l: 25000.0\n"
+                                               "    watchdog: {timout: 0.2}\n"),
+                             subprocess=True),
+}
+
+
+def _snapshot(*roots: Path) -> dict[str, str]:
+    """path -> content hash (or '/' for a directory) of everything under ``roots``."""
+    seen: dict[str, str] = {}
+    for root in roots:
+        for path in [root, *root.rglob("*")]:
+            seen[str(path)] = "/" if path.is_dir() else hashlib.sha256(
+                path.read_bytes()).hexdigest()
+    return seen
+
+
+def _run(case: Bad, argv: list[str], cwd: Path, capfd: pytest.CaptureFixture[str],
+         monkeypatch: pytest.MonkeyPatch) -> tuple[int, str]:
+    if case.subprocess:
+        command = [sys.executable, "-m", argv[0], *argv[1:]] if argv[0].endswith(".node") \
+            else [str(Path(sys.executable).with_name("hydro")), *argv]
+        done = subprocess.run(command, cwd=cwd, capture_output=True, text=True, timeout=60)
+        return done.returncode, done.stderr
+    monkeypatch.chdir(cwd)
+    try:
+        code = cli.main(argv)
+    except SystemExit as exc:  # argparse
+        code = int(exc.code or 0)
+    return code, capfd.readouterr().err
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_a_bad_invocation_exits_2_with_one_line_and_touches_nothing(
+    name: str, tmp_path: Path, capfd: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    case = CASES[name]
+    _files(tmp_path)
+    if case.setup is not None:
+        case.setup(tmp_path)
+    argv = [a.format(tmp=tmp_path, config=CONFIG) for a in shlex.split(case.argv)]
+    before = _snapshot(tmp_path, BAG)
+    code, err = _run(case, argv, case.cwd or tmp_path, capfd, monkeypatch)
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert "Traceback" not in err
+    assert len(lines) == 1, err
+    assert case.says in lines[0], lines[0]
+    for path in {a for a in argv if a.startswith(str(tmp_path))}:
+        assert lines[0].count(path) <= 1, lines[0]  # a path once: never 'hydro: f: f: ...'
+    assert _snapshot(tmp_path, BAG) == before
+    assert not Path(UNWRITABLE / "hydro-bag").exists()
+
+
+def test_the_stroke_is_the_paper_cylinder() -> None:
+    """|x3| <= V_t / (2 S) = 0.3 m with the paper's V_t = 9e-4 m^3 and S = 1.5e-3 m^2, so the
+    paper's x3ref = 0.2 m and the design bound x3_max = 0.25 m lie inside."""
+    from hydro_bringup.strict import half_stroke
+    from hydro_plant.params import ServoParams
+
+    assert half_stroke(ServoParams()) == pytest.approx(0.3, rel=1e-12)
+
+
+def test_a_realtime_run_beyond_the_held_rate_is_warned_about() -> None:
+    """1 kHz in one process: below the ~2 855 loops/s the loop runs at all, above the 200 Hz
+    realtime held across processes (docs/performance.md): a warning, not a refusal."""
+    warning = cli.realtime_warning(1e-3, processes=False)
+    assert warning is not None and "docs/performance.md" in warning
+    assert cli.realtime_warning(5e-3, processes=True) is None
+    with pytest.raises(ValueError, match="cannot be held"):
+        cli.realtime_warning(5e-4, processes=True)
