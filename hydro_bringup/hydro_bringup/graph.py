@@ -82,7 +82,7 @@ from hydro_bringup.recorder import NODE_NAME as RECORDER
 from hydro_bringup.recorder import Recorder
 from hydro_bringup.rig_lock import RigLock
 from hydro_bringup.shm import remove_orphans, shm_entries, sweep
-from hydro_bringup.strict import check_file, check_scenario, rig_specs
+from hydro_bringup.strict import checked_scenario, rig_specs
 from hydro_bringup.switch import Switch, SwitchResult
 from hydro_controller.conditions import check_conditions
 from hydro_msgs_py import topics
@@ -293,13 +293,9 @@ class GraphRunner:
                                      "not starting with a digit")
             if name in NODE_MODULES or name == RECORDER or self.standby.count(name) > 1:
                 raise ParameterError("standby", name, "distinct node names other than the rig's")
-        check_file(self.config, per_node, self.params, self.standby)
         self._per_node = per_node
-        for name in NODE_MODULES:
-            key = next((k for k in per_node if k.strip("/") == name), f"/{name}")
-            per_node[key] = {**per_node.get(key, {}), **self.params}
-        self.scenario = Scenario.from_params(per_node, duration)
-        check_scenario(self.scenario)
+        self.scenario = checked_scenario(self.config, per_node, self.params, duration,
+                                         self.standby)
         plant_timing = self.scenario.params[PLANT].get("timing", LOCKSTEP)
         self.timing = timing or str(plant_timing)
         if self.timing not in TIMINGS:

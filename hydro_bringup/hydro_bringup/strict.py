@@ -13,7 +13,7 @@ rig must be), so that the direct engine never builds from a value a node would r
 cores are built (:class:`hydro_bringup.engine.Scenario`) :func:`check_scenario` refuses what is
 valid per parameter but not as a run: fewer than one sample, a period below the 1 ns of the
 stamps, a run past the stamps' int32 seconds, a reference or an initial state outside the
-cylinder (:func:`half_stroke`) or a pressure difference beyond the supply's.
+stroke or a pressure difference beyond the supply (hydro_plant.limits).
 
 Every refusal is a ScenarioError or a ParameterError: one line, which ``hydro run`` prints with
 exit code 2.
@@ -33,7 +33,8 @@ from hydro_msgs_py import node_params
 from hydro_msgs_py.convert import INT32_MAX, NS_PER_S
 from hydro_msgs_py.node_params import TYPE_WORDS, Spec
 from hydro_msgs_py.scenario import ScenarioError, Value, load_params_file, matches
-from hydro_plant.params import ParameterError, ServoParams
+from hydro_plant.limits import MeasurementRanges
+from hydro_plant.params import ParameterError
 
 ROS_OWN: Final = frozenset(node_params.ROS_OWN_PARAMETERS)
 
@@ -137,54 +138,54 @@ def check_file(path: object, file_params: Mapping[str, Mapping[str, Value]],
     check_values(file_params, nodes, overrides)
 
 
-def half_stroke(servo: ServoParams) -> float:
-    """The rod's travel either side of the middle [m]: V_t / (2 S).
-
-    The paper gives no stroke, but eq. (1) takes the chambers' volumes V_t/2 +- S x3 at
-    x3 = 0 (the middle), so a chamber is empty at |x3| = V_t / (2 S): 0.3 m with the paper's
-    V_t = 9e-4 m^3 and S = 1.5e-3 m^2.
-    """
-    return float(np.min(np.asarray(servo.Vt) / (2.0 * np.asarray(servo.S))))
-
-
-def _state(name: str, state: Any, stroke: float, pd: float, what: str) -> None:
-    x = np.asarray(state, dtype=np.float64)
-    if np.any(np.abs(x[..., 2]) > stroke):
-        raise ParameterError(name, state.tolist(), f"{what}3 within the stroke, |{what}3| <= "
-                             f"V_t/(2 S) = {stroke:g} m")
-    if np.any(np.abs(x[..., 0]) > pd):
-        raise ParameterError(name, state.tolist(), f"{what}1 within the supply, |{what}1| <= "
-                             f"Ps - Pr = {pd:g} Pa")
+def _state(name: str, state: Any, ranges: MeasurementRanges) -> None:
+    x = np.asarray(state, dtype=np.float64).reshape(-1, 3)
+    for x1, _, x3 in x.tolist():
+        why = ranges.position_error(x3) or ranges.pressure_error(x1)
+        if why is not None:
+            raise ParameterError(name, np.asarray(state).tolist(), f"a state within the "
+                                 f"cylinder and the supply (here the {why})")
 
 
 def check_scenario(scenario: Scenario) -> None:
     """What is refused of a scenario whose every parameter is valid: fewer than one sample, a
     period below the stamps' 1 ns, stamps past int32 seconds, x3_ref or an initial state out
-    of the cylinder (:func:`half_stroke`), a pressure difference beyond Ps - Pr."""
+    of the stroke V_t/(2 S), a pressure difference beyond P_s (hydro_plant.limits)."""
     te, duration = scenario.te, scenario.duration
     if round(te * NS_PER_S) < 1:
         raise ParameterError("Te", te, "a sample period >= 1e-09 s (stamps count nanoseconds)")
     if scenario.samples < 1:
-        raise ParameterError("duration", duration,
-                             f">= Te / 2 = {te / 2:g} s (at least one sample of Te = {te:g} s)")
+        raise ParameterError("duration", duration, f"at least one sample of Te = {te:g} s: "
+                             f"duration >= Te / 2 (or a smaller Te)")
     if duration > INT32_MAX:
         raise ParameterError("duration", duration,
                              f"<= {INT32_MAX} s (the stamps' int32 seconds)")
-    servo = scenario.plant.servo
-    stroke = half_stroke(servo)
-    pd = float(np.min(np.asarray(servo.Pd)))
+    ranges = MeasurementRanges.of(scenario.plant.servo)
     x3_ref = float(scenario.controller.x3_ref)
-    if abs(x3_ref) > stroke:
-        raise ParameterError("x3_ref", x3_ref,
-                             f"a position within the stroke, |x3_ref| <= V_t/(2 S) = {stroke:g} m")
-    _state(f"{PLANT}.initial_state", scenario.x0, stroke, pd, "x")
-    _state(f"{OBSERVER}.initial_state", scenario.z0, stroke, pd, "z")
+    if ranges.position_error(x3_ref) is not None:
+        raise ParameterError("x3_ref", x3_ref, "a position within the stroke, |x3_ref| <= "
+                             f"V_t/(2 S) = {ranges.stroke:g} m")
+    _state(f"{PLANT}.initial_state", scenario.x0, ranges)
+    _state(f"{OBSERVER}.initial_state", scenario.z0, ranges)
+
+
+def checked_scenario(path: object, per_node: dict[str, dict[str, Value]],
+                     params: Mapping[str, Any] | None = None, duration: float | None = None,
+                     standby: Sequence[str] = ()) -> Scenario:
+    """The Scenario of a loaded parameter file with ``params`` (``-p``) on top, checked by
+    :func:`check_file` before the cores are built and by :func:`check_scenario` after.
+    ``params`` go into each rig node's own section of ``per_node`` (changed in place), so
+    that they win over the file as a ``-p`` of the runner's does."""
+    params = dict(params or {})
+    check_file(path, per_node, params, standby)
+    for name in (PLANT, OBSERVER, CONTROLLER):
+        key = next((k for k in per_node if k.strip("/") == name), f"/{name}")
+        per_node[key] = {**per_node.get(key, {}), **params}
+    scenario = Scenario.from_params(per_node, duration)
+    check_scenario(scenario)
+    return scenario
 
 
 def load_scenario(path: str | Path, duration: float | None = None) -> Scenario:
     """A parameter file as a Scenario, checked as ``hydro run`` checks it (no ``-p``)."""
-    per_node = load_params_file(path)
-    check_file(path, per_node)
-    scenario = Scenario.from_params(per_node, duration)
-    check_scenario(scenario)
-    return scenario
+    return checked_scenario(path, load_params_file(path), duration=duration)

@@ -106,6 +106,9 @@ CASES: dict[str, Bad] = {
     "observer-initial-beyond-stroke": Bad(RUN, "hydro_observer.initial_state",
                                           lambda t: _config(t, "initial_state: [0.0, 0.0, -0.1]",
                                                             "initial_state: [0.0, 0.0, -0.4]")),
+    "initial-pressure-beyond-supply": Bad(RUN, "beyond +-P_s",
+                                          lambda t: _config(t, "initial_state: [0.0, 0.0, 0.0]",
+                                                            "initial_state: [4.0e7, 0.0, 0.0]")),
     "section-typo": Bad(RUN, "/hydro_observr: no node of the rig has this name; did you mean "
                         "hydro_observer?", lambda t: _config(t, "hydro_observer:",
                                                              "hydro_observr:")),
@@ -210,15 +213,6 @@ def test_a_bad_invocation_exits_2_with_one_line_and_touches_nothing(
         assert lines[0].count(path) <= 1, lines[0]  # a path once: never 'hydro: f: f: ...'
     assert _snapshot(tmp_path, BAG) == before
     assert not Path(UNWRITABLE / "hydro-bag").exists()
-
-
-def test_the_stroke_is_the_paper_cylinder() -> None:
-    """|x3| <= V_t / (2 S) = 0.3 m with the paper's V_t = 9e-4 m^3 and S = 1.5e-3 m^2, so the
-    paper's x3ref = 0.2 m and the design bound x3_max = 0.25 m lie inside."""
-    from hydro_bringup.strict import half_stroke
-    from hydro_plant.params import ServoParams
-
-    assert half_stroke(ServoParams()) == pytest.approx(0.3, rel=1e-12)
 
 
 def test_a_realtime_run_beyond_the_held_rate_is_warned_about() -> None:
