@@ -257,13 +257,14 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Value]]:
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.start}: "
                             f"{exc.object[exc.start:exc.start + 1]!r})") from None
-    loader = _Loader(text)
     try:
-        root = loader.get_single_node()
+        loader = _Loader(text)  # the reader refuses control characters at once
+        try:
+            root = loader.get_single_node()
+        finally:
+            loader.dispose()
     except yaml.YAMLError as exc:
         raise ScenarioError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None
-    finally:
-        loader.dispose()
     file = _File(path)
     if root is None:
         raise file.error("top level", "the file is empty")

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from hydro_bringup.cli import parse_param
@@ -118,7 +118,9 @@ def _check(path: Path, overrides: dict[str, Any]) -> None:
         scenario = checked_scenario(path, per_node, overrides)
     except ERRORS as exc:
         _one_line(exc)
+        event(f"refused: {type(exc).__name__}")
         return
+    event("accepted")
     _accepted_only_what_nodes_declare(loaded, overrides)
     assert scenario.te >= 1e-9 and scenario.samples >= 1
     ranges = MeasurementRanges.of(scenario.plant.servo)
