@@ -132,6 +132,14 @@ def node_name(text: str) -> str:
     return text
 
 
+def base_node_name(text: str) -> str:
+    """argparse type: a node's own name, without a namespace ('hydro_controller_b')."""
+    if "/" in text.strip("/"):
+        raise argparse.ArgumentTypeError(f"{text!r}: a node name without a namespace "
+                                         "(--namespace puts the whole rig in one)")
+    return node_name(text)
+
+
 class OneLineParser(argparse.ArgumentParser):
     """An argparse parser whose usage errors are one line: ``hydro run: error: ...``."""
 
@@ -235,7 +243,8 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="set a parameter of every node that has it, on top of the file "
                         "(rcl's -p syntax and typing: 1.0 is a double, 1 an integer)")
-    parser.add_argument("--standby", action="append", default=[], metavar="NODE", type=node_name,
+    parser.add_argument("--standby", action="append", default=[], metavar="NODE",
+                        type=base_node_name,
                         help="start one more controller node NODE, inactive (tracking the "
                         "state), with the controller's section of the file under NODE's own; "
                         "`hydro switch --to NODE` makes it the active one")
