@@ -15,9 +15,11 @@ import shlex
 import shutil
 import subprocess
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -223,3 +225,30 @@ def test_a_realtime_run_beyond_the_held_rate_is_warned_about() -> None:
     assert cli.realtime_warning(5e-3, processes=True) is None
     with pytest.raises(ValueError, match="cannot be held"):
         cli.realtime_warning(5e-4, processes=True)
+
+
+def test_a_switch_to_a_controller_that_is_not_there_fails_fast(own_domain_context: Any) -> None:
+    """With a controller announced and no /ghost, ``hydro switch --to ghost`` says so about a
+    second after the announcement arrives, not when its 30 s timeout is over."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from rclpy.node import Node
+
+    from hydro_msgs_py import topics
+    from hydro_msgs_py.node_params import CONTROLLER_STATE_QOS
+
+    node = Node("announcer", context=own_domain_context)
+    try:
+        node.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE, CONTROLLER_STATE_QOS
+                              ).publish(DiagnosticStatus(name="/hydro_controller",
+                                                         message="active"))
+        start = time.monotonic()
+        done = subprocess.run([str(Path(sys.executable).with_name("hydro")), "switch", "--to",
+                               "ghost", "--timeout", "30"], capture_output=True, text=True,
+                              timeout=60)
+        wall = time.monotonic() - start
+    finally:
+        node.destroy_node()
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip() == ("hydro switch: no controller /ghost: the controllers "
+                                   "announced on /hydro/controller/state are /hydro_controller")
+    assert wall < 15.0  # process start, discovery and the 1 s grace; the timeout is 30 s
