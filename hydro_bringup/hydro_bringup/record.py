@@ -41,7 +41,6 @@ from rclpy.task import Future
 from hydro_bringup.cli import (
     EXIT_FAILED,
     EXIT_OK,
-    _raise_interrupt,
     default_bag,
     format_summary,
     subcommand,
@@ -52,6 +51,7 @@ from hydro_bringup.graph import NODE_MODULES, GraphRunner, _plain, topology
 from hydro_bringup.progress import ProgressBar
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError
+from hydro_msgs_py.node_params import StopRequest
 from hydro_msgs_py.qos import LOCKSTEP
 from hydro_msgs_py.scenario import ScenarioError, dump_params_file, load_params_file
 from hydro_plant.params import ParameterError
@@ -95,42 +95,55 @@ def recording_overrides(config: Path, duration: float | None = None) -> dict[str
             for name in NODE_MODULES}
 
 
-def _answer(executor: SingleThreadedExecutor, request: Callable[[], Future]) -> Any:
+def _spin(executor: SingleThreadedExecutor, stop: StopRequest) -> None:
+    """One short spin; KeyboardInterrupt once Ctrl-C / SIGTERM came (raised here, between
+    spins: never from inside the executor, so that rclpy shuts down cleanly)."""
+    if stop.requested:
+        raise KeyboardInterrupt
+    executor.spin_once(timeout_sec=0.1)
+
+
+def _answer(executor: SingleThreadedExecutor, stop: StopRequest,
+            request: Callable[[], Future]) -> Any:
     """The response to a parameter service request, sent again until one comes (a response
     can be lost while the service's side of the match is not complete)."""
     while True:
-        future = request()
-        executor.spin_until_future_complete(future, timeout_sec=REQUEST_S)
+        future, sent = request(), time.monotonic()
+        while not future.done() and time.monotonic() - sent < REQUEST_S:
+            _spin(executor, stop)
         if future.done() and future.result() is not None:
             return future.result()
 
 
-def _fetch(node: Node, executor: SingleThreadedExecutor, name: str) -> dict[str, Any]:
+def _fetch(node: Node, executor: SingleThreadedExecutor, stop: StopRequest, name: str
+           ) -> dict[str, Any]:
     """The resolved parameters of node ``name`` (list, types, then values: a declared
     parameter without a value makes get_parameters answer nothing); waits for its services."""
     client = AsyncParameterClient(node, name)
     waited = time.monotonic()
     while not client.services_are_ready():
-        executor.spin_once(timeout_sec=0.1)
+        _spin(executor, stop)
         if time.monotonic() - waited > WAIT_LOG_S:
             print(f"hydro record: waiting for {node.get_namespace().rstrip('/')}/{name}",
                   file=sys.stderr)
             waited = time.monotonic()
-    names = list(_answer(executor, client.list_parameters).result.names)
-    types = _answer(executor, lambda: client.get_parameter_types(names)).types
+    names = list(_answer(executor, stop, client.list_parameters).result.names)
+    types = _answer(executor, stop, lambda: client.get_parameter_types(names)).types
     names = [n for n, t in zip(names, types, strict=True) if t != Parameter.Type.NOT_SET.value]
-    values = _answer(executor, lambda: client.get_parameters(names)).values
+    values = _answer(executor, stop, lambda: client.get_parameters(names)).values
     return {k: _plain(parameter_value_to_python(v)) for k, v in zip(names, values, strict=True)}
 
 
-def rig_parameters(context: Context, namespace: str) -> dict[str, dict[str, Any]]:
-    """'/<node>' -> resolved parameters of each of the rig's three nodes (waits for them)."""
+def rig_parameters(context: Context, namespace: str, stop: StopRequest
+                   ) -> dict[str, dict[str, Any]]:
+    """'/<node>' -> resolved parameters of each of the rig's three nodes (waits for them;
+    KeyboardInterrupt when ``stop`` is requested)."""
     node = Node("hydro_record_probe", namespace=namespace or None, context=context,
                 start_parameter_services=False)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
-        return {f"/{name}": _fetch(node, executor, name) for name in NODE_MODULES}
+        return {f"/{name}": _fetch(node, executor, stop, name) for name in NODE_MODULES}
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -153,15 +166,15 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         return usage_error(str(exc))
     out = args.out if args.out is not None else default_bag(Path("record"))
-    previous = {sig: signal.signal(sig, _raise_interrupt)
-                for sig in (signal.SIGINT, signal.SIGTERM)}
+    stop = StopRequest()  # while it waits for the rig: a flag, then the runner's own
+    previous = stop.install()
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     bar: ProgressBar | None = None
     try:
         with tempfile.TemporaryDirectory(prefix="hydro-record-") as tmp:
             config = Path(tmp) / "recorded_parameters.yaml"
-            dump_params_file(rig_parameters(context, namespace), config)
+            dump_params_file(rig_parameters(context, namespace, stop), config)
             try:
                 runner = RigRecorder(config, out, processes=True, context=context,
                                      namespace=namespace,
@@ -172,6 +185,8 @@ def main(args: argparse.Namespace) -> int:
             runner.progress = bar
             for sig in previous:
                 signal.signal(sig, runner.request_stop)
+            if stop.signal is not None:  # came while the runner was being made
+                runner.request_stop(stop.signal)
             with runner:
                 try:
                     runner.start()
