@@ -4,6 +4,10 @@ Each law is a frozen dataclass holding gains and the nominal model; `command(xha
 state used for feedback xhat = [x1, x2, x3] (true state, or the observer's [z~1, z~2, z3]) and the
 measured rod position y to the valve current u. No law has internal state. Signs: sign(0) = 0.
 
+The formulas live in module-level functions of the components (`linear_command`, ...), taking
+the law as `g`: the methods call them on the dataclass, and hydro_bringup.compiled compiles the
+same functions with numba on a named tuple of the same fields (one source of truth).
+
 `u_max` > 0 is the valve's rating: the law limits its own command to +-u_max (the standard
 anti-windup arrangement), so the command the observer advances with is the current the valve
 gets (docs/errata.md, E16).
@@ -95,22 +99,31 @@ class LinearSMC:
 
     def surface(self, xhat: Array) -> Scalar:
         """sigma(x) = S x1 + C2 x2 + C3 (x3 - x3ref) - k_l x3ref, eq. (5)."""
-        p, r = self.servo, self.x3_ref
-        x1, x2, x3 = components(xhat)
-        return p.S * x1 + self.C2 * x2 + self.C3 * (x3 - r) - p.kl * r
+        return linear_surface(self, *components(xhat))
 
     def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
         """u from (9) with N(x) of eq. (10)."""
-        p = self.servo
-        x1, x2, x3 = components(xhat)
-        n = (
-            -self.W * sign(self.surface(xhat))
-            - self.C2 / p.mt * (p.S * x1 - p.b * x2 - p.kl * x3)
-            - self.C3 * x2
-            + 4.0 * p.B * p.S**2 / p.Vt * x2
-        )
-        u, guarded = invert_valve(n, x1, p)
-        return limit_command(u, self.u_max), guarded
+        return linear_command(self, *components(xhat))
+
+
+def linear_surface(g: Any, x1: Scalar, x2: Scalar, x3: Scalar) -> Scalar:
+    """LinearSMC.surface on the components; g is the law (or its compiled image)."""
+    p, r = g.servo, g.x3_ref
+    sigma: Scalar = p.S * x1 + g.C2 * x2 + g.C3 * (x3 - r) - p.kl * r
+    return sigma
+
+
+def linear_command(g: Any, x1: Scalar, x2: Scalar, x3: Scalar) -> tuple[Scalar, Guard]:
+    """LinearSMC.command on the components: u from (9) with N(x) of eq. (10)."""
+    p = g.servo
+    n = (
+        -g.W * sign(linear_surface(g, x1, x2, x3))
+        - g.C2 / p.mt * (p.S * x1 - p.b * x2 - p.kl * x3)
+        - g.C3 * x2
+        + 4.0 * p.B * p.S**2 / p.Vt * x2
+    )
+    u, guarded = invert_valve(n, x1, p)
+    return limit_command(u, g.u_max), guarded
 
 
 @dataclass(frozen=True)
@@ -137,37 +150,51 @@ class SecondOrderSMC:
 
     def sliding_variables(self, xhat: Array) -> tuple[Scalar, Scalar]:
         """z1 = sigma_h (14) and z2 = its nominal time derivative (d and dk_l unknown)."""
-        p = self.servo
-        x1, x2, x3 = components(xhat)
-        z1 = self.h * (x3 - self.x3_ref) + x2
-        z2 = self.h * x2 + (p.S * x1 - p.b * x2 - p.kl * x3) / p.mt
-        return z1, z2
+        return second_order_sliding(self, *components(xhat))
 
     def drift(self, xhat: Array) -> Scalar:
         """a1(x, t) of eq. (16): the known part of the second derivative of sigma_h."""
-        p = self.servo
-        x1, x2, x3 = components(xhat)
-        return (
-            -4.0 * p.B * p.S / (p.mt * p.Vt) * (p.alpha * x1 + p.S * x2)
-            + (self.h / p.mt - p.b / p.mt**2) * (p.S * x1 - p.b * x2 - p.kl * x3)
-            - p.kl / p.mt * x2
-        )
+        return second_order_drift(self, *components(xhat))
 
     def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
         """u of eq. (19): a2 u = -a1 - K1 z1 - K2 z2 - W1 sign z1 - W2 sign z2.
 
         a2 = 4BSk sqrt(P_d -+ x1) / (m_t V_t), so u = m_t (...) / ((4BSk/V_t) sqrt(...)).
         """
-        z1, z2 = self.sliding_variables(xhat)
-        v = (
-            -self.drift(xhat)
-            - self.K1 * z1
-            - self.K2 * z2
-            - self.W1 * sign(z1)
-            - self.W2 * sign(z2)
-        )
-        u, guarded = invert_valve(self.servo.mt * v, components(xhat)[0], self.servo)
-        return limit_command(u, self.u_max), guarded
+        return second_order_command(self, *components(xhat))
+
+
+def second_order_sliding(g: Any, x1: Scalar, x2: Scalar, x3: Scalar) -> tuple[Scalar, Scalar]:
+    """SecondOrderSMC.sliding_variables on the components."""
+    p = g.servo
+    z1 = g.h * (x3 - g.x3_ref) + x2
+    z2 = g.h * x2 + (p.S * x1 - p.b * x2 - p.kl * x3) / p.mt
+    return z1, z2
+
+
+def second_order_drift(g: Any, x1: Scalar, x2: Scalar, x3: Scalar) -> Scalar:
+    """SecondOrderSMC.drift on the components: a1(x, t) of eq. (16)."""
+    p = g.servo
+    a1: Scalar = (
+        -4.0 * p.B * p.S / (p.mt * p.Vt) * (p.alpha * x1 + p.S * x2)
+        + (g.h / p.mt - p.b / p.mt**2) * (p.S * x1 - p.b * x2 - p.kl * x3)
+        - p.kl / p.mt * x2
+    )
+    return a1
+
+
+def second_order_command(g: Any, x1: Scalar, x2: Scalar, x3: Scalar) -> tuple[Scalar, Guard]:
+    """SecondOrderSMC.command on the components: u of eq. (19)."""
+    z1, z2 = second_order_sliding(g, x1, x2, x3)
+    v = (
+        -second_order_drift(g, x1, x2, x3)
+        - g.K1 * z1
+        - g.K2 * z2
+        - g.W1 * sign(z1)
+        - g.W2 * sign(z2)
+    )
+    u, guarded = invert_valve(g.servo.mt * v, x1, g.servo)
+    return limit_command(u, g.u_max), guarded
 
 
 @dataclass(frozen=True)
@@ -191,35 +218,57 @@ class NestedSMC:
     u_max: float = 0.0  # the valve's rating [A]; 0: no limit
 
     def _switch(self, mu: float, s: Scalar) -> Scalar:
-        return sign(s) if mu == 0.0 else tanh(mu * s)
+        return switch(mu, s)
 
     def sigma1(self, xhat: Array, y: Scalar) -> Scalar:
         """sigma_1 = x2 + W3 (x3 - x3ref) + W2 sign(x3 - x3ref), eqs. (31) and (45).
 
         The position is the measured y, as in (45); with full-state feedback y = x3.
         """
-        e = y - self.x3_ref
-        return components(xhat)[1] + self.W3 * e + self.W2 * self._switch(self.mu_e, e)
+        return nested_sigma1(self, components(xhat)[1], y)
 
     def surface(self, xhat: Array, y: Scalar) -> Scalar:
         """sigma = S x1 + (m_t W3 - b) x2 - k_l x3 + m_t W1 sign(sigma_1), eqs. (33) and (50)."""
-        p = self.servo
-        x1, x2, x3 = components(xhat)
-        s1 = self._switch(self.mu_sigma1, self.sigma1(xhat, y))
-        return p.S * x1 + (p.mt * self.W3 - p.b) * x2 - p.kl * x3 + p.mt * self.W1 * s1
+        return nested_surface(self, *components(xhat), y)
 
     def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
         """u from (34) with N_d(x) of eq. (35), W4 = W3, the delta(sigma_1) term zero."""
-        p = self.servo
-        x1, x2, x3 = components(xhat)
-        n = (
-            -self.W * self._switch(self.mu_sigma, self.surface(xhat, y))
-            + (4.0 * p.B * p.S * p.alpha / p.Vt + p.b * p.S / p.mt - p.S * self.W3) * x1
-            + (4.0 * p.B * p.S**2 / p.Vt - p.b**2 / p.mt + p.kl + p.b * self.W3) * x2
-            + (p.kl * self.W3 - p.b * p.kl / p.mt) * x3
-        )
-        u, guarded = invert_valve(n, x1, p)
-        return limit_command(u, self.u_max), guarded
+        return nested_command(self, *components(xhat), y)
+
+
+def switch(mu: float, s: Scalar) -> Scalar:
+    """sign(s) when mu is 0, else tanh(mu s): NestedSMC's switching function."""
+    return sign(s) if mu == 0.0 else tanh(mu * s)
+
+
+def nested_sigma1(g: Any, x2: Scalar, y: Scalar) -> Scalar:
+    """NestedSMC.sigma1 on the components."""
+    e = y - g.x3_ref
+    sigma: Scalar = x2 + g.W3 * e + g.W2 * switch(g.mu_e, e)
+    return sigma
+
+
+def nested_surface(g: Any, x1: Scalar, x2: Scalar, x3: Scalar, y: Scalar) -> Scalar:
+    """NestedSMC.surface on the components."""
+    p = g.servo
+    s1 = switch(g.mu_sigma1, nested_sigma1(g, x2, y))
+    sigma: Scalar = p.S * x1 + (p.mt * g.W3 - p.b) * x2 - p.kl * x3 + p.mt * g.W1 * s1
+    return sigma
+
+
+def nested_command(
+    g: Any, x1: Scalar, x2: Scalar, x3: Scalar, y: Scalar
+) -> tuple[Scalar, Guard]:
+    """NestedSMC.command on the components: u from (34) with N_d(x) of eq. (35)."""
+    p = g.servo
+    n = (
+        -g.W * switch(g.mu_sigma, nested_surface(g, x1, x2, x3, y))
+        + (4.0 * p.B * p.S * p.alpha / p.Vt + p.b * p.S / p.mt - p.S * g.W3) * x1
+        + (4.0 * p.B * p.S**2 / p.Vt - p.b**2 / p.mt + p.kl + p.b * g.W3) * x2
+        + (p.kl * g.W3 - p.b * p.kl / p.mt) * x3
+    )
+    u, guarded = invert_valve(n, x1, p)
+    return limit_command(u, g.u_max), guarded
 
 
 GAIN_NAMES: dict[str, tuple[str, ...]] = {

@@ -4,6 +4,10 @@ Observer state z = [z1, z2, z3] (last axis; leading axes are runs). It sees only
 position y = x3 and the commanded valve current u. Its estimate for the controller is
 z~ = [z~1, z~2, z3] of eq. (40) (the paper writes z~ in (44)-(50) and z-bar in (37)-(40) for the
 same quantities; docs/errata.md, E8).
+
+The formulas live in module-level functions of the components (`smo_rates`, ...), taking the
+observer as `o`: the methods call them on the dataclass, and hydro_bringup.compiled compiles the
+same functions with numba on a named tuple of the same fields (one source of truth).
 """
 
 from __future__ import annotations
@@ -66,15 +70,11 @@ class SlidingModeObserver:
 
     def gate(self, e3: Scalar) -> Scalar:
         """E = 1 where the first step slides (or always, when gate_tolerance is 0)."""
-        if self.gate_tolerance == 0.0:
-            return 1.0
-        if isinstance(e3, float):
-            return 1.0 if abs(e3) <= self.gate_tolerance else 0.0
-        return np.asarray(np.abs(e3) <= self.gate_tolerance, dtype=np.float64)
+        return smo_gate(self, e3)
 
     def switch3(self, e3: Scalar) -> Scalar:
         """The injection of (39): sign(e3), or tanh(e3/phi3) in its boundary layer."""
-        return sign(e3) if self.phi3 == 0.0 else tanh(e3 / self.phi3)
+        return smo_switch3(self, e3)
 
     def corrected(self, z: Array, y: Scalar, s3: Scalar) -> tuple[Scalar, Scalar, Scalar]:
         """z-bar1 and z-bar2 of eq. (40) for a given injection s3 (raw, filtered or tanh), and
@@ -84,28 +84,11 @@ class SlidingModeObserver:
         sign the same expression is its equivalent value; with phi2 > 0 it is
         tanh((z-bar2 - z2)/phi2).
         """
-        p = self.servo
-        z1, z2, z3 = components(z)
-        e3 = y - z3
-        gate = self.gate(e3)
-        zbar2 = z2 + self.L3 * gate * s3
-        s2 = gate * s3 if self.phi2 == 0.0 else tanh(self.L3 * gate * s3 / self.phi2)
-        zbar1 = z1 + gate * (p.kl / p.S * e3 + p.mt / p.S * self.L2 * s2)
-        return zbar1, zbar2, s2
+        return smo_corrected(self, *components(z), y, s3)
 
     def derivative(self, z: Array, u: Scalar, y: Scalar) -> tuple[Array, Guard]:
         """Right-hand side of (37)-(39), and where the square-root guard acted."""
-        p = self.servo
-        z1, z2, z3 = components(z)
-        s3 = self.switch3(y - z3)
-        zbar1, zbar2, s2 = self.corrected(z, y, s3)
-        root, guarded = valve_root(zbar1, u, p.Pd)
-        s1 = sign(zbar1 - z1) if self.phi1 == 0.0 else tanh((zbar1 - z1) / self.phi1)
-        dz1 = p.hydraulic_gain * (
-            p.k * u * root - leakage_flow(zbar1, u, p) - p.S * zbar2
-        ) + self.L1 * s1
-        dz2 = (p.S * z1 - p.b * zbar2 - p.kl * z3) / p.mt + self.L2 * s2
-        dz3 = z2 + self.L3 * s3
+        dz1, dz2, dz3, guarded = smo_rates(self, *components(z), u, y)
         return pack(dz1, dz2, dz3), guarded
 
     def start(self, z0: Array) -> ObserverState:
@@ -118,19 +101,74 @@ class SlidingModeObserver:
     ) -> tuple[ObserverState, Guard]:
         """From sample k to k+1 with u_k and y_k held over T_e."""
         dz, guarded = self.derivative(state.z, u, y)
-        s_filtered = state.s_filtered
-        if self.output_filter_tau > 0.0:
-            a = te / (self.output_filter_tau + te)
-            s_filtered = s_filtered + a * (sign(y - components(state.z)[2]) - s_filtered)
+        s_filtered = smo_filtered(self, state.s_filtered, components(state.z)[2], y, te)
         return ObserverState(state.z + te * dz, s_filtered), guarded
 
     def estimate(self, state: ObserverState, y: Scalar) -> Array:
         """z~ = [z~1, z~2, z3] for the controller, eqs. (40) and (44)."""
-        z = state.z
-        z3 = components(z)[2]
-        s3 = state.s_filtered if self.output_filter_tau > 0.0 else self.switch3(y - z3)
-        zt1, zt2, _ = self.corrected(z, y, s3)
-        return pack(zt1, zt2, z3)
+        return pack(*smo_estimate(self, *components(state.z), state.s_filtered, y))
+
+
+def smo_gate(o: Any, e3: Scalar) -> Scalar:
+    """SlidingModeObserver.gate; o is the observer (or its compiled image, same fields)."""
+    if o.gate_tolerance == 0.0:
+        return 1.0
+    if isinstance(e3, float):
+        return 1.0 if abs(e3) <= o.gate_tolerance else 0.0
+    return np.asarray(np.abs(e3) <= o.gate_tolerance, dtype=np.float64)
+
+
+def smo_switch3(o: Any, e3: Scalar) -> Scalar:
+    """SlidingModeObserver.switch3."""
+    return sign(e3) if o.phi3 == 0.0 else tanh(e3 / o.phi3)
+
+
+def smo_corrected(
+    o: Any, z1: Scalar, z2: Scalar, z3: Scalar, y: Scalar, s3: Scalar
+) -> tuple[Scalar, Scalar, Scalar]:
+    """SlidingModeObserver.corrected on the components: (z-bar1, z-bar2, s2)."""
+    p = o.servo
+    e3 = y - z3
+    gate = smo_gate(o, e3)
+    zbar2 = z2 + o.L3 * gate * s3
+    s2 = gate * s3 if o.phi2 == 0.0 else tanh(o.L3 * gate * s3 / o.phi2)
+    zbar1 = z1 + gate * (p.kl / p.S * e3 + p.mt / p.S * o.L2 * s2)
+    return zbar1, zbar2, s2
+
+
+def smo_rates(
+    o: Any, z1: Scalar, z2: Scalar, z3: Scalar, u: Scalar, y: Scalar
+) -> tuple[Scalar, Scalar, Scalar, Guard]:
+    """SlidingModeObserver.derivative on the components: (dz1, dz2, dz3, guard)."""
+    p = o.servo
+    s3 = smo_switch3(o, y - z3)
+    zbar1, zbar2, s2 = smo_corrected(o, z1, z2, z3, y, s3)
+    root, guarded = valve_root(zbar1, u, p.Pd)
+    s1 = sign(zbar1 - z1) if o.phi1 == 0.0 else tanh((zbar1 - z1) / o.phi1)
+    dz1 = p.hydraulic_gain * (
+        p.k * u * root - leakage_flow(zbar1, u, p) - p.S * zbar2
+    ) + o.L1 * s1
+    dz2 = (p.S * z1 - p.b * zbar2 - p.kl * z3) / p.mt + o.L2 * s2
+    dz3 = z2 + o.L3 * s3
+    return dz1, dz2, dz3, guarded
+
+
+def smo_filtered(o: Any, s_filtered: Scalar, z3: Scalar, y: Scalar, te: float) -> Scalar:
+    """The output filter's next value (unchanged when output_filter_tau is 0)."""
+    if o.output_filter_tau > 0.0:
+        a = te / (o.output_filter_tau + te)
+        filtered: Scalar = s_filtered + a * (sign(y - z3) - s_filtered)
+        return filtered
+    return s_filtered
+
+
+def smo_estimate(
+    o: Any, z1: Scalar, z2: Scalar, z3: Scalar, s_filtered: Scalar, y: Scalar
+) -> tuple[Scalar, Scalar, Scalar]:
+    """SlidingModeObserver.estimate on the components: (z~1, z~2, z3)."""
+    s3 = s_filtered if o.output_filter_tau > 0.0 else smo_switch3(o, y - z3)
+    zt1, zt2, _ = smo_corrected(o, z1, z2, z3, y, s3)
+    return zt1, zt2, z3
 
 
 def observer_from_params(params: Mapping[str, Any]) -> SlidingModeObserver:
