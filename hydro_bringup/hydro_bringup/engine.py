@@ -12,6 +12,10 @@ Faults (hydro_plant.faults): y_k and the pressure reading go through the sensor 
 sample k gives the observer and controller nothing new, so the controller's last command is held
 (u_k = u_{k-1}, 0 before the first) and the observer advances on its last y; the coil fault acts
 after the saturation. The ROS plant node applies the same rules.
+
+The loop below is the readable reference; `simulate` runs the same cores compiled
+(hydro_bringup.compiled, bit for bit the same samples) unless told `compiled=False` or numba is
+unavailable (HYDRO_COMPILED=0).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from hydro_bringup import compiled as compiled_cores
 from hydro_controller.conditions import check_conditions
 from hydro_controller.laws import Controller, make_controller, state_source
 from hydro_msgs_py.scenario import load_params_file, params_for
@@ -164,13 +169,20 @@ def simulate(
     scenario: Scenario,
     batch_shape: tuple[int, ...] = (),
     progress: Callable[[int, int], None] | None = None,
+    compiled: bool = True,
 ) -> Trajectory:
-    """Run the closed loop for scenario.samples samples; batch_shape broadcasts the state."""
+    """Run the closed loop for scenario.samples samples; batch_shape broadcasts the state.
+
+    `compiled`: the compiled cores where available (the Python loop below otherwise, warned).
+    """
     te, n = scenario.te, scenario.samples
     plant, obs, ctrl = scenario.plant, scenario.observer, scenario.controller
     if scenario.faults.sensor_active and batch_shape:
         raise ParameterError("faults", scenario.faults.describe(),
                              "no sensor faults in a batch (sensor chains are per run)")
+    if compiled and compiled_cores.available():
+        return Trajectory(t=np.arange(n) * te,
+                          **compiled_cores.simulate(scenario, batch_shape, progress))
     sensors = SensorChain(scenario.faults) if scenario.faults.sensor_active else None
     coil = ActuatorChain(scenario.faults) if scenario.faults.actuator_active else None
     x = np.broadcast_to(scenario.x0, (*batch_shape, 3)).astype(np.float64)

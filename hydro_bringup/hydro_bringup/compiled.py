@@ -1,0 +1,416 @@
+"""The compiled cores: the direct engine's closed loop, one numba function call per run.
+
+One source of truth. The formulas are the reference's own plain functions, compiled by numba
+as they are (numba.extending.register_jitable: Python callers keep the plain function, compiled
+callers get its machine code): the plant's eqs. (1)-(3) (hydro_plant.model.rates, valve_root,
+leakage_flow), the valve's rating the observer sees (hydro_plant.limits.rated), the observer's
+(37)-(40) (hydro_observer.smo.smo_rates, smo_estimate, ...), the four laws
+(hydro_controller.laws.linear_command, second_order_command, nested_command with invert_valve
+and limit_command) and the float/array helpers of hydro_plant.numeric. Those take
+their parameters duck-typed: here named tuples with the dataclasses' field names, filled from
+the reference objects themselves (derived constants such as C2, m_t or the stroke are read from
+their properties, never recomputed). Written here, as a copy of the reference methods they
+mirror, are only the glue of the sample loop: Plant.step's RK4 over `rates` (_rk4), the
+disturbances' d(t) (_disturbance), Plant.saturate, ActuatorChain.apply, the SensorChain's
+bias/noise/quantization/delay/drop (its random draws are drawn here from the chain's own
+streams, in its order, before the loop) and engine.simulate's bookkeeping.
+tests/bringup/test_compiled.py is the guard: compiled == Python bit for bit for every config/
+scenario, with disturbances, faults and a batch.
+
+Bit identity holds because numba never uses fast-math here (no FMA contraction, IEEE order of
+operations as written), everything is float64, sqrt is correctly rounded in both, and numba's
+math.tanh/math.sin are the C library's, as Python's math module (and np.sin on a Python float,
+as the Sine disturbance calls it). numpy's array tanh is not libm's: a batch (numpy arrays in
+the reference) agrees bit for bit with the compiled batch only for sign() laws and observers;
+compiled runs of a batch always equal the compiled single runs.
+
+The compiled loop is cached on disk (cache=True, __pycache__ beside this file); the cache key
+carries a digest of the compiled sources, so an edit of any core recompiles. HYDRO_COMPILED=0,
+or numba missing, runs the Python cores instead, with one warning.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+import logging
+import math
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+import numpy as np
+
+from hydro_controller import laws
+from hydro_observer import smo
+from hydro_plant import limits, model, numeric
+from hydro_plant.disturbance import Constant, Piecewise, Sine, Step
+from hydro_plant.faults import STREAM_DROP, STREAM_POSITION_NOISE, STREAM_PRESSURE_NOISE
+from hydro_plant.faults import _stream as fault_stream
+from hydro_plant.params import Array, ServoParams
+
+if TYPE_CHECKING:
+    from hydro_bringup.engine import Scenario
+
+LOG = logging.getLogger("hydro.compiled")
+CORES = (numeric, limits, model, laws, smo)
+"""The modules whose functions the compiled loop runs (their sources key the cache)."""
+JITTED = (
+    numeric.sign, numeric.sqrt, numeric.tanh, numeric.absolute, numeric.negative_part_clamped,
+    limits.rated, model.valve_root, model.leakage_flow, model.rates,
+    laws.invert_valve, laws.limit_command, laws.switch,
+    laws.linear_surface, laws.linear_command,
+    laws.second_order_sliding, laws.second_order_drift, laws.second_order_command,
+    laws.nested_sigma1, laws.nested_surface, laws.nested_command,
+    smo.smo_gate, smo.smo_switch3, smo.smo_corrected, smo.smo_rates, smo.smo_filtered,
+    smo.smo_estimate,
+)
+LINEAR, SECOND_ORDER, NESTED = 0, 1, 2
+CONSTANT, STEP, SINE, PIECEWISE = 0, 1, 2, 3
+PROGRESS_CHUNK = 1 << 14  # samples per compiled call when a progress callback is given
+
+
+class Servo(NamedTuple):
+    """ServoParams' fields and derived constants, as floats."""
+
+    B: float
+    Ps: float
+    Pr: float
+    m: float
+    m0: float
+    S: float
+    Vt: float
+    b: float
+    kl: float
+    k: float
+    alpha: float
+    gamma: float
+    mt: float
+    Pd: float
+    hydraulic_gain: float
+
+
+class Law(NamedTuple):
+    """The union of the laws' fields and properties (a law's absent ones are 0)."""
+
+    servo: Servo
+    x3_ref: float
+    u_max: float
+    lam: float
+    W: float
+    C2: float
+    C3: float
+    h: float
+    W1: float
+    W2: float
+    K1: float
+    K2: float
+    W3: float
+    mu_e: float
+    mu_sigma1: float
+    mu_sigma: float
+
+
+class Observer(NamedTuple):
+    """SlidingModeObserver's fields."""
+
+    servo: Servo
+    L1: float
+    L2: float
+    L3: float
+    gate_tolerance: float
+    output_filter_tau: float
+    phi1: float
+    phi2: float
+    phi3: float
+
+
+class PlantK(NamedTuple):
+    """The plant, its disturbance, the coil fault and the sensor chain of one run."""
+
+    servo: Servo
+    dk_l: float
+    substeps: int
+    limit: float
+    stroke: float
+    coil_open_at: float
+    d_kind: int
+    d_level: float
+    d_t_step: float
+    d_amplitude: float
+    d_frequency: float
+    d_offset: float
+    d_times: Array
+    d_values: Array
+    sensors: bool
+    bias: float
+    noise_std: float
+    quantization: float
+    delay: int
+    drop_probability: float
+    pressure_noise_std: float
+
+
+def _disturbance(pk: PlantK, t: float) -> float:
+    """d(t) of hydro_plant.disturbance (Constant, Step, Sine, Piecewise .value)."""
+    if pk.d_kind == CONSTANT:
+        return pk.d_level
+    if pk.d_kind == STEP:
+        return pk.d_level if t >= pk.d_t_step else 0.0 * pk.d_level
+    if pk.d_kind == SINE:
+        return pk.d_offset + pk.d_amplitude * math.sin(2.0 * math.pi * pk.d_frequency * t)
+    i = np.searchsorted(pk.d_times, t, side="right") - 1
+    return 0.0 if i < 0 else pk.d_values[i]
+
+
+def _rk4(pk: PlantK, x1: Any, x2: Any, x3: Any, u: float, t: float, te: float) -> Any:
+    """Plant.step: `substeps` classic RK4 steps of model.rates over [t, t + te]:
+    (x1, x2, x3, guard hits). Values are floats; typed Any as the duck-typed cores take them."""
+    h = te / pk.substeps
+    p: Any = pk.servo
+    dk = pk.dk_l
+    guards: Any = 0
+    for i in range(pk.substeps):
+        ti = t + i * h
+        d_mid = _disturbance(pk, ti + 0.5 * h)
+        a1, a2, a3, g1 = model.rates(x1, x2, x3, u, _disturbance(pk, ti), p, dk)
+        b1, b2, b3, g2 = model.rates(x1 + 0.5 * h * a1, x2 + 0.5 * h * a2, x3 + 0.5 * h * a3,
+                                     u, d_mid, p, dk)
+        c1, c2, c3, g3 = model.rates(x1 + 0.5 * h * b1, x2 + 0.5 * h * b2, x3 + 0.5 * h * b3,
+                                     u, d_mid, p, dk)
+        e1, e2, e3, g4 = model.rates(x1 + h * c1, x2 + h * c2, x3 + h * c3, u,
+                                     _disturbance(pk, ti + h), p, dk)
+        x1 = x1 + (h / 6.0) * (a1 + 2.0 * b1 + 2.0 * c1 + e1)
+        x2 = x2 + (h / 6.0) * (a2 + 2.0 * b2 + 2.0 * c2 + e2)
+        x3 = x3 + (h / 6.0) * (a3 + 2.0 * b3 + 2.0 * c3 + e3)
+        guards = guards + g1 + g2 + g3 + g4
+    return x1, x2, x3, guards
+
+
+def _command(law: Law, variant: int, f1: Any, f2: Any, f3: Any, y: Any) -> Any:
+    """Controller.command of the law `variant` on the feedback (f1, f2, f3) and y."""
+    if variant == LINEAR:
+        return laws.linear_command(law, f1, f2, f3)
+    if variant == SECOND_ORDER:
+        return laws.second_order_command(law, f1, f2, f3)
+    return laws.nested_command(law, f1, f2, f3, y)
+
+
+def _loop(
+    k0: int, k1: int, te: float, pk: PlantK, law: Law, variant: int, obs: Observer,
+    use_observer: bool, draws: Array, st: Array, cnt: Array, line: Array,
+    xs: Array, zs: Array, us: Array, uas: Array,
+) -> None:
+    """engine.simulate for samples k0..k1-1 of one run; st, cnt and line carry the state.
+
+    st = [x1 x2 x3, z1 z2 z3, s_filtered, y, pressure, u, z~1 z~2 z~3];
+    cnt = [plant guards, observer guards, controller guards, saturated, diverged_at];
+    draws[k] = [position noise, pressure noise, drop uniform]; line[k] = the sensor's sample k.
+    """
+    x1, x2, x3, z1, z2, z3, s_f, y, pressure, u, zt1, zt2, zt3 = st
+    for k in range(k0, k1):
+        t = k * te
+        fresh = True
+        if not pk.sensors:
+            y, pressure = x3, x1
+        else:
+            position, prs = x3, x1
+            if pk.bias != 0.0:
+                position = position + pk.bias
+            if pk.noise_std > 0.0:
+                position = position + pk.noise_std * draws[k, 0]
+            if pk.pressure_noise_std > 0.0:
+                prs = prs + pk.pressure_noise_std * draws[k, 1]
+            if pk.quantization > 0.0:
+                position = pk.quantization * np.rint(position / pk.quantization)
+            dropped = pk.drop_probability > 0.0 and draws[k, 2] < pk.drop_probability
+            line[k, 0], line[k, 1] = position, prs
+            origin = max(0, k - pk.delay)
+            fresh = not dropped
+            if fresh:
+                y, pressure = line[origin, 0], line[origin, 1]
+        if fresh:
+            zt1, zt2, zt3 = smo.smo_estimate(obs, z1, z2, z3, s_f, y)
+            if use_observer:
+                u, c_guard = _command(law, variant, zt1, zt2, zt3, y)
+            else:
+                u, c_guard = _command(law, variant, pressure, x2, y, y)
+            cnt[2] += c_guard
+        lo = -pk.limit
+        u_applied = lo if lo > u else u  # Plant.saturate: min(max(u, -limit), limit)
+        u_applied = pk.limit if pk.limit < u_applied else u_applied
+        cnt[3] += u_applied != u
+        if pk.coil_open_at >= 0.0 and t >= pk.coil_open_at:
+            u_applied = 0.0
+        xs[k, 0], xs[k, 1], xs[k, 2] = x1, x2, x3
+        zs[k, 0], zs[k, 1], zs[k, 2] = zt1, zt2, zt3
+        us[k], uas[k] = u, u_applied
+        x1, x2, x3, p_guard = _rk4(pk, x1, x2, x3, u_applied, t, te)
+        dz1, dz2, dz3, o_guard = smo.smo_rates(obs, z1, z2, z3, limits.rated(u), y)
+        s_f = smo.smo_filtered(obs, s_f, z3, y, te)
+        z1, z2, z3 = z1 + te * dz1, z2 + te * dz2, z3 + te * dz3
+        cnt[0] += p_guard
+        cnt[1] += o_guard
+        physical = (math.isfinite(x1) and math.isfinite(x2) and math.isfinite(x3)
+                    and abs(x3) <= pk.stroke)
+        if cnt[4] < 0 and not physical:
+            cnt[4] = k + 1
+    st[:] = (x1, x2, x3, z1, z2, z3, s_f, y, pressure, u, zt1, zt2, zt3)
+
+
+def _digest() -> str:
+    """sha256 of the compiled sources: part of the cache key (numba checks only this file)."""
+    h = hashlib.sha256()
+    for path in (*(str(m.__file__) for m in CORES), __file__):
+        h.update(Path(path).read_bytes())
+    return h.hexdigest()
+
+
+def _keyed(digest: str) -> Callable[..., None]:
+    """_loop behind a closure over the sources' digest: numba's cache key holds the closure's
+    values, so an edit of a core compiles anew instead of loading a stale loop."""
+
+    def loop(k0: int, k1: int, te: float, pk: PlantK, law: Law, variant: int, obs: Observer,
+             use_observer: bool, draws: Array, st: Array, cnt: Array, line: Array,
+             xs: Array, zs: Array, us: Array, uas: Array) -> None:
+        if len(digest) > 0:
+            _loop(k0, k1, te, pk, law, variant, obs, use_observer, draws, st, cnt, line,
+                  xs, zs, us, uas)
+
+    return loop
+
+
+@functools.cache
+def compiled_loop() -> Callable[..., None] | None:
+    """The compiled loop (cached on disk), or None, with one warning, when HYDRO_COMPILED=0 or
+    numba is not installed: the caller then runs the Python cores."""
+    if os.environ.get("HYDRO_COMPILED", "1") == "0":
+        LOG.warning("HYDRO_COMPILED=0: the direct engine runs the Python cores (~100x slower)")
+        return None
+    if importlib.util.find_spec("numba") is None:
+        LOG.warning("numba is not installed: the direct engine runs the Python cores "
+                    "(~100x slower; pip install -r requirements.txt)")
+        return None
+    import numba
+    from numba.extending import register_jitable
+
+    for function in (*JITTED, _disturbance, _rk4, _command, _loop):
+        register_jitable(function)
+    loop: Callable[..., None] = numba.njit(cache=True)(_keyed(_digest()))
+    return loop
+
+
+def available() -> bool:
+    """Whether the direct engine runs compiled (warns once when it cannot)."""
+    return compiled_loop() is not None
+
+
+def _scalar(value: Any, index: tuple[int, ...], shape: tuple[int, ...]) -> float:
+    """One run's value of a parameter that is a float or an array over the batch."""
+    if isinstance(value, np.ndarray):
+        return float(np.broadcast_to(value, shape)[index])
+    return float(value)
+
+
+def _servo(p: ServoParams, index: tuple[int, ...], shape: tuple[int, ...]) -> Servo:
+    return Servo(*(_scalar(getattr(p, name), index, shape) for name in Servo._fields))
+
+
+def _law(c: Any, index: tuple[int, ...], shape: tuple[int, ...]) -> tuple[Law, int]:
+    variant = {laws.LinearSMC: LINEAR, laws.SecondOrderSMC: SECOND_ORDER,
+               laws.NestedSMC: NESTED}[type(c)]
+    values = [_scalar(getattr(c, name, 0.0), index, shape) for name in Law._fields[1:]]
+    return Law(_servo(c.servo, index, shape), *values), variant
+
+
+def _observer(o: smo.SlidingModeObserver) -> Observer:
+    return Observer(_servo(o.servo, (), ()), *(float(getattr(o, n)) for n in Observer._fields[1:]))
+
+
+def _plant(scenario: Scenario, index: tuple[int, ...], shape: tuple[int, ...]) -> PlantK:
+    plant, f = scenario.plant, scenario.faults
+    d = plant.disturbance
+    kind, level, t_step, amplitude, frequency, offset = CONSTANT, 0.0, 0.0, 0.0, 0.0, 0.0
+    times, values = np.zeros(1), np.zeros(1)
+    if isinstance(d, Constant):
+        level = _scalar(d.level, index, shape)
+    elif isinstance(d, Step):
+        kind, level, t_step = STEP, _scalar(d.level, index, shape), d.t_step
+    elif isinstance(d, Sine):
+        kind, frequency = SINE, d.frequency
+        amplitude, offset = _scalar(d.amplitude, index, shape), _scalar(d.offset, index, shape)
+    elif isinstance(d, Piecewise):
+        kind, times, values = PIECEWISE, np.array(d.times), np.array(d.values)
+    else:
+        raise TypeError(f"no compiled form of the disturbance {type(d).__name__}")
+    return PlantK(
+        _servo(plant.servo, index, shape), _scalar(plant.dk_l, index, shape), plant.substeps,
+        float(plant.current_limit), float(limits.stroke(plant.servo)), f.coil_open_at,
+        kind, level, t_step, amplitude, frequency, offset, times, values,
+        f.sensor_active, f.bias, f.noise_std, f.quantization, f.delay_samples,
+        f.drop_probability, f.pressure_noise_std,
+    )
+
+
+def _draws(scenario: Scenario, n: int) -> Array:
+    """SensorChain's random numbers for samples 0..n-1, from its streams (one draw per sample
+    and enabled fault, as SensorChain.measure takes them)."""
+    f = scenario.faults
+    draws = np.zeros((n, 3))
+    if f.noise_std > 0.0:
+        draws[:, 0] = fault_stream(f.seed, STREAM_POSITION_NOISE).standard_normal(n)
+    if f.pressure_noise_std > 0.0:
+        draws[:, 1] = fault_stream(f.seed, STREAM_PRESSURE_NOISE).standard_normal(n)
+    if f.drop_probability > 0.0:
+        draws[:, 2] = fault_stream(f.seed, STREAM_DROP).random(n)
+    return draws
+
+
+def simulate(
+    scenario: Scenario,
+    batch_shape: tuple[int, ...] = (),
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, Array]:
+    """engine.simulate's closed loop compiled, one call per run (per chunk with `progress`):
+    the Trajectory's arrays by name."""
+    loop = compiled_loop()
+    if loop is None:
+        raise RuntimeError("the compiled cores are not available")
+    te, n = scenario.te, scenario.samples
+    runs = list(np.ndindex(batch_shape))
+    x0 = np.broadcast_to(scenario.x0, (*batch_shape, 3)).astype(np.float64)
+    z0 = np.broadcast_to(scenario.z0, (*batch_shape, 3)).astype(np.float64)
+    out = {"x": np.empty((n, *batch_shape, 3)), "z_hat": np.empty((n, *batch_shape, 3)),
+           "u": np.empty((n, *batch_shape)), "u_applied": np.empty((n, *batch_shape)),
+           "x_final": np.empty((*batch_shape, 3))}
+    counts = np.empty((*batch_shape, 5), dtype=np.int64)
+    obs = _observer(scenario.observer)
+    draws = _draws(scenario, n) if scenario.faults.sensor_active else np.zeros((1, 3))
+    line = np.zeros((n if scenario.faults.sensor_active else 1, 2))
+    use_observer = scenario.state_source == "observer"
+    chunk = n if progress is None else PROGRESS_CHUNK
+    for index in runs:
+        law, variant = _law(scenario.controller, index, batch_shape)
+        pk = _plant(scenario, index, batch_shape)
+        x, z = x0[index], z0[index]
+        y = x[2] if not pk.sensors else z[2]  # before a first measurement: z3(0), as the nodes
+        state = scenario.observer.start(z)
+        zt = scenario.observer.estimate(state, float(y))
+        st = np.array([*x, *z, 0.0, y, x[0], 0.0, *zt], dtype=np.float64)
+        cnt = np.array([0, 0, 0, 0, -1], dtype=np.int64)
+        xs, zs, us, uas = np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n)
+        for k0 in range(0, n, chunk):
+            k1 = min(n, k0 + chunk)
+            loop(k0, k1, te, pk, law, variant, obs, use_observer, draws, st, cnt, line,
+                 xs, zs, us, uas)
+            if progress is not None and len(runs) == 1:
+                progress(k1, n)
+        at = (slice(None), *index)
+        out["x"][at], out["z_hat"][at], out["u"][at], out["u_applied"][at] = xs, zs, us, uas
+        out["x_final"][index] = st[:3]
+        counts[index] = cnt
+    return {**out, "plant_guards": counts[..., 0], "observer_guards": counts[..., 1],
+            "controller_guards": counts[..., 2], "saturated": counts[..., 3],
+            "diverged_at": counts[..., 4]}

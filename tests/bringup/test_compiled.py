@@ -1,0 +1,157 @@
+"""The compiled cores (hydro_bringup.compiled) give the Python cores' samples bit for bit.
+
+Every Trajectory field is compared exactly (states, estimates, commands, currents, guard and
+saturation counts, diverged_at): for every scenario in config/, with each disturbance kind and
+RK4 substeps, with every sensor fault and the coil fault, in a stressed run that hits the guards
+and diverges, and for batches. No timing here: speed is `hydro bench`'s.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hydro_bringup import compiled
+from hydro_bringup.engine import Scenario, Trajectory, simulate, sweep
+from hydro_msgs_py.scenario import load_params_file
+
+CONFIG = Path(__file__).resolve().parents[2] / "config"
+SCENARIOS = sorted(p.stem for p in CONFIG.glob("fig*.yaml"))
+DURATION = 0.02  # 1000 samples at Te = 20 us
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _numba() -> None:
+    if not compiled.available():
+        pytest.fail("numba is pinned in requirements.txt: the compiled cores must be available")
+
+
+def assert_identical(python: Trajectory, fast: Trajectory) -> None:
+    for field in dataclasses.fields(Trajectory):
+        a, b = getattr(python, field.name), getattr(fast, field.name)
+        assert a.shape == b.shape, field.name
+        assert a.dtype == b.dtype, field.name
+        # equal_nan: a diverged run's NaN states must be NaN in both (NaN != NaN otherwise)
+        assert np.array_equal(a, b, equal_nan=True), (
+            f"{field.name}: first difference at {np.argwhere(a != b)[:1].tolist()}")
+
+
+def scenario(name: str, duration: float = DURATION, **overrides: dict[str, Any]) -> Scenario:
+    """config/<name>.yaml with parameters replaced per node: node='{"key": value}'."""
+    per_node = load_params_file(CONFIG / f"{name}.yaml")
+    for node, values in overrides.items():
+        per_node[f"/{node}"] = {**per_node.get(f"/{node}", {}), **values}
+    return Scenario.from_params(per_node, duration)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_every_scenario_is_bit_identical(name: str) -> None:
+    sc = scenario(name)
+    assert_identical(simulate(sc, compiled=False), simulate(sc))
+
+
+DISTURBANCES = {
+    "step": {"disturbance.kind": "step", "disturbance.value": -0.07, "disturbance.t_step": 0.006},
+    "sine": {"disturbance.kind": "sine", "disturbance.amplitude": 0.1,
+             "disturbance.frequency": 120.0, "disturbance.offset": 0.02},
+    "piecewise": {"disturbance.kind": "piecewise", "disturbance.times": [0.002, 0.01, 0.015],
+                  "disturbance.values": [0.1, -0.05, 0.0]},
+}
+
+
+@pytest.mark.parametrize("kind", sorted(DISTURBANCES))
+@pytest.mark.parametrize("name", ["fig2", "fig7"])
+def test_disturbances_and_substeps(name: str, kind: str) -> None:
+    sc = scenario(name, hydro_plant={**DISTURBANCES[kind], "substeps": 3})
+    assert_identical(simulate(sc, compiled=False), simulate(sc))
+
+
+FAULTS = {
+    "bias_quantized": {"faults.bias": 2e-4, "faults.quantization": 1e-6},
+    "noisy_delayed": {"faults.seed": 7, "faults.noise_std": 2e-6,
+                      "faults.pressure_noise_std": 3e4, "faults.delay_samples": 3},
+    "dropped_coil": {"faults.seed": 11, "faults.drop_probability": 0.2,
+                     "faults.coil_open_at": 0.015},
+    "all": {"faults.seed": 3, "faults.bias": -1e-4, "faults.noise_std": 1e-6,
+            "faults.quantization": 5e-7, "faults.delay_samples": 2,
+            "faults.drop_probability": 0.1, "faults.pressure_noise_std": 1e4,
+            "faults.coil_open_at": 0.012},
+}
+
+
+@pytest.mark.parametrize("fault", sorted(FAULTS))
+@pytest.mark.parametrize("name", ["fig5", "fig7"])
+def test_faults(name: str, fault: str) -> None:
+    """fig5 feeds the law the (faulted) measured pressure and position, fig7 the observer
+    (0.1 s: in its first 20 ms fig7's gated, saturated observer does not see a bias)."""
+    sc = scenario(name, 0.1, hydro_plant=FAULTS[fault])
+    python = simulate(sc, compiled=False)
+    assert_identical(python, simulate(sc))
+    clean = simulate(scenario(name, 0.1))
+    assert not np.array_equal(python.z_hat, clean.z_hat)  # the faults acted
+
+
+def test_guards_saturation_and_divergence() -> None:
+    """An estimate far beyond the supply pressure (observer and controller root guards), the
+    valve rating acting, and a run that leaves the stroke: counted alike, diverged alike."""
+    sc = scenario("fig2", 0.06, hydro_observer={"initial_state": [4e7, 0.0, 0.0]},
+                  hydro_controller={"state_source": "observer", "u_max": 0.0},
+                  hydro_plant={"u_max": 0.002, "initial_state": [0.0, 30.0, 0.28]})
+    python = simulate(sc, compiled=False)
+    assert_identical(python, simulate(sc))
+    assert python.plant_guards > 0 and python.observer_guards > 0 and python.controller_guards > 0
+    assert python.saturated > 0 and python.diverged_at >= 0
+
+
+@pytest.mark.parametrize("name", ["fig2", "fig3", "fig4"])
+def test_batch_is_bit_identical(name: str) -> None:
+    """A batch of sign() laws and a sign() observer: numpy's array tanh is not libm's, so a
+    Python batch with tanh differs from its own single runs in the last bits (numeric.py)."""
+    sc = scenario(name, 0.01, hydro_observer={"phi1": 0.0, "phi2": 0.0, "phi3": 0.0})
+    gain = {"fig2": "W", "fig3": "W1", "fig4": "W3"}[name]
+    base = getattr(sc.controller, gain)
+    batch, shape = sweep(sc, dk_l=np.array([[0.0], [25000.0]]), d=np.array([0.05, 0.1, 0.0]),
+                         **{gain: np.array([base, 1.1 * base, 0.9 * base])})
+    assert shape == (2, 3)
+    assert_identical(simulate(batch, shape, compiled=False), simulate(batch, shape))
+
+
+def test_compiled_batch_equals_compiled_single_runs() -> None:
+    """With tanh (fig7) the compiled batch is its compiled single runs, run by run."""
+    sc = scenario("fig7", 0.01)
+    d = np.array([0.1, -0.05])
+    batch, shape = sweep(sc, d=d)
+    together = simulate(batch, shape)
+    for i, value in enumerate(d):
+        alone = simulate(sweep(sc, d=np.array(value))[0])
+        np.testing.assert_array_equal(together.x[:, i], alone.x)
+        np.testing.assert_array_equal(together.z_hat[:, i], alone.z_hat)
+        np.testing.assert_array_equal(together.u[:, i], alone.u)
+
+
+def test_progress_reaches_the_end() -> None:
+    seen: list[tuple[int, int]] = []
+    sc = scenario("fig7", 0.4)
+    tr = simulate(sc, progress=lambda k, n: seen.append((k, n)))
+    assert seen[-1] == (sc.samples, sc.samples) and len(seen) > 1
+    assert tr.x.shape == (sc.samples, 3)
+
+
+def test_disabled_warns_once_and_runs_python() -> None:
+    """HYDRO_COMPILED=0: one warning line, and the Python cores run (the same samples)."""
+    code = ("import numpy as np; from hydro_bringup.engine import Scenario, simulate; "
+            f"sc = Scenario.from_file({str(CONFIG / 'fig7.yaml')!r}, duration=0.002); "
+            "a, b = simulate(sc), simulate(sc, compiled=False); "
+            "print(np.array_equal(a.x, b.x), a.x.shape)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env={**os.environ, "HYDRO_COMPILED": "0"}, timeout=120, check=True)
+    assert done.stdout.split() == ["True", "(100,", "3)"]
+    warned = [line for line in done.stderr.splitlines() if "HYDRO_COMPILED=0" in line]
+    assert len(warned) == 1 and "Python cores" in warned[0]
