@@ -160,7 +160,12 @@ def format_table(figures: dict[str, Any]) -> str:
     lines = [
         f"hydro bench: {figures['config']}",
         f"  engine, one run          {e['single_samples_per_s']:10.0f} samples/s "
-        f"({e['single_sim_s_per_s']:.3f} sim-s/s)",
+        f"({e['single_sim_s_per_s']:.3f} sim-s/s), "
+        f"{'compiled' if e['compiled'] else 'PYTHON CORES (numba unavailable or disabled)'}",
+        f"  engine, compiled cores   {e['compiled_us_per_sample']:10.3f} us/sample, "
+        f"first call {e['first_call_s']:.2f} s (compile or cache load)",
+        f"  engine, Python cores     {e['python_us_per_sample']:10.3f} us/sample "
+        f"({e['python_samples']} samples; compiled {e['compiled_speedup']:.0f} x faster)",
         f"  engine, batch {e['batch_runs']} x {e['batch_duration_s']} s  "
         f"{e['batch_wall_s']:8.2f} s wall ({e['batch_sim_s_per_s']:.1f} sim-s/s)",
         f"  plain loop of runs       {e['loop_sim_s_per_s']:10.3f} sim-s/s "

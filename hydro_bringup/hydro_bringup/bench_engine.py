@@ -1,6 +1,8 @@
-"""Speed of the direct engine: one run, a batch of runs, and a plain-Python loop over the same
-cores, all measured in one process so the figures compare (timings here are noisy: compare
-within one run of this script, never across machines)."""
+"""Speed of the direct engine: one run, a batch of runs, and a plain loop of single runs, all on
+the compiled cores, beside one run of the Python cores (the reference, compiled=False) and the
+first call's cost (compiling, or loading the cached compiled loop), all measured in one process
+so the figures compare (timings here are noisy: compare within one run of this script, never
+across machines)."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hydro_bringup import compiled
 from hydro_bringup.engine import Scenario, simulate, sweep
 
 
@@ -26,21 +29,32 @@ class EngineFigures:
     loop_runs_measured: int
     loop_sim_s_per_s: float
     loop_wall_s_extrapolated: float
+    compiled: bool  # whether the compiled cores ran (numba present, HYDRO_COMPILED not 0)
+    first_call_s: float  # the first compiled run: numba's import and compile or cache load
+    compiled_us_per_sample: float
+    python_us_per_sample: float  # the Python cores over python_samples samples
+    python_samples: int
+    compiled_speedup: float  # python_us_per_sample / compiled_us_per_sample
 
 
-def _timed(scenario: Scenario, shape: tuple[int, ...] = ()) -> float:
+def _timed(scenario: Scenario, shape: tuple[int, ...] = (), fast: bool = True) -> float:
     start = time.perf_counter()
-    simulate(scenario, shape)
+    simulate(scenario, shape, compiled=fast)
     return time.perf_counter() - start
 
 
 def bench_engine(config: Path, runs: int = 1000, duration: float = 0.5,
-                 single_duration: float = 0.5, loop_runs: int = 3) -> EngineFigures:
+                 single_duration: float = 0.5, loop_runs: int = 3,
+                 python_duration: float = 0.05) -> EngineFigures:
     """Time one run of `single_duration`, a batch of `runs` x `duration` (a sweep of dk_l over
     0..50000 N/m) and a plain loop of `loop_runs` single runs of `duration`, extrapolated to
-    `runs`."""
+    `runs`; the first call before them, and the Python cores over `python_duration`."""
+    first = _timed(Scenario.from_file(config, duration=0.001))
     single = Scenario.from_file(config, duration=single_duration)
     wall_single = _timed(single)
+    python = Scenario.from_file(config, duration=python_duration)
+    python_us = _timed(python, fast=False) / python.samples * 1e6
+    compiled_us = wall_single / single.samples * 1e6
     base = Scenario.from_file(config, duration=duration)
     batch, shape = sweep(base, dk_l=np.linspace(0.0, 50000.0, runs))
     wall_batch = _timed(batch, shape)
@@ -58,4 +72,10 @@ def bench_engine(config: Path, runs: int = 1000, duration: float = 0.5,
         loop_runs_measured=loop_runs,
         loop_sim_s_per_s=loop_runs * duration / wall_loop,
         loop_wall_s_extrapolated=wall_loop / loop_runs * runs,
+        compiled=compiled.available(),
+        first_call_s=first,
+        compiled_us_per_sample=compiled_us,
+        python_us_per_sample=python_us,
+        python_samples=python.samples,
+        compiled_speedup=python_us / compiled_us,
     )

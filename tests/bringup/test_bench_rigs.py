@@ -61,7 +61,10 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
         "config": "c", "lockstep_one_process": graph, "lockstep_three_processes": graph,
         "engine": {"single_samples_per_s": 1.0, "single_sim_s_per_s": 1.0, "batch_runs": 1,
                    "batch_duration_s": 1.0, "batch_wall_s": 1.0, "batch_sim_s_per_s": 1.0,
-                   "loop_sim_s_per_s": 1.0, "loop_wall_s_extrapolated": 1.0},
+                   "loop_sim_s_per_s": 1.0, "loop_wall_s_extrapolated": 1.0,
+                   "compiled": True, "first_call_s": 21.5, "compiled_us_per_sample": 0.25,
+                   "python_us_per_sample": 25.0, "python_samples": 2500,
+                   "compiled_speedup": 100.0},
         "ratio_to_engine": {"one_process": 1.0, "three_processes": 1.0},
         "realtime_three_processes": [{"rate_hz": 1000.0, "late_fraction": 0.5,
                                       "plant_overruns": 3, "held": False,
@@ -77,6 +80,8 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
         "ratio_to_floor": {"one_process": 0.5, "three_processes": 0.25},
     }
     table = format_table(figures)
+    assert "compiled cores        0.250 us/sample, first call 21.50 s" in table
+    assert "Python cores         25.000 us/sample (2500 samples; compiled 100 x faster)" in table
     assert "p50     812 us, p99    2345 us, max    6789 us" in table
     assert ("rig              processes     5123 loops/s (5 pub., 10 deliveries), round trip "
             "p50   450 us, p99   1100 us") in table
