@@ -801,9 +801,10 @@ def run_engine(
 ) -> RunData:
     """Run the direct engine for a parameter file and return its RunData."""
     from hydro_bringup.engine import simulate
+    from hydro_bringup.strict import load_scenario
 
     path = Path(config_path)
-    scenario = Scenario.from_file(path, duration)
+    scenario = load_scenario(path, duration)  # as strict as hydro run
     traj = simulate(scenario)
     return from_trajectory(
         traj, scenario, name or path.stem, f"direct engine, {path}", path.read_text("utf-8")

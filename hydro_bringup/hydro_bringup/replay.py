@@ -70,6 +70,7 @@ from hydro_bringup.bagdata import (
 )
 from hydro_bringup.cli import nonnegative_float, positive_float
 from hydro_bringup.engine import PLANT, Scenario
+from hydro_bringup.strict import load_scenario
 from hydro_msgs_py import bag, convert, qos, topics
 
 DISCOVERY_RANGE: Final = "ROS_AUTOMATIC_DISCOVERY_RANGE"
@@ -331,7 +332,7 @@ def redrive(directory: str | Path, config: str | Path, out: str | Path) -> Redri
     out = Path(out)
     if not config.is_file():
         raise DataError(f"{config}: no such parameter file")
-    scenario = Scenario.from_file(config)
+    scenario = load_scenario(config)
     run = load_bag(path)
     warnings: list[str] = []
     te_ns = convert.period_ns(scenario.te)

@@ -151,6 +151,13 @@ CASES: dict[str, Bad] = {
                                 "the directory is not empty"),
     "report-into-a-file": Bad(f"report {BAG} --out {{tmp}}/existing --force --no-plots",
                               "exists and is not a directory"),
+    "report-engine-typo": Bad("report --engine {tmp}/f.yaml --out {tmp}/r --no-plots",
+                              "did you mean watchdog.timeout?",
+                              lambda t: _config(t, "    dk_l: 25000.0\n", "    dk_l: 25000.0\n"
+                                                "    watchdog: {timout: 0.2}\n")),
+    "redrive-typo": Bad(f"replay {BAG} --redrive {{tmp}}/f.yaml --out {{tmp}}/r",
+                        "did you mean hydro_observer?",
+                        lambda t: _config(t, "hydro_observer:", "hydro_observr:")),
     "replay-no-rig-bag": Bad("replay {tmp}/chatter", "not a rig bag", _chatter_bag),
     "replay-rate-nan": Bad(f"replay {BAG} --rate nan", "argument --rate"),
     "switch-bad-name": Bad("switch --to 'bad name'", "'bad name' is no node name"),
