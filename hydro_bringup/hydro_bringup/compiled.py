@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import importlib.util
 import logging
 import math
 import os
@@ -70,6 +69,7 @@ JITTED = (
 LINEAR, SECOND_ORDER, NESTED = 0, 1, 2
 CONSTANT, STEP, SINE, PIECEWISE = 0, 1, 2, 3
 PROGRESS_CHUNK = 1 << 14  # samples per compiled call when a progress callback is given
+BLOCK_BYTES = 64 << 20  # a batch's runs are computed in blocks of about this many bytes
 
 
 class Servo(NamedTuple):
@@ -289,12 +289,13 @@ def compiled_loop() -> Callable[..., None] | None:
     if os.environ.get("HYDRO_COMPILED", "1") == "0":
         LOG.warning("HYDRO_COMPILED=0: the direct engine runs the Python cores (~100x slower)")
         return None
-    if importlib.util.find_spec("numba") is None:
-        LOG.warning("numba is not installed: the direct engine runs the Python cores "
-                    "(~100x slower; pip install -r requirements.txt)")
+    try:
+        import numba
+        from numba.extending import register_jitable
+    except ImportError as error:
+        LOG.warning("numba is not importable (%s): the direct engine runs the Python cores "
+                    "(~100x slower; pip install -r requirements.txt)", error)
         return None
-    import numba
-    from numba.extending import register_jitable
 
     for function in (*JITTED, _disturbance, _rk4, _command, _loop):
         register_jitable(function)
@@ -385,32 +386,43 @@ def simulate(
     out = {"x": np.empty((n, *batch_shape, 3)), "z_hat": np.empty((n, *batch_shape, 3)),
            "u": np.empty((n, *batch_shape)), "u_applied": np.empty((n, *batch_shape)),
            "x_final": np.empty((*batch_shape, 3))}
+    flat = {name: out[name].reshape(n, len(runs), -1) for name in ("x", "z_hat", "u", "u_applied")}
     counts = np.empty((*batch_shape, 5), dtype=np.int64)
     obs = _observer(scenario.observer)
     draws = _draws(scenario, n) if scenario.faults.sensor_active else np.zeros((1, 3))
     line = np.zeros((n if scenario.faults.sensor_active else 1, 2))
     use_observer = scenario.state_source == "observer"
-    chunk = n if progress is None else PROGRESS_CHUNK
-    for index in runs:
-        law, variant = _law(scenario.controller, index, batch_shape)
-        pk = _plant(scenario, index, batch_shape)
-        x, z = x0[index], z0[index]
-        y = x[2] if not pk.sensors else z[2]  # before a first measurement: z3(0), as the nodes
-        state = scenario.observer.start(z)
-        zt = scenario.observer.estimate(state, float(y))
-        st = np.array([*x, *z, 0.0, y, x[0], 0.0, *zt], dtype=np.float64)
-        cnt = np.array([0, 0, 0, 0, -1], dtype=np.int64)
-        xs, zs, us, uas = np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n)
-        for k0 in range(0, n, chunk):
-            k1 = min(n, k0 + chunk)
-            loop(k0, k1, te, pk, law, variant, obs, use_observer, draws, st, cnt, line,
-                 xs, zs, us, uas)
-            if progress is not None and len(runs) == 1:
-                progress(k1, n)
-        at = (slice(None), *index)
-        out["x"][at], out["z_hat"][at], out["u"][at], out["u_applied"][at] = xs, zs, us, uas
-        out["x_final"][index] = st[:3]
-        counts[index] = cnt
+    chunk = n if progress is None or runs != [()] else PROGRESS_CHUNK
+    per_block = max(1, min(len(runs), BLOCK_BYTES // (n * 8 * 8 + 1)))
+    # A block of runs, each contiguous in time, then copied into the time-first arrays at once:
+    # run by run, each sample would be a strided write to its own cache line.
+    xs, zs = np.empty((per_block, n, 3)), np.empty((per_block, n, 3))
+    us, uas = np.empty((per_block, n)), np.empty((per_block, n))
+    for r0 in range(0, len(runs), per_block):
+        block = runs[r0:r0 + per_block]
+        for j, index in enumerate(block):
+            law, variant = _law(scenario.controller, index, batch_shape)
+            pk = _plant(scenario, index, batch_shape)
+            x, z = x0[index], z0[index]
+            y = x[2] if not pk.sensors else z[2]  # no measurement yet: z3(0), as the nodes
+            zt = scenario.observer.estimate(scenario.observer.start(z), float(y))
+            st = np.array([*x, *z, 0.0, y, x[0], 0.0, *zt], dtype=np.float64)
+            cnt = np.array([0, 0, 0, 0, -1], dtype=np.int64)
+            for k0 in range(0, n, chunk):
+                k1 = min(n, k0 + chunk)
+                loop(k0, k1, te, pk, law, variant, obs, use_observer, draws, st, cnt, line,
+                     xs[j], zs[j], us[j], uas[j])
+                if progress is not None and chunk < n:
+                    progress(k1, n)
+            out["x_final"][index] = st[:3]
+            counts[index] = cnt
+        r1 = r0 + len(block)
+        m = len(block)
+        flat["x"][:, r0:r1] = xs[:m].swapaxes(0, 1)
+        flat["z_hat"][:, r0:r1] = zs[:m].swapaxes(0, 1)
+        flat["u"][:, r0:r1, 0], flat["u_applied"][:, r0:r1, 0] = us[:m].T, uas[:m].T
+        if progress is not None and chunk == n:
+            progress(n * r1 // len(runs), n)
     return {**out, "plant_guards": counts[..., 0], "observer_guards": counts[..., 1],
             "controller_guards": counts[..., 2], "saturated": counts[..., 3],
             "diverged_at": counts[..., 4]}

@@ -144,14 +144,20 @@ def test_progress_reaches_the_end() -> None:
     assert tr.x.shape == (sc.samples, 3)
 
 
-def test_disabled_warns_once_and_runs_python() -> None:
-    """HYDRO_COMPILED=0: one warning line, and the Python cores run (the same samples)."""
-    code = ("import numpy as np; from hydro_bringup.engine import Scenario, simulate; "
+@pytest.mark.parametrize(("how", "prefix", "env", "warning"), [
+    ("disabled", "", {"HYDRO_COMPILED": "0"}, "HYDRO_COMPILED=0"),
+    ("no numba", "import sys; sys.modules['numba'] = None; ", {}, "numba is not importable"),
+])
+def test_without_compiled_cores_one_warning_and_the_python_cores(
+        how: str, prefix: str, env: dict[str, str], warning: str) -> None:
+    """HYDRO_COMPILED=0 or numba missing: one warning line, and the Python cores run."""
+    code = (prefix + "import numpy as np; from hydro_bringup.engine import Scenario, simulate; "
             f"sc = Scenario.from_file({str(CONFIG / 'fig7.yaml')!r}, duration=0.002); "
             "a, b = simulate(sc), simulate(sc, compiled=False); "
             "print(np.array_equal(a.x, b.x), a.x.shape)")
+    clean = {k: v for k, v in os.environ.items() if k != "HYDRO_COMPILED"}
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          env={**os.environ, "HYDRO_COMPILED": "0"}, timeout=120, check=True)
-    assert done.stdout.split() == ["True", "(100,", "3)"]
-    warned = [line for line in done.stderr.splitlines() if "HYDRO_COMPILED=0" in line]
-    assert len(warned) == 1 and "Python cores" in warned[0]
+                          env={**clean, **env}, timeout=120, check=True)
+    assert done.stdout.split() == ["True", "(100,", "3)"], how
+    warned = [line for line in done.stderr.splitlines() if warning in line]
+    assert len(warned) == 1 and "Python cores" in warned[0], done.stderr
