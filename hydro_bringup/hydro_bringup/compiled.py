@@ -2,20 +2,21 @@
 
 One source of truth. The formulas are the reference's own plain functions, compiled by numba
 as they are (numba.extending.register_jitable: Python callers keep the plain function, compiled
-callers get its machine code): the plant's eqs. (1)-(3) (hydro_plant.model.rates, valve_root,
-leakage_flow), the valve's rating the observer sees (hydro_plant.limits.rated), the observer's
-(37)-(40) (hydro_observer.smo.smo_rates, smo_estimate, ...), the four laws
+callers get its machine code): the plant's RK4 under zero-order hold over eqs. (1)-(3) and its
+saturation (hydro_plant.model.rk4, rates, valve_root, leakage_flow, saturate), the valve's
+rating the observer sees (hydro_plant.limits.rated), the observer's (37)-(40)
+(hydro_observer.smo.smo_rates, smo_estimate, ...), the four laws
 (hydro_controller.laws.linear_command, second_order_command, nested_command with invert_valve
-and limit_command) and the float/array helpers of hydro_plant.numeric. Those take
-their parameters duck-typed: here named tuples with the dataclasses' field names, filled from
-the reference objects themselves (derived constants such as C2, m_t or the stroke are read from
-their properties, never recomputed). Written here, as a copy of the reference methods they
-mirror, are only the glue of the sample loop: Plant.step's RK4 over `rates` (_rk4), the
-disturbances' d(t) (_disturbance), Plant.saturate, ActuatorChain.apply, the SensorChain's
-bias/noise/quantization/delay/drop (its random draws are drawn here from the chain's own
-streams, in its order, before the loop) and engine.simulate's bookkeeping.
-tests/bringup/test_compiled.py is the guard: compiled == Python bit for bit for every config/
-scenario, with disturbances, faults and a batch.
+and limit_command) and the float/array helpers of hydro_plant.numeric. Those take their
+parameters duck-typed: here named tuples with the dataclasses' field names, filled from the
+reference objects themselves (derived constants such as C2, m_t or the stroke are read from
+their properties, never recomputed). Written here, as a copy of the reference code they mirror,
+are only the glue of the sample loop: d(t) of the four disturbance kinds (_disturbance, in
+place of model.disturbance_at, a method call numba cannot make), the coil fault of
+ActuatorChain.apply, the SensorChain's bias/noise/quantization/delay/drop (its random draws are
+drawn here from the chain's own streams, in its order, before the loop) and engine.simulate's
+bookkeeping. tests/bringup/test_compiled.py is the guard: compiled == Python bit for bit for
+every config/ scenario, with each disturbance, every fault, guards, divergence and batches.
 
 Bit identity holds because numba never uses fast-math here (no FMA contraction, IEEE order of
 operations as written), everything is float64, sqrt is correctly rounded in both, and numba's
@@ -58,7 +59,7 @@ CORES = (numeric, limits, model, laws, smo)
 """The modules whose functions the compiled loop runs (their sources key the cache)."""
 JITTED = (
     numeric.sign, numeric.sqrt, numeric.tanh, numeric.absolute, numeric.negative_part_clamped,
-    limits.rated, model.valve_root, model.leakage_flow, model.rates,
+    limits.rated, model.valve_root, model.leakage_flow, model.rates, model.saturate, model.rk4,
     laws.invert_valve, laws.limit_command, laws.switch,
     laws.linear_surface, laws.linear_command,
     laws.second_order_sliding, laws.second_order_drift, laws.second_order_command,
@@ -127,23 +128,29 @@ class Observer(NamedTuple):
     phi3: float
 
 
+class Dist(NamedTuple):
+    """d(t) of any hydro_plant.disturbance kind: the kind and its fields (the others 0)."""
+
+    kind: int
+    level: float
+    t_step: float
+    amplitude: float
+    frequency: float
+    offset: float
+    times: Array
+    values: Array
+
+
 class PlantK(NamedTuple):
-    """The plant, its disturbance, the coil fault and the sensor chain of one run."""
+    """The plant (Plant's field names), the coil fault and the sensor chain of one run."""
 
     servo: Servo
     dk_l: float
     substeps: int
+    disturbance: Dist
     limit: float
     stroke: float
     coil_open_at: float
-    d_kind: int
-    d_level: float
-    d_t_step: float
-    d_amplitude: float
-    d_frequency: float
-    d_offset: float
-    d_times: Array
-    d_values: Array
     sensors: bool
     bias: float
     noise_std: float
@@ -153,40 +160,22 @@ class PlantK(NamedTuple):
     pressure_noise_std: float
 
 
-def _disturbance(pk: PlantK, t: float) -> float:
-    """d(t) of hydro_plant.disturbance (Constant, Step, Sine, Piecewise .value)."""
-    if pk.d_kind == CONSTANT:
-        return pk.d_level
-    if pk.d_kind == STEP:
-        return pk.d_level if t >= pk.d_t_step else 0.0 * pk.d_level
-    if pk.d_kind == SINE:
-        return pk.d_offset + pk.d_amplitude * math.sin(2.0 * math.pi * pk.d_frequency * t)
-    i = np.searchsorted(pk.d_times, t, side="right") - 1
-    return 0.0 if i < 0 else pk.d_values[i]
+def _disturbance(disturbance: Dist, t: float) -> float:
+    """model.disturbance_at in the compiled loop: Constant, Step, Sine, Piecewise .value."""
+    d = disturbance
+    if d.kind == CONSTANT:
+        return d.level
+    if d.kind == STEP:
+        return d.level if t >= d.t_step else 0.0 * d.level
+    if d.kind == SINE:
+        return d.offset + d.amplitude * math.sin(2.0 * math.pi * d.frequency * t)
+    i = np.searchsorted(d.times, t, side="right") - 1
+    return 0.0 if i < 0 else d.values[i]
 
 
-def _rk4(pk: PlantK, x1: Any, x2: Any, x3: Any, u: float, t: float, te: float) -> Any:
-    """Plant.step: `substeps` classic RK4 steps of model.rates over [t, t + te]:
-    (x1, x2, x3, guard hits). Values are floats; typed Any as the duck-typed cores take them."""
-    h = te / pk.substeps
-    p: Any = pk.servo
-    dk = pk.dk_l
-    guards: Any = 0
-    for i in range(pk.substeps):
-        ti = t + i * h
-        d_mid = _disturbance(pk, ti + 0.5 * h)
-        a1, a2, a3, g1 = model.rates(x1, x2, x3, u, _disturbance(pk, ti), p, dk)
-        b1, b2, b3, g2 = model.rates(x1 + 0.5 * h * a1, x2 + 0.5 * h * a2, x3 + 0.5 * h * a3,
-                                     u, d_mid, p, dk)
-        c1, c2, c3, g3 = model.rates(x1 + 0.5 * h * b1, x2 + 0.5 * h * b2, x3 + 0.5 * h * b3,
-                                     u, d_mid, p, dk)
-        e1, e2, e3, g4 = model.rates(x1 + h * c1, x2 + h * c2, x3 + h * c3, u,
-                                     _disturbance(pk, ti + h), p, dk)
-        x1 = x1 + (h / 6.0) * (a1 + 2.0 * b1 + 2.0 * c1 + e1)
-        x2 = x2 + (h / 6.0) * (a2 + 2.0 * b2 + 2.0 * c2 + e2)
-        x3 = x3 + (h / 6.0) * (a3 + 2.0 * b3 + 2.0 * c3 + e3)
-        guards = guards + g1 + g2 + g3 + g4
-    return x1, x2, x3, guards
+def _disturbance_at(disturbance, t):  # type: ignore[no-untyped-def]
+    """The overload of model.disturbance_at (numba wants its parameters, unannotated)."""
+    return _disturbance(disturbance, t)
 
 
 def _command(law: Law, variant: int, f1: Any, f2: Any, f3: Any, y: Any) -> Any:
@@ -238,16 +227,15 @@ def _loop(
             else:
                 u, c_guard = _command(law, variant, pressure, x2, y, y)
             cnt[2] += c_guard
-        lo = -pk.limit
-        u_applied = lo if lo > u else u  # Plant.saturate: min(max(u, -limit), limit)
-        u_applied = pk.limit if pk.limit < u_applied else u_applied
-        cnt[3] += u_applied != u
+        u_applied, sat = model.saturate(u, pk.limit)
+        cnt[3] += sat
         if pk.coil_open_at >= 0.0 and t >= pk.coil_open_at:
             u_applied = 0.0
         xs[k, 0], xs[k, 1], xs[k, 2] = x1, x2, x3
         zs[k, 0], zs[k, 1], zs[k, 2] = zt1, zt2, zt3
         us[k], uas[k] = u, u_applied
-        x1, x2, x3, p_guard = _rk4(pk, x1, x2, x3, u_applied, t, te)
+        stepped: Any = model.rk4(pk, x1, x2, x3, u_applied, t, te)
+        x1, x2, x3, p_guard = stepped
         dz1, dz2, dz3, o_guard = smo.smo_rates(obs, z1, z2, z3, limits.rated(u), y)
         s_f = smo.smo_filtered(obs, s_f, z3, y, te)
         z1, z2, z3 = z1 + te * dz1, z2 + te * dz2, z3 + te * dz3
@@ -291,14 +279,15 @@ def compiled_loop() -> Callable[..., None] | None:
         return None
     try:
         import numba
-        from numba.extending import register_jitable
+        from numba.extending import overload, register_jitable
     except ImportError as error:
         LOG.warning("numba is not importable (%s): the direct engine runs the Python cores "
                     "(~100x slower; pip install -r requirements.txt)", error)
         return None
 
-    for function in (*JITTED, _disturbance, _rk4, _command, _loop):
+    for function in (*JITTED, _disturbance, _command, _loop):
         register_jitable(function)
+    overload(model.disturbance_at)(lambda disturbance, t: _disturbance_at)
     loop: Callable[..., None] = numba.njit(cache=True)(_keyed(_digest()))
     return loop
 
@@ -348,8 +337,8 @@ def _plant(scenario: Scenario, index: tuple[int, ...], shape: tuple[int, ...]) -
         raise TypeError(f"no compiled form of the disturbance {type(d).__name__}")
     return PlantK(
         _servo(plant.servo, index, shape), _scalar(plant.dk_l, index, shape), plant.substeps,
+        Dist(kind, level, t_step, amplitude, frequency, offset, times, values),
         float(plant.current_limit), float(limits.stroke(plant.servo)), f.coil_open_at,
-        kind, level, t_step, amplitude, frequency, offset, times, values,
         f.sensor_active, f.bias, f.noise_std, f.quantization, f.delay_samples,
         f.drop_probability, f.pressure_noise_std,
     )

@@ -116,12 +116,7 @@ class Plant:
     def saturate(self, u: Scalar) -> tuple[Scalar, Guard]:
         """The current the valve really gets, and whether a saturation (u_max or the rated
         current, always on) acted. A current within both comes back unchanged, bit for bit."""
-        limit = self.current_limit
-        if isinstance(u, float):
-            clipped = min(max(u, -limit), limit)
-            return clipped, clipped != u
-        clipped_a = np.clip(u, -limit, limit)
-        return clipped_a, np.asarray(clipped_a != u)
+        return saturate(u, self.current_limit)
 
     def physical(self, x: Array) -> Any:
         """Per run, whether state x[..., 3] is finite with the rod within the stroke: the run
@@ -133,24 +128,48 @@ class Plant:
 
         Returns the new state and, per run, how many derivative evaluations hit the guard.
         """
-        h = te / self.substeps
-        p, dk, d_of = self.servo, self.dk_l, self.disturbance.value
-        x1, x2, x3 = components(x)
-        guards: Scalar = 0
-        for i in range(self.substeps):
-            ti = t + i * h
-            d_mid = d_of(ti + 0.5 * h)
-            a1, a2, a3, g1 = rates(x1, x2, x3, u, d_of(ti), p, dk)
-            b1, b2, b3, g2 = rates(x1 + 0.5 * h * a1, x2 + 0.5 * h * a2, x3 + 0.5 * h * a3,
-                                   u, d_mid, p, dk)
-            c1, c2, c3, g3 = rates(x1 + 0.5 * h * b1, x2 + 0.5 * h * b2, x3 + 0.5 * h * b3,
-                                   u, d_mid, p, dk)
-            e1, e2, e3, g4 = rates(x1 + h * c1, x2 + h * c2, x3 + h * c3, u, d_of(ti + h), p, dk)
-            x1 = x1 + (h / 6.0) * (a1 + 2.0 * b1 + 2.0 * c1 + e1)
-            x2 = x2 + (h / 6.0) * (a2 + 2.0 * b2 + 2.0 * c2 + e2)
-            x3 = x3 + (h / 6.0) * (a3 + 2.0 * b3 + 2.0 * c3 + e3)
-            guards = guards + g1 + g2 + g3 + g4
+        x1, x2, x3, guards = rk4(self, *components(x), u, t, te)
         return pack(x1, x2, x3), guards
+
+
+def saturate(u: Scalar, limit: float) -> tuple[Scalar, Guard]:
+    """Plant.saturate for a given limit: u clipped to +-limit, and whether the clip acted."""
+    if isinstance(u, float):
+        clipped = min(max(u, -limit), limit)
+        return clipped, clipped != u
+    clipped_a = np.clip(u, -limit, limit)
+    return clipped_a, np.asarray(clipped_a != u)
+
+
+def disturbance_at(disturbance: Disturbance, t: float) -> Scalar:
+    """d(t) (hydro_bringup.compiled gives the compiled loop its own form of this one call)."""
+    return disturbance.value(t)
+
+
+def rk4(
+    plant: Any, x1: Scalar, x2: Scalar, x3: Scalar, u: Scalar, t: float, te: float
+) -> tuple[Scalar, Scalar, Scalar, Scalar]:
+    """Plant.step on the components: `substeps` classic RK4 steps of `rates` over [t, t + te]
+    under the held current u; the new state and the guard hits. `plant` is the Plant (or the
+    compiled loop's image of it, same field names)."""
+    h = te / plant.substeps
+    p, dk, dist = plant.servo, plant.dk_l, plant.disturbance
+    guards: Scalar = 0
+    for i in range(plant.substeps):
+        ti = t + i * h
+        d_mid = disturbance_at(dist, ti + 0.5 * h)
+        a1, a2, a3, g1 = rates(x1, x2, x3, u, disturbance_at(dist, ti), p, dk)
+        b1, b2, b3, g2 = rates(x1 + 0.5 * h * a1, x2 + 0.5 * h * a2, x3 + 0.5 * h * a3,
+                               u, d_mid, p, dk)
+        c1, c2, c3, g3 = rates(x1 + 0.5 * h * b1, x2 + 0.5 * h * b2, x3 + 0.5 * h * b3,
+                               u, d_mid, p, dk)
+        e1, e2, e3, g4 = rates(x1 + h * c1, x2 + h * c2, x3 + h * c3, u,
+                               disturbance_at(dist, ti + h), p, dk)
+        x1 = x1 + (h / 6.0) * (a1 + 2.0 * b1 + 2.0 * c1 + e1)
+        x2 = x2 + (h / 6.0) * (a2 + 2.0 * b2 + 2.0 * c2 + e2)
+        x3 = x3 + (h / 6.0) * (a3 + 2.0 * b3 + 2.0 * c3 + e3)
+        guards = guards + g1 + g2 + g3 + g4
+    return x1, x2, x3, guards
 
 
 def plant_from_params(params: Mapping[str, Any]) -> Plant:
