@@ -13,10 +13,11 @@ reference objects themselves (derived constants such as C2, m_t or the stroke ar
 their properties, never recomputed). Written here, as a copy of the reference code they mirror,
 are only the glue of the sample loop: d(t) of the four disturbance kinds (_disturbance, in
 place of model.disturbance_at, a method call numba cannot make), the coil fault of
-ActuatorChain.apply, the SensorChain's bias/noise/quantization/delay/drop (its random draws are
-drawn here from the chain's own streams, in its order, before the loop) and engine.simulate's
-bookkeeping. tests/bringup/test_compiled.py is the guard: compiled == Python bit for bit for
-every config/ scenario, with each disturbance, every fault, guards, divergence and batches.
+ActuatorChain.apply, the SensorChain's delay line and drop (its bias, noise and quantization
+are faults.sensor_reading; its random draws are drawn here from the chain's own streams, in
+its order, before the loop) and engine.simulate's bookkeeping. tests/bringup/test_compiled.py
+is the guard: compiled == Python bit for bit for every config/ scenario, with each
+disturbance, every fault, guards, divergence and batches.
 
 Bit identity holds because numba never uses fast-math here (no FMA contraction, IEEE order of
 operations as written), everything is float64, sqrt is correctly rounded in both, and numba's
@@ -45,7 +46,7 @@ import numpy as np
 
 from hydro_controller import laws
 from hydro_observer import smo
-from hydro_plant import limits, model, numeric
+from hydro_plant import faults, limits, model, numeric
 from hydro_plant.disturbance import Constant, Piecewise, Sine, Step
 from hydro_plant.faults import STREAM_DROP, STREAM_POSITION_NOISE, STREAM_PRESSURE_NOISE
 from hydro_plant.faults import _stream as fault_stream
@@ -55,11 +56,12 @@ if TYPE_CHECKING:
     from hydro_bringup.engine import Scenario
 
 LOG = logging.getLogger("hydro.compiled")
-CORES = (numeric, limits, model, laws, smo)
+CORES = (numeric, limits, model, faults, laws, smo)
 """The modules whose functions the compiled loop runs (their sources key the cache)."""
 JITTED = (
     numeric.sign, numeric.sqrt, numeric.tanh, numeric.absolute, numeric.negative_part_clamped,
-    limits.rated, model.valve_root, model.leakage_flow, model.rates, model.saturate, model.rk4,
+    faults.sensor_reading, faults.quantize, limits.rated,
+    model.valve_root, model.leakage_flow, model.rates, model.saturate, model.rk4,
     laws.invert_valve, laws.limit_command, laws.switch,
     laws.linear_surface, laws.linear_command,
     laws.second_order_sliding, laws.second_order_drift, laws.second_order_command,
@@ -205,15 +207,7 @@ def _loop(
         if not pk.sensors:
             y, pressure = x3, x1
         else:
-            position, prs = x3, x1
-            if pk.bias != 0.0:
-                position = position + pk.bias
-            if pk.noise_std > 0.0:
-                position = position + pk.noise_std * draws[k, 0]
-            if pk.pressure_noise_std > 0.0:
-                prs = prs + pk.pressure_noise_std * draws[k, 1]
-            if pk.quantization > 0.0:
-                position = pk.quantization * np.rint(position / pk.quantization)
+            position, prs = faults.sensor_reading(pk, x3, x1, draws[k, 0], draws[k, 1])
             dropped = pk.drop_probability > 0.0 and draws[k, 2] < pk.drop_probability
             line[k, 0], line[k, 1] = position, prs
             origin = max(0, k - pk.delay)

@@ -224,20 +224,32 @@ class SensorChain:
         if self._identity:
             return Measurement(x3, x1, k, k)
         c = self.config
-        position, pressure = x3, x1
-        if c.bias != 0.0:
-            position = position + c.bias
-        if c.noise_std > 0.0:
-            position = position + c.noise_std * float(self._pos_rng.standard_normal())
-        if c.pressure_noise_std > 0.0:
-            pressure = pressure + c.pressure_noise_std * float(self._prs_rng.standard_normal())
-        if c.quantization > 0.0:
-            position = quantize(position, c.quantization)
+        n_pos = float(self._pos_rng.standard_normal()) if c.noise_std > 0.0 else 0.0
+        n_prs = float(self._prs_rng.standard_normal()) if c.pressure_noise_std > 0.0 else 0.0
+        position, pressure = sensor_reading(c, x3, x1, n_pos, n_prs)
         dropped = c.drop_probability > 0.0 and \
             float(self._drop_rng.random()) < c.drop_probability
         self._line.append((position, pressure, k))
         position, pressure, origin = self._line[0]  # k - d, or sample 0 while k < d
         return None if dropped else Measurement(position, pressure, k, origin)
+
+
+def sensor_reading(
+    c: Any, x3: float, x1: float, n_pos: float, n_prs: float
+) -> tuple[float, float]:
+    """Steps 2-4 of the chain on the true x3, x1: bias, noise (n_pos, n_prs: the standard
+    normal draws of the streams, ignored for a noise that is off), quantization. `c` is the
+    FaultConfig (or the compiled loop's image of it, same field names)."""
+    position, pressure = x3, x1
+    if c.bias != 0.0:
+        position = position + c.bias
+    if c.noise_std > 0.0:
+        position = position + c.noise_std * n_pos
+    if c.pressure_noise_std > 0.0:
+        pressure = pressure + c.pressure_noise_std * n_prs
+    if c.quantization > 0.0:
+        position = quantize(position, c.quantization)
+    return position, pressure
 
 
 def quantize(value: float, q: float) -> float:
