@@ -45,16 +45,19 @@ def _timed(scenario: Scenario, shape: tuple[int, ...] = (), fast: bool = True) -
 
 def bench_engine(config: Path, runs: int = 1000, duration: float = 0.5,
                  single_duration: float = 0.5, loop_runs: int = 3,
-                 python_duration: float = 0.05) -> EngineFigures:
+                 python_duration: float = 0.05, compiled_duration: float = 1.0) -> EngineFigures:
     """Time one run of `single_duration`, a batch of `runs` x `duration` (a sweep of dk_l over
     0..50000 N/m) and a plain loop of `loop_runs` single runs of `duration`, extrapolated to
-    `runs`; the first call before them, and the Python cores over `python_duration`."""
+    `runs`; the first call before them, the compiled cores over `compiled_duration` (long
+    enough that a call's fixed cost, ~0.1 ms, does not count) and the Python cores over
+    `python_duration`."""
     first = _timed(Scenario.from_file(config, duration=0.001))
     single = Scenario.from_file(config, duration=single_duration)
     wall_single = _timed(single)
+    long = Scenario.from_file(config, duration=compiled_duration)
+    compiled_us = _timed(long) / long.samples * 1e6
     python = Scenario.from_file(config, duration=python_duration)
     python_us = _timed(python, fast=False) / python.samples * 1e6
-    compiled_us = wall_single / single.samples * 1e6
     base = Scenario.from_file(config, duration=duration)
     batch, shape = sweep(base, dk_l=np.linspace(0.0, 50000.0, runs))
     wall_batch = _timed(batch, shape)
