@@ -161,3 +161,29 @@ def test_without_compiled_cores_one_warning_and_the_python_cores(
     assert done.stdout.split() == ["True", "(100,", "3)"], how
     warned = [line for line in done.stderr.splitlines() if warning in line]
     assert len(warned) == 1 and "Python cores" in warned[0], done.stderr
+
+
+def test_the_engine_and_its_batches_run_compiled_by_default(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Else every comparison above would compare the Python cores with themselves."""
+    calls: list[tuple[int, ...]] = []
+    real = compiled.simulate
+
+    def counted(scenario: Scenario, batch_shape: tuple[int, ...] = (),
+                progress: Any = None) -> dict[str, Any]:
+        calls.append(batch_shape)
+        return real(scenario, batch_shape, progress)
+
+    monkeypatch.setattr(compiled, "simulate", counted)
+    sc = scenario("fig7", 0.002)
+    simulate(sc)
+    simulate(*sweep(sc, d=np.array([0.1, 0.05])))
+    simulate(sc, compiled=False)
+    assert calls == [(), (2,)]
+
+
+def test_the_cache_key_covers_every_compiled_source() -> None:
+    """numba checks only compiled.py's own timestamp: the digest in the key must cover the
+    module of every function the loop compiles, or an edited core could load a stale loop."""
+    covered = {m.__name__ for m in compiled.CORES} | {compiled.__name__}
+    assert {f.__module__ for f in compiled.JITTED} <= covered
