@@ -25,16 +25,16 @@ from typing import Any
 from hydro_bringup.bench_engine import bench_engine
 from hydro_bringup.bench_floor import TOPOLOGIES, measure_floor
 from hydro_bringup.bench_rigs import cost_point
-from hydro_bringup.cli import (
-    EXIT_FAILED,
-    EXIT_OK,
-    positive_float,
-    positive_int,
-    subcommand,
-    usage_error,
-)
 from hydro_bringup.graph import RunResult, run_graph
 from hydro_bringup.strict import load_scenario
+from hydro_bringup.usage import (
+    EXIT_FAILED,
+    EXIT_OK,
+    Subcommand,
+    positive_float,
+    positive_int,
+    usage_error,
+)
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import read_messages
 from hydro_msgs_py.scenario import ScenarioError
@@ -239,7 +239,6 @@ def _rig_counts(text: str) -> tuple[int, ...]:
     return counts
 
 
-@subcommand("bench", "measure the rig's speed (table and JSON)", _arguments)
 def bench(args: argparse.Namespace) -> int:
     try:
         load_scenario(args.config, args.duration)
@@ -261,3 +260,6 @@ def bench(args: argparse.Namespace) -> int:
         args.json.write_text(text + "\n")
     print(text)
     return EXIT_OK
+
+
+SUBCOMMAND = Subcommand("bench", "measure the rig's speed (table and JSON)", _arguments, bench)

@@ -1,225 +1,47 @@
-"""The ``hydro`` command: ``hydro run`` now; replay, report, switch and bench register beside it.
+"""The ``hydro`` command: ``run`` and ``repair`` here, the other subcommands in their own modules.
 
-Each subcommand is one :class:`Subcommand` in ``SUBCOMMANDS``: a name, a help line, a function
-that adds its arguments to its argparse parser and a function that runs it and returns the exit
-code. A module adds one with the :func:`subcommand` decorator::
-
-    def _replay_arguments(parser: argparse.ArgumentParser) -> None:
-        parser.add_argument("bag")
-
-    @subcommand("replay", "play a recorded run back through the graph", _replay_arguments)
-    def replay(args: argparse.Namespace) -> int:
-        ...
-
-and is listed in ``PLUGINS`` (name -> module, imported only when that subcommand or the overall
-help is asked for, so a slow or broken subcommand neither slows nor breaks the others).
-
-Exit codes: 0 done (also after Ctrl-C / SIGTERM, with the bag closed and kept), 1 the run failed
-(diverged, stalled, a node died) or is DEGRADED (samples missing from the bag), 2 bad usage,
-configuration or parameter (one line on stderr).
+A subcommand is one :class:`~hydro_bringup.usage.Subcommand` (a name, a help line, a function
+that adds its arguments to its argparse parser, a function that runs it and returns the exit
+code). A module that holds one names it ``SUBCOMMAND`` and is listed in :data:`COMMANDS`; this
+module imports it only when that subcommand (or the overall help) is asked for, so a slow or
+broken subcommand neither slows nor breaks the others. The subcommand modules never import this
+one: what they share with it (exit codes, argument types, one-line errors) is
+hydro_bringup.usage.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import math
-import re
 import signal
 import sys
 import tempfile
-import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
-NODE_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-"""rcl's rule for a node's name (and each token of a namespace)."""
+from hydro_bringup.summary import format_summary
+from hydro_bringup.usage import (
+    EXIT_FAILED,
+    EXIT_OK,
+    EXIT_USAGE,
+    OneLineParser,
+    Subcommand,
+    base_node_name,
+    check_new_directory,
+    default_bag,
+    describe,
+    positive_float,
+    usage_error,
+)
+
+__all__ = ["COMMANDS", "EXIT_FAILED", "EXIT_OK", "EXIT_USAGE", "build_parser", "format_summary",
+           "main", "parse_param", "realtime_warning"]
+
 LOCKSTEP_LOOPS_PER_S = {False: 2855, True: 1089}
 """Lockstep loops/s with recording, one process / three processes (docs/performance.md)."""
 REALTIME_HELD_HZ = 200.0
 """The highest realtime rate held across processes, 0 % late (docs/performance.md)."""
-
-
-@dataclass(frozen=True)
-class Subcommand:
-    """One ``hydro <name>`` subcommand."""
-
-    name: str
-    help: str
-    configure: Callable[[argparse.ArgumentParser], None]
-    run: Callable[[argparse.Namespace], int]
-
-
-SUBCOMMANDS: dict[str, Subcommand] = {}
-
-PLUGINS: dict[str, str] = {
-    "replay": "hydro_bringup.replay",
-    "report": "hydro_bringup.report",
-    "figures": "hydro_bringup.figures",
-    "bench": "hydro_bringup.bench",
-    "switch": "hydro_bringup.switch",
-    "record": "hydro_bringup.record",
-}
-"""Subcommand -> the module that registers it when imported."""
-
-
-def subcommand(
-    name: str, help: str, configure: Callable[[argparse.ArgumentParser], None]
-) -> Callable[[Callable[[argparse.Namespace], int]], Callable[[argparse.Namespace], int]]:
-    """Register the decorated function as ``hydro <name>``."""
-
-    def register(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
-        if name in SUBCOMMANDS:
-            raise ValueError(f"hydro subcommand {name!r} is registered twice")
-        SUBCOMMANDS[name] = Subcommand(name, help, configure, run)
-        return run
-
-    return register
-
-
-def describe(exc: BaseException) -> str:
-    """An exception as one line: an OSError as 'file: reason', anything else as its text."""
-    if isinstance(exc, OSError) and exc.strerror:
-        return f"{exc.filename}: {exc.strerror}" if exc.filename else exc.strerror
-    return " ".join(str(exc).split())
-
-
-def usage_error(message: str) -> int:
-    """Print ``hydro: message`` (one line) on stderr; return the usage exit code."""
-    print(f"hydro: {' '.join(str(message).split())}", file=sys.stderr)
-    return EXIT_USAGE
-
-
-def _number(text: str, kind: type, test: Callable[[Any], bool], allowed: str) -> Any:
-    try:
-        value = kind(text)
-    except ValueError:
-        value = None
-    if value is None or not math.isfinite(value) or not test(value):
-        raise argparse.ArgumentTypeError(f"expected {allowed}; got {text!r}")
-    return value
-
-
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    return float(_number(text, float, lambda v: v > 0, "a finite number > 0"))
-
-
-def finite_float(text: str) -> float:
-    """argparse type: a finite number."""
-    return float(_number(text, float, lambda v: True, "a finite number"))
-
-
-def nonnegative_float(text: str) -> float:
-    """argparse type: a finite number >= 0."""
-    return float(_number(text, float, lambda v: v >= 0, "a finite number >= 0"))
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    return int(_number(text, int, lambda v: v >= 1, "an integer >= 1"))
-
-
-def node_name(text: str) -> str:
-    """argparse type: a ROS node name, optionally qualified ('hydro_controller_b', '/rig1/b')."""
-    tokens = text.strip("/").split("/")
-    if not text.strip("/") or not all(NODE_TOKEN.fullmatch(t) for t in tokens):
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is no node name (letters, digits and '_', not starting with a digit)")
-    return text
-
-
-def base_node_name(text: str) -> str:
-    """argparse type: a node's own name, without a namespace ('hydro_controller_b')."""
-    if "/" in text.strip("/"):
-        raise argparse.ArgumentTypeError(f"{text!r}: a node name without a namespace "
-                                         "(--namespace puts the whole rig in one)")
-    return node_name(text)
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An argparse parser whose usage errors are one line: ``hydro run: error: ...``."""
-
-    def error(self, message: str) -> Any:  # argparse's is typed NoReturn
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())} "
-                              f"(see {self.prog} --help)\n")
-
-
-# --- progress and summary ------------------------------------------------------------------
-
-
-def _ms(value: float) -> str:
-    return f"{value * 1e3:.4g} ms"
-
-
-def format_summary(result: Any) -> str:
-    """The one-screen summary of a graph run (a hydro_bringup.graph.RunResult)."""
-    from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT
-
-    r = result
-    where = "three processes" if r.processes else "one process"
-    where += f", namespace {r.namespace}" if r.namespace else ""
-    lines = [f"hydro run: {r.config} -> {r.bag or '(no bag)'} ({r.timing}, {where})"]
-    lines.append(
-        f"  samples       {r.completed} / {r.samples} (Te = {r.te:g} s, "
-        f"{r.completed * r.te:.4g} s simulated) in {r.wall_s:.3g} s: {r.loops_per_s:.0f} "
-        f"loops/s, real-time factor {r.realtime_factor:.3g}; start-up {r.setup_s:.2f} s")
-    m = r.metrics
-    if m is not None:
-        settle = "not settled" if math.isnan(m.settling_time_2pct) \
-            else f"{m.settling_time_2pct:.4g} s"
-        lines += [
-            f"  final error   x3 - x3ref = {m.final_position - r.x3_ref:+.4e} m "
-            f"(x3 = {m.final_position:.6g} m, x3ref = {r.x3_ref:g} m)",
-            f"  settling 2 %  {settle}; overshoot {m.overshoot_pct:.3g} %; steady-state error "
-            f"{m.steady_state_error:+.3e} m",
-            f"  current       peak {m.peak_current * 1e3:.4g} mA, rms "
-            f"{m.rms_current * 1e3:.4g} mA; saturated {r.counter(PLANT, 'saturated')} samples "
-            f"({_ms(m.time_in_saturation)})",
-        ]
-    lines.append(
-        f"  guards        plant {r.counter(PLANT, 'guards')}, observer "
-        f"{r.counter(OBSERVER, 'guards')}, controller {r.counter(CONTROLLER, 'guards')}")
-    lines.append(
-        f"  commands      stale {r.counter(PLANT, 'stale_commands')}, rejected non-finite "
-        f"{r.counter(PLANT, 'rejected_commands')}, late {r.counter(PLANT, 'late_commands')}, "
-        f"missing {r.counter(PLANT, 'missing_commands')}"
-        + (f", plant overruns {r.counter(PLANT, 'overruns')}" if r.timing == "realtime" else "")
-        + "; bad messages "
-        + ", ".join(f"{n.removeprefix('hydro_')} {r.counter(n, 'bad_messages')}"
-                    for n in (PLANT, OBSERVER, CONTROLLER)))
-    for node, report in sorted(r.reports.items()):
-        if report.get("handover_sample"):
-            lines.append(
-                f"  handover      {node} active from sample {report['handover_sample']}: jump "
-                f"{float(report['handover_jump']) * 1e3:+.4g} mA, its law's own step "
-                f"{float(report['handover_law_step']) * 1e3:+.4g} mA")
-    foreign = r.counter(PLANT, "foreign_commands")
-    rogues = r.reports.get(PLANT, {}).get("rogue_publishers", "none")
-    if foreign or rogues != "none":
-        lines.append(f"  arbitration   refused {foreign} commands of unannounced senders; rogue "
-                     f"publishers: {rogues}")
-    if r.faults != "faults: off":
-        lines.append(f"  faults        {r.faults.removeprefix('faults: ')}; dropped "
-                     f"{r.counter(PLANT, 'dropped_samples')} samples")
-    violated = [c for c in r.conditions if not c.holds]
-    if violated:
-        lines.append(f"  conditions    {len(violated)} of {len(r.conditions)} VIOLATED:")
-        lines += [f"                {c.describe()}" for c in violated]
-    else:
-        lines.append(f"  conditions    all {len(r.conditions)} of the paper's gain conditions hold")
-    if r.accounted:
-        lost = sum(loss.lost for loss in r.losses)
-        lines.append(f"  recorded      {len(r.accounted)} topic{'s' * (len(r.accounted) != 1)} "
-                     "checked for every sample: "
-                     + (f"{lost} samples missing" if lost else "none missing"))
-    lines.append(f"  status        {r.status_line()}")
-    if r.log_dir is not None:
-        lines.append(f"  node logs     {r.log_dir}")
-    return "\n".join(lines)
 
 
 # --- hydro run -----------------------------------------------------------------------------
@@ -282,34 +104,6 @@ def _raise_interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-def default_bag(config: Path) -> Path:
-    """bags/<config stem>-<local time> (DESIGN.md: runs are recorded to bags/ by default)."""
-    return Path("bags") / f"{config.stem}-{time.strftime('%Y%m%d-%H%M%S')}"
-
-
-def check_new_directory(path: Path, option: str = "--out") -> None:
-    """Refuse (ValueError, one line) an output directory that cannot be created or would hide
-    what is there: an existing file or non-empty directory, or a place nothing can be created
-    (tried with a temporary directory in the nearest existing parent, removed at once)."""
-    if path.is_dir():
-        if any(path.iterdir()):
-            raise ValueError(f"{option} {path}: the directory is not empty (give a new or "
-                             "empty one; nothing is overwritten)")
-        return
-    if path.exists() or path.is_symlink():
-        raise ValueError(f"{option} {path}: exists and is not a directory")
-    parent = path.absolute().parent
-    while not parent.exists() and not parent.is_symlink():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise ValueError(f"{option} {path}: {parent} is not a directory")
-    try:
-        Path(tempfile.mkdtemp(prefix=".hydro-probe-", dir=parent)).rmdir()
-    except OSError as exc:
-        raise ValueError(f"{option} {path}: cannot create a directory in {parent}: "
-                         f"{exc.strerror or exc}") from None
-
-
 def realtime_warning(te: float, processes: bool) -> str | None:
     """Whether a realtime run at ``te`` can be held by the layout, from the rates measured on
     this machine (docs/performance.md): ValueError where the loop cannot run that fast even in
@@ -330,7 +124,6 @@ def realtime_warning(te: float, processes: bool) -> str | None:
     return None
 
 
-@subcommand("run", "run a scenario as a ROS 2 graph and record it to a bag", _run_arguments)
 def run(args: argparse.Namespace) -> int:
     from hydro_bringup.graph import GraphRunner
     from hydro_bringup.progress import ProgressBar
@@ -429,8 +222,6 @@ def _repair_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bag", type=Path, help="bag directory (metadata.yaml and one .mcap)")
 
 
-@subcommand("repair", "make a bag torn by a crash (cut inside a chunk) complete again",
-            _repair_arguments)
 def repair(args: argparse.Namespace) -> int:
     """Rewrite the bag's MCAP file from its whole records and rebuild metadata.yaml
     (hydro_msgs_py.bag.repair_bag); the chunk a crash cut off is lost."""
@@ -447,28 +238,49 @@ def repair(args: argparse.Namespace) -> int:
 # --- the command ---------------------------------------------------------------------------
 
 
-def _load_plugins(argv: Sequence[str] | None) -> None:
-    """Import the module of the subcommand named in ``argv`` (all of them when none is, e.g.
-    for ``hydro --help``). A module that fails to import only loses its own subcommand."""
+RUN = Subcommand("run", "run a scenario as a ROS 2 graph and record it to a bag", _run_arguments,
+                 run)
+REPAIR = Subcommand("repair", "make a bag torn by a crash (cut inside a chunk) complete again",
+                    _repair_arguments, repair)
+COMMANDS: dict[str, str] = {
+    "replay": "hydro_bringup.replay",
+    "report": "hydro_bringup.report",
+    "figures": "hydro_bringup.figures",
+    "bench": "hydro_bringup.bench",
+    "switch": "hydro_bringup.switch",
+    "record": "hydro_bringup.record",
+}
+"""Subcommand -> the module whose ``SUBCOMMAND`` it is (imported when asked for)."""
+
+
+def subcommands(argv: Sequence[str] | None = None) -> list[Subcommand]:
+    """``run``, ``repair`` and the module of the subcommand named in ``argv`` (all of them when
+    none is, e.g. for ``hydro --help``). A module that fails to import only loses its own."""
     args = list(sys.argv[1:] if argv is None else argv)
     named = next((a for a in args if not a.startswith("-")), None)
-    if named in SUBCOMMANDS:
-        return
-    wanted = [PLUGINS[named]] if named in PLUGINS else list(PLUGINS.values())
-    for module in wanted:
+    found = [RUN, REPAIR]
+    if named in ("run", "repair"):
+        return found
+    for name, module in COMMANDS.items():
+        if named in COMMANDS and name != named:
+            continue
         try:
-            importlib.import_module(module)
+            command = importlib.import_module(module).SUBCOMMAND
         except ImportError as exc:
             print(f"hydro: {module} is unavailable: {exc}", file=sys.stderr)
+            continue
+        if not isinstance(command, Subcommand) or command.name != name:
+            raise TypeError(f"{module}.SUBCOMMAND is not the Subcommand {name!r}")
+        found.append(command)
+    return found
 
 
 def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
-    """The ``hydro`` parser with the registered subcommands (see :func:`_load_plugins`)."""
-    _load_plugins(argv)
+    """The ``hydro`` parser with the subcommands :func:`subcommands` finds for ``argv``."""
     parser = OneLineParser(
         prog="hydro", description="hydro-rig: HIL test rig of an electrohydraulic position servo")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for command in SUBCOMMANDS.values():
+    for command in subcommands(argv):
         p = sub.add_parser(command.name, help=command.help, description=command.help)
         command.configure(p)
         p.set_defaults(_run=command.run)
@@ -482,8 +294,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    # `python -m hydro_bringup.cli`: run the canonical module, the one the subcommand modules
-    # register into (this file runs as __main__, a second copy with its own SUBCOMMANDS).
-    from hydro_bringup.cli import main as _main
-
-    sys.exit(_main())
+    sys.exit(main())

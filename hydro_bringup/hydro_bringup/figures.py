@@ -24,7 +24,7 @@ import dataclasses
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Final
+from typing import Final
 
 import matplotlib
 
@@ -34,7 +34,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from hydro_bringup import plots  # noqa: E402
 from hydro_bringup.bagdata import DataError, RunData, load_bag, run_engine  # noqa: E402
-from hydro_bringup.cli import describe, positive_float  # noqa: E402
+from hydro_bringup.usage import Subcommand, describe, positive_float  # noqa: E402
 
 FIGURES: Final = (2, 3, 4, 5, 6, 7)
 HELP = "regenerate the paper's Figures 2-7 as PNG"
@@ -112,16 +112,6 @@ def find_bag(directory: Path, number: int) -> Path | None:
     return candidate if candidate.is_dir() else None
 
 
-def add_parser(subparsers: Any) -> None:
-    """Register ``figures`` on the ``hydro`` command's subparsers."""
-    parser = subparsers.add_parser(
-        "figures",
-        help=HELP,
-        description=__doc__.split("\n\n")[0] if __doc__ else None,
-    )
-    configure_parser(parser)
-
-
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument(
@@ -153,7 +143,6 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="with --from-engine: run duration [s] (default the file's)",
     )
-    parser.set_defaults(func=run)
 
 
 def _error(message: str) -> int:
@@ -194,19 +183,6 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def register() -> None:
-    """Register ``hydro figures`` with the ``hydro`` command (hydro_bringup.cli), once.
-
-    Called on import, so that listing this module in cli._PLUGINS is all the wiring needed.
-    """
-    try:
-        from hydro_bringup import cli
-    except ImportError:  # the command is optional: python -m hydro_bringup.figures works alone
-        return
-    if "figures" not in cli.SUBCOMMANDS:
-        cli.subcommand("figures", HELP, configure_parser)(run)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m hydro_bringup.figures``: the same as ``hydro figures``."""
     parser = argparse.ArgumentParser(prog="hydro figures", description=__doc__.split("\n\n")[0])
@@ -214,7 +190,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     return run(parser.parse_args(argv))
 
 
-register()
+SUBCOMMAND = Subcommand("figures", HELP, configure_parser, run)
 
 if __name__ == "__main__":
     raise SystemExit(main())

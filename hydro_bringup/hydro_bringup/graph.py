@@ -74,7 +74,6 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from hydro_bringup.cli import NODE_TOKEN
 from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.ledger import Loss, SampleLedger, losses
 from hydro_bringup.metrics import RunMetrics, run_metrics
@@ -84,6 +83,7 @@ from hydro_bringup.rig_lock import RigLock
 from hydro_bringup.shm import remove_orphans, shm_entries, sweep
 from hydro_bringup.strict import checked_scenario, rig_specs
 from hydro_bringup.switch import Switch, SwitchResult
+from hydro_bringup.usage import NODE_TOKEN
 from hydro_controller.conditions import check_conditions
 from hydro_msgs_py import topics
 from hydro_msgs_py.arbitration import ACTIVE, INACTIVE

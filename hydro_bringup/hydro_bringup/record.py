@@ -38,17 +38,11 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from hydro_bringup.cli import (
-    EXIT_FAILED,
-    EXIT_OK,
-    default_bag,
-    format_summary,
-    subcommand,
-    usage_error,
-)
 from hydro_bringup.engine import PLANT, Scenario
 from hydro_bringup.graph import NODE_MODULES, GraphRunner, _plain, topology
 from hydro_bringup.progress import ProgressBar
+from hydro_bringup.summary import format_summary
+from hydro_bringup.usage import EXIT_FAILED, EXIT_OK, Subcommand, default_bag, usage_error
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError
 from hydro_msgs_py.node_params import StopRequest
@@ -159,7 +153,6 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
                         help="the recorder's info messages too (default: warnings and errors)")
 
 
-@subcommand("record", "record a running rig (however it was started) to a bag", _arguments)
 def main(args: argparse.Namespace) -> int:
     try:
         namespace = topics.check_namespace(args.namespace)
@@ -208,3 +201,7 @@ def main(args: argparse.Namespace) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         rclpy.try_shutdown(context=context)
+
+
+SUBCOMMAND = Subcommand(
+    "record", "record a running rig (however it was started) to a bag", _arguments, main)

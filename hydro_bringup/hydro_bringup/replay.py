@@ -68,9 +68,9 @@ from hydro_bringup.bagdata import (
     read_run_config,
     sample_time_ns,
 )
-from hydro_bringup.cli import nonnegative_float, positive_float
 from hydro_bringup.engine import PLANT, Scenario
 from hydro_bringup.strict import load_scenario
+from hydro_bringup.usage import Subcommand, nonnegative_float, positive_float
 from hydro_msgs_py import bag, convert, qos, topics
 
 DISCOVERY_RANGE: Final = "ROS_AUTOMATIC_DISCOVERY_RANGE"
@@ -464,16 +464,6 @@ def redrive(directory: str | Path, config: str | Path, out: str | Path) -> Redri
 # --- command line ----------------------------------------------------------------------------
 
 
-def add_parser(subparsers: Any) -> None:
-    """Register ``replay`` on the ``hydro`` command's subparsers."""
-    parser = subparsers.add_parser(
-        "replay",
-        help=HELP,
-        description=__doc__.split("\n\n")[0] if __doc__ else None,
-    )
-    configure_parser(parser)
-
-
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bag", metavar="BAG", help="rosbag2 directory")
     parser.add_argument(
@@ -525,7 +515,6 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="with --redrive: the new bag's directory (must not exist or be empty)",
     )
-    parser.set_defaults(func=run)
 
 
 def _error(message: str) -> int:
@@ -578,19 +567,6 @@ def run(args: argparse.Namespace) -> int:
         return _error(" ".join(str(exc).split()))
 
 
-def register() -> None:
-    """Register ``hydro replay`` with the ``hydro`` command (hydro_bringup.cli), once.
-
-    Called on import, so that listing this module in cli._PLUGINS is all the wiring needed.
-    """
-    try:
-        from hydro_bringup import cli
-    except ImportError:  # the command is optional: python -m hydro_bringup.replay works alone
-        return
-    if "replay" not in cli.SUBCOMMANDS:
-        cli.subcommand("replay", HELP, configure_parser)(run)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m hydro_bringup.replay``: the same as ``hydro replay``."""
     parser = argparse.ArgumentParser(prog="hydro replay", description=__doc__.split("\n\n")[0])
@@ -598,7 +574,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     return run(parser.parse_args(argv))
 
 
-register()
+SUBCOMMAND = Subcommand("replay", HELP, configure_parser, run)
 
 if __name__ == "__main__":
     raise SystemExit(main())

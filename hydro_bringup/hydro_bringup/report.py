@@ -32,7 +32,6 @@ import numpy as np
 
 from hydro_bringup import plots
 from hydro_bringup.bagdata import DataError, RunData, load_bag, run_engine
-from hydro_bringup.cli import check_new_directory, finite_float, positive_float
 from hydro_bringup.metrics import (
     PA_PER_BAR,
     current_metrics,
@@ -40,6 +39,7 @@ from hydro_bringup.metrics import (
     run_metrics,
     tail_variation,
 )
+from hydro_bringup.usage import Subcommand, check_new_directory, finite_float, positive_float
 
 DEFAULT_TAIL = 0.1
 HELP = "metrics, plots and a Markdown report of recorded runs"
@@ -373,16 +373,6 @@ def default_out(inputs: Sequence[str]) -> Path:
     return Path("reports") / "comparison"
 
 
-def add_parser(subparsers: Any) -> None:
-    """Register ``report`` on the ``hydro`` command's subparsers."""
-    parser = subparsers.add_parser(
-        "report",
-        help=HELP,
-        description=__doc__.split("\n\n")[0] if __doc__ else None,
-    )
-    configure_parser(parser)
-
-
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bags", nargs="*", metavar="BAG", help="rosbag2 directories to report")
     parser.add_argument(
@@ -424,7 +414,6 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="write into an --out directory that is not empty (its report files are replaced)",
     )
-    parser.set_defaults(func=run)
 
 
 def _error(message: str) -> int:
@@ -471,19 +460,6 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def register() -> None:
-    """Register ``hydro report`` with the ``hydro`` command (hydro_bringup.cli), once.
-
-    Called on import, so that listing this module in cli._PLUGINS is all the wiring needed.
-    """
-    try:
-        from hydro_bringup import cli
-    except ImportError:  # the command is optional: python -m hydro_bringup.report works alone
-        return
-    if "report" not in cli.SUBCOMMANDS:
-        cli.subcommand("report", HELP, configure_parser)(run)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m hydro_bringup.report``: the same as ``hydro report``."""
     parser = argparse.ArgumentParser(prog="hydro report", description=__doc__.split("\n\n")[0])
@@ -491,7 +467,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     return run(parser.parse_args(argv))
 
 
-register()
+SUBCOMMAND = Subcommand("report", HELP, configure_parser, run)
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -30,13 +30,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 
-from hydro_bringup.cli import (
+from hydro_bringup.usage import (
     EXIT_FAILED,
     EXIT_OK,
     EXIT_USAGE,
+    Subcommand,
     node_name,
     positive_float,
-    subcommand,
 )
 from hydro_msgs_py import topics
 from hydro_msgs_py.node_params import CONTROLLER_STATE_QOS
@@ -180,8 +180,6 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
                         help="seconds to wait for the controllers and their services")
 
 
-@subcommand("switch", "make another managed controller the active one (lifecycle services)",
-            _arguments)
 def switch(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.experimental import EventsExecutor
@@ -237,3 +235,7 @@ def switch(args: argparse.Namespace) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
 
+
+SUBCOMMAND = Subcommand(
+    "switch", "make another managed controller the active one (lifecycle services)", _arguments,
+    switch)

@@ -1,0 +1,102 @@
+"""The hydro_* modules import one another without a circle, and the ``hydro`` command is the top:
+it imports its subcommand modules (cli.COMMANDS), none of them imports it.
+
+Every absolute import of a hydro_* module is an edge, the ones inside functions too (a lazy
+import still closes a circle, only later), except those under ``if TYPE_CHECKING:`` (for mypy,
+never run); ``import a.b`` and ``from a import b`` name module a.b where it exists. A cycle is
+reported with its modules in order.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+from pathlib import Path
+
+from test_dependencies import PACKAGES, REPO
+
+
+def modules() -> dict[str, Path]:
+    """Dotted module name -> source file, for every module of every package."""
+    found: dict[str, Path] = {}
+    for package in PACKAGES:
+        root = REPO / package
+        for path in sorted((root / package).rglob("*.py")):
+            parts = list(path.relative_to(root).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts.pop()
+            found[".".join(parts)] = path
+    return found
+
+
+def run_time_nodes(tree: ast.AST) -> list[ast.AST]:
+    """The nodes of ``tree`` outside ``if TYPE_CHECKING:`` blocks."""
+    found: list[ast.AST] = []
+    todo = [tree]
+    while todo:
+        node = todo.pop()
+        found.append(node)
+        if isinstance(node, ast.If) and ast.unparse(node.test).endswith("TYPE_CHECKING"):
+            todo.extend(node.orelse)
+            continue
+        todo.extend(ast.iter_child_nodes(node))
+    return found
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Module -> the hydro_* modules it imports (anywhere in it)."""
+    known = modules()
+    graph: dict[str, set[str]] = {name: set() for name in known}
+    for name, path in known.items():
+        for node in run_time_nodes(ast.parse(path.read_text(), str(path))):
+            targets: list[str] = []
+            if isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                targets = [f"{node.module}.{alias.name}" for alias in node.names]
+                targets = [t if t in known else node.module for t in targets]
+            graph[name].update(t for t in targets if t in known and t != name)
+    return graph
+
+
+def cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import circle of ``graph`` (its modules, the first repeated at the end), or None."""
+    state: dict[str, int] = {}  # 1 on the current path, 2 done
+    path: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        path.append(node)
+        for target in sorted(graph[node]):
+            if state.get(target) == 1:
+                return path[path.index(target):] + [target]
+            if target not in state and (found := visit(target)) is not None:
+                return found
+        path.pop()
+        state[node] = 2
+        return None
+
+    for start in sorted(graph):
+        if start not in state and (found := visit(start)) is not None:
+            return found
+    return None
+
+
+def test_no_import_circle() -> None:
+    found = cycle(import_graph())
+    assert found is None, "import circle: " + " -> ".join(found or [])
+
+
+def test_the_cycle_finder_finds_a_circle() -> None:
+    assert cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
+    assert cycle({"a": {"b"}, "b": set()}) is None
+
+
+def test_the_command_imports_its_subcommands_never_the_reverse() -> None:
+    from hydro_bringup import cli
+
+    graph = import_graph()
+    importers = sorted(name for name, targets in graph.items() if "hydro_bringup.cli" in targets)
+    assert importers == []
+    for name, module in cli.COMMANDS.items():
+        assert importlib.import_module(module).SUBCOMMAND.name == name
