@@ -25,7 +25,7 @@ from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario, simulate
 from hydro_bringup.graph import GraphRunner, RunResult, run_graph
 from hydro_msgs_py import bag, cdr, convert, topics
 from hydro_msgs_py.node_params import CONTROLLER_STATE_QOS, status_values
-from hydro_msgs_py.qos import LOCKSTEP, qos_for
+from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
 from hydro_plant.limits import stroke
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -41,19 +41,20 @@ def _bits(values: Any) -> np.ndarray:
 class Rogue:
     """A bare rclpy node answering each measured sample k with ``attack(self, k)``."""
 
-    def __init__(self, node: Node, te: float, attack: Callable[[Rogue, int], None]) -> None:
+    def __init__(self, node: Node, te: float, attack: Callable[[Rogue, int], None],
+                 timing: str = LOCKSTEP) -> None:
         self.node = node
         self.te_ns = convert.period_ns(te)
         self.sent = 0
         self.attack = attack
         self.position = node.create_publisher(JointState, topics.POSITION,
-                                              qos_for(topics.POSITION, LOCKSTEP))
+                                              qos_for(topics.POSITION, timing))
         self.command = node.create_publisher(JointState, topics.COMMAND,
-                                             qos_for(topics.COMMAND, LOCKSTEP))
+                                             qos_for(topics.COMMAND, timing))
         self.state = node.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE,
                                            CONTROLLER_STATE_QOS)
         node.create_subscription(JointState, topics.POSITION, self._on_position,
-                                 qos_for(topics.POSITION, LOCKSTEP), raw=True)
+                                 qos_for(topics.POSITION, timing), raw=True)
 
     def _on_position(self, data: bytes) -> None:
         got = cdr.read_position(data, self.te_ns)
@@ -228,3 +229,44 @@ def test_two_active_controllers_are_a_fault_and_neither_is_followed(
     assert final.level in (DiagnosticStatus.ERROR, 2)  # rclpy: bytes; the bag: an int
     assert f"/{CONTROLLER}" in final.message and f"/{b}" in final.message
     # what the plant integrates meanwhile: tests/plant/test_safety.py (the fail-safe current)
+
+
+def test_every_attack_at_once_in_realtime_never_diverges_the_plant(
+    tmp_path: Path, ros_context: Any
+) -> None:
+    """The issue's setting: a realtime fig5 run at Te = 1 ms, a rogue doing all four at once
+    (before: the state ended at NaN, 4e199 or -5e264, and the forged 'inactive' cut the real
+    controller off). Not deterministic, so bounds: a physical state, the real controller never
+    refused, the rogue named."""
+    def before(rogue: Rogue) -> None:
+        rogue.announce(ROGUE, "active")
+
+    def attack(rogue: Rogue, k: int) -> None:
+        rogue.position.publish(convert.position_msg(k, rogue.te_ns, 1e300))
+        rogue.command.publish(convert.command_msg(k, rogue.te_ns, 1e6, f"/{CONTROLLER}"))
+        rogue.command.publish(convert.command_msg(k, rogue.te_ns, -1e6, ROGUE))
+        if k % 20 == 0:
+            rogue.announce(f"/{CONTROLLER}", "inactive")
+        rogue.sent += 1
+
+    config = ROOT / "config" / "fig5.yaml"
+    with GraphRunner(config, tmp_path / "rt", duration=0.4, timing="realtime",
+                     params={"Te": 1e-3}, context=ros_context) as runner:
+        runner.start()
+        rogue = Rogue(Node("rogue", context=runner.context), runner.scenario.te, attack,
+                      REALTIME)
+        before(rogue)
+        runner.add_node(rogue.node)
+        result = runner.run()
+        rogue.node.destroy_node()
+        refused = {n: runner.nodes[n].counters.counts["out_of_range"]  # type: ignore[attr-defined]
+                   for n in (OBSERVER, CONTROLLER)}  # (realtime: the last report may be early)
+    assert result.diverged_at < 0, result.error
+    assert rogue.sent >= 50
+    truth = _truth(tmp_path / "rt", result.te)
+    assert np.all(np.isfinite(truth)) and np.max(np.abs(truth[:, 0])) <= stroke_m()
+    assert result.counter(PLANT, "inactive_commands") == 0  # never cut off
+    assert all(n >= 1 for n in refused.values()), refused
+    report = result.reports[PLANT]
+    assert ROGUE in report["rogue_publishers"] and ROGUE in report["intruders"]
+    assert ROGUE in report["unconfirmed_controllers"]

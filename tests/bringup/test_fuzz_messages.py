@@ -274,6 +274,32 @@ def test_fuzzed_topics_nobody_of_the_rig_reads(graph: FuzzGraph, data: Any) -> N
     _sound(graph)
 
 
+def test_messages_of_the_wrong_type_never_reach_a_node(
+    graph: FuzzGraph, ros_test_env: Any
+) -> None:
+    """A std_msgs/String on the position and command topics (from a participant of its own:
+    Fast DDS refuses two types of one topic in one): DDS does not match it with the rig's
+    JointState subscriptions, so nothing is delivered, counted or changed."""
+    import rclpy
+    from rclpy.context import Context
+    from std_msgs.msg import String
+
+    before, k = graph.counts(), graph.plant.k
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_test_env.domain_id)
+    try:
+        node = rclpy.create_node("wrong_types", context=context)
+        pubs = [node.create_publisher(String, t, 10) for t in (topics.POSITION, topics.COMMAND)]
+        for pub in pubs:
+            pub.publish(String(data="1e300"))
+        graph.wait(lambda: False, 0.1)
+        node.destroy_node()
+    finally:
+        context.try_shutdown()
+    assert graph.counts() == before and graph.plant.k == k
+    _sound(graph)
+
+
 def test_the_fuzzer_is_named_as_an_intruder_on_the_plant_s_topics(graph: FuzzGraph) -> None:
     graph.plant.check_command_publishers()
     named = dict(graph.plant.intruders)
