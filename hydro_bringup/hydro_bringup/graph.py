@@ -857,6 +857,8 @@ class GraphRunner:
         rec = self.recorder
         te, n = self.scenario.te, self.scenario.samples
         result.usage_error = self.usage_error
+        if result.error is None and rec.errors:  # an ERROR report after the plant's last
+            result.error = rec.errors[0]  # sample (two controllers active at once) fails too
         result.faults = self.scenario.faults.describe()
         result.log_dir = self.log_dir if self.processes else None
         result.reports = rec.last_reports()
