@@ -256,7 +256,8 @@ def test_fuzzed_announcements(graph: FuzzGraph, data: Any) -> None:
     for arbitration in (graph.plant.arbitration, graph.observer.arbitration):
         states = {n: a.state for n, a in arbitration.arbiter.controllers.items()}
         assert states == truth  # a claim never changes what the lifecycle states say
-        assert arbitration.claims[name] .state == state
+        # the claim is kept (a real controller's own announcement, each second, may follow)
+        assert arbitration.claims[name].state in (state, truth.get(name))
     _sound(graph)
 
 
