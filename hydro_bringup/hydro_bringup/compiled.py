@@ -70,6 +70,8 @@ JITTED = (
     smo.smo_estimate,
 )
 LINEAR, SECOND_ORDER, NESTED = 0, 1, 2
+LAW_VARIANTS: dict[type, int] = {laws.LinearSMC: LINEAR, laws.SecondOrderSMC: SECOND_ORDER,
+                                 laws.NestedSMC: NESTED}
 CONSTANT, STEP, SINE, PIECEWISE = 0, 1, 2, 3
 PROGRESS_CHUNK = 1 << 14  # samples per compiled call when a progress callback is given
 BLOCK_BYTES = 64 << 20  # a batch's runs are computed in blocks of about this many bytes
@@ -291,6 +293,15 @@ def available() -> bool:
     return compiled_loop() is not None
 
 
+def supports(scenario: Scenario) -> bool:
+    """Whether the scenario's cores are the ones compiled here: the Controller protocol admits
+    any object with a `command` (a test's law switching mid-run, say), run as Python."""
+    return (type(scenario.controller) in LAW_VARIANTS
+            and type(scenario.observer) is smo.SlidingModeObserver
+            and type(scenario.plant) is model.Plant
+            and type(scenario.plant.disturbance) in (Constant, Step, Sine, Piecewise))
+
+
 def _scalar(value: Any, index: tuple[int, ...], shape: tuple[int, ...]) -> float:
     """One run's value of a parameter that is a float or an array over the batch."""
     if isinstance(value, np.ndarray):
@@ -303,8 +314,7 @@ def _servo(p: ServoParams, index: tuple[int, ...], shape: tuple[int, ...]) -> Se
 
 
 def _law(c: Any, index: tuple[int, ...], shape: tuple[int, ...]) -> tuple[Law, int]:
-    variant = {laws.LinearSMC: LINEAR, laws.SecondOrderSMC: SECOND_ORDER,
-               laws.NestedSMC: NESTED}[type(c)]
+    variant = LAW_VARIANTS[type(c)]
     values = [_scalar(getattr(c, name, 0.0), index, shape) for name in Law._fields[1:]]
     return Law(_servo(c.servo, index, shape), *values), variant
 

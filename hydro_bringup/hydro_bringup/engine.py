@@ -173,14 +173,15 @@ def simulate(
 ) -> Trajectory:
     """Run the closed loop for scenario.samples samples; batch_shape broadcasts the state.
 
-    `compiled`: the compiled cores where available (the Python loop below otherwise, warned).
+    `compiled`: the compiled cores where available (the Python loop below otherwise, warned)
+    and where the scenario holds the cores they compile (compiled.supports).
     """
     te, n = scenario.te, scenario.samples
     plant, obs, ctrl = scenario.plant, scenario.observer, scenario.controller
     if scenario.faults.sensor_active and batch_shape:
         raise ParameterError("faults", scenario.faults.describe(),
                              "no sensor faults in a batch (sensor chains are per run)")
-    if compiled and compiled_cores.available():
+    if compiled and compiled_cores.supports(scenario) and compiled_cores.available():
         return Trajectory(t=np.arange(n) * te,
                           **compiled_cores.simulate(scenario, batch_shape, progress))
     sensors = SensorChain(scenario.faults) if scenario.faults.sensor_active else None

@@ -187,3 +187,28 @@ def test_the_cache_key_covers_every_compiled_source() -> None:
     module of every function the loop compiles, or an edited core could load a stale loop."""
     covered = {m.__name__ for m in compiled.CORES} | {compiled.__name__}
     assert {f.__module__ for f in compiled.JITTED} <= covered
+
+
+@dataclasses.dataclass(frozen=True)
+class Delegating:
+    """A Controller of the protocol's own (any object with `command`): not compiled."""
+
+    law: Any
+
+    @property
+    def servo(self) -> Any:
+        return self.law.servo
+
+    @property
+    def x3_ref(self) -> float:
+        return float(self.law.x3_ref)
+
+    def command(self, xhat: Any, y: Any) -> Any:
+        return self.law.command(xhat, y)
+
+
+def test_a_controller_of_its_own_runs_as_python() -> None:
+    sc = scenario("fig7", 0.004)
+    own = dataclasses.replace(sc, controller=Delegating(sc.controller))
+    assert compiled.supports(sc) and not compiled.supports(own)
+    assert_identical(simulate(own), simulate(sc))
