@@ -259,7 +259,7 @@ def _keyed(digest: str) -> Callable[..., None]:
     def loop(k0: int, k1: int, te: float, pk: PlantK, law: Law, variant: int, obs: Observer,
              use_observer: bool, draws: Array, st: Array, cnt: Array, line: Array,
              xs: Array, zs: Array, us: Array, uas: Array) -> None:
-        if len(digest) > 0:
+        if len(digest) > 0:  # a closure holds only the names its body uses
             _loop(k0, k1, te, pk, law, variant, obs, use_observer, draws, st, cnt, line,
                   xs, zs, us, uas)
 
