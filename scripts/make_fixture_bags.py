@@ -5,7 +5,8 @@ Usage::
     PYTHONPATH=hydro_plant:hydro_controller:hydro_observer:hydro_msgs_py:hydro_bringup \
         python scripts/make_fixture_bags.py [--out tests/bringup/fixtures]
 
-Each bag is what the graph records for that scenario (hydro_bringup.bagdata.write_engine_bag:
+Each bag is what the graph records for that scenario
+(hydro_bringup.analysis.bagdata.write_engine_bag:
 the topics the plant's parameters enable, the configuration and guard counts as metadata), for
 a short run, zstd-compressed so that all of them stay well under 1 MB:
 
@@ -13,7 +14,7 @@ a short run, zstd-compressed so that all of them stay well under 1 MB:
   position-only sensor), 0.02 s;
 - fig2_full_state: config/fig2.yaml (full-state feedback, ideal state sensor: position with
   velocity, and pressure difference), 0.02 s;
-- graph_fig7: config/fig7.yaml recorded by the ROS 2 graph itself (hydro_bringup.graph, in
+- graph_fig7: config/fig7.yaml recorded by the ROS 2 graph itself (hydro_bringup.running.graph, in
   process, lockstep), 0.004 s: the layout of a real recording (resolved parameters per node,
   the config file as an attachment, the nodes' last diagnostics counters). Needs rclpy; skipped
   with a message if the graph cannot run.
@@ -28,8 +29,8 @@ import os
 import shutil
 from pathlib import Path
 
-from hydro_bringup.bagdata import write_engine_bag
-from hydro_bringup.engine import Scenario, simulate
+from hydro_bringup.analysis.bagdata import write_engine_bag
+from hydro_bringup.closed_loop.engine import Scenario, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 GRAPH_DURATION = 0.004
@@ -59,7 +60,7 @@ def main() -> int:
         shutil.rmtree(target)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     try:
-        from hydro_bringup.graph import run_graph
+        from hydro_bringup.running.graph import run_graph
 
         result = run_graph("config/fig7.yaml", target, duration=GRAPH_DURATION)
     except Exception as exc:  # noqa: BLE001 - the engine fixtures stand without it

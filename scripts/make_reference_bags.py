@@ -60,7 +60,7 @@ def main() -> int:
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     os.chdir(ROOT)  # the bags store the config path relative to the repository
-    from hydro_bringup.graph import run_graph
+    from hydro_bringup.running.graph import run_graph
 
     for name in REFERENCE:
         target = out / name

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from hydro_bringup.summary import format_summary
+from hydro_bringup.running.summary import format_summary
 from hydro_bringup.usage import (
     EXIT_FAILED,
     EXIT_OK,
@@ -125,10 +125,10 @@ def realtime_warning(te: float, processes: bool) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hydro_bringup.graph import GraphRunner
-    from hydro_bringup.progress import ProgressBar
-    from hydro_bringup.rig_lock import RigCollision
-    from hydro_bringup.scenarios import ScenarioNotFound, resolve_scenario
+    from hydro_bringup.closed_loop.scenarios import ScenarioNotFound, resolve_scenario
+    from hydro_bringup.running.graph import GraphRunner
+    from hydro_bringup.running.progress import ProgressBar
+    from hydro_bringup.running.rig_lock import RigCollision
     from hydro_msgs_py import topics
     from hydro_msgs_py.bag import BagError
     from hydro_msgs_py.node_params import ParameterValueError
@@ -139,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
     if (args.config is None) == (args.from_bag is None):
         return usage_error("run: give either CONFIG or --from-bag BAG")
     if args.from_bag is not None:
-        from hydro_bringup.rerun import rerun_config
+        from hydro_bringup.running.rerun import rerun_config
 
         try:
             recorded = rerun_config(args.from_bag, Path(tempfile.mkdtemp(prefix="hydro-rerun-"))
@@ -243,12 +243,12 @@ RUN = Subcommand("run", "run a scenario as a ROS 2 graph and record it to a bag"
 REPAIR = Subcommand("repair", "make a bag torn by a crash (cut inside a chunk) complete again",
                     _repair_arguments, repair)
 COMMANDS: dict[str, str] = {
-    "replay": "hydro_bringup.replay",
-    "report": "hydro_bringup.report",
-    "figures": "hydro_bringup.figures",
-    "bench": "hydro_bringup.bench",
-    "switch": "hydro_bringup.switch",
-    "record": "hydro_bringup.record",
+    "replay": "hydro_bringup.analysis.replay",
+    "report": "hydro_bringup.analysis.report",
+    "figures": "hydro_bringup.analysis.figures",
+    "bench": "hydro_bringup.benchmarks.bench",
+    "switch": "hydro_bringup.running.switch",
+    "record": "hydro_bringup.running.record",
 }
 """Subcommand -> the module whose ``SUBCOMMAND`` it is (imported when asked for)."""
 

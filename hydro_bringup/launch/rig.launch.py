@@ -22,8 +22,8 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
 
-from hydro_bringup.record import recording_overrides
-from hydro_bringup.scenarios import resolve_scenario
+from hydro_bringup.closed_loop.scenarios import resolve_scenario
+from hydro_bringup.running.record import recording_overrides
 from hydro_msgs_py import topics
 from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
 

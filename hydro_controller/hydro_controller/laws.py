@@ -5,7 +5,8 @@ state used for feedback xhat = [x1, x2, x3] (true state, or the observer's [z~1,
 measured rod position y to the valve current u. No law has internal state. Signs: sign(0) = 0.
 
 The formulas live in module-level functions of the components (`linear_command`, ...), taking
-the law as `g`: the methods call them on the dataclass, and hydro_bringup.compiled compiles the
+the law as `g`: the methods call them on the dataclass, and hydro_bringup.closed_loop.compiled
+compiles the
 same functions with numba on a named tuple of the same fields (one source of truth).
 
 `u_max` > 0 is the valve's rating: the law limits its own command to +-u_max (the standard

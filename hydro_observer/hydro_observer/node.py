@@ -1,7 +1,8 @@
 """The observer node 'hydro_observer': the sliding-mode observer (37)-(40) on the graph.
 
 At sample k it needs the measurement y_k and, for k > 0, the command u_{k-1}; then, as
-hydro_bringup.engine.simulate does, state_k = obs.advance(state_{k-1}, u_{k-1}, y_{k-1}, Te)
+hydro_bringup.closed_loop.engine.simulate does, state_k = obs.advance(state_{k-1}, u_{k-1},
+y_{k-1}, Te)
 and z~_k = obs.estimate(state_k, y_k), published on /hydro/observer/estimate stamped k.
 Messages may arrive in any order across the two topics: they are buffered by stamp.
 

@@ -6,7 +6,8 @@ z~ = [z~1, z~2, z3] of eq. (40) (the paper writes z~ in (44)-(50) and z-bar in (
 same quantities; docs/errata.md, E8).
 
 The formulas live in module-level functions of the components (`smo_rates`, ...), taking the
-observer as `o`: the methods call them on the dataclass, and hydro_bringup.compiled compiles the
+observer as `o`: the methods call them on the dataclass, and hydro_bringup.closed_loop.compiled
+compiles the
 same functions with numba on a named tuple of the same fields (one source of truth).
 """
 

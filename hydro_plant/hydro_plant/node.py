@@ -2,7 +2,8 @@
 
 Lockstep (default; DESIGN.md, Time): publish sample k (position y_k, pressure x1 if enabled,
 truth x_k, /clock t_k), then integrate [t_k, t_k + Te] only once the command stamped k has
-arrived, exactly as hydro_bringup.engine.simulate does (plant.saturate, then plant.step).
+arrived, exactly as hydro_bringup.closed_loop.engine.simulate does (plant.saturate, then
+plant.step).
 Commands for other samples are counted and ignored; a non-finite command is counted, never
 integrated, and the last good one is held. Faults (hydro_plant.faults, parameters faults.*) act
 as in the engine: the position and pressure published for sample k go through the sensor
@@ -86,7 +87,7 @@ ON_TIMEOUT_WAIT, ON_TIMEOUT_HOLD, ON_TIMEOUT_FAILSAFE = "wait", "hold", "failsaf
 ON_TIMEOUT: tuple[str, ...] = (ON_TIMEOUT_WAIT, ON_TIMEOUT_HOLD, ON_TIMEOUT_FAILSAFE)
 ARBITRATION_PERIOD_S = 0.5  # how often the publishers of the command topic are counted
 DEFAULT_TE = 2e-5  # hydro_plant.params.sample_period's default
-DEFAULT_DURATION = 0.5  # hydro_bringup.engine.Scenario's default
+DEFAULT_DURATION = 0.5  # hydro_bringup.closed_loop.engine.Scenario's default
 
 
 def common_specs() -> list[Spec]:

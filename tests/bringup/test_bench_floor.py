@@ -1,4 +1,5 @@
-"""The rclpy floor benchmark (hydro_bringup.bench_floor): each topology closes its loop."""
+"""The rclpy floor benchmark (hydro_bringup.benchmarks.bench_floor): each topology closes its
+loop."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from typing import Any
 
 import pytest
 
-from hydro_bringup.bench_floor import TOPOLOGIES, measure_floor
+from hydro_bringup.benchmarks.bench_floor import TOPOLOGIES, measure_floor
 
 
 @pytest.mark.parametrize("topology", TOPOLOGIES)
@@ -33,7 +34,7 @@ def test_the_processes_layout_closes_the_loop_across_processes(own_domain_contex
 def test_sample_0_is_sent_again_until_it_is_answered() -> None:
     """A sample 0 lost before the children's endpoints matched (reliable but volatile) would
     stall the loop for good: _start publishes it again every RESEND_S until command 0 comes."""
-    from hydro_bringup import bench_floor
+    from hydro_bringup.benchmarks import bench_floor
 
     class Plant:  # answers the third sample 0 only
         def __init__(self) -> None:

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from hydro_bringup.bench import _rig_counts, format_table
-from hydro_bringup.bench_rigs import RigFigures, _point, cost_point
+from hydro_bringup.benchmarks.bench import _rig_counts, format_table
+from hydro_bringup.benchmarks.bench_rigs import RigFigures, _point, cost_point
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig7.yaml"
 

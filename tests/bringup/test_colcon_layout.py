@@ -85,6 +85,17 @@ def test_scenarios_and_launch_file_installed(install_base: Path) -> None:
     assert launch.read_bytes() == (REPO / "hydro_bringup/launch/rig.launch.py").read_bytes()
 
 
+@pytest.mark.parametrize("package", sorted(EXECUTABLES))
+def test_every_module_of_every_subpackage_installed(install_base: Path, package: str) -> None:
+    """hydro_bringup's subpackages (closed_loop, running, analysis, benchmarks) are built with
+    it: every source module is installed, at its place."""
+    site = next((install_base / package).glob("lib/python3*/site-packages"))
+    sources = sorted((REPO / package).glob(f"{package}/**/*.py"))
+    assert sources
+    for source in sources:
+        assert (site / source.relative_to(REPO / package)).is_file(), source
+
+
 @pytest.mark.parametrize(("package", "exe"), PACKAGE_EXES)
 def test_executable_in_lib_package(install_base: Path, package: str, exe: str) -> None:
     path = install_base / package / "lib" / package / exe

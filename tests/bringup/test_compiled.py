@@ -1,4 +1,5 @@
-"""The compiled cores (hydro_bringup.compiled) give the Python cores' samples bit for bit.
+"""The compiled cores (hydro_bringup.closed_loop.compiled) give the Python cores' samples bit for
+bit.
 
 Every Trajectory field is compared exactly (states, estimates, commands, currents, guard and
 saturation counts, diverged_at): for every scenario in config/, with each disturbance kind and
@@ -18,8 +19,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hydro_bringup import compiled
-from hydro_bringup.engine import Scenario, Trajectory, simulate, sweep
+from hydro_bringup.closed_loop import compiled
+from hydro_bringup.closed_loop.engine import Scenario, Trajectory, simulate, sweep
 from hydro_msgs_py.scenario import load_params_file
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
@@ -151,7 +152,8 @@ def test_progress_reaches_the_end() -> None:
 def test_without_compiled_cores_one_warning_and_the_python_cores(
         how: str, prefix: str, env: dict[str, str], warning: str) -> None:
     """HYDRO_COMPILED=0 or numba missing: one warning line, and the Python cores run."""
-    code = (prefix + "import numpy as np; from hydro_bringup.engine import Scenario, simulate; "
+    code = (prefix + "import numpy as np; "
+            "from hydro_bringup.closed_loop.engine import Scenario, simulate; "
             f"sc = Scenario.from_file({str(CONFIG / 'fig7.yaml')!r}, duration=0.002); "
             "a, b = simulate(sc), simulate(sc, compiled=False); "
             "print(np.array_equal(a.x, b.x), a.x.shape)")

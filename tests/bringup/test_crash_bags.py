@@ -16,8 +16,8 @@ import yaml
 from mcap.reader import make_reader
 
 from hydro_bringup import cli
-from hydro_bringup.bagdata import DataError, load_bag
-from hydro_bringup.shm import remove_orphans, shm_entries
+from hydro_bringup.analysis.bagdata import DataError, load_bag
+from hydro_bringup.running.shm import remove_orphans, shm_entries
 from hydro_msgs_py import bag, convert, qos, topics
 
 from support.bags import metadata_counts, reader_counts

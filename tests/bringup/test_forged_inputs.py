@@ -20,9 +20,9 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from hydro_bringup import bagdata
-from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario, simulate
-from hydro_bringup.graph import GraphRunner, RunResult, run_graph
+from hydro_bringup.analysis import bagdata
+from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario, simulate
+from hydro_bringup.running.graph import GraphRunner, RunResult, run_graph
 from hydro_msgs_py import bag, cdr, convert, topics
 from hydro_msgs_py.node_params import CONTROLLER_STATE_QOS, status_values
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for

@@ -1,5 +1,6 @@
 """Property-based tests over parameter files (issue 11, "Fuzzing"): whatever a file or a ``-p``
-holds, checking it (hydro_bringup.strict, what ``hydro run`` does before any node starts) either
+holds, checking it (hydro_bringup.closed_loop.strict, what ``hydro run`` does before any node
+starts) either
 refuses it with our one-line error or accepts only values every node would declare: known
 names, rcl's types, finite, in the descriptors' ranges, and a run of at least one sample with
 the reference and the initial states inside the cylinder.
@@ -19,7 +20,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from hydro_bringup.cli import parse_param
-from hydro_bringup.strict import ROS_OWN, checked_scenario, rig_specs
+from hydro_bringup.closed_loop.strict import ROS_OWN, checked_scenario, rig_specs
 from hydro_msgs_py.scenario import ScenarioError, Value, load_params_file, matches
 from hydro_plant.limits import MeasurementRanges
 from hydro_plant.params import ParameterError

@@ -1,4 +1,4 @@
-"""The ROS 2 graph (hydro_bringup.graph) against the direct engine, sample for sample.
+"""The ROS 2 graph (hydro_bringup.running.graph) against the direct engine, sample for sample.
 
 Lockstep is deterministic and the nodes call the same cores in the same order as
 engine.simulate, with x1 travelling in Pa (topics.py): so what the graph publishes must equal
@@ -17,8 +17,15 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario, Trajectory, simulate
-from hydro_bringup.graph import RECORDER, GraphRunner, run_graph
+from hydro_bringup.closed_loop.engine import (
+    CONTROLLER,
+    OBSERVER,
+    PLANT,
+    Scenario,
+    Trajectory,
+    simulate,
+)
+from hydro_bringup.running.graph import RECORDER, GraphRunner, run_graph
 from hydro_msgs_py import bag, convert, topics
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from rosbags.highlevel import AnyReader
 
-from hydro_bringup.graph import GraphRunner
+from hydro_bringup.running.graph import GraphRunner
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import read_messages
 

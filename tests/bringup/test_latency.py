@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from hydro_bringup.graph import GraphRunner
+from hydro_bringup.running.graph import GraphRunner
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig7.yaml"
 

@@ -1,11 +1,12 @@
-"""hydro_bringup.ledger: which samples of a topic the recorder got, in memory that grows with the
+"""hydro_bringup.running.ledger: which samples of a topic the recorder got, in memory that grows
+with the
 holes only, and the losses it gives against what a run should have recorded."""
 
 from __future__ import annotations
 
 import random
 
-from hydro_bringup.ledger import Loss, SampleLedger, losses
+from hydro_bringup.running.ledger import Loss, SampleLedger, losses
 
 
 def _ledger(ks: list[int]) -> SampleLedger:

@@ -16,11 +16,12 @@ from typing import Any
 
 import pytest
 
-from hydro_bringup import cli, graph
-from hydro_bringup.bagdata import load_bag
-from hydro_bringup.graph import run_graph
-from hydro_bringup.recorder import Recorder
-from hydro_bringup.report import report_run
+from hydro_bringup import cli
+from hydro_bringup.analysis.bagdata import load_bag
+from hydro_bringup.analysis.report import report_run
+from hydro_bringup.running import graph
+from hydro_bringup.running.graph import run_graph
+from hydro_bringup.running.recorder import Recorder
 from hydro_msgs_py import bag, cdr, convert, topics
 
 from support.bags import metadata_counts

@@ -89,6 +89,17 @@ def test_pip_installs_scenarios_and_launch_file(pip_prefix: Path) -> None:
     assert (share / "launch" / "rig.launch.py").is_file()
 
 
+def test_pip_installs_every_module_of_every_subpackage(pip_prefix: Path) -> None:
+    """find_packages takes hydro_bringup's subpackages (closed_loop, running, analysis,
+    benchmarks): every source module is installed, at its place."""
+    site = next(pip_prefix.glob("lib/python3*/site-packages"))
+    for package in EXECUTABLES:
+        sources = sorted((REPO / package).glob(f"{package}/**/*.py"))
+        assert sources
+        for source in sources:
+            assert (site / source.relative_to(REPO / package)).is_file(), source
+
+
 @pytest.mark.parametrize(("package", "exe"), PACKAGE_EXES)
 def test_venv_has_console_scripts(package: str, exe: str) -> None:
     """scripts/setup.sh's editable install: the commands are on the venv's bin/."""

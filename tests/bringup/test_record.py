@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hydro_bringup import replay
-from hydro_bringup.bagdata import load_bag, read_run_config
-from hydro_bringup.record import recording_overrides
-from hydro_bringup.report import run_summary
+from hydro_bringup.analysis import replay
+from hydro_bringup.analysis.bagdata import load_bag, read_run_config
+from hydro_bringup.analysis.report import run_summary
+from hydro_bringup.running.record import recording_overrides
 from hydro_msgs_py import bag, topics
 from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
 

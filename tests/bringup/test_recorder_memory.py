@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from hydro_bringup.metrics import RunningMetrics, run_metrics
-from hydro_bringup.recorder import Recorder
+from hydro_bringup.analysis.metrics import RunningMetrics, run_metrics
+from hydro_bringup.running.recorder import Recorder
 from hydro_msgs_py import cdr, topics
 from hydro_msgs_py.arbitration import ACTIVE, Announcement
 from hydro_msgs_py.qos import LOCKSTEP

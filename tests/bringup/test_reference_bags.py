@@ -15,8 +15,8 @@ import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from hydro_bringup.bagdata import load_bag
-from hydro_bringup.report import run_summary
+from hydro_bringup.analysis.bagdata import load_bag
+from hydro_bringup.analysis.report import run_summary
 from hydro_msgs_py import topics
 
 ROOT = Path(__file__).resolve().parents[2]

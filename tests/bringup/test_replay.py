@@ -2,7 +2,8 @@
 
 Redrive: a bag recorded from a direct-engine run, redriven with the configuration that made
 it, must give back the recorded estimate and command exactly (same cores, same inputs, same
-order of operations as hydro_bringup.engine.simulate); a changed observer gain must change the
+order of operations as hydro_bringup.closed_loop.engine.simulate); a changed observer gain must
+change the
 estimate and leave every recorded plant message untouched (open loop: nothing is
 re-simulated).
 
@@ -23,8 +24,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hydro_bringup import bagdata, replay
-from hydro_bringup.engine import Scenario, simulate
+from hydro_bringup.analysis import bagdata, replay
+from hydro_bringup.closed_loop.engine import Scenario, simulate
 from hydro_msgs_py import qos, topics
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -165,7 +166,7 @@ class Receiver:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
-        from hydro_bringup.replay import message_class
+        from hydro_bringup.analysis.replay import message_class
 
         self.node = rclpy.create_node("replay_receiver", context=context)
         self.received: dict[str, list[Any]] = {t: [] for t in wanted}
@@ -254,7 +255,7 @@ def test_replay_paces_by_sample_time(ros_context: Any, tmp_path: Path) -> None:
 
 
 def test_replay_command_line_process(ros_context: Any) -> None:
-    """``python -m hydro_bringup.replay`` in its own process, found over localhost DDS."""
+    """``python -m hydro_bringup.analysis.replay`` in its own process, found over localhost DDS."""
     source = FIXTURES / "fig7_observer"
     samples = bagdata.load_bag(source).samples
     receiver = Receiver(ros_context, (topics.POSITION,))
@@ -274,7 +275,7 @@ def test_replay_command_line_process(ros_context: Any) -> None:
         [
             sys.executable,
             "-m",
-            "hydro_bringup.replay",
+            "hydro_bringup.analysis.replay",
             str(source),
             "--topics",
             topics.POSITION,

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hydro_bringup import bagdata, report
-from hydro_bringup.engine import Scenario, Trajectory, simulate
-from hydro_bringup.metrics import observer_metrics, run_metrics, tail_variation
+from hydro_bringup.analysis import bagdata, report
+from hydro_bringup.analysis.metrics import observer_metrics, run_metrics, tail_variation
+from hydro_bringup.closed_loop.engine import Scenario, Trajectory, simulate
 from hydro_msgs_py import bag, convert, topics
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -283,7 +283,7 @@ def test_figures_from_bags_and_from_the_engine(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """hydro figures: fig7 from a bag named fig7, Figures 2 and 6 from the direct engine."""
-    from hydro_bringup import figures
+    from hydro_bringup.analysis import figures
 
     bags = tmp_path / "bags"
     bags.mkdir()

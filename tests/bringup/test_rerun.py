@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from hydro_bringup.engine import Scenario
-from hydro_bringup.rerun import rerun_config
+from hydro_bringup.closed_loop.engine import Scenario
+from hydro_bringup.running.rerun import rerun_config
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError, read_messages
 from hydro_msgs_py.node_params import DIAGNOSTICS

@@ -1,5 +1,6 @@
 """Rigs on one ROS domain: a second rig with the same node names is refused before it creates a
-node (hydro_bringup.rig_lock), and the first runs exactly as alone; a node that dies is named
+node (hydro_bringup.running.rig_lock), and the first runs exactly as alone; a node that dies is
+named
 in the run's failure at once; nothing of a killed process is left in /dev/shm.
 
 (Rigs under different namespaces on one domain: tests/bringup/test_namespace.py.)
@@ -18,10 +19,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario, simulate
-from hydro_bringup.graph import GraphRunner, RunResult
-from hydro_bringup.rig_lock import RigCollision, held
-from hydro_bringup.shm import (
+from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario, simulate
+from hydro_bringup.running.graph import GraphRunner, RunResult
+from hydro_bringup.running.rig_lock import RigCollision, held
+from hydro_bringup.running.shm import (
     SHM_DIR,
     YOUNG_S,
     mapped_shm_by_pid,

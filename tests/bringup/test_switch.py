@@ -22,9 +22,9 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from hydro_bringup import bagdata
-from hydro_bringup.engine import CONTROLLER, PLANT, Scenario, simulate
-from hydro_bringup.graph import GraphRunner, controller_params, run_graph
+from hydro_bringup.analysis import bagdata
+from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT, Scenario, simulate
+from hydro_bringup.running.graph import GraphRunner, controller_params, run_graph
 from hydro_controller.laws import Controller, make_controller
 from hydro_msgs_py import bag, cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, qos_for
@@ -123,7 +123,7 @@ def test_a_switch_mid_run_is_bumpless_and_is_the_engine_with_the_same_handover(
     assert loaded.u is not None
     np.testing.assert_array_equal(_bits(loaded.u), _bits(traj.u))
     assert loaded.controllers == ((f"/{CONTROLLER}", 0, k0 - 1), (f"/{B}", k0, result.samples - 1))
-    from hydro_bringup.report import _run_markdown, run_summary
+    from hydro_bringup.analysis.report import _run_markdown, run_summary
 
     text = _run_markdown(run_summary(loaded), {}, tmp_path)
     assert f"| /{B} | {k0}-{result.samples - 1} |" in text
@@ -281,7 +281,7 @@ def test_killing_the_controller_trips_the_watchdog_and_a_new_one_resumes(
 
 def test_the_run_summary_shows_the_handover_and_the_refused_commands(tmp_path: Path) -> None:
     from hydro_bringup.cli import format_summary
-    from hydro_bringup.graph import RunResult
+    from hydro_bringup.running.graph import RunResult
 
     result = RunResult(CONFIG / "fig7.yaml", None, "lockstep", False, 10, 10, 1.0, 0.1, 2e-5,
                        0.2)

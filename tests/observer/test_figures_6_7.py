@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hydro_bringup.engine import Scenario, Trajectory, simulate
-from hydro_bringup.metrics import tail_length
+from hydro_bringup.analysis.metrics import tail_length
+from hydro_bringup.closed_loop.engine import Scenario, Trajectory, simulate
 from hydro_controller.laws import NestedSMC
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"

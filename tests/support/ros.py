@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from hydro_bringup.shm import SHM_DIR, mapped_shm_by_pid, shm_base, shm_entries
+from hydro_bringup.running.shm import SHM_DIR, mapped_shm_by_pid, shm_base, shm_entries
 
 __all__ = ["SHM_DIR", "shm_base", "shm_entries"]
 

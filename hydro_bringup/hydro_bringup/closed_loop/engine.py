@@ -14,7 +14,8 @@ sample k gives the observer and controller nothing new, so the controller's last
 after the saturation. The ROS plant node applies the same rules.
 
 The loop below is the readable reference; `simulate` runs the same cores compiled
-(hydro_bringup.compiled, bit for bit the same samples) unless told `compiled=False` or numba is
+(hydro_bringup.closed_loop.compiled, bit for bit the same samples) unless told `compiled=False` or
+numba is
 unavailable (HYDRO_COMPILED=0).
 """
 
@@ -29,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from hydro_bringup import compiled as compiled_cores
+from hydro_bringup.closed_loop import compiled as compiled_cores
 from hydro_controller.conditions import check_conditions
 from hydro_controller.laws import Controller, make_controller, state_source
 from hydro_msgs_py.scenario import load_params_file, params_for

@@ -39,8 +39,8 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
-from hydro_bringup.ledger import SampleLedger
-from hydro_bringup.metrics import RunningMetrics
+from hydro_bringup.analysis.metrics import RunningMetrics
+from hydro_bringup.running.ledger import SampleLedger
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.node_params import (

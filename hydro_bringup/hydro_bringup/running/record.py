@@ -38,10 +38,10 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from hydro_bringup.engine import PLANT, Scenario
-from hydro_bringup.graph import NODE_MODULES, GraphRunner, _plain, topology
-from hydro_bringup.progress import ProgressBar
-from hydro_bringup.summary import format_summary
+from hydro_bringup.closed_loop.engine import PLANT, Scenario
+from hydro_bringup.running.graph import NODE_MODULES, GraphRunner, _plain, topology
+from hydro_bringup.running.progress import ProgressBar
+from hydro_bringup.running.summary import format_summary
 from hydro_bringup.usage import EXIT_FAILED, EXIT_OK, Subcommand, default_bag, usage_error
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError

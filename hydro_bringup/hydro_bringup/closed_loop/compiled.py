@@ -53,7 +53,7 @@ from hydro_plant.faults import _stream as fault_stream
 from hydro_plant.params import Array, ServoParams
 
 if TYPE_CHECKING:
-    from hydro_bringup.engine import Scenario
+    from hydro_bringup.closed_loop.engine import Scenario
 
 LOG = logging.getLogger("hydro.compiled")
 CORES = (numeric, limits, model, faults, laws, smo)

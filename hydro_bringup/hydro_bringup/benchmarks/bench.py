@@ -4,7 +4,8 @@ Prints a table and writes JSON: lockstep loops per wall second in one process an
 (recording on), the recorder's throughput and the bag's bytes per simulated second, realtime
 mode across processes (the highest sample rate held with under 0.1 % late or missing commands,
 and the command latency at each rate), the cost curve of 1, 2, 4 namespaced rigs at once (one
-process per rig: aggregate and per-rig loops/s, max RSS; :mod:`hydro_bringup.bench_rigs`),
+process per rig: aggregate and per-rig loops/s, max RSS;
+:mod:`hydro_bringup.benchmarks.bench_rigs`),
 and the direct engine (one run, a batch, a plain loop), with each ROS figure as a ratio to the
 engine measured in the same run. Timings on a shared 2-core machine are noisy: compare figures
 of one run with each other, not across runs.
@@ -22,11 +23,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from hydro_bringup.bench_engine import bench_engine
-from hydro_bringup.bench_floor import TOPOLOGIES, measure_floor
-from hydro_bringup.bench_rigs import cost_point
-from hydro_bringup.graph import RunResult, run_graph
-from hydro_bringup.strict import load_scenario
+from hydro_bringup.benchmarks.bench_engine import bench_engine
+from hydro_bringup.benchmarks.bench_floor import TOPOLOGIES, measure_floor
+from hydro_bringup.benchmarks.bench_rigs import cost_point
+from hydro_bringup.closed_loop.strict import load_scenario
+from hydro_bringup.running.graph import RunResult, run_graph
 from hydro_bringup.usage import (
     EXIT_FAILED,
     EXIT_OK,

@@ -20,7 +20,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-WORKER = "hydro_bringup.bench_rigs"
+WORKER = "hydro_bringup.benchmarks.bench_rigs"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,9 +98,10 @@ def _point(per_rig: Sequence[RigFigures]) -> CostPoint:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """One rig process: ``python -m hydro_bringup.bench_rigs CONFIG OUT DURATION NAMESPACE
+    """One rig process: ``python -m hydro_bringup.benchmarks.bench_rigs CONFIG OUT DURATION
+    NAMESPACE
     FIGURES``; runs the rig and writes its figures (JSON) to FIGURES; exit 1 if it failed."""
-    from hydro_bringup.graph import GraphRunner
+    from hydro_bringup.running.graph import GraphRunner
 
     config, out, duration, namespace, figures = sys.argv[1:] if argv is None else argv
     with GraphRunner(config, out, duration=float(duration), namespace=namespace,

@@ -20,7 +20,8 @@ Topologies (messages published, deliveries per sample):
 - ``ring``: plant -> observer -> controller -> plant, one topic each (3, 3).
 
 ``processes=True``: observer, controller and recorder each in a process of their own (``python
--m hydro_bringup.bench_floor --role ROLE --topology T``), the plant in the calling one: the
+-m hydro_bringup.benchmarks.bench_floor --role ROLE --topology T``), the plant in the calling one:
+the
 layout of ``hydro run --processes`` (there the recorder is in the runner's process).
 """
 
@@ -45,7 +46,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from hydro_bringup.shm import remove_orphans, shm_entries
+from hydro_bringup.running.shm import remove_orphans, shm_entries
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
 
@@ -223,7 +224,7 @@ def measure_floor(topology: str, samples: int = 5000, context: Context | None = 
     plant = _Plant(ctx, topology, samples)
     nodes = [plant.node] + ([] if processes else [ROLES[r](ctx, topology) for r in roles])
     children = [subprocess.Popen(
-        [sys.executable, "-m", "hydro_bringup.bench_floor", "--role", role, "--topology",
+        [sys.executable, "-m", "hydro_bringup.benchmarks.bench_floor", "--role", role, "--topology",
          topology], env=_child_env(ctx), stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         for role in roles] if processes else []

@@ -25,13 +25,14 @@ __ns:=/rig1``), which moves the rig's topics, relative names in every node, ther
 by side in one ROS domain without cross-talk; the bag stores the resolved names.
 
 One rig per domain and namespace: before it creates a node, the runner claims its node names
-on its ROS domain (hydro_bringup.rig_lock, an flock the kernel releases when the runner dies);
+on its ROS domain (hydro_bringup.running.rig_lock, an flock the kernel releases when the runner
+dies);
 a second rig with the same names on the same domain creates nothing and raises RigCollision,
 one line saying how to run beside it (``--namespace``, another domain).
 
 Deaths: a child that ends during the run, but by :meth:`GraphRunner.kill`, fails the run at the
 next tick (TICK_S), naming the node, its exit code or signal and the sample; close() removes the
-Fast DDS files a dead child left (hydro_bringup.shm), and start() those of a killed runner.
+Fast DDS files a dead child left (hydro_bringup.running.shm), and start() those of a killed runner.
 
 Start-up without sleeping: each node holds its first messages until its publishers have
 matched the subscriptions this runner expects (``expected_subscribers.*`` parameters, from the
@@ -39,7 +40,7 @@ topology below), so sample 0 is published only when every consumer is matched.
 
 Typical use::
 
-    from hydro_bringup.graph import run_graph
+    from hydro_bringup.running.graph import run_graph
     result = run_graph("config/fig7.yaml", "bags/fig7", duration=0.02)
     print(result.loops_per_s, result.metrics)
 
@@ -74,15 +75,15 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario
-from hydro_bringup.ledger import Loss, SampleLedger, losses
-from hydro_bringup.metrics import RunMetrics, run_metrics
-from hydro_bringup.recorder import NODE_NAME as RECORDER
-from hydro_bringup.recorder import Recorder
-from hydro_bringup.rig_lock import RigLock
-from hydro_bringup.shm import remove_orphans, shm_entries, sweep
-from hydro_bringup.strict import checked_scenario, rig_specs
-from hydro_bringup.switch import Switch, SwitchResult
+from hydro_bringup.analysis.metrics import RunMetrics, run_metrics
+from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario
+from hydro_bringup.closed_loop.strict import checked_scenario, rig_specs
+from hydro_bringup.running.ledger import Loss, SampleLedger, losses
+from hydro_bringup.running.recorder import NODE_NAME as RECORDER
+from hydro_bringup.running.recorder import Recorder
+from hydro_bringup.running.rig_lock import RigLock
+from hydro_bringup.running.shm import remove_orphans, shm_entries, sweep
+from hydro_bringup.running.switch import Switch, SwitchResult
 from hydro_bringup.usage import NODE_TOKEN
 from hydro_controller.conditions import check_conditions
 from hydro_msgs_py import topics
@@ -387,7 +388,7 @@ class GraphRunner:
             self._start_processes()
 
     def _claim(self) -> None:
-        """Claim this rig's node names on its domain (hydro_bringup.rig_lock); RigCollision
+        """Claim this rig's node names on its domain (hydro_bringup.running.rig_lock); RigCollision
         (one line: how to run beside it) if another rig holds them."""
         if not self.claims_rig:
             return
@@ -517,7 +518,8 @@ class GraphRunner:
                                              if n not in NODE_MODULES and n not in self.standby)]
 
     def switch_to(self, name: str) -> Future:
-        """Make ``name`` the active controller (hydro_bringup.switch, break-before-make); the
+        """Make ``name`` the active controller (hydro_bringup.running.switch, break-before-make);
+        the
         future's result is the SwitchResult, also kept in ``switches``."""
         assert self.recorder is not None
         ns = self.namespace
@@ -793,7 +795,7 @@ class GraphRunner:
 
     def _plant_exit_code(self) -> int | None:
         """Processes: the plant child's exit code, None while it runs (or, for a rig this
-        runner did not start, always: hydro_bringup.record)."""
+        runner did not start, always: hydro_bringup.running.record)."""
         child = self.children.get(PLANT)
         return None if child is None else child.poll()
 
@@ -934,7 +936,7 @@ class GraphRunner:
             if self.children and self._started:
                 # A child killed by a signal cannot remove its Fast DDS files, and this
                 # process may still map them (a caller's context notices the death ~3 s
-                # later): those whose owner's lock is free go now (hydro_bringup.shm).
+                # later): those whose owner's lock is free go now (hydro_bringup.running.shm).
                 remove_orphans(self._shm_before)
             if self._lock is not None:
                 self._lock.release()

@@ -21,8 +21,8 @@ import numpy as np  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from hydro_bringup.bagdata import Array, RunData  # noqa: E402
-from hydro_bringup.metrics import PA_PER_BAR  # noqa: E402
+from hydro_bringup.analysis.bagdata import Array, RunData  # noqa: E402
+from hydro_bringup.analysis.metrics import PA_PER_BAR  # noqa: E402
 
 CM, MA = 100.0, 1000.0
 DPI = 110

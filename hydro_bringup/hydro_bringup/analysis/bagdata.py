@@ -48,7 +48,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from numpy.typing import NDArray
 
-from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT, Scenario, Trajectory
+from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario, Trajectory
 from hydro_msgs_py import arbitration as arbitration_
 from hydro_msgs_py import bag, convert, qos, topics
 from hydro_msgs_py.scenario import ScenarioError, load_params_file, params_for
@@ -800,8 +800,8 @@ def run_engine(
     config_path: str | Path, duration: float | None = None, name: str | None = None
 ) -> RunData:
     """Run the direct engine for a parameter file and return its RunData."""
-    from hydro_bringup.engine import simulate
-    from hydro_bringup.strict import load_scenario
+    from hydro_bringup.closed_loop.engine import simulate
+    from hydro_bringup.closed_loop.strict import load_scenario
 
     path = Path(config_path)
     scenario = load_scenario(path, duration)  # as strict as hydro run
@@ -852,7 +852,7 @@ def write_engine_bag(
             {
                 "config_file": str(config_path) if config_path is not None else "",
                 "config_text": text or "",
-                "source": "direct engine (hydro_bringup.bagdata.write_engine_bag)",
+                "source": "direct engine (hydro_bringup.analysis.bagdata.write_engine_bag)",
                 "duration": repr(scenario.duration),
             },
         )

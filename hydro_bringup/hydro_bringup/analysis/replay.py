@@ -28,7 +28,8 @@ Offline redrive::
 
 feeds the recorded measurements (position y_k; for state_source full_state also the measured
 pressure difference and the ideal-sensor velocity) and the recorded commands u_k through the
-observer and controller cores built from CONFIG (hydro_bringup.engine.Scenario.from_file), and
+observer and controller cores built from CONFIG
+(hydro_bringup.closed_loop.engine.Scenario.from_file), and
 writes a new bag DIR with the recorded topics, the new estimate on /hydro/observer/estimate and
 the new controller output on /hydro/redrive/command. It is an OPEN-LOOP redrive: the plant is
 not re-simulated, the new commands are never applied, and the observer advances with the
@@ -54,7 +55,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from hydro_bringup.bagdata import (
+from hydro_bringup.analysis.bagdata import (
     CONFIG_RECORD,
     PARAMS_RECORD,
     REDRIVE_COMMAND,
@@ -68,8 +69,8 @@ from hydro_bringup.bagdata import (
     read_run_config,
     sample_time_ns,
 )
-from hydro_bringup.engine import PLANT, Scenario
-from hydro_bringup.strict import load_scenario
+from hydro_bringup.closed_loop.engine import PLANT, Scenario
+from hydro_bringup.closed_loop.strict import load_scenario
 from hydro_bringup.usage import Subcommand, nonnegative_float, positive_float
 from hydro_msgs_py import bag, convert, qos, topics
 
@@ -568,7 +569,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m hydro_bringup.replay``: the same as ``hydro replay``."""
+    """``python -m hydro_bringup.analysis.replay``: the same as ``hydro replay``."""
     parser = argparse.ArgumentParser(prog="hydro replay", description=__doc__.split("\n\n")[0])
     configure_parser(parser)
     return run(parser.parse_args(argv))

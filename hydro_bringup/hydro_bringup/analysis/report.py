@@ -7,7 +7,7 @@ comparison table (report.md), metrics.json holding every run, and overlaid plots
 (compare_<plot>.png). ``--engine CONFIG`` adds a run of the direct engine (no ROS) for a
 parameter file, so a report also serves without a recording.
 
-The metrics are those of hydro_bringup.metrics (definitions in docs/analysis.md), computed
+The metrics are those of hydro_bringup.analysis.metrics (definitions in docs/analysis.md), computed
 from the truth topic: steady-state error, 2 % / 5 % settling time, overshoot, RMS and peak
 current, chattering index, time in saturation (needs u_max from the bag's configuration),
 observer errors against the truth, the guard counts the bag records, and over the tail the mean,
@@ -30,9 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from hydro_bringup import plots
-from hydro_bringup.bagdata import DataError, RunData, load_bag, run_engine
-from hydro_bringup.metrics import (
+from hydro_bringup.analysis import plots
+from hydro_bringup.analysis.bagdata import DataError, RunData, load_bag, run_engine
+from hydro_bringup.analysis.metrics import (
     PA_PER_BAR,
     current_metrics,
     observer_metrics,
@@ -461,7 +461,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m hydro_bringup.report``: the same as ``hydro report``."""
+    """``python -m hydro_bringup.analysis.report``: the same as ``hydro report``."""
     parser = argparse.ArgumentParser(prog="hydro report", description=__doc__.split("\n\n")[0])
     configure_parser(parser)
     return run(parser.parse_args(argv))

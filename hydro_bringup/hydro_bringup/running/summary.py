@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from hydro_bringup.engine import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
 
 
 def _ms(value: float) -> str:
@@ -13,7 +13,7 @@ def _ms(value: float) -> str:
 
 
 def format_summary(result: Any) -> str:
-    """The one-screen summary of a graph run (a hydro_bringup.graph.RunResult)."""
+    """The one-screen summary of a graph run (a hydro_bringup.running.graph.RunResult)."""
     r = result
     where = "three processes" if r.processes else "one process"
     where += f", namespace {r.namespace}" if r.namespace else ""

@@ -13,7 +13,8 @@ what the paper's figure shows:
   z3, x2 and z~2, x1 and z~1, each with its estimation error over the last 10 % zoomed, and
   the valve current u with its tail zoomed (a band in the steady state reads as a band).
 
-Without ROS, ``--from-engine`` runs the direct engine (hydro_bringup.engine), which gives the
+Without ROS, ``--from-engine`` runs the direct engine (hydro_bringup.closed_loop.engine), which
+gives the
 same samples as the graph; ``--duration`` shortens the runs (the files say 0.5 s).
 """
 
@@ -32,8 +33,8 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 
-from hydro_bringup import plots  # noqa: E402
-from hydro_bringup.bagdata import DataError, RunData, load_bag, run_engine  # noqa: E402
+from hydro_bringup.analysis import plots  # noqa: E402
+from hydro_bringup.analysis.bagdata import DataError, RunData, load_bag, run_engine  # noqa: E402
 from hydro_bringup.usage import Subcommand, describe, positive_float  # noqa: E402
 
 FIGURES: Final = (2, 3, 4, 5, 6, 7)
@@ -184,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m hydro_bringup.figures``: the same as ``hydro figures``."""
+    """``python -m hydro_bringup.analysis.figures``: the same as ``hydro figures``."""
     parser = argparse.ArgumentParser(prog="hydro figures", description=__doc__.split("\n\n")[0])
     configure_parser(parser)
     return run(parser.parse_args(argv))

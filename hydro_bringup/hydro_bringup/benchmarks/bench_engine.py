@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hydro_bringup import compiled
-from hydro_bringup.engine import Scenario, simulate, sweep
+from hydro_bringup.closed_loop import compiled
+from hydro_bringup.closed_loop.engine import Scenario, simulate, sweep
 
 
 @dataclasses.dataclass(frozen=True)
