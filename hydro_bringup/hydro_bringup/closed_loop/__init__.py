@@ -1,3 +1,3 @@
-"""The cores' closed loop without DDS: the direct engine (Python reference and compiled), the
-scenario it runs, loaded strictly, and the scenario files found by name. Everything else in
-hydro_bringup (running, analysis, benchmarks) builds on it; nothing here imports rclpy."""
+"""The cores' closed loop without DDS: the direct engine (Python reference and compiled, no
+rclpy), the scenario it runs, loaded as strictly as the nodes would take it, and the scenario
+files found by name. running, analysis and benchmarks build on it; it imports none of them."""
