@@ -16,3 +16,11 @@ python3-mcap-ros2-support-pip:
   ubuntu:
     pip:
       packages: [mcap-ros2-support]
+# numba from PyPI, not Debian's python3-numba: it must be built for the numpy we pin.
+python3-numba-pip:
+  debian:
+    pip:
+      packages: [numba]
+  ubuntu:
+    pip:
+      packages: [numba]
