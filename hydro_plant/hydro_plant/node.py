@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any, cast
@@ -85,6 +86,7 @@ from hydro_plant.params import Array, ParameterError, ServoParams, require_posit
 NODE_NAME = "hydro_plant"
 ON_TIMEOUT_WAIT, ON_TIMEOUT_HOLD, ON_TIMEOUT_FAILSAFE = "wait", "hold", "failsafe"
 ON_TIMEOUT: tuple[str, ...] = (ON_TIMEOUT_WAIT, ON_TIMEOUT_HOLD, ON_TIMEOUT_FAILSAFE)
+REPEAT_WINDOW = 64  # the samples per sender a repeated command is looked for in
 ARBITRATION_PERIOD_S = 0.5  # how often the publishers of the command topic are counted
 DEFAULT_TE = 2e-5  # hydro_plant.params.sample_period's default
 DEFAULT_DURATION = 0.5  # hydro_bringup.closed_loop.engine.Scenario's default
@@ -315,7 +317,7 @@ class PlantNode(RigNode):
             "guards", "saturated", "stale_commands", "rejected_commands", "bad_messages",
             "late_commands", "missing_commands", "overruns", "dropped_samples",
             "watchdog_trips", "watchdog_recoveries", "lockstep_timeouts", "over_rated_commands",
-            "conflicts", "conflict_samples", *Arbitration.COUNTERS,
+            "conflicts", "conflict_samples", "repeated_commands", *Arbitration.COUNTERS,
         ))
         self.watchdog_tripped = False
         self.watchdog_trip_samples: list[int] = []  # the sample of every trip (one per timeout)
@@ -332,6 +334,9 @@ class PlantNode(RigNode):
         self._intruders_logged: set[tuple[str, str]] = set()
         self.conflict_seen: tuple[str, ...] = ()  # controllers that were active together
         self.conflict_at = -1  # the first sample integrated under the fail-safe for it
+        # sender -> the samples it commanded last (in order, and as a set)
+        self._commanded: dict[str, tuple[deque[int], set[int]]] = {}
+        self.impersonated: tuple[str, ...] = ()  # senders with a repeated command
         ideal = bool(values["ideal_state_sensor"])
         self._velocity = ideal
         t = self.timing
@@ -401,6 +406,7 @@ class PlantNode(RigNode):
                 "intruders": " ".join(f"{t}:{n}" for t, n in self.intruders) or "none",
                 "conflict": " ".join(self.conflict_seen) or "none",
                 "conflict_at": self.conflict_at,
+                "impersonated": " ".join(self.impersonated) or "none",
                 **self.counters.counts}
 
     # --- safety ----------------------------------------------------------------------------
@@ -428,6 +434,9 @@ class PlantNode(RigNode):
                            + ", ".join(unconfirmed))
         for topic, name in self.intruders:
             reasons.append(f"{name} publishes on {topic}")
+        if self.impersonated:
+            reasons.append("commands repeated under the name of " + ", ".join(self.impersonated)
+                           + " (another node publishes under it?)")
         return reasons
 
     def _publish_confirmations(self) -> None:
@@ -700,7 +709,26 @@ class PlantNode(RigNode):
         if got is None:
             self._on_command(deserialize_message(data, JointState))
         elif self.arbitration.admit(*got):
+            self._from(got[0], got[1])
             self._command(got[1], got[2])
+
+    def _from(self, sender: str, k: int) -> None:
+        """A controller commands each sample once: an admitted command for a sample its sender
+        already commanded (among its last REPEAT_WINDOW) is someone publishing under its name
+        (rclpy 7.1 cannot tell who): counted, and the name reported as 'impersonated'."""
+        recent = self._commanded.setdefault(sender, (deque(maxlen=REPEAT_WINDOW), set()))
+        order, seen = recent
+        if k not in seen:
+            if len(order) == REPEAT_WINDOW:
+                seen.discard(order[0])
+            order.append(k)
+            seen.add(k)
+            return
+        self.counters.add("repeated_commands", warn=f"a second command for sample {k} from "
+                          f"{sender}: another node publishes under its name?", error=True)
+        if sender not in self.impersonated:
+            self.impersonated = tuple(sorted({*self.impersonated, sender}))
+            self._update_level()
 
     def _on_command(self, msg: JointState) -> None:
         if self.finished.done():
@@ -715,6 +743,7 @@ class PlantNode(RigNode):
                 return
             if not self.arbitration.admit(sender, bad_k, self.u_hold):
                 return
+            self._from(sender, bad_k)
             self.counters.add("rejected_commands",
                               warn=f"rejected a non-finite command for sample {bad_k}; "
                               "holding the last good command", error=True)
@@ -725,6 +754,7 @@ class PlantNode(RigNode):
         else:
             if not self.arbitration.admit(sender, k, u):
                 return
+            self._from(sender, k)
         self._command(k, u)
 
     def _readmitted(self, k: int, u: float, _received: float) -> None:

@@ -121,6 +121,7 @@ def test_without_an_attacker_the_run_is_the_engine_bit_for_bit(
     _is_the_engine(result, tmp_path / "plain", engine)
     report = result.reports[PLANT]
     assert report["intruders"] == "none" and report["unconfirmed_controllers"] == "none"
+    assert report["impersonated"] == "none" and result.counter(PLANT, "repeated_commands") == 0
     assert report["conflict"] == "none" and result.counter(PLANT, "over_rated_commands") == 0
     assert result.counter(OBSERVER, "out_of_range") == 0
 
@@ -161,6 +162,9 @@ def test_a_1e6_A_command_under_the_controller_s_name_is_held_to_the_rated_curren
     assert over <= rogue.sent and over + stale >= rogue.sent - 2  # every one applied or refused
     assert result.reports[PLANT]["rogue_publishers"] == ROGUE
     assert _named_in_the_bag(tmp_path / "attacked", "rogue_publishers", ROGUE)
+    # two commands for one sample under one name: the impersonation is named too
+    assert result.counter(PLANT, "repeated_commands") >= rogue.sent - 5
+    assert result.reports[PLANT]["impersonated"] == f"/{CONTROLLER}"
 
 
 def stroke_m() -> float:
