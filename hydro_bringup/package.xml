@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>hydro_msgs_py</exec_depend>
+  <exec_depend>hydro_node_common</exec_depend>
   <exec_depend>hydro_plant</exec_depend>
   <exec_depend>hydro_observer</exec_depend>
   <exec_depend>hydro_controller</exec_depend>

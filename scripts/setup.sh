@@ -6,7 +6,7 @@
 #
 # 1. creates the venv with python3.11 (override with PYTHON=...),
 # 2. installs the pinned requirements.txt,
-# 3. installs the five hydro_* packages editable (console scripts on the venv's bin/) and
+# 3. installs the six hydro_* packages editable (console scripts on the venv's bin/) and
 #    registers them in the venv's ament index (share/ament_index, share/<pkg>/package.xml),
 #    which setuptools' editable installs leave out (scripts/link_data_files.py),
 # 4. marks the venv COLCON_IGNORE so that `colcon build` at the top level skips it.
@@ -16,7 +16,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="${HYDRO_VENV:-$root/.venv}"
 python="${PYTHON:-python3.11}"
-packages=(hydro_msgs_py hydro_plant hydro_observer hydro_controller hydro_bringup)
+packages=(hydro_msgs_py hydro_node_common hydro_plant hydro_observer hydro_controller hydro_bringup)
 scripts=(hydro_plant_node hydro_observer_node hydro_controller_node hydro)
 
 cd "$root"

@@ -24,7 +24,8 @@ import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGES = ["hydro_msgs_py", "hydro_plant", "hydro_observer", "hydro_controller", "hydro_bringup"]
+PACKAGES = ["hydro_msgs_py", "hydro_node_common", "hydro_plant", "hydro_observer",
+            "hydro_controller", "hydro_bringup"]
 
 # import name -> (rosdep key, PyPI distribution)
 THIRD_PARTY = {

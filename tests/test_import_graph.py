@@ -100,3 +100,27 @@ def test_the_command_imports_its_subcommands_never_the_reverse() -> None:
     assert importers == []
     for name, module in cli.COMMANDS.items():
         assert importlib.import_module(module).SUBCOMMAND.name == name
+
+
+NODE_PACKAGES = ("hydro_plant", "hydro_observer", "hydro_controller")
+
+
+def test_no_node_package_imports_another_node_module() -> None:
+    """A node package may use another's cores (the plant's nominal model) but never its node:
+    what the nodes share is the node runtime, hydro_node_common."""
+    graph = import_graph()
+    reach_ins = sorted(
+        f"{name} -> {target}"
+        for name, targets in graph.items() if name.split(".")[0] in NODE_PACKAGES
+        for target in targets
+        if target.split(".")[0] in NODE_PACKAGES and target.split(".")[0] != name.split(".")[0]
+        and target.split(".")[-1] == "node")
+    assert reach_ins == []
+
+
+def test_the_contract_imports_neither_the_runtime_nor_the_nodes() -> None:
+    graph = import_graph()
+    upward = sorted(f"{name} -> {target}" for name, targets in graph.items()
+                    if name.startswith("hydro_msgs_py") for target in targets
+                    if not target.startswith("hydro_msgs_py"))
+    assert upward == []

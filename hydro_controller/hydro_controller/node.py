@@ -58,7 +58,8 @@ from hydro_controller.laws import (
 )
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import ACTIVE, INACTIVE
-from hydro_msgs_py.node_params import (
+from hydro_msgs_py.qos import REALTIME, qos_for
+from hydro_node_common.node_params import (
     CONTROLLER_STATE_QOS,
     NONNEGATIVE,
     POSITIVE,
@@ -71,14 +72,13 @@ from hydro_msgs_py.node_params import (
     run_node_main,
     state_announcement,
 )
-from hydro_msgs_py.qos import REALTIME, qos_for
 from hydro_plant.limits import MeasurementRanges
-from hydro_plant.node import common_specs, expected_subscribers_spec, run_settings
 from hydro_plant.params import (
     DesignBounds,
     GainCondition,
     ParameterError,
 )
+from hydro_plant.run_parameters import common_specs, expected_subscribers_spec, run_settings
 
 NODE_NAME = "hydro_controller"
 START_STATES: tuple[str, ...] = (ACTIVE, INACTIVE, "unconfigured")

@@ -21,7 +21,7 @@ A sender that forges a confirmed controller's name in frame_id cannot be told ap
 7.1 (its message info carries no publisher id); the plant still reports every publisher of the
 command topic whose node is not a confirmed controller (:meth:`rogues`).
 
-No rclpy here: the nodes wire it to the topic (hydro_msgs_py.node_params.Arbitration).
+No rclpy here: the nodes wire it to the topic (hydro_node_common.node_params.Arbitration).
 """
 
 from __future__ import annotations

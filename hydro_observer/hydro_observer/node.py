@@ -28,7 +28,8 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from hydro_msgs_py import cdr, convert, topics
-from hydro_msgs_py.node_params import (
+from hydro_msgs_py.qos import LOCKSTEP, qos_for
+from hydro_node_common.node_params import (
     NONNEGATIVE,
     POSITIVE,
     Arbitration,
@@ -41,12 +42,11 @@ from hydro_msgs_py.node_params import (
     nonfinite_command_index,
     run_node_main,
 )
-from hydro_msgs_py.qos import LOCKSTEP, qos_for
 from hydro_observer.smo import ObserverState, SlidingModeObserver, observer_from_params
 from hydro_plant.limits import RATED_CURRENT, MeasurementRanges, rated
 from hydro_plant.model import initial_state
-from hydro_plant.node import common_specs, expected_subscribers_spec, run_settings
 from hydro_plant.params import Array, ParameterError
+from hydro_plant.run_parameters import common_specs, expected_subscribers_spec, run_settings
 
 NODE_NAME = "hydro_observer"
 

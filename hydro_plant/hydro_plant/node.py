@@ -41,7 +41,7 @@ import time
 from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -54,7 +54,8 @@ from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import CONFIRMED_PREFIX, LAST_ANSWERED_KEY
-from hydro_msgs_py.node_params import (
+from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
+from hydro_node_common.node_params import (
     ARBITRATION_GRACE_S,
     CONTROLLER_STATE_QOS,
     FINITE,
@@ -70,7 +71,6 @@ from hydro_msgs_py.node_params import (
     nonfinite_command_index,
     run_node_main,
 )
-from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS, qos_for
 from hydro_plant.disturbance import DISTURBANCE_KINDS
 from hydro_plant.faults import (
     MAX_DELAY_SAMPLES,
@@ -81,42 +81,14 @@ from hydro_plant.faults import (
 )
 from hydro_plant.limits import RATED_CURRENT, state_fault
 from hydro_plant.model import Plant, initial_state, plant_from_params
-from hydro_plant.params import Array, ParameterError, ServoParams, require_positive, sample_period
+from hydro_plant.params import Array, ParameterError
+from hydro_plant.run_parameters import common_specs, expected_subscribers_spec, run_settings
 
 NODE_NAME = "hydro_plant"
 ON_TIMEOUT_WAIT, ON_TIMEOUT_HOLD, ON_TIMEOUT_FAILSAFE = "wait", "hold", "failsafe"
 ON_TIMEOUT: tuple[str, ...] = (ON_TIMEOUT_WAIT, ON_TIMEOUT_HOLD, ON_TIMEOUT_FAILSAFE)
 REPEAT_WINDOW = 64  # the samples per sender a repeated command is looked for in
 ARBITRATION_PERIOD_S = 0.5  # how often the publishers of the command topic are counted
-DEFAULT_TE = 2e-5  # hydro_plant.params.sample_period's default
-DEFAULT_DURATION = 0.5  # hydro_bringup.closed_loop.engine.Scenario's default
-
-
-def common_specs() -> list[Spec]:
-    """The parameters every node takes (the '/**' section): Te, duration, timing, model.*."""
-    specs = [
-        Spec("Te", DEFAULT_TE, "control/sample period T_e [s] (20 us in the paper)",
-             POSITIVE, read_only=True, low=0.0),
-        Spec("duration", DEFAULT_DURATION, "run length in simulated time [s]",
-             POSITIVE, read_only=True, low=0.0),
-        Spec("timing", LOCKSTEP, "lockstep: the plant waits for each command (deterministic); "
-             "realtime: the plant steps on the wall clock", read_only=True, choices=TIMINGS),
-    ]
-    for f in fields(ServoParams):
-        specs.append(Spec(f"model.{f.name}", float(cast(float, f.default)),
-                          f"nominal model parameter {f.name} of eqs. (1)-(3), SI units",
-                          POSITIVE, read_only=True, low=0.0))
-    return specs
-
-
-def expected_subscribers_spec(short: str, default: int) -> Spec:
-    """How many matched subscriptions a publisher waits for before its first message."""
-    return Spec(f"expected_subscribers.{short}", default,
-                f"hold the first message on this node's {short} topic until this many "
-                "subscriptions are matched (lockstep needs every consumer matched before "
-                "sample 0; the graph runner sets it, a recorder included; the default is the "
-                "standard graph's consumers)", "an integer in [0, 1000]",
-                read_only=True, low=0, high=1000)
 
 
 def plant_specs() -> list[Spec]:
@@ -250,17 +222,6 @@ class PlantSetup:
     timing: str
     faults: FaultConfig
     safety: Safety = Safety()
-
-
-def run_settings(values: Mapping[str, Any]) -> tuple[float, int, str]:
-    """Te, the number of samples of `duration` and the timing mode, checked: what every node
-    of a run shares ('/**' in the scenario files)."""
-    te = sample_period(values)
-    duration = float(require_positive("duration", values.get("duration", DEFAULT_DURATION)))
-    timing = values.get("timing", LOCKSTEP)
-    if timing not in TIMINGS:
-        raise ParameterError("timing", timing, f"one of {list(TIMINGS)}")
-    return te, int(round(duration / te)), timing
 
 
 def build_plant(values: Mapping[str, Any]) -> PlantSetup:

@@ -1,4 +1,4 @@
-"""The five packages as colcon builds them: the layout `ros2 run` expects.
+"""The six packages as colcon builds them: the layout `ros2 run` expects.
 
 One `colcon build` of the repository into a temporary folder (about 10 s), then: each
 executable is installed at install/<pkg>/lib/<pkg>/<exe>, each package has its ament index
@@ -19,6 +19,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 EXECUTABLES = {
     "hydro_msgs_py": [],
+    "hydro_node_common": [],
     "hydro_plant": ["hydro_plant_node"],
     "hydro_observer": ["hydro_observer_node"],
     "hydro_controller": ["hydro_controller_node"],
@@ -60,7 +61,7 @@ def install_base(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return base / "install"
 
 
-def test_colcon_finds_exactly_the_five_packages(tmp_path: Path) -> None:
+def test_colcon_finds_exactly_the_six_packages(tmp_path: Path) -> None:
     """`colcon build` at the top level builds ours only: the venv (COLCON_IGNORE, written by
     scripts/setup.sh) holds package.xml files of every ROS package installed from wheels."""
     result = colcon(["list", "--names-only", "--base-paths", str(REPO)], tmp_path, timeout=120)

@@ -24,8 +24,8 @@ from hydro_bringup.analysis import bagdata
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario, simulate
 from hydro_bringup.running.graph import GraphRunner, RunResult, run_graph
 from hydro_msgs_py import bag, cdr, convert, topics
-from hydro_msgs_py.node_params import CONTROLLER_STATE_QOS, status_values
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
+from hydro_node_common.node_params import CONTROLLER_STATE_QOS, status_values
 from hydro_plant.limits import stroke
 
 ROOT = Path(__file__).resolve().parents[2]

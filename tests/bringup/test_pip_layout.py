@@ -1,4 +1,4 @@
-"""The five packages as pip installs them: console scripts on bin/, ament index under share/.
+"""The six packages as pip installs them: console scripts on bin/, ament index under share/.
 
 setup.cfg's [install] install_scripts=$base/lib/<pkg> is for colcon (`setup.py install`); pip
 builds a wheel, whose console scripts pip writes to the environment's bin/ whatever setup.cfg
@@ -19,6 +19,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 EXECUTABLES = {
     "hydro_msgs_py": [],
+    "hydro_node_common": [],
     "hydro_plant": ["hydro_plant_node"],
     "hydro_observer": ["hydro_observer_node"],
     "hydro_controller": ["hydro_controller_node"],
@@ -29,7 +30,7 @@ PACKAGE_EXES = [(pkg, exe) for pkg, exes in EXECUTABLES.items() for exe in exes]
 
 @pytest.fixture(scope="module")
 def pip_prefix(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """`pip install --prefix` of copies of the five packages (copies: pip's wheel build writes
+    """`pip install --prefix` of copies of the six packages (copies: pip's wheel build writes
     build/ and *.egg-info next to setup.py)."""
     base = tmp_path_factory.mktemp("pip")
     sources = []

@@ -15,14 +15,15 @@ import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from hydro_msgs_py import node_params, topics
-from hydro_msgs_py.node_params import (
+from hydro_msgs_py import topics
+from hydro_msgs_py.qos import qos_for
+from hydro_node_common import node_params
+from hydro_node_common.node_params import (
     ARBITRATION_GRACE_S,
     Arbitration,
     Counters,
     state_announcement,
 )
-from hydro_msgs_py.qos import qos_for
 from hydro_plant import node as plant_node
 
 from support.ros import lifecycle_controller, wait_for

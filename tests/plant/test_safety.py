@@ -18,14 +18,14 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from hydro_msgs_py import convert, topics
-from hydro_msgs_py.node_params import (
+from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
+from hydro_msgs_py.scenario import load_params_file, params_for
+from hydro_node_common.node_params import (
     CONTROLLER_STATE_QOS,
     DIAGNOSTICS,
     DIAGNOSTICS_QOS,
     status_values,
 )
-from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
-from hydro_msgs_py.scenario import load_params_file, params_for
 from hydro_plant.model import initial_state, plant_from_params
 from hydro_plant.node import PlantNode
 

@@ -147,7 +147,7 @@ def announce_controller(node: Any, name: str = "/hydro_controller") -> Any:
     from diagnostic_msgs.msg import DiagnosticStatus
 
     from hydro_msgs_py import topics
-    from hydro_msgs_py.node_params import CONTROLLER_STATE_QOS
+    from hydro_node_common.node_params import CONTROLLER_STATE_QOS
 
     controller = lifecycle_controller(node, name)
     pub = controller.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE,

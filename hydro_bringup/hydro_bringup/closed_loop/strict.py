@@ -30,10 +30,10 @@ from typing import Any, Final
 import numpy as np
 
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario
-from hydro_msgs_py import node_params
 from hydro_msgs_py.convert import INT32_MAX, NS_PER_S
-from hydro_msgs_py.node_params import TYPE_WORDS, Spec
 from hydro_msgs_py.scenario import ScenarioError, Value, load_params_file, matches
+from hydro_node_common import node_params
+from hydro_node_common.node_params import TYPE_WORDS, Spec
 from hydro_plant.limits import MeasurementRanges
 from hydro_plant.params import ParameterError
 

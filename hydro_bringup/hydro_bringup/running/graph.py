@@ -89,9 +89,9 @@ from hydro_controller.conditions import check_conditions
 from hydro_msgs_py import topics
 from hydro_msgs_py.arbitration import ACTIVE, INACTIVE
 from hydro_msgs_py.bag import BagWriter
-from hydro_msgs_py.node_params import PARENT_PID_ENV, StopRequest, resolved_parameters
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS
 from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
+from hydro_node_common.node_params import PARENT_PID_ENV, StopRequest, resolved_parameters
 from hydro_plant.params import DesignBounds, GainCondition, ParameterError
 
 NODE_MODULES = {PLANT: "hydro_plant.node", OBSERVER: "hydro_observer.node",

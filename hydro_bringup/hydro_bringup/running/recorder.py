@@ -43,7 +43,8 @@ from hydro_bringup.analysis.metrics import RunningMetrics
 from hydro_bringup.running.ledger import SampleLedger
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.bag import BagWriter
-from hydro_msgs_py.node_params import (
+from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
+from hydro_node_common.node_params import (
     CONTROLLER_STATE_QOS,
     DIAGNOSTICS,
     DIAGNOSTICS_QOS,
@@ -52,7 +53,6 @@ from hydro_msgs_py.node_params import (
     Counters,
     status_values,
 )
-from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
 
 NODE_NAME = "hydro_recorder"
 PARAMETER_EVENTS = "/parameter_events"

@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>hydro_node_common</name>
+  <version>0.1.0</version>
+  <description>hydro-rig node runtime: what the plant, observer and controller nodes share (RigNode, declared parameters, start-up gate, counters, diagnostics, arbitration glue, main).</description>
+  <maintainer email="hydro-rig@example.com">hydro-rig maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>hydro_msgs_py</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
