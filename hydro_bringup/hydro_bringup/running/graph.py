@@ -60,7 +60,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, cast
 
 import numpy as np
 import rclpy
@@ -91,7 +91,13 @@ from hydro_msgs_py.arbitration import ACTIVE, INACTIVE
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS
 from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
-from hydro_node_common.node_params import PARENT_PID_ENV, StopRequest, resolved_parameters
+from hydro_node_common.node_params import (
+    PARENT_PID_ENV,
+    MatchGate,
+    StopRequest,
+    plain,
+    resolved_parameters,
+)
 from hydro_plant.params import DesignBounds, GainCondition, ParameterError
 
 NODE_MODULES = {PLANT: "hydro_plant.node", OBSERVER: "hydro_observer.node",
@@ -102,6 +108,16 @@ DRAIN_S = 10.0  # longest wait for the last messages and final reports after the
 STOP_DRAIN_S = 5.0  # stopped run: longest wait for every topic up to the sample it stopped at
 STOP_S = 5.0  # grace before a child gets SIGTERM, then SIGKILL
 PARAM_RETRY_S = 2.0  # a parameter request unanswered this long is sent again
+
+
+class InProcessPlant(Protocol):
+    """What the runner reads of the plant node it runs in its own process
+    (hydro_plant.node.PlantNode): the future of its last sample, its start gate, and the sample
+    its state left the physical limits at (-1: never)."""
+
+    finished: Future
+    gate: MatchGate
+    diverged_at: int
 
 
 @dataclass(frozen=True)
@@ -429,6 +445,7 @@ class GraphRunner:
         from hydro_observer.node import ObserverNode
         from hydro_plant.node import PlantNode
 
+        _: type[InProcessPlant] = PlantNode  # mypy: the plant node has what _plant() reads
         for name, cls in ((PLANT, PlantNode), (OBSERVER, ObserverNode),
                           (CONTROLLER, ControllerNode)):
             overrides = [Parameter(k, value=v) for k, v in self.topology.overrides[name].items()]
@@ -584,7 +601,7 @@ class GraphRunner:
         self._result = result
         done = self._done
         if not self.processes:
-            plant_finished: Future = self.nodes[PLANT].finished  # type: ignore[attr-defined]
+            plant_finished = self._plant().finished
             plant_finished.add_done_callback(lambda _: done.done() or done.set_result("plant"))
         # The checks run on a steady timer: spin_until_future_complete's timeout does not
         # return while the executor is busy, and a timer is an event like any other.
@@ -666,7 +683,7 @@ class GraphRunner:
         assert self.recorder is not None
         if self.processes:
             return PLANT in self.recorder.finals or self._plant_exit_code() is not None
-        return bool(self.nodes[PLANT].finished.done())  # type: ignore[attr-defined]
+        return bool(self._plant().finished.done())
 
     def _check(self, started: bool, since_progress: float) -> str | None:
         """An error that ends the run: a node's ERROR report, a dead child, no progress."""
@@ -701,11 +718,14 @@ class GraphRunner:
             return f"{name} {_exit_words(code)} {at} (its log: {self._logs.get(name)})"
         return f"{name} {_exit_words(code)} {at}: {self._log_tail(name)}"
 
+    def _plant(self) -> InProcessPlant:
+        """The plant node of a one-process run, as what the runner reads of it."""
+        return cast(InProcessPlant, self.nodes[PLANT])
+
     def _waiting(self) -> str:
-        plant = self.nodes.get(PLANT)
-        if plant is None:
+        if PLANT not in self.nodes:
             return ""
-        missing = plant.gate.missing()  # type: ignore[attr-defined]
+        missing = self._plant().gate.missing()
         return f"; the plant waits for subscribers on {', '.join(missing)}" if missing else ""
 
     def _log_tail(self, name: str) -> str:
@@ -813,7 +833,7 @@ class GraphRunner:
         """The plant diverged (in processes: exited with 1)."""
         if self.processes:
             return self._plant_exit_code() == 1
-        return int(self.nodes[PLANT].diverged_at) >= 0  # type: ignore[attr-defined]
+        return self._plant().diverged_at >= 0
 
     def _poll_parameters(self) -> None:
         """Processes: ask each child for its resolved parameters once its services are up, and
@@ -845,7 +865,7 @@ class GraphRunner:
                          if t != Parameter.Type.NOT_SET.value]
                 self._param_requests[name] = (client.get_parameters(names), "values", names, now)
             else:
-                values = {k: _plain(parameter_value_to_python(v))
+                values = {k: plain(parameter_value_to_python(v))
                           for k, v in zip(names, response.values, strict=True)}
                 self._store_parameters(name, dict(sorted(values.items())))
 
@@ -1004,12 +1024,6 @@ def _exit_words(code: int) -> str:
         return f"died of {signal.Signals(-code).name}"
     except ValueError:
         return f"died of signal {-code}"
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, (str, bool, int, float)) or value is None:
-        return value
-    return list(value)
 
 
 def _metadata(params: Mapping[str, Any]) -> dict[str, str]:

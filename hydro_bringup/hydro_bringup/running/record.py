@@ -39,7 +39,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from hydro_bringup.closed_loop.engine import PLANT, Scenario
-from hydro_bringup.running.graph import NODE_MODULES, GraphRunner, _plain, topology
+from hydro_bringup.running.graph import NODE_MODULES, GraphRunner, topology
 from hydro_bringup.running.progress import ProgressBar
 from hydro_bringup.running.summary import format_summary
 from hydro_bringup.usage import EXIT_FAILED, EXIT_OK, Subcommand, default_bag, usage_error
@@ -47,7 +47,7 @@ from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError
 from hydro_msgs_py.qos import LOCKSTEP
 from hydro_msgs_py.scenario import ScenarioError, dump_params_file, load_params_file
-from hydro_node_common.node_params import StopRequest
+from hydro_node_common.node_params import StopRequest, plain
 from hydro_plant.params import ParameterError
 
 WAIT_LOG_S = 5.0  # how often the wait for the rig's nodes says what it waits for
@@ -125,7 +125,7 @@ def _fetch(node: Node, executor: SingleThreadedExecutor, stop: StopRequest, name
     types = _answer(executor, stop, lambda: client.get_parameter_types(names)).types
     names = [n for n, t in zip(names, types, strict=True) if t != Parameter.Type.NOT_SET.value]
     values = _answer(executor, stop, lambda: client.get_parameters(names)).values
-    return {k: _plain(parameter_value_to_python(v)) for k, v in zip(names, values, strict=True)}
+    return {k: plain(parameter_value_to_python(v)) for k, v in zip(names, values, strict=True)}
 
 
 def rig_parameters(context: Context, namespace: str, stop: StopRequest
