@@ -300,7 +300,7 @@ def read_run_config(directory: str | Path) -> RunConfig:
 def run_status(records: Mapping[str, Mapping[str, str]], missing: Mapping[str, int],
                samples: int) -> str:
     """The run's status line: the runner's (``hydro_summary``'s ``status_line``: every sample
-    of every rig topic accounted for, graph.RunResult.status_line); for a bag without one
+    of every rig topic accounted for, result.RunResult.status_line); for a bag without one
     (killed before its end, older, the engine's) the samples it lacks between 0 and its last."""
     summary = records.get(SUMMARY_RECORD, {})
     if summary.get("status_line"):

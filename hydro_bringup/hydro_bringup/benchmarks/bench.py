@@ -46,7 +46,7 @@ REALTIME_PERIODS_S = (5e-3, 2e-3, 1e-3, 5e-4, 2e-4)  # the observer's Euler step
 # Realtime runs measure the transport, not the control: the paper's gains are tuned for
 # Te = 20 us and diverge at 1-5 ms, so these runs use the full-state tanh law (no observer to
 # blow up) with the valve saturated at its rating, which keeps the plant bounded at any rate.
-REALTIME_CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig5.yaml"
+REALTIME_CONFIG = Path(__file__).resolve().parents[3] / "config" / "fig5.yaml"
 REALTIME_PARAMS = {"u_max": 0.01}
 PLANT = "hydro_plant"
 

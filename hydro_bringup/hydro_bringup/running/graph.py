@@ -58,7 +58,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, cast
 
@@ -75,12 +75,13 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from hydro_bringup.analysis.metrics import RunMetrics, run_metrics
+from hydro_bringup.analysis.metrics import run_metrics
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.closed_loop.strict import checked_scenario, rig_specs
-from hydro_bringup.running.ledger import Loss, SampleLedger, losses
+from hydro_bringup.running.ledger import SampleLedger, losses
 from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_bringup.running.recorder import Recorder
+from hydro_bringup.running.result import RunResult, provenance, summary_metadata
 from hydro_bringup.running.rig_lock import RigLock
 from hydro_bringup.running.shm import remove_orphans, shm_entries, sweep
 from hydro_bringup.running.switch import Switch, SwitchResult
@@ -98,7 +99,7 @@ from hydro_node_common.node_params import (
     plain,
     resolved_parameters,
 )
-from hydro_plant.params import DesignBounds, GainCondition, ParameterError
+from hydro_plant.params import DesignBounds, ParameterError
 
 NODE_MODULES = {PLANT: "hydro_plant.node", OBSERVER: "hydro_observer.node",
                 CONTROLLER: "hydro_controller.node"}
@@ -171,95 +172,6 @@ def controller_params(per_node: Mapping[str, Mapping[str, Any]], name: str) -> d
         return dict(next((v for k, v in per_node.items() if k.strip("/") == node), {}))
 
     return {**section("**"), **section(CONTROLLER), **section(name)}
-
-
-@dataclass
-class RunResult:
-    """What a run did: completion, speed, counters, and the recorded x3_k and u_k (at the
-    samples k the recorder got both of)."""
-
-    config: Path
-    bag: Path | None
-    timing: str
-    processes: bool
-    samples: int
-    completed: int
-    wall_s: float  # from sample 0 to the last sample, as the recorder received them
-    setup_s: float  # from the start of the runner to sample 0
-    te: float
-    x3_ref: float
-    diverged_at: int = -1
-    interrupted: bool = False
-    error: str | None = None
-    reports: dict[str, dict[str, str]] = field(default_factory=dict)
-    parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
-    conditions: list[GainCondition] = field(default_factory=list)
-    counts: dict[str, int] = field(default_factory=dict)
-    usage_error: bool = False  # a node rejected its parameters (exit code 2)
-    log_dir: Path | None = None  # processes: the children's ROS_LOG_DIR and output files
-    faults: str = "faults: off"  # hydro_plant.faults.FaultConfig.describe()
-    k: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
-    x3: np.ndarray = field(default_factory=lambda: np.empty(0))
-    u: np.ndarray = field(default_factory=lambda: np.empty(0))
-    metrics: RunMetrics | None = None
-    latency_s: dict[str, float] = field(default_factory=dict)  # recorder.Recorder.latency_s
-    namespace: str = ""  # the rig's namespace ('' for none)
-    losses: list[Loss] = field(default_factory=list)  # samples k < completed not in the bag
-    accounted: list[str] = field(default_factory=list)  # the topics checked for every sample
-
-    @property
-    def loops_per_s(self) -> float:
-        """Closed-loop samples per wall-clock second."""
-        return (self.completed - 1) / self.wall_s if self.wall_s > 0 and self.completed else 0.0
-
-    @property
-    def realtime_factor(self) -> float:
-        """Simulated seconds per wall-clock second."""
-        return self.loops_per_s * self.te
-
-    @property
-    def ok(self) -> bool:
-        """Finished, every sample in the bag (realtime too: none lost to an overrun)."""
-        return self.status == "OK" and self.completed == self.samples
-
-    @property
-    def status(self) -> str:
-        """FAILED (an error, a divergence, samples short), DEGRADED (samples missing from the
-        bag), INTERRUPTED (stopped, complete up to where it stopped) or OK."""
-        if self.error is not None or self.diverged_at >= 0:
-            return "FAILED"
-        if self.losses:
-            return "DEGRADED"
-        if self.interrupted:
-            return "INTERRUPTED"
-        # realtime: a sample an overrun skipped is counted there, not a failure
-        return "OK" if self.completed == self.samples or self.timing == REALTIME else "FAILED"
-
-    def status_line(self) -> str:
-        """The status word and why, in one line (the summary's, metrics.json's, the report's)."""
-        status = self.status
-        if self.error is not None:
-            return f"FAILED: {self.error}"
-        if self.diverged_at >= 0:
-            return (f"FAILED: diverged at sample {self.diverged_at} "
-                    f"(t = {self.diverged_at * self.te:.6g} s)")
-        stopped = f"interrupted at sample {self.completed}; the bag is closed and kept"
-        if status == "DEGRADED":
-            return "DEGRADED: " + "; ".join(
-                [loss.describe() for loss in self.losses] + ([stopped] if self.interrupted
-                                                              else []))
-        if status == "INTERRUPTED":
-            return f"INTERRUPTED at sample {self.completed}; the bag is closed and kept"
-        if status == "FAILED":
-            return f"FAILED: {self.completed} of {self.samples} samples"
-        return "OK"
-
-    def counter(self, node: str, name: str) -> int:
-        """A counter of a node's final report (0 when absent)."""
-        try:
-            return int(self.reports.get(node, {}).get(name, 0))
-        except ValueError:
-            return 0
 
 
 Progress = Callable[[int, int, float], None]
@@ -984,36 +896,16 @@ class GraphRunner:
                     break
 
 
-def provenance() -> dict[str, str]:
-    """What made the run, for the bag: git revision of this checkout, Python and key packages."""
-    from importlib import metadata
-
-    root = Path(__file__).resolve().parents[2]
-    try:
-        revision = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty",
-                                   "--abbrev=40"], capture_output=True, text=True,
-                                  timeout=5).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        revision = ""
-    versions = {}
-    for dist in ("ros-jazzy-rclpy", "numpy", "mcap", "hydro_plant", "hydro_controller",
-                 "hydro_observer", "hydro_msgs_py", "hydro_bringup"):
-        try:
-            versions[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            versions[dist] = "not installed"
-    return {"git_revision": revision or "unknown", "python": sys.version.split()[0],
-            "packages": json.dumps(versions)}
-
-
 def _packages() -> list[Any]:
     import hydro_bringup
     import hydro_controller
     import hydro_msgs_py
+    import hydro_node_common
     import hydro_observer
     import hydro_plant
 
-    return [hydro_plant, hydro_observer, hydro_controller, hydro_msgs_py, hydro_bringup]
+    return [hydro_plant, hydro_observer, hydro_controller, hydro_node_common, hydro_msgs_py,
+            hydro_bringup]
 
 
 def _exit_words(code: int) -> str:
@@ -1029,23 +921,6 @@ def _exit_words(code: int) -> str:
 def _metadata(params: Mapping[str, Any]) -> dict[str, str]:
     """Parameters as an MCAP metadata record: name -> JSON text of the value."""
     return {k: json.dumps(v) for k, v in params.items()}
-
-
-def summary_metadata(result: RunResult) -> dict[str, str]:
-    """The run's outcome as an MCAP metadata record."""
-    out = {"completed": str(result.completed), "samples": str(result.samples),
-           "diverged_at": str(result.diverged_at), "interrupted": json.dumps(result.interrupted),
-           "error": result.error or "", "loops_per_s": f"{result.loops_per_s:.6g}",
-           "status": result.status, "status_line": result.status_line(),
-           "losses": json.dumps({loss.topic: loss.lost for loss in result.losses}),
-           "accounted_topics": json.dumps(result.accounted),
-           "violated_conditions": json.dumps([c.describe() for c in result.conditions
-                                              if not c.holds])}
-    if result.metrics is not None:
-        out.update({k: repr(v) for k, v in result.metrics.as_dict().items()})
-    for node, report in result.reports.items():
-        out[f"report/{node}"] = json.dumps(report, sort_keys=True)
-    return out
 
 
 def run_graph(

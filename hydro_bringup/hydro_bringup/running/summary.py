@@ -13,7 +13,7 @@ def _ms(value: float) -> str:
 
 
 def format_summary(result: Any) -> str:
-    """The one-screen summary of a graph run (a hydro_bringup.running.graph.RunResult)."""
+    """The one-screen summary of a graph run (a hydro_bringup.running.result.RunResult)."""
     r = result
     where = "three processes" if r.processes else "one process"
     where += f", namespace {r.namespace}" if r.namespace else ""
