@@ -268,6 +268,7 @@ def test_replay_command_line_process(ros_context: Any) -> None:
             "hydro_controller",
             "hydro_observer",
             "hydro_msgs_py",
+            "hydro_node_common",
             "hydro_bringup",
         )
     )
