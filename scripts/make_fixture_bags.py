@@ -2,11 +2,12 @@
 
 Usage::
 
-    PYTHONPATH=hydro_plant:hydro_controller:hydro_observer:hydro_msgs_py:hydro_bringup \
+    PYTHONPATH=hydro_plant:hydro_controller:hydro_observer:hydro_msgs_py:hydro_node_common:\
+hydro_bringup \
         python scripts/make_fixture_bags.py [--out tests/bringup/fixtures]
 
 Each bag is what the graph records for that scenario
-(hydro_bringup.analysis.bagdata.write_engine_bag:
+(hydro_bringup.analysis.engine_runs.write_engine_bag:
 the topics the plant's parameters enable, the configuration and guard counts as metadata), for
 a short run, zstd-compressed so that all of them stay well under 1 MB:
 
@@ -29,7 +30,7 @@ import os
 import shutil
 from pathlib import Path
 
-from hydro_bringup.analysis.bagdata import write_engine_bag
+from hydro_bringup.analysis.engine_runs import write_engine_bag
 from hydro_bringup.closed_loop.engine import Scenario, simulate
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hydro_bringup.analysis import bagdata, replay
+from hydro_bringup.analysis import bagdata, engine_runs, replay
 from hydro_bringup.closed_loop.engine import Scenario, simulate
 from hydro_msgs_py import qos, topics
 
@@ -42,7 +42,7 @@ def _bits(values: Any) -> Any:
 def _record(name: str, directory: Path) -> Path:
     scenario = Scenario.from_file(CONFIG / f"{name}.yaml", DURATION)
     path = directory / name
-    bagdata.write_engine_bag(path, scenario, simulate(scenario), CONFIG / f"{name}.yaml")
+    engine_runs.write_engine_bag(path, scenario, simulate(scenario), CONFIG / f"{name}.yaml")
     return path
 
 

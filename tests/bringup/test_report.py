@@ -1,6 +1,6 @@
 """hydro report: the metrics of a bag are those of the engine run that made it; files; errors.
 
-The bags are written from direct-engine runs (bagdata.write_engine_bag, no ROS), so the
+The bags are written from direct-engine runs (engine_runs.write_engine_bag, no ROS), so the
 numbers a report computes from a bag can be checked against the numbers computed from the
 engine's own arrays: x3 and u travel bit for bit (convert.py), so every metric built from
 them must be equal, not close.
@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hydro_bringup.analysis import bagdata, report
+from hydro_bringup.analysis import bagdata, engine_runs, report
 from hydro_bringup.analysis.metrics import observer_metrics, run_metrics, tail_variation
 from hydro_bringup.closed_loop.engine import Scenario, Trajectory, simulate
 from hydro_msgs_py import bag, convert, topics
@@ -43,7 +43,7 @@ def recorded(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFa
     scenario = Scenario.from_file(CONFIG / f"{name}.yaml", DURATION)
     traj = simulate(scenario)
     path = tmp_path_factory.mktemp(name) / name
-    bagdata.write_engine_bag(path, scenario, traj, CONFIG / f"{name}.yaml")
+    engine_runs.write_engine_bag(path, scenario, traj, CONFIG / f"{name}.yaml")
     return Recorded(path, scenario, traj)
 
 
@@ -99,7 +99,7 @@ def test_metrics_equal_those_of_the_engine_trajectory(
 
 def test_bag_arrays_equal_the_engine_arrays_bit_for_bit(recorded: Recorded) -> None:
     run = bagdata.load_bag(recorded.bag)
-    engine = bagdata.from_trajectory(recorded.traj, recorded.scenario)
+    engine = engine_runs.from_trajectory(recorded.traj, recorded.scenario)
     for name in ("t", "y", "u", "z_hat"):
         a, b = getattr(run, name), getattr(engine, name)
         np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64), err_msg=name)
@@ -134,7 +134,8 @@ def test_engine_option_gives_the_numbers_of_the_bag(
 ) -> None:
     """--engine CONFIG reports the direct engine's run: equal to the recording of that run."""
     scenario = Scenario.from_file(CONFIG / "fig7.yaml", DURATION)
-    bagdata.write_engine_bag(tmp_path / "fig7", scenario, simulate(scenario), CONFIG / "fig7.yaml")
+    engine_runs.write_engine_bag(tmp_path / "fig7", scenario, simulate(scenario),
+                                 CONFIG / "fig7.yaml")
     rc, _, err = _report(
         [
             str(tmp_path / "fig7"),

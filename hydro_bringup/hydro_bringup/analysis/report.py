@@ -31,7 +31,8 @@ from typing import Any
 import numpy as np
 
 from hydro_bringup.analysis import plots
-from hydro_bringup.analysis.bagdata import DataError, RunData, load_bag, run_engine
+from hydro_bringup.analysis.bagdata import DataError, RunData, load_bag
+from hydro_bringup.analysis.engine_runs import run_engine
 from hydro_bringup.analysis.metrics import (
     PA_PER_BAR,
     current_metrics,
