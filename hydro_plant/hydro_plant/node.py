@@ -397,7 +397,8 @@ class PlantNode(RigNode):
             reasons.append(f"{name} publishes on {topic}")
         if self.impersonated:
             reasons.append("commands repeated under the name of " + ", ".join(self.impersonated)
-                           + " (another node publishes under it?)")
+                           + " (another node publishes under it?); no command is followed "
+                           "(fail-safe current)")
         return reasons
 
     def _publish_confirmations(self) -> None:
@@ -411,6 +412,11 @@ class PlantNode(RigNode):
                     + self.get_fully_qualified_name(),
                     values=[KeyValue(key=LAST_ANSWERED_KEY, value=str(a.last_answered))]))
 
+    @property
+    def _fault(self) -> bool:
+        """Two controllers were active at once, or one was impersonated: ERROR for the run."""
+        return bool(self.conflict_seen or self.impersonated)
+
     def _update_level(self) -> None:
         """WARN with the reasons (_warnings) as the message, else OK; ERROR once two
         controllers were active at once; an ERROR (divergence) or a finished run stays."""
@@ -422,10 +428,10 @@ class PlantNode(RigNode):
                               f"{', '.join(conflict)}; the plant applies the fail-safe current "
                               "and follows neither", error=True)
         if self.finished.done() or (self.diagnostics.level == DiagnosticStatus.ERROR
-                                    and not self.conflict_seen):
+                                    and not self._fault):
             return
         reasons = self._warnings()
-        self.diagnostics.level = DiagnosticStatus.ERROR if self.conflict_seen else (
+        self.diagnostics.level = DiagnosticStatus.ERROR if self._fault else (
             DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK)
         self.diagnostics.message = "; ".join(reasons) or "running"
         if conflict:
@@ -654,7 +660,7 @@ class PlantNode(RigNode):
         self._stop()
         self.check_command_publishers()  # the final report names every rogue publisher
         reasons = self._warnings()
-        self.diagnostics.level = DiagnosticStatus.ERROR if self.conflict_seen else (
+        self.diagnostics.level = DiagnosticStatus.ERROR if self._fault else (
             DiagnosticStatus.WARN if reasons else DiagnosticStatus.OK)
         self.diagnostics.message = "; ".join([f"finished: {self.samples} samples", *reasons])
         self.diagnostics.publish(final=True)
@@ -676,7 +682,8 @@ class PlantNode(RigNode):
     def _from(self, sender: str, k: int) -> None:
         """A controller commands each sample once: an admitted command for a sample its sender
         already commanded (among its last REPEAT_WINDOW) is someone publishing under its name
-        (rclpy 7.1 cannot tell who): counted, and the name reported as 'impersonated'."""
+        (rclpy 7.1 cannot tell who): counted, the name reported as 'impersonated', and from then
+        on the plant follows no command (the fail-safe current, ERROR), as for two actives."""
         recent = self._commanded.setdefault(sender, (deque(maxlen=REPEAT_WINDOW), set()))
         order, seen = recent
         if k not in seen:
@@ -687,9 +694,10 @@ class PlantNode(RigNode):
             return
         self.counters.add("repeated_commands", warn=f"a second command for sample {k} from "
                           f"{sender}: another node publishes under its name?", error=True)
-        if sender not in self.impersonated:
+        if sender not in self.impersonated:  # from now on the plant follows no command
             self.impersonated = tuple(sorted({*self.impersonated, sender}))
             self._update_level()
+            self.diagnostics.publish()
 
     def _on_command(self, msg: JointState) -> None:
         if self.finished.done():
@@ -730,7 +738,8 @@ class PlantNode(RigNode):
                               warn=f"ignoring a command for sample {k} while waiting for "
                               f"sample {self.k}")
             return
-        if self.arbitration.conflict:  # follow neither: the fail-safe current, not held
+        if self.arbitration.conflict or self.impersonated:  # follow none: the fail-safe
+            # current, not held
             self._conflict_sample()
             self._advance(self.safety.failsafe_current)
             return
@@ -775,7 +784,7 @@ class PlantNode(RigNode):
         if self.u_hold_k != self.k and self.fresh:
             self.counters.add("missing_commands", warn=f"no command for sample {self.k} in time; "
                               "holding the latest")
-        conflict = bool(self.arbitration.conflict)
+        conflict = bool(self.arbitration.conflict or self.impersonated)
         if conflict:
             self._conflict_sample()
         trip = self._watchdog(now)

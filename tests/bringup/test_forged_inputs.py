@@ -143,7 +143,7 @@ def test_a_position_of_1e300_is_refused_counted_and_its_publisher_named(
     assert _named_in_the_bag(tmp_path / "attacked", "intruders", ROGUE)
 
 
-def test_a_1e6_A_command_under_the_controller_s_name_is_held_to_the_rated_current(
+def test_a_1e6_A_command_under_the_controller_s_name_is_caught_as_an_impersonation(
     tmp_path: Path, ros_context: Any
 ) -> None:
     def attack(rogue: Rogue, k: int) -> None:
@@ -151,20 +151,20 @@ def test_a_1e6_A_command_under_the_controller_s_name_is_held_to_the_rated_curren
         rogue.sent += 1
 
     result, rogue = _attacked(tmp_path, ros_context, attack)
-    assert rogue.sent >= result.samples - 5
-    # it may win the race for a sample (rclpy 7.1 gives no publisher id to tell it apart):
-    # then the valve gets the rated current, and the state stays physical
-    assert result.ok and result.diverged_at < 0, result.error
+    assert rogue.sent >= 1
+    # rclpy 7.1 gives no publisher id to tell it apart, so it may win the race for the first
+    # sample (the valve gets the rated current); the second command for that sample under
+    # one name gives it away: from then on the plant follows no command, the run fails
+    assert not result.ok and result.diverged_at < 0
+    assert f"/{CONTROLLER}" in str(result.error) and "repeated" in str(result.error)
+    report = result.reports[PLANT]
+    assert report["impersonated"] == f"/{CONTROLLER}"
+    assert result.counter(PLANT, "repeated_commands") >= 1
+    assert result.counter(PLANT, "over_rated_commands") <= 2  # before it was caught
     truth = _truth(tmp_path / "attacked", result.te)
-    assert len(truth) == result.samples and np.all(np.isfinite(truth))
-    assert np.max(np.abs(truth[:, 0])) <= stroke_m()
-    over, stale = (result.counter(PLANT, c) for c in ("over_rated_commands", "stale_commands"))
-    assert over <= rogue.sent and over + stale >= rogue.sent - 2  # every one applied or refused
-    assert result.reports[PLANT]["rogue_publishers"] == ROGUE
-    assert _named_in_the_bag(tmp_path / "attacked", "rogue_publishers", ROGUE)
-    # two commands for one sample under one name: the impersonation is named too
-    assert result.counter(PLANT, "repeated_commands") >= rogue.sent - 5
-    assert result.reports[PLANT]["impersonated"] == f"/{CONTROLLER}"
+    assert np.all(np.isfinite(truth)) and np.max(np.abs(truth[:, 0])) <= stroke_m()
+    assert ROGUE in report["rogue_publishers"].split()
+    assert _named_in_the_bag(tmp_path / "attacked", "impersonated", f"/{CONTROLLER}")
 
 
 def stroke_m() -> float:

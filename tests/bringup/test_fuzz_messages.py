@@ -180,7 +180,8 @@ def test_fuzzed_pressures(graph: FuzzGraph, data: Any) -> None:
 
 
 COMMAND_KEYS = ("bad_messages", "rejected_commands", "foreign_commands", "inactive_commands",
-                "stale_commands", "over_rated_commands", "readmitted_commands")
+                "stale_commands", "over_rated_commands", "readmitted_commands",
+                "repeated_commands")
 
 
 def _check_command(graph: FuzzGraph, msg: JointState) -> None:
@@ -203,13 +204,20 @@ def _check_command(graph: FuzzGraph, msg: JointState) -> None:
             name = "foreign_commands" if verdict == FOREIGN else "inactive_commands"
             expected_plant, expected_obs, advances = {name: 1}, {name: 1}, 0
         else:
-            expected_plant = {"rejected_commands": int(u is None)}
+            # a sample its sender already commanded: an impersonation (the plant follows no
+            # command from then on)
+            repeated = k in plant._commanded.get(sender, ((), set()))[1]  # noqa: SLF001
+            faulted = bool(plant.impersonated) or repeated
+            expected_plant = {"rejected_commands": int(u is None),
+                              "repeated_commands": int(repeated)}
             expected_obs = {"rejected_commands": int(u is None)}
             over = int(u is not None and abs(u) > RATED_CURRENT)
             expected_obs["over_rated_commands"] = over
             advances = int(k == k_plant)
             if advances:  # a rejected one: the plant integrates its held command
                 held = plant.u_hold if u is None else u
+                if faulted:
+                    held = plant.safety.failsafe_current
                 expected_plant["over_rated_commands"] = int(abs(held) > RATED_CURRENT)
             else:
                 expected_plant["stale_commands"] = 1
@@ -218,6 +226,20 @@ def _check_command(graph: FuzzGraph, msg: JointState) -> None:
     for key, n in expected_obs.items():  # the observer's refusals and limits (its sample
         assert after[key] >= n  # may differ from the plant's)
     assert plant.k == k_plant + advances
+
+
+@pytest.mark.parametrize("u", [1e6, -1e300, 2.0, math.nan, math.inf, 1e-3])
+def test_absurd_currents_of_the_confirmed_controller_reach_the_valve_limited(
+    graph: FuzzGraph, u: float
+) -> None:
+    """The confirmed controller's own sample, with currents beyond the rated one or not
+    finite: counted as the contract says, integrated at 1 A at most (or the held command)."""
+    k = graph.plant.k
+    n = len(graph.integrated)  # type: ignore[attr-defined]
+    _check_command(graph, convert.command_msg(k, TE_NS, u, DRIVER))
+    assert graph.plant.k == k + 1
+    integrated = graph.integrated[n:]  # type: ignore[attr-defined]
+    assert len(integrated) == 1 and abs(graph.plant.plant.saturate(integrated[0])[0]) <= 1.0
 
 
 @settings(FUZZ, max_examples=80)
@@ -308,17 +330,3 @@ def test_the_fuzzer_is_named_as_an_intruder_on_the_plant_s_topics(graph: FuzzGra
                   topics.CONTROLLER_STATE):
         assert (topic, "/fuzzer") in graph.plant.intruders, named
     assert "/fuzzer" in graph.plant.rogue_publishers
-
-
-@pytest.mark.parametrize("u", [1e6, -1e300, 2.0, math.nan, math.inf, 1e-3])
-def test_absurd_currents_of_the_confirmed_controller_reach_the_valve_limited(
-    graph: FuzzGraph, u: float
-) -> None:
-    """The confirmed controller's own sample, with currents beyond the rated one or not
-    finite: counted as the contract says, integrated at 1 A at most (or the held command)."""
-    k = graph.plant.k
-    n = len(graph.integrated)  # type: ignore[attr-defined]
-    _check_command(graph, convert.command_msg(k, TE_NS, u, DRIVER))
-    assert graph.plant.k == k + 1
-    integrated = graph.integrated[n:]  # type: ignore[attr-defined]
-    assert len(integrated) == 1 and abs(graph.plant.plant.saturate(integrated[0])[0]) <= 1.0

@@ -367,3 +367,39 @@ def test_two_active_controllers_are_a_fault_the_plant_follows_neither(
     finally:
         ros_executor.remove_node(plant)
         plant.destroy_node()
+
+
+def test_a_repeated_command_under_one_name_is_an_impersonation_the_plant_follows_none(
+    ros_context: Any, ros_executor: Any, make_node: Any
+) -> None:
+    """Two commands for sample 0 under the confirmed controller's name: the first is applied
+    (nothing tells them apart before), then every sample goes under the fail-safe current."""
+    plant = _plant(ros_context, duration=3 * TE,
+                   **{"expected_subscribers.position": 1, "watchdog.failsafe_current": -0.001})
+    applied = _record_applied(plant)
+    ros_executor.add_node(plant)
+    try:
+        probe = make_node("probe")
+        announce_controller(probe, "/ctrl")
+        assert wait_for(lambda: plant.arbitration.arbiter.active() == ("/ctrl",),
+                        ros_executor, 5.0)
+        te_ns = convert.period_ns(TE)
+        pub = probe.create_publisher(JointState, topics.COMMAND, qos_for(topics.COMMAND,
+                                                                         LOCKSTEP))
+        got: list[int] = []
+        probe.create_subscription(JointState, topics.POSITION,
+                                  lambda m: got.append(convert.read_position(m, te_ns)[0]),
+                                  qos_for(topics.POSITION, LOCKSTEP))
+        for k in range(3):
+            assert wait_for(lambda k=k: k in got, ros_executor, 5.0)
+            for u in (0.002, 1e6):
+                pub.publish(convert.command_msg(k, te_ns, u, "/ctrl"))
+        assert wait_for(lambda: plant.finished.done(), ros_executor, 5.0)
+        assert applied == [0.002, -0.001, -0.001]
+        np.testing.assert_array_equal(plant.x, _core_states(applied)[3])
+        assert plant.impersonated == ("/ctrl",) and plant.counters.counts["repeated_commands"] >= 1
+        assert plant.diagnostics.level == DiagnosticStatus.ERROR
+        assert "/ctrl" in plant.diagnostics.message
+    finally:
+        ros_executor.remove_node(plant)
+        plant.destroy_node()
