@@ -93,7 +93,8 @@ def test_lockstep_handshake_counts_bad_commands_and_holds_the_last_good_one(
 
         probe.command(0, 0.001, names=("valve",))  # wrong joint name: counted, no crash
         assert wait_for(lambda: counts["bad_messages"] == 1, ros_executor, 2.0)
-        probe.command(2, 0.001)  # not the sample the plant waits for
+        probe.command(5, 0.001)  # not the sample the plant waits for (nor a later one: a
+        # second command for a sample under one name would be an impersonation)
         assert wait_for(lambda: counts["stale_commands"] == 1, ros_executor, 2.0)
         assert plant.k == 0 and 1 not in probe.positions
 
