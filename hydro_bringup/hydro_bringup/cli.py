@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from hydro_bringup.running.result import DEFAULT_MAX_MISSED
 from hydro_bringup.running.summary import format_summary
 from hydro_bringup.usage import (
     EXIT_FAILED,
@@ -31,6 +32,7 @@ from hydro_bringup.usage import (
     check_new_directory,
     default_bag,
     describe,
+    percent,
     positive_float,
     usage_error,
 )
@@ -73,6 +75,11 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--namespace", default="", metavar="NS",
                         help="run the rig's nodes and topics under NS ('/rig1'), so that several "
                         "rigs run side by side on one machine (default: none)")
+    parser.add_argument("--max-missed", type=percent, default=100.0 * DEFAULT_MAX_MISSED,
+                        metavar="PERCENT",
+                        help="realtime: the share of samples that may miss their deadline (late "
+                        "or missing command, overrun) with the run still OK; more is DEGRADED "
+                        f"(default {100.0 * DEFAULT_MAX_MISSED:g} %%)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", action="store_true",
                         help="the nodes' info messages too (default: warnings and errors)")
@@ -175,7 +182,8 @@ def run(args: argparse.Namespace) -> int:
             runner = GraphRunner(args.config, out, duration=args.duration, timing=args.mode,
                                  processes=args.processes, params=params,
                                  log_level=None if args.verbose else "warn",
-                                 standby=args.standby, namespace=namespace)
+                                 standby=args.standby, namespace=namespace,
+                                 max_missed=args.max_missed / 100.0)
         except ScenarioError as exc:  # names its file already
             return usage_error(str(exc))
         except ParameterError as exc:

@@ -75,6 +75,11 @@ def nonnegative_float(text: str) -> float:
     return float(_number(text, float, lambda v: v >= 0, "a finite number >= 0"))
 
 
+def percent(text: str) -> float:
+    """argparse type: a percentage, a finite number in [0, 100]."""
+    return float(_number(text, float, lambda v: 0 <= v <= 100, "a percentage in [0, 100]"))
+
+
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1."""
     return int(_number(text, int, lambda v: v >= 1, "an integer >= 1"))

@@ -81,7 +81,12 @@ from hydro_bringup.closed_loop.strict import checked_scenario, rig_specs
 from hydro_bringup.running.ledger import SampleLedger, losses
 from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_bringup.running.recorder import Recorder
-from hydro_bringup.running.result import RunResult, provenance, summary_metadata
+from hydro_bringup.running.result import (
+    DEFAULT_MAX_MISSED,
+    RunResult,
+    provenance,
+    summary_metadata,
+)
 from hydro_bringup.running.rig_lock import RigLock
 from hydro_bringup.running.shm import remove_orphans, shm_entries, sweep
 from hydro_bringup.running.switch import Switch, SwitchResult
@@ -200,6 +205,7 @@ class GraphRunner:
         log_level: str | None = None,
         standby: Sequence[str] = (),
         namespace: str = "",
+        max_missed: float = DEFAULT_MAX_MISSED,
     ) -> None:
         """Load and check the scenario (ParameterError / ScenarioError: one line, nothing
         started). ``out``: the bag directory (absent or empty), None for no bag. ``params``:
@@ -210,9 +216,14 @@ class GraphRunner:
         ``standby``: names of more controller nodes, started inactive (tracking the state)
         beside the active 'hydro_controller', each with the controller's section of the file
         under its own section's values (:meth:`switch_to` makes one the active one).
-        ``namespace``: the rig's namespace ('/rig1'; '' for none; ValueError if malformed)."""
+        ``namespace``: the rig's namespace ('/rig1'; '' for none; ValueError if malformed).
+        ``max_missed``: realtime, the share of samples that may miss their deadline with the
+        run still OK (RunResult.timing_held)."""
         self.config = Path(config)
         self.namespace = topics.check_namespace(namespace)
+        if not 0.0 <= max_missed <= 1.0:
+            raise ValueError(f"max_missed = {max_missed!r}: allowed a share in [0, 1]")
+        self.max_missed = max_missed
         self.params = dict(params or {})
         per_node = load_params_file(self.config)
         self.standby = [n.strip("/") for n in standby]
@@ -509,7 +520,8 @@ class GraphRunner:
         n = self.scenario.samples
         result = RunResult(self.config, self.out, self.timing, self.processes, n, 0, 0.0, 0.0,
                            self.scenario.te, self.scenario.controller.x3_ref,
-                           conditions=list(self.conditions), namespace=self.namespace)
+                           conditions=list(self.conditions), namespace=self.namespace,
+                           max_missed=self.max_missed)
         self._result = result
         done = self._done
         if not self.processes:

@@ -9,7 +9,7 @@ import subprocess
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
@@ -17,6 +17,13 @@ from hydro_bringup.analysis.metrics import RunMetrics
 from hydro_bringup.running.ledger import Loss
 from hydro_msgs_py.qos import REALTIME
 from hydro_plant.params import GainCondition
+
+PLANT: Final = "hydro_plant"
+MISSED_COUNTERS: Final = ("late_commands", "missing_commands", "overruns")
+DEFAULT_MAX_MISSED: Final = 0.005
+"""The share of a realtime run's samples that may miss their deadline (a late or missing
+command, or an overrun: a sample the plant integrated unpublished) with the run still OK: 0.5 %,
+the target across processes in docs/performance.md. ``hydro run --max-missed`` sets it."""
 
 
 @dataclass
@@ -52,6 +59,7 @@ class RunResult:
     namespace: str = ""  # the rig's namespace ('' for none)
     losses: list[Loss] = field(default_factory=list)  # samples k < completed not in the bag
     accounted: list[str] = field(default_factory=list)  # the topics checked for every sample
+    max_missed: float = DEFAULT_MAX_MISSED  # realtime: the share of samples that may miss
 
     @property
     def loops_per_s(self) -> float:
@@ -71,10 +79,11 @@ class RunResult:
     @property
     def status(self) -> str:
         """FAILED (an error, a divergence, samples short), DEGRADED (samples missing from the
-        bag), INTERRUPTED (stopped, complete up to where it stopped) or OK."""
+        bag, or a realtime run that did not hold its timing), INTERRUPTED (stopped, complete up
+        to where it stopped) or OK."""
         if self.error is not None or self.diverged_at >= 0:
             return "FAILED"
-        if self.losses:
+        if self.losses or not self.timing_held:
             return "DEGRADED"
         if self.interrupted:
             return "INTERRUPTED"
@@ -92,13 +101,34 @@ class RunResult:
         stopped = f"interrupted at sample {self.completed}; the bag is closed and kept"
         if status == "DEGRADED":
             return "DEGRADED: " + "; ".join(
-                [loss.describe() for loss in self.losses] + ([stopped] if self.interrupted
-                                                              else []))
+                [loss.describe() for loss in self.losses]
+                + ([] if self.timing_held else [self._timing_line()])
+                + ([stopped] if self.interrupted else []))
         if status == "INTERRUPTED":
             return f"INTERRUPTED at sample {self.completed}; the bag is closed and kept"
         if status == "FAILED":
             return f"FAILED: {self.completed} of {self.samples} samples"
         return "OK"
+
+    @property
+    def missed(self) -> int:
+        """Realtime: the samples that missed their deadline (MISSED_COUNTERS of the plant's final
+        report); lockstep: 0 (every sample waits for its command)."""
+        if self.timing != REALTIME:
+            return 0
+        return sum(self.counter(PLANT, name) for name in MISSED_COUNTERS)
+
+    @property
+    def timing_held(self) -> bool:
+        """Whether at most ``max_missed`` of the run's samples missed their deadline."""
+        return self.missed <= self.max_missed * max(self.samples, 1)
+
+    def _timing_line(self) -> str:
+        late, missing, overruns = (self.counter(PLANT, name) for name in MISSED_COUNTERS)
+        share = 100.0 * self.missed / max(self.samples, 1)
+        return (f"realtime timing not held: {late} late and {missing} missing commands, "
+                f"{overruns} overruns in {self.samples} samples ({share:.3g} % > "
+                f"{100.0 * self.max_missed:.3g} %, --max-missed)")
 
     def counter(self, node: str, name: str) -> int:
         """A counter of a node's final report (0 when absent)."""
