@@ -261,13 +261,17 @@ def test_killing_the_controller_trips_the_watchdog_and_a_new_one_resumes(
     trips = [s for s in _statuses(out) if s.hardware_id == PLANT and "watchdog" in s.message]
     assert trips, "the trip is not on /diagnostics"
     # every trip is kept, each at the sample the timeout ran out after the plant's last feed
-    # (the sample due when the last fresh command arrived: last_a's, however late under load)
+    # (the sample due when the last fresh command arrived: last_a's however late under load,
+    # or one of the few before it: the control path is best effort in realtime and a SIGKILL
+    # can cut a message's delivery between its subscribers, so the recorder may hold a last
+    # command or two the plant never got; one per period, in flight for up to the ~4 ms p99
+    # command latency at 1 kHz of docs/performance.md). Seen once in 5 suites: 1004 < 1005.
     trip_samples = list(map(int, plant["watchdog_trip_samples"].split()))
     fed_samples = list(map(int, plant["watchdog_fed_samples"].split()))
     assert len(trip_samples) == len(fed_samples) == int(plant["watchdog_trips"])
     trip = next(i for i, k in enumerate(trip_samples) if k > last_a)
     trip_sample, fed = trip_samples[trip], fed_samples[trip]
-    assert fed >= last_a
+    assert fed >= last_a - round(4e-3 / te), (fed, last_a)
     assert trip_sample - fed in (round(timeout / te), round(timeout / te) + 1)  # the timeout
     # the rod drifted off under the fail-safe current, and the new controller brings it back
     # within the tanh law's chattering band at Te = 1 ms (~2 mm; in ~0.2 s). Under load the
