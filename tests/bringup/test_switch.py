@@ -207,7 +207,10 @@ def test_a_rogue_publisher_on_the_command_topic_changes_nothing(
 
 
 def test_hydro_switch_uses_the_lifecycle_services(tmp_path: Path, ros_context: Any) -> None:
-    """`hydro switch --to NODE` from another process, while a lockstep run goes on."""
+    """`hydro switch --to NODE` from another process, while a lockstep run goes on. The run is
+    long (4 s simulated, about a minute of lockstep) and stopped once the switch has returned:
+    a short run could end before the new process had discovered the graph (seen once in five
+    clean suites after the loop got faster: "no controller announced itself within 20 s")."""
     config = _with_standby(tmp_path, "fig7", "    variant: nested_smc\n")
     started: list[subprocess.Popen[str]] = []
 
@@ -216,17 +219,29 @@ def test_hydro_switch_uses_the_lifecycle_services(tmp_path: Path, ros_context: A
             [sys.executable, "-m", "hydro_bringup.cli", "switch", "--to", B, "--timeout", "20"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
 
-    with GraphRunner(config, tmp_path / "bag", duration=0.2, context=ros_context,
+    def stop_once_switched(r: GraphRunner) -> None:
+        if started and started[0].poll() is not None:
+            r.request_stop()
+
+    with GraphRunner(config, tmp_path / "bag", duration=4.0, context=ros_context,
                      standby=[B]) as runner:
         runner.at(100, switch)
+        for k in range(200, runner.scenario.samples, 200):
+            runner.at(k, stop_once_switched)
         result = runner.run()
     assert started, "not run"
     stdout, stderr = started[0].communicate(timeout=60)
     assert started[0].returncode == 0, stderr
     assert f"/{B} is active" in stdout and "deactivate" in stdout
-    assert result.ok, result.error
-    assert result.reports[PLANT]["active_controllers"] == f"/{B}"
-    assert int(result.reports[B]["handover_sample"]) > 100
+    assert result.error is None and result.losses == [], result.status_line()
+    assert result.status == "INTERRUPTED" and result.completed < result.samples
+    # the valve followed the first controller, then B from a sample after the switch began
+    # (a stopped run has no final reports: the recorded commands tell)
+    commands = _commands(tmp_path / "bag", result.te)
+    first_b = min(k for k, _, sender in commands if sender == f"/{B}")
+    assert first_b > 100
+    assert all(sender == f"/{CONTROLLER}" for k, _, sender in commands if k < first_b)
+    assert all(sender == f"/{B}" for k, _, sender in commands if k > first_b)
 
 
 def test_killing_the_controller_trips_the_watchdog_and_a_new_one_resumes(
