@@ -56,6 +56,17 @@ def _record_applied(plant: PlantNode) -> list[float]:
     return applied
 
 
+def _lockstep_commander(probe: Any, te_ns: int) -> tuple[Any, list[int]]:
+    """A lockstep command publisher on ``probe`` and the samples k of the positions it has
+    received (what a controller answers)."""
+    pub = probe.create_publisher(JointState, topics.COMMAND, qos_for(topics.COMMAND, LOCKSTEP))
+    got: list[int] = []
+    probe.create_subscription(JointState, topics.POSITION,
+                              lambda m: got.append(convert.read_position(m, te_ns)[0]),
+                              qos_for(topics.POSITION, LOCKSTEP))
+    return pub, got
+
+
 def _core_states(us: list[float]) -> list[np.ndarray]:
     params = params_for("hydro_plant", load_params_file(FIG2))
     plant, x = plant_from_params(params), initial_state(params)
@@ -348,12 +359,7 @@ def test_two_active_controllers_are_a_fault_the_plant_follows_neither(
         assert wait_for(lambda: plant.arbitration.conflict == ("/ctrl_a", "/ctrl_b"),
                         ros_executor, 5.0)
         te_ns = convert.period_ns(TE)
-        pub = probe.create_publisher(JointState, topics.COMMAND, qos_for(topics.COMMAND,
-                                                                         LOCKSTEP))
-        got: list[int] = []
-        probe.create_subscription(JointState, topics.POSITION,
-                                  lambda m: got.append(convert.read_position(m, te_ns)[0]),
-                                  qos_for(topics.POSITION, LOCKSTEP))
+        pub, got = _lockstep_commander(probe, te_ns)
         for k in range(4):
             assert wait_for(lambda k=k: k in got, ros_executor, 5.0)
             pub.publish(convert.command_msg(k, te_ns, 0.002, "/ctrl_a" if k % 2 else "/ctrl_b"))
@@ -384,12 +390,7 @@ def test_a_repeated_command_under_one_name_is_an_impersonation_the_plant_follows
         assert wait_for(lambda: plant.arbitration.arbiter.active() == ("/ctrl",),
                         ros_executor, 5.0)
         te_ns = convert.period_ns(TE)
-        pub = probe.create_publisher(JointState, topics.COMMAND, qos_for(topics.COMMAND,
-                                                                         LOCKSTEP))
-        got: list[int] = []
-        probe.create_subscription(JointState, topics.POSITION,
-                                  lambda m: got.append(convert.read_position(m, te_ns)[0]),
-                                  qos_for(topics.POSITION, LOCKSTEP))
+        pub, got = _lockstep_commander(probe, te_ns)
         for k in range(3):
             assert wait_for(lambda k=k: k in got, ros_executor, 5.0)
             for u in (0.002, 1e6):

@@ -26,6 +26,7 @@ from typing import Any
 from hydro_bringup.benchmarks.bench_engine import bench_engine
 from hydro_bringup.benchmarks.bench_floor import TOPOLOGIES, measure_floor
 from hydro_bringup.benchmarks.bench_rigs import cost_point
+from hydro_bringup.closed_loop.engine import PLANT
 from hydro_bringup.closed_loop.strict import load_scenario
 from hydro_bringup.running.graph import RunResult, run_graph
 from hydro_bringup.usage import (
@@ -48,7 +49,6 @@ REALTIME_PERIODS_S = (5e-3, 2e-3, 1e-3, 5e-4, 2e-4)  # the observer's Euler step
 # blow up) with the valve saturated at its rating, which keeps the plant bounded at any rate.
 REALTIME_CONFIG = Path(__file__).resolve().parents[3] / "config" / "fig5.yaml"
 REALTIME_PARAMS = {"u_max": 0.01}
-PLANT = "hydro_plant"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -14,11 +14,11 @@ from typing import Any, Final
 import numpy as np
 
 from hydro_bringup.analysis.metrics import RunMetrics
+from hydro_bringup.closed_loop.engine import PLANT
 from hydro_bringup.running.ledger import Loss
 from hydro_msgs_py.qos import REALTIME
 from hydro_plant.params import GainCondition
 
-PLANT: Final = "hydro_plant"
 MISSED_COUNTERS: Final = ("late_commands", "missing_commands", "overruns")
 DEFAULT_MAX_MISSED: Final = 0.005
 """The share of a realtime run's samples that may miss their deadline (a late or missing
