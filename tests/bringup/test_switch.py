@@ -251,8 +251,11 @@ def test_killing_the_controller_trips_the_watchdog_and_a_new_one_resumes(
     fail-safe current within watchdog.timeout; a new controller process takes over."""
     te, timeout = 0.001, 0.05  # fig5 is full-state: the observer only runs beside (and its
     # Euler step diverges after a few seconds at 2 ms)
+    # x3_ref = 0, mid-stroke: under the fail-safe current the rod drifts at about 27 mm/s,
+    # and a new controller can take 3.5 s under load; from fig5's 0.2 m it reached the end
+    # of the stroke (0.3 m, a failed run) before that (1 run in about 10)
     params = {"Te": te, "u_max": 0.01, "watchdog.timeout": timeout,
-              "watchdog.failsafe_current": 0.0}
+              "watchdog.failsafe_current": 0.0, "x3_ref": 0.0}
     out = tmp_path / "bag"
     with GraphRunner(CONFIG / "fig5.yaml", out, duration=4.8, timing="realtime",
                      processes=True, params=params, context=own_domain_context,
