@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     from hydro_msgs_py.bag import BagError
     from hydro_msgs_py.qos import REALTIME
     from hydro_msgs_py.scenario import ScenarioError
-    from hydro_node_common.node_params import ParameterValueError
+    from hydro_node_common import ParameterValueError
     from hydro_plant.params import ParameterError
 
     if (args.config is None) == (args.from_bag is None):

@@ -59,7 +59,7 @@ from hydro_controller.laws import (
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import ACTIVE, INACTIVE
 from hydro_msgs_py.qos import REALTIME, qos_for
-from hydro_node_common.node_params import (
+from hydro_node_common import (
     CONTROLLER_STATE_QOS,
     NONNEGATIVE,
     POSITIVE,

@@ -16,12 +16,12 @@ advance) ask one :class:`CommandArbiter` per node whether a command is admitted:
 
 The announcements are transient local, so a plant started after its controllers knows them.
 An announcement is only a claim: the nodes feed a :class:`CommandArbiter` the states that the
-controllers' lifecycle services confirm (hydro_msgs_py.lifecycle_check), never a bare message.
+controllers' lifecycle services confirm (hydro_node_common.lifecycle_check), never a bare message.
 A sender that forges a confirmed controller's name in frame_id cannot be told apart in rclpy
 7.1 (its message info carries no publisher id); the plant still reports every publisher of the
 command topic whose node is not a confirmed controller (:meth:`rogues`).
 
-No rclpy here: the nodes wire it to the topic (hydro_node_common.node_params.Arbitration).
+No rclpy here: the nodes wire it to the topic (hydro_node_common.arbitration.Arbitration).
 """
 
 from __future__ import annotations

@@ -219,6 +219,21 @@ def read_command(msg: Any, Te_ns: int) -> tuple[int, float]:
     return k, v["effort"][0]
 
 
+def nonfinite_command_index(msg: Any, Te_ns: int) -> int | None:
+    """k of a command message that is well formed but for a non-finite current, else None.
+
+    read_command rejects such a message as a MessageError like any other; the plant and
+    the observer must tell it apart, to hold the last good command at that sample.
+    """
+    try:
+        if tuple(msg.name) != COMMAND_NAMES or len(msg.effort) != 1 or msg.position \
+                or msg.velocity or math.isfinite(float(msg.effort[0])):
+            return None
+        return sample_index(msg.header.stamp, Te_ns)
+    except (MessageError, TypeError, ValueError):
+        return None
+
+
 def clock_msg(k: int, Te_ns: int) -> Clock:
     """Simulated time t_k for /clock."""
     return Clock(clock=_time(k, Te_ns))

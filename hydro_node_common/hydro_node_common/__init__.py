@@ -1,3 +1,56 @@
-"""hydro-rig node runtime: what the plant, observer and controller nodes share (RigNode, declared
-parameters, start-up gate, counters, diagnostics, command arbitration, main). The contract
-(hydro_msgs_py) stays below it; the node packages build on it and never on each other's nodes."""
+"""hydro-rig node runtime: what the plant, observer and controller nodes share. The contract
+(hydro_msgs_py) stays below it; the node packages build on it and never on each other's nodes.
+
+One module per job (docs/design.md): ``specs`` (Spec, declare), ``live_parameters``,
+``start_gate`` (MatchGate), ``counters``, ``diagnostics``, ``arbitration`` (with
+``lifecycle_check``), ``stop`` (signals), ``overrides`` (the command line checked before a node
+exists), ``main`` (run_node_main) and ``rig_node`` (RigNode). The names the nodes use are
+importable from the package itself.
+"""
+
+from hydro_node_common.arbitration import (
+    ARBITRATION_GRACE_S,
+    CONTROLLER_STATE_QOS,
+    Arbitration,
+    state_announcement,
+)
+from hydro_node_common.counters import Counters
+from hydro_node_common.diagnostics import (
+    DIAGNOSTICS,
+    DIAGNOSTICS_QOS,
+    FINAL_KEY,
+    Diagnostics,
+    status_values,
+)
+from hydro_node_common.live_parameters import LiveParameters
+from hydro_node_common.main import run_node_main
+from hydro_node_common.overrides import (
+    ROS_OWN_PARAMETERS,
+    check_overrides,
+    rig_specs,
+    ros_args_params_files,
+    unknown_parameter,
+)
+from hydro_node_common.rig_node import RigNode
+from hydro_node_common.specs import (
+    FINITE,
+    NONNEGATIVE,
+    POSITIVE,
+    TYPE_WORDS,
+    ParameterValueError,
+    Spec,
+    declare,
+    plain,
+    resolved_parameters,
+)
+from hydro_node_common.start_gate import MatchGate
+from hydro_node_common.stop import PARENT_PID_ENV, StopRequest
+
+__all__ = [
+    "ARBITRATION_GRACE_S", "CONTROLLER_STATE_QOS", "DIAGNOSTICS", "DIAGNOSTICS_QOS",
+    "FINAL_KEY", "FINITE", "NONNEGATIVE", "PARENT_PID_ENV", "POSITIVE", "ROS_OWN_PARAMETERS",
+    "TYPE_WORDS", "Arbitration", "Counters", "Diagnostics", "LiveParameters", "MatchGate",
+    "ParameterValueError", "RigNode", "Spec", "StopRequest", "check_overrides", "declare",
+    "plain", "resolved_parameters", "rig_specs", "ros_args_params_files", "run_node_main",
+    "state_announcement", "status_values", "unknown_parameter",
+]

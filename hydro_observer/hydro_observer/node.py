@@ -29,7 +29,7 @@ from sensor_msgs.msg import JointState
 
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, qos_for
-from hydro_node_common.node_params import (
+from hydro_node_common import (
     NONNEGATIVE,
     POSITIVE,
     Arbitration,
@@ -39,7 +39,6 @@ from hydro_node_common.node_params import (
     MatchGate,
     RigNode,
     Spec,
-    nonfinite_command_index,
     run_node_main,
 )
 from hydro_observer.smo import ObserverState, SlidingModeObserver, observer_from_params
@@ -189,7 +188,7 @@ class ObserverNode(RigNode):
         try:
             k, u = convert.read_command(msg, self.te_ns)
         except convert.MessageError as exc:
-            bad_k = nonfinite_command_index(msg, self.te_ns)
+            bad_k = convert.nonfinite_command_index(msg, self.te_ns)
             if bad_k is None:
                 self.counters.add("bad_messages", warn=f"ignoring a bad command message: {exc}")
                 return

@@ -55,7 +55,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import CONFIRMED_PREFIX, LAST_ANSWERED_KEY
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
-from hydro_node_common.node_params import (
+from hydro_node_common import (
     ARBITRATION_GRACE_S,
     CONTROLLER_STATE_QOS,
     FINITE,
@@ -68,7 +68,6 @@ from hydro_node_common.node_params import (
     MatchGate,
     RigNode,
     Spec,
-    nonfinite_command_index,
     run_node_main,
 )
 from hydro_plant.disturbance import DISTURBANCE_KINDS
@@ -706,7 +705,7 @@ class PlantNode(RigNode):
         try:
             k, u = convert.read_command(msg, self.te_ns)
         except convert.MessageError as exc:
-            bad_k = nonfinite_command_index(msg, self.te_ns)
+            bad_k = convert.nonfinite_command_index(msg, self.te_ns)
             if bad_k is None:
                 self.counters.add("bad_messages", warn=f"ignoring a bad command: {exc}")
                 return

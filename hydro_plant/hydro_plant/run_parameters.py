@@ -16,7 +16,7 @@ from dataclasses import fields
 from typing import Any, cast
 
 from hydro_msgs_py.qos import LOCKSTEP, TIMINGS
-from hydro_node_common.node_params import POSITIVE, Spec
+from hydro_node_common import POSITIVE, Spec
 from hydro_plant.params import ParameterError, ServoParams, require_positive, sample_period
 
 DEFAULT_TE = 2e-5  # hydro_plant.params.sample_period's default

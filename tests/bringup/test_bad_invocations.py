@@ -241,7 +241,7 @@ def test_a_switch_to_a_controller_that_is_not_there_fails_fast(own_domain_contex
     from rclpy.node import Node
 
     from hydro_msgs_py import topics
-    from hydro_node_common.node_params import CONTROLLER_STATE_QOS
+    from hydro_node_common import CONTROLLER_STATE_QOS
 
     node = Node("announcer", context=own_domain_context)
     try:

@@ -25,7 +25,7 @@ from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenar
 from hydro_bringup.running.graph import GraphRunner, RunResult, run_graph
 from hydro_msgs_py import bag, cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
-from hydro_node_common.node_params import CONTROLLER_STATE_QOS, status_values
+from hydro_node_common import CONTROLLER_STATE_QOS, status_values
 from hydro_plant.limits import stroke
 
 ROOT = Path(__file__).resolve().parents[2]

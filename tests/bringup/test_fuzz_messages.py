@@ -28,8 +28,7 @@ from std_msgs.msg import Header
 
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.arbitration import ADMITTED, FOREIGN
-from hydro_msgs_py.convert import MessageError
-from hydro_node_common.node_params import nonfinite_command_index
+from hydro_msgs_py.convert import MessageError, nonfinite_command_index
 from hydro_plant.limits import RATED_CURRENT, MeasurementRanges
 
 from support.fuzz_graph import DRIVER, STANDBY, TE_NS, FuzzGraph, fuzz_graph

@@ -12,7 +12,7 @@ from hydro_bringup.closed_loop.engine import Scenario
 from hydro_bringup.running.rerun import rerun_config
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError, read_messages
-from hydro_node_common.node_params import DIAGNOSTICS
+from hydro_node_common import DIAGNOSTICS
 
 ROOT = Path(__file__).resolve().parents[2]
 RECORDED = ROOT / "tests" / "bringup" / "fixtures" / "graph_fig7"  # hydro run config/fig7.yaml

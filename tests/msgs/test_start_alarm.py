@@ -17,11 +17,11 @@ from rclpy.parameter import Parameter
 
 from hydro_msgs_py import topics
 from hydro_msgs_py.qos import qos_for
-from hydro_node_common import node_params
-from hydro_node_common.node_params import (
+from hydro_node_common import (
     ARBITRATION_GRACE_S,
     Arbitration,
     Counters,
+    arbitration,
     state_announcement,
 )
 from hydro_plant import node as plant_node
@@ -46,7 +46,7 @@ class Clock:
 def clock(monkeypatch: pytest.MonkeyPatch) -> Clock:
     c = Clock()
     stand_in = SimpleNamespace(monotonic=c.monotonic)
-    monkeypatch.setattr(node_params, "time", stand_in)
+    monkeypatch.setattr(arbitration, "time", stand_in)
     monkeypatch.setattr(plant_node, "time", stand_in)
     return c
 

@@ -20,7 +20,7 @@ from sensor_msgs.msg import JointState
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
 from hydro_msgs_py.scenario import load_params_file, params_for
-from hydro_node_common.node_params import (
+from hydro_node_common import (
     CONTROLLER_STATE_QOS,
     DIAGNOSTICS,
     DIAGNOSTICS_QOS,

@@ -37,7 +37,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from hydro_controller.node import ControllerNode
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, qos_for
-from hydro_node_common.node_params import CONTROLLER_STATE_QOS, DIAGNOSTICS_QOS
+from hydro_node_common import CONTROLLER_STATE_QOS, DIAGNOSTICS_QOS
 from hydro_observer.node import ObserverNode
 from hydro_plant.node import PlantNode
 

@@ -115,10 +115,10 @@ class SpinAll:
 def lifecycle_controller(node: Any, name: str = "/hydro_controller") -> Any:
     """A real lifecycle node called ``name`` (fully qualified), active, in ``node``'s context
     and spun by ``node``'s executor: what the plant's lifecycle check confirms an announcement
-    by (hydro_msgs_py.lifecycle_check). Destroyed with ``node``."""
+    by (hydro_node_common.lifecycle_check). Destroyed with ``node``."""
     from rclpy.lifecycle import LifecycleNode
 
-    from hydro_msgs_py.lifecycle_check import split_name
+    from hydro_node_common.lifecycle_check import split_name
 
     namespace, base = split_name(name)
     controller = LifecycleNode(base, namespace=namespace, context=node.context)
@@ -147,7 +147,7 @@ def announce_controller(node: Any, name: str = "/hydro_controller") -> Any:
     from diagnostic_msgs.msg import DiagnosticStatus
 
     from hydro_msgs_py import topics
-    from hydro_node_common.node_params import CONTROLLER_STATE_QOS
+    from hydro_node_common import CONTROLLER_STATE_QOS
 
     controller = lifecycle_controller(node, name)
     pub = controller.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE,

@@ -32,12 +32,12 @@ import numpy as np
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_msgs_py.convert import INT32_MAX, NS_PER_S
 from hydro_msgs_py.scenario import ScenarioError, Value, load_params_file, matches
-from hydro_node_common import node_params
-from hydro_node_common.node_params import TYPE_WORDS, Spec
+from hydro_node_common import ROS_OWN_PARAMETERS, TYPE_WORDS, Spec, unknown_parameter
+from hydro_node_common.overrides import rig_specs as node_specs
 from hydro_plant.limits import MeasurementRanges
 from hydro_plant.params import ParameterError
 
-ROS_OWN: Final = frozenset(node_params.ROS_OWN_PARAMETERS)
+ROS_OWN: Final = frozenset(ROS_OWN_PARAMETERS)
 
 _PYTHON_TYPES: Final = {"BOOL": bool, "INTEGER": int, "DOUBLE": float, "STRING": str}
 
@@ -45,15 +45,14 @@ _PYTHON_TYPES: Final = {"BOOL": bool, "INTEGER": int, "DOUBLE": float, "STRING":
 def rig_specs(standby: Iterable[str] = ()) -> dict[str, dict[str, Spec]]:
     """Fully qualified node name -> its declared parameters, for the rig's nodes (and the
     standby controllers, which declare the controller's)."""
-    nodes = {f"/{n}": {s.name: s for s in specs} for n, specs in node_params.rig_specs().items()}
+    nodes = {f"/{n}": {s.name: s for s in specs} for n, specs in node_specs().items()}
     nodes.update({f"/{name.strip('/')}": nodes[f"/{CONTROLLER}"] for name in standby})
     return nodes
 
 
 def _did_you_mean(name: str, known: Collection[str]) -> str:
     """'; did you mean X?' for the closest of ``known`` to ``name`` (difflib), else ''."""
-    return node_params.unknown_parameter("", name, known).removeprefix(
-        f"{name}: unknown parameter")
+    return unknown_parameter("", name, known).removeprefix(f"{name}: unknown parameter")
 
 
 def check_names(path: object, file_params: Mapping[str, Mapping[str, Value]],
@@ -70,12 +69,11 @@ def check_names(path: object, file_params: Mapping[str, Mapping[str, Value]],
         known = ROS_OWN.union(*(nodes[fqn] for fqn in applies))
         for key in params:
             if key not in known:
-                raise ScenarioError(node_params.unknown_parameter(f"{path}: {pattern} ", key,
-                                                                  known))
+                raise ScenarioError(unknown_parameter(f"{path}: {pattern} ", key, known))
     everything = ROS_OWN.union(*nodes.values())
     for name in overrides:
         if name not in everything:
-            raise ScenarioError(node_params.unknown_parameter("-p ", name, everything))
+            raise ScenarioError(unknown_parameter("-p ", name, everything))
 
 
 def check_value(spec: Spec, value: Any) -> None:

@@ -97,7 +97,7 @@ from hydro_msgs_py.arbitration import ACTIVE, INACTIVE
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS
 from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
-from hydro_node_common.node_params import (
+from hydro_node_common import (
     PARENT_PID_ENV,
     MatchGate,
     StopRequest,

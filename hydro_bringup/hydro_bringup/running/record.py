@@ -47,7 +47,7 @@ from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError
 from hydro_msgs_py.qos import LOCKSTEP
 from hydro_msgs_py.scenario import ScenarioError, dump_params_file, load_params_file
-from hydro_node_common.node_params import StopRequest, plain
+from hydro_node_common import StopRequest, plain
 from hydro_plant.params import ParameterError
 
 WAIT_LOG_S = 5.0  # how often the wait for the rig's nodes says what it waits for

@@ -44,7 +44,7 @@ from hydro_bringup.running.ledger import SampleLedger
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
-from hydro_node_common.node_params import (
+from hydro_node_common import (
     CONTROLLER_STATE_QOS,
     DIAGNOSTICS,
     DIAGNOSTICS_QOS,

@@ -39,7 +39,7 @@ from hydro_bringup.usage import (
     positive_float,
 )
 from hydro_msgs_py import topics
-from hydro_node_common.node_params import CONTROLLER_STATE_QOS
+from hydro_node_common import CONTROLLER_STATE_QOS
 
 POLL_S = 0.01
 TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,

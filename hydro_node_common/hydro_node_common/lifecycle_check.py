@@ -12,7 +12,7 @@ steady timer (for GIVE_UP_S at most); a request unanswered for REQUEST_TIMEOUT_S
 and tried again.
 
 No physics and no arbitration here: :class:`LifecycleCheck` calls ``on_result(node, state)``
-with the confirmed state label, and the caller (hydro_node_common.node_params.Arbitration) decides.
+with the confirmed state label, and the caller (hydro_node_common.arbitration.Arbitration) decides.
 """
 
 from __future__ import annotations

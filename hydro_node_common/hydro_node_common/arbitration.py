@@ -1,0 +1,200 @@
+"""A node's side of the command arbitration (hydro_msgs_py.arbitration): the controllers'
+announcements, confirmed by their lifecycle state, and the commands refused meanwhile."""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Final
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from hydro_msgs_py import topics
+from hydro_msgs_py.arbitration import (
+    ACTIVE,
+    ADMITTED,
+    FOREIGN,
+    LAST_ANSWERED_KEY,
+    Announcement,
+    CommandArbiter,
+    announcement_values,
+)
+from hydro_node_common.counters import Counters
+from hydro_node_common.diagnostics import status_values
+from hydro_node_common.lifecycle_check import LifecycleCheck
+
+CONTROLLER_STATE_QOS: Final = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=20,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""Transient local: a node that starts after the controllers gets each one's last state (one
+per controller writer; the depth covers many controllers announcing at once)."""
+
+ARBITRATION_GRACE_S: Final = 1.0
+"""How long a sender may command before its announcement arrives without being warned about."""
+
+
+class Arbitration:
+    """A node's side of hydro_msgs_py.arbitration: the subscription to the controllers' state
+    announcements, and the refused commands.
+
+    Commands and announcements travel on different topics, so a controller's first commands
+    may arrive before its 'active': the newest ``keep`` refused commands of each sender are
+    kept, and when an announcement admits them ``on_admitted(k, u, received)`` gets each, in
+    order, with the monotonic time it arrived
+    (counted as 'readmitted_commands'). What stays refused is counted as 'foreign_commands' (not
+    an announced controller) or 'inactive_commands' (an announced one, not active for that
+    sample); a sender still unannounced after ARBITRATION_GRACE_S is logged once as a warning.
+    The plant and the observer wait for one command at a time and keep one; the recorder keeps
+    a whole run's worth.
+    """
+
+    COUNTERS: Final = ("foreign_commands", "inactive_commands", "readmitted_commands",
+                       "unconfirmed_announcements")
+
+    def __init__(self, node: Node, counters: Counters,
+                 on_admitted: Callable[[int, float, float], None],
+                 on_change: Callable[[], None] | None = None, keep: int = 1,
+                 topic: str | None = topics.CONTROLLER_STATE) -> None:
+        """``topic``: the announcements' topic to subscribe to; None: the node already takes
+        them (the recorder records them) and hands each to :meth:`on_state`."""
+        self._node = node
+        self._keep = keep
+        self._counters = counters
+        self._on_admitted = on_admitted
+        self._on_change = on_change
+        self.arbiter = CommandArbiter()  # the confirmed states only (lifecycle_check)
+        self.claims: dict[str, Announcement] = {}  # each controller's last announcement
+        self.check = LifecycleCheck(node, self._checked)
+        self.conflict: tuple[str, ...] = ()  # two or more confirmed active at once: a fault
+        # sender -> its newest refused (k, u, counter, monotonic arrival time)
+        self.refused: dict[str, deque[tuple[int, float, str, float]]] = {}
+        self._warned: set[str] = set()
+        self._first_refused: dict[str, float] = {}  # sender -> monotonic time, while refused
+        if topic is not None:
+            node.create_subscription(DiagnosticStatus, topic, self.on_state,
+                                     CONTROLLER_STATE_QOS)
+        node.create_timer(ARBITRATION_GRACE_S, self._warn_foreign,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def foreign_senders(self) -> tuple[str, ...]:
+        """Senders of refused commands that are still not announced controllers."""
+        return tuple(sorted(s for s in self.refused if s not in self.arbiter.controllers))
+
+    def _warn_foreign(self) -> None:
+        """Warn once of each sender refused for ARBITRATION_GRACE_S and still unannounced: a
+        controller's first commands, ahead of its announcement at start, log nothing."""
+        now = time.monotonic()
+        for sender in self.foreign_senders():
+            if sender not in self._warned \
+                    and now - self._first_refused[sender] >= ARBITRATION_GRACE_S:
+                self._warned.add(sender)
+                self._node.get_logger().warning(
+                    f"refusing the commands of {sender!r}: not an announced controller on "
+                    f"{topics.CONTROLLER_STATE} (a rogue publisher?); counted as "
+                    "'foreign_commands'")
+
+    def unconfirmed(self) -> tuple[str, ...]:
+        """Announced controllers whose announcement the ROS graph does not confirm (yet): no
+        lifecycle node of that name, or one in another state than it claims."""
+        return tuple(sorted(n for n, c in self.claims.items()
+                            if n not in self.arbiter.controllers
+                            or self.arbiter.controllers[n].state != c.state))
+
+    def on_state(self, msg: DiagnosticStatus) -> None:
+        """One controller's announcement: a claim, checked against its lifecycle state."""
+        values = status_values(msg)
+        claim = Announcement(str(msg.name), str(msg.message), announcement_values(values))
+        self.claims[claim.node] = claim
+        known = self.arbiter.controllers.get(claim.node)
+        if known is None or known.state != claim.state:
+            self.check.request(claim.node)
+
+    def _checked(self, node: str, state: str) -> None:
+        """The lifecycle state of ``node``, from its get_state service."""
+        claim = self.claims.get(node)
+        known = self.arbiter.controllers.get(node)
+        if claim is not None and claim.state != state:
+            self._counters.add("unconfirmed_announcements", warn=f"{node} was announced "
+                               f"'{claim.state}' on {topics.CONTROLLER_STATE}, but its "
+                               f"lifecycle state is '{state}': a forged announcement? The "
+                               "lifecycle state counts")
+        if known is not None and known.state == state:
+            self._update_conflict()
+            return
+        last = claim.last_answered if claim is not None and claim.state == state else -1
+        self._confirmed(Announcement(node, state, last))
+
+    def _update_conflict(self) -> None:
+        active = self.arbiter.active()
+        settled = not any(self.check.checking(n) for n in active)
+        conflict = active if len(active) > 1 and settled else ()
+        if conflict == self.conflict or (len(active) > 1 and not settled):
+            return
+        self.conflict = conflict
+        if conflict:
+            self._node.get_logger().error(
+                f"two controllers are active at once: {', '.join(conflict)}; neither is "
+                "followed (the plant applies its fail-safe current)")
+        if self._on_change is not None:
+            self._on_change()
+
+    def _confirmed(self, announcement: Announcement) -> None:
+        """A confirmed lifecycle state: admission from now on, and the refused re-examined."""
+        if self.arbiter.announce(announcement):
+            active = self.arbiter.active()
+            self._node.get_logger().info(
+                f"{announcement.node} is {announcement.state} (its lifecycle state); active "
+                f"controllers: {', '.join(active) or 'none'}")
+            if announcement.state == ACTIVE:  # the others' states may be old: ask again (a
+                for other in active:  # killed one never answers, and is no conflict)
+                    if other != announcement.node:
+                        self.check.request(other)
+        self._update_conflict()
+        for sender, kept in list(self.refused.items()):
+            admitted = [c for c in kept if self.arbiter.admit(sender, c[0]) == ADMITTED]
+            if not admitted:
+                continue
+            del self.refused[sender]
+            self._first_refused.pop(sender, None)
+            counts = self._counters.counts
+            for k, u, counter, received in admitted:
+                counts[counter] -= 1  # not refused after all
+                self._counters.add("readmitted_commands")
+                self._on_admitted(k, u, received)
+        if self._on_change is not None:
+            self._on_change()
+
+    def admit(self, sender: str, k: int, u: float) -> bool:
+        """Whether the command of ``sender`` for sample ``k`` may be used now."""
+        verdict = self.arbiter.admit(sender, k)
+        if verdict == ADMITTED:
+            return True
+        new_sender = sender not in self.refused
+        if new_sender:
+            self._first_refused[sender] = time.monotonic()
+        counter = "foreign_commands" if verdict == FOREIGN else "inactive_commands"
+        self.refused.setdefault(sender, deque(maxlen=self._keep)).append(
+            (k, u, counter, time.monotonic()))
+        if verdict == FOREIGN:
+            self._counters.add(counter)  # warned about after the grace (_warn_foreign)
+        else:
+            self._counters.add(counter, warn=f"refused a command for sample {k} from {sender}, "
+                               "which is not the active controller")
+        if new_sender and self._on_change is not None:
+            self._on_change()
+        return False
+
+
+def state_announcement(node: Node, state: str, last_answered: int) -> DiagnosticStatus:
+    """A managed controller's announcement of its lifecycle state (hydro_msgs_py.arbitration)."""
+    return DiagnosticStatus(
+        level=DiagnosticStatus.OK, name=node.get_fully_qualified_name(), message=state,
+        hardware_id=topics.VALVE_FRAME,
+        values=[KeyValue(key=LAST_ANSWERED_KEY, value=str(last_answered))])

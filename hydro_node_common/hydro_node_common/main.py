@@ -1,0 +1,91 @@
+"""The body of every node's ``main``: checks, init, build, spin, a clean exit code."""
+
+from __future__ import annotations
+
+import re
+import sys
+from collections.abc import Callable, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+
+from hydro_node_common.overrides import check_overrides, ros_args_params_files
+from hydro_node_common.specs import ParameterValueError
+from hydro_node_common.stop import StopRequest, parent_is_gone
+
+
+def _one_line(text: str) -> str:
+    text = re.sub(r", at /\S+:\d+", "", " ".join(str(text).split()))
+    return text.removeprefix("failed to initialize rcl: ")
+
+
+def run_node_main(
+    node_name: str,
+    make_node: Callable[[], Node],
+    args: Sequence[str] | None,
+    errors: tuple[type[Exception], ...],
+) -> int:
+    """The body of every node's ``main``: init, build, spin, clean exit; returns the exit code.
+
+    0: the node finished (a node with a ``finished`` Future returns when it is done; others
+    spin until SIGINT/SIGTERM or an external shutdown). 2: a bad parameter or argument, as one
+    line on stderr, no traceback. A node may set ``exit_code`` (the plant: 1 when it diverged).
+    """
+    from hydro_msgs_py.scenario import ScenarioError, load_params_file
+
+    argv = list(sys.argv if args is None else args)
+    stop = StopRequest()
+    stop.install()
+    for path in ros_args_params_files(argv):
+        try:
+            load_params_file(path)
+        except ScenarioError as exc:
+            print(f"{node_name}: {_one_line(str(exc))}", file=sys.stderr)
+            return 2
+    unknown = check_overrides(node_name, argv)
+    if unknown is not None:
+        print(f"{node_name}: {_one_line(unknown)}", file=sys.stderr)
+        return 2
+    try:
+        # rclpy's own handlers would shut the context down under our feet: ours stop cleanly
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - RCLError: bad --ros-args
+        print(f"{node_name}: cannot parse the ROS arguments: {_one_line(str(exc))}",
+              file=sys.stderr)
+        return 2
+    node: Node | None = None
+    rejected: tuple[type[Exception], ...] = (ParameterValueError, *errors)
+    try:
+        if parent_is_gone():
+            return 0
+        try:
+            node = make_node()
+        except rejected as exc:
+            print(f"{node_name}: {_one_line(str(exc))}", file=sys.stderr)
+            return 2
+        executor = EventsExecutor()
+        executor.add_node(node)
+        stop.watch(node)
+        done = stop.done
+        finished: Future | None = getattr(node, "finished", None)
+        if finished is not None:
+            finished.add_done_callback(lambda _: done.done() or done.set_result(None))
+        while rclpy.ok() and not done.done():
+            # EventsExecutor.spin() without a timeout does not return on a signal.
+            executor.spin_until_future_complete(done, timeout_sec=0.1)
+        if stop.requested:
+            return 0
+        flush = getattr(node, "flush", None)
+        if flush is not None and rclpy.ok():
+            flush()
+        return int(getattr(node, "exit_code", 0))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
