@@ -67,7 +67,7 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
                    "compiled_speedup": 100.0},
         "ratio_to_engine": {"one_process": 1.0, "three_processes": 1.0},
         "realtime_three_processes": [{"rate_hz": 1000.0, "late_fraction": 0.5,
-                                      "plant_overruns": 3, "held": False,
+                                      "plant_overruns": 3, "held": False, "missed_fraction": 0.75,
                                       "latency_us": {"p50": 812.0, "p99": 2345.0,
                                                      "max": 6789.0}}],
         "realtime_highest_rate_held_hz": 0.0,
@@ -82,6 +82,7 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
     table = format_table(figures)
     assert "compiled cores        0.250 us/sample, first call 21.50 s" in table
     assert "Python cores         25.000 us/sample (2500 samples; compiled 100 x faster)" in table
+    assert "50.000 % late or missing, 3 plant overruns (not held: 75 % missed)" in table
     assert "p50     812 us, p99    2345 us, max    6789 us" in table
     assert ("rig              processes     5123 loops/s (5 pub., 10 deliveries), round trip "
             "p50   450 us, p99   1100 us") in table

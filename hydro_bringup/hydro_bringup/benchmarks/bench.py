@@ -2,10 +2,10 @@
 
 Prints a table and writes JSON: lockstep loops per wall second in one process and in three
 (recording on), the recorder's throughput and the bag's bytes per simulated second, realtime
-mode across processes (the highest sample rate held with under 0.1 % late or missing commands,
-and the command latency at each rate), the cost curve of 1, 2, 4 namespaced rigs at once (one
-process per rig: aggregate and per-rig loops/s, max RSS;
-:mod:`hydro_bringup.benchmarks.bench_rigs`),
+mode across processes (the highest sample rate held, by the run's own verdict: late, missing
+and overrun samples within RunResult.max_missed; and the command latency at each rate), the
+cost curve of 1, 2, 4 namespaced rigs at once (one process per rig: aggregate and per-rig
+loops/s, max RSS; :mod:`hydro_bringup.benchmarks.bench_rigs`),
 and the direct engine (one run, a batch, a plain loop), with each ROS figure as a ratio to the
 engine measured in the same run. Timings on a shared 2-core machine are noisy: compare figures
 of one run with each other, not across runs.
@@ -42,7 +42,6 @@ from hydro_msgs_py.bag import read_messages
 from hydro_msgs_py.scenario import ScenarioError
 from hydro_plant.params import ParameterError
 
-LATE_LIMIT = 0.001  # "held": under 0.1 % of the samples late or missing
 REALTIME_PERIODS_S = (5e-3, 2e-3, 1e-3, 5e-4, 2e-4)  # the observer's Euler step diverges at 10 ms
 # Realtime runs measure the transport, not the control: the paper's gains are tuned for
 # Te = 20 us and diverge at 1-5 ms, so these runs use the full-state tanh law (no observer to
@@ -74,7 +73,8 @@ class RealtimeFigures:
     late_or_missing: int
     late_fraction: float
     plant_overruns: int  # samples the plant itself started behind its wall-clock schedule
-    held: bool
+    missed_fraction: float  # late + missing + overruns over the run's samples (the verdict's)
+    held: bool  # RunResult.timing_held: the same definition as hydro run's status
     # command k received - truth x_k received, both at the recorder (a fourth process), over
     # the samples it got both of: p50, p99, max [us]
     latency_us: dict[str, float]
@@ -117,9 +117,9 @@ def _realtime(out: Path, period: float, duration: float) -> RealtimeFigures:
     if samples == 0:
         raise RuntimeError(f"no final report from the plant at {1.0 / period:.0f} Hz")
     bad = sum(result.counter(PLANT, name) for name in ("late_commands", "missing_commands"))
-    fraction = bad / samples
-    return RealtimeFigures(1.0 / period, samples, bad, fraction,
-                           result.counter(PLANT, "overruns"), fraction < LATE_LIMIT,
+    return RealtimeFigures(1.0 / period, samples, bad, bad / samples,
+                           result.counter(PLANT, "overruns"),
+                           result.missed / max(result.samples, 1), result.timing_held,
                            {name: value * 1e6 for name, value in result.latency_s.items()})
 
 
@@ -189,7 +189,8 @@ def format_table(figures: dict[str, Any]) -> str:
         lines.append(f"  realtime {r['rate_hz']:7.0f} Hz, 3 proc. "
                      f"{r['late_fraction'] * 100:9.3f} % late or missing, "
                      f"{r['plant_overruns']} plant overruns "
-                     f"({'held' if r['held'] else 'not held'})")
+                     f"({'held' if r['held'] else 'not held'}: "
+                     f"{r['missed_fraction'] * 100:.3g} % missed)")
         lat = r["latency_us"]
         if lat:
             lines.append(f"    command latency          p50 {lat['p50']:7.0f} us, "

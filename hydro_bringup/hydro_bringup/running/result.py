@@ -23,7 +23,9 @@ MISSED_COUNTERS: Final = ("late_commands", "missing_commands", "overruns")
 DEFAULT_MAX_MISSED: Final = 0.005
 """The share of a realtime run's samples that may miss their deadline (a late or missing
 command, or an overrun: a sample the plant integrated unpublished) with the run still OK: 0.5 %,
-the target across processes in docs/performance.md. ``hydro run --max-missed`` sets it."""
+the target across processes in docs/performance.md. ``hydro run --max-missed`` sets it. The one
+definition of a realtime run's timing: ``hydro run``'s status and ``hydro bench``'s "held" both
+read RunResult.timing_held."""
 
 
 @dataclass
