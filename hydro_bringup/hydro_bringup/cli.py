@@ -140,7 +140,6 @@ def run(args: argparse.Namespace) -> int:
     from hydro_msgs_py.bag import BagError
     from hydro_msgs_py.qos import REALTIME
     from hydro_msgs_py.scenario import ScenarioError
-    from hydro_node_common import ParameterValueError
     from hydro_plant.params import ParameterError
 
     if (args.config is None) == (args.from_bag is None):
@@ -204,7 +203,7 @@ def run(args: argparse.Namespace) -> int:
             with runner:
                 try:
                     runner.start()
-                except (ParameterError, ParameterValueError, BagError, RigCollision) as exc:
+                except (ParameterError, BagError, RigCollision) as exc:
                     return usage_error(str(exc))
                 result = runner.run()
         except KeyboardInterrupt:  # during start-up or shutdown: nothing more to report

@@ -68,8 +68,12 @@ from hydro_node_common import (
     LiveParameters,
     MatchGate,
     RigNode,
+    RunSettings,
     Spec,
+    common_specs,
+    expected_subscribers_spec,
     run_node_main,
+    run_settings,
     state_announcement,
 )
 from hydro_plant.limits import MeasurementRanges
@@ -77,8 +81,8 @@ from hydro_plant.params import (
     DesignBounds,
     GainCondition,
     ParameterError,
+    ServoParams,
 )
-from hydro_plant.run_parameters import common_specs, expected_subscribers_spec, run_settings
 
 NODE_NAME = "hydro_controller"
 START_STATES: tuple[str, ...] = (ACTIVE, INACTIVE, "unconfigured")
@@ -99,7 +103,7 @@ def gain_defaults(variant: str) -> dict[str, float]:
 def controller_specs() -> list[Spec]:
     """The controller's parameters: common, reference, law, every variant's gains, bounds."""
     specs = [
-        *common_specs(),
+        *common_specs(ServoParams),
         Spec("x3_ref", 0.2, "position reference x3ref [m] (may change live: a new step)",
              "a finite number"),
         Spec("variant", "nested_smc", "the control law (may change live)", choices=VARIANTS),
@@ -126,23 +130,21 @@ def controller_specs() -> list[Spec]:
 
 
 @dataclass(frozen=True)
-class ControllerSetup:
+class ControllerSetup(RunSettings):
     controller: Controller
     conditions: list[GainCondition]
     state_source: str
-    te: float
-    samples: int
-    timing: str
 
 
 def build_controller(values: Mapping[str, Any]) -> ControllerSetup:
     """Check the parameters through the cores' constructors (ParameterError: one line)."""
-    te, samples, timing = run_settings(values)
+    run = run_settings(values)
     source = state_source(values)
     controller = cast(Controller, make_controller(values))
     conditions = check_conditions(controller, DesignBounds.from_params(values),
                                   observer_fed=source == "observer")
-    return ControllerSetup(controller, conditions, source, te, samples, timing)
+    return ControllerSetup.of(run, controller=controller, conditions=conditions,
+                              state_source=source)
 
 
 class ControllerNode(LifecycleNodeMixin, RigNode):

@@ -4,7 +4,8 @@
 One module per job (docs/design.md): ``specs`` (Spec, declare), ``live_parameters``,
 ``start_gate`` (MatchGate), ``counters``, ``diagnostics``, ``arbitration`` (with
 ``lifecycle_check``), ``stop`` (signals), ``overrides`` (the command line checked before a node
-exists), ``main`` (run_node_main) and ``rig_node`` (RigNode). The names the nodes use are
+exists), ``main`` (run_node_main), ``rig_node`` (RigNode) and ``run_parameters`` (what every
+node of a run takes: Te, duration, timing, the nominal model). The names the nodes use are
 importable from the package itself.
 """
 
@@ -32,12 +33,17 @@ from hydro_node_common.overrides import (
     unknown_parameter,
 )
 from hydro_node_common.rig_node import RigNode
+from hydro_node_common.run_parameters import (
+    RunSettings,
+    common_specs,
+    expected_subscribers_spec,
+    run_settings,
+)
 from hydro_node_common.specs import (
     FINITE,
     NONNEGATIVE,
     POSITIVE,
     TYPE_WORDS,
-    ParameterValueError,
     Spec,
     declare,
     plain,
@@ -50,7 +56,8 @@ __all__ = [
     "ARBITRATION_GRACE_S", "CONTROLLER_STATE_QOS", "DIAGNOSTICS", "DIAGNOSTICS_QOS",
     "FINAL_KEY", "FINITE", "NONNEGATIVE", "PARENT_PID_ENV", "POSITIVE", "ROS_OWN_PARAMETERS",
     "TYPE_WORDS", "Arbitration", "Counters", "Diagnostics", "LiveParameters", "MatchGate",
-    "ParameterValueError", "RigNode", "Spec", "StopRequest", "check_overrides", "declare",
-    "plain", "resolved_parameters", "rig_specs", "ros_args_params_files", "run_node_main",
-    "state_announcement", "status_values", "unknown_parameter",
+    "RigNode", "RunSettings", "Spec", "StopRequest", "check_overrides", "common_specs",
+    "declare", "expected_subscribers_spec", "plain", "resolved_parameters", "rig_specs",
+    "ros_args_params_files", "run_node_main", "run_settings", "state_announcement",
+    "status_values", "unknown_parameter",
 ]

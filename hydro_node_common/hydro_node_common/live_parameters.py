@@ -14,7 +14,8 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from hydro_node_common.specs import ParameterValueError, Spec, declare, plain
+from hydro_msgs_py.parameters import ParameterError
+from hydro_node_common.specs import Spec, declare, plain
 
 T = TypeVar("T")
 
@@ -40,7 +41,7 @@ class LiveParameters(Generic[T]):
         self.values = declare(node, specs)
         self._build = build
         self._apply = apply
-        self._errors: tuple[type[Exception], ...] = (ParameterValueError, *errors)
+        self._errors: tuple[type[Exception], ...] = (ParameterError, *errors)
         self.built: T = build(self.values)
         self._node = node
         node.add_on_set_parameters_callback(self._validate)

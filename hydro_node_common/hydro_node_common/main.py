@@ -13,8 +13,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
+from hydro_msgs_py.parameters import ParameterError
 from hydro_node_common.overrides import check_overrides, ros_args_params_files
-from hydro_node_common.specs import ParameterValueError
 from hydro_node_common.stop import StopRequest, parent_is_gone
 
 
@@ -58,7 +58,7 @@ def run_node_main(
               file=sys.stderr)
         return 2
     node: Node | None = None
-    rejected: tuple[type[Exception], ...] = (ParameterValueError, *errors)
+    rejected: tuple[type[Exception], ...] = (ParameterError, *errors)
     try:
         if parent_is_gone():
             return 0

@@ -4,7 +4,7 @@ Parameters (demo_nodes_py's pattern): every parameter is declared explicitly wit
 (type, description, range, read_only); nodes are created with
 ``automatically_declare_parameters_from_overrides=False``, so a params file may hold the
 parameters of every node and each node takes only its own. A bad value at start-up raises
-:class:`ParameterValueError`, whose message is one line in the cores' form
+the contract's :class:`~hydro_msgs_py.parameters.ParameterError`, whose message is one line
 ``parameter 'Te' = -1.0 is invalid: allowed a finite number > 0``.
 """
 
@@ -20,20 +20,12 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from hydro_msgs_py.parameters import ParameterError
+
 POSITIVE: Final = "a finite number > 0"
 NONNEGATIVE: Final = "a finite number >= 0"
 FINITE: Final = "a finite number"
 INF: Final = math.inf
-
-
-class ParameterValueError(ValueError):
-    """A parameter rejected at declaration; one line, in the form of the cores' ParameterError."""
-
-    def __init__(self, name: str, value: object, allowed: str) -> None:
-        super().__init__(f"parameter '{name}' = {value!r} is invalid: allowed {allowed}")
-        self.name = name
-        self.value = value
-        self.allowed = allowed
 
 
 TYPE_WORDS: Final = {
@@ -96,7 +88,7 @@ class Spec:
     def check(self, value: Any) -> None:
         """What rclpy does not check itself: string choices."""
         if self.choices and value not in self.choices:
-            raise ParameterValueError(self.name, value, f"one of {list(self.choices)}")
+            raise ParameterError(self.name, value, f"one of {list(self.choices)}")
 
 
 def plain(value: Any) -> Any:
@@ -114,7 +106,7 @@ def _override(node: Node, name: str) -> Any:
 def declare(node: Node, specs: Iterable[Spec]) -> dict[str, Any]:
     """Declare ``specs`` on ``node``; return the flat name -> value of those that have a value.
 
-    Raises ParameterValueError (one line) for a params-file or ``-p`` value of the wrong type,
+    Raises ParameterError (one line) for a params-file or ``-p`` value of the wrong type,
     out of the range, or not one of the choices.
     """
     values: dict[str, Any] = {}
@@ -126,13 +118,13 @@ def declare(node: Node, specs: Iterable[Spec]) -> dict[str, Any]:
             else:
                 param = node.declare_parameter(spec.name, default, spec.descriptor())
         except InvalidParameterTypeException:
-            raise ParameterValueError(
+            raise ParameterError(
                 spec.name, _override(node, spec.name),
                 f"{spec.allowed}, as {TYPE_WORDS.get(spec.type, spec.type.name)}"
                 if spec.allowed else TYPE_WORDS.get(spec.type, spec.type.name),
             ) from None
         except InvalidParameterValueException:
-            raise ParameterValueError(
+            raise ParameterError(
                 spec.name, _override(node, spec.name), spec.allowed or "a value in range"
             ) from None
         if param.type_ == Parameter.Type.NOT_SET:

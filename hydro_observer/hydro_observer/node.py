@@ -38,14 +38,17 @@ from hydro_node_common import (
     LiveParameters,
     MatchGate,
     RigNode,
+    RunSettings,
     Spec,
+    common_specs,
+    expected_subscribers_spec,
     run_node_main,
+    run_settings,
 )
 from hydro_observer.smo import ObserverState, SlidingModeObserver, observer_from_params
 from hydro_plant.limits import RATED_CURRENT, MeasurementRanges, rated
 from hydro_plant.model import initial_state
-from hydro_plant.params import Array, ParameterError
-from hydro_plant.run_parameters import common_specs, expected_subscribers_spec, run_settings
+from hydro_plant.params import Array, ParameterError, ServoParams
 
 NODE_NAME = "hydro_observer"
 
@@ -67,7 +70,7 @@ _DESCRIPTIONS = {
 def observer_specs() -> list[Spec]:
     """The observer's parameters: the common ones, its gains and z(0)."""
     defaults = {f.name: f.default for f in fields(SlidingModeObserver) if f.name != "servo"}
-    specs = [*common_specs()]
+    specs = [*common_specs(ServoParams)]
     for name, (description, allowed) in _DESCRIPTIONS.items():
         high = 1.0 if name == "output_filter_tau" else None
         specs.append(Spec(name, float(cast(float, defaults[name])), description, allowed,
@@ -81,18 +84,15 @@ def observer_specs() -> list[Spec]:
 
 
 @dataclass(frozen=True)
-class ObserverSetup:
+class ObserverSetup(RunSettings):
     observer: SlidingModeObserver
     z0: Array
-    te: float
-    samples: int
-    timing: str
 
 
 def build_observer(values: Mapping[str, Any]) -> ObserverSetup:
     """Check the parameters through the cores' constructors (ParameterError: one line)."""
-    te, samples, timing = run_settings(values)
-    return ObserverSetup(observer_from_params(values), initial_state(values), te, samples, timing)
+    return ObserverSetup.of(run_settings(values), observer=observer_from_params(values),
+                            z0=initial_state(values))
 
 
 class ObserverNode(RigNode):

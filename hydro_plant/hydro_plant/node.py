@@ -67,8 +67,12 @@ from hydro_node_common import (
     LiveParameters,
     MatchGate,
     RigNode,
+    RunSettings,
     Spec,
+    common_specs,
+    expected_subscribers_spec,
     run_node_main,
+    run_settings,
 )
 from hydro_plant.disturbance import DISTURBANCE_KINDS
 from hydro_plant.faults import (
@@ -80,8 +84,7 @@ from hydro_plant.faults import (
 )
 from hydro_plant.limits import RATED_CURRENT, state_fault
 from hydro_plant.model import Plant, initial_state, plant_from_params
-from hydro_plant.params import Array, ParameterError
-from hydro_plant.run_parameters import common_specs, expected_subscribers_spec, run_settings
+from hydro_plant.params import Array, ParameterError, ServoParams
 
 NODE_NAME = "hydro_plant"
 ON_TIMEOUT_WAIT, ON_TIMEOUT_HOLD, ON_TIMEOUT_FAILSAFE = "wait", "hold", "failsafe"
@@ -93,7 +96,7 @@ ARBITRATION_PERIOD_S = 0.5  # how often the publishers of the command topic are 
 def plant_specs() -> list[Spec]:
     """The plant's parameters: the common ones, the true plant and what it publishes."""
     return [
-        *common_specs(),
+        *common_specs(ServoParams),
         Spec("dk_l", 25000.0, "stiffness uncertainty added to model.kl [N/m] (true plant only)",
              "a finite number > -model.kl"),
         Spec("disturbance.kind", "constant", "velocity perturbation d(t) of eq. (3)",
@@ -211,23 +214,20 @@ def safety_from_params(values: Mapping[str, Any]) -> Safety:
 
 
 @dataclass(frozen=True)
-class PlantSetup:
+class PlantSetup(RunSettings):
     """The core objects and run settings built (and checked) from the plant's parameters."""
 
     plant: Plant
     x0: Array
-    te: float
-    samples: int
-    timing: str
     faults: FaultConfig
     safety: Safety = Safety()
 
 
 def build_plant(values: Mapping[str, Any]) -> PlantSetup:
     """Check the parameters through the cores' constructors (ParameterError: one line)."""
-    te, samples, timing = run_settings(values)
-    return PlantSetup(plant_from_params(values), initial_state(values), te, samples, timing,
-                      faults_from_params(values), safety_from_params(values))
+    return PlantSetup.of(run_settings(values), plant=plant_from_params(values),
+                         x0=initial_state(values), faults=faults_from_params(values),
+                         safety=safety_from_params(values))
 
 
 class PlantNode(RigNode):

@@ -1,7 +1,8 @@
 """Physical parameters of the electrohydraulic servo, Section 2 of the paper, and their checks.
 
 Every field may be a float or a numpy array (one value per run of a batch): the cores broadcast
-over a leading "runs" axis, so one code path serves one run and a thousand.
+over a leading "runs" axis, so one code path serves one run and a thousand. A bad value raises
+the contract's ParameterError (hydro_msgs_py.parameters), the one type every layer raises.
 """
 
 from __future__ import annotations
@@ -12,49 +13,12 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-Array = NDArray[Any]  # float64 in practice; numpy's results type as floating[Any]
-Scalar = float | Array
-
-
-class ParameterError(ValueError):
-    """A parameter with a bad value; the message is one line naming it and what is allowed."""
-
-    def __init__(self, name: str, value: object, allowed: str) -> None:
-        super().__init__(f"parameter '{name}' = {value!r} is invalid: allowed {allowed}")
-        self.name = name
-        self.value = value
-        self.allowed = allowed
-
-
-def as_scalar(name: str, value: Any) -> Scalar:
-    """Convert a parameter value to a float (or float array), rejecting non-numbers."""
-    if isinstance(value, bool):
-        raise ParameterError(name, value, "a real number")
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ParameterError(name, value, "a real number") from None
-    if not np.all(np.isfinite(arr)):
-        raise ParameterError(name, value, "a finite real number")
-    return float(arr) if arr.ndim == 0 else arr
-
-
-def require_positive(name: str, value: Any) -> Scalar:
-    """A finite number > 0 (all elements, for a batch)."""
-    v = as_scalar(name, value)
-    if not np.all(np.asarray(v) > 0.0):
-        raise ParameterError(name, value, "a finite number > 0")
-    return v
-
-
-def require_nonnegative(name: str, value: Any) -> Scalar:
-    """A finite number >= 0 (all elements, for a batch)."""
-    v = as_scalar(name, value)
-    if not np.all(np.asarray(v) >= 0.0):
-        raise ParameterError(name, value, "a finite number >= 0")
-    return v
+# the contract's parameter checks and value types, which the cores import from here
+from hydro_msgs_py.parameters import Array as Array
+from hydro_msgs_py.parameters import ParameterError, require_nonnegative, require_positive
+from hydro_msgs_py.parameters import Scalar as Scalar
+from hydro_msgs_py.parameters import as_scalar as as_scalar
 
 
 @dataclass(frozen=True)
@@ -112,14 +76,6 @@ class ServoParams:
         if unknown:
             raise ParameterError(unknown[0], params[unknown[0]], f"one of model.{sorted(names)}")
         return cls(**{key[6:]: value for key, value in params.items() if key.startswith("model.")})
-
-
-def sample_period(params: Mapping[str, Any]) -> float:
-    """The control period T_e [s] (20 us in the paper), checked."""
-    te = require_positive("Te", params.get("Te", 2e-5))
-    if np.ndim(te) != 0:
-        raise ParameterError("Te", te, "one number shared by all runs")
-    return float(te)
 
 
 @dataclass(frozen=True)

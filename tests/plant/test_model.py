@@ -8,9 +8,10 @@ import math
 import numpy as np
 import pytest
 
+from hydro_msgs_py.parameters import sample_period
 from hydro_plant.disturbance import Constant, Piecewise, Sine, Step, disturbance_from_params
 from hydro_plant.model import Plant, derivative, plant_from_params, valve_root
-from hydro_plant.params import ParameterError, ServoParams, sample_period
+from hydro_plant.params import ParameterError, ServoParams
 
 P = ServoParams()
 

@@ -33,6 +33,7 @@ import numpy as np
 from hydro_bringup.closed_loop import compiled as compiled_cores
 from hydro_controller.conditions import check_conditions
 from hydro_controller.laws import Controller, make_controller, state_source
+from hydro_msgs_py.parameters import sample_period
 from hydro_msgs_py.scenario import load_params_file, params_for
 from hydro_observer.smo import SlidingModeObserver, observer_from_params
 from hydro_plant.disturbance import Constant
@@ -44,7 +45,6 @@ from hydro_plant.params import (
     DesignBounds,
     ParameterError,
     require_positive,
-    sample_period,
 )
 
 PLANT, OBSERVER, CONTROLLER = "hydro_plant", "hydro_observer", "hydro_controller"

@@ -2,29 +2,27 @@
 period Te, the duration, the timing mode and the nominal model ``model.*`` (eqs. (1)-(3)), and
 each publisher's ``expected_subscribers.*`` start gate.
 
-They live in the plant's package because they are the plant's: the nominal model is
-:class:`hydro_plant.params.ServoParams` and Te is checked by its ``sample_period``; the observer
-and the controller, which depend on the plant's parameters anyway, import them from here and
-never from the plant's node module. (In the node runtime, hydro_node_common, they would tie it
-to hydro_plant, whose node depends on the runtime: a circle between packages.)
+The nominal model's fields come from the node (``common_specs(ServoParams)``): the runtime does
+not import hydro_plant, whose node imports the runtime (a circle between packages); Te, the
+duration and the timing are checked with the contract's parameter checks.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import fields
-from typing import Any, cast
+from dataclasses import dataclass, fields
+from typing import Any, Self, cast
 
+from hydro_msgs_py.parameters import DEFAULT_TE, ParameterError, require_positive, sample_period
 from hydro_msgs_py.qos import LOCKSTEP, TIMINGS
-from hydro_node_common import POSITIVE, Spec
-from hydro_plant.params import ParameterError, ServoParams, require_positive, sample_period
+from hydro_node_common.specs import POSITIVE, Spec
 
-DEFAULT_TE = 2e-5  # hydro_plant.params.sample_period's default
 DEFAULT_DURATION = 0.5  # hydro_bringup.closed_loop.engine.Scenario's default
 
 
-def common_specs() -> list[Spec]:
-    """The parameters every node takes (the '/**' section): Te, duration, timing, model.*."""
+def common_specs(nominal_model: Any) -> list[Spec]:
+    """The parameters every node takes (the '/**' section): Te, duration, timing, and model.*
+    for each field of the ``nominal_model`` dataclass (hydro_plant.params.ServoParams)."""
     specs = [
         Spec("Te", DEFAULT_TE, "control/sample period T_e [s] (20 us in the paper)",
              POSITIVE, read_only=True, low=0.0),
@@ -33,7 +31,7 @@ def common_specs() -> list[Spec]:
         Spec("timing", LOCKSTEP, "lockstep: the plant waits for each command (deterministic); "
              "realtime: the plant steps on the wall clock", read_only=True, choices=TIMINGS),
     ]
-    for f in fields(ServoParams):
+    for f in fields(nominal_model):
         specs.append(Spec(f"model.{f.name}", float(cast(float, f.default)),
                           f"nominal model parameter {f.name} of eqs. (1)-(3), SI units",
                           POSITIVE, read_only=True, low=0.0))
@@ -50,7 +48,23 @@ def expected_subscribers_spec(short: str, default: int) -> Spec:
                 read_only=True, low=0, high=1000)
 
 
-def run_settings(values: Mapping[str, Any]) -> tuple[float, int, str]:
+@dataclass(frozen=True)
+class RunSettings:
+    """What every node of a run shares ('/**'), checked: Te [s], the number of samples of
+    ``duration`` and the timing mode. A node's setup (the core objects it builds from its
+    parameters) extends it with its own fields (:meth:`of`)."""
+
+    te: float
+    samples: int
+    timing: str
+
+    @classmethod
+    def of(cls, run: RunSettings, **own: Any) -> Self:
+        """This setup from the checked settings ``run`` and the node's ``own`` fields."""
+        return cls(te=run.te, samples=run.samples, timing=run.timing, **own)
+
+
+def run_settings(values: Mapping[str, Any]) -> RunSettings:
     """Te, the number of samples of `duration` and the timing mode, checked: what every node
     of a run shares ('/**' in the scenario files)."""
     te = sample_period(values)
@@ -58,4 +72,4 @@ def run_settings(values: Mapping[str, Any]) -> tuple[float, int, str]:
     timing = values.get("timing", LOCKSTEP)
     if timing not in TIMINGS:
         raise ParameterError("timing", timing, f"one of {list(TIMINGS)}")
-    return te, int(round(duration / te)), timing
+    return RunSettings(te, int(round(duration / te)), timing)
