@@ -64,6 +64,10 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="timing (default: the plant's 'timing' in the file)")
     parser.add_argument("--processes", action="store_true",
                         help="run plant, observer and controller as three OS processes")
+    parser.add_argument("--composed", action="store_true",
+                        help="run plant, observer and controller laws in one compiled loop in "
+                        "this process, every sample recorded (the paper's 50 kHz in real time; "
+                        "docs/design.md, The composed rig)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="set a parameter of every node that has it, on top of the file "
                         "(rcl's -p syntax and typing: 1.0 is a double, 1 an integer)")
@@ -170,6 +174,10 @@ def run(args: argparse.Namespace) -> int:
         namespace = topics.check_namespace(args.namespace)
     except ValueError as exc:
         return usage_error(str(exc))
+    if args.composed:
+        from hydro_bringup.composed.command import run_composed
+
+        return run_composed(args, params, out)
     # Until the graph runs, Ctrl-C and SIGTERM abort (KeyboardInterrupt); during the run they
     # ask it to stop, and the bag is closed with what was recorded. Also where a shell started
     # us with SIGINT ignored (a background job).

@@ -78,6 +78,8 @@ from rosidl_parser.definition import (
 if TYPE_CHECKING:
     from rclpy.qos import QoSProfile
 
+    from hydro_msgs_py.chunks import PreparedChunk
+
 ROS_DISTRO: Final = "jazzy"
 METADATA_VERSION: Final = 9
 """rosbag2_bagfile_information version that Jazzy writes."""
@@ -565,6 +567,7 @@ class BagWriter:
         self._last_seal = 0.0
         self._writes = 0
         self._written: tuple[dict[int, int], _Counts] = ({}, _Counts())
+        self._chunks_written = False  # write_chunk has written one
         self._seal()
 
     def __enter__(self) -> Self:
@@ -668,6 +671,48 @@ class BagWriter:
             and time.monotonic() - self._last_flush >= self._flush_interval_s
         ):
             self.flush()
+
+    def channel_id(self, topic: str) -> int:
+        """The MCAP channel id of an added topic (for :meth:`write_chunk`)."""
+        entry = self._topics.get(topic)
+        if entry is None:
+            raise BagError(f"{self.directory}: topic {topic!r} was not added")
+        return entry.channel_id
+
+    def write_chunk(self, chunk: PreparedChunk) -> None:
+        """Append a chunk of messages built outside the MCAP writer (hydro_msgs_py.chunks),
+        counted, indexed and sealed as the writer's own chunks."""
+        self._check_open()
+        self._close_chunk()
+        prefix = b""
+        if not self._chunks_written:  # the schemas and channels in the data section too, as
+            state = self._summary._state  # the MCAP writer's first chunk would hold them
+            prefix = _records(state["schemas"].values()) + _records(state["channels"].values())
+            self._chunks_written = True
+        data, index = chunk.write(self._stream.tell(), prefix)
+        self._stream.write(data)
+        self._summary._state["chunk_indices"].append(index)
+        stats = self._writer._Writer__statistics  # type: ignore[attr-defined]
+        by_channel = {t.channel_id: t for t in self._topics.values()}
+        total = sum(chunk.counts.values())
+        if total:
+            first = stats.message_count == 0
+            stats.message_start_time = chunk.message_start_time if first else min(
+                stats.message_start_time, chunk.message_start_time)
+            stats.message_end_time = max(stats.message_end_time, chunk.message_end_time)
+            self._added.start = min(self._added.start, chunk.message_start_time)
+            self._added.end = max(self._added.end, chunk.message_end_time)
+        stats.message_count += total
+        stats.chunk_count += 1
+        for channel, count in chunk.counts.items():
+            entry = by_channel[channel]
+            stats.channel_message_counts[channel] += count
+            entry.count += count
+            self._added.per_topic[entry.name] = entry.count
+        self._chunk_closed()
+        if self._flush_interval_s is None or (
+                time.monotonic() - self._last_seal >= self._flush_interval_s):
+            self._seal()
 
     def _chunk_closed(self) -> None:
         """Every message added so far is in the data written (the chunk builder is empty):

@@ -75,6 +75,7 @@ LAW_VARIANTS: dict[type, int] = {laws.LinearSMC: LINEAR, laws.SecondOrderSMC: SE
 CONSTANT, STEP, SINE, PIECEWISE = 0, 1, 2, 3
 PROGRESS_CHUNK = 1 << 14  # samples per compiled call when a progress callback is given
 BLOCK_BYTES = 64 << 20  # a batch's runs are computed in blocks of about this many bytes
+NO_ROWS = np.zeros((0, 3))  # the loop's `ms` when nobody reads the published measurements
 
 
 class Servo(NamedTuple):
@@ -194,13 +195,15 @@ def _command(law: Law, variant: int, f1: Any, f2: Any, f3: Any, y: Any) -> Any:
 def _loop(
     k0: int, k1: int, te: float, pk: PlantK, law: Law, variant: int, obs: Observer,
     use_observer: bool, draws: Array, st: Array, cnt: Array, line: Array,
-    xs: Array, zs: Array, us: Array, uas: Array,
+    xs: Array, zs: Array, us: Array, uas: Array, base: int, ms: Array,
 ) -> None:
     """engine.simulate for samples k0..k1-1 of one run; st, cnt and line carry the state.
 
     st = [x1 x2 x3, z1 z2 z3, s_filtered, y, pressure, u, z~1 z~2 z~3];
     cnt = [plant guards, observer guards, controller guards, saturated, diverged_at];
     draws[k] = [position noise, pressure noise, drop uniform]; line[k] = the sensor's sample k.
+    Sample k goes to row k - base of xs, zs, us, uas, and of ms unless ms has no rows: the
+    measurement the plant publishes, [y_k, pressure_k, 1.0], or [.., .., 0.0] when dropped.
     """
     x1, x2, x3, z1, z2, z3, s_f, y, pressure, u, zt1, zt2, zt3 = st
     for k in range(k0, k1):
@@ -227,9 +230,12 @@ def _loop(
         cnt[3] += sat
         if pk.coil_open_at >= 0.0 and t >= pk.coil_open_at:
             u_applied = 0.0
-        xs[k, 0], xs[k, 1], xs[k, 2] = x1, x2, x3
-        zs[k, 0], zs[k, 1], zs[k, 2] = zt1, zt2, zt3
-        us[k], uas[k] = u, u_applied
+        r = k - base
+        xs[r, 0], xs[r, 1], xs[r, 2] = x1, x2, x3
+        zs[r, 0], zs[r, 1], zs[r, 2] = zt1, zt2, zt3
+        us[r], uas[r] = u, u_applied
+        if ms.shape[0] > 0:
+            ms[r, 0], ms[r, 1], ms[r, 2] = y, pressure, 1.0 if fresh else 0.0
         stepped: Any = model.rk4(pk, x1, x2, x3, u_applied, t, te)
         x1, x2, x3, p_guard = stepped
         dz1, dz2, dz3, o_guard = smo.smo_rates(obs, z1, z2, z3, limits.rated(u), y)
@@ -258,10 +264,10 @@ def _keyed(digest: str) -> Callable[..., None]:
 
     def loop(k0: int, k1: int, te: float, pk: PlantK, law: Law, variant: int, obs: Observer,
              use_observer: bool, draws: Array, st: Array, cnt: Array, line: Array,
-             xs: Array, zs: Array, us: Array, uas: Array) -> None:
+             xs: Array, zs: Array, us: Array, uas: Array, base: int, ms: Array) -> None:
         if len(digest) > 0:  # a closure holds only the names its body uses
             _loop(k0, k1, te, pk, law, variant, obs, use_observer, draws, st, cnt, line,
-                  xs, zs, us, uas)
+                  xs, zs, us, uas, base, ms)
 
     return loop
 
@@ -313,17 +319,17 @@ def _servo(p: ServoParams, index: tuple[int, ...], shape: tuple[int, ...]) -> Se
     return Servo(*(_scalar(getattr(p, name), index, shape) for name in Servo._fields))
 
 
-def _law(c: Any, index: tuple[int, ...], shape: tuple[int, ...]) -> tuple[Law, int]:
+def law_of(c: Any, index: tuple[int, ...], shape: tuple[int, ...]) -> tuple[Law, int]:
     variant = LAW_VARIANTS[type(c)]
     values = [_scalar(getattr(c, name, 0.0), index, shape) for name in Law._fields[1:]]
     return Law(_servo(c.servo, index, shape), *values), variant
 
 
-def _observer(o: smo.SlidingModeObserver) -> Observer:
+def observer_of(o: smo.SlidingModeObserver) -> Observer:
     return Observer(_servo(o.servo, (), ()), *(float(getattr(o, n)) for n in Observer._fields[1:]))
 
 
-def _plant(scenario: Scenario, index: tuple[int, ...], shape: tuple[int, ...]) -> PlantK:
+def plant_of(scenario: Scenario, index: tuple[int, ...], shape: tuple[int, ...]) -> PlantK:
     plant, f = scenario.plant, scenario.faults
     d = plant.disturbance
     kind, level, t_step, amplitude, frequency, offset = CONSTANT, 0.0, 0.0, 0.0, 0.0, 0.0
@@ -348,7 +354,7 @@ def _plant(scenario: Scenario, index: tuple[int, ...], shape: tuple[int, ...]) -
     )
 
 
-def _draws(scenario: Scenario, n: int) -> Array:
+def sensor_draws(scenario: Scenario, n: int) -> Array:
     """SensorChain's random numbers for samples 0..n-1, from its streams (one draw per sample
     and enabled fault, as SensorChain.measure takes them)."""
     f = scenario.faults
@@ -381,8 +387,8 @@ def simulate(
            "x_final": np.empty((*batch_shape, 3))}
     flat = {name: out[name].reshape(n, len(runs), -1) for name in ("x", "z_hat", "u", "u_applied")}
     counts = np.empty((*batch_shape, 5), dtype=np.int64)
-    obs = _observer(scenario.observer)
-    draws = _draws(scenario, n) if scenario.faults.sensor_active else np.zeros((1, 3))
+    obs = observer_of(scenario.observer)
+    draws = sensor_draws(scenario, n) if scenario.faults.sensor_active else np.zeros((1, 3))
     line = np.zeros((n if scenario.faults.sensor_active else 1, 2))
     use_observer = scenario.state_source == "observer"
     chunk = n if progress is None or runs != [()] else PROGRESS_CHUNK
@@ -394,8 +400,8 @@ def simulate(
     for r0 in range(0, len(runs), per_block):
         block = runs[r0:r0 + per_block]
         for j, index in enumerate(block):
-            law, variant = _law(scenario.controller, index, batch_shape)
-            pk = _plant(scenario, index, batch_shape)
+            law, variant = law_of(scenario.controller, index, batch_shape)
+            pk = plant_of(scenario, index, batch_shape)
             x, z = x0[index], z0[index]
             y = x[2] if not pk.sensors else z[2]  # no measurement yet: z3(0), as the nodes
             zt = scenario.observer.estimate(scenario.observer.start(z), float(y))
@@ -404,7 +410,7 @@ def simulate(
             for k0 in range(0, n, chunk):
                 k1 = min(n, k0 + chunk)
                 loop(k0, k1, te, pk, law, variant, obs, use_observer, draws, st, cnt, line,
-                     xs[j], zs[j], us[j], uas[j])
+                     xs[j], zs[j], us[j], uas[j], 0, NO_ROWS)
                 if progress is not None and chunk < n:
                     progress(k1, n)
             out["x_final"][index] = st[:3]

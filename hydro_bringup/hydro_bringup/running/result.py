@@ -62,6 +62,7 @@ class RunResult:
     losses: list[Loss] = field(default_factory=list)  # samples k < completed not in the bag
     accounted: list[str] = field(default_factory=list)  # the topics checked for every sample
     max_missed: float = DEFAULT_MAX_MISSED  # realtime: the share of samples that may miss
+    composed: bool = False  # the composed rig (hydro_bringup.composed): one compiled loop
 
     @property
     def loops_per_s(self) -> float:

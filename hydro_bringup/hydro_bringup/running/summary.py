@@ -16,6 +16,7 @@ def format_summary(result: Any) -> str:
     """The one-screen summary of a graph run (a hydro_bringup.running.result.RunResult)."""
     r = result
     where = "three processes" if r.processes else "one process"
+    where = "composed, one compiled loop" if getattr(r, "composed", False) else where
     where += f", namespace {r.namespace}" if r.namespace else ""
     lines = [f"hydro run: {r.config} -> {r.bag or '(no bag)'} ({r.timing}, {where})"]
     lines.append(

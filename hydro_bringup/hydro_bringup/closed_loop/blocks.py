@@ -1,0 +1,109 @@
+"""The compiled closed loop in blocks of samples, its state carried from block to block.
+
+The composed rig's loop (docs/design.md, The composed rig): :class:`BlockLoop` runs the same
+compiled function as :func:`hydro_bringup.closed_loop.compiled.simulate` (sample k of a run
+computed by blocks is bit for bit sample k of one call, tests/bringup/test_blocks.py), a block
+at a time, into buffers it reuses, and gives each block's samples back with the measurement the
+plant publishes (after the sensor chain). Between two blocks the caller may replace the law
+(:meth:`BlockLoop.set_controller`, a switch at a sample boundary) or the fault configuration
+(:meth:`BlockLoop.set_faults`): the loop's state goes on unchanged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from hydro_bringup.closed_loop import compiled
+from hydro_bringup.closed_loop.engine import Scenario
+from hydro_controller.laws import Controller
+from hydro_plant.faults import FaultConfig
+from hydro_plant.params import Array
+
+
+@dataclass(frozen=True)
+class Block:
+    """Samples k0 .. k0 + n - 1: views of the loop's buffers, valid until its next step."""
+
+    k0: int
+    x: Array  # (n, 3) true state x_k [Pa, m/s, m]
+    z_hat: Array  # (n, 3) the observer's estimate z~_k
+    u: Array  # (n,) the controller's command u_k [A]
+    u_applied: Array  # (n,) the current the valve got
+    measured: Array  # (n, 3) [y_k, pressure_k, 1.0 published / 0.0 dropped]
+
+    @property
+    def n(self) -> int:
+        return int(self.u.size)
+
+
+class BlockLoop:
+    """One run of ``scenario``'s compiled loop, ``capacity`` samples at most per step."""
+
+    def __init__(self, scenario: Scenario, capacity: int = 4096) -> None:
+        if not compiled.supports(scenario):
+            raise ValueError("the composed loop runs the compiled cores only (a controller, "
+                             "observer, plant or disturbance of another type)")
+        loop = compiled.compiled_loop()
+        if loop is None:
+            raise RuntimeError("the composed loop needs the compiled cores (numba; "
+                               "HYDRO_COMPILED=0 turns them off)")
+        self._loop = loop
+        self.scenario = scenario
+        self.samples = scenario.samples
+        self.capacity = max(1, capacity)
+        self.k = 0  # the next sample
+        self._law, self._variant = compiled.law_of(scenario.controller, (), ())
+        self._observer = compiled.observer_of(scenario.observer)
+        self._use_observer = scenario.state_source == "observer"
+        self._prepare_faults(scenario)
+        x, z = np.asarray(scenario.x0, np.float64), np.asarray(scenario.z0, np.float64)
+        y = x[2] if not self._pk.sensors else z[2]  # no measurement yet: z3(0), as the nodes
+        zt = scenario.observer.estimate(scenario.observer.start(z), float(y))
+        self.state = np.array([*x, *z, 0.0, y, x[0], 0.0, *zt], dtype=np.float64)
+        self.counts = np.array([0, 0, 0, 0, -1], dtype=np.int64)
+        m = self.capacity
+        self._x, self._z = np.empty((m, 3)), np.empty((m, 3))
+        self._u, self._ua, self._ms = np.empty(m), np.empty(m), np.empty((m, 3))
+
+    def _prepare_faults(self, scenario: Scenario) -> None:
+        n = self.samples
+        self._pk = compiled.plant_of(scenario, (), ())
+        active = scenario.faults.sensor_active
+        self._draws = compiled.sensor_draws(scenario, n) if active else np.zeros((1, 3))
+        self._line = np.zeros((n if active else 1, 2))
+
+    @property
+    def done(self) -> bool:
+        return self.k >= self.samples
+
+    @property
+    def diverged_at(self) -> int:
+        """The first sample whose state is not finite or beyond the stroke, -1 if none."""
+        return int(self.counts[4])
+
+    def step(self, count: int) -> Block:
+        """Run the next ``count`` samples (at most ``capacity``, and no further than the run)."""
+        k0 = self.k
+        k1 = min(self.samples, k0 + max(0, min(count, self.capacity)))
+        self._loop(k0, k1, self.scenario.te, self._pk, self._law, self._variant,
+                   self._observer, self._use_observer, self._draws, self.state, self.counts,
+                   self._line, self._x, self._z, self._u, self._ua, k0, self._ms)
+        self.k = k1
+        n = k1 - k0
+        return Block(k0, self._x[:n], self._z[:n], self._u[:n], self._ua[:n], self._ms[:n])
+
+    def set_controller(self, controller: Controller) -> None:
+        """The law of the samples from the next step on (a switch at a sample boundary: the
+        laws hold no state of their own, so the new law's first command is bumpless as far as
+        the state it is fed allows)."""
+        self._law, self._variant = compiled.law_of(controller, (), ())
+        self.scenario = dataclasses.replace(self.scenario, controller=controller)
+
+    def set_faults(self, faults: FaultConfig) -> None:
+        """The fault configuration from the next step on (the sensor's delay line and random
+        streams restart with it, as a plant node's reconfigured SensorChain would)."""
+        self.scenario = dataclasses.replace(self.scenario, faults=faults)
+        self._prepare_faults(self.scenario)

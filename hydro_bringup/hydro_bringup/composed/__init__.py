@@ -1,0 +1,1 @@
+"""The composed rig: plant, observer and controller in one compiled loop, recorded in-process."""

@@ -1,0 +1,114 @@
+"""Every sample of every rig topic of a composed run, one MCAP chunk per block of samples.
+
+The messages are those the topic graph's nodes publish for the same samples (the contract's
+encoders, hydro_msgs_py.cdr and convert, give the layouts; hydro_msgs_py.chunks lays a block
+out with numpy), so that a composed bag holds the topic graph's content sample for sample:
+truth x_k (S*x1 as effort), /clock t_k (lockstep), the measurement y_k and the pressure
+difference as the sensor chain gave them, the estimate z~_k, the command u_k under its
+sender's name. A sample the sensor dropped has no measurement, estimate or command (nobody
+answers it), as in the graph. Log time: t_k in lockstep (the recorder's sim time), the wall
+clock the sample was due at in realtime.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+
+from hydro_bringup.closed_loop.blocks import Block
+from hydro_msgs_py import bag, cdr, convert, topics
+from hydro_msgs_py.bag import BagWriter
+from hydro_msgs_py.chunks import ChunkBuilder, FixedMessage
+from hydro_msgs_py.qos import qos_for
+from hydro_plant.params import Array
+
+Values = Callable[[Block], Array | None]
+"""A topic's doubles for a block: (n, count) in the order of its layout."""
+
+
+def _pressure(k: int, te_ns: int, values: Sequence[float]) -> bytes:
+    return bag.serialize(convert.pressure_msg(k, te_ns, values[0]))
+
+
+def _clock(k: int, te_ns: int, values: Sequence[float]) -> bytes:
+    return cdr.clock_cdr(*cdr.stamp(k, te_ns))
+
+
+def _estimate(k: int, te_ns: int, values: Sequence[float]) -> bytes:
+    return cdr.ESTIMATE.encode(k, te_ns, (*values, 0.0))
+
+
+def rig_messages(ideal: bool, S: float, sender: str
+                 ) -> dict[str, tuple[FixedMessage, Values, bool]]:
+    """Topic -> (layout, its values of a block, whether a dropped sample lacks it)."""
+    position = cdr.POSITION_VELOCITY if ideal else cdr.POSITION
+
+    def measured(b: Block) -> Array:
+        return np.stack((b.measured[:, 0], b.x[:, 1]), axis=1) if ideal else b.measured[:, :1]
+
+    return {
+        topics.TRUTH: (FixedMessage.of(cdr.TRUTH.encode, 3),
+                       lambda b: np.stack((b.x[:, 2], b.x[:, 1], S * b.x[:, 0]), axis=1),
+                       False),
+        topics.CLOCK: (FixedMessage.of(_clock, 0), lambda b: None, False),
+        topics.PRESSURE_DIFFERENCE: (FixedMessage.of(_pressure, 1),
+                                     lambda b: b.measured[:, 1:2], True),
+        topics.POSITION: (FixedMessage.of(position.encode, 2 if ideal else 1), measured, True),
+        topics.ESTIMATE: (FixedMessage.of(_estimate, 3),
+                          lambda b: b.z_hat[:, [2, 0, 1]], True),
+        topics.COMMAND: (FixedMessage.of(cdr.command_layout(sender).encode, 1),
+                         lambda b: b.u[:, None], True),
+    }
+
+
+class BlockRecorder:
+    """Writes each block of the composed loop to ``writer`` as one chunk of the rig topics."""
+
+    def __init__(self, writer: BagWriter, recorded: Mapping[str, str], timing: str, te: float,
+                 ideal: bool, S: float, sender: str = topics.DEFAULT_CONTROLLER,
+                 namespace: str = "") -> None:
+        """``recorded``: topic -> type, the topology's recorded topics (added to the bag)."""
+        self.writer, self.te_ns, self.timing = writer, convert.period_ns(te), timing
+        self.recorded = dict(recorded)
+        self.ideal, self.S, self.namespace = ideal, S, namespace
+        self.names = {t: topics.namespaced(t, namespace) for t in recorded}
+        for topic, type_name in recorded.items():
+            writer.add_topic(self.names[topic], type_name, [qos_for(topic, timing)])
+        self.counts = dict.fromkeys(recorded, 0)
+        self.sender = ""
+        self.set_sender(sender)
+
+    def set_sender(self, sender: str) -> None:
+        """The controller whose name the commands carry from the next block on (a switch)."""
+        if sender == self.sender:
+            return
+        self.sender = sender
+        messages = rig_messages(self.ideal, self.S, sender)
+        self._order = [t for t in messages if t in self.recorded]  # the plant's order first
+        self._values = [messages[t][1] for t in self._order]
+        self._droppable = np.array([messages[t][2] for t in self._order])
+        self._builder = ChunkBuilder([(self.writer.channel_id(self.names[t]), messages[t][0])
+                                      for t in self._order])
+
+    def record(self, block: Block, log_ns: Array | None = None) -> None:
+        """Block ``block`` as one chunk; ``log_ns``: its samples' log times (realtime; t_k by
+        default, the lockstep recorder's)."""
+        if block.n == 0:
+            return
+        if log_ns is None:
+            log_ns = (np.arange(block.k0, block.k0 + block.n, dtype=np.int64) * self.te_ns)
+        fresh = block.measured[:, 2] != 0.0
+        kept = None
+        if not fresh.all():
+            kept = np.ones((block.n, len(self._order)), dtype=bool)
+            kept[:, self._droppable] = fresh[:, None]
+        chunk = self._builder.build(block.k0, self.te_ns, log_ns,
+                                    [values(block) for values in self._values],
+                                    [self.counts[t] for t in self._order], kept)
+        self.writer.write_chunk(chunk)
+        for i, topic in enumerate(self._order):
+            self.counts[topic] += block.n if kept is None else int(kept[:, i].sum())
+
+
+

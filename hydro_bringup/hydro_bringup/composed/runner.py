@@ -1,0 +1,269 @@
+"""The composed rig (``hydro run CONFIG --composed``): one process, one compiled loop, every
+sample of every rig topic in the bag.
+
+The ros2_control pattern (docs/design.md, The composed rig): the plant, the observer and the
+controller's law run in one compiled loop (:class:`~hydro_bringup.closed_loop.blocks.BlockLoop`)
+in blocks of samples; each block goes to the bag as one chunk
+(:class:`~hydro_bringup.composed.recording.BlockRecorder`), with the content the topic graph
+records for the same configuration, sample for sample. Lockstep runs the blocks as fast as
+they go; realtime computes, at each tick, the samples due by the wall clock
+(:mod:`hydro_bringup.composed.pacing`) and counts the overruns, which make the run DEGRADED
+beyond ``max_missed``. Between blocks the run's hooks (:attr:`ComposedRunner.between_blocks`:
+the ROS faces, a switch, a fault) act at a sample boundary.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hydro_bringup.analysis.metrics import RunningMetrics, run_metrics
+from hydro_bringup.closed_loop.blocks import Block, BlockLoop
+from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.closed_loop.strict import checked_scenario
+from hydro_bringup.composed.pacing import Pacing
+from hydro_bringup.composed.recording import BlockRecorder
+from hydro_bringup.running.graph import topology
+from hydro_bringup.running.recorder import WINDOW
+from hydro_bringup.running.result import DEFAULT_MAX_MISSED, RunResult, provenance, summary_metadata
+from hydro_controller.conditions import check_conditions
+from hydro_msgs_py import convert, topics
+from hydro_msgs_py.bag import BagWriter
+from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS
+from hydro_msgs_py.scenario import load_params_file
+from hydro_plant.params import DesignBounds, ParameterError
+
+BLOCK = 4096
+"""Samples per block in lockstep (one chunk each, ~1.8 MB for fig7's five topics)."""
+PROGRESS_S = 0.1  # wall seconds between progress calls
+
+Progress = Callable[[int, int, float], None]
+"""progress(sample, samples, wall seconds since sample 0), as the graph runner's."""
+
+
+class ComposedRunner:
+    """One composed run; a context manager that closes its bag on every path."""
+
+    def __init__(
+        self,
+        config: str | Path,
+        out: str | Path | None = None,
+        *,
+        duration: float | None = None,
+        timing: str | None = None,
+        params: Mapping[str, Any] | None = None,
+        progress: Progress | None = None,
+        max_missed: float = DEFAULT_MAX_MISSED,
+        block: int = BLOCK,
+    ) -> None:
+        """Load and check the scenario as the graph runner does (ParameterError /
+        ScenarioError: one line, nothing started). ``out``: the bag directory, None for no
+        bag."""
+        self.config = Path(config)
+        if not 0.0 <= max_missed <= 1.0:
+            raise ValueError(f"max_missed = {max_missed!r}: allowed a share in [0, 1]")
+        self.max_missed = max_missed
+        self.params = dict(params or {})
+        self.scenario = checked_scenario(self.config, load_params_file(self.config),
+                                         self.params, duration, ())
+        self.timing = timing or str(self.scenario.params[PLANT].get("timing", LOCKSTEP))
+        if self.timing not in TIMINGS:
+            raise ParameterError("timing", self.timing, f"one of {list(TIMINGS)}")
+        self.topology = topology(self.scenario, self.timing, self.params)
+        self.out = None if out is None else Path(out)
+        self.progress = progress
+        self.block = block
+        self.conditions = check_conditions(
+            self.scenario.controller, DesignBounds.from_params(self.scenario.params[CONTROLLER]),
+            observer_fed=self.scenario.state_source == "observer",
+            observer=self.scenario.observer, te=self.scenario.te)
+        self.loop = BlockLoop(self.scenario, max(block, 1))
+        self.between_blocks: list[Callable[[Block], None]] = []
+        self.overruns = 0
+        self._stop = False
+        self._writer: BagWriter | None = None
+        self._recorder: BlockRecorder | None = None
+        plant_p = self.scenario.params[PLANT]
+        self._x3_from_truth = topics.TRUTH in self.topology.recorded
+        self._ideal = bool(plant_p.get("ideal_state_sensor", False))
+        self._series = _Series(self.scenario.samples, self.scenario.controller.x3_ref,
+                               self.scenario.te)
+
+    def __enter__(self) -> ComposedRunner:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+    def request_stop(self, signum: int = signal.SIGINT, frame: Any = None) -> None:
+        """Stop after the block in progress, keeping what was recorded (a signal handler)."""
+        self._stop = True
+
+    def start(self) -> None:
+        """Open the bag: the configuration, the run's record, the rig topics."""
+        if self.out is None or self._writer is not None:
+            return
+        s = self.scenario
+        self._writer = BagWriter(self.out)
+        self._writer.add_attachment(self.config.name, self.config.read_bytes(),
+                                    "application/yaml")
+        self._writer.add_metadata("hydro_run", {
+            "config": str(self.config), "timing": self.timing, "processes": "false",
+            "composed": "true", "duration": repr(s.duration), "Te": repr(s.te),
+            "samples": str(s.samples), "state_source": s.state_source,
+            "controller": type(s.controller).__name__, "namespace": "", **provenance()})
+        for node in (PLANT, OBSERVER, CONTROLLER):
+            values = {**s.params[node], **self.topology.overrides.get(node, {})}
+            self._writer.add_metadata(f"parameters/{node}",
+                                      {k: json.dumps(v) for k, v in sorted(values.items())})
+        self._recorder = BlockRecorder(self._writer, self.topology.recorded, self.timing, s.te,
+                                       self._ideal, float(s.plant.servo.S))
+
+    def run(self) -> RunResult:
+        """Run to the end of the duration (or a divergence, :meth:`request_stop`)."""
+        t_start = time.monotonic()
+        self.start()
+        s = self.scenario
+        result = RunResult(self.config, self.out, self.timing, False, s.samples, 0, 0.0, 0.0,
+                           s.te, s.controller.x3_ref, conditions=list(self.conditions),
+                           max_missed=self.max_missed)
+        result.composed = True
+        result.faults = s.faults.describe()
+        t0 = time.monotonic()
+        result.setup_s = t0 - t_start
+        try:
+            if self.timing == REALTIME:
+                self._run_realtime(t0)
+            else:
+                self._run_lockstep(t0)
+        except KeyboardInterrupt:
+            self._stop = True
+        result.wall_s = time.monotonic() - t0
+        result.interrupted = self._stop and not self.loop.done
+        self._collect(result)
+        return result
+
+    def _step(self, count: int, log_ns: Callable[[Block], Any] | None = None) -> Block:
+        block = self.loop.step(count)
+        if self._recorder is not None:
+            self._recorder.record(block, None if log_ns is None else log_ns(block))
+        self._series.add(block, self._x3_from_truth)
+        for hook in self.between_blocks:
+            hook(block)
+        return block
+
+    def _ended(self) -> bool:
+        return self.loop.done or self._stop or self.loop.diverged_at >= 0
+
+    def _run_lockstep(self, t0: float) -> None:
+        last = t0
+        while not self._ended():
+            self._step(self.block)
+            now = time.monotonic()
+            if self.progress is not None and now - last >= PROGRESS_S:
+                self.progress(self.loop.k, self.scenario.samples, now - t0)
+                last = now
+
+    def _run_realtime(self, t0: float) -> None:
+        """At each tick, the samples due by the wall clock; their log times the system
+        clock's when they were due."""
+        pacing = Pacing(t0, self.scenario.te, self.scenario.samples)
+        epoch = time.time_ns() - time.monotonic_ns() + int(t0 * 1e9)
+        te_ns = convert.period_ns(self.scenario.te)
+
+        def log_ns(block: Block) -> Any:
+            return epoch + np.arange(block.k0, block.k0 + block.n, dtype=np.int64) * te_ns
+
+        last = t0
+        while not self._ended():
+            due = pacing.due(time.monotonic())
+            while self.loop.k < due and not self._ended():
+                k0 = self.loop.k
+                self._step(due - k0, log_ns)
+                self.overruns += pacing.overruns(k0, self.loop.k, time.monotonic())
+            now = time.monotonic()
+            if self.progress is not None and now - last >= PROGRESS_S:
+                self.progress(self.loop.k, self.scenario.samples, now - t0)
+                last = now
+            if not self._ended():
+                time.sleep(max(0.0, pacing.next_tick(now) - time.monotonic()))
+
+    def _collect(self, result: RunResult) -> None:
+        loop = self.loop
+        counts = loop.counts
+        result.completed = loop.k
+        result.diverged_at = loop.diverged_at
+        dropped = self._series.dropped
+        result.reports = {
+            PLANT: {"sample": str(loop.k), "timing": self.timing, "guards": str(int(counts[0])),
+                    "saturated": str(int(counts[3])), "diverged_at": str(loop.diverged_at),
+                    "dropped_samples": str(dropped), "overruns": str(self.overruns),
+                    "late_commands": "0", "missing_commands": "0"},
+            OBSERVER: {"guards": str(int(counts[1]))},
+            CONTROLLER: {"guards": str(int(counts[2]))},
+        }
+        if self._recorder is not None:
+            result.counts = {topics.namespaced(t, ""): c
+                             for t, c in self._recorder.counts.items()}
+            result.accounted = list(self._recorder.counts)
+        result.k, result.x3, result.u = self._series.window()
+        result.metrics = self._series.metrics(int(counts[3]))
+        if self._writer is not None:
+            self._writer.add_metadata("hydro_summary", summary_metadata(result))
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+
+class _Series:
+    """x3_k and u_k of the run for its summary: the last WINDOW samples in ring buffers, and a
+    running summary of them all beyond WINDOW (the recorder's rule: flat memory)."""
+
+    def __init__(self, samples: int, x3_ref: float, te: float) -> None:
+        self.x3_ref, self.te = x3_ref, te
+        self.keep = max(1, min(samples, WINDOW))
+        self.k = np.full(self.keep, -1, dtype=np.int64)
+        self.x3, self.u = np.zeros(self.keep), np.zeros(self.keep)
+        self.summary = RunningMetrics(samples, x3_ref, te) if samples > WINDOW else None
+        self.dropped = 0
+        self.last = -1
+
+    def add(self, block: Block, from_truth: bool) -> None:
+        if block.n == 0:
+            return
+        fresh = block.measured[:, 2] != 0.0
+        self.dropped += int(block.n - fresh.sum())
+        k = np.arange(block.k0, block.k0 + block.n, dtype=np.int64)
+        x3 = block.x[:, 2] if from_truth else block.measured[:, 0]
+        u = block.u
+        if not from_truth and not fresh.all():  # x3 from the measurements, which have gaps
+            k, x3, u = k[fresh], x3[fresh], u[fresh]
+        if self.summary is not None:
+            self.summary.extend(k, x3, u)
+        k, x3, u = k[-self.keep:], x3[-self.keep:], u[-self.keep:]
+        slots = k % self.keep
+        self.k[slots], self.x3[slots], self.u[slots] = k, x3, u
+        self.last = block.k0 + block.n - 1
+
+    def window(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The samples kept, in order."""
+        valid = self.k > self.last - self.keep
+        order = np.argsort(self.k[valid], kind="stable")
+        return self.k[valid][order], self.x3[valid][order], self.u[valid][order]
+
+    def metrics(self, saturated: int) -> Any:
+        if self.summary is not None:
+            return self.summary.result(saturated)
+        k, x3, u = self.window()
+        if k.size < 2:
+            return None
+        with np.errstate(all="ignore"):
+            return run_metrics(k * self.te, x3, u, self.x3_ref, self.te, saturated)

@@ -1,0 +1,163 @@
+"""MCAP chunks of many fixed-layout messages, built with numpy (the composed rig's recording).
+
+A rig topic's CDR has a fixed layout: everything but the stamp and the doubles is constant
+(hydro_msgs_py.cdr). :class:`FixedMessage` takes that layout from the contract's own encoder
+(one message encoded with sentinel values, whose bytes it then locates), and
+:class:`ChunkBuilder` lays out a block of samples, one message of each topic per sample in a
+fixed order, as the records of one MCAP chunk: a template row of Message records repeated,
+the sequence numbers, log times, stamps and doubles written into it as numpy columns, then the
+message indexes. A message a sample does not have (a dropped measurement) is cut out of the
+rows. The bytes are those mcap's own ChunkBuilder writes for the same messages
+(tests/msgs/test_chunks.py); :meth:`hydro_msgs_py.bag.BagWriter.write_chunk` puts one in a bag.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from mcap.records import ChunkIndex
+
+Array = np.ndarray
+MESSAGE_OPCODE, MESSAGE_INDEX_OPCODE, CHUNK_OPCODE = 0x05, 0x04, 0x06
+_PREFIX = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel id, sequence, log and publish time
+_STAMP_AT = 4  # every rig message starts with a header: its stamp follows the encapsulation
+_PROBE_K, _PROBE_TE_NS = 3, 1_234_567  # a stamp whose bytes are unlikely elsewhere
+NS_PER_S = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class FixedMessage:
+    """A message's CDR template and the byte offsets of its varying doubles."""
+
+    template: bytes
+    doubles: tuple[int, ...]
+
+    @classmethod
+    def of(cls, encode: Callable[[int, int, Sequence[float]], bytes], count: int
+           ) -> FixedMessage:
+        """The layout of ``encode(k, te_ns, values)`` with ``count`` doubles; ValueError if the
+        bytes do not show each value exactly once and the stamp at its place."""
+        sentinels = [float.fromhex(f"0x1.{i + 1:x}3c5a7e9b1d2fp-777") for i in range(count)]
+        data = encode(_PROBE_K, _PROBE_TE_NS, sentinels)
+        sec, nanosec = divmod(_PROBE_K * _PROBE_TE_NS, NS_PER_S)
+        if data[_STAMP_AT:_STAMP_AT + 8] != struct.pack("<iI", sec, nanosec):
+            raise ValueError("the message does not start with its stamp")
+        offsets = []
+        for value in sentinels:
+            pattern = struct.pack("<d", value)
+            at = data.find(pattern)
+            if at < 0 or data.find(pattern, at + 1) >= 0:
+                raise ValueError("a value of the message is not in its bytes exactly once")
+            offsets.append(at)
+        template = bytearray(data)
+        template[_STAMP_AT:_STAMP_AT + 8] = bytes(8)
+        for at in offsets:
+            template[at:at + 8] = bytes(8)
+        return cls(bytes(template), tuple(offsets))
+
+    @property
+    def size(self) -> int:
+        return len(self.template)
+
+
+@dataclass(frozen=True)
+class PreparedChunk:
+    """One chunk's records, and what the bag's summary needs to know of them."""
+
+    records: bytes  # the chunk's uncompressed records (Message records)
+    message_start_time: int
+    message_end_time: int
+    counts: dict[int, int]  # channel id -> messages in the chunk
+    index: dict[int, tuple[Array, Array]]  # channel id -> (log times, offsets in records)
+
+    def write(self, at: int, prefix: bytes = b"") -> tuple[bytes, ChunkIndex]:
+        """The Chunk record and its MessageIndex records, to be written at file offset ``at``,
+        and the ChunkIndex that points at them; ``prefix``: records (schemas, channels) that
+        go in the chunk before the messages."""
+        records = prefix + self.records
+        head = struct.pack("<BQQQQI", CHUNK_OPCODE, 0, self.message_start_time,
+                           self.message_end_time, len(records), zlib.crc32(records))
+        head += struct.pack("<I", 0) + struct.pack("<Q", len(records))  # compression ''
+        chunk = bytearray(head)
+        chunk += records
+        struct.pack_into("<Q", chunk, 1, len(chunk) - 9)
+        indexes, offsets = bytearray(), {}
+        for channel, (times, positions) in self.index.items():
+            offsets[channel] = at + len(chunk) + len(indexes)
+            pairs = np.empty((times.size, 2), dtype="<u8")
+            pairs[:, 0], pairs[:, 1] = times, positions + len(prefix)
+            body = struct.pack("<HI", channel, pairs.nbytes) + pairs.tobytes()
+            indexes += struct.pack("<BQ", MESSAGE_INDEX_OPCODE, len(body)) + body
+        index = ChunkIndex(
+            message_start_time=self.message_start_time, message_end_time=self.message_end_time,
+            chunk_start_offset=at, chunk_length=len(chunk), message_index_offsets=offsets,
+            message_index_length=len(indexes), compression="",
+            compressed_size=len(records), uncompressed_size=len(records))
+        return bytes(chunk + indexes), index
+
+
+class ChunkBuilder:
+    """Blocks of samples, one message per topic per sample in ``topics``' order, as chunks."""
+
+    def __init__(self, topics: Sequence[tuple[int, FixedMessage]]) -> None:
+        """``topics``: (channel id, layout) in the order of a sample's messages."""
+        self.channels = [channel for channel, _ in topics]
+        self.messages = [message for _, message in topics]
+        sizes = [_PREFIX + m.size for m in self.messages]
+        self.sizes = np.array(sizes, dtype=np.int64)
+        self.starts = np.concatenate(([0], np.cumsum(self.sizes)[:-1]))
+        self.row = int(self.sizes.sum())
+        template = bytearray()
+        for channel, message, size in zip(self.channels, self.messages, sizes, strict=True):
+            template += struct.pack("<BQHIQQ", MESSAGE_OPCODE, size - 9, channel, 0, 0, 0)
+            template += message.template
+        self.template = np.frombuffer(bytes(template), dtype=np.uint8)
+
+    def _column(self, rows: Array, at: int, dtype: str) -> Array:
+        """A column of the rows at byte offset ``at`` viewed as ``dtype`` (unaligned)."""
+        width = np.dtype(dtype).itemsize
+        return rows[:, at:at + width].view(dtype)[:, 0]
+
+    def build(self, k0: int, te_ns: int, log_ns: Array, values: Sequence[Array | None],
+              sequences: Sequence[int], kept: Array | None = None) -> PreparedChunk:
+        """The chunk of samples k0 .. k0 + n - 1 (n = log_ns.size).
+
+        log_ns: (n,) int64 log and publish time of each sample's messages; values[i]: topic i's
+        doubles, (n, len(doubles)) (None for none); sequences[i]: the sequence number of topic
+        i's first message here; kept: (n, topics) bool, False for a message not recorded.
+        """
+        n = int(log_ns.size)
+        rows = np.tile(self.template, (n, 1))
+        k = np.arange(k0, k0 + n, dtype=np.int64)
+        sec, nanosec = np.divmod(k * te_ns, NS_PER_S)
+        keep = np.ones((n, len(self.messages)), dtype=bool) if kept is None else kept
+        for i, (start, message) in enumerate(zip(self.starts, self.messages, strict=True)):
+            before = keep[:, i].cumsum() - keep[:, i]
+            self._column(rows, start + 11, "<u4")[:] = (sequences[i] + before) % (1 << 32)
+            self._column(rows, start + 15, "<u8")[:] = log_ns
+            self._column(rows, start + 23, "<u8")[:] = log_ns
+            data = start + _PREFIX
+            self._column(rows, data + _STAMP_AT, "<i4")[:] = sec
+            self._column(rows, data + _STAMP_AT + 4, "<u4")[:] = nanosec
+            given = values[i]
+            for j, at in enumerate(message.doubles):
+                assert given is not None
+                self._column(rows, data + at, "<f8")[:] = given[:, j]
+        flat = rows.reshape(-1)
+        sizes = np.broadcast_to(self.sizes, keep.shape)
+        if not keep.all():
+            flat = flat[np.repeat(keep.reshape(-1), sizes.reshape(-1))]
+        kept_sizes = np.where(keep, sizes, 0).reshape(-1)
+        offsets = (np.cumsum(kept_sizes) - kept_sizes).reshape(keep.shape)
+        index, counts = {}, {}
+        for i, channel in enumerate(self.channels):
+            mask = keep[:, i]
+            if mask.any():
+                index[channel] = (log_ns[mask], offsets[mask, i])
+                counts[channel] = int(mask.sum())
+        return PreparedChunk(flat.tobytes(), int(log_ns.min()), int(log_ns.max()),
+                             counts, index)

@@ -1,0 +1,176 @@
+"""The composed rig (hydro_bringup.composed) against the topic graph: the same bag content.
+
+Both run the same cores in the same order (the graph's nodes the Python cores over DDS, the
+composed rig the compiled loop, bit for bit the Python engine: test_compiled), so every rig
+topic's messages, decoded from the two bags, must be equal sample for sample, every double to
+the bit. Realtime is checked on a scripted clock: which samples are due, which overran, and
+the verdict they give, without a timed assertion.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hydro_bringup.closed_loop.engine import PLANT, Scenario
+from hydro_bringup.composed import runner as composed_runner
+from hydro_bringup.composed.pacing import Pacing
+from hydro_bringup.composed.runner import ComposedRunner
+from hydro_bringup.running.graph import run_graph
+from hydro_msgs_py import bag, topics
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "config"
+FAULTS = ("    faults: {seed: 3, bias: 1.0e-04, noise_std: 1.0e-05, quantization: 1.0e-06, "
+          "delay_samples: 2, drop_probability: 0.2, pressure_noise_std: 1000.0}\n")
+
+
+def _plain(value: Any) -> Any:
+    """A decoded message as nested tuples, each double as its bit pattern."""
+    if isinstance(value, float):
+        return struct.pack("<d", value).hex()
+    slots = getattr(value, "__slots__", None)
+    if slots:
+        return tuple((name, _plain(getattr(value, name))) for name in slots)
+    if isinstance(value, (list, tuple)) or type(value).__name__ == "array":
+        return tuple(_plain(v) for v in value)
+    return value
+
+
+def _messages(directory: Path) -> dict[str, list[Any]]:
+    """Rig topic -> its decoded messages in log-time order (one per sample)."""
+    out: dict[str, list[Any]] = {}
+    for m in bag.read_messages(directory, topics=topics.ALL_TOPICS):
+        out.setdefault(m.topic, []).append(_plain(m.message))
+    return out
+
+
+def _with_faults(tmp_path: Path, name: str) -> Path:
+    config = tmp_path / f"{name}_faults.yaml"
+    config.write_text((CONFIG / f"{name}.yaml").read_text().replace(
+        "hydro_plant:\n  ros__parameters:\n", "hydro_plant:\n  ros__parameters:\n" + FAULTS))
+    return config
+
+
+@pytest.mark.parametrize("name", ["fig7", "fig2_faults"])
+def test_the_composed_bag_is_the_topic_graph_s_bag(
+    name: str, tmp_path: Path, ros_context: Any
+) -> None:
+    """fig7 (observer-fed, /clock, truth) and fig2 with every sensor fault (ideal state sensor:
+    velocity on the position, the pressure topic, about 20 % of the samples dropped, so no
+    measurement, estimate or command for them): the same messages on every rig topic."""
+    config = _with_faults(tmp_path, "fig2") if name == "fig2_faults" else CONFIG / "fig7.yaml"
+    duration = 0.01
+    graph = run_graph(config, tmp_path / "graph", duration=duration, context=ros_context)
+    assert graph.ok, graph.status_line()
+    with ComposedRunner(config, tmp_path / "composed", duration=duration) as runner:
+        composed = runner.run()
+    assert composed.ok, composed.status_line()
+    assert composed.completed == graph.completed == Scenario.from_file(config, duration).samples
+    a, b = _messages(tmp_path / "graph"), _messages(tmp_path / "composed")
+    assert sorted(a) == sorted(b) == sorted(graph.accounted)
+    for topic in a:
+        assert len(a[topic]) == len(b[topic]), topic
+        assert a[topic] == b[topic], topic
+    if name == "fig2_faults":
+        dropped = int(composed.reports[PLANT]["dropped_samples"])
+        assert dropped == graph.counter(PLANT, "dropped_samples") > 0
+        assert len(b[topics.POSITION]) == composed.samples - dropped
+        assert len(b[topics.TRUTH]) == composed.samples
+    np.testing.assert_array_equal(composed.x3, graph.x3)
+    np.testing.assert_array_equal(composed.u, graph.u)
+    assert composed.metrics is not None and graph.metrics is not None
+    np.testing.assert_equal(composed.metrics.as_dict(), graph.metrics.as_dict())  # NaN: unsettled
+
+
+def test_a_composed_bag_opens_in_the_standard_readers(tmp_path: Path) -> None:
+    """rosbags reads every message of the chunks built with numpy, with metadata.yaml's
+    counts; the bag's summary counts them too."""
+    from rosbags.highlevel import AnyReader
+
+    with ComposedRunner(CONFIG / "fig5.yaml", tmp_path / "bag", duration=0.05, block=777) as r:
+        result = r.run()
+    assert result.ok
+    with AnyReader([tmp_path / "bag"]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        seen = dict.fromkeys(counts, 0)
+        for connection, _, raw in reader.messages():
+            reader.deserialize(raw, connection.msgtype)
+            seen[connection.topic] += 1
+    assert seen == counts
+    assert counts == {t: result.samples for t in result.accounted}
+
+
+class _Clock:
+    """A monotonic clock that advances ``step`` seconds at each reading (and at each sleep)."""
+
+    def __init__(self, step: float) -> None:
+        self.now, self.step = 1000.0, step
+
+    def monotonic(self) -> float:
+        self.now += self.step
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += max(0.0, seconds)
+
+
+@pytest.mark.parametrize(("step", "status"), [(1e-5, "OK"), (4e-3, "DEGRADED")])
+def test_realtime_overruns_make_the_run_degraded(
+    step: float, status: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """On a scripted clock: each clock reading 10 us apart, every block is computed well within
+    its tick (no overrun, OK); 4 ms apart, samples are computed more than a tick after they
+    were due (overruns beyond --max-missed: DEGRADED, with the count in the status line).
+    Every sample is computed and recorded either way."""
+    clock = _Clock(step)
+    monkeypatch.setattr(composed_runner.time, "monotonic", clock.monotonic)
+    monkeypatch.setattr(composed_runner.time, "sleep", clock.sleep)
+    with ComposedRunner(CONFIG / "fig7.yaml", tmp_path / "bag", duration=0.02,
+                        timing="realtime", max_missed=0.001) as runner:
+        result = runner.run()
+    assert result.completed == result.samples == 1000
+    assert result.status == status, result.status_line()
+    overruns = result.counter(PLANT, "overruns")
+    assert (overruns == 0) == (status == "OK")
+    if status == "DEGRADED":
+        assert f"{overruns} overruns in 1000 samples" in result.status_line()
+    assert topics.CLOCK not in result.accounted  # realtime: no /clock, as the graph
+    counts = {m.topic for m in bag.read_messages(tmp_path / "bag", topics=topics.ALL_TOPICS)}
+    assert counts == set(result.accounted)
+
+
+def test_pacing_dues_and_deadlines() -> None:
+    """Sample k is due at t0 + k Te, computed at the next tick, late after the tick after."""
+    p = Pacing(t0=10.0, te=1e-3, samples=100, tick=2e-3)
+    assert p.due(9.0) == 0 and p.due(10.0) == 1 and p.due(10.0105) == 11
+    assert p.due(20.0) == 100  # never beyond the run
+    # finished at 10.5 ms: k = 8 (due at the 8 ms tick, deadline 10 ms) is late, k = 9 (the
+    # 10 ms tick, deadline 12 ms) is not
+    assert p.overruns(0, 11, 10.0105) == 9
+    assert p.overruns(9, 11, 10.0105) == 0
+    assert p.overruns(0, 5, 10.001) == 0
+    assert p.overruns(0, 1, 10.0020001) == 1  # k = 0: computable at once, deadline 2 ms
+    assert math.isclose(p.next_tick(10.0031), 10.004)
+
+
+def test_hydro_run_composed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`hydro run CONFIG --composed` runs and summarises the composed rig; an option of the
+    topic graph is refused in one line (exit code 2) before anything runs."""
+    from hydro_bringup.cli import main
+
+    out = tmp_path / "bag"
+    assert main(["run", str(CONFIG / "fig7.yaml"), "--composed", "--duration", "0.002",
+                 "--out", str(out), "--quiet"]) == 0
+    summary = capsys.readouterr().out
+    assert "composed, one compiled loop" in summary and "status        OK" in summary
+    assert (out / "metadata.yaml").is_file()
+    assert main(["run", str(CONFIG / "fig7.yaml"), "--composed", "--processes",
+                 "--out", str(tmp_path / "other")]) == 2
+    assert "--processes is for the topic graph" in capsys.readouterr().err
+    assert not (tmp_path / "other").exists()
