@@ -265,6 +265,30 @@ def test_metadata_yaml_has_the_jazzy_fields_and_rosbags_parses_them(tmp_path: Pa
             assert offered.durability == QosDurability.VOLATILE
 
 
+def test_metadata_is_safe_dump_text_that_every_reader_opens(tmp_path: Path) -> None:
+    """metadata.yaml and the rosbag2 record are yaml.safe_dump's block text (no anchors, which
+    a shared object would give); rosbags, the mcap reader and mcap_ros2 read the bag with the
+    counts metadata.yaml claims, and the bag's messages carry their CDR bytes."""
+    messages = sample_messages(40, seed=3)
+    write_bag(tmp_path / "run", messages).close()
+    text = (tmp_path / "run" / "metadata.yaml").read_text()
+    info = yaml.safe_load(text)
+    assert text == yaml.safe_dump(info, sort_keys=False, default_flow_style=False)
+    assert "&" not in text and "*" not in text
+    serialized = bag.read_metadata(tmp_path / "run")["rosbag2"]["serialized_metadata"]
+    assert serialized + "\n" == yaml.safe_dump(info["rosbag2_bagfile_information"],
+                                               sort_keys=False, default_flow_style=False)
+    claimed = metadata_counts(tmp_path / "run")
+    assert claimed == dict.fromkeys(topics.ALL_TOPICS, 40)
+    assert reader_counts(tmp_path / "run") == dict.fromkeys(("rosbags", "mcap", "mcap_ros2"),
+                                                             claimed)
+    first = next(bag.read_messages(tmp_path / "run", topics=[topics.COMMAND]))
+    with Reader(tmp_path / "run") as reader:
+        (command,) = [c for c in reader.connections if c.topic == topics.COMMAND]
+        _, log_time, raw = next(reader.messages(connections=[command]))
+    assert (first.data, first.log_time_ns, first.publish_time_ns) == (raw, log_time, log_time)
+
+
 def test_schemas_hold_the_full_ros2msg_definition(tmp_path: Path) -> None:
     write_bag(tmp_path / "run", sample_messages(1)).close()
     with (tmp_path / "run" / "run_0.mcap").open("rb") as stream:

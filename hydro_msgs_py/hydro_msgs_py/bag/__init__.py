@@ -1,0 +1,66 @@
+"""rosbag2 (Jazzy) compatible MCAP bags, written and read without rosbag2.
+
+A bag is a directory holding ``<name>_0.mcap`` and ``metadata.yaml``, laid out as Jazzy's
+``ros2 bag record -s mcap`` lays them out, so that ``ros2 bag``, rosbags, Foxglove and
+PlotJuggler read our bags without our code. One module per concern:
+
+- ``layout``: names, versions, encodings, BagError;
+- ``cdr_size``: the CDR bytes of an in-process message (:func:`serialize`);
+- ``definitions``: message definitions and type hashes from the installed interfaces;
+- ``rosbag2_metadata``: rosbag2_bagfile_information (TypedDicts) and metadata.yaml;
+- ``run_records``: what the rig writes into the bag's metadata records (TypedDicts);
+- ``sealed_file``: the MCAP file kept complete and indexed on disk between chunks;
+- ``writer``: :class:`BagWriter`; ``reader``: :func:`read_messages` and the records;
+- ``repair``: ``hydro repair`` (:func:`repair_bag`).
+
+bags/README.md describes a bag's layout and records.
+"""
+
+from hydro_msgs_py.bag.cdr_size import serialize
+from hydro_msgs_py.bag.definitions import message_definition, type_description_hash
+from hydro_msgs_py.bag.layout import (
+    CHUNK_SIZE,
+    FLUSH_INTERVAL_S,
+    METADATA_FILE,
+    METADATA_VERSION,
+    ROS_DISTRO,
+    ROSBAG2_RECORD,
+    SCHEMA_ENCODING,
+    SERIALIZATION_FORMAT,
+    STORAGE_ID,
+    WRITE_BATCH,
+    BagError,
+)
+from hydro_msgs_py.bag.reader import (
+    BagAttachment,
+    BagMessage,
+    read_attachments,
+    read_messages,
+    read_metadata,
+)
+from hydro_msgs_py.bag.repair import repair_bag
+from hydro_msgs_py.bag.writer import BagWriter
+
+__all__ = [
+    "CHUNK_SIZE",
+    "FLUSH_INTERVAL_S",
+    "METADATA_FILE",
+    "METADATA_VERSION",
+    "ROSBAG2_RECORD",
+    "ROS_DISTRO",
+    "SCHEMA_ENCODING",
+    "SERIALIZATION_FORMAT",
+    "STORAGE_ID",
+    "WRITE_BATCH",
+    "BagAttachment",
+    "BagError",
+    "BagMessage",
+    "BagWriter",
+    "message_definition",
+    "read_attachments",
+    "read_messages",
+    "read_metadata",
+    "repair_bag",
+    "serialize",
+    "type_description_hash",
+]

@@ -1,0 +1,153 @@
+"""The MCAP file of a bag being written, complete and indexed on disk between chunks.
+
+Crash safety: a run that dies must leave a bag that opens. The writer closes a chunk when it
+reaches ``chunk_size`` bytes and at least every ``flush_interval_s`` seconds; each chunk goes
+to the file in one write together with a provisional summary (the chunk indexes, statistics
+and footer of what is on disk, overwritten by the next chunk's), and metadata.yaml (written
+before, renamed in right after) counts the same messages. A process killed between chunks
+leaves a complete, indexed MCAP file that rosbags, the mcap reader and mcap_ros2 open as it
+is, with the counts of metadata.yaml (an unindexed file would not do: rosbags reads one only
+if its log times are in file order, and a late message breaks that). A process killed inside
+that one write leaves a torn file, which ``hydro repair BAG`` (hydro_msgs_py.bag.repair) turns
+back into a complete bag, losing only the chunk being written. This protects against the
+death of the process, not of the machine (the writer never calls fsync).
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import zlib
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import Any, Final
+
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import DataEnd, Footer, Statistics, SummaryOffset
+from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC, Writer
+
+from hydro_msgs_py.bag.layout import BagError
+
+
+class Summary:
+    """DataEnd, the summary section (schemas, channels, statistics, chunk, attachment and
+    metadata indexes, summary offsets), Footer and magic of the chunks written so far: what
+    Writer.finish writes, for a file that goes on. Readers then use the indexes (rosbags needs
+    them where log times are not in file order: a late message of a topic). The chunk indexes,
+    the one group that grows with the run, are serialized once each."""
+
+    def __init__(self, writer: Writer) -> None:
+        try:
+            self._state: dict[str, Any] = {name: getattr(writer, f"_Writer__{name}")
+                                           for name in _WRITER_STATE}
+        except AttributeError:
+            raise BagError(f"{LIBRARY_IDENTIFIER} hides the writer's indexes (mcap 1.6 has "
+                           "them)") from None
+        self._chunk_indexes = bytearray()
+        self._chunks = 0
+
+    def trailer(self, data_end: int, counts: Mapping[int, int], start: int, end: int) -> bytes:
+        """The end of a file whose data ends at ``data_end``, holding ``counts`` messages per
+        channel logged from ``start`` to ``end``."""
+        state = self._state
+        chunk_indices = state["chunk_indices"]
+        if self._chunks < len(chunk_indices):
+            builder = RecordBuilder()
+            for index in chunk_indices[self._chunks :]:
+                index.write(builder)
+            self._chunk_indexes += builder.end()
+            self._chunks = len(chunk_indices)
+        total = sum(counts.values())
+        statistics = Statistics(
+            attachment_count=len(state["attachment_indexes"]),
+            channel_count=len(state["channels"]), channel_message_counts=dict(counts),
+            chunk_count=self._chunks, message_count=total,
+            message_end_time=end if total else 0, message_start_time=start if total else 0,
+            metadata_count=len(state["metadata_indexes"]), schema_count=len(state["schemas"]))
+        groups: list[tuple[Opcode, bytes]] = [
+            (Opcode.SCHEMA, records(state["schemas"].values())),
+            (Opcode.CHANNEL, records(state["channels"].values())),
+            (Opcode.STATISTICS, records([statistics])),
+            (Opcode.CHUNK_INDEX, bytes(self._chunk_indexes)),
+            (Opcode.ATTACHMENT_INDEX, records(state["attachment_indexes"])),
+            (Opcode.METADATA_INDEX, records(state["metadata_indexes"])),
+        ]
+        head = records([DataEnd(data_section_crc=0)])
+        summary_start = data_end + len(head)
+        offsets, position = [], summary_start
+        for opcode, data in groups:
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=position,
+                                         group_length=len(data)))
+            position += len(data)
+        summary = b"".join(data for _, data in groups) + records(offsets)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, position),
+                         zlib.crc32(summary))
+        footer = records([Footer(summary_start=summary_start, summary_offset_start=position,
+                                  summary_crc=crc)])
+        return head + summary + footer + MCAP0_MAGIC
+
+
+def records(items: Iterable[Any]) -> bytes:
+    """The serialized bytes of MCAP records."""
+    builder = RecordBuilder()
+    for record in items:
+        record.write(builder)
+    return bytes(builder.end())
+
+
+_WRITER_STATE: Final = ("schemas", "channels", "chunk_indices", "attachment_indexes",
+                        "metadata_indexes")
+"""The mcap Writer's records (its private attributes, mcap 1.6) that its summary is made of."""
+
+
+class SealedFile:
+    """The stream the MCAP writer writes to: it keeps what the writer wrote since the last
+    :meth:`seal` in memory, and a seal writes it with a new summary and footer in one write at
+    the end of the data, over the previous summary, so that the file is a complete, indexed
+    MCAP between seals (a process killed inside that one write leaves a torn file)."""
+
+    def __init__(self, path: Path) -> None:
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self._end = 0  # data on disk (the summary after it is replaced by the next seal)
+        self._size = 0  # the file's size
+        self._buffer = bytearray()
+        self.dirty = False
+        self.writes = 0  # how many writes the MCAP writer made (a new one: a chunk or a record)
+
+    def write(self, data: bytes) -> int:
+        if data:
+            self._buffer += data
+            self.dirty = True
+            self.writes += 1
+        return len(data)
+
+    def tell(self) -> int:
+        return self._end + len(self._buffer)
+
+    def flush(self) -> None:
+        """Nothing: what the writer wrote reaches the file with the next seal or close."""
+
+    def _write_at_end(self, trailer: bytes) -> None:
+        data = memoryview(bytes(self._buffer) + trailer)
+        offset = self._end
+        while data:
+            written = os.pwrite(self._fd, data, offset)
+            data, offset = data[written:], offset + written
+        if offset < self._size:
+            os.ftruncate(self._fd, offset)
+        self._size = offset
+        self._end += len(self._buffer)
+        self._buffer.clear()
+        self.dirty = False
+
+    def seal(self, trailer: Callable[[int], bytes]) -> None:
+        """Write the buffered data followed by ``trailer(end of the data)``."""
+        self._write_at_end(trailer(self.tell()))
+
+    def close(self) -> None:
+        """Write what is buffered (Writer.finish's own summary and footer) and close."""
+        try:
+            self._write_at_end(b"")
+        finally:
+            os.close(self._fd)

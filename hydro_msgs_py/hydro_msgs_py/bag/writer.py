@@ -1,0 +1,309 @@
+"""BagWriter: a rosbag2 directory with one MCAP file, written as the messages come.
+
+The MCAP file has profile ``ros2``; one schema per message type, encoding ``ros2msg``
+(hydro_msgs_py.bag.definitions); channels with message encoding ``cdr`` and metadata
+``offered_qos_profiles`` (the YAML rosbag2 writes) and ``topic_type_hash`` (RIHS01); a
+``rosbag2`` metadata record holding the serialized bag metadata, as rosbag2_storage_mcap writes
+it on close. Messages are written as the CDR bytes they arrived in (a raw subscription, or
+hydro_msgs_py.bag.cdr_size.serialize for a message built in-process): nothing is decoded and
+encoded again. Between chunks the file is complete and indexed (hydro_msgs_py.bag.sealed_file).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import IO, TYPE_CHECKING, Any, Final, Self, cast
+
+from mcap.writer import LIBRARY_IDENTIFIER, Writer
+
+from hydro_msgs_py.bag.definitions import message_definition, type_description_hash
+from hydro_msgs_py.bag.layout import (
+    CHUNK_SIZE,
+    COMPRESSION,
+    FLUSH_INTERVAL_S,
+    METADATA_FILE,
+    ROSBAG2_RECORD,
+    SCHEMA_ENCODING,
+    SERIALIZATION_FORMAT,
+    WRITE_BATCH,
+    BagError,
+)
+from hydro_msgs_py.bag.rosbag2_metadata import (
+    Counts,
+    Topic,
+    bag_info,
+    dump,
+    metadata_file_text,
+    qos_profile,
+    write_metadata_file,
+)
+from hydro_msgs_py.bag.sealed_file import SealedFile, Summary, records
+
+if TYPE_CHECKING:
+    from rclpy.qos import QoSProfile
+
+    from hydro_msgs_py.chunks import PreparedChunk
+
+_LIBRARY: Final = f"hydro_msgs_py bag writer; {LIBRARY_IDENTIFIER}"
+
+
+class BagWriter:
+    """Writes a rosbag2 directory with one MCAP file; use as a context manager.
+
+    Not thread-safe: call it from one thread (the recorder's executor thread).
+    """
+
+    def __init__(
+        self,
+        directory: str | Path,
+        *,
+        compression: str | None = None,
+        chunk_size: int = CHUNK_SIZE,
+        flush_interval_s: float | None = FLUSH_INTERVAL_S,
+    ) -> None:
+        """Create ``directory`` (absent or empty) and start ``<directory name>_0.mcap`` in it.
+
+        compression: None, 'zstd' or 'lz4', for MCAP chunks (rosbag2's storage-level compression;
+        metadata.yaml's compression fields stay empty, as with ``ros2 bag record -s mcap``).
+        flush_interval_s: longest wall-clock time between chunks, None for size only.
+        """
+        if compression not in COMPRESSION:
+            raise BagError(f"compression must be None, 'zstd' or 'lz4'; got {compression!r}")
+        self.directory = Path(directory)
+        if self.directory.exists() and any(self.directory.iterdir()):
+            raise BagError(f"{self.directory}: the bag directory exists and is not empty")
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.file_name = f"{self.directory.name}_0.mcap"
+        self._stream = SealedFile(self.directory / self.file_name)
+        self._writer = Writer(
+            cast(IO[Any], self._stream),
+            chunk_size=chunk_size,
+            compression=COMPRESSION[compression],
+        )
+        self._writer.start(profile="ros2", library=_LIBRARY)
+        self._summary = Summary(self._writer)
+        self._topics: dict[str, Topic] = {}
+        self._schemas: dict[str, int] = {}
+        self._metadata_names: set[str] = set()
+        self._added = Counts()
+        self._flush_interval_s = flush_interval_s
+        self._last_flush = time.monotonic()
+        self._pending: list[tuple[Topic, bytes, int, int]] = []  # not yet given to the writer
+        self._closed = False
+        self._last_seal = 0.0
+        self._writes = 0
+        self._written: tuple[dict[int, int], Counts] = ({}, Counts())
+        self._chunks_written = False  # write_chunk has written one
+        self._seal()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BagError(f"{self.directory}: the bag is closed")
+
+    def _seal(self) -> None:
+        """Write what the MCAP writer wrote with a summary of it, then metadata.yaml with the
+        same counts (those of the last chunk closed: _chunk_closed). The new metadata.yaml is
+        ready before the file is written and replaces the old one right after, so that both
+        describe the file but for one rename's time. A chunk closed by size less than
+        flush_interval_s after the last seal waits for the next one (a long run has thousands
+        of chunks, and each seal writes all their indexes)."""
+        counts, written = self._written
+        metadata = bag_info(self.file_name, list(self._topics.values()), written)
+        temporary = self.directory / f".{METADATA_FILE}.tmp"
+        temporary.write_text(metadata_file_text(metadata), encoding="utf-8")
+        self._stream.seal(lambda data_end: self._summary.trailer(
+            data_end, counts, written.start, written.end))
+        os.replace(temporary, self.directory / METADATA_FILE)
+        self._last_seal = time.monotonic()
+
+    def add_topic(self, name: str, type_name: str, offered_qos: Sequence[QoSProfile] = ()) -> None:
+        """Declare a topic before its first message.
+
+        ``type_name`` is like 'sensor_msgs/msg/JointState'.
+
+        offered_qos: the publishers' profiles, recorded for ``ros2 bag play`` to offer again.
+        """
+        self._check_open()
+        if name in self._topics:
+            raise BagError(f"{self.directory}: topic {name!r} was already added")
+        if type_name not in self._schemas:
+            definition = message_definition(type_name).encode()
+            self._schemas[type_name] = self._writer.register_schema(
+                name=type_name, encoding=SCHEMA_ENCODING, data=definition
+            )
+        qos = [qos_profile(p) for p in offered_qos]
+        type_hash = type_description_hash(type_name)
+        channel_id = self._writer.register_channel(
+            topic=name,
+            message_encoding=SERIALIZATION_FORMAT,
+            schema_id=self._schemas[type_name],
+            metadata={"offered_qos_profiles": dump(qos), "topic_type_hash": type_hash},
+        )
+        self._topics[name] = Topic(name, type_name, qos, type_hash, channel_id)
+        self._after_write()
+
+    def write(
+        self,
+        topic: str,
+        serialized_cdr: bytes,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+    ) -> None:
+        """Append one message's CDR bytes (from a raw subscription or :func:`serialize`).
+
+        log time: when it was received (the recorder's clock); publish time: when it was sent
+        (the log time unless given).
+        """
+        self._check_open()
+        entry = self._topics.get(topic)
+        if entry is None:
+            raise BagError(f"{self.directory}: topic {topic!r} was not added")
+        if log_time_ns < 0:
+            raise BagError(f"{self.directory}: log time {log_time_ns} ns is negative")
+        self._pending.append((entry, bytes(serialized_cdr), log_time_ns,
+                              log_time_ns if publish_time_ns is None else publish_time_ns))
+        if len(self._pending) >= WRITE_BATCH or (
+            self._flush_interval_s is not None
+            and time.monotonic() - self._last_flush >= self._flush_interval_s
+        ):
+            self._write_pending()
+
+    def _write_pending(self) -> None:
+        """Hand the buffered messages to the MCAP writer, in order (a batch runs the writer's
+        code hot: half the time per message of one call at a time, between DDS callbacks)."""
+        pending, self._pending = self._pending, []
+        added, add = self._added, self._writer.add_message
+        stream = self._stream
+        for entry, data, log_time_ns, publish_time_ns in pending:
+            add(channel_id=entry.channel_id, log_time=log_time_ns, data=data,
+                publish_time=publish_time_ns, sequence=entry.count % 2**32)
+            entry.count += 1
+            added.per_topic[entry.name] = entry.count
+            added.start = min(added.start, log_time_ns)
+            added.end = max(added.end, log_time_ns)
+            if stream.writes != self._writes:  # this message closed a chunk
+                self._chunk_closed()
+                if self._flush_interval_s is None or (
+                        time.monotonic() - self._last_seal >= self._flush_interval_s):
+                    self._seal()
+        if (
+            self._flush_interval_s is not None
+            and time.monotonic() - self._last_flush >= self._flush_interval_s
+        ):
+            self.flush()
+
+    def channel_id(self, topic: str) -> int:
+        """The MCAP channel id of an added topic (for :meth:`write_chunk`)."""
+        entry = self._topics.get(topic)
+        if entry is None:
+            raise BagError(f"{self.directory}: topic {topic!r} was not added")
+        return entry.channel_id
+
+    def write_chunk(self, chunk: PreparedChunk) -> None:
+        """Append a chunk of messages built outside the MCAP writer (hydro_msgs_py.chunks),
+        counted, indexed and sealed as the writer's own chunks."""
+        self._check_open()
+        self._close_chunk()
+        prefix = b""
+        if not self._chunks_written:  # the schemas and channels in the data section too, as
+            state = self._summary._state  # the MCAP writer's first chunk would hold them
+            prefix = records(state["schemas"].values()) + records(state["channels"].values())
+            self._chunks_written = True
+        data, index = chunk.write(self._stream.tell(), prefix)
+        self._stream.write(data)
+        self._summary._state["chunk_indices"].append(index)
+        stats = self._writer._Writer__statistics  # type: ignore[attr-defined]
+        by_channel = {t.channel_id: t for t in self._topics.values()}
+        total = sum(chunk.counts.values())
+        if total:
+            first = stats.message_count == 0
+            stats.message_start_time = chunk.message_start_time if first else min(
+                stats.message_start_time, chunk.message_start_time)
+            stats.message_end_time = max(stats.message_end_time, chunk.message_end_time)
+            self._added.start = min(self._added.start, chunk.message_start_time)
+            self._added.end = max(self._added.end, chunk.message_end_time)
+        stats.message_count += total
+        stats.chunk_count += 1
+        for channel, count in chunk.counts.items():
+            entry = by_channel[channel]
+            stats.channel_message_counts[channel] += count
+            entry.count += count
+            self._added.per_topic[entry.name] = entry.count
+        self._chunk_closed()
+        if self._flush_interval_s is None or (
+                time.monotonic() - self._last_seal >= self._flush_interval_s):
+            self._seal()
+
+    def _chunk_closed(self) -> None:
+        """Every message added so far is in the data written (the chunk builder is empty):
+        the counts the next seal writes."""
+        self._writes = self._stream.writes
+        added = self._added
+        self._written = ({t.channel_id: t.count for t in self._topics.values() if t.count},
+                         Counts(dict(added.per_topic), added.start, added.end))
+
+    def _after_write(self) -> None:
+        if self._stream.dirty:  # the MCAP writer closed a chunk or wrote a record
+            self._seal()
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Add an MCAP metadata record (e.g. the scenario, the versions) named ``name``."""
+        self._check_open()
+        if name == ROSBAG2_RECORD or name in self._metadata_names:
+            raise BagError(f"{self.directory}: metadata name {name!r} is reserved or taken")
+        if not all(isinstance(k, str) and isinstance(v, str) for k, v in data.items()):
+            raise BagError(f"{self.directory}: metadata {name!r} must map strings to strings")
+        self._metadata_names.add(name)
+        self._close_chunk()
+        self._writer.add_metadata(name, dict(data))
+        self._after_write()
+
+    def add_attachment(self, name: str, data: bytes, media_type: str) -> None:
+        """Add an MCAP attachment (e.g. the scenario file, media type 'application/yaml')."""
+        self._check_open()
+        self._close_chunk()
+        self._writer.add_attachment(
+            create_time=0, log_time=0, name=name, media_type=media_type, data=bytes(data)
+        )
+        self._after_write()
+
+    def _close_chunk(self) -> None:
+        """Write the messages so far as a chunk (before a record outside chunks, so that a
+        seal never counts messages still in the chunk builder)."""
+        if self._pending:
+            self._write_pending()
+        self._writer.flush()
+        self._chunk_closed()
+        self._last_flush = time.monotonic()
+
+    def flush(self) -> None:
+        """Close the current chunk and bring the file and metadata.yaml up to date on disk."""
+        self._check_open()
+        self._close_chunk()
+        self._after_write()
+
+    def close(self) -> None:
+        """Finish the MCAP file (summary, indexes) and write the final metadata.yaml."""
+        if self._closed:
+            return
+        if self._pending:
+            self._write_pending()
+        self._closed = True
+        topics = list(self._topics.values())
+        metadata = bag_info(self.file_name, topics, self._added)
+        try:
+            self._writer.add_metadata(ROSBAG2_RECORD, {"serialized_metadata": dump(metadata)})
+            self._writer.finish()
+        finally:
+            self._stream.close()
+        write_metadata_file(self.directory, metadata)
+
