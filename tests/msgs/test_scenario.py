@@ -17,6 +17,7 @@ from hydro_msgs_py.scenario import (
     load_params_file,
     params_for,
 )
+from hydro_node_common import ROS_OWN_PARAMETERS, plain
 
 SCENARIO = """\
 /**:
@@ -105,11 +106,9 @@ def rcl_parameters(path: Path, node_name: str, namespace: str = "/") -> dict[str
             node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
-    for builtin in ("use_sim_time", "start_type_description_service"):
+    for builtin in ROS_OWN_PARAMETERS:
         values.pop(builtin, None)
-    return {
-        k: list(v) if not isinstance(v, (bool, int, float, str)) else v for k, v in values.items()
-    }
+    return {k: plain(v) for k, v in values.items()}
 
 
 def typed(params: dict[str, Any]) -> dict[str, Any]:
