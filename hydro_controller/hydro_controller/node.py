@@ -61,8 +61,6 @@ from hydro_msgs_py.arbitration import ACTIVE, INACTIVE
 from hydro_msgs_py.qos import REALTIME, qos_for
 from hydro_node_common import (
     CONTROLLER_STATE_QOS,
-    NONNEGATIVE,
-    POSITIVE,
     Counters,
     Diagnostics,
     LiveParameters,
@@ -104,8 +102,7 @@ def controller_specs() -> list[Spec]:
     """The controller's parameters: common, reference, law, every variant's gains, bounds."""
     specs = [
         *common_specs(ServoParams),
-        Spec("x3_ref", 0.2, "position reference x3ref [m] (may change live: a new step)",
-             "a finite number"),
+        Spec("x3_ref", 0.2, "position reference x3ref [m] (may change live: a new step)"),
         Spec("variant", "nested_smc", "the control law (may change live)", choices=VARIANTS),
         Spec("lifecycle.start", ACTIVE, "the lifecycle state the node takes on its own at "
              "start-up: active (drives the valve), inactive (standby: tracks the state), "
@@ -117,14 +114,13 @@ def controller_specs() -> list[Spec]:
     for variant in VARIANTS:
         for gain, default in gain_defaults(variant).items():
             specs.append(Spec(f"{variant}.{gain}", default, f"gain {gain} of {variant}",
-                              POSITIVE, low=0.0))
+                              low=0.0, low_open=True))
     specs.append(Spec("u_max", 0.0, "the valve's rating [A]: the law limits its command to "
-                      "+-u_max (anti-windup; the plant's u_max); 0 = no limit", NONNEGATIVE,
-                      low=0.0))
+                      "+-u_max (anti-windup; the plant's u_max); 0 = no limit", low=0.0))
     for f in fields(DesignBounds):
         specs.append(Spec(f"bounds.{f.name}", float(cast(float, f.default)),
                           f"design bound {f.name} the gain conditions are checked for",
-                          NONNEGATIVE, low=0.0))
+                          low=0.0))
     specs.append(expected_subscribers_spec("command", 2))  # the plant and the observer
     return specs
 

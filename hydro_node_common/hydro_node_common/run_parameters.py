@@ -15,7 +15,7 @@ from typing import Any, Self, cast
 
 from hydro_msgs_py.parameters import DEFAULT_TE, ParameterError, require_positive, sample_period
 from hydro_msgs_py.qos import LOCKSTEP, TIMINGS
-from hydro_node_common.specs import POSITIVE, Spec
+from hydro_node_common.specs import Spec
 
 DEFAULT_DURATION = 0.5  # hydro_bringup.closed_loop.engine.Scenario's default
 
@@ -25,16 +25,16 @@ def common_specs(nominal_model: Any) -> list[Spec]:
     for each field of the ``nominal_model`` dataclass (hydro_plant.params.ServoParams)."""
     specs = [
         Spec("Te", DEFAULT_TE, "control/sample period T_e [s] (20 us in the paper)",
-             POSITIVE, read_only=True, low=0.0),
+             read_only=True, low=0.0, low_open=True),
         Spec("duration", DEFAULT_DURATION, "run length in simulated time [s]",
-             POSITIVE, read_only=True, low=0.0),
+             read_only=True, low=0.0, low_open=True),
         Spec("timing", LOCKSTEP, "lockstep: the plant waits for each command (deterministic); "
              "realtime: the plant steps on the wall clock", read_only=True, choices=TIMINGS),
     ]
     for f in fields(nominal_model):
         specs.append(Spec(f"model.{f.name}", float(cast(float, f.default)),
                           f"nominal model parameter {f.name} of eqs. (1)-(3), SI units",
-                          POSITIVE, read_only=True, low=0.0))
+                          read_only=True, low=0.0, low_open=True))
     return specs
 
 
@@ -44,8 +44,7 @@ def expected_subscribers_spec(short: str, default: int) -> Spec:
                 f"hold the first message on this node's {short} topic until this many "
                 "subscriptions are matched (lockstep needs every consumer matched before "
                 "sample 0; the graph runner sets it, a recorder included; the default is the "
-                "standard graph's consumers)", "an integer in [0, 1000]",
-                read_only=True, low=0, high=1000)
+                "standard graph's consumers)", read_only=True, low=0, high=1000)
 
 
 @dataclass(frozen=True)

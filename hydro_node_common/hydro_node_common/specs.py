@@ -41,12 +41,38 @@ TYPE_WORDS: Final = {
 }
 
 
+def _number(bound: float) -> str:
+    return f"{bound:g}" if isinstance(bound, float) else str(bound)
+
+
+def allowed_text(kind: Parameter.Type, low: float | None = None, high: float | None = None,
+                 low_open: bool = False, choices: tuple[str, ...] = ()) -> str:
+    """The prose of the one-line error, from the bounds: 'a finite number > 0', 'a finite
+    number >= 0', 'an integer in [1, 1000]', "one of ['lockstep', 'realtime']"; '' where the
+    type alone says it (a bool, a string without choices, an array)."""
+    if choices:
+        return f"one of {list(choices)}"
+    noun = {Parameter.Type.DOUBLE: "a finite number", Parameter.Type.INTEGER: "an integer"}
+    if kind not in noun:
+        return ""
+    if low is not None and high is not None:
+        return f"{noun[kind]} in {'(' if low_open else '['}{_number(low)}, {_number(high)}]"
+    if low is not None:
+        return f"{noun[kind]} {'>' if low_open else '>='} {_number(low)}"
+    if high is not None:
+        return f"{noun[kind]} <= {_number(high)}"
+    return noun[kind]
+
+
 @dataclass(frozen=True)
 class Spec:
     """One declared parameter: ``default`` is a value, or a Parameter.Type for 'no default'.
 
-    ``low``/``high``: an inclusive range put into the descriptor (rclpy checks it); ``allowed``:
-    the text of the one-line error; ``choices``: the allowed strings of a string parameter.
+    ``low``/``high``: an inclusive range put into the descriptor (rclpy checks it);
+    ``low_open``: ``low`` itself is refused too (> low; a descriptor's range is closed, so the
+    core refuses it); ``choices``: the allowed strings of a string parameter. ``allowed``, the
+    text of the one-line error, is derived from them (:func:`allowed_text`); write it only for
+    what bounds cannot say (a bound relative to another parameter, an array's layout).
     """
 
     name: str
@@ -57,6 +83,12 @@ class Spec:
     low: float | None = None
     high: float | None = None
     choices: tuple[str, ...] = ()
+    low_open: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.allowed:
+            derived = allowed_text(self.type, self.low, self.high, self.low_open, self.choices)
+            object.__setattr__(self, "allowed", derived)
 
     @property
     def type(self) -> Parameter.Type:

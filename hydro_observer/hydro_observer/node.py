@@ -30,8 +30,6 @@ from sensor_msgs.msg import JointState
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, qos_for
 from hydro_node_common import (
-    NONNEGATIVE,
-    POSITIVE,
     Arbitration,
     Counters,
     Diagnostics,
@@ -52,29 +50,29 @@ from hydro_plant.params import Array, ParameterError, ServoParams
 
 NODE_NAME = "hydro_observer"
 
-_DESCRIPTIONS = {
-    "L1": ("injection gain of z1, eq. (37)", POSITIVE),
-    "L2": ("injection gain of z2, eq. (38)", POSITIVE),
-    "L3": ("injection gain of z3, eq. (39)", POSITIVE),
+_DESCRIPTIONS = {  # name: (description, high); each >= 0, the gains L1-L3 > 0
+    "L1": ("injection gain of z1, eq. (37)", None),
+    "L2": ("injection gain of z2, eq. (38)", None),
+    "L3": ("injection gain of z3, eq. (39)", None),
     "gate_tolerance": ("step-by-step gating: z1, z2 injections act once |x3 - z3| <= this "
-                       "[m]; 0 = always (docs/errata.md, E9)", NONNEGATIVE),
+                       "[m]; 0 = always (docs/errata.md, E9)", None),
     "output_filter_tau": ("low-pass time constant of sign(x3 - z3) in the estimate [s]; "
-                          "0 = raw sign (E10)", "a time constant in [0, 1] s"),
+                          "0 = raw sign (E10)", 1.0),
     "phi1": ("boundary layer of the z1 injection of (37), sign -> tanh(./phi1) [Pa]; "
-             "0 = sign (E18)", NONNEGATIVE),
-    "phi2": ("boundary layer of the z2 injection of (38) [m/s]; 0 = sign (E18)", NONNEGATIVE),
-    "phi3": ("boundary layer of the z3 injection of (39) [m]; 0 = sign (E18)", NONNEGATIVE),
+             "0 = sign (E18)", None),
+    "phi2": ("boundary layer of the z2 injection of (38) [m/s]; 0 = sign (E18)", None),
+    "phi3": ("boundary layer of the z3 injection of (39) [m]; 0 = sign (E18)", None),
 }
+_GAINS = ("L1", "L2", "L3")
 
 
 def observer_specs() -> list[Spec]:
     """The observer's parameters: the common ones, its gains and z(0)."""
     defaults = {f.name: f.default for f in fields(SlidingModeObserver) if f.name != "servo"}
     specs = [*common_specs(ServoParams)]
-    for name, (description, allowed) in _DESCRIPTIONS.items():
-        high = 1.0 if name == "output_filter_tau" else None
-        specs.append(Spec(name, float(cast(float, defaults[name])), description, allowed,
-                          low=0.0, high=high))
+    for name, (description, high) in _DESCRIPTIONS.items():
+        specs.append(Spec(name, float(cast(float, defaults[name])), description,
+                          low=0.0, high=high, low_open=name in _GAINS))
     specs += [
         Spec("initial_state", [0.0, 0.0, 0.0], "z(0) = [z1 Pa, z2 m/s, z3 m]",
              "a list of 3 numbers [z1 Pa, z2 m/s, z3 m]", read_only=True),

@@ -101,21 +101,20 @@ def plant_specs() -> list[Spec]:
              "a finite number > -model.kl"),
         Spec("disturbance.kind", "constant", "velocity perturbation d(t) of eq. (3)",
              choices=DISTURBANCE_KINDS),
-        Spec("disturbance.value", 0.1, "constant/step level of d [m/s]", "a finite number"),
-        Spec("disturbance.t_step", 0.0, "step time of d [s]", NONNEGATIVE, low=0.0),
-        Spec("disturbance.amplitude", 0.1, "sine amplitude of d [m/s]", "a finite number"),
-        Spec("disturbance.frequency", 1.0, "sine frequency of d [Hz]", NONNEGATIVE, low=0.0),
-        Spec("disturbance.offset", 0.0, "sine offset of d [m/s]", "a finite number"),
+        Spec("disturbance.value", 0.1, "constant/step level of d [m/s]"),
+        Spec("disturbance.t_step", 0.0, "step time of d [s]", low=0.0),
+        Spec("disturbance.amplitude", 0.1, "sine amplitude of d [m/s]"),
+        Spec("disturbance.frequency", 1.0, "sine frequency of d [Hz]", low=0.0),
+        Spec("disturbance.offset", 0.0, "sine offset of d [m/s]"),
         Spec("disturbance.times", Parameter.Type.DOUBLE_ARRAY,
              "piecewise d: switching times [s], increasing", "an increasing list of numbers"),
         Spec("disturbance.values", Parameter.Type.DOUBLE_ARRAY,
              "piecewise d: levels [m/s], one per time", "a list of numbers"),
-        Spec("substeps", 1, "RK4 steps per control period", "an integer in [1, 1000]",
-             read_only=True, low=1, high=1000),
+        Spec("substeps", 1, "RK4 steps per control period", read_only=True, low=1, high=1000),
         Spec("u_max", 0.0, "valve current saturation [A]; 0 = none (the paper has none)",
-             NONNEGATIVE, low=0.0),
+             low=0.0),
         Spec("rated_current", RATED_CURRENT, "the valve's physical current limit [A], always "
-             "applied before u_max (docs/safety.md)", POSITIVE, read_only=True, low=0.0),
+             "applied before u_max (docs/safety.md)", read_only=True, low=0.0, low_open=True),
         Spec("initial_state", [0.0, 0.0, 0.0], "x(0) = [x1 Pa, x2 m/s, x3 m]",
              "a list of 3 numbers [x1 Pa, x2 m/s, x3 m]", read_only=True),
         Spec("publish_pressure", False, "publish x1 on /hydro/plant/pressure_difference",
@@ -136,20 +135,15 @@ def plant_specs() -> list[Spec]:
     ]
 
 
-_FAULTS = {
-    "seed": ("seed of the fault random streams", "an integer in [0, 2^63)", 0, 2**63 - 1),
-    "bias": ("constant offset added to the measured position [m]", "a finite number",
-             None, None),
-    "noise_std": ("std of the Gaussian position noise [m]", NONNEGATIVE, 0.0, None),
-    "quantization": ("encoder resolution q [m]; 0 = off", NONNEGATIVE, 0.0, None),
-    "delay_samples": ("measurement delay [samples]", f"an integer in [0, {MAX_DELAY_SAMPLES}]",
-                      0, MAX_DELAY_SAMPLES),
-    "drop_probability": ("probability that a sample is not published", "a probability in "
-                         "[0, 1]", 0.0, 1.0),
-    "coil_open_at": ("time from which the valve current is 0 [s]; < 0 = never",
-                     "a finite number", None, None),
-    "pressure_noise_std": ("std of the Gaussian pressure-difference noise [Pa]", NONNEGATIVE,
-                           0.0, None),
+_FAULTS = {  # name: (description, low, high)
+    "seed": ("seed of the fault random streams", 0, None),
+    "bias": ("constant offset added to the measured position [m]", None, None),
+    "noise_std": ("std of the Gaussian position noise [m]", 0.0, None),
+    "quantization": ("encoder resolution q [m]; 0 = off", 0.0, None),
+    "delay_samples": ("measurement delay [samples]", 0, MAX_DELAY_SAMPLES),
+    "drop_probability": ("probability that a sample is not published", 0.0, 1.0),
+    "coil_open_at": ("time from which the valve current is 0 [s]; < 0 = never", None, None),
+    "pressure_noise_std": ("std of the Gaussian pressure-difference noise [Pa]", 0.0, None),
 }
 
 
@@ -157,27 +151,26 @@ def fault_specs() -> list[Spec]:
     """faults.* (hydro_plant.faults; defaults: every fault off). Read-only: the sensor chain
     carries state (delay line, random streams) from sample 0 on."""
     defaults = {f.name: f.default for f in fields(FaultConfig)}
-    return [Spec(f"faults.{name}", defaults[name], f"fault: {description}", allowed,
-                 read_only=True, low=low, high=high)
-            for name, (description, allowed, low, high) in _FAULTS.items()]
+    return [Spec(f"faults.{name}", defaults[name], f"fault: {description}", read_only=True,
+                 low=low, high=high)
+            for name, (description, low, high) in _FAULTS.items()]
 
 
 def safety_specs() -> list[Spec]:
     """watchdog.* (realtime; live) and lockstep.* (read-only): docs/safety.md."""
     return [
         Spec("watchdog.timeout", 0.05, "realtime: apply watchdog.failsafe_current when no fresh "
-             "command has arrived for this long [s of wall time]; 0 = no watchdog", NONNEGATIVE,
-             low=0.0),
+             "command has arrived for this long [s of wall time]; 0 = no watchdog", low=0.0),
         Spec("watchdog.failsafe_current", 0.0, "valve current applied while the watchdog is "
              "tripped, and by lockstep.on_timeout 'failsafe' [A] (saturated by u_max like any "
-             "command)", FINITE),
+             "command)"),
         Spec("lockstep.on_timeout", ON_TIMEOUT_WAIT, "lockstep: what to do with a sample nobody "
              "answers within lockstep.timeout: wait (for ever; deterministic), hold (integrate "
              "it under the last command) or failsafe (under watchdog.failsafe_current)",
              read_only=True, choices=ON_TIMEOUT),
         Spec("lockstep.timeout", 1.0, "lockstep: wall time a sample waits for its command "
-             "before lockstep.on_timeout acts [s] (unused with 'wait')", POSITIVE,
-             read_only=True, low=0.0),
+             "before lockstep.on_timeout acts [s] (unused with 'wait')", read_only=True,
+             low=0.0, low_open=True),
         Spec("lockstep.await_estimate", False, "lockstep: also wait for the observer's estimate "
              "of each sample before the next one, where the observer runs beside the loop (the "
              "graph runner sets it): unpaced, it falls behind on a busy machine and loses "
