@@ -35,7 +35,6 @@ No physics here: the cores do it (hydro_plant.model); the messages come from hyd
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from collections import deque
@@ -58,9 +57,6 @@ from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
 from hydro_node_common import (
     ARBITRATION_GRACE_S,
     CONTROLLER_STATE_QOS,
-    FINITE,
-    NONNEGATIVE,
-    POSITIVE,
     Arbitration,
     Counters,
     Diagnostics,
@@ -84,11 +80,19 @@ from hydro_plant.faults import (
 )
 from hydro_plant.limits import RATED_CURRENT, state_fault
 from hydro_plant.model import Plant, initial_state, plant_from_params
+from hydro_plant.pacing import CommandHold, SampleClock
 from hydro_plant.params import Array, ParameterError, ServoParams
+from hydro_plant.watchdog import (
+    ON_TIMEOUT,
+    ON_TIMEOUT_FAILSAFE,
+    ON_TIMEOUT_WAIT,
+    CommandWatchdog,
+    Safety,
+    realtime_current,
+    safety_from_params,
+)
 
 NODE_NAME = "hydro_plant"
-ON_TIMEOUT_WAIT, ON_TIMEOUT_HOLD, ON_TIMEOUT_FAILSAFE = "wait", "hold", "failsafe"
-ON_TIMEOUT: tuple[str, ...] = (ON_TIMEOUT_WAIT, ON_TIMEOUT_HOLD, ON_TIMEOUT_FAILSAFE)
 REPEAT_WINDOW = 64  # the samples per sender a repeated command is looked for in
 ARBITRATION_PERIOD_S = 0.5  # how often the publishers of the command topic are counted
 
@@ -179,34 +183,6 @@ def safety_specs() -> list[Spec]:
 
 
 @dataclass(frozen=True)
-class Safety:
-    """The plant's safety settings (safety_specs), checked."""
-
-    watchdog_timeout: float = 0.05
-    failsafe_current: float = 0.0
-    on_timeout: str = ON_TIMEOUT_WAIT
-    lockstep_timeout: float = 1.0
-
-
-def safety_from_params(values: Mapping[str, Any]) -> Safety:
-    """Safety from the parameter values (ParameterError: one line)."""
-    d = Safety()
-    watchdog = float(values.get("watchdog.timeout", d.watchdog_timeout))
-    if not (math.isfinite(watchdog) and watchdog >= 0.0):
-        raise ParameterError("watchdog.timeout", watchdog, NONNEGATIVE)
-    failsafe = float(values.get("watchdog.failsafe_current", d.failsafe_current))
-    if not math.isfinite(failsafe):
-        raise ParameterError("watchdog.failsafe_current", failsafe, FINITE)
-    on_timeout = values.get("lockstep.on_timeout", d.on_timeout)
-    if on_timeout not in ON_TIMEOUT:
-        raise ParameterError("lockstep.on_timeout", on_timeout, f"one of {list(ON_TIMEOUT)}")
-    timeout = float(values.get("lockstep.timeout", d.lockstep_timeout))
-    if not (math.isfinite(timeout) and timeout > 0.0):
-        raise ParameterError("lockstep.timeout", timeout, POSITIVE)
-    return Safety(watchdog, failsafe, on_timeout, timeout)
-
-
-@dataclass(frozen=True)
 class PlantSetup(RunSettings):
     """The core objects and run settings built (and checked) from the plant's parameters."""
 
@@ -260,8 +236,7 @@ class PlantNode(RigNode):
         self.coil = ActuatorChain(faults) if faults.actuator_active else None
         self.fresh = True  # whether sample k was published (not dropped by the sensor)
         self.k = 0  # the sample published last, awaiting its command
-        self.u_hold = 0.0  # last good command (held when one is rejected; realtime ZOH)
-        self.u_hold_k = -1
+        self.hold = CommandHold()  # last good command (held when one is rejected; realtime ZOH)
         self.diverged_at = -1
         self.exit_code = 0
         self.finished: Future = Future()
@@ -272,10 +247,8 @@ class PlantNode(RigNode):
             "watchdog_trips", "watchdog_recoveries", "lockstep_timeouts", "over_rated_commands",
             "conflicts", "conflict_samples", "repeated_commands", *Arbitration.COUNTERS,
         ))
-        self.watchdog_tripped = False
-        self.watchdog_trip_samples: list[int] = []  # the sample of every trip (one per timeout)
-        self.watchdog_fed_samples: list[int] = []  # per trip: the sample its last feed came at
-        self._command_wall = -math.inf  # wall time (monotonic) of the last fresh command
+        self.clock = SampleClock(self.te)  # realtime: its start is set when the run starts
+        self.watchdog = CommandWatchdog(self.clock)
         self._sample_wall = 0.0  # lockstep with a timeout policy: when sample k went out
         self._lockstep_timer: Any = None
         self.command_publishers = 0
@@ -334,7 +307,6 @@ class PlantNode(RigNode):
                   (self.pub_clock, values["expected_subscribers.clock"])]
         self.gate = MatchGate(self, [(p, n) for p, n in wanted if p is not None], self._ready)
         self._timer: Any = None
-        self._wall_start = 0.0
         self.get_logger().info(
             f"{t}: {self.samples} samples of Te = {self.te:g} s, {faults.describe()}; waiting "
             "for subscribers: " + (", ".join(self.gate.missing()) or "none"))
@@ -346,9 +318,9 @@ class PlantNode(RigNode):
             - self.counters.counts["dropped_samples"] - self.counters.counts["overruns"]
         return {"sample": self.k, "samples": self.samples, "diverged_at": self.diverged_at,
                 "timing": self.timing, "published": published,
-                "watchdog_tripped": self.watchdog_tripped,
-                "watchdog_trip_samples": " ".join(map(str, self.watchdog_trip_samples)),
-                "watchdog_fed_samples": " ".join(map(str, self.watchdog_fed_samples)),
+                "watchdog_tripped": self.watchdog.tripped,
+                "watchdog_trip_samples": " ".join(map(str, self.watchdog.trip_samples)),
+                "watchdog_fed_samples": " ".join(map(str, self.watchdog.fed_samples)),
                 "command_publishers": self.command_publishers,
                 "rogue_publishers": " ".join(self.rogue_publishers) or "none",
                 "faults": self.faults.describe().removeprefix("faults: "),
@@ -373,7 +345,7 @@ class PlantNode(RigNode):
                            + ", ".join(self.conflict_seen) + "; neither was followed "
                            "(fail-safe current" + (", now" if self.arbitration.conflict else "")
                            + ")")
-        if self.watchdog_tripped:
+        if self.watchdog.tripped:
             reasons.append("command watchdog tripped: applying the fail-safe current")
         if self.rogue_publishers:
             reasons.append(f"publishers on {topics.COMMAND} that are not announced controllers: "
@@ -495,45 +467,35 @@ class PlantNode(RigNode):
 
     def _fresh_command(self) -> None:
         """Realtime: a fresh command arrived; it feeds the watchdog and clears a trip."""
-        self._command_wall = time.monotonic()
-        if self.watchdog_tripped:
-            self.watchdog_tripped = False
-            self.counters.add("watchdog_recoveries")
-            self.get_logger().info("command watchdog: a fresh command arrived; the plant "
-                                   "applies the commands again")
-            self._update_level()
+        if self.watchdog.feed(time.monotonic()):
+            self._recovered()
+
+    def _recovered(self) -> None:
+        self.counters.add("watchdog_recoveries")
+        self.get_logger().info("command watchdog: a fresh command arrived; the plant applies "
+                               "the commands again")
+        self._update_level()
 
     def _watchdog(self, now: float) -> int | None:
         """Realtime, each tick: the sample from which the fail-safe current applies (None: the
-        watchdog has not tripped). The trip is where the timeout ran out on the sample clock
-        (the sample due at the last feed plus the timeout), not where a tick noticed it: a
-        tick that comes late under load integrates the samples it missed under the fail-safe
-        from that sample on, so the trip's sample does not depend on the machine's load."""
-        timeout = self.safety.watchdog_timeout
-        if timeout <= 0.0:
-            if self.watchdog_tripped:  # disabled live while tripped
-                self._fresh_command()
-            return None
-        fed = max(self._command_wall, self._wall_start)
-        if not self.watchdog_tripped and now - fed > timeout:
-            self.watchdog_tripped = True
-            due = int((now - self._wall_start) / self.te)
-            trip = min(max(int((fed + timeout - self._wall_start) / self.te), self.k), due)
-            self.watchdog_trip_samples.append(trip)
-            self.watchdog_fed_samples.append(int((fed - self._wall_start) / self.te))
+        watchdog has not tripped; hydro_plant.watchdog.CommandWatchdog)."""
+        verdict = self.watchdog.check(now, self.k, self.safety.watchdog_timeout)
+        if verdict.recovered:  # disabled live while tripped
+            self._recovered()
+        if verdict.tripped:
             self.counters.add("watchdog_trips")
             self.get_logger().warning(
-                f"command watchdog: no fresh command for {timeout:g} s (sample {trip}); "
-                f"applying the fail-safe current {self.safety.failsafe_current:g} A until one "
-                "arrives")
+                f"command watchdog: no fresh command for {self.safety.watchdog_timeout:g} s "
+                f"(sample {verdict.failsafe_from}); applying the fail-safe current "
+                f"{self.safety.failsafe_current:g} A until one arrives")
             self._update_level()
-        return self.watchdog_trip_samples[-1] if self.watchdog_tripped else None
+        return verdict.failsafe_from
 
     def _on_lockstep_timer(self) -> None:
         """Lockstep with on_timeout hold/failsafe: integrate a sample nobody answered in time."""
         if self.finished.done() or not self.started:
             return
-        if time.monotonic() - self._sample_wall < self.safety.lockstep_timeout:
+        if not self.safety.lockstep_expired(self._sample_wall, time.monotonic()):
             return
         if self._answer is not None:  # the command came, the estimate did not
             u, self._answer = self._answer, None
@@ -543,24 +505,23 @@ class PlantNode(RigNode):
             self._advance(u)
             return
         failsafe = self.safety.on_timeout == ON_TIMEOUT_FAILSAFE
-        u = self.safety.failsafe_current if failsafe else self.u_hold
         self.counters.add("lockstep_timeouts", warn=f"no command for sample {self.k} within "
                           f"{self.safety.lockstep_timeout:g} s; integrating it under the "
                           + ("fail-safe current" if failsafe else "last command")
                           + " (lockstep.on_timeout)")
-        self._advance(u)
+        self._advance(self.safety.unanswered_current(self.hold.u))
 
     def _start(self) -> None:
         self.started = True
         self.check_command_publishers()
-        self._wall_start = time.monotonic()
-        if self.timing == LOCKSTEP and self.safety.on_timeout != ON_TIMEOUT_WAIT:
-            self._sample_wall = self._wall_start
-            period = min(max(self.safety.lockstep_timeout / 4.0, 1e-3), 0.1)
+        self.clock.start = time.monotonic()
+        if self.timing == LOCKSTEP and not self.safety.lockstep_waits:
+            self._sample_wall = self.clock.start
             self._lockstep_timer = self.create_timer(
-                period, self._on_lockstep_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+                self.safety.lockstep_poll_period, self._on_lockstep_timer,
+                clock=Clock(clock_type=ClockType.STEADY_TIME))
         if not self._publish_sample(0) and self.timing == LOCKSTEP:
-            self._advance(self.u_hold)
+            self._advance(self.hold.u)
         if self.timing == REALTIME and not self.finished.done():
             self._timer = self.create_timer(self.te, self._on_tick,
                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -601,7 +562,7 @@ class PlantNode(RigNode):
         while self._step(u):
             if self._publish_sample(self.k + 1) or self.timing == REALTIME:
                 return
-            u = self.u_hold  # nobody answers a dropped sample: hold the last command
+            u = self.hold.u  # nobody answers a dropped sample: hold the last command
 
     def _step(self, u: float) -> bool:
         """Integrate sample k's interval; False when that ended the run (the last sample, or a
@@ -702,13 +663,13 @@ class PlantNode(RigNode):
             if bad_k is None:
                 self.counters.add("bad_messages", warn=f"ignoring a bad command: {exc}")
                 return
-            if not self.arbitration.admit(sender, bad_k, self.u_hold):
+            if not self.arbitration.admit(sender, bad_k, self.hold.u):
                 return
             self._from(sender, bad_k)
             self.counters.add("rejected_commands",
                               warn=f"rejected a non-finite command for sample {bad_k}; "
                               "holding the last good command", error=True)
-            k, u = bad_k, self.u_hold
+            k, u = bad_k, self.hold.u
             if self.timing == REALTIME:  # holds, but does not feed the watchdog
                 self._realtime_command(k, u, fresh=False)
                 return
@@ -735,7 +696,7 @@ class PlantNode(RigNode):
             self._conflict_sample()
             self._advance(self.safety.failsafe_current)
             return
-        self.u_hold = u
+        self.hold.u = u
         if self._await_estimate and self._estimated < k:
             self._answer = u  # applied when the estimate of k arrives
             return
@@ -756,40 +717,38 @@ class PlantNode(RigNode):
     # --- realtime --------------------------------------------------------------------------
 
     def _realtime_command(self, k: int, u: float, fresh: bool = True) -> None:
-        if fresh and k > self.u_hold_k:  # a newer sample's command (a repeat is not fresh)
+        receipt = self.hold.receive(k, u, self.k, fresh)
+        if receipt.fresh:  # a newer sample's command (a repeat is not fresh)
             self._fresh_command()
-        if k < self.k:
+        if receipt.late:
             self.counters.add("late_commands", warn=f"a command for sample {k} arrived after "
                               f"that sample (now {self.k}); applied from now on")
-        if k >= self.u_hold_k:
-            self.u_hold, self.u_hold_k = u, k
 
     def _on_tick(self) -> None:
-        """Realtime: the wall clock is at sample ``due``; the plant steps to it. Behind by more
-        than a period (the process was not scheduled in time), it integrates the samples it
-        missed without publishing them (counted as 'overruns'; under the held current, and
-        under the fail-safe one from the watchdog's trip sample on), so that simulated time
-        stays the wall clock's; then it publishes the sample that is due."""
+        """Realtime: the wall clock is at a sample; the plant steps to it. Behind by more than
+        a period (the process was not scheduled in time), it integrates the samples it missed
+        without publishing them (counted as 'overruns'; under the held current, and under the
+        fail-safe one from the watchdog's trip sample on), so that simulated time stays the
+        wall clock's; then it publishes the sample that is due (hydro_plant.pacing)."""
         if self.finished.done():
             return
         now = time.monotonic()
-        if self.u_hold_k != self.k and self.fresh:
+        if self.hold.missing(self.k, self.fresh):
             self.counters.add("missing_commands", warn=f"no command for sample {self.k} in time; "
                               "holding the latest")
         conflict = bool(self.arbitration.conflict or self.impersonated)
         if conflict:
             self._conflict_sample()
         trip = self._watchdog(now)
-        failsafe = self.safety.failsafe_current
-        due = int((now - self._wall_start) / self.te)
-        behind = due - (self.k + 1)
-        if behind > 0:
+        behind = self.clock.behind(now, self.k)
+        if behind:
             self.counters.add("overruns", behind, warn=f"the plant was {behind} samples behind "
                               "the wall clock; it integrates them without publishing (this "
                               "machine cannot run the loop in real time)")
 
         def current() -> float:
-            return failsafe if conflict or (trip is not None and self.k >= trip) else self.u_hold
+            return realtime_current(self.k, self.hold.u, self.safety.failsafe_current, trip,
+                                    conflict)
 
         for _ in range(behind):
             if not self._step(current()):

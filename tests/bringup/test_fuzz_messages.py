@@ -214,7 +214,7 @@ def _check_command(graph: FuzzGraph, msg: JointState) -> None:
             expected_obs["over_rated_commands"] = over
             advances = int(k == k_plant)
             if advances:  # a rejected one: the plant integrates its held command
-                held = plant.u_hold if u is None else u
+                held = plant.hold.u if u is None else u
                 if faulted:
                     held = plant.safety.failsafe_current
                 expected_plant["over_rated_commands"] = int(abs(held) > RATED_CURRENT)

@@ -54,7 +54,7 @@ def test_the_plant_waits_for_the_estimate_as_for_the_command(
         assert wait_for(lambda: plant.counters.counts["stale_commands"] == 1, ros_executor, 2.0)
         estimate.publish(convert.estimate_msg(0, TE_NS, zhat))
         assert wait_for(lambda: positions == [0, 1], ros_executor, 2.0)
-        assert plant.u_hold == 0.001
+        assert plant.hold.u == 0.001
 
         estimate.publish(convert.estimate_msg(1, TE_NS, zhat))  # the estimate first this time
         command.publish(convert.command_msg(1, TE_NS, 0.002))

@@ -112,7 +112,7 @@ def test_the_watchdog_applies_the_failsafe_current_and_recovers_on_a_fresh_comma
         counts = plant.counters.counts
 
         # no controller at all: the watchdog trips, the fail-safe current is integrated
-        assert wait_for(lambda: plant.watchdog_tripped, ros_executor, 5.0)
+        assert wait_for(lambda: plant.watchdog.tripped, ros_executor, 5.0)
         assert counts["watchdog_trips"] == 1
         n = len(applied)
         assert wait_for(lambda: len(applied) > n + 3, ros_executor, 2.0)
@@ -124,12 +124,12 @@ def test_the_watchdog_applies_the_failsafe_current_and_recovers_on_a_fresh_comma
         # a fresh command clears it; the plant applies the command again
         assert wait_for_matched(pub, 1, ros_executor, 5.0)
         pub.publish(convert.command_msg(plant.k, te_ns, 0.001))
-        assert wait_for(lambda: not plant.watchdog_tripped, ros_executor, 2.0)
+        assert wait_for(lambda: not plant.watchdog.tripped, ros_executor, 2.0)
         assert counts["watchdog_recoveries"] == 1
         n = len(applied)
         assert wait_for(lambda: len(applied) > n, ros_executor, 2.0)
         # ... until it trips again (within the timeout, at most a tick later)
-        assert wait_for(lambda: plant.watchdog_tripped, ros_executor, 2.0)
+        assert wait_for(lambda: plant.watchdog.tripped, ros_executor, 2.0)
         assert counts["watchdog_trips"] == 2
         assert 0.001 in applied[n:]
         n = len(applied)
@@ -151,7 +151,7 @@ def test_a_zero_timeout_disables_the_watchdog(
     ros_executor.add_node(plant)
     try:
         assert wait_for(lambda: plant.finished.done(), ros_executor, 10.0)
-        assert plant.counters.counts["watchdog_trips"] == 0 and not plant.watchdog_tripped
+        assert plant.counters.counts["watchdog_trips"] == 0 and not plant.watchdog.tripped
         assert set(applied) == {0.0}  # the held command (none came: 0)
     finally:
         ros_executor.remove_node(plant)
@@ -299,7 +299,7 @@ def test_a_stalled_realtime_plant_catches_up_with_the_wall_clock(
     ros_executor.add_node(plant)
     try:
         assert wait_for(lambda: plant.k >= 20, ros_executor, 5.0)
-        start, k0 = plant._wall_start, plant.k  # noqa: SLF001
+        start, k0 = plant.clock.start, plant.k
         time.sleep(stall)  # the stall under test: nothing runs meanwhile
         assert wait_for(lambda: plant.k > k0, ros_executor, 1.0)
         lag = (time.monotonic() - start) / RT_TE - plant.k
@@ -323,10 +323,10 @@ def test_every_watchdog_trip_is_kept_at_the_sample_its_timeout_ran_out(
     plant = _plant(ros_context, timing=REALTIME, Te=RT_TE, duration=60.0,
                    **{"expected_subscribers.position": 0, "watchdog.timeout": timeout})
     try:
-        t0 = plant._wall_start = time.monotonic() - 100.0  # noqa: SLF001 - started 100 s ago
+        t0 = plant.clock.start = time.monotonic() - 100.0  # started 100 s ago
         fed, trips = [], []
         for i in range(45):
-            plant._command_wall = t0 + 2.0 * i + 4e-4  # noqa: SLF001 - a feed at sample 2000 i
+            plant.watchdog.fed = t0 + 2.0 * i + 4e-4  # a feed at sample 2000 i
             late = 0.02 * (i % 7)  # the tick that notices: 0 to 120 ms late, the plant still
             plant.k = 2000 * i + 49  # at the sample before (it integrates the rest now)
             trip = plant._watchdog(t0 + 2.0 * i + 4e-4 + timeout + late + 1e-4)  # noqa: SLF001
@@ -334,8 +334,8 @@ def test_every_watchdog_trip_is_kept_at_the_sample_its_timeout_ran_out(
             plant._fresh_command()  # noqa: SLF001
             fed.append(2000 * i)
             trips.append(trip)
-        assert plant.watchdog_trip_samples == trips
-        assert plant.watchdog_fed_samples == fed
+        assert plant.watchdog.trip_samples == trips
+        assert plant.watchdog.fed_samples == fed
         report = plant._report()  # noqa: SLF001
         assert report["watchdog_trip_samples"].split() == [str(k) for k in trips]
         assert report["watchdog_fed_samples"].split() == [str(k) for k in fed]
