@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import sys
 from collections.abc import Callable, Sequence
@@ -14,6 +15,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from hydro_msgs_py.parameters import ParameterError
+from hydro_node_common import sched
 from hydro_node_common.overrides import check_overrides, ros_args_params_files
 from hydro_node_common.stop import StopRequest, parent_is_gone
 
@@ -35,8 +37,21 @@ def run_node_main(
     spin until SIGINT/SIGTERM or an external shutdown). 2: a bad parameter or argument, as one
     line on stderr, no traceback. A node may set ``exit_code`` (the plant: 1 when it diverged).
     """
+    return run_nodes_main([(node_name, make_node)], args, errors)
+
+
+def run_nodes_main(
+    nodes: Sequence[tuple[str, Callable[[], Node]]],
+    args: Sequence[str] | None,
+    errors: tuple[type[Exception], ...],
+) -> int:
+    """:func:`run_node_main` for several nodes in one process, spun by one executor (a
+    component container: their messages to each other never leave the process's DDS
+    participant). It returns when the first node with a ``finished`` Future is done, or on
+    SIGINT/SIGTERM; the exit code is the largest of the nodes' ``exit_code``."""
     from hydro_msgs_py.scenario import ScenarioError, load_params_file
 
+    label = "+".join(name for name, _ in nodes)
     argv = list(sys.argv if args is None else args)
     stop = StopRequest()
     stop.install()
@@ -44,48 +59,60 @@ def run_node_main(
         try:
             load_params_file(path)
         except ScenarioError as exc:
-            print(f"{node_name}: {_one_line(str(exc))}", file=sys.stderr)
+            print(f"{label}: {_one_line(str(exc))}", file=sys.stderr)
             return 2
-    unknown = check_overrides(node_name, argv)
-    if unknown is not None:
-        print(f"{node_name}: {_one_line(unknown)}", file=sys.stderr)
+    for node_name, _ in nodes:
+        unknown = check_overrides(node_name, argv)
+        if unknown is not None:
+            print(f"{node_name}: {_one_line(unknown)}", file=sys.stderr)
+            return 2
+    try:  # before rclpy.init, so that the DDS threads inherit it (hydro_node_common.sched)
+        refused = sched.apply_from_env(os.environ)
+    except ValueError as exc:
+        print(f"{label}: {exc}", file=sys.stderr)
         return 2
+    if refused is not None:
+        print(f"{label}: warning: {refused}", file=sys.stderr)
     try:
         # rclpy's own handlers would shut the context down under our feet: ours stop cleanly
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: BLE001 - RCLError: bad --ros-args
-        print(f"{node_name}: cannot parse the ROS arguments: {_one_line(str(exc))}",
+        print(f"{label}: cannot parse the ROS arguments: {_one_line(str(exc))}",
               file=sys.stderr)
         return 2
-    node: Node | None = None
+    built: list[Node] = []
     rejected: tuple[type[Exception], ...] = (ParameterError, *errors)
     try:
         if parent_is_gone():
             return 0
-        try:
-            node = make_node()
-        except rejected as exc:
-            print(f"{node_name}: {_one_line(str(exc))}", file=sys.stderr)
-            return 2
+        for node_name, make_node in nodes:
+            try:
+                built.append(make_node())
+            except rejected as exc:
+                print(f"{node_name}: {_one_line(str(exc))}", file=sys.stderr)
+                return 2
         executor = EventsExecutor()
-        executor.add_node(node)
-        stop.watch(node)
+        for node in built:
+            executor.add_node(node)
+        stop.watch(built[0])
         done = stop.done
-        finished: Future | None = getattr(node, "finished", None)
-        if finished is not None:
-            finished.add_done_callback(lambda _: done.done() or done.set_result(None))
+        for node in built:
+            finished: Future | None = getattr(node, "finished", None)
+            if finished is not None:
+                finished.add_done_callback(lambda _: done.done() or done.set_result(None))
         while rclpy.ok() and not done.done():
             # EventsExecutor.spin() without a timeout does not return on a signal.
             executor.spin_until_future_complete(done, timeout_sec=0.1)
         if stop.requested:
             return 0
-        flush = getattr(node, "flush", None)
-        if flush is not None and rclpy.ok():
-            flush()
-        return int(getattr(node, "exit_code", 0))
+        for node in built:
+            flush = getattr(node, "flush", None)
+            if flush is not None and rclpy.ok():
+                flush()
+        return max(int(getattr(node, "exit_code", 0)) for node in built)
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
     finally:
-        if node is not None:
+        for node in reversed(built):
             node.destroy_node()
         rclpy.try_shutdown()

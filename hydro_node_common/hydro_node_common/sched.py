@@ -27,12 +27,12 @@ FIFO_MODES: Final = ("auto", "on", "off")
 Setter = Callable[[int, int, os.sched_param], None]
 
 
-def priority_from_env(env: Mapping[str, str]) -> int:
-    """The priority ``PRIORITY_ENV`` asks for (DEFAULT_PRIORITY when unset); ValueError (one
-    line) when it is not an integer in [0, 99]."""
+def priority_from_env(env: Mapping[str, str], default: int = DEFAULT_PRIORITY) -> int:
+    """The priority ``PRIORITY_ENV`` asks for (``default`` when unset); ValueError (one line)
+    when it is not an integer in [0, 99]."""
     text = env.get(PRIORITY_ENV, "").strip()
     if not text:
-        return DEFAULT_PRIORITY
+        return default
     try:
         value = int(text)
     except ValueError:
@@ -76,6 +76,15 @@ def set_fifo(priority: int, tid: int = 0, setter: Setter = os.sched_setscheduler
                 "under the normal policy, expect more late commands (grant CAP_SYS_NICE or an "
                 f"RLIMIT_RTPRIO, or pass --fifo off to silence this)")
     return None
+
+
+def apply_from_env(env: Mapping[str, str], setter: Setter = os.sched_setscheduler
+                   ) -> str | None:
+    """A node process's start (before ``rclpy.init``): SCHED_FIFO for the calling thread at the
+    priority ``PRIORITY_ENV`` names (the graph runner sets it for its children; unset or 0:
+    nothing). Returns the warning line where refused; ValueError for a bad value."""
+    priority = priority_from_env(env, default=0)
+    return set_fifo(priority, 0, setter) if priority > 0 else None
 
 
 class FifoScope:

@@ -121,3 +121,17 @@ def test_which_runs_take_fifo(mode: str, realtime: bool, expected: bool) -> None
 def test_an_unknown_mode_is_refused() -> None:
     with pytest.raises(ValueError, match=r"fifo = 'always': allowed one of"):
         sched.wants_fifo("always", True)
+
+
+def test_a_node_process_takes_the_priority_its_runner_names() -> None:
+    """What the node mains do before rclpy.init: nothing unless PRIORITY_ENV asks."""
+    calls: list[tuple[int, int, int]] = []
+
+    def record(tid: int, policy: int, param: os.sched_param) -> None:
+        calls.append((tid, policy, param.sched_priority))
+
+    assert sched.apply_from_env({}, setter=record) is None
+    assert sched.apply_from_env({sched.PRIORITY_ENV: "0"}, setter=record) is None
+    assert calls == []
+    assert sched.apply_from_env({sched.PRIORITY_ENV: "60"}, setter=record) is None
+    assert calls == [(0, os.SCHED_FIFO, 60)]
