@@ -525,6 +525,8 @@ class PlantNode(RigNode):
         if self.timing == REALTIME and not self.finished.done():
             self._timer = self.create_timer(self.te, self._on_tick,
                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+            # both CLOCK_MONOTONIC: the samples' deadlines are the timer's calls
+            self.clock.anchor(time.monotonic(), self._timer.time_until_next_call() * 1e-9)
 
     def _publish_sample(self, k: int) -> bool:
         """Truth x_k, t_k and (unless the sensor drops it) the measurement y_k; the only place

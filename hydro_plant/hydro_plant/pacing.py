@@ -31,6 +31,16 @@ class SampleClock:
         unpublished before it publishes the one that is due (0 when on time)."""
         return max(self.sample_at(now) - (k + 1), 0)
 
+    def anchor(self, now: float, until_first_tick: float) -> None:
+        """Put the samples on the grid of a periodic timer whose first call is
+        ``until_first_tick`` seconds after ``now``: that call is sample 1's deadline, call n is
+        sample n's. rcl advances a timer by whole periods from its own start (absolute
+        deadlines: lateness never accumulates), so a tick is behind only when it comes a whole
+        period after its own deadline; anchored on the run's start instead, the time from it
+        to the timer's creation (publishing sample 0: 0.1-0.4 ms measured here) would be taken
+        from every tick's margin."""
+        self.start = now + until_first_tick - self.te
+
 
 @dataclass(frozen=True)
 class Receipt:

@@ -61,6 +61,21 @@ def test_catch_up_counts_at_given_tick_times(case: str) -> None:
     assert len(sent) + missed == k + 1
 
 
+def test_the_clock_anchored_on_the_timer_gives_each_tick_a_whole_period() -> None:
+    """The node anchors the clock on its timer (created 0.375 Te after the run's start, while
+    sample 0 went out): tick n, due at the timer's n-th call, counts as behind only when it is
+    a whole period late. Anchored on the run's start, ticks 0.75 Te late would be overruns."""
+    created = at(0.375)  # the timer's start; its first call one period later
+    clock = SampleClock(TE, START)
+    clock.anchor(created, TE)
+    assert clock.start == created and clock.deadline(1) == created + TE
+    for n in range(1, 200):  # every tick 0.75 Te after its call: on time, every time
+        assert clock.behind(created + (n + 0.75) * TE, n - 1) == 0
+    assert clock.behind(created + 5.0 * TE, 3) == 1  # tick 4 a period late: 4 skipped, 5 out
+    unanchored = SampleClock(TE, START)
+    assert unanchored.behind(created + (1 + 0.75) * TE, 0) == 1
+
+
 # held sample, command's sample, plant's sample, fresh -> receipt, held sample after
 RECEIPTS = [
     (-1, 0, 0, True, Receipt(fresh=True, late=False), 0),
