@@ -39,6 +39,20 @@ class Block:
         return int(self.u.size)
 
 
+def copy_block(block: Block) -> Block:
+    """A block that outlives the loop's next step."""
+    return Block(block.k0, block.x.copy(), block.z_hat.copy(), block.u.copy(),
+                 block.u_applied.copy(), block.measured.copy())
+
+
+def join_blocks(blocks: list[Block]) -> Block:
+    """Consecutive blocks as one."""
+    if len(blocks) == 1:
+        return blocks[0]
+    return Block(blocks[0].k0, *(np.concatenate([getattr(b, name) for b in blocks])
+                                 for name in ("x", "z_hat", "u", "u_applied", "measured")))
+
+
 class BlockLoop:
     """One run of ``scenario``'s compiled loop, ``capacity`` samples at most per step."""
 
@@ -67,6 +81,7 @@ class BlockLoop:
         m = self.capacity
         self._x, self._z = np.empty((m, 3)), np.empty((m, 3))
         self._u, self._ua, self._ms = np.empty(m), np.empty(m), np.empty((m, 3))
+        self.step(0)  # loads (or compiles) the loop now, not in the first block of a run
 
     def _prepare_faults(self, scenario: Scenario) -> None:
         n = self.samples

@@ -290,7 +290,8 @@ def compiled_loop() -> Callable[..., None] | None:
     for function in (*JITTED, _disturbance, _command, _loop):
         register_jitable(function)
     overload(model.disturbance_at)(lambda disturbance, t: _disturbance_at)
-    loop: Callable[..., None] = numba.njit(cache=True)(_keyed(_digest()))
+    # nogil: the composed rig's recording thread runs while a block is computed
+    loop: Callable[..., None] = numba.njit(cache=True, nogil=True)(_keyed(_digest()))
     return loop
 
 

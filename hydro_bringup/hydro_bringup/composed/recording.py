@@ -16,12 +16,16 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from hydro_bringup.closed_loop.blocks import Block
+from hydro_bringup.closed_loop.blocks import Block, copy_block, join_blocks
 from hydro_msgs_py import bag, cdr, convert, topics
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.chunks import ChunkBuilder, FixedMessage
 from hydro_msgs_py.qos import qos_for
 from hydro_plant.params import Array
+
+DROPPED_WITH_THE_MEASUREMENT = frozenset({topics.POSITION, topics.PRESSURE_DIFFERENCE,
+                                          topics.ESTIMATE, topics.COMMAND})
+"""The topics a sample the sensor dropped has no message on (nobody answers it)."""
 
 Values = Callable[[Block], Array | None]
 """A topic's doubles for a block: (n, count) in the order of its layout."""
@@ -39,9 +43,9 @@ def _estimate(k: int, te_ns: int, values: Sequence[float]) -> bytes:
     return cdr.ESTIMATE.encode(k, te_ns, (*values, 0.0))
 
 
-def rig_messages(ideal: bool, S: float, sender: str
-                 ) -> dict[str, tuple[FixedMessage, Values, bool]]:
-    """Topic -> (layout, its values of a block, whether a dropped sample lacks it)."""
+def rig_messages(ideal: bool, S: float, sender: str) -> dict[str, tuple[FixedMessage, Values]]:
+    """Topic -> (its layout, its values of a block), in the order the plant, the observer
+    and the controller publish a sample's messages."""
     position = cdr.POSITION_VELOCITY if ideal else cdr.POSITION
 
     def measured(b: Block) -> Array:
@@ -49,16 +53,13 @@ def rig_messages(ideal: bool, S: float, sender: str
 
     return {
         topics.TRUTH: (FixedMessage.of(cdr.TRUTH.encode, 3),
-                       lambda b: np.stack((b.x[:, 2], b.x[:, 1], S * b.x[:, 0]), axis=1),
-                       False),
-        topics.CLOCK: (FixedMessage.of(_clock, 0), lambda b: None, False),
-        topics.PRESSURE_DIFFERENCE: (FixedMessage.of(_pressure, 1),
-                                     lambda b: b.measured[:, 1:2], True),
-        topics.POSITION: (FixedMessage.of(position.encode, 2 if ideal else 1), measured, True),
-        topics.ESTIMATE: (FixedMessage.of(_estimate, 3),
-                          lambda b: b.z_hat[:, [2, 0, 1]], True),
+                       lambda b: np.stack((b.x[:, 2], b.x[:, 1], S * b.x[:, 0]), axis=1)),
+        topics.CLOCK: (FixedMessage.of(_clock, 0), lambda b: None),
+        topics.PRESSURE_DIFFERENCE: (FixedMessage.of(_pressure, 1), lambda b: b.measured[:, 1:2]),
+        topics.POSITION: (FixedMessage.of(position.encode, 2 if ideal else 1), measured),
+        topics.ESTIMATE: (FixedMessage.of(_estimate, 3), lambda b: b.z_hat[:, [2, 0, 1]]),
         topics.COMMAND: (FixedMessage.of(cdr.command_layout(sender).encode, 1),
-                         lambda b: b.u[:, None], True),
+                         lambda b: b.u[:, None]),
     }
 
 
@@ -67,7 +68,7 @@ class BlockRecorder:
 
     def __init__(self, writer: BagWriter, recorded: Mapping[str, str], timing: str, te: float,
                  ideal: bool, S: float, sender: str = topics.DEFAULT_CONTROLLER,
-                 namespace: str = "") -> None:
+                 namespace: str = "", chunk_samples: int = 1) -> None:
         """``recorded``: topic -> type, the topology's recorded topics (added to the bag)."""
         self.writer, self.te_ns, self.timing = writer, convert.period_ns(te), timing
         self.recorded = dict(recorded)
@@ -76,6 +77,9 @@ class BlockRecorder:
         for topic, type_name in recorded.items():
             writer.add_topic(self.names[topic], type_name, [qos_for(topic, timing)])
         self.counts = dict.fromkeys(recorded, 0)
+        self.chunk_samples = chunk_samples
+        self._pending: list[tuple[Block, Array]] = []
+        self._pending_n = 0
         self.sender = ""
         self.set_sender(sender)
 
@@ -83,21 +87,43 @@ class BlockRecorder:
         """The controller whose name the commands carry from the next block on (a switch)."""
         if sender == self.sender:
             return
+        if self.sender:
+            self.flush()  # the samples so far under the name they were computed under
         self.sender = sender
         messages = rig_messages(self.ideal, self.S, sender)
         self._order = [t for t in messages if t in self.recorded]  # the plant's order first
         self._values = [messages[t][1] for t in self._order]
-        self._droppable = np.array([messages[t][2] for t in self._order])
+        self._droppable = np.array([t in DROPPED_WITH_THE_MEASUREMENT for t in self._order])
         self._builder = ChunkBuilder([(self.writer.channel_id(self.names[t]), messages[t][0])
                                       for t in self._order])
 
     def record(self, block: Block, log_ns: Array | None = None) -> None:
-        """Block ``block`` as one chunk; ``log_ns``: its samples' log times (realtime; t_k by
-        default, the lockstep recorder's)."""
+        """Block ``block``, in the next chunk; ``log_ns``: its samples' log times (realtime; t_k
+        by default, the lockstep recorder's). A chunk is written once it holds chunk_samples
+        (a realtime tick's few samples wait for more: a chunk costs ~100 us of its own)."""
         if block.n == 0:
             return
         if log_ns is None:
-            log_ns = (np.arange(block.k0, block.k0 + block.n, dtype=np.int64) * self.te_ns)
+            log_ns = np.arange(block.k0, block.k0 + block.n, dtype=np.int64) * self.te_ns
+        times = np.asarray(log_ns, dtype=np.int64)
+        if not self._pending and block.n >= self.chunk_samples:
+            self._write(block, times)  # nothing waits: the loop's buffers, no copy
+            return
+        self._pending.append((copy_block(block), times))
+        self._pending_n += block.n
+        if self._pending_n >= self.chunk_samples:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write what waits as one chunk."""
+        if not self._pending:
+            return
+        block = join_blocks([b for b, _ in self._pending])
+        log_ns = np.concatenate([t for _, t in self._pending])
+        self._pending, self._pending_n = [], 0
+        self._write(block, log_ns)
+
+    def _write(self, block: Block, log_ns: Array) -> None:
         fresh = block.measured[:, 2] != 0.0
         kept = None
         if not fresh.all():
@@ -109,6 +135,4 @@ class BlockRecorder:
         self.writer.write_chunk(chunk)
         for i, topic in enumerate(self._order):
             self.counts[topic] += block.n if kept is None else int(kept[:, i].sum())
-
-
 

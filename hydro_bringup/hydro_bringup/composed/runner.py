@@ -27,8 +27,10 @@ from hydro_bringup.analysis.metrics import RunningMetrics, run_metrics
 from hydro_bringup.closed_loop.blocks import Block, BlockLoop
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.closed_loop.strict import checked_scenario
+from hydro_bringup.composed.bag_process import BagProcess
 from hydro_bringup.composed.pacing import Pacing
-from hydro_bringup.composed.recording import BlockRecorder
+from hydro_bringup.composed.priority import Policy, realtime_priority, restore
+from hydro_bringup.composed.recording import DROPPED_WITH_THE_MEASUREMENT, BlockRecorder
 from hydro_bringup.running.graph import topology
 from hydro_bringup.running.recorder import WINDOW
 from hydro_bringup.running.result import DEFAULT_MAX_MISSED, RunResult, provenance, summary_metadata
@@ -41,6 +43,11 @@ from hydro_plant.params import DesignBounds, ParameterError
 
 BLOCK = 4096
 """Samples per block in lockstep (one chunk each, ~1.8 MB for fig7's five topics)."""
+REALTIME_CHUNK = 1024
+"""Samples per chunk in realtime (~20 ms at Te = 20 us; a tick's samples wait for more)."""
+REALTIME_FLUSH_S = 0.1
+"""Realtime: the bag is brought up to date on disk this often (what waits in memory for the
+next write stays small)."""
 PROGRESS_S = 0.1  # wall seconds between progress calls
 
 Progress = Callable[[int, int, float], None]
@@ -87,8 +94,10 @@ class ComposedRunner:
         self.between_blocks: list[Callable[[Block], None]] = []
         self.overruns = 0
         self._stop = False
-        self._writer: BagWriter | None = None
-        self._recorder: BlockRecorder | None = None
+        self._bag: _LocalBag | BagProcess | None = None
+        self._policy: Policy | None = None  # realtime: the scheduling policy before the run
+        self._started = False
+        self.counts = dict.fromkeys(self.topology.recorded, 0)  # messages per rig topic
         plant_p = self.scenario.params[PLANT]
         self._x3_from_truth = topics.TRUTH in self.topology.recorded
         self._ideal = bool(plant_p.get("ideal_state_sensor", False))
@@ -106,24 +115,35 @@ class ComposedRunner:
         self._stop = True
 
     def start(self) -> None:
-        """Open the bag: the configuration, the run's record, the rig topics."""
-        if self.out is None or self._writer is not None:
+        """Open the bag (realtime: in a process of its own, bag_process): the configuration,
+        the run's record, the rig topics."""
+        if self._started:
+            return
+        self._started = True
+        if self.timing == REALTIME:
+            self._policy = realtime_priority()  # the bag process inherits it; close() ends it
+        if self.out is None:
             return
         s = self.scenario
-        self._writer = BagWriter(self.out)
-        self._writer.add_attachment(self.config.name, self.config.read_bytes(),
-                                    "application/yaml")
-        self._writer.add_metadata("hydro_run", {
+        recorder = {"recorded": self.topology.recorded, "timing": self.timing, "te": s.te,
+                    "ideal": self._ideal, "S": float(s.plant.servo.S)}
+        if self.timing == REALTIME:
+            self._bag = BagProcess(self.out, {**recorder, "chunk_samples": REALTIME_CHUNK},
+                                   REALTIME_FLUSH_S)
+        else:
+            self._bag = _LocalBag(self.out, recorder)
+        bag = self._bag
+        bag.call("add_attachment", self.config.name, self.config.read_bytes(),
+                 "application/yaml")
+        bag.call("add_metadata", "hydro_run", {
             "config": str(self.config), "timing": self.timing, "processes": "false",
             "composed": "true", "duration": repr(s.duration), "Te": repr(s.te),
             "samples": str(s.samples), "state_source": s.state_source,
             "controller": type(s.controller).__name__, "namespace": "", **provenance()})
         for node in (PLANT, OBSERVER, CONTROLLER):
             values = {**s.params[node], **self.topology.overrides.get(node, {})}
-            self._writer.add_metadata(f"parameters/{node}",
-                                      {k: json.dumps(v) for k, v in sorted(values.items())})
-        self._recorder = BlockRecorder(self._writer, self.topology.recorded, self.timing, s.te,
-                                       self._ideal, float(s.plant.servo.S))
+            bag.call("add_metadata", f"parameters/{node}",
+                     {k: json.dumps(v) for k, v in sorted(values.items())})
 
     def run(self) -> RunResult:
         """Run to the end of the duration (or a divergence, :meth:`request_stop`)."""
@@ -151,8 +171,11 @@ class ComposedRunner:
 
     def _step(self, count: int, log_ns: Callable[[Block], Any] | None = None) -> Block:
         block = self.loop.step(count)
-        if self._recorder is not None:
-            self._recorder.record(block, None if log_ns is None else log_ns(block))
+        if self._bag is not None:
+            self._bag.record(block, None if log_ns is None else log_ns(block))
+        fresh = int(np.count_nonzero(block.measured[:, 2]))
+        for topic in self.counts:
+            self.counts[topic] += fresh if topic in DROPPED_WITH_THE_MEASUREMENT else block.n
         self._series.add(block, self._x3_from_truth)
         for hook in self.between_blocks:
             hook(block)
@@ -180,6 +203,12 @@ class ComposedRunner:
         def log_ns(block: Block) -> Any:
             return epoch + np.arange(block.k0, block.k0 + block.n, dtype=np.int64) * te_ns
 
+        try:
+            self._tick_on(pacing, log_ns, t0)
+        except KeyboardInterrupt:
+            self._stop = True
+
+    def _tick_on(self, pacing: Pacing, log_ns: Callable[[Block], Any], t0: float) -> None:
         last = t0
         while not self._ended():
             due = pacing.due(time.monotonic())
@@ -208,19 +237,43 @@ class ComposedRunner:
             OBSERVER: {"guards": str(int(counts[1]))},
             CONTROLLER: {"guards": str(int(counts[2]))},
         }
-        if self._recorder is not None:
-            result.counts = {topics.namespaced(t, ""): c
-                             for t, c in self._recorder.counts.items()}
-            result.accounted = list(self._recorder.counts)
+        if self._bag is not None:
+            result.counts = dict(self.counts)
+            result.accounted = list(self.counts)
         result.k, result.x3, result.u = self._series.window()
         result.metrics = self._series.metrics(int(counts[3]))
-        if self._writer is not None:
-            self._writer.add_metadata("hydro_summary", summary_metadata(result))
+        if self._bag is not None:
+            self._bag.call("add_metadata", "hydro_summary", summary_metadata(result))
 
     def close(self) -> None:
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
+        """Close the bag (BagError if the bag process failed)."""
+        try:
+            if self._bag is not None:
+                bag, self._bag = self._bag, None
+                bag.close()
+        finally:
+            restore(self._policy)
+            self._policy = None
+
+
+class _LocalBag:
+    """The bag in this process (lockstep): a BagWriter and its BlockRecorder."""
+
+    def __init__(self, directory: Path, recorder: dict[str, Any]) -> None:
+        self.writer = BagWriter(directory)
+        self.recorder = BlockRecorder(self.writer, **recorder)
+
+    def call(self, name: str, *args: Any) -> None:
+        getattr(self.writer, name)(*args)
+
+    def record(self, block: Block, log_ns: Any) -> None:
+        self.recorder.record(block, log_ns)
+
+    def close(self) -> None:
+        try:
+            self.recorder.flush()
+        finally:
+            self.writer.close()
 
 
 class _Series:

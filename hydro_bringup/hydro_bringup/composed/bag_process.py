@@ -1,0 +1,160 @@
+"""The composed rig's bag in a process of its own (realtime): the loop never waits for it.
+
+Building a chunk costs ~2 us per sample of interpreter time; in a thread of the loop's process
+it holds the interpreter lock in the loop's ticks (measured: a tick late every chunk). Here a
+child process (spawned, under the loop's scheduling policy, which it inherits) owns the
+BagWriter and the BlockRecorder; the loop sends each block's arrays down a pipe (~5 KB per 1 ms
+tick, the pipe enlarged to hold about a second of them), and the records (metadata,
+attachments) as pickles. :meth:`BagProcess.close` waits for the child to close the bag and
+returns its counts; an error in the child comes back as a BagError.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import multiprocessing
+import pickle
+from collections.abc import Mapping
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hydro_bringup.closed_loop.blocks import Block
+from hydro_msgs_py.bag import BagError, BagWriter
+
+F_SETPIPE_SZ = 1031  # Linux fcntl
+PIPE_BYTES = 1 << 20  # the most an unprivileged process may ask (fs.pipe-max-size default)
+CLOSE_TIMEOUT_S = 120.0
+START_TIMEOUT_S = 60.0
+_BLOCK, _CALL = b"B", b"C"
+_COLUMNS = 3 + 3 + 1 + 1 + 3 + 1  # x, z_hat, u, u_applied, measured, log time (as bits)
+
+
+def _pack(block: Block, log_ns: np.ndarray) -> bytes:
+    rows = np.empty((block.n, _COLUMNS))
+    rows[:, 0:3], rows[:, 3:6] = block.x, block.z_hat
+    rows[:, 6], rows[:, 7], rows[:, 8:11] = block.u, block.u_applied, block.measured
+    rows[:, 11] = log_ns.astype(np.int64).view(np.float64)
+    return _BLOCK + np.int64(block.k0).tobytes() + rows.tobytes()
+
+
+def _unpack(data: bytes) -> tuple[Block, np.ndarray]:
+    k0 = int(np.frombuffer(data, np.int64, 1, 1)[0])
+    rows = np.frombuffer(data, np.float64, offset=9).reshape(-1, _COLUMNS)
+    block = Block(k0, rows[:, 0:3], rows[:, 3:6], rows[:, 6], rows[:, 7], rows[:, 8:11])
+    return block, rows[:, 11].copy().view(np.int64)
+
+
+def serve(conn: Connection, directory: str, recorder_args: dict[str, Any],
+          flush_interval_s: float) -> None:
+    """The child: a bag at ``directory`` fed from ``conn`` until a 'close' call or EOF."""
+    from hydro_bringup.composed.recording import BlockRecorder
+
+    writer: BagWriter | None = None
+    try:
+        writer = BagWriter(directory, flush_interval_s=flush_interval_s)
+        recorder = BlockRecorder(writer, **recorder_args)
+        conn.send(("ready", None))
+        while True:
+            try:
+                data = conn.recv_bytes()
+            except EOFError:  # the loop's process died: close what we have
+                break
+            if data[:1] == _BLOCK:
+                recorder.record(*_unpack(data))
+                continue
+            name, args = pickle.loads(data[1:])
+            if name == "close":
+                break
+            getattr(writer, name)(*args)
+        recorder.flush()
+        counts = dict(recorder.counts)
+        writer.close()
+        writer = None
+        conn.send(("ok", counts))
+    except Exception as error:  # the parent raises it as a BagError
+        conn.send(("error", str(error) if isinstance(error, BagError)
+                   else f"{type(error).__name__}: {error}"))
+    finally:
+        if writer is not None:
+            writer.close()
+        conn.close()
+
+
+class BagProcess:
+    """A composed bag written by a child process (see the module docstring)."""
+
+    def __init__(self, directory: Path, recorder_args: Mapping[str, Any],
+                 flush_interval_s: float) -> None:
+        context = multiprocessing.get_context("spawn")
+        self._conn, child = context.Pipe()
+        try:
+            fcntl.fcntl(self._conn.fileno(), F_SETPIPE_SZ, PIPE_BYTES)
+        except OSError:
+            pass  # the default 64 KB: ~13 ticks of lag before the loop waits
+        self._process = context.Process(
+            target=serve, args=(child, str(directory), dict(recorder_args), flush_interval_s),
+            name="hydro-composed-bag", daemon=True)
+        self._process.start()
+        child.close()
+        self.counts: dict[str, int] = {}
+        # the bag exists (or the reason it does not) before the loop's first tick
+        if not self._conn.poll(START_TIMEOUT_S):
+            self._process.kill()
+            raise BagError(f"the composed bag: no bag process within {START_TIMEOUT_S:g} s")
+        try:
+            status, value = self._conn.recv()
+        except EOFError:
+            status, value = "error", "the bag process ended at its start"
+        if status != "ready":
+            self._conn.close()
+            self._process.join(CLOSE_TIMEOUT_S)
+            raise BagError(f"{value}")
+
+    def record(self, block: Block, log_ns: np.ndarray | None) -> None:
+        if log_ns is None:
+            raise ValueError("the bag process takes each block's log times")
+        self._send(_pack(block, log_ns))
+
+    def call(self, name: str, *args: Any) -> None:
+        """BagWriter.<name>(*args) in the child (add_metadata, add_attachment)."""
+        self._send(_CALL + pickle.dumps((name, args)))
+
+    def _send(self, data: bytes) -> None:
+        try:
+            self._conn.send_bytes(data)
+        except (BrokenPipeError, ConnectionResetError):
+            self._fail("the bag process ended early")
+
+    def _fail(self, why: str) -> None:
+        if self._conn.poll(1.0):
+            status, value = self._conn.recv()
+            if status == "error":
+                why = str(value)
+        raise BagError(f"the composed bag: {why}")
+
+    def close(self) -> None:
+        """Have the child close the bag; its counts in :attr:`counts`. BagError if it failed
+        or did not answer within CLOSE_TIMEOUT_S."""
+        if self._conn.closed:
+            return
+        try:
+            try:
+                self._conn.send_bytes(_CALL + pickle.dumps(("close", ())))
+            except (BrokenPipeError, ConnectionResetError):
+                pass  # it ended: its reply, if any, says why
+            if not self._conn.poll(CLOSE_TIMEOUT_S):
+                raise BagError("the composed bag: the bag process did not close the bag "
+                               f"within {CLOSE_TIMEOUT_S:g} s")
+            status, value = self._conn.recv()
+            if status != "ok":
+                raise BagError(f"the composed bag: {value}")
+            self.counts = value
+        except EOFError:
+            raise BagError("the composed bag: the bag process ended without closing it") \
+                from None
+        finally:
+            self._conn.close()
+            self._process.join(CLOSE_TIMEOUT_S)
