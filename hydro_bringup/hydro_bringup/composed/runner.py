@@ -15,6 +15,8 @@ the ROS faces, a switch, a fault) act at a sample boundary.
 from __future__ import annotations
 
 import json
+import logging
+import os
 import signal
 import time
 from collections.abc import Callable, Mapping
@@ -29,7 +31,6 @@ from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.closed_loop.strict import checked_scenario
 from hydro_bringup.composed.bag_process import BagProcess
 from hydro_bringup.composed.pacing import Pacing
-from hydro_bringup.composed.priority import Policy, realtime_priority, restore
 from hydro_bringup.composed.recording import DROPPED_WITH_THE_MEASUREMENT, BlockRecorder
 from hydro_bringup.running.graph import topology
 from hydro_bringup.running.recorder import WINDOW
@@ -39,8 +40,10 @@ from hydro_msgs_py import convert, topics
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS
 from hydro_msgs_py.scenario import load_params_file
+from hydro_node_common.sched import FifoScope, priority_from_env
 from hydro_plant.params import DesignBounds, ParameterError
 
+LOG = logging.getLogger("hydro.composed")
 BLOCK = 4096
 """Samples per block in lockstep (one chunk each, ~1.8 MB for fig7's five topics)."""
 REALTIME_CHUNK = 1024
@@ -95,7 +98,8 @@ class ComposedRunner:
         self.overruns = 0
         self._stop = False
         self._bag: _LocalBag | BagProcess | None = None
-        self._policy: Policy | None = None  # realtime: the scheduling policy before the run
+        self._fifo: FifoScope | None = None  # realtime: SCHED_FIFO from start() to close()
+        self._priority = priority_from_env(os.environ) if self.timing == REALTIME else 0
         self._started = False
         self.counts = dict.fromkeys(self.topology.recorded, 0)  # messages per rig topic
         plant_p = self.scenario.params[PLANT]
@@ -120,8 +124,10 @@ class ComposedRunner:
         if self._started:
             return
         self._started = True
-        if self.timing == REALTIME:
-            self._policy = realtime_priority()  # the bag process inherits it; close() ends it
+        if self.timing == REALTIME:  # the bag process inherits it; close() ends it
+            self._fifo = FifoScope(self._priority).__enter__()
+            if self._fifo.warning is not None:
+                LOG.warning("%s", self._fifo.warning)
         if self.out is None:
             return
         s = self.scenario
@@ -252,8 +258,9 @@ class ComposedRunner:
                 bag, self._bag = self._bag, None
                 bag.close()
         finally:
-            restore(self._policy)
-            self._policy = None
+            if self._fifo is not None:
+                self._fifo.__exit__()
+                self._fifo = None
 
 
 class _LocalBag:
