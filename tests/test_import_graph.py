@@ -124,3 +124,26 @@ def test_the_contract_imports_neither_the_runtime_nor_the_nodes() -> None:
                     if name.startswith("hydro_msgs_py") for target in targets
                     if not target.startswith("hydro_msgs_py"))
     assert upward == []
+
+
+def test_a_node_package_takes_only_pure_cores_from_another() -> None:
+    """What a node package takes from another is a core: a module that imports neither rclpy
+    nor the node runtime (the shared run settings live in hydro_node_common.run_parameters)."""
+    known = modules()
+    graph = import_graph()
+
+    def runtime_bound(module: str) -> bool:
+        tree = ast.parse(known[module].read_text())
+        names = {alias.name.split(".")[0] for node in run_time_nodes(tree)
+                 if isinstance(node, ast.Import) for alias in node.names}
+        names |= {node.module.split(".")[0] for node in run_time_nodes(tree)
+                  if isinstance(node, ast.ImportFrom) and node.module and node.level == 0}
+        return bool(names & {"rclpy", "hydro_node_common"})
+
+    reach_ins = sorted(
+        f"{name} -> {target}"
+        for name, targets in graph.items() if name.split(".")[0] in NODE_PACKAGES
+        for target in targets
+        if target.split(".")[0] in NODE_PACKAGES and target.split(".")[0] != name.split(".")[0]
+        and runtime_bound(target))
+    assert reach_ins == []
