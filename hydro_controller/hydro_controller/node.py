@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, cast
 
 import numpy as np
@@ -44,18 +44,8 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_controller.conditions import check_conditions
-from hydro_controller.laws import (
-    DEFAULT_TANH_SLOPES,
-    GAIN_NAMES,
-    STATE_SOURCES,
-    VARIANTS,
-    Controller,
-    LinearSMC,
-    NestedSMC,
-    SecondOrderSMC,
-    make_controller,
-    state_source,
-)
+from hydro_controller.laws import Controller, make_controller, state_source
+from hydro_controller.specs import CONTROLLER_SPECS
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import ACTIVE, INACTIVE
 from hydro_msgs_py.qos import REALTIME, qos_for
@@ -67,62 +57,15 @@ from hydro_node_common import (
     MatchGate,
     RigNode,
     RunSettings,
-    Spec,
-    common_specs,
-    expected_subscribers_spec,
     run_node_main,
     run_settings,
     state_announcement,
 )
 from hydro_plant.limits import MeasurementRanges
-from hydro_plant.params import (
-    DesignBounds,
-    GainCondition,
-    ParameterError,
-    ServoParams,
-)
+from hydro_plant.params import DesignBounds, GainCondition, ParameterError
 
 NODE_NAME = "hydro_controller"
-START_STATES: tuple[str, ...] = (ACTIVE, INACTIVE, "unconfigured")
 ANNOUNCE_PERIOD_S = 1.0  # the lifecycle state is announced on each transition and this often
-_LAW_CLASSES = {"linear_smc": LinearSMC, "second_order_smc": SecondOrderSMC,
-                "nested_smc": NestedSMC, "nested_smc_tanh": NestedSMC}
-
-
-def gain_defaults(variant: str) -> dict[str, float]:
-    """The law's default gains under their parameter names (what make_controller falls back to)."""
-    defaults = {f.name: f.default for f in fields(_LAW_CLASSES[variant])}
-    defaults["lambda"] = defaults.get("lam")
-    if variant == "nested_smc_tanh":
-        defaults.update(DEFAULT_TANH_SLOPES)
-    return {g: float(cast(float, defaults[g])) for g in GAIN_NAMES[variant]}
-
-
-def controller_specs() -> list[Spec]:
-    """The controller's parameters: common, reference, law, every variant's gains, bounds."""
-    specs = [
-        *common_specs(ServoParams),
-        Spec("x3_ref", 0.2, "position reference x3ref [m] (may change live: a new step)"),
-        Spec("variant", "nested_smc", "the control law (may change live)", choices=VARIANTS),
-        Spec("lifecycle.start", ACTIVE, "the lifecycle state the node takes on its own at "
-             "start-up: active (drives the valve), inactive (standby: tracks the state), "
-             "unconfigured (waits for configure)", read_only=True, choices=START_STATES),
-        Spec("state_source", "observer", "observer: feed back z~ of /hydro/observer/estimate; "
-             "full_state: the measured [x1, x2, x3] (needs the plant's ideal_state_sensor)",
-             read_only=True, choices=STATE_SOURCES),
-    ]
-    for variant in VARIANTS:
-        for gain, default in gain_defaults(variant).items():
-            specs.append(Spec(f"{variant}.{gain}", default, f"gain {gain} of {variant}",
-                              low=0.0, low_open=True))
-    specs.append(Spec("u_max", 0.0, "the valve's rating [A]: the law limits its command to "
-                      "+-u_max (anti-windup; the plant's u_max); 0 = no limit", low=0.0))
-    for f in fields(DesignBounds):
-        specs.append(Spec(f"bounds.{f.name}", float(cast(float, f.default)),
-                          f"design bound {f.name} the gain conditions are checked for",
-                          low=0.0))
-    specs.append(expected_subscribers_spec("command", 2))  # the plant and the observer
-    return specs
 
 
 @dataclass(frozen=True)
@@ -175,7 +118,7 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
         self._log_conditions()
 
     def _setup(self) -> None:
-        self.params = LiveParameters(self, controller_specs(), build_controller, self._live,
+        self.params = LiveParameters(self, CONTROLLER_SPECS, build_controller, self._live,
                                      (ParameterError,))
         setup = self.params.built
         self.law = setup.controller

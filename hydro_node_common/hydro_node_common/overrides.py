@@ -30,10 +30,10 @@ def ros_args_params_files(args: Sequence[str]) -> list[str]:
 
 ROS_OWN_PARAMETERS: Final = ("use_sim_time", "start_type_description_service")
 """The parameters every rclpy node declares itself."""
-RIG_NODE_SPECS: Final = {"hydro_plant": "hydro_plant.node:plant_specs",
-                         "hydro_observer": "hydro_observer.node:observer_specs",
-                         "hydro_controller": "hydro_controller.node:controller_specs"}
-"""The rig's nodes and the functions that list their parameters (imported when asked for)."""
+RIG_NODE_SPECS: Final = {"hydro_plant": "hydro_plant.specs:PLANT_SPECS",
+                         "hydro_observer": "hydro_observer.specs:OBSERVER_SPECS",
+                         "hydro_controller": "hydro_controller.specs:CONTROLLER_SPECS"}
+"""The rig's nodes and their parameter tables (imported when asked for)."""
 
 
 def rig_specs() -> dict[str, list[Spec]]:
@@ -42,9 +42,9 @@ def rig_specs() -> dict[str, list[Spec]]:
 
     specs: dict[str, list[Spec]] = {}
     for node, where in RIG_NODE_SPECS.items():
-        module, function = where.split(":")
+        module, table = where.split(":")
         try:
-            specs[node] = getattr(importlib.import_module(module), function)()
+            specs[node] = list(getattr(importlib.import_module(module), table))
         except ImportError:
             continue
     return specs

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
-from typing import Any, cast
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from rclpy.serialization import deserialize_message
@@ -37,48 +37,16 @@ from hydro_node_common import (
     MatchGate,
     RigNode,
     RunSettings,
-    Spec,
-    common_specs,
-    expected_subscribers_spec,
     run_node_main,
     run_settings,
 )
 from hydro_observer.smo import ObserverState, SlidingModeObserver, observer_from_params
+from hydro_observer.specs import OBSERVER_SPECS
 from hydro_plant.limits import RATED_CURRENT, MeasurementRanges, rated
 from hydro_plant.model import initial_state
-from hydro_plant.params import Array, ParameterError, ServoParams
+from hydro_plant.params import Array, ParameterError
 
 NODE_NAME = "hydro_observer"
-
-_DESCRIPTIONS = {  # name: (description, high); each >= 0, the gains L1-L3 > 0
-    "L1": ("injection gain of z1, eq. (37)", None),
-    "L2": ("injection gain of z2, eq. (38)", None),
-    "L3": ("injection gain of z3, eq. (39)", None),
-    "gate_tolerance": ("step-by-step gating: z1, z2 injections act once |x3 - z3| <= this "
-                       "[m]; 0 = always (docs/errata.md, E9)", None),
-    "output_filter_tau": ("low-pass time constant of sign(x3 - z3) in the estimate [s]; "
-                          "0 = raw sign (E10)", 1.0),
-    "phi1": ("boundary layer of the z1 injection of (37), sign -> tanh(./phi1) [Pa]; "
-             "0 = sign (E18)", None),
-    "phi2": ("boundary layer of the z2 injection of (38) [m/s]; 0 = sign (E18)", None),
-    "phi3": ("boundary layer of the z3 injection of (39) [m]; 0 = sign (E18)", None),
-}
-_GAINS = ("L1", "L2", "L3")
-
-
-def observer_specs() -> list[Spec]:
-    """The observer's parameters: the common ones, its gains and z(0)."""
-    defaults = {f.name: f.default for f in fields(SlidingModeObserver) if f.name != "servo"}
-    specs = [*common_specs(ServoParams)]
-    for name, (description, high) in _DESCRIPTIONS.items():
-        specs.append(Spec(name, float(cast(float, defaults[name])), description,
-                          low=0.0, high=high, low_open=name in _GAINS))
-    specs += [
-        Spec("initial_state", [0.0, 0.0, 0.0], "z(0) = [z1 Pa, z2 m/s, z3 m]",
-             "a list of 3 numbers [z1 Pa, z2 m/s, z3 m]", read_only=True),
-        expected_subscribers_spec("estimate", 1),
-    ]
-    return specs
 
 
 @dataclass(frozen=True)
@@ -104,7 +72,7 @@ class ObserverNode(RigNode):
         self.obs = setup.observer  # gains may change live; the state carries on
 
     def _setup(self) -> None:
-        self.params = LiveParameters(self, observer_specs(), build_observer, self._live,
+        self.params = LiveParameters(self, OBSERVER_SPECS, build_observer, self._live,
                                      (ParameterError,))
         setup = self.params.built
         self.obs = setup.observer

@@ -39,13 +39,12 @@ import sys
 import time
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -64,28 +63,22 @@ from hydro_node_common import (
     MatchGate,
     RigNode,
     RunSettings,
-    Spec,
-    common_specs,
-    expected_subscribers_spec,
     run_node_main,
     run_settings,
 )
-from hydro_plant.disturbance import DISTURBANCE_KINDS
 from hydro_plant.faults import (
-    MAX_DELAY_SAMPLES,
     ActuatorChain,
     FaultConfig,
     SensorChain,
     faults_from_params,
 )
-from hydro_plant.limits import RATED_CURRENT, state_fault
+from hydro_plant.limits import state_fault
 from hydro_plant.model import Plant, initial_state, plant_from_params
 from hydro_plant.pacing import CommandHold, SampleClock
-from hydro_plant.params import Array, ParameterError, ServoParams
+from hydro_plant.params import Array, ParameterError
+from hydro_plant.specs import PLANT_SPECS
 from hydro_plant.watchdog import (
-    ON_TIMEOUT,
     ON_TIMEOUT_FAILSAFE,
-    ON_TIMEOUT_WAIT,
     CommandWatchdog,
     Safety,
     realtime_current,
@@ -95,91 +88,6 @@ from hydro_plant.watchdog import (
 NODE_NAME = "hydro_plant"
 REPEAT_WINDOW = 64  # the samples per sender a repeated command is looked for in
 ARBITRATION_PERIOD_S = 0.5  # how often the publishers of the command topic are counted
-
-
-def plant_specs() -> list[Spec]:
-    """The plant's parameters: the common ones, the true plant and what it publishes."""
-    return [
-        *common_specs(ServoParams),
-        Spec("dk_l", 25000.0, "stiffness uncertainty added to model.kl [N/m] (true plant only)",
-             "a finite number > -model.kl"),
-        Spec("disturbance.kind", "constant", "velocity perturbation d(t) of eq. (3)",
-             choices=DISTURBANCE_KINDS),
-        Spec("disturbance.value", 0.1, "constant/step level of d [m/s]"),
-        Spec("disturbance.t_step", 0.0, "step time of d [s]", low=0.0),
-        Spec("disturbance.amplitude", 0.1, "sine amplitude of d [m/s]"),
-        Spec("disturbance.frequency", 1.0, "sine frequency of d [Hz]", low=0.0),
-        Spec("disturbance.offset", 0.0, "sine offset of d [m/s]"),
-        Spec("disturbance.times", Parameter.Type.DOUBLE_ARRAY,
-             "piecewise d: switching times [s], increasing", "an increasing list of numbers"),
-        Spec("disturbance.values", Parameter.Type.DOUBLE_ARRAY,
-             "piecewise d: levels [m/s], one per time", "a list of numbers"),
-        Spec("substeps", 1, "RK4 steps per control period", read_only=True, low=1, high=1000),
-        Spec("u_max", 0.0, "valve current saturation [A]; 0 = none (the paper has none)",
-             low=0.0),
-        Spec("rated_current", RATED_CURRENT, "the valve's physical current limit [A], always "
-             "applied before u_max (docs/safety.md)", read_only=True, low=0.0, low_open=True),
-        Spec("initial_state", [0.0, 0.0, 0.0], "x(0) = [x1 Pa, x2 m/s, x3 m]",
-             "a list of 3 numbers [x1 Pa, x2 m/s, x3 m]", read_only=True),
-        Spec("publish_pressure", False, "publish x1 on /hydro/plant/pressure_difference",
-             read_only=True),
-        Spec("publish_truth", True, "publish the ground truth on /hydro/plant/truth "
-             "(for recording; a real rig has no such topic)", read_only=True),
-        Spec("ideal_state_sensor", False, "measure the whole state: velocity x2 on the position "
-             "topic and x1 on the pressure topic (for full-state feedback)", read_only=True),
-        *fault_specs(),
-        *safety_specs(),
-        Spec("start.hold", False, "hold sample 0 until this is set to false (the graph runner's "
-             "start signal, once its recorder has matched every publisher and it has each "
-             "node's parameters)"),
-        expected_subscribers_spec("position", 2),  # the observer and the controller
-        expected_subscribers_spec("pressure_difference", 0),
-        expected_subscribers_spec("truth", 0),
-        expected_subscribers_spec("clock", 0),
-    ]
-
-
-_FAULTS = {  # name: (description, low, high)
-    "seed": ("seed of the fault random streams", 0, None),
-    "bias": ("constant offset added to the measured position [m]", None, None),
-    "noise_std": ("std of the Gaussian position noise [m]", 0.0, None),
-    "quantization": ("encoder resolution q [m]; 0 = off", 0.0, None),
-    "delay_samples": ("measurement delay [samples]", 0, MAX_DELAY_SAMPLES),
-    "drop_probability": ("probability that a sample is not published", 0.0, 1.0),
-    "coil_open_at": ("time from which the valve current is 0 [s]; < 0 = never", None, None),
-    "pressure_noise_std": ("std of the Gaussian pressure-difference noise [Pa]", 0.0, None),
-}
-
-
-def fault_specs() -> list[Spec]:
-    """faults.* (hydro_plant.faults; defaults: every fault off). Read-only: the sensor chain
-    carries state (delay line, random streams) from sample 0 on."""
-    defaults = {f.name: f.default for f in fields(FaultConfig)}
-    return [Spec(f"faults.{name}", defaults[name], f"fault: {description}", read_only=True,
-                 low=low, high=high)
-            for name, (description, low, high) in _FAULTS.items()]
-
-
-def safety_specs() -> list[Spec]:
-    """watchdog.* (realtime; live) and lockstep.* (read-only): docs/safety.md."""
-    return [
-        Spec("watchdog.timeout", 0.05, "realtime: apply watchdog.failsafe_current when no fresh "
-             "command has arrived for this long [s of wall time]; 0 = no watchdog", low=0.0),
-        Spec("watchdog.failsafe_current", 0.0, "valve current applied while the watchdog is "
-             "tripped, and by lockstep.on_timeout 'failsafe' [A] (saturated by u_max like any "
-             "command)"),
-        Spec("lockstep.on_timeout", ON_TIMEOUT_WAIT, "lockstep: what to do with a sample nobody "
-             "answers within lockstep.timeout: wait (for ever; deterministic), hold (integrate "
-             "it under the last command) or failsafe (under watchdog.failsafe_current)",
-             read_only=True, choices=ON_TIMEOUT),
-        Spec("lockstep.timeout", 1.0, "lockstep: wall time a sample waits for its command "
-             "before lockstep.on_timeout acts [s] (unused with 'wait')", read_only=True,
-             low=0.0, low_open=True),
-        Spec("lockstep.await_estimate", False, "lockstep: also wait for the observer's estimate "
-             "of each sample before the next one, where the observer runs beside the loop (the "
-             "graph runner sets it): unpaced, it falls behind on a busy machine and loses "
-             "samples", read_only=True),
-    ]
 
 
 @dataclass(frozen=True)
@@ -220,7 +128,7 @@ class PlantNode(RigNode):
             self._start()
 
     def _setup(self) -> None:
-        self.params = LiveParameters(self, plant_specs(), build_plant, self._live_plant,
+        self.params = LiveParameters(self, PLANT_SPECS, build_plant, self._live_plant,
                                      (ParameterError,))
         setup = self.params.built
         values = self.params.values
