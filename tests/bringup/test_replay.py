@@ -26,7 +26,7 @@ import pytest
 
 from hydro_bringup.analysis import bagdata, engine_runs, replay
 from hydro_bringup.closed_loop.engine import Scenario, simulate
-from hydro_msgs_py import qos, topics
+from hydro_msgs_py import bag, qos, topics
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config"
@@ -48,7 +48,7 @@ def _record(name: str, directory: Path) -> Path:
 
 def _raw_by_topic(path: Path) -> dict[str, list[tuple[int, bytes]]]:
     out: dict[str, list[tuple[int, bytes]]] = {}
-    for m in bagdata.iter_raw(path):
+    for m in bag.read_messages(path):
         out.setdefault(m.topic, []).append((m.log_time_ns, m.data))
     return out
 

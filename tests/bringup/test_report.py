@@ -259,18 +259,22 @@ def test_samples_align_by_stamp_not_arrival_and_gaps_are_nan(tmp_path: Path) -> 
     assert run.saturated_samples is None
 
 
-def test_config_is_found_in_other_layouts() -> None:
-    """Tolerant reading: a record per node with the parameters as values, or the parameter
-    file as an attachment."""
+def test_config_is_read_from_the_records_the_rig_writes() -> None:
+    """Exactly the schema's layouts (hydro_msgs_py.bag.run_records): each node's parameters in
+    parameters/<node> (over the attached file), or the parameter file alone as the attachment;
+    a record of another name or layout is never read as configuration (no guessing), and a bad
+    value of a schema record is one line naming it."""
     text = (CONFIG / "fig7.yaml").read_text()
     per_node = bagdata.config_from_records(
         {
-            "/hydro_plant": {"Te": "2.0e-05", "u_max": "0.01", "model.S": "0.0015"},
-            "graph": {"hydro_controller": json.dumps({"x3_ref": 0.25, "variant": "nested_smc"})},
+            "parameters/hydro_plant": {"Te": "2e-05", "u_max": "0.01", "model.S": "0.0015"},
+            "parameters/hydro_controller": {"x3_ref": "0.25", "variant": '"nested_smc"'},
         }
     )
     assert per_node.value("hydro_plant", "u_max") == 0.01
     assert per_node.value("hydro_controller", "x3_ref") == 0.25
+    assert per_node.origin == ("resolved parameters in metadata parameters/hydro_plant, "
+                               "parameters/hydro_controller")
     attached = bagdata.config_from_records(
         {}, [("scenario.yaml", "application/yaml", text.encode())]
     )
@@ -278,6 +282,25 @@ def test_config_is_found_in_other_layouts() -> None:
     assert attached.origin == "parameter file in attachment scenario.yaml"
     assert attached.scenario(0.001).state_source == "observer"
     assert not bagdata.config_from_records({"other": {"a": "1"}}).known
+    guessed = {  # what the reader before the schema found by substrings of names
+        "/hydro_plant": {"Te": "2.0e-05", "u_max": "0.01"},
+        "graph": {"hydro_controller": json.dumps({"x3_ref": 0.25})},
+        "notes": {"file": text},
+    }
+    assert not bagdata.config_from_records(guessed).known
+    with pytest.raises(bagdata.DataError, match="'hydro_summary': samples = 'many'"):
+        bagdata.config_from_records({"hydro_summary": {"samples": "many"}})
+
+
+def test_the_summary_schema_names_every_metric() -> None:
+    """hydro_summary's metric fields are RunMetrics' (the runner writes metrics.as_dict())."""
+    from typing import get_type_hints
+
+    from hydro_bringup.analysis.metrics import RunMetrics
+    from hydro_msgs_py.bag.run_records import SummaryRecord
+
+    fields = set(get_type_hints(SummaryRecord))
+    assert set(RunMetrics.__dataclass_fields__) <= fields
 
 
 def test_figures_from_bags_and_from_the_engine(

@@ -1,28 +1,29 @@
 """Direct-engine runs where the analysis takes bags: an engine Trajectory as the
 :class:`~hydro_bringup.analysis.bagdata.RunData` a recording gives (:func:`from_trajectory`,
 :func:`run_engine`), and written as the bag the graph would record (:func:`write_engine_bag`,
-with the metadata records bagdata reads)."""
+with the schema's metadata records, hydro_msgs_py.bag.run_records)."""
 
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
-from hydro_bringup.analysis.bagdata import (
-    CONFIG_RECORD,
-    PARAMS_RECORD,
-    SUMMARY_KEYS,
-    SUMMARY_RECORD,
-    Array,
-    DataError,
-    RunConfig,
-    RunData,
-)
+from hydro_bringup.analysis.bagdata import Array, DataError, RunConfig, RunData
+from hydro_bringup.analysis.run_config import GUARD_COUNTS
 from hydro_bringup.closed_loop.engine import PLANT, Scenario, Trajectory
 from hydro_msgs_py import bag, convert, qos, topics
+from hydro_msgs_py.bag.run_records import (
+    CONFIG_RECORD,
+    PARAMS_RECORD,
+    ConfigRecord,
+    SummaryRecord,
+    encode,
+    encode_json,
+    write_summary,
+)
 
 
 def _single(array: Array, name: str) -> Array:
@@ -38,15 +39,15 @@ def config_of_scenario(
     return RunConfig(per_node, text, origin)
 
 
-def summary_of(traj: Trajectory) -> dict[str, int]:
-    return {
-        "samples": int(traj.t.size),
-        "plant_guards": int(traj.plant_guards),
-        "observer_guards": int(traj.observer_guards),
-        "controller_guards": int(traj.controller_guards),
-        "saturated_samples": int(traj.saturated),
-        "diverged_at": int(traj.diverged_at),
-    }
+def summary_of(traj: Trajectory) -> SummaryRecord:
+    return SummaryRecord(
+        samples=int(traj.t.size),
+        plant_guards=int(traj.plant_guards),
+        observer_guards=int(traj.observer_guards),
+        controller_guards=int(traj.controller_guards),
+        saturated_samples=int(traj.saturated),
+        diverged_at=int(traj.diverged_at),
+    )
 
 
 def from_trajectory(
@@ -65,7 +66,7 @@ def from_trajectory(
     plant_p = scenario.params[PLANT]
     ideal = bool(plant_p.get("ideal_state_sensor", False))
     pressure = bool(plant_p.get("publish_pressure", False)) or ideal
-    summary = summary_of(traj)
+    summary = cast(dict[str, int], dict(summary_of(traj)))  # every field an int
     config = dataclasses.replace(config_of_scenario(scenario, config_text), summary=summary)
     return RunData(
         name=name,
@@ -83,7 +84,7 @@ def from_trajectory(
         u_max=float(scenario.plant.u_max),
         S=float(scenario.plant.servo.S),
         config=config,
-        guards={k: v for k, v in summary.items() if k in SUMMARY_KEYS[:3]},
+        guards={k: v for k, v in summary.items() if k in GUARD_COUNTS},
         saturated_samples=int(traj.saturated),
         missing={},
         notes=(f"configuration: {source}",),
@@ -119,7 +120,7 @@ def write_engine_bag(
     sensor), pressure difference (publish_pressure or ideal_state_sensor), truth
     (publish_truth), estimate, command. Log time = t_k plus the message's place in that order,
     in ns, so that log-time order is the causal order. Stores the configuration and the guard
-    counts as the metadata records described in the module docstring.
+    counts as the schema's metadata records (hydro_msgs_py.bag.run_records).
     """
     x = _single(traj.x, "x")
     z = _single(traj.z_hat, "z_hat")
@@ -142,20 +143,14 @@ def write_engine_bag(
     with bag.BagWriter(directory, compression=compression) as writer:
         for topic in order:
             writer.add_topic(topic, topics.MESSAGE_TYPES[topic], [qos.qos_for(topic, timing)])
-        writer.add_metadata(
-            CONFIG_RECORD,
-            {
-                "config_file": str(config_path) if config_path is not None else "",
-                "config_text": text or "",
-                "source": "direct engine (hydro_bringup.analysis.engine_runs.write_engine_bag)",
-                "duration": repr(scenario.duration),
-            },
-        )
-        writer.add_metadata(
-            PARAMS_RECORD,
-            {node: json.dumps(dict(params)) for node, params in scenario.params.items()},
-        )
-        writer.add_metadata(SUMMARY_RECORD, {k: str(v) for k, v in summary_of(traj).items()})
+        writer.add_metadata(CONFIG_RECORD, encode(ConfigRecord(
+            config_file=str(config_path) if config_path is not None else "",
+            config_text=text or "",
+            source="direct engine (hydro_bringup.analysis.engine_runs.write_engine_bag)",
+            duration=scenario.duration)))
+        writer.add_metadata(PARAMS_RECORD, encode_json(
+            {node: dict(params) for node, params in scenario.params.items()}))
+        write_summary(writer, summary_of(traj))
         for k in range(u.size):
             x1, x2, x3 = (float(v) for v in x[k])
             messages = {

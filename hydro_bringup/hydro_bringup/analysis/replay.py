@@ -22,55 +22,29 @@ faster than the nodes overruns their lockstep history).
 
 DDS stays on this machine: ROS_AUTOMATIC_DISCOVERY_RANGE defaults to LOCALHOST here.
 
-Offline redrive::
+Offline redrive (hydro_bringup.analysis.redrive)::
 
     hydro replay BAG --redrive CONFIG --out DIR
 
-feeds the recorded measurements (position y_k; for state_source full_state also the measured
-pressure difference and the ideal-sensor velocity) and the recorded commands u_k through the
-observer and controller cores built from CONFIG
-(hydro_bringup.closed_loop.engine.Scenario.from_file), and
-writes a new bag DIR with the recorded topics, the new estimate on /hydro/observer/estimate and
-the new controller output on /hydro/redrive/command. It is an OPEN-LOOP redrive: the plant is
-not re-simulated, the new commands are never applied, and the observer advances with the
-recorded commands (the current the recorded plant really received), so that different
-algorithms are compared on identical data. The recorded /hydro/controller/command stays in the
-new bag as the plant's input. With CONFIG equal to the recording's configuration the new
-estimate and command equal the recorded ones bit for bit (tests/bringup/test_replay.py).
+feeds the recorded measurements and commands through the observer and controller cores of
+CONFIG, open loop, into a new bag.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import os
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any, Final
 
-import numpy as np
-
-from hydro_bringup.analysis.bagdata import (
-    CONFIG_RECORD,
-    PARAMS_RECORD,
-    REDRIVE_COMMAND,
-    REDRIVE_RECORD,
-    SUMMARY_RECORD,
-    DataError,
-    RawMessage,
-    check_bag,
-    iter_raw,
-    load_bag,
-    read_run_config,
-    sample_time_ns,
-)
-from hydro_bringup.closed_loop.engine import PLANT, Scenario
-from hydro_bringup.closed_loop.strict import load_scenario
+from hydro_bringup.analysis.bagdata import DataError, check_bag, read_run_config, sample_time_ns
+from hydro_bringup.analysis.redrive import bag_topics, redrive
+from hydro_bringup.closed_loop.engine import PLANT
 from hydro_bringup.usage import Subcommand, nonnegative_float, positive_float
 from hydro_msgs_py import bag, convert, qos, topics
 
@@ -112,19 +86,6 @@ def publisher_qos(topic: str, timing: str) -> Any:
     return QoSProfile(depth=qos.RECORDING_DEPTH)
 
 
-def _bag_topics(directory: Path) -> dict[str, str]:
-    """Topic -> type name, from the bag's metadata.yaml."""
-    import yaml
-
-    try:
-        info = yaml.safe_load((directory / bag.METADATA_FILE).read_text(encoding="utf-8"))
-        entries = info["rosbag2_bagfile_information"]["topics_with_message_count"]
-        return {e["topic_metadata"]["name"]: e["topic_metadata"]["type"] for e in entries}
-    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
-        raise DataError(f"{directory}: unreadable {bag.METADATA_FILE} ({exc}); run `hydro "
-                        f"repair {directory}`") from None
-
-
 def replay(
     directory: str | Path,
     wanted: Iterable[str] | None = None,
@@ -133,7 +94,7 @@ def replay(
     context: Any = None,
     wait_for_subscribers: float = 0.0,
     stop: threading.Event | None = None,
-    on_publish: Callable[[RawMessage], None] | None = None,
+    on_publish: Callable[[bag.BagMessage], None] | None = None,
     step_on: str | None = None,
     step_timeout: float = 10.0,
 ) -> int:
@@ -156,7 +117,7 @@ def replay(
     if rate < 0.0:
         raise ValueError(f"rate must be >= 0 (0: as fast as possible); got {rate}")
     path = check_bag(directory)
-    available = _bag_topics(path)
+    available = bag_topics(path)
     if not any(t.endswith(tuple(topics.ALL_TOPICS)) for t in available):
         raise DataError(f"{path}: not a rig bag (none of its topics is the rig's: "
                         f"{', '.join(sorted(available)) or 'no topics'})")
@@ -227,7 +188,7 @@ def replay(
                 sim0: int | None = None
                 current: int | None = None
                 answered[0] = -1
-                for message in iter_raw(path, names):
+                for message in bag.read_messages(path, names):
                     if stop.is_set():
                         break
                     sim = sample_time_ns(message)
@@ -257,212 +218,6 @@ def replay(
         if own_context:
             context.try_shutdown()
     return sent
-
-
-# --- offline redrive -------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class RedriveResult:
-    """What a redrive wrote and how its outputs compare with the recording."""
-
-    out: Path
-    samples: int
-    estimate_max_abs_difference: list[float]  # per component [z~1 Pa, z~2 m/s, z3 m]; NaN if none
-    command_max_abs_difference: float  # |u_redrive - u_recorded|, NaN if not recorded
-    observer_guards: int
-    controller_guards: int
-    warnings: tuple[str, ...]
-
-
-def _finite_column(values: Any, what: str, path: Path) -> Any:
-    if values is None:
-        raise DataError(f"{path}: the redrive needs {what}, which the bag does not hold")
-    missing = np.flatnonzero(~np.isfinite(values))
-    if missing.size:
-        raise DataError(
-            f"{path}: {what} lacks {missing.size} samples (first k = {missing[0]}); "
-            "a redrive needs every sample"
-        )
-    return values
-
-
-def redrive_arrays(
-    scenario: Scenario,
-    y: Any,
-    u_recorded: Any,
-    pressure: Any = None,
-    velocity: Any = None,
-) -> tuple[Any, Any, int, int]:
-    """Run the observer and controller of ``scenario`` over recorded y_k and u_k, open loop.
-
-    Per sample k, in the engine's order: z~_k = estimate(z_k, y_k); u'_k = command(z~_k, or the
-    measured state [x1, x2, y_k] for full_state, y_k); z_{k+1} = advance(z_k, u_k recorded, y_k).
-    Returns (z~ [K, 3], u' [K], observer guard count, controller guard count).
-    """
-    obs, ctrl, te = scenario.observer, scenario.controller, scenario.te
-    full_state = scenario.state_source == "full_state"
-    n = len(y)
-    z_hat = np.empty((n, 3))
-    u_new = np.empty(n)
-    o_guards = c_guards = 0
-    state = obs.start(np.asarray(scenario.z0, dtype=np.float64))
-    for k in range(n):
-        yk = float(y[k])
-        zt = obs.estimate(state, yk)
-        xhat = np.array((float(pressure[k]), float(velocity[k]), yk)) if full_state else zt
-        u, c_guard = ctrl.command(xhat, yk)
-        z_hat[k], u_new[k] = zt, u
-        state, o_guard = obs.advance(state, float(u_recorded[k]), yk, te)
-        o_guards += int(np.sum(o_guard))
-        c_guards += int(np.sum(c_guard))
-    return z_hat, u_new, o_guards, c_guards
-
-
-def _plant_differences(recorded: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
-    """Plant parameters both sides set, to different values (a side's defaults are unknown)."""
-    ignored = {"duration", "use_sim_time", "start_type_description_service"}
-    shared = (set(recorded) & set(new)) - ignored
-    return sorted(k for k in shared if recorded[k] != new[k])
-
-
-def redrive(directory: str | Path, config: str | Path, out: str | Path) -> RedriveResult:
-    """Open-loop redrive of a recorded run through the cores of ``config``; see module doc."""
-    path = check_bag(directory)
-    config = Path(config)
-    out = Path(out)
-    if not config.is_file():
-        raise DataError(f"{config}: no such parameter file")
-    scenario = load_scenario(config)
-    run = load_bag(path)
-    warnings: list[str] = []
-    te_ns = convert.period_ns(scenario.te)
-    if te_ns != convert.period_ns(run.te):
-        raise DataError(
-            f"{path}: recorded at Te = {run.te:g} s, {config} has Te = {scenario.te:g} s"
-        )
-    y = _finite_column(run.y, "the position measurements (/hydro/plant/position)", path)
-    u_rec = _finite_column(run.u, "the recorded commands (/hydro/controller/command)", path)
-    pressure = velocity = None
-    if scenario.state_source == "full_state":
-        pressure = _finite_column(
-            run.pressure,
-            "the measured pressure difference (full_state: publish_pressure or ideal_state_sensor)",
-            path,
-        )
-        velocity = _finite_column(
-            run.y_velocity, "the measured velocity (full_state: ideal_state_sensor)", path
-        )
-    if run.config.known:
-        differing = _plant_differences(run.config.node(PLANT), scenario.params[PLANT])
-        if differing:
-            warnings.append(
-                "the plant section of the redrive config differs from the recording "
-                f"({', '.join(differing)}); the plant is not re-simulated"
-            )
-    z_hat, u_new, o_guards, c_guards = redrive_arrays(scenario, y, u_rec, pressure, velocity)
-
-    source_topics = _bag_topics(path)
-    sample_of: dict[int, int] = {}
-    written_estimates: set[int] = set()
-    n = len(u_new)
-    timing = str(scenario.params[PLANT].get("timing", qos.LOCKSTEP))
-    timing = timing if timing in qos.TIMINGS else qos.LOCKSTEP
-
-    def offered(topic: str) -> list[Any]:
-        return [qos.qos_for(topic, timing)] if topic in topics.MESSAGE_TYPES else []
-
-    copied = [t for t in source_topics if t not in (topics.ESTIMATE, REDRIVE_COMMAND)]
-    with bag.BagWriter(out) as writer:
-        for topic in copied:
-            writer.add_topic(topic, source_topics[topic], offered(topic))
-        writer.add_topic(
-            topics.ESTIMATE, topics.MESSAGE_TYPES[topics.ESTIMATE], offered(topics.ESTIMATE)
-        )
-        writer.add_topic(
-            REDRIVE_COMMAND, topics.MESSAGE_TYPES[topics.COMMAND], offered(topics.COMMAND)
-        )
-        writer.add_metadata(
-            CONFIG_RECORD,
-            {
-                "config_file": str(config),
-                "config_text": config.read_text(encoding="utf-8"),
-                "source": f"open-loop redrive of {path} (hydro replay --redrive)",
-            },
-        )
-        writer.add_metadata(
-            PARAMS_RECORD,
-            {node: json.dumps(dict(params)) for node, params in scenario.params.items()},
-        )
-        summary = {k: v for k, v in run.guards.items() if k.startswith("plant")}
-        summary.update(observer_guards=o_guards, controller_guards=c_guards, samples=n)
-        writer.add_metadata(SUMMARY_RECORD, {k: str(v) for k, v in summary.items()})
-        writer.add_metadata(
-            REDRIVE_RECORD,
-            {
-                "source_bag": str(path),
-                "config_file": str(config),
-                "semantics": "open loop: recorded measurements and commands through new observer "
-                "and controller cores; the plant is not re-simulated; the observer "
-                "advances with the recorded commands; /hydro/redrive/command is "
-                "never applied",
-                "recorded_configuration_origin": run.config.origin,
-            },
-        )
-
-        def write_estimate(k: int, log_time: int) -> None:
-            if k < n and k not in written_estimates:
-                writer.write(
-                    topics.ESTIMATE,
-                    bag.serialize(convert.estimate_msg(k, te_ns, z_hat[k])),
-                    log_time,
-                )
-                written_estimates.add(k)
-
-        last_log = 0
-        for message in iter_raw(path):
-            last_log = max(last_log, message.log_time_ns)
-            if message.topic == REDRIVE_COMMAND:
-                continue
-            k = sample_time_ns(message) // te_ns
-            if message.topic == topics.ESTIMATE:
-                write_estimate(k, message.log_time_ns)
-                continue
-            if message.topic == topics.COMMAND:
-                write_estimate(k, message.log_time_ns)
-            writer.write(message.topic, message.data, message.log_time_ns, message.publish_time_ns)
-            if message.topic == topics.COMMAND and k < n:
-                writer.write(
-                    REDRIVE_COMMAND,
-                    bag.serialize(convert.command_msg(k, te_ns, float(u_new[k]))),
-                    message.log_time_ns,
-                )
-                sample_of[k] = message.log_time_ns
-        for k in range(n):  # samples without a recorded estimate or command
-            write_estimate(k, max(last_log, k * te_ns))
-            if k not in sample_of:
-                writer.write(
-                    REDRIVE_COMMAND,
-                    bag.serialize(convert.command_msg(k, te_ns, float(u_new[k]))),
-                    max(last_log, k * te_ns),
-                )
-    est_diff = (
-        [float(np.max(np.abs(z_hat[:, i] - run.z_hat[:, i]))) for i in range(3)]
-        if run.z_hat is not None
-        else [float("nan")] * 3
-    )
-    return RedriveResult(
-        out=out,
-        samples=n,
-        estimate_max_abs_difference=est_diff,
-        command_max_abs_difference=float(np.max(np.abs(u_new - u_rec))),
-        observer_guards=o_guards,
-        controller_guards=c_guards,
-        warnings=tuple(warnings),
-    )
-
-
-# --- command line ----------------------------------------------------------------------------
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:

@@ -8,16 +8,14 @@ parameters the recorded run had, -p overrides included.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hydro_msgs_py.bag import BagError, read_metadata
+from hydro_msgs_py.bag import BagError
+from hydro_msgs_py.bag.run_records import read_run_records
 from hydro_msgs_py.scenario import dump_params_file
 
-PARAMETERS_PREFIX = "parameters/"
-RUN_RECORD = "hydro_run"
 # Set by the runner itself for every run (start-up gate) or by rclpy, not by the scenario.
 RUNNER_OWNED = ("expected_subscribers.", "use_sim_time", "start_type_description_service")
 
@@ -34,18 +32,15 @@ class RecordedRun:
 
 def rerun_config(bag: Path, dest: Path) -> RecordedRun:
     """Write the recorded run's parameters to the parameter file `dest`; return its settings."""
-    records = read_metadata(bag)
-    sections = {name[len(PARAMETERS_PREFIX):]: values for name, values in records.items()
-                if name.startswith(PARAMETERS_PREFIX)}
-    if not sections or RUN_RECORD not in records:
+    records = read_run_records(bag)
+    if "parameters" not in records or "run" not in records:
         raise BagError(f"{bag}: no recorded parameters (not a bag written by hydro run)")
     per_node: dict[str, dict[str, Any]] = {}
-    for node, values in sections.items():
-        per_node[node] = {key: json.loads(text) for key, text in values.items()
+    for node, values in records["parameters"].items():
+        per_node[node] = {key: value for key, value in values.items()
                           if not key.startswith(RUNNER_OWNED)}
     dest.parent.mkdir(parents=True, exist_ok=True)
     dump_params_file(per_node, dest)
-    run = records[RUN_RECORD]
-    return RecordedRun(config=dest, timing=run.get("timing", "lockstep"),
-                       processes=run.get("processes", "false") == "true",
-                       duration=float(run["duration"]))
+    run = records["run"]
+    return RecordedRun(config=dest, timing=run["timing"], processes=run["processes"],
+                       duration=run["duration"])

@@ -8,6 +8,7 @@ PlotJuggler read our bags without our code. One module per concern:
 - ``cdr_size``: the CDR bytes of an in-process message (:func:`serialize`);
 - ``definitions``: message definitions and type hashes from the installed interfaces;
 - ``rosbag2_metadata``: rosbag2_bagfile_information (TypedDicts) and metadata.yaml;
+- ``run_records``: what the rig writes into the bag's metadata records (TypedDicts);
 - ``sealed_file``: the MCAP file kept complete and indexed on disk between chunks;
 - ``writer``: :class:`BagWriter`; ``reader``: :func:`read_messages` and the records;
 - ``repair``: ``hydro repair`` (:func:`repair_bag`).
@@ -36,6 +37,7 @@ from hydro_msgs_py.bag.reader import (
     read_attachments,
     read_messages,
     read_metadata,
+    read_topics,
 )
 from hydro_msgs_py.bag.repair import repair_bag
 from hydro_msgs_py.bag.writer import BagWriter
@@ -59,6 +61,7 @@ __all__ = [
     "read_attachments",
     "read_messages",
     "read_metadata",
+    "read_topics",
     "repair_bag",
     "serialize",
     "type_description_hash",

@@ -15,7 +15,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from hydro_msgs_py.bag.layout import BagError
-from hydro_msgs_py.bag.rosbag2_metadata import bag_files
+from hydro_msgs_py.bag.rosbag2_metadata import bag_files, read_bag_info
 
 
 class BagMessage(NamedTuple):
@@ -51,24 +51,18 @@ def _open_reader(path: Path, stream: IO[bytes]) -> Any:
     return reader
 
 
-def _open(path: Path) -> IO[bytes]:
-    try:
-        return path.open("rb")
-    except OSError as exc:
-        raise BagError(f"{path}: cannot open: {exc.strerror or exc}") from None
-
-
 def read_messages(
     directory: str | Path, topics: Iterable[str] | None = None
 ) -> Iterator[BagMessage]:
     """Yield the messages of a bag in log-time order.
 
     topics: only these topics (all when None). Raises BagError (one line) for a bag that cannot
-    be read, or a message that cannot be decoded.
+    be read, or a message that cannot be decoded; OSError for a storage file that cannot be
+    opened.
     """
     wanted = None if topics is None else list(topics)
     for path in bag_files(Path(directory)):
-        with _open(path) as stream:
+        with path.open("rb") as stream:
             reader = _open_reader(path, stream)
             try:
                 for schema, channel, message, decoded in reader.iter_decoded_messages(
@@ -87,7 +81,7 @@ def read_metadata(directory: str | Path) -> dict[str, dict[str, str]]:
     """Return the bag's MCAP metadata records, name -> key/value (rosbag2's own included)."""
     records: dict[str, dict[str, str]] = {}
     for path in bag_files(Path(directory)):
-        with _open(path) as stream:
+        with path.open("rb") as stream:
             for record in _open_reader(path, stream).iter_metadata():
                 records[record.name] = dict(record.metadata)
     return records
@@ -97,7 +91,18 @@ def read_attachments(directory: str | Path) -> list[BagAttachment]:
     """Return the bag's MCAP attachments, in file order."""
     found: list[BagAttachment] = []
     for path in bag_files(Path(directory)):
-        with _open(path) as stream:
+        with path.open("rb") as stream:
             for a in _open_reader(path, stream).iter_attachments():
                 found.append(BagAttachment(a.name, a.media_type, bytes(a.data)))
     return found
+
+
+def read_topics(directory: str | Path) -> dict[str, str]:
+    """Topic -> type name ('sensor_msgs/msg/JointState'), as metadata.yaml lists them."""
+    info = read_bag_info(Path(directory))
+    try:
+        return {t["topic_metadata"]["name"]: t["topic_metadata"]["type"]
+                for t in info["topics_with_message_count"]}
+    except (KeyError, TypeError) as exc:
+        raise BagError(f"{directory}: a topic of metadata.yaml lacks {exc}; run `hydro repair "
+                       f"{directory}`") from None

@@ -12,7 +12,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final, TypedDict
+from typing import TYPE_CHECKING, Any, Final, TypedDict, cast
 
 import yaml
 
@@ -201,14 +201,26 @@ def write_metadata_file(directory: Path, info: BagInfo) -> None:
     os.replace(temporary, directory / METADATA_FILE)
 
 
-def bag_files(directory: Path) -> list[Path]:
-    """The storage files metadata.yaml lists."""
+def read_bag_info(directory: Path) -> BagInfo:
+    """The rosbag2_bagfile_information of metadata.yaml (BagError naming ``hydro repair``)."""
     try:
         info = yaml.safe_load((directory / METADATA_FILE).read_text(encoding="utf-8"))
-        names = info["rosbag2_bagfile_information"]["relative_file_paths"]
+        found = info["rosbag2_bagfile_information"]
+        if not isinstance(found, dict):
+            raise TypeError("rosbag2_bagfile_information is not a mapping")
     except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
         raise BagError(
             f"{directory}: no readable {METADATA_FILE} ({exc}); run `hydro repair "
             f"{directory}`"
         ) from None
-    return [directory / Path(name).name for name in names]
+    return cast(BagInfo, found)
+
+
+def bag_files(directory: Path) -> list[Path]:
+    """The storage files metadata.yaml lists."""
+    try:
+        names = read_bag_info(directory)["relative_file_paths"]
+        return [directory / Path(name).name for name in names]
+    except (KeyError, TypeError) as exc:
+        raise BagError(f"{directory}: {METADATA_FILE} lists no storage files ({exc}); run "
+                       f"`hydro repair {directory}`") from None

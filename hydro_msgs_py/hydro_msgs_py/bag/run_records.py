@@ -1,0 +1,256 @@
+"""What the rig writes into a bag's MCAP metadata records: one typed schema, read exactly.
+
+MCAP metadata maps strings to strings. Each record here is a TypedDict of typed values, and
+:func:`encode` / :func:`decode` turn one into the other by the field's type: a str as it is,
+an int as ``str``, a float as ``repr`` (``nan`` included), a bool, list or dict as JSON. Keys
+the schema does not name are never interpreted. The records (bags/README.md):
+
+- ``hydro_run`` (:class:`RunRecord`): how a rig ran (graph runner, ``hydro record``, composed);
+- ``parameters/<node>``: each node's resolved parameters, name -> JSON of the value;
+- ``hydro_summary`` (:class:`SummaryRecord`): the outcome, with ``report/<node>`` (JSON of that
+  node's last diagnostics report, string values) for a rig run;
+- ``hydro_config`` (:class:`ConfigRecord`) and ``hydro_params`` (node -> JSON of its flat
+  parameters): a bag written from the direct engine, or by ``hydro replay --redrive``;
+- ``hydro_redrive`` (:class:`RedriveRecord`): where a redrive bag's data came from;
+- the scenario's parameter file, as an attachment of media type :data:`CONFIG_MEDIA_TYPE`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import (
+    TYPE_CHECKING,
+    Any,
+    Final,
+    NotRequired,
+    TypedDict,
+    get_args,
+    get_origin,
+    get_type_hints,
+)
+
+from hydro_msgs_py.bag.layout import BagError
+from hydro_msgs_py.bag.reader import BagAttachment, read_attachments, read_metadata
+
+if TYPE_CHECKING:
+    from hydro_msgs_py.bag.writer import BagWriter
+
+RUN_RECORD: Final = "hydro_run"
+PARAMETERS_PREFIX: Final = "parameters/"
+SUMMARY_RECORD: Final = "hydro_summary"
+REPORT_PREFIX: Final = "report/"
+CONFIG_RECORD: Final = "hydro_config"
+PARAMS_RECORD: Final = "hydro_params"
+REDRIVE_RECORD: Final = "hydro_redrive"
+CONFIG_MEDIA_TYPE: Final = "application/yaml"
+"""Media type of the attachment that holds the scenario's parameter file."""
+
+
+class RunRecord(TypedDict):
+    """``hydro_run``: the run's settings and what made it."""
+
+    config: str  # the scenario's parameter file, as given
+    timing: str
+    processes: bool
+    duration: float  # [s]
+    Te: float  # [s]
+    samples: int
+    state_source: str
+    controller: str  # the law's class name
+    namespace: str  # '' or '/rig1': every recorded name starts with it
+    git_revision: str
+    python: str
+    packages: dict[str, str]  # distribution -> version
+    recorded_by: NotRequired[str]  # 'hydro record'
+    composed: NotRequired[bool]  # hydro run --composed
+
+
+class SummaryRecord(TypedDict, total=False):
+    """``hydro_summary``: the outcome; the rig's runners write the first group and the metrics,
+    the direct engine and a redrive the guard counts."""
+
+    completed: int
+    samples: int
+    diverged_at: int  # first diverged sample, -1 for none
+    interrupted: bool
+    error: str
+    loops_per_s: float
+    status: str  # OK, DEGRADED or FAILED
+    status_line: str
+    losses: dict[str, int]  # topic -> samples lost
+    accounted_topics: list[str]
+    violated_conditions: list[str]
+    steady_state_error: float  # the metrics (hydro_bringup.analysis.metrics.RunMetrics)
+    settling_time_2pct: float
+    settling_time_5pct: float
+    overshoot_pct: float
+    rms_current: float
+    peak_current: float
+    chattering_index: float
+    time_in_saturation: float
+    final_position: float
+    plant_guards: int
+    observer_guards: int
+    controller_guards: int
+    saturated_samples: int
+
+
+class ConfigRecord(TypedDict):
+    """``hydro_config``: the scenario a bag written from the engine or a redrive ran."""
+
+    config_file: str
+    config_text: str
+    source: str  # what wrote the bag
+    duration: NotRequired[float]
+
+
+class RedriveRecord(TypedDict):
+    """``hydro_redrive``: the source of a redrive bag (never read as its configuration)."""
+
+    source_bag: str
+    config_file: str
+    semantics: str
+    recorded_configuration_origin: str
+
+
+class RunRecords(TypedDict, total=False):
+    """Everything a bag's records say, decoded; a record the bag lacks is absent."""
+
+    run: RunRecord
+    parameters: dict[str, dict[str, Any]]  # node -> resolved parameters (parameters/<node>)
+    summary: SummaryRecord
+    reports: dict[str, dict[str, str]]  # node -> its last diagnostics report (report/<node>)
+    config: ConfigRecord
+    params: dict[str, dict[str, Any]]  # node -> flat parameters (hydro_params)
+    redrive: RedriveRecord
+    config_file: BagAttachment  # the attached parameter file
+
+
+def _encode_value(value: Any) -> str:
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (bool, list, dict)):
+        return json.dumps(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    raise BagError(f"metadata value {value!r} is not a str, int, float, bool, list or dict")
+
+
+def encode(record: Mapping[str, Any]) -> dict[str, str]:
+    """A record of the schema as MCAP metadata (strings)."""
+    return {key: _encode_value(value) for key, value in record.items()}
+
+
+def encode_json(values: Mapping[str, Any]) -> dict[str, str]:
+    """``parameters/<node>`` and ``hydro_params``: each value as JSON."""
+    return {key: json.dumps(value) for key, value in values.items()}
+
+
+def write_run(writer: BagWriter, run: RunRecord, parameter_file: Path | None = None) -> None:
+    """Write ``hydro_run`` (and attach the scenario's parameter file) to a bag being recorded."""
+    if parameter_file is not None:
+        writer.add_attachment(parameter_file.name, parameter_file.read_bytes(), CONFIG_MEDIA_TYPE)
+    writer.add_metadata(RUN_RECORD, encode(run))
+
+
+def write_parameters(writer: BagWriter, node: str, values: Mapping[str, Any]) -> None:
+    """Write ``parameters/<node>``: the node's resolved parameters."""
+    writer.add_metadata(PARAMETERS_PREFIX + node, encode_json(values))
+
+
+def write_summary(writer: BagWriter, summary: SummaryRecord,
+                  reports: Mapping[str, Mapping[str, str]] | None = None) -> None:
+    """Write ``hydro_summary``, with each node's last diagnostics report as report/<node>."""
+    entries = encode(summary)
+    for node, report in (reports or {}).items():
+        entries[REPORT_PREFIX + node] = json.dumps(dict(report), sort_keys=True)
+    writer.add_metadata(SUMMARY_RECORD, entries)
+
+
+def _decode_value(kind: Any, text: str) -> Any:
+    base = get_origin(kind) or kind
+    if base is str:
+        return text
+    if base is float:
+        return float(text)
+    if base is int:
+        return int(text)
+    value = json.loads(text)
+    if not isinstance(value, base):
+        raise ValueError(f"{text!r} is not a {base.__name__}")
+    return value
+
+
+def decode(schema: Any, name: str, entries: Mapping[str, str]) -> Any:
+    """Record ``name`` read as the TypedDict ``schema``: its keys typed, others left out.
+
+    Raises BagError naming the record and key for a missing required key or a bad value.
+    """
+    out: dict[str, Any] = {}
+    for key, kind in get_type_hints(schema, include_extras=True).items():
+        optional = get_origin(kind) is NotRequired
+        if key not in entries:
+            if schema.__total__ and not optional:  # (__required_keys__ misses NotRequired
+                raise BagError(f"metadata record {name!r} lacks {key!r}")  # in 3.11 strings)
+            continue
+        kind = get_args(kind)[0] if optional else kind
+        try:
+            out[key] = _decode_value(kind, entries[key])
+        except ValueError as exc:
+            raise BagError(f"metadata record {name!r}: {key} = {entries[key]!r}: {exc}") from None
+    return out
+
+
+def _decode_json(name: str, entries: Mapping[str, str]) -> dict[str, Any]:
+    try:
+        return {key: json.loads(text) for key, text in entries.items()}
+    except ValueError as exc:
+        raise BagError(f"metadata record {name!r}: a value is not JSON ({exc})") from None
+
+
+def _json_mapping(name: str, key: str, text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except ValueError:
+        value = None
+    if not isinstance(value, dict):
+        raise BagError(f"metadata record {name!r}: {key} is not a JSON object")
+    return value
+
+
+def run_records(records: Mapping[str, Mapping[str, str]],
+                attachments: list[BagAttachment] | tuple[BagAttachment, ...] = ()) -> RunRecords:
+    """The schema's records among a bag's MCAP metadata records and attachments."""
+    out = RunRecords()
+    if RUN_RECORD in records:
+        out["run"] = decode(RunRecord, RUN_RECORD, records[RUN_RECORD])
+    parameters = {name.removeprefix(PARAMETERS_PREFIX): _decode_json(name, entries)
+                  for name, entries in records.items() if name.startswith(PARAMETERS_PREFIX)}
+    if parameters:
+        out["parameters"] = parameters
+    if SUMMARY_RECORD in records:
+        entries = records[SUMMARY_RECORD]
+        out["summary"] = decode(SummaryRecord, SUMMARY_RECORD, entries)
+        out["reports"] = {key.removeprefix(REPORT_PREFIX): _json_mapping(SUMMARY_RECORD, key, text)
+                          for key, text in entries.items() if key.startswith(REPORT_PREFIX)}
+    if CONFIG_RECORD in records:
+        out["config"] = decode(ConfigRecord, CONFIG_RECORD, records[CONFIG_RECORD])
+    if PARAMS_RECORD in records:
+        out["params"] = {node: _json_mapping(PARAMS_RECORD, node, text)
+                         for node, text in records[PARAMS_RECORD].items()}
+    if REDRIVE_RECORD in records:
+        out["redrive"] = decode(RedriveRecord, REDRIVE_RECORD, records[REDRIVE_RECORD])
+    attached = [a for a in attachments if a.media_type == CONFIG_MEDIA_TYPE]
+    if attached:
+        out["config_file"] = attached[0]
+    return out
+
+
+def read_run_records(directory: str | Path) -> RunRecords:
+    """The schema's records of the bag ``directory`` (BagError if it cannot be read)."""
+    return run_records(read_metadata(directory), read_attachments(directory))
+
