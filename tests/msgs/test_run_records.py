@@ -45,14 +45,14 @@ def test_a_record_round_trips_through_its_strings(tmp_path: Path) -> None:
     assert got == {k: v for k, v in summary.items() if k != "settling_time_2pct"}
     assert back["reports"] == {"hydro_plant": {"guards": "3"}}
     assert back["parameters"] == {"hydro_plant": {"Te": 2e-5, "k": [1, 2]}}
-    assert back["config_file"] == bag.BagAttachment("fig7.yaml", rr.CONFIG_MEDIA_TYPE,
+    assert back["parameter_file"] == bag.BagAttachment("fig7.yaml", rr.CONFIG_MEDIA_TYPE,
                                                     b"/**: {}\n")
 
 
 def test_keys_outside_the_schema_are_never_read() -> None:
     records = {rr.SUMMARY_RECORD: {"samples": "10", "time_in_saturation_guess": "3"},
                "graph": {"hydro_controller": "{}"}}
-    assert rr.run_records(records) == {"summary": {"samples": 10}, "reports": {}}
+    assert rr.decode_records(records) == {"summary": {"samples": 10}, "reports": {}}
 
 
 @pytest.mark.parametrize(
@@ -68,7 +68,7 @@ def test_keys_outside_the_schema_are_never_read() -> None:
 def test_a_bad_value_is_one_line_naming_the_record(records: dict[str, dict[str, str]],
                                                     words: str) -> None:
     with pytest.raises(bag.BagError, match=words.replace("[", r"\[")):
-        rr.run_records(records)
+        rr.decode_records(records)
 
 
 @pytest.mark.parametrize("directory", GRAPH_BAGS, ids=lambda p: p.name)
@@ -84,8 +84,8 @@ def test_bags_the_graph_recorded_before_the_schema_read_exactly(directory: Path)
     assert summary["interrupted"] is False and summary["diverged_at"] == -1
     assert summary["final_position"] > 0.0
     assert set(records["reports"]) == set(records["parameters"])
-    assert records["config_file"].name == Path(run["config"]).name
-    assert b"ros__parameters" in records["config_file"].data
+    assert records["parameter_file"].name == Path(run["config"]).name
+    assert b"ros__parameters" in records["parameter_file"].data
 
 
 @pytest.mark.parametrize("directory", ENGINE_BAGS, ids=lambda p: p.name)

@@ -25,8 +25,8 @@ from hydro_msgs_py.bag.run_records import (
     CONFIG_RECORD,
     PARAMS_RECORD,
     RunRecords,
+    decode_records,
     read_run_records,
-    run_records,
 )
 from hydro_msgs_py.scenario import ScenarioError, load_params_file, params_for
 
@@ -89,9 +89,9 @@ def _parameter_file(records: RunRecords) -> tuple[str, dict[str, dict[str, Any]]
     if "config" in records:
         text = records["config"]["config_text"]
         where = f"metadata {CONFIG_RECORD}.config_text"
-    elif "config_file" in records:
-        text = records["config_file"].data.decode("utf-8", errors="replace")
-        where = f"attachment {records['config_file'].name}"
+    elif "parameter_file" in records:
+        text = records["parameter_file"].data.decode("utf-8", errors="replace")
+        where = f"attachment {records['parameter_file'].name}"
     else:
         return None
     parsed = _params_text(text)
@@ -144,7 +144,7 @@ def config_from_records(
     """The run configuration in MCAP metadata records and (name, media type, data)
     attachments, as a bag holds them; DataError for a record the schema refuses."""
     try:
-        decoded = run_records(records, [BagAttachment(*a) for a in attachments])
+        decoded = decode_records(records, [BagAttachment(*a) for a in attachments])
     except BagError as exc:
         raise DataError(str(exc)) from None
     return config_of(decoded)

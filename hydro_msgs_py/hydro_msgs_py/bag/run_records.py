@@ -125,7 +125,7 @@ class RunRecords(TypedDict, total=False):
     config: ConfigRecord
     params: dict[str, dict[str, Any]]  # node -> flat parameters (hydro_params)
     redrive: RedriveRecord
-    config_file: BagAttachment  # the attached parameter file
+    parameter_file: BagAttachment  # the attached parameter file
 
 
 def _encode_value(value: Any) -> str:
@@ -222,7 +222,7 @@ def _json_mapping(name: str, key: str, text: str) -> dict[str, Any]:
     return value
 
 
-def run_records(records: Mapping[str, Mapping[str, str]],
+def decode_records(records: Mapping[str, Mapping[str, str]],
                 attachments: list[BagAttachment] | tuple[BagAttachment, ...] = ()) -> RunRecords:
     """The schema's records among a bag's MCAP metadata records and attachments."""
     out = RunRecords()
@@ -246,11 +246,11 @@ def run_records(records: Mapping[str, Mapping[str, str]],
         out["redrive"] = decode(RedriveRecord, REDRIVE_RECORD, records[REDRIVE_RECORD])
     attached = [a for a in attachments if a.media_type == CONFIG_MEDIA_TYPE]
     if attached:
-        out["config_file"] = attached[0]
+        out["parameter_file"] = attached[0]
     return out
 
 
 def read_run_records(directory: str | Path) -> RunRecords:
     """The schema's records of the bag ``directory`` (BagError if it cannot be read)."""
-    return run_records(read_metadata(directory), read_attachments(directory))
+    return decode_records(read_metadata(directory), read_attachments(directory))
 
