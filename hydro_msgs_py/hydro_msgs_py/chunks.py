@@ -19,10 +19,12 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from mcap.opcode import Opcode
 from mcap.records import ChunkIndex
 
 Array = np.ndarray
-MESSAGE_OPCODE, MESSAGE_INDEX_OPCODE, CHUNK_OPCODE = 0x05, 0x04, 0x06
+MESSAGE_OPCODE, CHUNK_OPCODE = Opcode.MESSAGE, Opcode.CHUNK
+MESSAGE_INDEX_OPCODE = Opcode.MESSAGE_INDEX  # 0x07 (0x04 is a Channel record)
 _PREFIX = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel id, sequence, log and publish time
 _STAMP_AT = 4  # every rig message starts with a header: its stamp follows the encapsulation
 _PROBE_K, _PROBE_TE_NS = 3, 1_234_567  # a stamp whose bytes are unlikely elsewhere
