@@ -92,6 +92,11 @@ class BagWriter:
         self._flush_interval_s = flush_interval_s
         self._last_flush = time.monotonic()
         self._pending: list[tuple[Topic, bytes, int, int]] = []  # not yet given to the writer
+        # uncompressed: pending messages become one chunk of chunk_size bytes built in one pass
+        # (message_chunk), not message by message through the MCAP writer's builder
+        self._direct = compression is None
+        self._chunk_size = chunk_size
+        self._pending_bytes = 0
         self._closed = False
         self._last_seal = 0.0
         self._writes = 0
@@ -169,9 +174,12 @@ class BagWriter:
             raise BagError(f"{self.directory}: topic {topic!r} was not added")
         if log_time_ns < 0:
             raise BagError(f"{self.directory}: log time {log_time_ns} ns is negative")
-        self._pending.append((entry, bytes(serialized_cdr), log_time_ns,
+        data = bytes(serialized_cdr)
+        self._pending.append((entry, data, log_time_ns,
                               log_time_ns if publish_time_ns is None else publish_time_ns))
-        if len(self._pending) >= WRITE_BATCH or (
+        self._pending_bytes += len(data)
+        if (self._pending_bytes >= self._chunk_size if self._direct
+                else len(self._pending) >= WRITE_BATCH) or (
             self._flush_interval_s is not None
             and time.monotonic() - self._last_flush >= self._flush_interval_s
         ):
@@ -181,6 +189,10 @@ class BagWriter:
         """Hand the buffered messages to the MCAP writer, in order (a batch runs the writer's
         code hot: half the time per message of one call at a time, between DDS callbacks)."""
         pending, self._pending = self._pending, []
+        self._pending_bytes = 0
+        if self._direct:
+            self._write_direct(pending)
+            return
         added, add = self._added, self._writer.add_message
         stream = self._stream
         for entry, data, log_time_ns, publish_time_ns in pending:
@@ -200,6 +212,20 @@ class BagWriter:
             and time.monotonic() - self._last_flush >= self._flush_interval_s
         ):
             self.flush()
+
+    def _write_direct(self, pending: list[tuple[Topic, bytes, int, int]]) -> None:
+        """The messages as one chunk (write_chunk counts, indexes and seals it), each topic's
+        sequence numbers going on from its count, as the MCAP writer's path numbers them."""
+        from hydro_msgs_py.bag.message_chunk import message_chunk
+
+        later: dict[str, int] = {}
+        messages = []
+        for entry, data, log_time_ns, publish_time_ns in pending:
+            n = later.get(entry.name, 0)
+            later[entry.name] = n + 1
+            messages.append((entry.channel_id, (entry.count + n) % 2**32, log_time_ns,
+                             publish_time_ns, data))
+        self.write_chunk(message_chunk(messages))
 
     def channel_id(self, topic: str) -> int:
         """The MCAP channel id of an added topic (for :meth:`write_chunk`)."""
