@@ -247,33 +247,56 @@ def test_hydro_switch_uses_the_lifecycle_services(tmp_path: Path, ros_context: A
 def test_killing_the_controller_trips_the_watchdog_and_a_new_one_resumes(
     tmp_path: Path, own_domain_context: Any
 ) -> None:
-    """Realtime, three processes: SIGKILL the active controller; the plant applies the
-    fail-safe current within watchdog.timeout; a new controller process takes over."""
+    """Realtime, four processes: SIGKILL the active controller; the plant applies the
+    fail-safe current within watchdog.timeout; a standby controller process, started with the
+    rig (inactive, tracking the state), is activated once the plant has reported the trip,
+    and takes over. Each step waits on the one before, none on a discovery: a controller
+    process spawned after the kill took 1.5-3.5 s under load to be discovered and active and
+    missed the end of the run about 1 time in 12; the standby's services answered before
+    sample 0 (the runner releases the plant once every child's parameters are in), so the
+    handover is two service round trips."""
     te, timeout = 0.001, 0.05  # fig5 is full-state: the observer only runs beside (and its
-    # Euler step diverges after a few seconds at 2 ms)
-    # x3_ref = 0, mid-stroke: under the fail-safe current the rod drifts at about 27 mm/s,
-    # and a new controller can take 3.5 s under load; from fig5's 0.2 m it reached the end
-    # of the stroke (0.3 m, a failed run) before that (1 run in about 10)
+    # Euler step diverges after a few seconds at 2 ms: the run cannot be longer than ~5 s)
+    # x3_ref = 0, mid-stroke: under the fail-safe current the rod drifts at about 0.1 m/s
+    # (measured), and the plant's trip WARN comes with its next periodic report
+    # (DIAGNOSTICS_PERIOD_S = 1 s): the rod is ~0.1 m off then, a third of the way to the end
+    # of the stroke
     params = {"Te": te, "u_max": 0.01, "watchdog.timeout": timeout,
               "watchdog.failsafe_current": 0.0, "x3_ref": 0.0}
     out = tmp_path / "bag"
+    c, kill = "hydro_controller_c", 500  # the kill 0.5 s in: the rest of the run is slack
+    switching: list[Any] = []
+
+    def switch_once_reported(r: GraphRunner) -> None:
+        """Activate the standby once the plant has reported (WARN) that its watchdog tripped
+        after the kill, and 0.3 s of drift after the trip (the rod ~20 mm off)."""
+        assert r.recorder is not None
+        report = r.recorder.last_reports().get(PLANT, {})
+        trips = [int(k) for k in report.get("watchdog_trip_samples", "").split()]
+        if (not switching and trips and trips[-1] > kill and "watchdog" in report["message"]
+                and r.recorder.newest_sample >= trips[-1] + 300):
+            switching.append(r.switch_to(c))
+
     with GraphRunner(CONFIG / "fig5.yaml", out, duration=4.8, timing="realtime",
                      processes=True, params=params, context=own_domain_context,
-                     log_dir=tmp_path / "logs") as runner:
-        runner.at(1000, lambda r: r.kill(CONTROLLER))  # ~1 s in
-        runner.at(1050, lambda r: r.spawn_controller("hydro_controller_c"))  # up 1.5-3.5 s later
+                     log_dir=tmp_path / "logs", standby=[c]) as runner:
+        runner.at(kill, lambda r: r.kill(CONTROLLER))  # the trip 50 samples later
+        for k in range(kill, runner.scenario.samples, 20):
+            runner.at(k, switch_once_reported)
         result = runner.run()
     assert result.error is None, result.error
     assert runner.exited.get(CONTROLLER) == -9
+    # the dead controller is not asked (it would never answer): the standby is activated
+    assert [(w.error, w.steps) for w in runner.switches] == [(None, [f"/{c} activate"])]
     plant = result.reports[PLANT]
     assert int(plant["watchdog_trips"]) >= 1 and int(plant["watchdog_recoveries"]) >= 1
     # the dead controller never said it stopped; the plant drops it once its node has left
     # the graph (its participant's lease, 4 s in config/fastdds_localhost.xml: about when this
     # run ends), and meanwhile it sends nothing
-    assert "/hydro_controller_c" in plant["active_controllers"].split()
+    assert f"/{c}" in plant["active_controllers"].split()
     commands = _commands(out, te)
     last_a = max(k for k, _, s in commands if s == f"/{CONTROLLER}")
-    first_c = min(k for k, _, s in commands if s == "/hydro_controller_c")
+    first_c = min(k for k, _, s in commands if s == f"/{c}")
     assert first_c > last_a
     # the trip: the first WARN of the plant that names the watchdog, after the last command
     trips = [s for s in _statuses(out) if s.hardware_id == PLANT and "watchdog" in s.message]
@@ -292,10 +315,9 @@ def test_killing_the_controller_trips_the_watchdog_and_a_new_one_resumes(
     assert fed >= last_a - round(4e-3 / te), (fed, last_a)
     assert trip_sample - fed in (round(timeout / te), round(timeout / te) + 1)  # the timeout
     # the rod drifted off under the fail-safe current, and the new controller brings it back
-    # within the tanh law's chattering band at Te = 1 ms (~2 mm; in ~0.2 s). Under load the
-    # new process is active 1.5-3.5 s after its start (the run cannot be longer: the observer
-    # diverges after ~5.3 s), and samples the plant integrates unpublished widen the band for
-    # a while (6-9 mm at the end of one run): the closest approach after the handover
+    # within the tanh law's chattering band at Te = 1 ms (~2 mm; in ~0.2 s). Samples the
+    # plant integrates unpublished under load widen the band for a while (6-9 mm at the end of
+    # one run): the closest approach after the handover
     off = np.abs(result.x3 - result.x3_ref)
     assert off[(result.k > trip_sample) & (result.k < first_c)].max() > 0.01
     assert off[result.k > first_c].min() < 5e-3

@@ -93,7 +93,7 @@ from hydro_bringup.running.switch import Switch, SwitchResult
 from hydro_bringup.usage import NODE_TOKEN
 from hydro_controller.conditions import check_conditions
 from hydro_msgs_py import topics
-from hydro_msgs_py.arbitration import ACTIVE, INACTIVE
+from hydro_msgs_py.arbitration import INACTIVE
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS
 from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
@@ -389,12 +389,12 @@ class GraphRunner:
             set_logger_level(".".join([*self.namespace.split("/")[1:], node]),
                              getattr(LoggingSeverity, self.log_level.upper()))
 
-    def _standby_overrides(self, name: str, start: str = INACTIVE) -> dict[str, Any]:
+    def _standby_overrides(self, name: str) -> dict[str, Any]:
         """A further controller's parameters: the controller's, its own, the runner's."""
         declared = rig_specs()[f"/{CONTROLLER}"]
         return {**{k: v for k, v in controller_params(self._per_node, name).items()
                    if k in declared},
-                **self.topology.overrides[CONTROLLER], "lifecycle.start": start}
+                **self.topology.overrides[CONTROLLER], "lifecycle.start": INACTIVE}
 
     def _child_env(self) -> dict[str, str]:
         env = dict(os.environ)
@@ -453,14 +453,13 @@ class GraphRunner:
         self._actions.sort(key=lambda a: a[0])
 
     def controllers(self) -> list[str]:
-        """The controller nodes this runner started."""
-        return [CONTROLLER, *self.standby, *(n for n in self.children
-                                             if n not in NODE_MODULES and n not in self.standby)]
+        """The controller nodes this runner started, but those it killed (a killed one never
+        answers a lifecycle service again: a switch would wait for it)."""
+        return [n for n in (CONTROLLER, *self.standby) if n not in self._killed]
 
     def switch_to(self, name: str) -> Future:
         """Make ``name`` the active controller (hydro_bringup.running.switch, break-before-make);
-        the
-        future's result is the SwitchResult, also kept in ``switches``."""
+        the future's result is the SwitchResult, also kept in ``switches``."""
         assert self.recorder is not None
         ns = self.namespace
         job = Switch(self.recorder, f"{ns}/{name.strip('/')}",
@@ -475,18 +474,6 @@ class GraphRunner:
             raise ValueError("kill needs processes=True: nodes in this process cannot die alone")
         self._killed.add(name)
         self.children[name].send_signal(sig)
-
-    def spawn_controller(self, name: str, params: Mapping[str, Any] | None = None) -> None:
-        """Processes: start one more controller process (active unless ``params`` say
-        otherwise), as `ros2 run hydro_controller hydro_controller_node --ros-args -r
-        __node:=NAME` would."""
-        if not self.processes:
-            raise ValueError("spawn_controller needs processes=True")
-        if name in self.children and self.children[name].poll() is None:
-            raise ValueError(f"{name} is running")
-        self._killed.discard(name)  # the new process's own end is a death again
-        self._spawn(name, NODE_MODULES[CONTROLLER],
-                    {**self._standby_overrides(name, ACTIVE), **(params or {})})
 
     def add_node(self, node: Node) -> None:
         """Spin one more node of this runner's context with the graph (a test's probe)."""
@@ -583,8 +570,10 @@ class GraphRunner:
     def _release_plant(self) -> None:
         """Processes: let the plant publish sample 0 once the recorder's subscriptions have
         matched their publishers (their side of the match too: a reliable sample sent before
-        it is retransmitted only on the writer's next heartbeat, or lost past the history) and
-        every node's parameters are in. In one process the plant is never held."""
+        it is retransmitted only on the writer's next heartbeat, or lost past the history),
+        every child's parameters are in (a standby's too: its services answer, so a switch to
+        it does not wait on its discovery) and the plant has confirmed what each controller
+        announces (:meth:`_unconfirmed`). In one process the plant is never held."""
         if not self.processes:
             return
         released = self._released
@@ -598,9 +587,24 @@ class GraphRunner:
         assert self.recorder is not None
         ready = all(s.get_publisher_count() >= 1
                     for s in self.recorder.subscriptions_by_topic.values())
-        if ready and all(name in self.parameters for name in NODE_MODULES):
+        if ready and all(name in self.parameters for name in self._param_clients) \
+                and not self._unconfirmed():
             self._released = (self._param_clients[PLANT].set_parameters(
                 [Parameter("start.hold", value=False)]), time.monotonic())
+
+    def _unconfirmed(self) -> list[str]:
+        """The controllers this runner started whose announced state the plant has not
+        confirmed yet (its confirmations on the announcements' topic): until it has, it
+        refuses an active controller's commands, and in realtime its watchdog trips at the
+        start (a lost get_state response costs lifecycle_check.REQUEST_TIMEOUT_S). One that
+        starts unconfigured announces nothing."""
+        assert self.recorder is not None
+        ns = self.namespace
+        confirmed = self.recorder.confirmed.get(f"{ns}/{PLANT}", {})
+        announced = self.recorder.announced
+        return [n for n in self.controllers() if n in self.children
+                and self.parameters.get(n, {}).get("lifecycle.start") != "unconfigured"
+                and confirmed.get(f"{ns}/{n}", "") != announced.get(f"{ns}/{n}")]
 
     def _plant_done(self) -> bool:
         """The plant has sent its final report (or, in processes, exited)."""
@@ -647,6 +651,8 @@ class GraphRunner:
         return cast(InProcessPlant, self.nodes[PLANT])
 
     def _waiting(self) -> str:
+        if self.processes and self.recorder is not None and self._unconfirmed():
+            return f"; the plant has not confirmed the state of {', '.join(self._unconfirmed())}"
         if PLANT not in self.nodes:
             return ""
         missing = self._plant().gate.missing()

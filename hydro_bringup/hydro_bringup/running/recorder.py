@@ -42,6 +42,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from hydro_bringup.analysis.metrics import RunningMetrics
 from hydro_bringup.running.ledger import SampleLedger
 from hydro_msgs_py import cdr, convert, topics
+from hydro_msgs_py.arbitration import CONFIRMED_PREFIX, is_confirmation
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
 from hydro_node_common import (
@@ -178,6 +179,8 @@ class Recorder(Node):
         self.reports: dict[str, DiagnosticStatus] = {}
         self.finals: set[str] = set()  # nodes that have sent their final report
         self.errors: list[str] = []
+        self.announced: dict[str, str] = {}  # controller -> the state it last announced
+        self.confirmed: dict[str, dict[str, str]] = {}  # confirmer -> controller -> state
         self.first_at: float | None = None  # monotonic time of the first sample (x3_topic)
         self.last_at: float | None = None
         self.subscriptions_by_topic = {}
@@ -254,7 +257,9 @@ class Recorder(Node):
             if topic == DIAGNOSTICS:
                 self._on_diagnostics(deserialize_message(data, DiagnosticArray))
             elif topic == topics.CONTROLLER_STATE:
-                self.arbitration.on_state(deserialize_message(data, DiagnosticStatus))
+                status = deserialize_message(data, DiagnosticStatus)
+                self._on_state(status)
+                self.arbitration.on_state(status)
 
         return on_event
 
@@ -297,6 +302,14 @@ class Recorder(Node):
         when it arrived; None: not timed, a message of another layout)."""
         if not self.window.holds_u(k):
             self.window.put_u(k, u, received)
+
+    def _on_state(self, status: DiagnosticStatus) -> None:
+        """A controller's announcement, or a confirmation of one (arbitration.CONFIRMED_PREFIX)."""
+        if is_confirmation(status):
+            confirmer = status.hardware_id.removeprefix(CONFIRMED_PREFIX)
+            self.confirmed.setdefault(confirmer, {})[status.name] = status.message
+        else:
+            self.announced[status.name] = status.message
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
