@@ -103,6 +103,12 @@ class CommandWatchdog:
         recovered, self.tripped = self.tripped, False
         return recovered
 
+    def report(self) -> dict[str, Any]:
+        """The watchdog's keys of the plant's /diagnostics status (docs/safety.md)."""
+        return {"watchdog_tripped": self.tripped,
+                "watchdog_trip_samples": " ".join(map(str, self.trip_samples)),
+                "watchdog_fed_samples": " ".join(map(str, self.fed_samples))}
+
     def check(self, now: float, k: int, timeout: float) -> Verdict:
         """A tick at wall time ``now`` with sample ``k`` published last; ``timeout`` <= 0
         disables the watchdog (and clears a trip, as a feed would)."""

@@ -205,8 +205,8 @@ def _check_command(graph: FuzzGraph, msg: JointState) -> None:
         else:
             # a sample its sender already commanded: an impersonation (the plant follows no
             # command from then on)
-            repeated = k in plant._commanded.get(sender, ((), set()))[1]  # noqa: SLF001
-            faulted = bool(plant.impersonated) or repeated
+            repeated = k in plant.guard._commanded.get(sender, ((), set()))[1]  # noqa: SLF001
+            faulted = bool(plant.guard.impersonated) or repeated
             expected_plant = {"rejected_commands": int(u is None),
                               "repeated_commands": int(repeated)}
             expected_obs = {"rejected_commands": int(u is None)}
@@ -324,8 +324,8 @@ def test_messages_of_the_wrong_type_never_reach_a_node(
 
 def test_the_fuzzer_is_named_as_an_intruder_on_the_plant_s_topics(graph: FuzzGraph) -> None:
     graph.plant.check_command_publishers()
-    named = dict(graph.plant.intruders)
+    named = dict(graph.plant.guard.intruders)
     for topic in (topics.POSITION, topics.PRESSURE_DIFFERENCE, topics.TRUTH, topics.CLOCK,
                   topics.CONTROLLER_STATE):
-        assert (topic, "/fuzzer") in graph.plant.intruders, named
-    assert "/fuzzer" in graph.plant.rogue_publishers
+        assert (topic, "/fuzzer") in graph.plant.guard.intruders, named
+    assert "/fuzzer" in graph.plant.guard.rogue_publishers

@@ -24,6 +24,7 @@ from hydro_node_common import (
     arbitration,
     state_announcement,
 )
+from hydro_plant import guard
 from hydro_plant import node as plant_node
 
 from support.ros import lifecycle_controller, wait_for
@@ -48,6 +49,7 @@ def clock(monkeypatch: pytest.MonkeyPatch) -> Clock:
     stand_in = SimpleNamespace(monotonic=c.monotonic)
     monkeypatch.setattr(arbitration, "time", stand_in)
     monkeypatch.setattr(plant_node, "time", stand_in)
+    monkeypatch.setattr(guard, "time", stand_in)
     return c
 
 
@@ -107,9 +109,9 @@ def test_the_plant_logs_a_command_publisher_only_after_the_grace(
                                qos_for(topics.COMMAND, "lockstep"))
         ros_executor.add_node(plant)
         seen = wait_for(lambda: plant.check_command_publishers() == 1
-                        and plant.rogue_publishers == (CONTROLLER,), ros_executor, timeout=30)
-        assert seen, plant.rogue_publishers
-        assert plant.rogue_publishers == (CONTROLLER,)
+                        and plant.guard.rogue_publishers == (CONTROLLER,), ros_executor, timeout=30)
+        assert seen, plant.guard.rogue_publishers
+        assert plant.guard.rogue_publishers == (CONTROLLER,)
         clock.now += ARBITRATION_GRACE_S / 2
         plant.check_command_publishers()
         assert "not announced controllers" not in capfd.readouterr().err

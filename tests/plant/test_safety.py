@@ -245,17 +245,17 @@ def test_a_publisher_on_the_command_topic_that_is_no_announced_controller_is_rep
                                                    CONTROLLER_STATE_QOS)
         announcement.publish(DiagnosticStatus(name="/controller", message="active"))
         controller.create_publisher(JointState, topics.COMMAND, qos)
-        assert wait_for(lambda: plant.command_publishers == 1
+        assert wait_for(lambda: plant.guard.command_publishers == 1
                         and plant.arbitration.arbiter.active() == ("/controller",),
                         ros_executor, 5.0)
         plant.check_command_publishers()
         assert plant.diagnostics.level == DiagnosticStatus.OK, plant.diagnostics.message
 
         make_node("intruder").create_publisher(JointState, topics.COMMAND, qos)
-        assert wait_for(lambda: plant.command_publishers == 2, ros_executor, 5.0)
+        assert wait_for(lambda: plant.guard.command_publishers == 2, ros_executor, 5.0)
         assert plant.diagnostics.level == DiagnosticStatus.WARN
         assert "/intruder" in plant.diagnostics.message
-        assert plant.rogue_publishers == ("/intruder",)
+        assert plant.guard.rogue_publishers == ("/intruder",)
         assert wait_for(lambda: diagnostics.value("rogue_publishers") == "/intruder",
                         ros_executor, 3.0)
         assert announcement.get_subscription_count() >= 1
@@ -366,7 +366,7 @@ def test_two_active_controllers_are_a_fault_the_plant_follows_neither(
         assert wait_for(lambda: plant.finished.done(), ros_executor, 5.0)
         assert applied == [-0.001] * 4
         np.testing.assert_array_equal(plant.x, _core_states(applied)[4])
-        assert plant.counters.counts["conflicts"] == 1 and plant.conflict_at == 0
+        assert plant.counters.counts["conflicts"] == 1 and plant.guard.conflict_at == 0
         assert plant.diagnostics.level == DiagnosticStatus.ERROR
         assert "/ctrl_a" in plant.diagnostics.message and "/ctrl_b" in plant.diagnostics.message
         assert all(a.get_subscription_count() >= 1 for a in announcements)
@@ -398,7 +398,8 @@ def test_a_repeated_command_under_one_name_is_an_impersonation_the_plant_follows
         assert wait_for(lambda: plant.finished.done(), ros_executor, 5.0)
         assert applied == [0.002, -0.001, -0.001]
         np.testing.assert_array_equal(plant.x, _core_states(applied)[3])
-        assert plant.impersonated == ("/ctrl",) and plant.counters.counts["repeated_commands"] >= 1
+        assert plant.guard.impersonated == ("/ctrl",)
+        assert plant.counters.counts["repeated_commands"] >= 1
         assert plant.diagnostics.level == DiagnosticStatus.ERROR
         assert "/ctrl" in plant.diagnostics.message
     finally:

@@ -207,3 +207,14 @@ def test_the_watchdog_and_the_pacing_import_no_ros() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=60)
     assert out.stdout.strip() == "[]"
+
+
+def test_the_report_lists_the_state_and_every_trip_with_its_feed() -> None:
+    dog = _watchdog()
+    assert dog.report() == {"watchdog_tripped": False, "watchdog_trip_samples": "",
+                            "watchdog_fed_samples": ""}
+    dog.check(at(70.0), 70, TIMEOUT)
+    dog.feed(at(100.25))
+    dog.check(at(200.0), 180, TIMEOUT)
+    assert dog.report() == {"watchdog_tripped": True, "watchdog_trip_samples": "70 180",
+                            "watchdog_fed_samples": "0 100"}
