@@ -26,6 +26,7 @@ Array = np.ndarray
 MESSAGE_OPCODE, CHUNK_OPCODE = Opcode.MESSAGE, Opcode.CHUNK
 MESSAGE_INDEX_OPCODE = Opcode.MESSAGE_INDEX  # 0x07 (0x04 is a Channel record)
 _PREFIX = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel id, sequence, log and publish time
+_CHUNK_HEAD = 1 + 8 + 8 + 8 + 8 + 4 + 4 + 8  # ... times, size, crc, compression, records size
 _STAMP_AT = 4  # every rig message starts with a header: its stamp follows the encapsulation
 _PROBE_K, _PROBE_TE_NS = 3, 1_234_567  # a stamp whose bytes are unlikely elsewhere
 NS_PER_S = 1_000_000_000
@@ -70,7 +71,7 @@ class FixedMessage:
 class PreparedChunk:
     """One chunk's records, and what the bag's summary needs to know of them."""
 
-    records: bytes  # the chunk's uncompressed records (Message records)
+    records: Array  # the chunk's uncompressed records (Message records), uint8
     message_start_time: int
     message_end_time: int
     counts: dict[int, int]  # channel id -> messages in the chunk
@@ -79,27 +80,27 @@ class PreparedChunk:
     def write(self, at: int, prefix: bytes = b"") -> tuple[bytes, ChunkIndex]:
         """The Chunk record and its MessageIndex records, to be written at file offset ``at``,
         and the ChunkIndex that points at them; ``prefix``: records (schemas, channels) that
-        go in the chunk before the messages."""
-        records = prefix + self.records
-        head = struct.pack("<BQQQQI", CHUNK_OPCODE, 0, self.message_start_time,
-                           self.message_end_time, len(records), zlib.crc32(records))
-        head += struct.pack("<I", 0) + struct.pack("<Q", len(records))  # compression ''
-        chunk = bytearray(head)
-        chunk += records
-        struct.pack_into("<Q", chunk, 1, len(chunk) - 9)
+        go in the chunk before the messages. The records are copied once, into the result."""
+        records = self.records.data  # the array's bytes as a memoryview, not copied
+        size = len(prefix) + records.nbytes
+        crc = zlib.crc32(records, zlib.crc32(prefix))
+        length = _CHUNK_HEAD - 9 + size  # compression '' (an empty string)
+        head = struct.pack("<BQQQQIIQ", CHUNK_OPCODE, length, self.message_start_time,
+                           self.message_end_time, size, crc, 0, size)
+        chunk_length = len(head) + size
         indexes, offsets = bytearray(), {}
         for channel, (times, positions) in self.index.items():
-            offsets[channel] = at + len(chunk) + len(indexes)
+            offsets[channel] = at + chunk_length + len(indexes)
             pairs = np.empty((times.size, 2), dtype="<u8")
             pairs[:, 0], pairs[:, 1] = times, positions + len(prefix)
             body = struct.pack("<HI", channel, pairs.nbytes) + pairs.tobytes()
             indexes += struct.pack("<BQ", MESSAGE_INDEX_OPCODE, len(body)) + body
         index = ChunkIndex(
             message_start_time=self.message_start_time, message_end_time=self.message_end_time,
-            chunk_start_offset=at, chunk_length=len(chunk), message_index_offsets=offsets,
+            chunk_start_offset=at, chunk_length=chunk_length, message_index_offsets=offsets,
             message_index_length=len(indexes), compression="",
-            compressed_size=len(records), uncompressed_size=len(records))
-        return bytes(chunk + indexes), index
+            compressed_size=size, uncompressed_size=size)
+        return b"".join((head, prefix, records, indexes)), index
 
 
 class ChunkBuilder:
@@ -133,7 +134,8 @@ class ChunkBuilder:
         i's first message here; kept: (n, topics) bool, False for a message not recorded.
         """
         n = int(log_ns.size)
-        rows = np.tile(self.template, (n, 1))
+        rows = np.empty((n, self.row), dtype=np.uint8)
+        rows[:] = self.template
         k = np.arange(k0, k0 + n, dtype=np.int64)
         sec, nanosec = np.divmod(k * te_ns, NS_PER_S)
         keep = np.ones((n, len(self.messages)), dtype=bool) if kept is None else kept
@@ -161,5 +163,4 @@ class ChunkBuilder:
             if mask.any():
                 index[channel] = (log_ns[mask], offsets[mask, i])
                 counts[channel] = int(mask.sum())
-        return PreparedChunk(flat.tobytes(), int(log_ns.min()), int(log_ns.max()),
-                             counts, index)
+        return PreparedChunk(flat, int(log_ns.min()), int(log_ns.max()), counts, index)

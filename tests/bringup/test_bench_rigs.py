@@ -77,9 +77,20 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
         "rclpy_floor": [{"topology": "rig", "processes": True, "loops_per_s": 5123.0,
                          "publishes_per_sample": 5, "deliveries_per_sample": 10, "samples": 1,
                          "latency_us": {"p50": 450.0, "p99": 1100.0, "max": 2000.0}}],
-        "ratio_to_floor": {"one_process": 0.5, "three_processes": 0.25},
+        "ratio_to_floor": {"one_process": 0.5, "three_processes": 0.25, "composed": 40.0},
+        "composed_lockstep": {"samples": 100000, "loops_per_s": 250000.0, "us_per_sample": 4.0,
+                              "no_bag_loops_per_s": 2e6, "recording_us_per_sample": 3.5,
+                              "bag_bytes_per_sim_s": 2.2e7, "lossless": True},
+        "composed_realtime": {"rate_hz": 50000.0, "samples": 250000, "wall_s": 5.0,
+                              "realtime_factor": 1.0, "overruns": 25,
+                              "overrun_fraction": 1e-4, "held": True},
+        "composed_ratio_to_engine": 0.06,
     }
     table = format_table(figures)
+    assert ("composed, lockstep           250000 loops/s (0.060 x engine, 40.0 x the "
+            "one-process floor), recording on: 4.00 us/sample, of which the bag 3.50") in table
+    assert ("composed, realtime            50000 Hz for 5.0 s: real-time factor 1.000, 25 "
+            "overruns (0.01 %; held)") in table
     assert "compiled cores        0.250 us/sample, first call 21.50 s" in table
     assert "Python cores         25.000 us/sample (2500 samples; compiled 100 x faster)" in table
     assert "50.000 % late or missing, 3 plant overruns (not held: 75 % missed)" in table

@@ -63,8 +63,32 @@ def test_a_block_is_the_chunk_mcap_builds(drop: bool) -> None:
             sequence[channel] += 1
     assert chunk.message_start_time == reference.message_start_time
     assert chunk.message_end_time == reference.message_end_time
-    assert chunk.records == reference.end()
+    assert bytes(chunk.records) == reference.end()
     for channel, index in reference.message_indices.items():
         times, offsets = chunk.index[channel]
         assert list(zip(times.tolist(), offsets.tolist(), strict=True)) == index.records
         assert chunk.counts[channel] == len(index.records)
+
+
+def test_the_chunk_record_is_mcap_s() -> None:
+    """PreparedChunk.write: the Chunk record (times, size, CRC, no compression) as mcap's
+    records.Chunk writes it, then the MessageIndex records the ChunkIndex points at."""
+    import zlib
+
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import Chunk
+
+    layouts = _layouts()
+    log_ns = np.arange(5, dtype=np.int64) * 20_000
+    chunk = ChunkBuilder(layouts).build(0, 20_000, log_ns, [np.ones((5, 3)), None,
+                                                             np.zeros((5, 1))], [0, 0, 0])
+    prefix = b"\x01" * 7
+    data, index = chunk.write(1000, prefix)
+    records = prefix + bytes(chunk.records)
+    builder = RecordBuilder()
+    Chunk(compression="", data=records, message_start_time=0, message_end_time=80_000,
+          uncompressed_crc=zlib.crc32(records), uncompressed_size=len(records)).write(builder)
+    expected = builder.end()
+    assert data[:len(expected)] == expected and index.chunk_length == len(expected)
+    assert index.message_index_length == len(data) - len(expected)
+    assert min(index.message_index_offsets.values()) == 1000 + len(expected)

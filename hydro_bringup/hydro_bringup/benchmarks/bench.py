@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from hydro_bringup.benchmarks.bench_composed import composed_lockstep, composed_realtime
 from hydro_bringup.benchmarks.bench_engine import bench_engine
 from hydro_bringup.benchmarks.bench_floor import TOPOLOGIES, measure_floor
 from hydro_bringup.benchmarks.bench_rigs import cost_point
@@ -124,9 +125,13 @@ def _realtime(out: Path, period: float, duration: float) -> RealtimeFigures:
 
 
 def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
-              realtime_duration: float, rigs: Sequence[int] = (1, 2, 4)) -> dict[str, Any]:
+              realtime_duration: float, rigs: Sequence[int] = (1, 2, 4),
+              composed_duration: float = 2.0, composed_realtime_s: float = 5.0
+              ) -> dict[str, Any]:
     """Every figure, as one JSON-able dict."""
     engine = bench_engine(config, runs=batch_runs, duration=0.5, single_duration=duration)
+    composed = composed_lockstep(config, work / "composed", composed_duration)
+    composed_rt = composed_realtime(config, work / "composed_rt", composed_realtime_s)
     one = _graph(config, work / "one", duration, processes=False)
     three = _graph(config, work / "three", duration, processes=True)
     realtime = [_realtime(work / f"rt{i}", period, realtime_duration)
@@ -149,7 +154,11 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
         "rclpy_floor": [dataclasses.asdict(f) for f in floor],
         "ratio_to_floor": {"one_process": one.loops_per_s / floor[0].loops_per_s,
                            "three_processes":
-                               three.loops_per_s / floor[len(TOPOLOGIES)].loops_per_s},
+                               three.loops_per_s / floor[len(TOPOLOGIES)].loops_per_s,
+                           "composed": composed.loops_per_s / floor[0].loops_per_s},
+        "composed_lockstep": dataclasses.asdict(composed),
+        "composed_realtime": dataclasses.asdict(composed_rt),
+        "composed_ratio_to_engine": composed.loops_per_s / engine.single_samples_per_s,
     }
 
 
@@ -158,6 +167,7 @@ def format_table(figures: dict[str, Any]) -> str:
     e, one, three = (figures["engine"], figures["lockstep_one_process"],
                      figures["lockstep_three_processes"])
     ratio = figures["ratio_to_engine"]
+    c, cr = figures["composed_lockstep"], figures["composed_realtime"]
     lines = [
         f"hydro bench: {figures['config']}",
         f"  engine, one run          {e['single_samples_per_s']:10.0f} samples/s "
@@ -175,6 +185,16 @@ def format_table(figures: dict[str, Any]) -> str:
         f"({ratio['one_process']:.3f} x engine), recording on",
         f"  lockstep, 3 processes    {three['loops_per_s']:10.0f} loops/s "
         f"({ratio['three_processes']:.3f} x engine), recording on",
+        f"  composed, lockstep       {c['loops_per_s']:10.0f} loops/s "
+        f"({figures['composed_ratio_to_engine']:.3f} x engine, "
+        f"{figures['ratio_to_floor']['composed']:.1f} x the one-process floor), recording on: "
+        f"{c['us_per_sample']:.2f} us/sample, of which the bag "
+        f"{c['recording_us_per_sample']:.2f} ({c['no_bag_loops_per_s']:.0f} loops/s without), "
+        f"{'no loss' if c['lossless'] else 'LOST MESSAGES'}, "
+        f"{c['bag_bytes_per_sim_s'] / 1e6:.2f} MB per simulated s",
+        f"  composed, realtime       {cr['rate_hz']:10.0f} Hz for {cr['wall_s']:.1f} s: "
+        f"real-time factor {cr['realtime_factor']:.3f}, {cr['overruns']} overruns "
+        f"({cr['overrun_fraction'] * 100:.3g} %; {'held' if cr['held'] else 'not held'})",
         f"  recorder                 {one['recorder_messages_per_s']:10.0f} msg/s, "
         f"{'no loss' if one['lossless'] else 'LOST MESSAGES'} "
         f"({one['recorded_messages']} messages), "
@@ -226,6 +246,12 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
                         help="wall seconds of each realtime run (default 2)")
     parser.add_argument("--rigs", type=_rig_counts, default=(1, 2, 4), metavar="N,N,...",
                         help="rig counts of the cost curve (default 1,2,4; '' for none)")
+    parser.add_argument("--composed-duration", type=positive_float, default=2.0,
+                        help="simulated seconds of the composed lockstep run (default 2)")
+    parser.add_argument("--composed-realtime", type=positive_float, default=5.0,
+                        metavar="SECONDS",
+                        help="wall seconds of the composed realtime run at the config's Te "
+                        "(default 5)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
 
 
@@ -252,7 +278,8 @@ def bench(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="hydro-bench-") as work:
         try:
             figures = run_bench(args.config, Path(work), args.duration, args.batch_runs,
-                                args.realtime_duration, args.rigs)
+                                args.realtime_duration, args.rigs, args.composed_duration,
+                                args.composed_realtime)
         except RuntimeError as exc:
             print(f"hydro bench: {exc}", file=sys.stderr)
             return EXIT_FAILED

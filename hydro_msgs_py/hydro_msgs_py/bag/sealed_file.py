@@ -2,13 +2,13 @@
 
 Crash safety: a run that dies must leave a bag that opens. The writer closes a chunk when it
 reaches ``chunk_size`` bytes and at least every ``flush_interval_s`` seconds; each chunk goes
-to the file in one write together with a provisional summary (the chunk indexes, statistics
+to the file followed at once by a provisional summary (the chunk indexes, statistics
 and footer of what is on disk, overwritten by the next chunk's), and metadata.yaml (written
 before, renamed in right after) counts the same messages. A process killed between chunks
 leaves a complete, indexed MCAP file that rosbags, the mcap reader and mcap_ros2 open as it
 is, with the counts of metadata.yaml (an unindexed file would not do: rosbags reads one only
 if its log times are in file order, and a late message breaks that). A process killed inside
-that one write leaves a torn file, which ``hydro repair BAG`` (hydro_msgs_py.bag.repair) turns
+those writes leaves a torn file, which ``hydro repair BAG`` (hydro_msgs_py.bag.repair) turns
 back into a complete bag, losing only the chunk being written. This protects against the
 death of the process, not of the machine (the writer never calls fsync).
 """
@@ -103,9 +103,9 @@ _WRITER_STATE: Final = ("schemas", "channels", "chunk_indices", "attachment_inde
 
 class SealedFile:
     """The stream the MCAP writer writes to: it keeps what the writer wrote since the last
-    :meth:`seal` in memory, and a seal writes it with a new summary and footer in one write at
-    the end of the data, over the previous summary, so that the file is a complete, indexed
-    MCAP between seals (a process killed inside that one write leaves a torn file)."""
+    :meth:`seal` in memory, and a seal writes it, then a new summary and footer, at the end of
+    the data, over the previous summary, so that the file is a complete, indexed MCAP between
+    seals (a process killed inside those writes leaves a torn file)."""
 
     def __init__(self, path: Path) -> None:
         self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
@@ -129,11 +129,12 @@ class SealedFile:
         """Nothing: what the writer wrote reaches the file with the next seal or close."""
 
     def _write_at_end(self, trailer: bytes) -> None:
-        data = memoryview(bytes(self._buffer) + trailer)
         offset = self._end
-        while data:
-            written = os.pwrite(self._fd, data, offset)
-            data, offset = data[written:], offset + written
+        with memoryview(self._buffer) as buffered:  # the data, then the trailer: a copy of
+            for data in (buffered, memoryview(trailer)):  # the data would cost as much as
+                while data:  # writing it (tens of MB a second from the composed rig)
+                    written = os.pwrite(self._fd, data, offset)
+                    data, offset = data[written:], offset + written
         if offset < self._size:
             os.ftruncate(self._fd, offset)
         self._size = offset
