@@ -82,6 +82,9 @@ PLANT_SPECS: Final[tuple[Spec, ...]] = (
          "each sample before the next one, where the observer runs beside the loop (the graph "
          "runner sets it): unpaced, it falls behind on a busy machine and loses samples",
          read_only=True),
+    Spec("composed.monitor_rate", 1000.0, "composed rig (hydro run --composed): rate of the "
+         "rig's topics [Hz of wall time]; the bag holds every sample", read_only=True,
+         low=1.0, high=100000.0),
     Spec("start.hold", False, "hold sample 0 until this is set to false (the graph runner's "
          "start signal, once its recorder has matched every publisher and it has each node's "
          "parameters)"),

@@ -68,7 +68,7 @@ def serve(conn: Connection, directory: str, recorder_args: dict[str, Any],
             name, args = pickle.loads(data[1:])
             if name == "close":
                 break
-            getattr(writer, name)(*args)
+            getattr(recorder if name == "set_sender" else writer, name)(*args)
         recorder.flush()
         counts = dict(recorder.counts)
         writer.close()
@@ -119,7 +119,8 @@ class BagProcess:
         self._send(_pack(block, log_ns))
 
     def call(self, name: str, *args: Any) -> None:
-        """BagWriter.<name>(*args) in the child (add_metadata, add_attachment)."""
+        """BagWriter.<name>(*args) in the child (add_metadata, add_attachment), or the
+        recorder's set_sender."""
         self._send(_CALL + pickle.dumps((name, args)))
 
     def _send(self, data: bytes) -> None:

@@ -15,13 +15,13 @@ def run_composed(args: argparse.Namespace, params: dict[str, Any], out: Path) ->
     """Run ``args.config`` composed into ``out``; the exit code (hydro run's)."""
     from hydro_bringup.composed.runner import ComposedRunner
     from hydro_bringup.running.progress import ProgressBar
+    from hydro_bringup.running.rig_lock import RigCollision
     from hydro_bringup.running.summary import format_summary
     from hydro_msgs_py.bag import BagError
     from hydro_msgs_py.scenario import ScenarioError
     from hydro_plant.params import ParameterError
 
     refused = [option for option, given in (("--processes", args.processes),
-                                            ("--standby", bool(args.standby)),
                                             ("--namespace", bool(args.namespace.strip("/"))))
                if given]
     if refused:
@@ -29,7 +29,8 @@ def run_composed(args: argparse.Namespace, params: dict[str, Any], out: Path) ->
                            "is for the topic graph")
     try:
         runner = ComposedRunner(args.config, out, duration=args.duration, timing=args.mode,
-                                params=params, max_missed=args.max_missed / 100.0)
+                                params=params, max_missed=args.max_missed / 100.0,
+                                standby=args.standby)
     except ScenarioError as exc:
         return usage_error(str(exc))
     except (ParameterError, ValueError, RuntimeError) as exc:
@@ -46,7 +47,7 @@ def run_composed(args: argparse.Namespace, params: dict[str, Any], out: Path) ->
         with runner:
             try:
                 runner.start()
-            except BagError as exc:
+            except (BagError, RigCollision, ParameterError) as exc:
                 return usage_error(str(exc))
             result = runner.run()
     finally:

@@ -19,23 +19,27 @@ import logging
 import os
 import signal
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rclpy.context import Context
 
 from hydro_bringup.analysis.metrics import RunningMetrics, run_metrics
 from hydro_bringup.closed_loop.blocks import Block, BlockLoop
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.closed_loop.strict import checked_scenario
 from hydro_bringup.composed.bag_process import BagProcess
+from hydro_bringup.composed.faces import Sample
 from hydro_bringup.composed.pacing import Pacing
 from hydro_bringup.composed.recording import DROPPED_WITH_THE_MEASUREMENT, BlockRecorder
+from hydro_bringup.composed.ros_side import RosSide
 from hydro_bringup.running.graph import topology
 from hydro_bringup.running.recorder import WINDOW
 from hydro_bringup.running.result import DEFAULT_MAX_MISSED, RunResult, provenance, summary_metadata
 from hydro_controller.conditions import check_conditions
+from hydro_controller.laws import make_controller, state_source
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS
@@ -71,17 +75,23 @@ class ComposedRunner:
         progress: Progress | None = None,
         max_missed: float = DEFAULT_MAX_MISSED,
         block: int = BLOCK,
+        faces: bool = True,
+        standby: Sequence[str] = (),
+        context: Context | None = None,
     ) -> None:
         """Load and check the scenario as the graph runner does (ParameterError /
         ScenarioError: one line, nothing started). ``out``: the bag directory, None for no
-        bag."""
+        bag. ``faces``: the rig's ROS nodes (faces.py; False: the loop and its bag alone).
+        ``standby``: more controller nodes, inactive, for ``hydro switch``. ``context``: the
+        rclpy Context of the faces (default: one of their own)."""
         self.config = Path(config)
         if not 0.0 <= max_missed <= 1.0:
             raise ValueError(f"max_missed = {max_missed!r}: allowed a share in [0, 1]")
         self.max_missed = max_missed
         self.params = dict(params or {})
+        self.standby = [n.strip("/") for n in standby]
         self.scenario = checked_scenario(self.config, load_params_file(self.config),
-                                         self.params, duration, ())
+                                         self.params, duration, self.standby)
         self.timing = timing or str(self.scenario.params[PLANT].get("timing", LOCKSTEP))
         if self.timing not in TIMINGS:
             raise ParameterError("timing", self.timing, f"one of {list(TIMINGS)}")
@@ -94,8 +104,12 @@ class ComposedRunner:
             observer_fed=self.scenario.state_source == "observer",
             observer=self.scenario.observer, te=self.scenario.te)
         self.loop = BlockLoop(self.scenario, max(block, 1))
-        self.between_blocks: list[Callable[[Block], None]] = []
         self.overruns = 0
+        self.faces = faces
+        self.ros: RosSide | None = None
+        self._context = context
+        self.sender = topics.DEFAULT_CONTROLLER  # the controller whose law the loop runs
+        self.switches: list[tuple[int, str]] = []  # (first sample, controller) of each switch
         self._stop = False
         self._bag: _LocalBag | BagProcess | None = None
         self._fifo: FifoScope | None = None  # realtime: SCHED_FIFO from start() to close()
@@ -124,13 +138,22 @@ class ComposedRunner:
         if self._started:
             return
         self._started = True
-        if self.timing == REALTIME:  # the bag process inherits it; close() ends it
+        if self.timing == REALTIME:  # the bag process and the ROS thread inherit it
             self._fifo = FifoScope(self._priority).__enter__()
             if self._fifo.warning is not None:
                 LOG.warning("%s", self._fifo.warning)
+        s = self.scenario
+        if self.faces:
+            overrides = {**self.topology.overrides,
+                         **{name: self.topology.overrides.get(CONTROLLER, {})
+                            for name in self.standby}}
+            self.ros = RosSide(self.config, {n: {**self.params, **o} for n, o in overrides.items()},
+                               self.standby, list(self.topology.recorded), self.timing, s.te,
+                               float(s.plant.servo.S), self._ideal, self._report,
+                               self._context)
+            self.ros.start()
         if self.out is None:
             return
-        s = self.scenario
         recorder = {"recorded": self.topology.recorded, "timing": self.timing, "te": s.te,
                     "ideal": self._ideal, "S": float(s.plant.servo.S)}
         if self.timing == REALTIME:
@@ -146,8 +169,7 @@ class ComposedRunner:
             "composed": "true", "duration": repr(s.duration), "Te": repr(s.te),
             "samples": str(s.samples), "state_source": s.state_source,
             "controller": type(s.controller).__name__, "namespace": "", **provenance()})
-        for node in (PLANT, OBSERVER, CONTROLLER):
-            values = {**s.params[node], **self.topology.overrides.get(node, {})}
+        for node, values in self._parameters().items():
             bag.call("add_metadata", f"parameters/{node}",
                      {k: json.dumps(v) for k, v in sorted(values.items())})
 
@@ -182,10 +204,56 @@ class ComposedRunner:
         fresh = int(np.count_nonzero(block.measured[:, 2]))
         for topic in self.counts:
             self.counts[topic] += fresh if topic in DROPPED_WITH_THE_MEASUREMENT else block.n
+        if self.ros is not None and block.n:
+            self.ros.latest = Sample(block.k0 + block.n - 1, tuple(block.x[-1]),
+                                     tuple(block.z_hat[-1]), float(block.u[-1]),
+                                     float(block.measured[-1, 0]),
+                                     float(block.measured[-1, 1]), bool(block.measured[-1, 2]))
+            face = self.ros.take_switch()
+            if face is not None:
+                self._switch(face.get_fully_qualified_name(), face.values)
         self._series.add(block, self._x3_from_truth)
-        for hook in self.between_blocks:
-            hook(block)
         return block
+
+    def _switch(self, name: str, values: Mapping[str, Any]) -> None:
+        """Controller ``name`` (its parameters ``values``) drives the loop from the next
+        sample on; its commands carry its name."""
+        if name == self.sender:
+            return
+        law = make_controller(values)
+        if state_source(values) != self.scenario.state_source:
+            LOG.error("%s: a controller on %s feedback cannot take over a loop on %s feedback; "
+                      "the loop keeps %s", name, state_source(values),
+                      self.scenario.state_source, self.sender)
+            return
+        self.loop.set_controller(law)
+        self.sender = name
+        self.switches.append((self.loop.k, name))
+        if self._bag is not None:
+            self._bag.call("set_sender", name)
+
+    def _report(self, node: str) -> dict[str, str]:
+        """A node's counters now, as its /diagnostics report and the run's result show them."""
+        loop, counts = self.loop, self.loop.counts
+        if node == PLANT:
+            return {"sample": str(loop.k), "timing": self.timing, "guards": str(int(counts[0])),
+                    "saturated": str(int(counts[3])), "diverged_at": str(loop.diverged_at),
+                    "dropped_samples": str(self._series.dropped),
+                    "overruns": str(self.overruns), "late_commands": "0",
+                    "missing_commands": "0", "faults": self.scenario.faults.describe()}
+        if node == OBSERVER:
+            return {"guards": str(int(counts[1]))}
+        active = f"/{node}" == self.sender
+        return {"guards": str(int(counts[2])) if active else "0",
+                "active": str(active).lower()}
+
+    def _parameters(self) -> dict[str, dict[str, Any]]:
+        """Each node's parameters: the faces' declared values, or (no faces) the file's
+        section and the runner's overrides."""
+        if self.ros is not None:
+            return self.ros.parameters()
+        return {node: {**self.scenario.params[node], **self.topology.overrides.get(node, {})}
+                for node in (PLANT, OBSERVER, CONTROLLER)}
 
     def _ended(self) -> bool:
         return self.loop.done or self._stop or self.loop.diverged_at >= 0
@@ -234,15 +302,9 @@ class ComposedRunner:
         counts = loop.counts
         result.completed = loop.k
         result.diverged_at = loop.diverged_at
-        dropped = self._series.dropped
-        result.reports = {
-            PLANT: {"sample": str(loop.k), "timing": self.timing, "guards": str(int(counts[0])),
-                    "saturated": str(int(counts[3])), "diverged_at": str(loop.diverged_at),
-                    "dropped_samples": str(dropped), "overruns": str(self.overruns),
-                    "late_commands": "0", "missing_commands": "0"},
-            OBSERVER: {"guards": str(int(counts[1]))},
-            CONTROLLER: {"guards": str(int(counts[2]))},
-        }
+        result.reports = {node: self._report(node)
+                          for node in (PLANT, OBSERVER, CONTROLLER, *self.standby)}
+        result.parameters = self._parameters()
         if self._bag is not None:
             result.counts = dict(self.counts)
             result.accounted = list(self.counts)
@@ -254,6 +316,9 @@ class ComposedRunner:
     def close(self) -> None:
         """Close the bag (BagError if the bag process failed)."""
         try:
+            if self.ros is not None:
+                ros, self.ros = self.ros, None
+                ros.close()
             if self._bag is not None:
                 bag, self._bag = self._bag, None
                 bag.close()
@@ -271,7 +336,9 @@ class _LocalBag:
         self.recorder = BlockRecorder(self.writer, **recorder)
 
     def call(self, name: str, *args: Any) -> None:
-        getattr(self.writer, name)(*args)
+        """BagWriter.<name>(*args), or the recorder's set_sender."""
+        target = self.recorder if name == "set_sender" else self.writer
+        getattr(target, name)(*args)
 
     def record(self, block: Block, log_ns: Any) -> None:
         self.recorder.record(block, log_ns)

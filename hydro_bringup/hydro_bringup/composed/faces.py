@@ -1,0 +1,171 @@
+"""The composed rig's ROS faces: the plant, the observer and the controller as ROS 2 nodes of
+the rig process, while their cores run in the compiled loop.
+
+Each face is the node a user of the topic graph knows, under the same name: its parameters
+(declared from its node's own spec table, from the same parameter file, so `ros2 param get`
+answers as it would), its /diagnostics report (the loop's counters for that node, every second
+and a final one), and its topics, published at a monitoring rate (the plant's
+``composed.monitor_rate``, 1 kHz by default, of wall time) with the newest sample: truth,
+measurement, pressure and /clock from the plant, the estimate from the observer, the command
+from the controller. The bag, not these topics, holds every sample (recording.py).
+
+Controllers are lifecycle nodes, as in the graph: they announce their state on
+/hydro/controller/state, so ``hydro switch --to NODE`` finds them and drives their lifecycle
+services. Activating one hands the loop its law at the next block boundary (ComposedRunner
+.switch_to: a switch at a sample boundary, bumpless as the laws hold no state of their own),
+and the commands carry its name from that sample on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, NamedTuple
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import FluidPressure, JointState
+
+from hydro_msgs_py import cdr, convert, topics
+from hydro_msgs_py.arbitration import ACTIVE, INACTIVE
+from hydro_msgs_py.qos import LOCKSTEP, qos_for
+from hydro_node_common import CONTROLLER_STATE_QOS, Diagnostics, RigNode
+from hydro_node_common.arbitration import state_announcement
+from hydro_node_common.specs import Spec, declare
+
+MONITOR_RATE = "composed.monitor_rate"
+"""The plant's parameter: the rate [Hz of wall time] of the faces' topics."""
+ANNOUNCE_PERIOD_S = 1.0
+MESSAGE_CLASSES = {topics.TRUTH: JointState, topics.POSITION: JointState,
+                   topics.PRESSURE_DIFFERENCE: FluidPressure, topics.CLOCK: ClockMsg,
+                   topics.ESTIMATE: JointState, topics.COMMAND: JointState}
+
+
+class Sample(NamedTuple):
+    """The newest sample of the loop, as the faces publish it."""
+
+    k: int
+    x: tuple[float, float, float]
+    z_hat: tuple[float, float, float]
+    u: float
+    y: float
+    pressure: float
+    fresh: bool  # the sensor gave this sample (not dropped)
+
+
+class Face(RigNode):
+    """One rig node of the composed rig (see the module docstring)."""
+
+    def __init__(self, name: str, specs: Sequence[Spec], report: Callable[[], Mapping[str, Any]],
+                 *, context: Any, cli_args: Sequence[str],
+                 overrides: Sequence[Parameter]) -> None:
+        self._specs, self._report = list(specs), report
+        super().__init__(name, context=context, cli_args=cli_args, parameter_overrides=overrides)
+
+    def _setup(self) -> None:
+        self.values = declare(self, self._specs)
+        self.diagnostics = Diagnostics(self, self._report)
+        self.publishers_by_topic: dict[str, Any] = {}
+
+    def add_publishers(self, names: Sequence[str], timing: str) -> None:
+        for topic in names:
+            self.publishers_by_topic[topic] = self.create_publisher(
+                MESSAGE_CLASSES[topic], topic, qos_for(topic, timing))
+
+    def publish(self, topic: str, message: Any) -> None:
+        publisher = self.publishers_by_topic.get(topic)
+        if publisher is not None:
+            publisher.publish(message)
+
+
+class ControllerFace(LifecycleNodeMixin, Face):
+    """A controller of the composed rig: a lifecycle node whose activation gives the loop its
+    law (``on_active(face)``)."""
+
+    def __init__(self, name: str, specs: Sequence[Spec], report: Callable[[], Mapping[str, Any]],
+                 on_active: Callable[[ControllerFace], None], *, context: Any,
+                 cli_args: Sequence[str], overrides: Sequence[Parameter]) -> None:
+        self._on_active = on_active
+        Face.__init__(self, name, specs, report, context=context, cli_args=cli_args,
+                      overrides=overrides)
+
+    def _setup(self) -> None:
+        super()._setup()
+        self.lifecycle_state = "unconfigured"
+        self.answered = -1  # the last sample this controller's law commanded
+        self.pub_state = self.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE,
+                                               CONTROLLER_STATE_QOS)
+        self.create_timer(ANNOUNCE_PERIOD_S, self._reannounce,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _after_setup(self) -> None:
+        LifecycleNodeMixin.__init__(self)
+        start = self.values.get("lifecycle.start", ACTIVE)
+        if start != "unconfigured":
+            self.trigger_configure()
+        if start == ACTIVE:
+            self.trigger_activate()
+
+    def destroy_node(self) -> None:
+        machine = getattr(self, "_state_machine", None)
+        if machine is not None:
+            machine.destroy_when_not_in_use()
+        super().destroy_node()
+
+    @property
+    def active(self) -> bool:
+        return self.lifecycle_state == ACTIVE
+
+    def _announce(self, state: str) -> None:
+        self.lifecycle_state = state
+        self.pub_state.publish(state_announcement(self, state, self.answered))
+        self.diagnostics.publish()
+
+    def _reannounce(self) -> None:
+        if self.lifecycle_state != "unconfigured":
+            self.pub_state.publish(state_announcement(self, self.lifecycle_state, self.answered))
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._announce(INACTIVE)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        result = super().on_activate(state)
+        self._announce(ACTIVE)
+        self._on_active(self)
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        result = super().on_deactivate(state)
+        self._announce(INACTIVE)
+        return result
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._announce("unconfigured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._announce("finalized")
+        return TransitionCallbackReturn.SUCCESS
+
+
+def monitor(plant: Face, observer: Face, controller: ControllerFace | None, sample: Sample,
+            te_ns: int, S: float, ideal: bool, timing: str) -> None:
+    """Publish ``sample`` on the faces' topics, as the graph's nodes publish it (a dropped
+    sample: truth and /clock only)."""
+    k = sample.k
+    x1, x2, x3 = sample.x
+    plant.publish(topics.TRUTH, cdr.truth_cdr(k, te_ns, x1, x2, x3, S))
+    if timing == LOCKSTEP:
+        plant.publish(topics.CLOCK, cdr.clock_cdr(*cdr.stamp(k, te_ns)))
+    if not sample.fresh:
+        return
+    plant.publish(topics.PRESSURE_DIFFERENCE, convert.pressure_msg(k, te_ns, sample.pressure))
+    plant.publish(topics.POSITION, cdr.position_cdr(k, te_ns, sample.y, x2 if ideal else None))
+    observer.publish(topics.ESTIMATE, cdr.estimate_cdr(k, te_ns, *sample.z_hat))
+    if controller is not None:
+        controller.answered = k
+        controller.publish(topics.COMMAND, cdr.command_cdr(
+            k, te_ns, sample.u, controller.get_fully_qualified_name()))

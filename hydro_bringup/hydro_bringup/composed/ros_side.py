@@ -1,0 +1,176 @@
+"""The ROS side of a composed run: the faces (faces.py) in one rclpy Context, spun in a thread
+of the rig process, the monitor timer, and the switches the controllers ask for.
+
+The loop's thread never waits for it: it hands over the newest sample (:attr:`RosSide.latest`,
+one reference swapped per block) and picks up a requested switch between blocks
+(:meth:`RosSide.take_switch`). Before any node exists, the rig claims its node names on its
+domain (running.rig_lock), as the graph runner does.
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import threading
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.context import Context
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.composed.faces import MONITOR_RATE, ControllerFace, Face, Sample, monitor
+from hydro_bringup.running.rig_lock import RigLock
+from hydro_msgs_py import convert, topics
+from hydro_msgs_py.arbitration import INACTIVE
+from hydro_node_common.overrides import rig_specs
+
+SPIN_S = 0.05  # the ROS thread looks at the stop request this often
+PLANT_TOPICS = (topics.TRUTH, topics.POSITION, topics.PRESSURE_DIFFERENCE, topics.CLOCK)
+
+Reports = Callable[[str], Mapping[str, Any]]
+"""node name -> its counters now (the loop's, for that node)."""
+
+
+class RosSide:
+    """The faces of one composed run (see the module docstring)."""
+
+    def __init__(self, config: Path, overrides: Mapping[str, Mapping[str, Any]],
+                 standby: Sequence[str], recorded: Sequence[str], timing: str, te: float,
+                 S: float, ideal: bool, reports: Reports, context: Context | None = None
+                 ) -> None:
+        """``overrides``: node -> the parameters the runner sets on top of the file."""
+        self.timing, self.te_ns, self.S, self.ideal = timing, convert.period_ns(te), S, ideal
+        self._owns_context = context is None
+        self.context = context if context is not None else Context()
+        if self._owns_context:
+            rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.latest: Sample | None = None
+        self._monitored = -1  # the last sample the monitor published
+        self._switch: ControllerFace | None = None
+        self._lock: RigLock | None = RigLock(
+            self.context.get_domain_id(), "", [PLANT, OBSERVER, CONTROLLER, *standby],
+            str(config))
+        self.nodes: list[Face] = []
+        self._executor: Executor | None = None
+        self._thread: threading.Thread | None = None
+        self._stopping = threading.Event()
+        try:
+            self._lock.acquire()
+            self._start_nodes(config, overrides, standby, recorded, reports)
+        except BaseException:
+            self.close()
+            raise
+
+    def _start_nodes(self, config: Path, overrides: Mapping[str, Mapping[str, Any]],
+                     standby: Sequence[str], recorded: Sequence[str], reports: Reports) -> None:
+        specs = rig_specs()
+        cli = ["--ros-args", "--params-file", str(config)]
+
+        def given(node: str, extra: Mapping[str, Any] = {}) -> list[Parameter]:
+            declared = {s.name for s in specs[node]}
+            values = {**overrides.get(node, {}), **extra}
+            return [Parameter(k, value=v) for k, v in values.items() if k in declared]
+
+        self.plant = Face(PLANT, specs[PLANT], functools.partial(reports, PLANT),
+                          context=self.context,
+                          cli_args=cli, overrides=given(PLANT))
+        self.plant.add_publishers([t for t in PLANT_TOPICS if t in recorded], self.timing)
+        self.observer = Face(OBSERVER, specs[OBSERVER], functools.partial(reports, OBSERVER),
+                             context=self.context, cli_args=cli, overrides=given(OBSERVER))
+        self.observer.add_publishers([topics.ESTIMATE], self.timing)
+        self.nodes = [self.plant, self.observer]
+        self.controllers: dict[str, ControllerFace] = {}
+        for name in (CONTROLLER, *standby):
+            extra = {} if name == CONTROLLER else {"lifecycle.start": INACTIVE}
+            face = ControllerFace(name, specs[CONTROLLER], functools.partial(reports, name),
+                                  self._on_active, context=self.context, cli_args=cli,
+                                  overrides=given(CONTROLLER, {**overrides.get(name, {}),
+                                                               **extra}))
+            face.add_publishers([topics.COMMAND], self.timing)
+            self.controllers[face.get_fully_qualified_name()] = face
+            self.nodes.append(face)
+        rate = float(self.plant.values.get(MONITOR_RATE, 1000.0))
+        self.plant.create_timer(1.0 / rate, self._monitor,
+                                clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._executor = _executor(self.context)
+        for node in self.nodes:
+            self._executor.add_node(node)
+
+    def start(self) -> None:
+        """Spin the faces in a thread (started by the caller's thread: it inherits its
+        scheduling policy)."""
+        if self._executor is not None and self._thread is None:
+            self._thread = threading.Thread(target=self._spin, name="hydro-composed-ros",
+                                            daemon=True)
+            self._thread.start()
+
+    def _spin(self) -> None:
+        executor = self._executor
+        assert executor is not None
+        try:
+            while not self._stopping.is_set():
+                executor.spin_once(timeout_sec=SPIN_S)
+        except Exception:  # the context shut down under it: the run is ending
+            pass
+
+    def _on_active(self, face: ControllerFace) -> None:
+        self._switch = face
+
+    def take_switch(self) -> ControllerFace | None:
+        """The controller activated since the last call (None: no switch)."""
+        face, self._switch = self._switch, None
+        return face
+
+    @property
+    def active(self) -> ControllerFace | None:
+        """The controller whose law the loop runs (the last one activated and still active)."""
+        return next((c for c in self.controllers.values() if c.active), None)
+
+    def _monitor(self) -> None:
+        sample = self.latest
+        if sample is not None and sample.k != self._monitored:  # each sample once at most
+            self._monitored = sample.k
+            monitor(self.plant, self.observer, self.active, sample, self.te_ns, self.S,
+                    self.ideal, self.timing)
+
+    def parameters(self) -> dict[str, dict[str, Any]]:
+        """Each face's declared parameter values."""
+        return {node.get_name(): dict(node.values) for node in self.nodes}
+
+    def close(self) -> None:
+        """The faces' final reports, then everything down (the rig's names released)."""
+        try:
+            for node in self.nodes:
+                node.diagnostics.publish(final=True)
+            self._stopping.set()  # the spinning thread ends within SPIN_S, then the executor
+            if self._thread is not None:
+                self._thread.join()
+            if self._executor is not None:
+                self._executor.shutdown()
+            for node in self.nodes:
+                node.destroy_node()
+            self.nodes = []
+        finally:
+            if self._owns_context:
+                rclpy.try_shutdown(context=self.context)
+            if self._lock is not None:
+                self._lock.release()
+                self._lock = None
+
+
+def _executor(context: Context) -> Executor:
+    """An EventsExecutor: the loop's thread shares the interpreter with it, and it holds the
+    interpreter far less per event than a SingleThreadedExecutor (fig7 in realtime, same
+    load: ~1 % overruns with it, ~10 % with the other). A SingleThreadedExecutor where stderr
+    has no file descriptor (the EventsExecutor enables faulthandler on it: pytest's capture)."""
+    try:
+        return EventsExecutor(context=context)
+    except io.UnsupportedOperation:
+        return SingleThreadedExecutor(context=context)
