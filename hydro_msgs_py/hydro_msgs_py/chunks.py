@@ -71,7 +71,7 @@ class FixedMessage:
 class PreparedChunk:
     """One chunk's records, and what the bag's summary needs to know of them."""
 
-    records: Array  # the chunk's uncompressed records (Message records), uint8
+    records: Array | bytes  # the chunk's uncompressed records (Message records; uint8 array)
     message_start_time: int
     message_end_time: int
     counts: dict[int, int]  # channel id -> messages in the chunk
@@ -81,7 +81,8 @@ class PreparedChunk:
         """The Chunk record and its MessageIndex records, to be written at file offset ``at``,
         and the ChunkIndex that points at them; ``prefix``: records (schemas, channels) that
         go in the chunk before the messages. The records are copied once, into the result."""
-        records = self.records.data  # the array's bytes as a memoryview, not copied
+        records = (self.records.data if isinstance(self.records, np.ndarray)  # not copied
+                   else memoryview(self.records))
         size = len(prefix) + records.nbytes
         crc = zlib.crc32(records, zlib.crc32(prefix))
         length = _CHUNK_HEAD - 9 + size  # compression '' (an empty string)
