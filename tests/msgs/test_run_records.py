@@ -98,3 +98,17 @@ def test_bags_the_engine_wrote_before_the_schema_read_exactly(directory: Path) -
     assert records["summary"] == {"samples": 1000, "plant_guards": 0, "observer_guards": 0,
                                   "controller_guards": 0, "saturated_samples": 0,
                                   "diverged_at": -1}
+
+
+@pytest.mark.parametrize("directory", GRAPH_BAGS + ENGINE_BAGS, ids=lambda p: p.name)
+def test_the_schema_names_every_key_the_rig_wrote(directory: Path) -> None:
+    """Nothing the runners or the engine wrote is left to guessing: each key of a record the
+    schema reads is one of its fields (report/<node> apart, JSON of a diagnostics report)."""
+    from typing import get_type_hints
+
+    schemas = {rr.RUN_RECORD: rr.RunRecord, rr.SUMMARY_RECORD: rr.SummaryRecord,
+               rr.CONFIG_RECORD: rr.ConfigRecord}
+    for name, entries in bag.read_metadata(directory).items():
+        if name in schemas:
+            keys = {k for k in entries if not k.startswith(rr.REPORT_PREFIX)}
+            assert keys <= set(get_type_hints(schemas[name])), name
