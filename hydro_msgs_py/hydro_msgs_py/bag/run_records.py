@@ -191,11 +191,13 @@ def decode(schema: Any, name: str, entries: Mapping[str, str]) -> Any:
     Raises BagError naming the record and key for a missing required key or a bad value.
     """
     out: dict[str, Any] = {}
+    # NotRequired read from the hints: under postponed annotations Python 3.11's
+    # __required_keys__ counts every key as required
     for key, kind in get_type_hints(schema, include_extras=True).items():
         optional = get_origin(kind) is NotRequired
         if key not in entries:
-            if schema.__total__ and not optional:  # (__required_keys__ misses NotRequired
-                raise BagError(f"metadata record {name!r} lacks {key!r}")  # in 3.11 strings)
+            if schema.__total__ and not optional:
+                raise BagError(f"metadata record {name!r} lacks {key!r}")
             continue
         kind = get_args(kind)[0] if optional else kind
         try:
@@ -223,7 +225,8 @@ def _json_mapping(name: str, key: str, text: str) -> dict[str, Any]:
 
 
 def decode_records(records: Mapping[str, Mapping[str, str]],
-                attachments: list[BagAttachment] | tuple[BagAttachment, ...] = ()) -> RunRecords:
+                   attachments: list[BagAttachment] | tuple[BagAttachment, ...] = ()
+                   ) -> RunRecords:
     """The schema's records among a bag's MCAP metadata records and attachments."""
     out = RunRecords()
     if RUN_RECORD in records:
