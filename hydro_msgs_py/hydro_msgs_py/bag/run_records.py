@@ -21,10 +21,10 @@ import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import (
-    TYPE_CHECKING,
     Any,
     Final,
     NotRequired,
+    Protocol,
     TypedDict,
     get_args,
     get_origin,
@@ -33,9 +33,6 @@ from typing import (
 
 from hydro_msgs_py.bag.layout import BagError
 from hydro_msgs_py.bag.reader import BagAttachment, read_attachments, read_metadata
-
-if TYPE_CHECKING:
-    from hydro_msgs_py.bag.writer import BagWriter
 
 RUN_RECORD: Final = "hydro_run"
 PARAMETERS_PREFIX: Final = "parameters/"
@@ -128,6 +125,14 @@ class RunRecords(TypedDict, total=False):
     parameter_file: BagAttachment  # the attached parameter file
 
 
+class MetadataWriter(Protocol):
+    """What the write_* functions need of a bag being recorded (BagWriter has it)."""
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None: ...
+
+    def add_attachment(self, name: str, data: bytes, media_type: str) -> None: ...
+
+
 def _encode_value(value: Any) -> str:
     if isinstance(value, str):
         return value
@@ -150,19 +155,19 @@ def encode_json(values: Mapping[str, Any]) -> dict[str, str]:
     return {key: json.dumps(value) for key, value in values.items()}
 
 
-def write_run(writer: BagWriter, run: RunRecord, parameter_file: Path | None = None) -> None:
+def write_run(writer: MetadataWriter, run: RunRecord, parameter_file: Path | None = None) -> None:
     """Write ``hydro_run`` (and attach the scenario's parameter file) to a bag being recorded."""
     if parameter_file is not None:
         writer.add_attachment(parameter_file.name, parameter_file.read_bytes(), CONFIG_MEDIA_TYPE)
     writer.add_metadata(RUN_RECORD, encode(run))
 
 
-def write_parameters(writer: BagWriter, node: str, values: Mapping[str, Any]) -> None:
+def write_parameters(writer: MetadataWriter, node: str, values: Mapping[str, Any]) -> None:
     """Write ``parameters/<node>``: the node's resolved parameters."""
     writer.add_metadata(PARAMETERS_PREFIX + node, encode_json(values))
 
 
-def write_summary(writer: BagWriter, summary: SummaryRecord,
+def write_summary(writer: MetadataWriter, summary: SummaryRecord,
                   reports: Mapping[str, Mapping[str, str]] | None = None) -> None:
     """Write ``hydro_summary``, with each node's last diagnostics report as report/<node>."""
     entries = encode(summary)
