@@ -164,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
         args.duration = recorded.duration if args.duration is None else args.duration
         args.mode = recorded.timing if args.mode is None else args.mode
         args.processes = args.processes or recorded.processes
+        args.composed = args.composed or recorded.composed
     try:
         args.config = resolve_scenario(args.config)
     except ScenarioNotFound as exc:

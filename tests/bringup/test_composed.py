@@ -160,8 +160,9 @@ def test_pacing_dues_and_deadlines() -> None:
 
 
 def test_hydro_run_composed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """`hydro run CONFIG --composed` runs and summarises the composed rig; an option of the
-    topic graph is refused in one line (exit code 2) before anything runs."""
+    """`hydro run CONFIG --composed` runs and summarises the composed rig, and its bag alone
+    runs it again; an option of the topic graph is refused in one line (exit code 2) before
+    anything runs."""
     from hydro_bringup.cli import main
 
     out = tmp_path / "bag"
@@ -170,6 +171,9 @@ def test_hydro_run_composed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     summary = capsys.readouterr().out
     assert "composed, one compiled loop" in summary and "status        OK" in summary
     assert (out / "metadata.yaml").is_file()
+    assert main(["run", "--from-bag", str(out), "--out", str(tmp_path / "again"),
+                 "--quiet"]) == 0  # a composed bag reruns composed
+    assert "composed, one compiled loop" in capsys.readouterr().out
     assert main(["run", str(CONFIG / "fig7.yaml"), "--composed", "--processes",
                  "--out", str(tmp_path / "other")]) == 2
     assert "--processes is for the topic graph" in capsys.readouterr().err

@@ -28,6 +28,7 @@ class RecordedRun:
     timing: str
     processes: bool
     duration: float
+    composed: bool = False  # hydro run --composed
 
 
 def rerun_config(bag: Path, dest: Path) -> RecordedRun:
@@ -43,4 +44,4 @@ def rerun_config(bag: Path, dest: Path) -> RecordedRun:
     dump_params_file(per_node, dest)
     run = records["run"]
     return RecordedRun(config=dest, timing=run["timing"], processes=run["processes"],
-                       duration=run["duration"])
+                       duration=run["duration"], composed=run.get("composed", False))
