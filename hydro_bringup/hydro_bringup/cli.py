@@ -126,8 +126,9 @@ def realtime_warning(te: float, processes: bool) -> str | None:
         raise ValueError(
             f"realtime at Te = {te:g} s ({rate:.4g} Hz) cannot be held: the loop runs at most "
             f"~{most} samples/s {layout}, even in lockstep (docs/performance.md); use --mode "
-            f"lockstep (any Te, deterministic) or Te >= {1.0 / REALTIME_HELD_HZ:g} s "
-            f"({REALTIME_HELD_HZ:g} Hz, held across processes)")
+            f"lockstep (any Te, deterministic), Te >= {1.0 / REALTIME_HELD_HZ:g} s "
+            f"({REALTIME_HELD_HZ:g} Hz, held across processes), or --composed (the laws in "
+            "one compiled loop: realtime at Te = 20 us)")
     if rate > REALTIME_HELD_HZ:
         return (f"warning: realtime at {rate:.4g} Hz {layout}: realtime held {REALTIME_HELD_HZ:g}"
                 " Hz across processes, with 2.3 % late at 500 Hz and 57 % at 1 kHz "
