@@ -55,9 +55,9 @@ def test_blocks_are_the_engine_bit_for_bit(name: str, tmp_path: Path) -> None:
     for k in range(scenario.samples):
         m = sensor.measure(k, float(traj.x[k, 2]), float(traj.x[k, 0]))
         if m is None:
-            assert got["measured"][k, 2] == 0.0
+            assert tuple(got["measured"][k, 2:]) == (0.0, 0.0)  # nobody answers it
         else:
-            assert tuple(got["measured"][k]) == (m.position, m.pressure, 1.0)
+            assert tuple(got["measured"][k]) == (m.position, m.pressure, 1.0, 1.0)
     if name.endswith("_faults"):
         assert 0 < int((got["measured"][:, 2] == 0.0).sum()) < scenario.samples
 

@@ -97,8 +97,9 @@ def test_the_faces_publish_at_the_monitoring_rate(tmp_path: Path, ros_context: A
 
 def test_a_switch_lands_on_a_sample_boundary(tmp_path: Path, ros_context: Any) -> None:
     """hydro_controller deactivated and a standby with other gains activated (the lifecycle
-    transitions `hydro switch` asks for): from the next block on the loop runs the standby's
-    law, bit for bit a loop switched at that sample, and the commands carry its name."""
+    transitions `hydro switch` asks for) during the first block: from the next block on the
+    loop runs the standby's law, bit for bit a loop switched at that sample, and the commands
+    carry its name."""
     text = (CONFIG / "fig7.yaml").read_text() + (
         f"\n{STANDBY}:\n  ros__parameters:\n    nested_smc_tanh:\n      W3: 40.0\n")
     config = tmp_path / "switch.yaml"
@@ -109,8 +110,16 @@ def test_a_switch_lands_on_a_sample_boundary(tmp_path: Path, ros_context: Any) -
         assert runner.ros is not None
         old, new = (runner.ros.controllers[f"/{n}"] for n in (CONTROLLER, STANDBY))
         assert old.active and not new.active
-        old.trigger_deactivate()
-        new.trigger_activate()
+        step = runner.loop.step
+
+        def first_block_then_switch(count: int) -> Any:  # while block 0 is being recorded
+            block = step(count)
+            if block.k0 == 0:
+                old.trigger_deactivate()
+                new.trigger_activate()
+            return block
+
+        runner.loop.step = first_block_then_switch  # type: ignore[method-assign]
         result = runner.run()
     assert result.ok and runner.switches == [(100, f"/{STANDBY}")]
     scenario = Scenario.from_file(config, 0.006)
@@ -131,3 +140,59 @@ def test_a_switch_lands_on_a_sample_boundary(tmp_path: Path, ros_context: Any) -
 
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+
+def _with_plant(tmp_path: Path, lines: str) -> Path:
+    config = tmp_path / "policy.yaml"
+    config.write_text((CONFIG / "fig7.yaml").read_text().replace(
+        "hydro_plant:\n  ros__parameters:\n", "hydro_plant:\n  ros__parameters:\n" + lines))
+    return config
+
+
+@pytest.mark.parametrize("policy", ["hold", "failsafe"])
+def test_without_an_active_controller_the_plant_s_policy_acts(
+    policy: str, tmp_path: Path, ros_context: Any
+) -> None:
+    """The controller deactivated before the run, none active: no law commands, so the bag has
+    no command (a loss: DEGRADED), and the plant integrates under the held command (0 A, none
+    came) or the fail-safe current, bit for bit a loop told so from sample 0."""
+    config = _with_plant(tmp_path, f"    lockstep.on_timeout: {policy}\n"
+                                   "    watchdog.failsafe_current: -0.002\n")
+    with ComposedRunner(config, tmp_path / "bag", duration=0.004, context=ros_context) as runner:
+        runner.start()
+        assert runner.ros is not None
+        runner.ros.controllers["/hydro_controller"].trigger_deactivate()
+        result = runner.run()
+    assert result.status == "DEGRADED" and result.completed == 200
+    assert "/hydro/controller/command lost 200 of 200 samples" in result.status_line()
+    assert result.counter(PLANT, "missing_commands") == 200
+    got = list(bag.read_messages(tmp_path / "bag", topics=[topics.COMMAND, topics.TRUTH]))
+    assert {m.topic for m in got} == {topics.TRUTH}
+    reference = BlockLoop(Scenario.from_file(config, 0.004), 200)
+    reference.hold()
+    if policy == "failsafe":
+        reference.failsafe(0, -0.002)
+    x = reference.step(200).x
+    truth = [convert.read_truth(m.message, 20_000) for m in got]
+    np.testing.assert_array_equal([t[1] for t in truth], x[:, 2])
+
+
+def test_lockstep_waits_for_a_controller(tmp_path: Path, ros_context: Any) -> None:
+    """'wait' (the default): with no controller active the loop waits, as the graph's plant
+    waits for a command; once one is activated the run is the undisturbed run, bit for bit."""
+    with ComposedRunner(CONFIG / "fig7.yaml", tmp_path / "bag", duration=0.004,
+                        context=ros_context) as runner:
+        runner.start()
+        assert runner.ros is not None
+        controller = runner.ros.controllers["/hydro_controller"]
+        controller.trigger_deactivate()
+        waited = threading.Timer(0.5, controller.trigger_activate)
+        waited.start()
+        result = runner.run()
+        waited.join()
+    assert result.ok and result.counter(PLANT, "missing_commands") == 0
+    commands = [convert.read_command(m.message, 20_000)[1]
+                for m in bag.read_messages(tmp_path / "bag", topics=[topics.COMMAND])]
+    np.testing.assert_array_equal(commands,
+                                  BlockLoop(Scenario.from_file(CONFIG / "fig7.yaml", 0.004),
+                                            200).step(200).u)

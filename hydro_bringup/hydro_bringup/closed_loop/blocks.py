@@ -32,7 +32,7 @@ class Block:
     z_hat: Array  # (n, 3) the observer's estimate z~_k
     u: Array  # (n,) the controller's command u_k [A]
     u_applied: Array  # (n,) the current the valve got
-    measured: Array  # (n, 3) [y_k, pressure_k, 1.0 published / 0.0 dropped]
+    measured: Array  # (n, 4) [y_k, pressure_k, 1.0 published / 0.0 dropped, 1.0 commanded]
 
     @property
     def n(self) -> int:
@@ -80,12 +80,17 @@ class BlockLoop:
         self.counts = np.array([0, 0, 0, 0, -1], dtype=np.int64)
         m = self.capacity
         self._x, self._z = np.empty((m, 3)), np.empty((m, 3))
-        self._u, self._ua, self._ms = np.empty(m), np.empty(m), np.empty((m, 3))
+        self._u, self._ua, self._ms = np.empty(m), np.empty(m), np.empty((m, 4))
         self.step(0)  # loads (or compiles) the loop now, not in the first block of a run
 
     def _prepare_faults(self, scenario: Scenario) -> None:
         n = self.samples
+        held = getattr(self, "_pk", None)
         self._pk = compiled.plant_of(scenario, (), ())
+        if held is not None:  # a hold or a fail-safe stays
+            self._pk = self._pk._replace(hold_from=held.hold_from,
+                                         failsafe_from=held.failsafe_from,
+                                         failsafe_current=held.failsafe_current)
         active = scenario.faults.sensor_active
         self._draws = compiled.sensor_draws(scenario, n) if active else np.zeros((1, 3))
         self._line = np.zeros((n if active else 1, 2))
@@ -116,6 +121,28 @@ class BlockLoop:
         the state it is fed allows)."""
         self._law, self._variant = compiled.law_of(controller, (), ())
         self.scenario = dataclasses.replace(self.scenario, controller=controller)
+
+    def hold(self) -> None:
+        """From the next sample on no law commands: the last command is held (no controller is
+        active), until :meth:`release`."""
+        if self._pk.hold_from < 0:
+            self._pk = self._pk._replace(hold_from=self.k)
+
+    def failsafe(self, k: int, current: float) -> None:
+        """From sample ``k`` (the next one at the earliest) the valve gets ``current``."""
+        self._pk = self._pk._replace(failsafe_from=max(k, self.k), failsafe_current=current)
+
+    def release(self) -> None:
+        """The law commands again from the next sample on (a controller is active)."""
+        self._pk = self._pk._replace(hold_from=-1, failsafe_from=-1)
+
+    @property
+    def holding(self) -> bool:
+        return self._pk.hold_from >= 0
+
+    @property
+    def in_failsafe(self) -> bool:
+        return self._pk.failsafe_from >= 0
 
     def set_faults(self, faults: FaultConfig) -> None:
         """The fault configuration from the next step on (the sensor's delay line and random

@@ -75,7 +75,7 @@ LAW_VARIANTS: dict[type, int] = {laws.LinearSMC: LINEAR, laws.SecondOrderSMC: SE
 CONSTANT, STEP, SINE, PIECEWISE = 0, 1, 2, 3
 PROGRESS_CHUNK = 1 << 14  # samples per compiled call when a progress callback is given
 BLOCK_BYTES = 64 << 20  # a batch's runs are computed in blocks of about this many bytes
-NO_ROWS = np.zeros((0, 3))  # the loop's `ms` when nobody reads the published measurements
+NO_ROWS = np.zeros((0, 4))  # the loop's `ms` when nobody reads the published measurements
 
 
 class Servo(NamedTuple):
@@ -163,6 +163,9 @@ class PlantK(NamedTuple):
     delay: int
     drop_probability: float
     pressure_noise_std: float
+    hold_from: int = -1  # from this sample no law commands: the last command is held
+    failsafe_from: int = -1  # from this sample the valve gets failsafe_current
+    failsafe_current: float = 0.0
 
 
 def _disturbance(disturbance: Dist, t: float) -> float:
@@ -203,7 +206,10 @@ def _loop(
     cnt = [plant guards, observer guards, controller guards, saturated, diverged_at];
     draws[k] = [position noise, pressure noise, drop uniform]; line[k] = the sensor's sample k.
     Sample k goes to row k - base of xs, zs, us, uas, and of ms unless ms has no rows: the
-    measurement the plant publishes, [y_k, pressure_k, 1.0], or [.., .., 0.0] when dropped.
+    measurement the plant publishes, [y_k, pressure_k, 1.0 published / 0.0 dropped, 1.0
+    commanded / 0.0 not]. From pk.hold_from on no law commands (the composed rig without an
+    active controller: u held, as a plant holds the last command it got), from
+    pk.failsafe_from on the valve gets pk.failsafe_current (the watchdog's fail-safe).
     """
     x1, x2, x3, z1, z2, z3, s_f, y, pressure, u, zt1, zt2, zt3 = st
     for k in range(k0, k1):
@@ -219,14 +225,19 @@ def _loop(
             fresh = not dropped
             if fresh:
                 y, pressure = line[origin, 0], line[origin, 1]
+        commanded = fresh and (pk.hold_from < 0 or k < pk.hold_from)
         if fresh:
             zt1, zt2, zt3 = smo.smo_estimate(obs, z1, z2, z3, s_f, y)
+        if commanded:
             if use_observer:
                 u, c_guard = _command(law, variant, zt1, zt2, zt3, y)
             else:
                 u, c_guard = _command(law, variant, pressure, x2, y, y)
             cnt[2] += c_guard
-        u_applied, sat = model.saturate(u, pk.limit)
+        u_valve = u
+        if pk.failsafe_from >= 0 and k >= pk.failsafe_from:
+            u_valve = pk.failsafe_current
+        u_applied, sat = model.saturate(u_valve, pk.limit)
         cnt[3] += sat
         if pk.coil_open_at >= 0.0 and t >= pk.coil_open_at:
             u_applied = 0.0
@@ -235,7 +246,8 @@ def _loop(
         zs[r, 0], zs[r, 1], zs[r, 2] = zt1, zt2, zt3
         us[r], uas[r] = u, u_applied
         if ms.shape[0] > 0:
-            ms[r, 0], ms[r, 1], ms[r, 2] = y, pressure, 1.0 if fresh else 0.0
+            ms[r, 0], ms[r, 1] = y, pressure
+            ms[r, 2], ms[r, 3] = 1.0 if fresh else 0.0, 1.0 if commanded else 0.0
         stepped: Any = model.rk4(pk, x1, x2, x3, u_applied, t, te)
         x1, x2, x3, p_guard = stepped
         dz1, dz2, dz3, o_guard = smo.smo_rates(obs, z1, z2, z3, limits.rated(u), y)

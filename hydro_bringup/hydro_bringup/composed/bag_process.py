@@ -29,22 +29,22 @@ PIPE_BYTES = 1 << 20  # the most an unprivileged process may ask (fs.pipe-max-si
 CLOSE_TIMEOUT_S = 120.0
 START_TIMEOUT_S = 60.0
 _BLOCK, _CALL = b"B", b"C"
-_COLUMNS = 3 + 3 + 1 + 1 + 3 + 1  # x, z_hat, u, u_applied, measured, log time (as bits)
+_COLUMNS = 3 + 3 + 1 + 1 + 4 + 1  # x, z_hat, u, u_applied, measured, log time (as bits)
 
 
 def _pack(block: Block, log_ns: np.ndarray) -> bytes:
     rows = np.empty((block.n, _COLUMNS))
     rows[:, 0:3], rows[:, 3:6] = block.x, block.z_hat
-    rows[:, 6], rows[:, 7], rows[:, 8:11] = block.u, block.u_applied, block.measured
-    rows[:, 11] = log_ns.astype(np.int64).view(np.float64)
+    rows[:, 6], rows[:, 7], rows[:, 8:12] = block.u, block.u_applied, block.measured
+    rows[:, 12] = log_ns.astype(np.int64).view(np.float64)
     return _BLOCK + np.int64(block.k0).tobytes() + rows.tobytes()
 
 
 def _unpack(data: bytes) -> tuple[Block, np.ndarray]:
     k0 = int(np.frombuffer(data, np.int64, 1, 1)[0])
     rows = np.frombuffer(data, np.float64, offset=9).reshape(-1, _COLUMNS)
-    block = Block(k0, rows[:, 0:3], rows[:, 3:6], rows[:, 6], rows[:, 7], rows[:, 8:11])
-    return block, rows[:, 11].copy().view(np.int64)
+    block = Block(k0, rows[:, 0:3], rows[:, 3:6], rows[:, 6], rows[:, 7], rows[:, 8:12])
+    return block, rows[:, 12].copy().view(np.int64)
 
 
 def serve(conn: Connection, directory: str, recorder_args: dict[str, Any],

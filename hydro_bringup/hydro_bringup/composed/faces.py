@@ -53,6 +53,7 @@ class Sample(NamedTuple):
     y: float
     pressure: float
     fresh: bool  # the sensor gave this sample (not dropped)
+    commanded: bool  # a controller's law commanded it (one was active)
 
 
 class Face(RigNode):
@@ -165,7 +166,7 @@ def monitor(plant: Face, observer: Face, controller: ControllerFace | None, samp
     plant.publish(topics.PRESSURE_DIFFERENCE, convert.pressure_msg(k, te_ns, sample.pressure))
     plant.publish(topics.POSITION, cdr.position_cdr(k, te_ns, sample.y, x2 if ideal else None))
     observer.publish(topics.ESTIMATE, cdr.estimate_cdr(k, te_ns, *sample.z_hat))
-    if controller is not None:
+    if controller is not None and sample.commanded:
         controller.answered = k
         controller.publish(topics.COMMAND, cdr.command_cdr(
             k, te_ns, sample.u, controller.get_fully_qualified_name()))

@@ -12,7 +12,7 @@ clock the sample was due at in realtime.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -23,9 +23,18 @@ from hydro_msgs_py.chunks import ChunkBuilder, FixedMessage
 from hydro_msgs_py.qos import qos_for
 from hydro_plant.params import Array
 
-DROPPED_WITH_THE_MEASUREMENT = frozenset({topics.POSITION, topics.PRESSURE_DIFFERENCE,
-                                          topics.ESTIMATE, topics.COMMAND})
-"""The topics a sample the sensor dropped has no message on (nobody answers it)."""
+PUBLISHED, COMMANDED = 2, 3  # the columns of Block.measured that say who published a sample
+KEPT_BY: dict[str, int] = {topics.POSITION: PUBLISHED, topics.PRESSURE_DIFFERENCE: PUBLISHED,
+                           topics.ESTIMATE: PUBLISHED, topics.COMMAND: COMMANDED}
+"""Topic -> the column of Block.measured saying whether a sample has a message on it: a sample
+the sensor dropped has no measurement, estimate or command (nobody answers it); a sample no
+controller commanded (none active) has no command. The other topics have every sample."""
+
+
+def message_counts(block: Block, recorded: Iterable[str]) -> dict[str, int]:
+    """How many messages each recorded topic has in ``block``."""
+    return {t: block.n if t not in KEPT_BY else int(np.count_nonzero(block.measured[:, KEPT_BY[t]]))
+            for t in recorded}
 
 Values = Callable[[Block], Array | None]
 """A topic's doubles for a block: (n, count) in the order of its layout."""
@@ -93,7 +102,7 @@ class BlockRecorder:
         messages = rig_messages(self.ideal, self.S, sender)
         self._order = [t for t in messages if t in self.recorded]  # the plant's order first
         self._values = [messages[t][1] for t in self._order]
-        self._droppable = np.array([t in DROPPED_WITH_THE_MEASUREMENT for t in self._order])
+        self._kept_by = [(i, KEPT_BY[t]) for i, t in enumerate(self._order) if t in KEPT_BY]
         self._builder = ChunkBuilder([(self.writer.channel_id(self.names[t]), messages[t][0])
                                       for t in self._order])
 
@@ -124,11 +133,11 @@ class BlockRecorder:
         self._write(block, log_ns)
 
     def _write(self, block: Block, log_ns: Array) -> None:
-        fresh = block.measured[:, 2] != 0.0
         kept = None
-        if not fresh.all():
+        if not np.all(block.measured[:, PUBLISHED:COMMANDED + 1]):
             kept = np.ones((block.n, len(self._order)), dtype=bool)
-            kept[:, self._droppable] = fresh[:, None]
+            for i, column in self._kept_by:
+                kept[:, i] = block.measured[:, column] != 0.0
         chunk = self._builder.build(block.k0, self.te_ns, log_ns,
                                     [values(block) for values in self._values],
                                     [self.counts[t] for t in self._order], kept)

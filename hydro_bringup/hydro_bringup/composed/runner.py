@@ -33,9 +33,15 @@ from hydro_bringup.closed_loop.strict import checked_scenario
 from hydro_bringup.composed.bag_process import BagProcess
 from hydro_bringup.composed.faces import Sample
 from hydro_bringup.composed.pacing import Pacing
-from hydro_bringup.composed.recording import DROPPED_WITH_THE_MEASUREMENT, BlockRecorder
+from hydro_bringup.composed.recording import (
+    COMMANDED,
+    PUBLISHED,
+    BlockRecorder,
+    message_counts,
+)
 from hydro_bringup.composed.ros_side import RosSide
 from hydro_bringup.running.graph import topology
+from hydro_bringup.running.ledger import Loss
 from hydro_bringup.running.recorder import WINDOW
 from hydro_bringup.running.result import DEFAULT_MAX_MISSED, RunResult, provenance, summary_metadata
 from hydro_controller.conditions import check_conditions
@@ -45,11 +51,14 @@ from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS
 from hydro_msgs_py.scenario import load_params_file
 from hydro_node_common.sched import FifoScope, priority_from_env
+from hydro_plant.pacing import SampleClock
 from hydro_plant.params import DesignBounds, ParameterError
+from hydro_plant.watchdog import ON_TIMEOUT_FAILSAFE, CommandWatchdog, safety_from_params
 
 LOG = logging.getLogger("hydro.composed")
 BLOCK = 4096
 """Samples per block in lockstep (one chunk each, ~1.8 MB for fig7's five topics)."""
+WAIT_S = 0.01  # lockstep without an active controller ('wait'): how often it looks again
 REALTIME_CHUNK = 1024
 """Samples per chunk in realtime (~20 ms at Te = 20 us; a tick's samples wait for more)."""
 REALTIME_FLUSH_S = 0.1
@@ -105,6 +114,10 @@ class ComposedRunner:
             observer=self.scenario.observer, te=self.scenario.te)
         self.loop = BlockLoop(self.scenario, max(block, 1))
         self.overruns = 0
+        self.missing_commands = 0  # samples no controller commanded (none active)
+        self.watchdog_trips = 0
+        self._safety = safety_from_params(self.scenario.params[PLANT])
+        self._watchdog = CommandWatchdog(SampleClock(self.scenario.te))
         self.faces = faces
         self.ros: RosSide | None = None
         self._context = context
@@ -198,22 +211,61 @@ class ComposedRunner:
         return result
 
     def _step(self, count: int, log_ns: Callable[[Block], Any] | None = None) -> Block:
+        if self.ros is not None:  # between blocks: a switch, or no controller at all
+            face = self.ros.take_switch()
+            if face is not None:
+                self._switch(face.get_fully_qualified_name(), face.values)
+            self._watch(self.ros.active is not None)
         block = self.loop.step(count)
         if self._bag is not None:
             self._bag.record(block, None if log_ns is None else log_ns(block))
-        fresh = int(np.count_nonzero(block.measured[:, 2]))
-        for topic in self.counts:
-            self.counts[topic] += fresh if topic in DROPPED_WITH_THE_MEASUREMENT else block.n
+        for topic, count in message_counts(block, self.counts).items():
+            self.counts[topic] += count
+        self.missing_commands += int(np.count_nonzero(block.measured[:, PUBLISHED])
+                                     - np.count_nonzero(block.measured[:, COMMANDED]))
         if self.ros is not None and block.n:
             self.ros.latest = Sample(block.k0 + block.n - 1, tuple(block.x[-1]),
                                      tuple(block.z_hat[-1]), float(block.u[-1]),
                                      float(block.measured[-1, 0]),
-                                     float(block.measured[-1, 1]), bool(block.measured[-1, 2]))
+                                     float(block.measured[-1, 1]), bool(block.measured[-1, 2]),
+                                     bool(block.measured[-1, COMMANDED]))
+        self._series.add(block, self._x3_from_truth)
+        return block
+
+    def _watch(self, commanded: bool) -> None:
+        """No active controller (deactivated, none activated after it): the plant's rules.
+        The loop holds the last command from the next sample on; in realtime the command
+        watchdog (hydro_plant.watchdog) trips once watchdog.timeout of wall time has passed
+        without one, and the valve gets watchdog.failsafe_current from the sample where it ran
+        out; in lockstep lockstep.on_timeout decides: 'wait' (the default) pauses the loop
+        until a controller is active, 'hold' holds, 'failsafe' applies the fail-safe current.
+        A controller active again commands from the next sample on."""
+        loop, now = self.loop, time.monotonic()
+        if commanded:
+            if loop.holding:
+                loop.release()
+            self._watchdog.feed(now)
+            return
+        loop.hold()
+        safety = self._safety
+        if self.timing == REALTIME:
+            verdict = self._watchdog.check(now, loop.k - 1, safety.watchdog_timeout)
+            if verdict.tripped and verdict.failsafe_from is not None:
+                self.watchdog_trips += 1
+                LOG.warning("no active controller for %g s: the valve gets the fail-safe "
+                            "current %g A from sample %d", safety.watchdog_timeout,
+                            safety.failsafe_current, verdict.failsafe_from)
+                loop.failsafe(verdict.failsafe_from, safety.failsafe_current)
+        elif safety.on_timeout == ON_TIMEOUT_FAILSAFE and not loop.in_failsafe:
+            loop.failsafe(loop.k, safety.failsafe_current)
+        elif safety.lockstep_waits:
+            assert self.ros is not None
+            while self.ros.active is None and not self._stop:  # lockstep: wait for one
+                time.sleep(WAIT_S)
             face = self.ros.take_switch()
             if face is not None:
                 self._switch(face.get_fully_qualified_name(), face.values)
-        self._series.add(block, self._x3_from_truth)
-        return block
+            loop.release()
 
     def _switch(self, name: str, values: Mapping[str, Any]) -> None:
         """Controller ``name`` (its parameters ``values``) drives the loop from the next
@@ -240,7 +292,9 @@ class ComposedRunner:
                     "saturated": str(int(counts[3])), "diverged_at": str(loop.diverged_at),
                     "dropped_samples": str(self._series.dropped),
                     "overruns": str(self.overruns), "late_commands": "0",
-                    "missing_commands": "0", "faults": self.scenario.faults.describe()}
+                    "missing_commands": str(self.missing_commands),
+                    "watchdog_trips": str(self.watchdog_trips),
+                    "faults": self.scenario.faults.describe()}
         if node == OBSERVER:
             return {"guards": str(int(counts[1]))}
         active = f"/{node}" == self.sender
@@ -271,6 +325,7 @@ class ComposedRunner:
         """At each tick, the samples due by the wall clock; their log times the system
         clock's when they were due."""
         pacing = Pacing(t0, self.scenario.te, self.scenario.samples)
+        self._watchdog.clock.start = t0
         epoch = time.time_ns() - time.monotonic_ns() + int(t0 * 1e9)
         te_ns = convert.period_ns(self.scenario.te)
 
@@ -308,6 +363,8 @@ class ComposedRunner:
         if self._bag is not None:
             result.counts = dict(self.counts)
             result.accounted = list(self.counts)
+        if self.missing_commands and topics.COMMAND in self.counts:  # samples nobody commanded
+            result.losses = [Loss(topics.COMMAND, self.missing_commands, loop.k, None)]
         result.k, result.x3, result.u = self._series.window()
         result.metrics = self._series.metrics(int(counts[3]))
         if self._bag is not None:
