@@ -178,3 +178,25 @@ def test_hydro_run_composed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
                  "--out", str(tmp_path / "other")]) == 2
     assert "--processes is for the topic graph" in capsys.readouterr().err
     assert not (tmp_path / "other").exists()
+
+
+def test_a_run_longer_than_the_window_is_summarised_on_the_way() -> None:
+    """150 000 samples, beyond the recorder's 131 072-sample window: the result keeps the last
+    WINDOW samples and summarises all of them (metrics.RunningMetrics), equal to the metrics of
+    the engine's whole trajectory to rounding (sums in another order)."""
+    from hydro_bringup.analysis.metrics import run_metrics
+    from hydro_bringup.closed_loop.engine import simulate
+    from hydro_bringup.running.recorder import WINDOW
+
+    with ComposedRunner(CONFIG / "fig7.yaml", None, duration=3.0, faces=False) as runner:
+        result = runner.run()
+    scenario = Scenario.from_file(CONFIG / "fig7.yaml", 3.0)
+    traj = simulate(scenario)
+    assert result.completed == scenario.samples == 150_000
+    np.testing.assert_array_equal(result.k, np.arange(150_000 - WINDOW, 150_000))
+    np.testing.assert_array_equal(result.x3, traj.x[-WINDOW:, 2])
+    expected = run_metrics(traj.t, traj.x[:, 2], traj.u, scenario.controller.x3_ref,
+                           scenario.te, int(traj.saturated)).as_dict()
+    assert result.metrics is not None
+    for name, value in result.metrics.as_dict().items():
+        assert value == pytest.approx(expected[name], rel=1e-9, abs=1e-15, nan_ok=True), name

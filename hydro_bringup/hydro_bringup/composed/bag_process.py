@@ -27,17 +27,22 @@ from hydro_msgs_py.bag import BagError, BagWriter
 F_SETPIPE_SZ = 1031  # Linux fcntl
 PIPE_BYTES = 1 << 20  # the most an unprivileged process may ask (fs.pipe-max-size default)
 CLOSE_TIMEOUT_S = 120.0
+SEND_SAMPLES = 256  # samples per write to the pipe (~5 ticks at Te = 20 us)
 START_TIMEOUT_S = 60.0
 _BLOCK, _CALL = b"B", b"C"
 _COLUMNS = 3 + 3 + 1 + 1 + 4 + 1  # x, z_hat, u, u_applied, measured, log time (as bits)
 
 
-def _pack(block: Block, log_ns: np.ndarray) -> bytes:
+def _rows(block: Block, log_ns: np.ndarray) -> np.ndarray:
     rows = np.empty((block.n, _COLUMNS))
     rows[:, 0:3], rows[:, 3:6] = block.x, block.z_hat
     rows[:, 6], rows[:, 7], rows[:, 8:12] = block.u, block.u_applied, block.measured
     rows[:, 12] = log_ns.astype(np.int64).view(np.float64)
-    return _BLOCK + np.int64(block.k0).tobytes() + rows.tobytes()
+    return rows
+
+
+def _pack(k0: int, rows: list[np.ndarray]) -> bytes:
+    return b"".join([_BLOCK, np.int64(k0).tobytes(), *(r.tobytes() for r in rows)])
 
 
 def _unpack(data: bytes) -> tuple[Block, np.ndarray]:
@@ -100,6 +105,8 @@ class BagProcess:
         self._process.start()
         child.close()
         self.counts: dict[str, int] = {}
+        self._rows: list[np.ndarray] = []  # blocks not sent yet, from sample self._k0 on
+        self._k0, self._waiting = 0, 0
         # the bag exists (or the reason it does not) before the loop's first tick
         if not self._conn.poll(START_TIMEOUT_S):
             self._process.kill()
@@ -114,13 +121,28 @@ class BagProcess:
             raise BagError(f"{value}")
 
     def record(self, block: Block, log_ns: np.ndarray | None) -> None:
+        """Block ``block``, sent with the next ones once SEND_SAMPLES wait (a write to the pipe
+        wakes the child: ~0.1 ms of the loop's tick, paid once per few ticks)."""
         if log_ns is None:
             raise ValueError("the bag process takes each block's log times")
-        self._send(_pack(block, log_ns))
+        if block.n == 0:
+            return
+        if not self._rows:
+            self._k0 = block.k0
+        self._rows.append(_rows(block, log_ns))
+        self._waiting += block.n
+        if self._waiting >= SEND_SAMPLES:
+            self._send_rows()
+
+    def _send_rows(self) -> None:
+        if self._rows:
+            rows, self._rows, self._waiting = self._rows, [], 0
+            self._send(_pack(self._k0, rows))
 
     def call(self, name: str, *args: Any) -> None:
         """BagWriter.<name>(*args) in the child (add_metadata, add_attachment), or the
-        recorder's set_sender."""
+        recorder's set_sender, after the blocks recorded before it."""
+        self._send_rows()
         self._send(_CALL + pickle.dumps((name, args)))
 
     def _send(self, data: bytes) -> None:
@@ -143,8 +165,9 @@ class BagProcess:
             return
         try:
             try:
+                self._send_rows()
                 self._conn.send_bytes(_CALL + pickle.dumps(("close", ())))
-            except (BrokenPipeError, ConnectionResetError):
+            except (BrokenPipeError, ConnectionResetError, BagError):
                 pass  # it ended: its reply, if any, says why
             if not self._conn.poll(CLOSE_TIMEOUT_S):
                 raise BagError("the composed bag: the bag process did not close the bag "

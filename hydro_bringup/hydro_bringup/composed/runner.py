@@ -65,6 +65,7 @@ REALTIME_FLUSH_S = 0.1
 """Realtime: the bag is brought up to date on disk this often (what waits in memory for the
 next write stays small)."""
 PROGRESS_S = 0.1  # wall seconds between progress calls
+SUMMARY_SAMPLES = 8192  # samples the running summary takes at once (beyond WINDOW)
 
 Progress = Callable[[int, int, float], None]
 """progress(sample, samples, wall seconds since sample 0), as the graph runner's."""
@@ -419,6 +420,8 @@ class _Series:
         self.summary = RunningMetrics(samples, x3_ref, te) if samples > WINDOW else None
         self.dropped = 0
         self.last = -1
+        self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # not summarised
+        self._pending_n = 0
 
     def add(self, block: Block, from_truth: bool) -> None:
         if block.n == 0:
@@ -430,12 +433,20 @@ class _Series:
         u = block.u
         if not from_truth and not fresh.all():  # x3 from the measurements, which have gaps
             k, x3, u = k[fresh], x3[fresh], u[fresh]
-        if self.summary is not None:
-            self.summary.extend(k, x3, u)
+        if self.summary is not None:  # a few numpy calls per SUMMARY_SAMPLES, not per tick
+            self._pending.append((k, x3.copy(), u.copy()))
+            self._pending_n += k.size
+            if self._pending_n >= SUMMARY_SAMPLES:
+                self._summarise()
         k, x3, u = k[-self.keep:], x3[-self.keep:], u[-self.keep:]
         slots = k % self.keep
         self.k[slots], self.x3[slots], self.u[slots] = k, x3, u
         self.last = block.k0 + block.n - 1
+
+    def _summarise(self) -> None:
+        if self.summary is not None and self._pending:
+            parts, self._pending, self._pending_n = self._pending, [], 0
+            self.summary.extend(*(np.concatenate(column) for column in zip(*parts, strict=True)))
 
     def window(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The samples kept, in order."""
@@ -445,6 +456,7 @@ class _Series:
 
     def metrics(self, saturated: int) -> Any:
         if self.summary is not None:
+            self._summarise()
             return self.summary.result(saturated)
         k, x3, u = self.window()
         if k.size < 2:
