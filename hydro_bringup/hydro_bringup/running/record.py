@@ -33,25 +33,27 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter, parameter_value_to_python
-from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 
 from hydro_bringup.closed_loop.engine import PLANT, Scenario
-from hydro_bringup.running.graph import NODE_MODULES, GraphRunner, topology
+from hydro_bringup.running.children import Children
+from hydro_bringup.running.graph import GraphRunner
+from hydro_bringup.running.param_fetch import ParameterFetch
+from hydro_bringup.running.processes import ProcessRig
 from hydro_bringup.running.progress import ProgressBar
+from hydro_bringup.running.recorder import Recorder
 from hydro_bringup.running.summary import format_summary
+from hydro_bringup.running.topology import NODE_MODULES, RunPlan, topology
 from hydro_bringup.usage import EXIT_FAILED, EXIT_OK, Subcommand, default_bag, usage_error
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError
+from hydro_msgs_py.bag.run_records import RunRecord
 from hydro_msgs_py.qos import LOCKSTEP
 from hydro_msgs_py.scenario import ScenarioError, dump_params_file, load_params_file
-from hydro_node_common import StopRequest, plain
+from hydro_node_common import StopRequest
 from hydro_plant.params import ParameterError
 
 WAIT_LOG_S = 5.0  # how often the wait for the rig's nodes says what it waits for
-REQUEST_S = 2.0  # a parameter request unanswered this long is sent again
 
 
 class RigRecorder(GraphRunner):
@@ -60,22 +62,60 @@ class RigRecorder(GraphRunner):
 
     claims_rig = False  # it joins a rig: the rig's names are its starter's to claim
 
-    def _start_processes(self) -> None:
-        assert self.recorder is not None
-        for name in NODE_MODULES:
-            self._param_clients[name] = AsyncParameterClient(self.recorder, name)
+    def _process_rig(self, children: Children) -> ProcessRig:
+        assert self.recorder is not None and self._fetch is not None
+        return JoinedRig(self.plan, self.recorder, self._fetch, children, self.controllers,
+                         self.parameters)
 
-    def _release_plant(self) -> None:
+    def _run_record(self) -> RunRecord:
+        record = super()._run_record()
+        record["recorded_by"] = "hydro record"
+        return record
+
+
+class JoinedRig(ProcessRig):
+    """The rig's processes, someone else's: none started here, the three nodes' parameters
+    fetched, a plant that holds sample 0 for us released, its divergence read off its
+    reports."""
+
+    def __init__(self, plan: RunPlan, recorder: Recorder, fetch: ParameterFetch,
+                 children: Children, controllers: Callable[[], list[str]],
+                 parameters: dict[str, dict[str, Any]]) -> None:
+        super().__init__(plan, recorder, fetch, children, controllers, parameters)
+        self.plant = ReportedPlant(recorder)
+
+    @property
+    def log_dir(self) -> Path | None:
+        return None  # the nodes log where their starter said
+
+    def start(self) -> None:
+        for name in NODE_MODULES:
+            self.fetch.add(name)
+
+    def each_tick(self) -> None:
         """Release a plant that holds sample 0 for us; never touch one that does not."""
         if self.parameters.get(PLANT, {}).get("start.hold"):
-            super()._release_plant()
+            super().each_tick()
 
-    def _plant_failed(self) -> bool:
-        return int(self.recorder.last_reports().get(PLANT, {}).get("diverged_at", -1)) >= 0 \
-            if self.recorder is not None else False
 
-    def _run_metadata(self) -> dict[str, str]:
-        return {**super()._run_metadata(), "recorded_by": "hydro record"}
+class ReportedPlant:
+    """A plant this recorder did not start (a PlantView): done with its final report, diverged
+    if its reports say so."""
+
+    def __init__(self, recorder: Recorder) -> None:
+        self.recorder = recorder
+
+    def done(self) -> bool:
+        return PLANT in self.recorder.finals
+
+    def failed(self) -> bool:
+        return int(self.recorder.last_reports().get(PLANT, {}).get("diverged_at", -1)) >= 0
+
+    def exit_code(self) -> int | None:
+        return None
+
+    def waiting(self) -> str:
+        return ""
 
 
 def recording_overrides(config: Path, duration: float | None = None) -> dict[str, dict[str, Any]]:
@@ -97,47 +137,29 @@ def _spin(executor: SingleThreadedExecutor, stop: StopRequest) -> None:
     executor.spin_once(timeout_sec=0.1)
 
 
-def _answer(executor: SingleThreadedExecutor, stop: StopRequest,
-            request: Callable[[], Future]) -> Any:
-    """The response to a parameter service request, sent again until one comes (a response
-    can be lost while the service's side of the match is not complete)."""
-    while True:
-        future, sent = request(), time.monotonic()
-        while not future.done() and time.monotonic() - sent < REQUEST_S:
-            _spin(executor, stop)
-        if future.done() and future.result() is not None:
-            return future.result()
-
-
-def _fetch(node: Node, executor: SingleThreadedExecutor, stop: StopRequest, name: str
-           ) -> dict[str, Any]:
-    """The resolved parameters of node ``name`` (list, types, then values: a declared
-    parameter without a value makes get_parameters answer nothing); waits for its services."""
-    client = AsyncParameterClient(node, name)
-    waited = time.monotonic()
-    while not client.services_are_ready():
-        _spin(executor, stop)
-        if time.monotonic() - waited > WAIT_LOG_S:
-            print(f"hydro record: waiting for {node.get_namespace().rstrip('/')}/{name}",
-                  file=sys.stderr)
-            waited = time.monotonic()
-    names = list(_answer(executor, stop, client.list_parameters).result.names)
-    types = _answer(executor, stop, lambda: client.get_parameter_types(names)).types
-    names = [n for n, t in zip(names, types, strict=True) if t != Parameter.Type.NOT_SET.value]
-    values = _answer(executor, stop, lambda: client.get_parameters(names)).values
-    return {k: plain(parameter_value_to_python(v)) for k, v in zip(names, values, strict=True)}
-
-
 def rig_parameters(context: Context, namespace: str, stop: StopRequest
                    ) -> dict[str, dict[str, Any]]:
-    """'/<node>' -> resolved parameters of each of the rig's three nodes (waits for them;
-    KeyboardInterrupt when ``stop`` is requested)."""
+    """'/<node>' -> resolved parameters of each of the rig's three nodes (waits for their
+    services, saying every WAIT_LOG_S which it waits for; KeyboardInterrupt when ``stop`` is
+    requested)."""
     node = Node("hydro_record_probe", namespace=namespace or None, context=context,
                 start_parameter_services=False)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
+    found: dict[str, dict[str, Any]] = {}
+    fetch = ParameterFetch(node, found.__setitem__)
+    for name in NODE_MODULES:
+        fetch.add(name)
     try:
-        return {f"/{name}": _fetch(node, executor, stop, name) for name in NODE_MODULES}
+        waited = time.monotonic()
+        while not fetch.complete():
+            fetch.poll()
+            _spin(executor, stop)
+            if time.monotonic() - waited > WAIT_LOG_S:
+                missing = [f"{namespace}/{n}" for n in NODE_MODULES if n not in found]
+                print(f"hydro record: waiting for {', '.join(missing)}", file=sys.stderr)
+                waited = time.monotonic()
+        return {f"/{name}": found[name] for name in NODE_MODULES}
     finally:
         executor.shutdown()
         node.destroy_node()

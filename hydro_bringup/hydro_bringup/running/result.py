@@ -1,6 +1,7 @@
 """What a graph run did (:class:`RunResult`: completion, speed, counters, status, the recorded
-x3_k and u_k) and the records the runner writes about it into the bag: the outcome
-(``hydro_summary``, :func:`summary_metadata`) and what made the run (:func:`provenance`)."""
+x3_k and u_k) and the records the runner writes about it into the bag, in the bag's schema
+(hydro_msgs_py.bag.run_records): how it ran and what made it (``hydro_run``,
+:func:`run_record`) and its outcome (``hydro_summary``, :func:`summary_record`)."""
 
 from __future__ import annotations
 
@@ -9,13 +10,14 @@ import subprocess
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Final
+from typing import Any, Final, cast
 
 import numpy as np
 
 from hydro_bringup.analysis.metrics import RunMetrics
-from hydro_bringup.closed_loop.engine import PLANT
+from hydro_bringup.closed_loop.engine import PLANT, Scenario
 from hydro_bringup.running.ledger import Loss
+from hydro_msgs_py.bag.run_records import REPORT_PREFIX, RunRecord, SummaryRecord, encode
 from hydro_msgs_py.qos import REALTIME
 from hydro_plant.params import GainCondition
 
@@ -141,25 +143,42 @@ class RunResult:
             return 0
 
 
+def run_record(config: Path, timing: str, processes: bool, scenario: Scenario,
+               namespace: str) -> RunRecord:
+    """``hydro_run``: how the rig ran, and what made it (:func:`provenance`)."""
+    revision, python, packages = _provenance()
+    return RunRecord(config=str(config), timing=timing, processes=processes,
+                     duration=float(scenario.duration), Te=scenario.te, samples=scenario.samples,
+                     state_source=scenario.state_source,
+                     controller=type(scenario.controller).__name__, namespace=namespace,
+                     git_revision=revision, python=python, packages=packages)
+
+
+def summary_record(result: RunResult) -> SummaryRecord:
+    """``hydro_summary``: the run's outcome (the reports go beside it: write_summary)."""
+    summary = SummaryRecord(
+        completed=result.completed, samples=result.samples, diverged_at=result.diverged_at,
+        interrupted=result.interrupted, error=result.error or "",
+        loops_per_s=float(f"{result.loops_per_s:.6g}"), status=result.status,
+        status_line=result.status_line(),
+        losses={loss.topic: loss.lost for loss in result.losses},
+        accounted_topics=list(result.accounted),
+        violated_conditions=[c.describe() for c in result.conditions if not c.holds])
+    if result.metrics is not None:  # RunMetrics' fields are the schema's (test_report)
+        summary.update(cast(SummaryRecord, result.metrics.as_dict()))
+    return summary
+
+
 def summary_metadata(result: RunResult) -> dict[str, str]:
-    """The run's outcome as an MCAP metadata record."""
-    out = {"completed": str(result.completed), "samples": str(result.samples),
-           "diverged_at": str(result.diverged_at), "interrupted": json.dumps(result.interrupted),
-           "error": result.error or "", "loops_per_s": f"{result.loops_per_s:.6g}",
-           "status": result.status, "status_line": result.status_line(),
-           "losses": json.dumps({loss.topic: loss.lost for loss in result.losses}),
-           "accounted_topics": json.dumps(result.accounted),
-           "violated_conditions": json.dumps([c.describe() for c in result.conditions
-                                              if not c.holds])}
-    if result.metrics is not None:
-        out.update({k: repr(v) for k, v in result.metrics.as_dict().items()})
+    """``hydro_summary`` as MCAP metadata: :func:`summary_record` and each node's report."""
+    entries = encode(summary_record(result))
     for node, report in result.reports.items():
-        out[f"report/{node}"] = json.dumps(report, sort_keys=True)
-    return out
+        entries[REPORT_PREFIX + node] = json.dumps(report, sort_keys=True)
+    return entries
 
 
-def provenance() -> dict[str, str]:
-    """What made the run, for the bag: git revision of this checkout, Python and key packages."""
+def _provenance() -> tuple[str, str, dict[str, str]]:
+    """(git revision of this checkout, Python version, key packages' versions)."""
     from importlib import metadata
 
     root = Path(__file__).resolve().parents[3]
@@ -176,5 +195,10 @@ def provenance() -> dict[str, str]:
             versions[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             versions[dist] = "not installed"
-    return {"git_revision": revision or "unknown", "python": sys.version.split()[0],
-            "packages": json.dumps(versions)}
+    return revision or "unknown", sys.version.split()[0], versions
+
+
+def provenance() -> dict[str, str]:
+    """What made the run, as ``hydro_run``'s entries: git revision, Python, key packages."""
+    revision, python, packages = _provenance()
+    return {"git_revision": revision, "python": python, "packages": json.dumps(packages)}

@@ -1,0 +1,77 @@
+"""The rig as node processes (``processes=True``), seen from the runner: which processes it
+starts (hydro_bringup.running.children runs them), the parameters it fetches from them, and
+the plant's release from sample 0 once the plant follows its controllers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT
+from hydro_bringup.running.children import Children, ChildSpec
+from hydro_bringup.running.param_fetch import ParameterFetch
+from hydro_bringup.running.plant_view import ChildPlant, PlantRelease, PlantView
+from hydro_bringup.running.recorder import Recorder
+from hydro_bringup.running.topology import NODE_MODULES, RunPlan
+
+
+class ProcessRig:
+    """One run's node processes. ``controllers()``: the controllers still running (the
+    runner's, without those it killed); ``parameters``: what the runner has fetched so far."""
+
+    def __init__(self, plan: RunPlan, recorder: Recorder, fetch: ParameterFetch,
+                 children: Children, controllers: Callable[[], list[str]],
+                 parameters: dict[str, dict[str, Any]]) -> None:
+        self.plan = plan
+        self.recorder = recorder
+        self.fetch = fetch
+        self.children = children
+        self.controllers = controllers
+        self.parameters = parameters
+        self.plant: PlantView = ChildPlant(children, recorder)
+        self.release = PlantRelease(recorder, fetch, f"{plan.namespace}/{PLANT}",
+                                    self.announcing)
+
+    @property
+    def log_dir(self) -> Path | None:
+        """The children's ROS_LOG_DIR and output files."""
+        return self.children.log_dir
+
+    def specs(self) -> list[ChildSpec]:
+        """The plant (holding sample 0 until released), the observer, the controller and the
+        standby controllers."""
+        overrides = self.plan.topology.overrides
+        specs = [ChildSpec(name, module, {**overrides[name],
+                                          **({"start.hold": True} if name == PLANT else {})})
+                 for name, module in NODE_MODULES.items()]
+        return specs + [ChildSpec(name, NODE_MODULES[CONTROLLER],
+                                  self.plan.standby_overrides(name), rename=True)
+                        for name in self.plan.standby]
+
+    def start(self) -> None:
+        for spec in self.specs():
+            self.children.spawn(spec)
+            self.fetch.add(spec.name)
+
+    def announcing(self) -> list[str]:
+        """The controllers started here that announce their state (one that starts
+        unconfigured announces nothing), fully qualified: the plant confirms them before
+        sample 0."""
+        return [f"{self.plan.namespace}/{n}" for n in self.controllers()
+                if n in self.children.procs
+                and self.parameters.get(n, {}).get("lifecycle.start") != "unconfigured"]
+
+    def each_tick(self) -> None:
+        self.release.poll()
+
+    def waiting(self) -> str:
+        """What sample 0 still waits for."""
+        unconfirmed = self.release.unconfirmed()
+        if unconfirmed:
+            return f"; the plant has not confirmed the state of {', '.join(unconfirmed)}"
+        return ""
+
+
+__all__ = ["ProcessRig"]

@@ -1,0 +1,141 @@
+"""What a run starts: its checked arguments (:class:`RunPlan`, :func:`plan_run`), and per node
+the parameters the runner adds to the scenario's file and the topics it records
+(:class:`Topology`, the same in one process and in several).
+
+Start-up without sleeping: each node holds its first messages until its publishers have
+matched the subscriptions counted here (``expected_subscribers.*``), so sample 0 is published
+only when every consumer is matched.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario
+from hydro_bringup.closed_loop.strict import checked_scenario, rig_specs
+from hydro_bringup.running.recorder import NODE_NAME as RECORDER
+from hydro_bringup.running.result import DEFAULT_MAX_MISSED
+from hydro_bringup.usage import NODE_TOKEN
+from hydro_controller.conditions import check_conditions
+from hydro_msgs_py import topics
+from hydro_msgs_py.arbitration import INACTIVE
+from hydro_msgs_py.qos import LOCKSTEP, TIMINGS
+from hydro_msgs_py.scenario import load_params_file
+from hydro_plant.params import DesignBounds, GainCondition, ParameterError
+
+NODE_MODULES = {PLANT: "hydro_plant.node", OBSERVER: "hydro_observer.node",
+                CONTROLLER: "hydro_controller.node"}
+
+
+@dataclass(frozen=True)
+class Topology:
+    """What the runner starts for a scenario: per node the parameters it adds to the file's,
+    and the topics it records."""
+
+    timing: str
+    overrides: dict[str, dict[str, Any]]
+    recorded: dict[str, str]  # topic -> type
+
+
+def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None = None
+             ) -> Topology:
+    """Expected subscriptions per published topic: each consumer of the standard graph, and
+    the recorder; the same in one process and in several."""
+    plant_p = scenario.params[PLANT]
+    observer_fb = scenario.state_source == "observer"
+    pressure = bool(plant_p.get("publish_pressure", False) or plant_p.get("ideal_state_sensor",
+                                                                          False))
+    truth = bool(plant_p.get("publish_truth", True))
+    recorded = [topics.POSITION, topics.ESTIMATE, topics.COMMAND]
+    recorded += [topics.TRUTH] if truth else []
+    recorded += [topics.PRESSURE_DIFFERENCE] if pressure else []
+    recorded += [topics.CLOCK] if timing == LOCKSTEP else []
+    common = {**(params or {}), "duration": float(scenario.duration), "timing": timing}
+    # lockstep with the observer beside the loop (the controller does not wait for it): the
+    # plant waits for its estimates too, or it falls behind and loses samples
+    paced = timing == LOCKSTEP and not observer_fb
+    overrides = {
+        PLANT: {**common, "lockstep.await_estimate": paced,
+                "expected_subscribers.position": 3,  # observer, controller, recorder
+                "expected_subscribers.pressure_difference":
+                    (1 + (not observer_fb)) if pressure else 0,
+                "expected_subscribers.truth": 1 if truth else 0,
+                "expected_subscribers.clock": 1 if timing == LOCKSTEP else 0},
+        OBSERVER: {**common, "expected_subscribers.estimate": 1 + observer_fb + paced},
+        CONTROLLER: {**common, "expected_subscribers.command": 3},  # plant, observer, recorder
+    }
+    declared = rig_specs()  # a node's own section holds only its own parameters (strict)
+    overrides = {node: {k: v for k, v in o.items() if k in declared[f"/{node}"]}
+                 for node, o in overrides.items()}
+    order = [t for t in topics.ALL_TOPICS if t in recorded]
+    return Topology(timing, overrides, {t: topics.MESSAGE_TYPES[t] for t in order})
+
+
+def controller_params(per_node: Mapping[str, Mapping[str, Any]], name: str) -> dict[str, Any]:
+    """A further controller node's parameters from a params file: the '/**' values, the
+    'hydro_controller' section, then the node's own section on top."""
+    def section(node: str) -> dict[str, Any]:
+        return dict(next((v for k, v in per_node.items() if k.strip("/") == node), {}))
+
+    return {**section("**"), **section(CONTROLLER), **section(name)}
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """A run's checked arguments: the scenario (its parameter file with the runner's ``params``
+    in each node's section), the timing, the topology, the standby controllers, the rig's
+    namespace and the share of realtime samples that may miss their deadline."""
+
+    config: Path
+    per_node: dict[str, dict[str, Any]]
+    params: dict[str, Any]
+    scenario: Scenario
+    timing: str
+    topology: Topology
+    standby: tuple[str, ...]
+    namespace: str
+    max_missed: float
+    conditions: tuple[GainCondition, ...]
+
+    def standby_overrides(self, name: str) -> dict[str, Any]:
+        """A further controller's parameters: the controller's, its own, the runner's; it
+        starts inactive (tracking the state)."""
+        declared = rig_specs()[f"/{CONTROLLER}"]
+        return {**{k: v for k, v in controller_params(self.per_node, name).items()
+                   if k in declared},
+                **self.topology.overrides[CONTROLLER], "lifecycle.start": INACTIVE}
+
+
+def plan_run(config: Path, *, duration: float | None = None, timing: str | None = None,
+             params: Mapping[str, Any] | None = None, standby: Sequence[str] = (),
+             namespace: str = "", max_missed: float = DEFAULT_MAX_MISSED) -> RunPlan:
+    """Load and check a run's arguments (GraphRunner's); ParameterError / ScenarioError: one
+    line, ValueError for a malformed namespace or max_missed."""
+    namespace = topics.check_namespace(namespace)
+    if not 0.0 <= max_missed <= 1.0:
+        raise ValueError(f"max_missed = {max_missed!r}: allowed a share in [0, 1]")
+    names = tuple(n.strip("/") for n in standby)
+    for name in names:
+        if not NODE_TOKEN.fullmatch(name):
+            raise ParameterError("standby", name, "a node name: letters, digits and '_', "
+                                 "not starting with a digit")
+        if name in NODE_MODULES or name == RECORDER or names.count(name) > 1:
+            raise ParameterError("standby", name, "distinct node names other than the rig's")
+    per_node = load_params_file(config)
+    given = dict(params or {})
+    scenario = checked_scenario(config, per_node, given, duration, names)  # fills per_node
+    chosen = timing or str(scenario.params[PLANT].get("timing", LOCKSTEP))
+    if chosen not in TIMINGS:
+        raise ParameterError("timing", chosen, f"one of {list(TIMINGS)}")
+    conditions = check_conditions(
+        scenario.controller, DesignBounds.from_params(scenario.params[CONTROLLER]),
+        observer_fed=scenario.state_source == "observer", observer=scenario.observer,
+        te=scenario.te)
+    return RunPlan(config, per_node, given, scenario, chosen, topology(scenario, chosen, given),
+                   names, namespace, max_missed, tuple(conditions))
+
+
+__all__ = ["NODE_MODULES", "RunPlan", "Topology", "controller_params", "plan_run", "topology"]
