@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 import pytest
 
 from ros_domain import free_domain_id
-from support.ros import shm_entries, shm_leaks
+from support.ros import ShmWatch, shm_entries, shm_leaks
 
 if TYPE_CHECKING:
     from rclpy.context import Context
@@ -138,10 +138,15 @@ def make_node(
 @pytest.fixture(autouse=True)
 def _no_shm_leaks() -> Iterator[None]:
     """Fail a test that leaves Fast DDS shared memory behind (a participant or child not shut
-    down, or a process killed before it could clean up)."""
+    down, or a process killed before it could clean up). Files that only another run's processes
+    were seen to map are theirs (several runs may share this machine)."""
     before = shm_entries()
-    yield
-    leaks = shm_leaks(before)
+    watch = ShmWatch(before)
+    try:
+        yield
+    finally:
+        seen = watch.stop()
+    leaks = shm_leaks(before, seen=seen)
     if leaks:
         pytest.fail(
             "Fast DDS shared memory left behind:\n  " + "\n  ".join(map(str, leaks)),

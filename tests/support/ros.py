@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -68,25 +69,80 @@ class ShmLeak:
         return f"/dev/shm/{self.name} (mapped by no process: left by a process that died)"
 
 
-def shm_leaks(before: Iterable[str], me: int | None = None) -> list[ShmLeak]:
+class MappedBy:
+    """Who was seen mapping each Fast DDS segment: this process tree, or only others.
+
+    A segment nobody maps any more was left by a process that died; whether that process was
+    ours can only be seen while it lived. Participants on another domain (another test run on
+    this machine) never map ours, and ours never map theirs.
+    """
+
+    def __init__(self, me: int | None = None) -> None:
+        self.me = os.getpid() if me is None else me
+        self.ours: set[str] = set()
+        self.others: set[str] = set()
+        self._is_ours: dict[int, bool] = {}
+
+    def add(self, by_pid: dict[int, set[str]]) -> None:
+        """Record one look at /proc (``mapped_shm_by_pid()``)."""
+        for pid, names in by_pid.items():
+            if pid not in self._is_ours:
+                self._is_ours[pid] = _is_self_or_descendant(pid, self.me)
+            (self.ours if self._is_ours[pid] else self.others).update(map(shm_base, names))
+
+    def only_others(self, base: str) -> bool:
+        return base in self.others and base not in self.ours
+
+
+class ShmWatch:
+    """Look at who maps the Fast DDS segments every ``period_s`` until stopped (a daemon
+    thread), so that a dead process's files can be told ours or another run's. It reads /proc
+    only while there are files that were not there at ``before`` (a test without DDS costs a
+    directory listing per period)."""
+
+    def __init__(self, before: set[str], period_s: float = 0.25) -> None:
+        self.mapped = MappedBy()
+        self._before = before
+        self._period_s = period_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name="shm-watch", daemon=True)
+        self._thread.start()
+
+    def _watch(self) -> None:
+        while not self._stop.is_set():
+            if shm_entries() - self._before:
+                self.mapped.add(mapped_shm_by_pid())
+            self._stop.wait(self._period_s)
+
+    def stop(self) -> MappedBy:
+        self._stop.set()
+        self._thread.join()
+        self.mapped.add(mapped_shm_by_pid())
+        return self.mapped
+
+
+def shm_leaks(before: Iterable[str], me: int | None = None,
+              seen: MappedBy | None = None) -> list[ShmLeak]:
     """Fast DDS shm files created since ``before`` that this process tree is responsible for.
 
     A new file counts as leaked if no live process maps its segment (its creator exited without
     cleaning up) or if this process or one of its descendants still maps it (a participant or a
-    child process was not shut down).  Files held only by unrelated processes are theirs.
+    child process was not shut down).  Files held only by unrelated processes are theirs, and
+    so are the files of a dead process that ``seen`` (a :class:`ShmWatch`'s record) only saw
+    unrelated processes map.
     """
     me = os.getpid() if me is None else me
     before = set(before)
-    leaks = _attribute(shm_entries() - before, me)
+    leaks = _attribute(shm_entries() - before, me, seen)
     if leaks:
         # Another process may be between creating a file and mapping it, or between
         # unmapping and removing it: look once more before calling it a leak.
         time.sleep(0.5)
-        leaks = _attribute({leak.name for leak in leaks} & shm_entries(), me)
+        leaks = _attribute({leak.name for leak in leaks} & shm_entries(), me, seen)
     return leaks
 
 
-def _attribute(new: set[str], me: int) -> list[ShmLeak]:
+def _attribute(new: set[str], me: int, seen: MappedBy | None) -> list[ShmLeak]:
     if not new:
         return []
     by_pid = mapped_shm_by_pid()
@@ -95,7 +151,7 @@ def _attribute(new: set[str], me: int) -> list[ShmLeak]:
         base = shm_base(name)
         holders = [pid for pid, names in by_pid.items() if base in names]
         ours = tuple(sorted(pid for pid in holders if _is_self_or_descendant(pid, me)))
-        if not holders or ours:
+        if ours or (not holders and not (seen and seen.only_others(base))):
             leaks.append(ShmLeak(name, ours))
     return leaks
 
