@@ -36,6 +36,7 @@ from hydro_bringup.usage import (
     positive_float,
     usage_error,
 )
+from hydro_node_common.sched import DEFAULT_PRIORITY, FIFO_MODES
 
 __all__ = ["COMMANDS", "EXIT_FAILED", "EXIT_OK", "EXIT_USAGE", "build_parser", "format_summary",
            "main", "parse_param", "realtime_warning"]
@@ -68,6 +69,12 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run plant, observer and controller laws in one compiled loop in "
                         "this process, every sample recorded (the paper's 50 kHz in real time; "
                         "docs/design.md, The composed rig)")
+    parser.add_argument("--paired", action="store_true",
+                        help="with --processes: the observer and the controller in one process "
+                        "(one DDS round trip per sample; the plant apart)")
+    parser.add_argument("--fifo", choices=FIFO_MODES, default="auto",
+                        help="SCHED_FIFO for every rig process, priority HYDRO_RT_PRIORITY "
+                        f"(default {DEFAULT_PRIORITY}); auto: realtime runs only (default)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="set a parameter of every node that has it, on top of the file "
                         "(rcl's -p syntax and typing: 1.0 is a double, 1 an integer)")
@@ -171,6 +178,8 @@ def run(args: argparse.Namespace) -> int:
     except ScenarioNotFound as exc:
         return usage_error(str(exc))
     out = args.out if args.out is not None else default_bag(args.config)
+    if args.paired and not args.processes:
+        return usage_error("--paired needs --processes (in one process every node is paired)")
     try:
         params = dict(parse_param(p) for p in args.param)
         namespace = topics.check_namespace(args.namespace)
@@ -192,7 +201,8 @@ def run(args: argparse.Namespace) -> int:
                                  processes=args.processes, params=params,
                                  log_level=None if args.verbose else "warn",
                                  standby=args.standby, namespace=namespace,
-                                 max_missed=args.max_missed / 100.0)
+                                 max_missed=args.max_missed / 100.0, fifo=args.fifo,
+                                 paired=args.paired)
         except ScenarioError as exc:  # names its file already
             return usage_error(str(exc))
         except ParameterError as exc:

@@ -147,17 +147,22 @@ def test_no_observer_or_controller_subscribes_to_the_truth(name: str, ros_contex
         assert graph.run().ok
 
 
+@pytest.mark.parametrize("paired", [False, True], ids=["three", "paired"])
 def test_three_processes_are_the_engine_bit_for_bit(
-    tmp_path: Path, own_domain_context: Any
+    tmp_path: Path, own_domain_context: Any, paired: bool
 ) -> None:
-    """Plant, observer and controller as three OS processes: the same samples, bit for bit."""
+    """Plant, observer and controller as three OS processes (or the observer and the
+    controller paired in one, running.observer_controller): the same samples, bit for bit."""
     config, duration = CONFIG / "fig7.yaml", 0.004
     scenario = Scenario.from_file(config, duration)
     with GraphRunner(config, tmp_path / "bag", duration=duration, processes=True,
-                     context=own_domain_context, log_dir=tmp_path / "log") as graph:
+                     paired=paired, context=own_domain_context,
+                     log_dir=tmp_path / "log") as graph:
         result = graph.run()
         assert graph.subscribers_of(topics.TRUTH) == [RECORDER]
         pids = [c.pid for c in graph.children.values()]
+        assert (graph.children[OBSERVER] is graph.children[CONTROLLER]) is paired
+    assert len(set(pids)) == 3 - paired
     assert result.ok, result.error
     assert result.completed == scenario.samples == 200
     assert set(result.parameters) == {PLANT, OBSERVER, CONTROLLER}

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from hydro_msgs_py.scenario import dump_params_file
-from hydro_node_common import PARENT_PID_ENV
+from hydro_node_common import PARENT_PID_ENV, sched
 
 STOP_S = 5.0  # grace before a child gets SIGTERM, then SIGKILL
 
@@ -44,6 +44,12 @@ class ChildSpec:
     module: str
     params: Mapping[str, Any]
     rename: bool = False
+    partners: tuple[tuple[str, Mapping[str, Any]], ...] = ()  # more nodes in the process
+
+    @property
+    def nodes(self) -> dict[str, Mapping[str, Any]]:
+        """Every node of the process (its own first) with the runner's parameters for it."""
+        return {self.name: self.params, **dict(self.partners)}
 
 
 def command(spec: ChildSpec, node_args: Sequence[str], overrides: Path,
@@ -71,10 +77,12 @@ def _packages() -> list[Any]:
             hydro_bringup]
 
 
-def child_env(domain_id: int, log_dir: Path) -> dict[str, str]:
+def child_env(domain_id: int, log_dir: Path, rt_priority: int = 0) -> dict[str, str]:
     """The children's environment: this one, on the rig's domain, discovering on this host
-    only, logging to ``log_dir``, with the packages of this checkout first on PYTHONPATH."""
+    only, logging to ``log_dir``, with the packages of this checkout first on PYTHONPATH, and
+    the SCHED_FIFO priority each takes before its rclpy.init (0: none; hydro_node_common.sched)."""
     env = dict(os.environ)
+    env[sched.PRIORITY_ENV] = str(rt_priority)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env[PARENT_PID_ENV] = str(os.getpid())
@@ -108,7 +116,7 @@ class Children:
 
     def __init__(self, domain_id: int, node_args: Sequence[str], log_dir: Path | None,
                  log_level: str | None, namespace: str,
-                 expected: Mapping[str, tuple[int, ...]]) -> None:
+                 expected: Mapping[str, tuple[int, ...]], rt_priority: int = 0) -> None:
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.logs: dict[str, Path] = {}
         self.exited: dict[str, int] = {}  # children ended by kill(): their return codes
@@ -119,27 +127,33 @@ class Children:
         self._log_level = log_level
         self._namespace = namespace
         self._expected = dict(expected)
+        self._rt_priority = rt_priority
         self._env: dict[str, str] | None = None
 
     def spawn(self, spec: ChildSpec) -> None:
         """Start one node process, its output to <log dir>/<name>.log."""
         if self._env is None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
-            self._env = child_env(self._domain_id, self.log_dir)
+            self._env = child_env(self._domain_id, self.log_dir, self._rt_priority)
         overrides = self.log_dir / f"overrides_{spec.name}.yaml"
-        dump_params_file({f"{self._namespace}/{spec.name}": dict(spec.params)}, overrides)
+        dump_params_file({f"{self._namespace}/{n}": dict(p) for n, p in spec.nodes.items()},
+                         overrides)
         log = self.log_dir / f"{spec.name}.log"
-        self.logs[spec.name] = log
         with log.open("wb") as sink:
-            self.procs[spec.name] = subprocess.Popen(
+            child = subprocess.Popen(
                 command(spec, self._node_args, overrides, self._log_level), env=self._env,
                 stdin=subprocess.DEVNULL, stdout=sink, stderr=subprocess.STDOUT,
                 start_new_session=True)
+        for name in spec.nodes:  # the nodes of one process share its Popen and its log
+            self.logs[name] = log
+            self.procs[name] = child
 
     def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
-        """End a child with ``sig``; its end is then no failure of the run."""
-        self.killed.add(name)
-        self.procs[name].send_signal(sig)
+        """End a child with ``sig``; its end is then no failure of the run (nor that of the
+        nodes sharing its process: they end with it)."""
+        child = self.procs[name]
+        self.killed.update(n for n, c in self.procs.items() if c is child)
+        child.send_signal(sig)
 
     def exit_code(self, name: str) -> int | None:
         """A child's exit code; None while it runs (or if there is no such child)."""
@@ -177,7 +191,7 @@ class Children:
 
     def stop(self) -> None:
         """SIGINT (the nodes exit 0 and Fast DDS cleans up), then SIGTERM, then SIGKILL."""
-        alive = dict(self.procs)
+        alive = {str(c.pid): c for c in self.procs.values()}  # one entry per process
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             alive = {n: c for n, c in alive.items() if c.poll() is None}
             if not alive:

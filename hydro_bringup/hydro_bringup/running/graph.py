@@ -44,8 +44,10 @@ result = g.run()``.
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -89,7 +91,8 @@ from hydro_bringup.running.watch import Limits, Progress, Watch
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.bag.run_records import RunRecord, write_parameters, write_run, write_summary
-from hydro_node_common import StopRequest, resolved_parameters
+from hydro_msgs_py.qos import REALTIME
+from hydro_node_common import StopRequest, resolved_parameters, sched
 
 SPIN_S = 0.1  # longest time the runner spins idle before it looks at progress and children
 TICK_S = 0.1  # period of the runner's checks (progress, errors, children) while it spins
@@ -120,6 +123,8 @@ class GraphRunner:
         standby: Sequence[str] = (),
         namespace: str = "",
         max_missed: float = DEFAULT_MAX_MISSED,
+        fifo: str = "auto",
+        paired: bool = False,
     ) -> None:
         """Load and check the scenario (ParameterError / ScenarioError: one line, nothing
         started). ``out``: the bag directory (absent or empty), None for no bag. ``params``:
@@ -132,7 +137,10 @@ class GraphRunner:
         under its own section's values (:meth:`switch_to` makes one the active one).
         ``namespace``: the rig's namespace ('/rig1'; '' for none; ValueError if malformed).
         ``max_missed``: realtime, the share of samples that may miss their deadline with the
-        run still OK (RunResult.timing_held)."""
+        run still OK (RunResult.timing_held). ``fifo``: SCHED_FIFO for every rig process
+        (hydro_node_common.sched.FIFO_MODES; 'auto': realtime runs; the priority is
+        HYDRO_RT_PRIORITY's, default 50). ``paired``: with ``processes``, the observer and
+        the controller in one process (running.observer_controller)."""
         self.plan = plan_run(Path(config), duration=duration, timing=timing, params=params,
                              standby=standby, namespace=namespace, max_missed=max_missed)
         self.config, self.scenario, self.timing = self.plan.config, self.plan.scenario, \
@@ -141,6 +149,12 @@ class GraphRunner:
         self.standby = list(self.plan.standby)
         self.out = None if out is None else Path(out)
         self.processes = processes
+        if paired and not processes:
+            raise ValueError("paired needs processes=True: in one process every node is paired")
+        self.paired = paired
+        self.rt_priority = (sched.priority_from_env(os.environ)
+                            if sched.wants_fifo(fifo, self.timing == REALTIME) else 0)
+        self._fifo = sched.FifoScope(self.rt_priority)
         self.progress = progress
         self.limits = Limits(start_timeout_s, stall_timeout_s)
         self.log_dir = None if log_dir is None else Path(log_dir)
@@ -197,6 +211,9 @@ class GraphRunner:
         self._started = True
         sweep()  # what a runner killed earlier left in /dev/shm (only a later run can)
         self._shm_before = shm_entries()
+        self._fifo.__enter__()  # before rclpy.init: the DDS threads inherit it
+        if self._fifo.warning is not None:
+            print(f"hydro: warning: {self._fifo.warning}", file=sys.stderr)
         if self._context is None:
             self._context = Context()
             # No rclpy signal handlers: they would shut the context down before the bag is
@@ -223,7 +240,7 @@ class GraphRunner:
         if self.processes:
             self._children = Children(self.context.get_domain_id(), self._args.arguments(),
                                       self.log_dir, self.log_level, self.namespace,
-                                      expected={PLANT: (0, 1)})
+                                      expected={PLANT: (0, 1)}, rt_priority=self.rt_priority)
             self._rig = self._process_rig(self._children)
             self.log_dir, self._plant = self._rig.log_dir, self._rig.plant
             self._rig.start()
@@ -254,7 +271,7 @@ class GraphRunner:
     def _process_rig(self, children: Children) -> ProcessRig:
         assert self.recorder is not None and self._fetch is not None
         return ProcessRig(self.plan, self.recorder, self._fetch, children, self.controllers,
-                          self.parameters)
+                          self.parameters, paired=self.paired)
 
     # --- while it runs: switch, kill, start controllers ----------------------------------
 
@@ -319,7 +336,8 @@ class GraphRunner:
         result = RunResult(self.config, self.out, self.timing, self.processes, n, 0, 0.0, 0.0,
                            self.scenario.te, self.scenario.controller.x3_ref,
                            conditions=list(self.plan.conditions), namespace=self.namespace,
-                           max_missed=self.plan.max_missed)
+                           max_missed=self.plan.max_missed, paired=self.paired,
+                           rt_priority=self.rt_priority if self._fifo.active else 0)
         done = self._done
         if not self.processes:
             plant_finished = self._in_process_plant().finished
@@ -432,6 +450,7 @@ class GraphRunner:
             if self._lock is not None:
                 self._lock.release()
                 self._lock = None
+            self._fifo.__exit__()
 
 
 def run_graph(

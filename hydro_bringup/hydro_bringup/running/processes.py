@@ -9,12 +9,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT
+from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.running.children import Children, ChildSpec
 from hydro_bringup.running.param_fetch import ParameterFetch
 from hydro_bringup.running.plant_view import ChildPlant, PlantRelease, PlantView
 from hydro_bringup.running.recorder import Recorder
 from hydro_bringup.running.topology import NODE_MODULES, RunPlan
+
+PAIRED_MODULE = "hydro_bringup.running.observer_controller"  # observer + controller
 
 
 class ProcessRig:
@@ -23,8 +25,9 @@ class ProcessRig:
 
     def __init__(self, plan: RunPlan, recorder: Recorder, fetch: ParameterFetch,
                  children: Children, controllers: Callable[[], list[str]],
-                 parameters: dict[str, dict[str, Any]]) -> None:
+                 parameters: dict[str, dict[str, Any]], paired: bool = False) -> None:
         self.plan = plan
+        self.paired = paired
         self.recorder = recorder
         self.fetch = fetch
         self.children = children
@@ -40,12 +43,16 @@ class ProcessRig:
         return self.children.log_dir
 
     def specs(self) -> list[ChildSpec]:
-        """The plant (holding sample 0 until released), the observer, the controller and the
-        standby controllers."""
+        """The plant (holding sample 0 until released), the observer, the controller (or both
+        in one process, ``paired``) and the standby controllers."""
         overrides = self.plan.topology.overrides
         specs = [ChildSpec(name, module, {**overrides[name],
                                           **({"start.hold": True} if name == PLANT else {})})
-                 for name, module in NODE_MODULES.items()]
+                 for name, module in NODE_MODULES.items()
+                 if not (self.paired and name in (OBSERVER, CONTROLLER))]
+        if self.paired:
+            specs.append(ChildSpec(OBSERVER, PAIRED_MODULE, overrides[OBSERVER],
+                                   partners=((CONTROLLER, overrides[CONTROLLER]),)))
         return specs + [ChildSpec(name, NODE_MODULES[CONTROLLER],
                                   self.plan.standby_overrides(name), rename=True)
                         for name in self.plan.standby]
@@ -53,7 +60,8 @@ class ProcessRig:
     def start(self) -> None:
         for spec in self.specs():
             self.children.spawn(spec)
-            self.fetch.add(spec.name)
+            for name in spec.nodes:
+                self.fetch.add(name)
 
     def announcing(self) -> list[str]:
         """The controllers started here that announce their state (one that starts

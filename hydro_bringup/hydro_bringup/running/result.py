@@ -65,6 +65,8 @@ class RunResult:
     accounted: list[str] = field(default_factory=list)  # the topics checked for every sample
     max_missed: float = DEFAULT_MAX_MISSED  # realtime: the share of samples that may miss
     composed: bool = False  # the composed rig (hydro_bringup.composed): one compiled loop
+    paired: bool = False  # processes: the observer and the controller in one process
+    rt_priority: int = 0  # the SCHED_FIFO priority the rig's processes ran at (0: none)
 
     @property
     def loops_per_s(self) -> float:

@@ -1,0 +1,66 @@
+"""SCHED_FIFO across a realtime rig (hydro_node_common.sched, the runner's ``fifo``): every
+process of the run (the runner's thread with its recorder, each child from before its
+rclpy.init) runs under SCHED_FIFO at HYDRO_RT_PRIORITY's priority, and the runner's thread gets
+its policy back when the run ends. Policies are read while the run goes (``GraphRunner.at``),
+never timed."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.running.graph import GraphRunner
+from hydro_node_common import sched
+
+CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig5.yaml"
+# the bench's realtime setting: the valve saturated at its rating keeps fig5 bounded at 5 ms
+PARAMS = {"Te": 0.005, "u_max": 0.01}
+
+
+def _permitted() -> bool:
+    probe = [sys.executable, "-c", "import os; os.sched_setscheduler(0, os.SCHED_FIFO, "
+             "os.sched_param(1))"]
+    return subprocess.run(probe, capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not _permitted(), reason="SCHED_FIFO not permitted here")
+def test_every_process_of_a_realtime_run_is_under_fifo(
+    tmp_path: Path, own_domain_context: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv(sched.PRIORITY_ENV, "33")
+    before = sched.current()
+    seen: dict[str, sched.Policy] = {}
+
+    def look(runner: GraphRunner) -> None:
+        seen["runner"] = sched.current()
+        for name, child in runner.children.items():
+            seen[name] = sched.current(child.pid)  # a process's main thread: its pid
+
+    with GraphRunner(CONFIG, tmp_path / "bag", duration=0.5, timing="realtime",
+                     processes=True, paired=True, params=PARAMS, context=own_domain_context,
+                     log_dir=tmp_path / "log") as graph:
+        graph.at(10, look)
+        result = graph.run()
+    assert result.error is None, result.error
+    fifo = sched.Policy(os.SCHED_FIFO, 33)
+    assert seen == {"runner": fifo, PLANT: fifo, OBSERVER: fifo, CONTROLLER: fifo}
+    assert result.rt_priority == 33 and result.paired
+    assert sched.current() == before  # the test's thread is back to its own policy
+
+
+def test_lockstep_runs_stay_under_the_normal_policy_unless_asked(tmp_path: Path) -> None:
+    """'auto' takes SCHED_FIFO in realtime only; a lockstep rig is deterministic anyway."""
+    lockstep = GraphRunner(CONFIG, None, duration=0.01, timing="lockstep")
+    forced = GraphRunner(CONFIG, None, duration=0.01, timing="lockstep", fifo="on")
+    off = GraphRunner(CONFIG, None, duration=0.01, timing="realtime", fifo="off",
+                      params=PARAMS)
+    assert (lockstep.rt_priority, off.rt_priority) == (0, 0)
+    assert forced.rt_priority == sched.priority_from_env(os.environ)
+    with pytest.raises(ValueError, match="paired needs processes=True"):
+        GraphRunner(CONFIG, None, duration=0.01, paired=True)
