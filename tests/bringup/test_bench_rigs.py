@@ -59,18 +59,27 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
            "first_sample_at": 0.0, "last_sample_at": 1.0}
     figures = {
         "config": "c", "lockstep_one_process": graph, "lockstep_three_processes": graph,
+        "lockstep_paired": {**graph, "loops_per_s": 1234.0},
         "engine": {"single_samples_per_s": 1.0, "single_sim_s_per_s": 1.0, "batch_runs": 1,
                    "batch_duration_s": 1.0, "batch_wall_s": 1.0, "batch_sim_s_per_s": 1.0,
                    "loop_sim_s_per_s": 1.0, "loop_wall_s_extrapolated": 1.0,
                    "compiled": True, "first_call_s": 21.5, "compiled_us_per_sample": 0.25,
                    "python_us_per_sample": 25.0, "python_samples": 2500,
                    "compiled_speedup": 100.0},
-        "ratio_to_engine": {"one_process": 1.0, "three_processes": 1.0},
+        "ratio_to_engine": {"one_process": 1.0, "three_processes": 1.0, "paired": 0.5},
         "realtime_three_processes": [{"rate_hz": 1000.0, "late_fraction": 0.5,
                                       "plant_overruns": 3, "held": False, "missed_fraction": 0.75,
+                                      "paired": False, "rt_priority": 50,
                                       "latency_us": {"p50": 812.0, "p99": 2345.0,
                                                      "max": 6789.0}}],
+        "realtime_paired": [{"rate_hz": 1000.0, "late_fraction": 0.001, "plant_overruns": 1,
+                             "held": True, "missed_fraction": 0.002, "paired": True,
+                             "rt_priority": 50, "latency_us": {}}],
+        "realtime_no_fifo": [{"rate_hz": 1000.0, "late_fraction": 0.25, "plant_overruns": 9,
+                              "held": False, "missed_fraction": 0.3, "paired": True,
+                              "rt_priority": 0, "latency_us": {}}],
         "realtime_highest_rate_held_hz": 0.0,
+        "realtime_paired_highest_rate_held_hz": 1000.0,
         "cost_curve": [{"rigs": 4, "aggregate_loops_per_s": 2468.0, "overlap": 0.9,
                         "mean_loops_per_s": 617.0, "min_loops_per_s": 600.0,
                         "max_rss_mb": 85.0, "total_rss_mb": 340.0, "per_rig": [rig]}],
@@ -93,7 +102,12 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
             "overruns (0.01 %; held)") in table
     assert "compiled cores        0.250 us/sample, first call 21.50 s" in table
     assert "Python cores         25.000 us/sample (2500 samples; compiled 100 x faster)" in table
-    assert "50.000 % late or missing, 3 plant overruns (not held: 75 % missed)" in table
+    assert ("1000 Hz, 3 proc. FIFO 50     50.000 % late or missing, 3 plant overruns (not "
+            "held: 75 % missed)") in table
+    assert "1000 Hz, paired  FIFO 50      0.100 % late or missing, 1 plant overruns (held" in table
+    assert "1000 Hz, paired  no FIFO     25.000 % late or missing" in table
+    assert "lockstep, paired               1234 loops/s (0.500 x engine)" in table
+    assert "highest rate held 0 Hz (3 processes), 1000 Hz (paired)" in table
     assert "p50     812 us, p99    2345 us, max    6789 us" in table
     assert ("rig              processes     5123 loops/s (5 pub., 10 deliveries), round trip "
             "p50   450 us, p99   1100 us") in table

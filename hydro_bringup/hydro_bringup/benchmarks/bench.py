@@ -56,6 +56,7 @@ class GraphFigures:
     """One lockstep graph run."""
 
     processes: bool
+    paired: bool  # processes: the observer and the controller in one process
     samples: int
     loops_per_s: float
     recorded_messages: int
@@ -70,6 +71,8 @@ class RealtimeFigures:
     """One realtime run at a given sample period."""
 
     rate_hz: float
+    paired: bool  # plant | observer + controller (running.observer_controller), else three
+    rt_priority: int  # the SCHED_FIFO priority the rig ran at (0: the normal policy)
     samples: int
     late_or_missing: int
     late_fraction: float
@@ -85,13 +88,15 @@ def _bag_size(bag: Path) -> int:
     return sum(f.stat().st_size for f in bag.glob("*.mcap"))
 
 
-def _graph(config: Path, out: Path, duration: float, processes: bool) -> GraphFigures:
-    result = run_graph(config, out, duration=duration, processes=processes)
+def _graph(config: Path, out: Path, duration: float, processes: bool, paired: bool = False
+           ) -> GraphFigures:
+    result = run_graph(config, out, duration=duration, processes=processes, paired=paired)
     _require(result)
     per_topic = Counter(m.topic for m in read_messages(out, topics=topics.ALL_TOPICS))
     messages = sum(per_topic.values())
     return GraphFigures(
         processes=processes,
+        paired=paired,
         samples=result.completed,
         loops_per_s=result.loops_per_s,
         recorded_messages=messages,
@@ -107,9 +112,11 @@ def _require(result: RunResult) -> None:
         raise RuntimeError(f"benchmark run failed: {result.error}")
 
 
-def _realtime(out: Path, period: float, duration: float) -> RealtimeFigures:
+def _realtime(out: Path, period: float, duration: float, paired: bool = False,
+              fifo: str = "auto") -> RealtimeFigures:
     result = run_graph(REALTIME_CONFIG, out, duration=duration, timing="realtime",
-                       processes=True, params={**REALTIME_PARAMS, "Te": period})
+                       processes=True, paired=paired, fifo=fifo,
+                       params={**REALTIME_PARAMS, "Te": period})
     if result.error is not None or result.diverged_at >= 0:
         raise RuntimeError(f"benchmark run failed: {result.error}")
     # The plant steps on the wall clock whether or not answers come; the samples the recorder
@@ -118,7 +125,7 @@ def _realtime(out: Path, period: float, duration: float) -> RealtimeFigures:
     if samples == 0:
         raise RuntimeError(f"no final report from the plant at {1.0 / period:.0f} Hz")
     bad = sum(result.counter(PLANT, name) for name in ("late_commands", "missing_commands"))
-    return RealtimeFigures(1.0 / period, samples, bad, bad / samples,
+    return RealtimeFigures(1.0 / period, paired, result.rt_priority, samples, bad, bad / samples,
                            result.counter(PLANT, "overruns"),
                            result.missed / max(result.samples, 1), result.timing_held,
                            {name: value * 1e6 for name, value in result.latency_s.items()})
@@ -134,9 +141,15 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
     composed_rt = composed_realtime(config, work / "composed_rt", composed_realtime_s)
     one = _graph(config, work / "one", duration, processes=False)
     three = _graph(config, work / "three", duration, processes=True)
+    paired = _graph(config, work / "paired", duration, processes=True, paired=True)
     realtime = [_realtime(work / f"rt{i}", period, realtime_duration)
                 for i, period in enumerate(REALTIME_PERIODS_S)]
+    realtime_paired = [_realtime(work / f"rtp{i}", period, realtime_duration, paired=True)
+                       for i, period in enumerate(REALTIME_PERIODS_S)]
+    no_fifo = [_realtime(work / f"rtn{i}", 1e-3, realtime_duration, paired=p, fifo="off")
+               for i, p in enumerate((False, True))]
     held = [r.rate_hz for r in realtime if r.held]
+    held_paired = [r.rate_hz for r in realtime_paired if r.held]
     curve = [cost_point(config, work / f"rigs{n}", duration, n) for n in rigs]
     floor = [measure_floor(t, processes=p) for p in (False, True) for t in TOPOLOGIES]
     return {
@@ -144,12 +157,17 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
         "engine": dataclasses.asdict(engine),
         "lockstep_one_process": dataclasses.asdict(one),
         "lockstep_three_processes": dataclasses.asdict(three),
+        "lockstep_paired": dataclasses.asdict(paired),
         "ratio_to_engine": {
             "one_process": one.loops_per_s / engine.single_samples_per_s,
             "three_processes": three.loops_per_s / engine.single_samples_per_s,
+            "paired": paired.loops_per_s / engine.single_samples_per_s,
         },
         "realtime_three_processes": [dataclasses.asdict(r) for r in realtime],
+        "realtime_paired": [dataclasses.asdict(r) for r in realtime_paired],
+        "realtime_no_fifo": [dataclasses.asdict(r) for r in no_fifo],
         "realtime_highest_rate_held_hz": max(held) if held else 0.0,
+        "realtime_paired_highest_rate_held_hz": max(held_paired) if held_paired else 0.0,
         "cost_curve": [dataclasses.asdict(point) for point in curve],
         "rclpy_floor": [dataclasses.asdict(f) for f in floor],
         "ratio_to_floor": {"one_process": one.loops_per_s / floor[0].loops_per_s,
@@ -185,6 +203,8 @@ def format_table(figures: dict[str, Any]) -> str:
         f"({ratio['one_process']:.3f} x engine), recording on",
         f"  lockstep, 3 processes    {three['loops_per_s']:10.0f} loops/s "
         f"({ratio['three_processes']:.3f} x engine), recording on",
+        f"  lockstep, paired         {figures['lockstep_paired']['loops_per_s']:10.0f} loops/s "
+        f"({ratio['paired']:.3f} x engine), plant | observer + controller",
         f"  composed, lockstep       {c['loops_per_s']:10.0f} loops/s "
         f"({figures['composed_ratio_to_engine']:.3f} x engine, "
         f"{figures['ratio_to_floor']['composed']:.1f} x the one-process floor), recording on: "
@@ -200,13 +220,17 @@ def format_table(figures: dict[str, Any]) -> str:
         f"({one['recorded_messages']} messages), "
         f"{one['bag_bytes_per_sim_s'] / 1e6:.2f} MB per simulated s",
     ]
-    for name, g in (("one process", one), ("3 processes", three)):
+    for name, g in (("one process", one), ("3 processes", three),
+                    ("paired", figures["lockstep_paired"])):
         lat = g["latency_us"]
         if lat:
             lines.append(f"  loop latency, {name:11s} p50 {lat['p50']:7.0f} us, "
                          f"p99 {lat['p99']:7.0f} us, max {lat['max']:7.0f} us")
-    for r in figures["realtime_three_processes"]:
-        lines.append(f"  realtime {r['rate_hz']:7.0f} Hz, 3 proc. "
+    for r in [*figures["realtime_three_processes"], *figures["realtime_paired"],
+              *figures["realtime_no_fifo"]]:
+        layout = "paired " if r["paired"] else "3 proc."
+        fifo = f"FIFO {r['rt_priority']}" if r["rt_priority"] else "no FIFO"
+        lines.append(f"  realtime {r['rate_hz']:7.0f} Hz, {layout} {fifo:8s} "
                      f"{r['late_fraction'] * 100:9.3f} % late or missing, "
                      f"{r['plant_overruns']} plant overruns "
                      f"({'held' if r['held'] else 'not held'}: "
@@ -215,7 +239,9 @@ def format_table(figures: dict[str, Any]) -> str:
         if lat:
             lines.append(f"    command latency          p50 {lat['p50']:7.0f} us, "
                          f"p99 {lat['p99']:7.0f} us, max {lat['max']:7.0f} us")
-    lines.append(f"  realtime: highest rate held {figures['realtime_highest_rate_held_hz']:.0f} Hz")
+    lines.append(f"  realtime: highest rate held {figures['realtime_highest_rate_held_hz']:.0f} Hz"
+                 f" (3 processes), {figures['realtime_paired_highest_rate_held_hz']:.0f} Hz "
+                 "(paired)")
     if figures["cost_curve"]:
         lines.append("  cost curve (lockstep, one process per rig, recording on):")
         lines.append("    rigs  aggregate loops/s  per rig mean   min  overlap  max RSS  total")
