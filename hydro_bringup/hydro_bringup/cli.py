@@ -138,7 +138,8 @@ def realtime_warning(te: float, processes: bool) -> str | None:
             "one compiled loop: realtime at Te = 20 us)")
     if rate > REALTIME_HELD_HZ:
         return (f"warning: realtime at {rate:.4g} Hz {layout}: realtime held {REALTIME_HELD_HZ:g}"
-                " Hz across processes, with 2.3 % late at 500 Hz and 57 % at 1 kHz "
+                " Hz across processes; under SCHED_FIFO on a busy 2-core machine 0.4-1 % of the "
+                "samples missed their deadline at 500 Hz, 1-4 % at 1 kHz, 30-60 % without it "
                 "(docs/performance.md); expect late commands and overruns")
     return None
 
