@@ -74,7 +74,7 @@ def set_fifo(priority: int, tid: int = 0, setter: Setter = os.sched_setscheduler
     except OSError as exc:  # PermissionError (EPERM) where the policy is not allowed
         return (f"SCHED_FIFO {priority} not permitted ({exc.strerror or exc}); the rig runs "
                 "under the normal policy, expect more late commands (grant CAP_SYS_NICE or an "
-                f"RLIMIT_RTPRIO, or pass --fifo off to silence this)")
+                f"RLIMIT_RTPRIO; {PRIORITY_ENV}=0 or hydro run --fifo off silences this)")
     return None
 
 
