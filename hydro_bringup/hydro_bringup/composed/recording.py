@@ -13,6 +13,8 @@ clock the sample was due at in realtime.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -145,3 +147,25 @@ class BlockRecorder:
         for i, topic in enumerate(self._order):
             self.counts[topic] += block.n if kept is None else int(kept[:, i].sum())
 
+
+class LocalBag:
+    """The bag in this process (lockstep): a BagWriter and its BlockRecorder."""
+
+    def __init__(self, directory: Path, recorder: dict[str, Any]) -> None:
+        """``recorder``: BlockRecorder's arguments but the writer."""
+        self.writer = BagWriter(directory)
+        self.recorder = BlockRecorder(self.writer, **recorder)
+
+    def call(self, name: str, *args: Any) -> None:
+        """BagWriter.<name>(*args), or the recorder's set_sender."""
+        target = self.recorder if name == "set_sender" else self.writer
+        getattr(target, name)(*args)
+
+    def record(self, block: Block, log_ns: Any) -> None:
+        self.recorder.record(block, log_ns)
+
+    def close(self) -> None:
+        try:
+            self.recorder.flush()
+        finally:
+            self.writer.close()

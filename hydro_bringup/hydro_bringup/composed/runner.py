@@ -26,7 +26,6 @@ from typing import Any
 import numpy as np
 from rclpy.context import Context
 
-from hydro_bringup.analysis.metrics import RunningMetrics, run_metrics
 from hydro_bringup.closed_loop.blocks import Block, BlockLoop
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.closed_loop.strict import checked_scenario
@@ -36,24 +35,22 @@ from hydro_bringup.composed.pacing import Pacing
 from hydro_bringup.composed.recording import (
     COMMANDED,
     PUBLISHED,
-    BlockRecorder,
+    LocalBag,
     message_counts,
 )
 from hydro_bringup.composed.ros_side import RosSide
+from hydro_bringup.composed.series import SampleSeries
+from hydro_bringup.composed.supervision import NoController
 from hydro_bringup.running.graph import topology
 from hydro_bringup.running.ledger import Loss
-from hydro_bringup.running.recorder import WINDOW
 from hydro_bringup.running.result import DEFAULT_MAX_MISSED, RunResult, provenance, summary_metadata
 from hydro_controller.conditions import check_conditions
 from hydro_controller.laws import make_controller, state_source
 from hydro_msgs_py import convert, topics
-from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS
 from hydro_msgs_py.scenario import load_params_file
 from hydro_node_common.sched import FifoScope, priority_from_env
-from hydro_plant.pacing import SampleClock
 from hydro_plant.params import DesignBounds, ParameterError
-from hydro_plant.watchdog import ON_TIMEOUT_FAILSAFE, CommandWatchdog, safety_from_params
 
 LOG = logging.getLogger("hydro.composed")
 BLOCK = 4096
@@ -65,7 +62,6 @@ REALTIME_FLUSH_S = 0.1
 """Realtime: the bag is brought up to date on disk this often (what waits in memory for the
 next write stays small)."""
 PROGRESS_S = 0.1  # wall seconds between progress calls
-SUMMARY_SAMPLES = 8192  # samples the running summary takes at once (beyond WINDOW)
 
 Progress = Callable[[int, int, float], None]
 """progress(sample, samples, wall seconds since sample 0), as the graph runner's."""
@@ -116,16 +112,15 @@ class ComposedRunner:
         self.loop = BlockLoop(self.scenario, max(block, 1))
         self.overruns = 0
         self.missing_commands = 0  # samples no controller commanded (none active)
-        self.watchdog_trips = 0
-        self._safety = safety_from_params(self.scenario.params[PLANT])
-        self._watchdog = CommandWatchdog(SampleClock(self.scenario.te))
+        self._no_controller = NoController(self.scenario.params[PLANT], self.timing,
+                                           self.scenario.te)
         self.faces = faces
         self.ros: RosSide | None = None
         self._context = context
         self.sender = topics.DEFAULT_CONTROLLER  # the controller whose law the loop runs
         self.switches: list[tuple[int, str]] = []  # (first sample, controller) of each switch
         self._stop = False
-        self._bag: _LocalBag | BagProcess | None = None
+        self._bag: LocalBag | BagProcess | None = None
         self._fifo: FifoScope | None = None  # realtime: SCHED_FIFO from start() to close()
         self._priority = priority_from_env(os.environ) if self.timing == REALTIME else 0
         self._started = False
@@ -133,7 +128,7 @@ class ComposedRunner:
         plant_p = self.scenario.params[PLANT]
         self._x3_from_truth = topics.TRUTH in self.topology.recorded
         self._ideal = bool(plant_p.get("ideal_state_sensor", False))
-        self._series = _Series(self.scenario.samples, self.scenario.controller.x3_ref,
+        self._series = SampleSeries(self.scenario.samples, self.scenario.controller.x3_ref,
                                self.scenario.te)
 
     def __enter__(self) -> ComposedRunner:
@@ -174,7 +169,7 @@ class ComposedRunner:
             self._bag = BagProcess(self.out, {**recorder, "chunk_samples": REALTIME_CHUNK},
                                    REALTIME_FLUSH_S)
         else:
-            self._bag = _LocalBag(self.out, recorder)
+            self._bag = LocalBag(self.out, recorder)
         bag = self._bag
         bag.call("add_attachment", self.config.name, self.config.read_bytes(),
                  "application/yaml")
@@ -234,39 +229,16 @@ class ComposedRunner:
         return block
 
     def _watch(self, commanded: bool) -> None:
-        """No active controller (deactivated, none activated after it): the plant's rules.
-        The loop holds the last command from the next sample on; in realtime the command
-        watchdog (hydro_plant.watchdog) trips once watchdog.timeout of wall time has passed
-        without one, and the valve gets watchdog.failsafe_current from the sample where it ran
-        out; in lockstep lockstep.on_timeout decides: 'wait' (the default) pauses the loop
-        until a controller is active, 'hold' holds, 'failsafe' applies the fail-safe current.
-        A controller active again commands from the next sample on."""
-        loop, now = self.loop, time.monotonic()
-        if commanded:
-            if loop.holding:
-                loop.release()
-            self._watchdog.feed(now)
-            return
-        loop.hold()
-        safety = self._safety
-        if self.timing == REALTIME:
-            verdict = self._watchdog.check(now, loop.k - 1, safety.watchdog_timeout)
-            if verdict.tripped and verdict.failsafe_from is not None:
-                self.watchdog_trips += 1
-                LOG.warning("no active controller for %g s: the valve gets the fail-safe "
-                            "current %g A from sample %d", safety.watchdog_timeout,
-                            safety.failsafe_current, verdict.failsafe_from)
-                loop.failsafe(verdict.failsafe_from, safety.failsafe_current)
-        elif safety.on_timeout == ON_TIMEOUT_FAILSAFE and not loop.in_failsafe:
-            loop.failsafe(loop.k, safety.failsafe_current)
-        elif safety.lockstep_waits:
-            assert self.ros is not None
-            while self.ros.active is None and not self._stop:  # lockstep: wait for one
+        """No active controller: the plant's rules (supervision.NoController); lockstep's
+        'wait' pauses here until a controller is active."""
+        assert self.ros is not None
+        if self._no_controller.watch(self.loop, commanded, time.monotonic()):
+            while self.ros.active is None and not self._stop:
                 time.sleep(WAIT_S)
             face = self.ros.take_switch()
             if face is not None:
                 self._switch(face.get_fully_qualified_name(), face.values)
-            loop.release()
+            self.loop.release()
 
     def _switch(self, name: str, values: Mapping[str, Any]) -> None:
         """Controller ``name`` (its parameters ``values``) drives the loop from the next
@@ -294,7 +266,7 @@ class ComposedRunner:
                     "dropped_samples": str(self._series.dropped),
                     "overruns": str(self.overruns), "late_commands": "0",
                     "missing_commands": str(self.missing_commands),
-                    "watchdog_trips": str(self.watchdog_trips),
+                    "watchdog_trips": str(self._no_controller.trips),
                     "faults": self.scenario.faults.describe()}
         if node == OBSERVER:
             return {"guards": str(int(counts[1]))}
@@ -326,7 +298,7 @@ class ComposedRunner:
         """At each tick, the samples due by the wall clock; their log times the system
         clock's when they were due."""
         pacing = Pacing(t0, self.scenario.te, self.scenario.samples)
-        self._watchdog.clock.start = t0
+        self._no_controller.start(t0)
         epoch = time.time_ns() - time.monotonic_ns() + int(t0 * 1e9)
         te_ns = convert.period_ns(self.scenario.te)
 
@@ -384,82 +356,3 @@ class ComposedRunner:
             if self._fifo is not None:
                 self._fifo.__exit__()
                 self._fifo = None
-
-
-class _LocalBag:
-    """The bag in this process (lockstep): a BagWriter and its BlockRecorder."""
-
-    def __init__(self, directory: Path, recorder: dict[str, Any]) -> None:
-        self.writer = BagWriter(directory)
-        self.recorder = BlockRecorder(self.writer, **recorder)
-
-    def call(self, name: str, *args: Any) -> None:
-        """BagWriter.<name>(*args), or the recorder's set_sender."""
-        target = self.recorder if name == "set_sender" else self.writer
-        getattr(target, name)(*args)
-
-    def record(self, block: Block, log_ns: Any) -> None:
-        self.recorder.record(block, log_ns)
-
-    def close(self) -> None:
-        try:
-            self.recorder.flush()
-        finally:
-            self.writer.close()
-
-
-class _Series:
-    """x3_k and u_k of the run for its summary: the last WINDOW samples in ring buffers, and a
-    running summary of them all beyond WINDOW (the recorder's rule: flat memory)."""
-
-    def __init__(self, samples: int, x3_ref: float, te: float) -> None:
-        self.x3_ref, self.te = x3_ref, te
-        self.keep = max(1, min(samples, WINDOW))
-        self.k = np.full(self.keep, -1, dtype=np.int64)
-        self.x3, self.u = np.zeros(self.keep), np.zeros(self.keep)
-        self.summary = RunningMetrics(samples, x3_ref, te) if samples > WINDOW else None
-        self.dropped = 0
-        self.last = -1
-        self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # not summarised
-        self._pending_n = 0
-
-    def add(self, block: Block, from_truth: bool) -> None:
-        if block.n == 0:
-            return
-        fresh = block.measured[:, 2] != 0.0
-        self.dropped += int(block.n - fresh.sum())
-        k = np.arange(block.k0, block.k0 + block.n, dtype=np.int64)
-        x3 = block.x[:, 2] if from_truth else block.measured[:, 0]
-        u = block.u
-        if not from_truth and not fresh.all():  # x3 from the measurements, which have gaps
-            k, x3, u = k[fresh], x3[fresh], u[fresh]
-        if self.summary is not None:  # a few numpy calls per SUMMARY_SAMPLES, not per tick
-            self._pending.append((k, x3.copy(), u.copy()))
-            self._pending_n += k.size
-            if self._pending_n >= SUMMARY_SAMPLES:
-                self._summarise()
-        k, x3, u = k[-self.keep:], x3[-self.keep:], u[-self.keep:]
-        slots = k % self.keep
-        self.k[slots], self.x3[slots], self.u[slots] = k, x3, u
-        self.last = block.k0 + block.n - 1
-
-    def _summarise(self) -> None:
-        if self.summary is not None and self._pending:
-            parts, self._pending, self._pending_n = self._pending, [], 0
-            self.summary.extend(*(np.concatenate(column) for column in zip(*parts, strict=True)))
-
-    def window(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The samples kept, in order."""
-        valid = self.k > self.last - self.keep
-        order = np.argsort(self.k[valid], kind="stable")
-        return self.k[valid][order], self.x3[valid][order], self.u[valid][order]
-
-    def metrics(self, saturated: int) -> Any:
-        if self.summary is not None:
-            self._summarise()
-            return self.summary.result(saturated)
-        k, x3, u = self.window()
-        if k.size < 2:
-            return None
-        with np.errstate(all="ignore"):
-            return run_metrics(k * self.te, x3, u, self.x3_ref, self.te, saturated)
