@@ -28,7 +28,6 @@ from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.composed.faces import MONITOR_RATE, ControllerFace, Face, Sample, monitor
 from hydro_bringup.running.rig_lock import RigLock
 from hydro_msgs_py import convert, topics
-from hydro_msgs_py.arbitration import INACTIVE
 from hydro_node_common.overrides import rig_specs
 
 SPIN_S = 0.05  # the ROS thread looks at the stop request this often
@@ -87,12 +86,10 @@ class RosSide:
         self.observer.add_publishers([topics.ESTIMATE], self.timing)
         self.nodes = [self.plant, self.observer]
         self.controllers: dict[str, ControllerFace] = {}
-        for name in (CONTROLLER, *standby):
-            extra = {} if name == CONTROLLER else {"lifecycle.start": INACTIVE}
+        for name in (CONTROLLER, *standby):  # a standby's overrides start it inactive
             face = ControllerFace(name, specs[CONTROLLER], functools.partial(reports, name),
                                   self._on_active, context=self.context, cli_args=cli,
-                                  overrides=given(CONTROLLER, {**overrides.get(name, {}),
-                                                               **extra}))
+                                  overrides=given(CONTROLLER, overrides.get(name, {})))
             face.add_publishers([topics.COMMAND], self.timing)
             self.controllers[face.get_fully_qualified_name()] = face
             self.nodes.append(face)

@@ -28,7 +28,6 @@ from rclpy.context import Context
 
 from hydro_bringup.closed_loop.blocks import Block, BlockLoop
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
-from hydro_bringup.closed_loop.strict import checked_scenario
 from hydro_bringup.composed.bag_process import BagProcess
 from hydro_bringup.composed.faces import Sample
 from hydro_bringup.composed.pacing import Pacing
@@ -41,16 +40,13 @@ from hydro_bringup.composed.recording import (
 from hydro_bringup.composed.ros_side import RosSide
 from hydro_bringup.composed.series import SampleSeries
 from hydro_bringup.composed.supervision import NoController
-from hydro_bringup.running.graph import topology
 from hydro_bringup.running.ledger import Loss
 from hydro_bringup.running.result import DEFAULT_MAX_MISSED, RunResult, provenance, summary_metadata
-from hydro_controller.conditions import check_conditions
+from hydro_bringup.running.topology import plan_run
 from hydro_controller.laws import make_controller, state_source
 from hydro_msgs_py import convert, topics
-from hydro_msgs_py.qos import LOCKSTEP, REALTIME, TIMINGS
-from hydro_msgs_py.scenario import load_params_file
+from hydro_msgs_py.qos import LOCKSTEP, REALTIME
 from hydro_node_common.sched import FifoScope, priority_from_env
-from hydro_plant.params import DesignBounds, ParameterError
 
 LOG = logging.getLogger("hydro.composed")
 BLOCK = 4096
@@ -91,24 +87,15 @@ class ComposedRunner:
         ``standby``: more controller nodes, inactive, for ``hydro switch``. ``context``: the
         rclpy Context of the faces (default: one of their own)."""
         self.config = Path(config)
-        if not 0.0 <= max_missed <= 1.0:
-            raise ValueError(f"max_missed = {max_missed!r}: allowed a share in [0, 1]")
-        self.max_missed = max_missed
-        self.params = dict(params or {})
-        self.standby = [n.strip("/") for n in standby]
-        self.scenario = checked_scenario(self.config, load_params_file(self.config),
-                                         self.params, duration, self.standby)
-        self.timing = timing or str(self.scenario.params[PLANT].get("timing", LOCKSTEP))
-        if self.timing not in TIMINGS:
-            raise ParameterError("timing", self.timing, f"one of {list(TIMINGS)}")
-        self.topology = topology(self.scenario, self.timing, self.params)
+        self.plan = plan_run(self.config, duration=duration, timing=timing, params=params,
+                             standby=standby, max_missed=max_missed)  # the graph runner's checks
+        self.max_missed, self.params = max_missed, self.plan.params
+        self.standby = list(self.plan.standby)
+        self.scenario, self.timing = self.plan.scenario, self.plan.timing
+        self.topology, self.conditions = self.plan.topology, list(self.plan.conditions)
         self.out = None if out is None else Path(out)
         self.progress = progress
         self.block = block
-        self.conditions = check_conditions(
-            self.scenario.controller, DesignBounds.from_params(self.scenario.params[CONTROLLER]),
-            observer_fed=self.scenario.state_source == "observer",
-            observer=self.scenario.observer, te=self.scenario.te)
         self.loop = BlockLoop(self.scenario, max(block, 1))
         self.overruns = 0
         self.missing_commands = 0  # samples no controller commanded (none active)
@@ -153,10 +140,9 @@ class ComposedRunner:
                 LOG.warning("%s", self._fifo.warning)
         s = self.scenario
         if self.faces:
-            overrides = {**self.topology.overrides,
-                         **{name: self.topology.overrides.get(CONTROLLER, {})
-                            for name in self.standby}}
-            self.ros = RosSide(self.config, {n: {**self.params, **o} for n, o in overrides.items()},
+            overrides = {**{n: {**self.params, **o} for n, o in self.topology.overrides.items()},
+                         **{name: self.plan.standby_overrides(name) for name in self.standby}}
+            self.ros = RosSide(self.config, overrides,
                                self.standby, list(self.topology.recorded), self.timing, s.te,
                                float(s.plant.servo.S), self._ideal, self._report,
                                self._context)
@@ -336,7 +322,9 @@ class ComposedRunner:
         if self._bag is not None:
             result.counts = dict(self.counts)
             result.accounted = list(self.counts)
-        if self.missing_commands and topics.COMMAND in self.counts:  # samples nobody commanded
+        # samples nobody commanded: in lockstep a loss (the graph's plant would wait); in
+        # realtime missing commands, which the verdict allows up to max_missed (a switch's gap)
+        if self.missing_commands and topics.COMMAND in self.counts and self.timing == LOCKSTEP:
             result.losses = [Loss(topics.COMMAND, self.missing_commands, loop.k, None)]
         result.k, result.x3, result.u = self._series.window()
         result.metrics = self._series.metrics(int(counts[3]))
