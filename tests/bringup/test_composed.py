@@ -127,12 +127,13 @@ def test_realtime_overruns_make_the_run_degraded(
     """On a scripted clock: each clock reading 10 us apart, every block is computed well within
     its tick (no overrun, OK); 4 ms apart, samples are computed more than a tick after they
     were due (overruns beyond --max-missed: DEGRADED, with the count in the status line).
-    Every sample is computed and recorded either way."""
+    Every sample is computed and recorded either way. No ROS faces: their thread would read
+    the scripted clock too."""
     clock = _Clock(step)
     monkeypatch.setattr(composed_runner.time, "monotonic", clock.monotonic)
     monkeypatch.setattr(composed_runner.time, "sleep", clock.sleep)
     with ComposedRunner(CONFIG / "fig7.yaml", tmp_path / "bag", duration=0.02,
-                        timing="realtime", max_missed=0.001) as runner:
+                        timing="realtime", max_missed=0.001, faces=False) as runner:
         result = runner.run()
     assert result.completed == result.samples == 1000
     assert result.status == status, result.status_line()
