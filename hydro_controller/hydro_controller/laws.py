@@ -17,7 +17,7 @@ gets (docs/errata.md, E16).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Protocol
 
 import numpy as np
@@ -315,11 +315,23 @@ def make_controller(params: Mapping[str, Any]) -> LinearSMC | SecondOrderSMC | N
                              f"a gain of {variant}: {list(GAIN_NAMES[variant])}")
     if "lambda" in gains:
         gains["lam"] = gains.pop("lambda")
+    law = {"linear_smc": LinearSMC, "second_order_smc": SecondOrderSMC}.get(variant, NestedSMC)
+    _plausible_gains(variant, law, gains)
     gains["u_max"] = float(require_nonnegative("u_max", params.get("u_max", 0.0)))
-    if variant == "linear_smc":
-        return LinearSMC(servo, x3_ref, **gains)
-    if variant == "second_order_smc":
-        return SecondOrderSMC(servo, x3_ref, **gains)
     if variant == "nested_smc_tanh":
         gains = {**DEFAULT_TANH_SLOPES, **gains}
-    return NestedSMC(servo, x3_ref, **gains)
+    return law(servo, x3_ref, **gains)  # type: ignore[no-any-return]
+
+
+def _plausible_gains(variant: str, law: type, gains: Mapping[str, float]) -> None:
+    """Each gain at most ServoParams.PLAUSIBLE times its default, as the model's parameters:
+    beyond, the laws' products (lambda^2 m_t in (7), for one) overflow a float."""
+    defaults: dict[str, Any] = {**{f.name: f.default for f in fields(law)},
+                                **DEFAULT_TANH_SLOPES}
+    for gain, value in gains.items():
+        limit = ServoParams.PLAUSIBLE * float(defaults[gain])
+        if value > limit:
+            name = f"{variant}.{'lambda' if gain == 'lam' else gain}"
+            raise ParameterError(name, value, f"a finite number in (0, {limit:g}] "
+                                 f"({ServoParams.PLAUSIBLE:g} times the default "
+                                 f"{defaults[gain]:g})")

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from functools import cached_property
-from typing import Any
+from typing import Any, ClassVar, cast
 
 import numpy as np
 
@@ -26,8 +26,12 @@ class ServoParams:
     """Nominal plant parameters of eqs. (1)-(3), SI units, defaults from Section 2.
 
     The plant adds the stiffness uncertainty dk_l to k_l; the controller and the observer only
-    know these nominal values.
+    know these nominal values. Each may be up to ``PLAUSIBLE`` times the paper's: a servo
+    another million times larger is not one (and the gain conditions' products of such values,
+    4BS^2/V_t among them, overflow a float).
     """
+
+    PLAUSIBLE: ClassVar[float] = 1e6
 
     B: Scalar = 2.2e9  # effective bulk modulus [Pa]
     Ps: Scalar = 300e5  # supply pressure [Pa]
@@ -47,6 +51,10 @@ class ServoParams:
             name = f"model.{f.name}"
             value = getattr(self, f.name)
             checked = require_positive(name, value)
+            limit = self.PLAUSIBLE * float(cast(float, f.default))
+            if not np.all(np.asarray(checked) <= limit):
+                raise ParameterError(name, value, f"a finite number in (0, {limit:g}] "
+                                     f"({self.PLAUSIBLE:g} times the paper's {f.default:g})")
             object.__setattr__(self, f.name, checked)
         if not np.all(np.asarray(self.Ps) > np.asarray(self.Pr)):
             raise ParameterError("model.Ps", self.Ps, f"> model.Pr = {self.Pr}")

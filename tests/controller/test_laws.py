@@ -173,9 +173,18 @@ def test_valve_inversion_branches_follow_the_sign_of_n() -> None:
         ({"variant": "nested_smc", "nested_smc.W5": 1.0}, "nested_smc.W5"),
         ({"variant": "nested_smc_tanh", "nested_smc_tanh.mu_e": 0.0}, "nested_smc_tanh.mu_e"),
         ({"variant": "nested_smc", "model.S": 0.0}, "model.S"),
+        # beyond a million times the default: lambda^2 m_t of (7) overflowed (a traceback)
+        ({"variant": "linear_smc", "linear_smc.lambda": 1e200}, "linear_smc.lambda"),
+        ({"variant": "nested_smc_tanh", "nested_smc_tanh.mu_e": 2.1e9}, "nested_smc_tanh.mu_e"),
+        ({"variant": "second_order_smc", "second_order_smc.h": 1.01e8}, "second_order_smc.h"),
     ],
 )
 def test_bad_controller_parameters(params: dict[str, object], name: str) -> None:
     with pytest.raises(ParameterError) as err:
         make_controller(params)
     assert f"'{name}'" in str(err.value)
+
+
+def test_gains_up_to_a_million_times_the_defaults_are_accepted() -> None:
+    law = make_controller({"variant": "linear_smc", "linear_smc.lambda": 5e7})
+    assert isinstance(law, LinearSMC) and law.lam == 5e7

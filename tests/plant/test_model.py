@@ -120,6 +120,8 @@ def test_disturbance_shapes() -> None:
         ({"substeps": 0}, "substeps"),
         ({"dk_l": -200000.0}, "dk_l"),
         ({"u_max": -1.0}, "u_max"),
+        ({"model.S": 1.34e154}, "model.S"),  # 4BS^2/V_t overflowed the gain conditions
+        ({"model.B": 2.2e9 * 1e6 * 1.01}, "model.B"),
         ({"disturbance.kind": "gust"}, "disturbance.kind"),
         ({"disturbance.kind": "piecewise", "disturbance.times": [1.0, 0.0],
           "disturbance.values": [0.1, 0.2]}, "disturbance.times"),
@@ -136,3 +138,8 @@ def test_bad_plant_parameters_name_the_parameter(params: dict[str, object], name
 def test_bad_sample_period(te: object) -> None:
     with pytest.raises(ParameterError, match="'Te'"):
         sample_period({"Te": te})
+
+
+def test_a_model_up_to_a_million_times_the_paper_s_is_accepted() -> None:
+    params = ServoParams(S=1.5e-3 * 1e6, B=2.2e9 * 1e6)
+    assert params.S == 1.5e3
