@@ -50,13 +50,16 @@ def test_a_long_run_takes_constant_memory_and_keeps_its_metrics(ros_context: Any
         for k in range(2 * WINDOW):  # the window is full and the summary started
             on_truth(truth[k])
             on_command(command[k])
-        tracemalloc.start()
+        tracemalloc.start(10)  # frames enough to tell the conftest's shm watch thread
         before = tracemalloc.take_snapshot()
         for k in range(2 * WINDOW, SAMPLES):
             on_truth(truth[k])
             on_command(command[k])
         after = tracemalloc.take_snapshot()
         tracemalloc.stop()
+        # what the conftest's ShmWatch thread reads from /proc meanwhile is not the recorder's
+        watch = [tracemalloc.Filter(False, "*/support/ros.py", all_frames=True)]
+        after, before = after.filter_traces(watch), before.filter_traces(watch)
         grown = sum(s.size_diff for s in after.compare_to(before, "filename"))
         # a dict entry per sample and series was ~500 bytes per sample: 9 MB here
         assert grown < 16 * 1024, f"{grown} bytes for {SAMPLES - 2 * WINDOW} samples"
