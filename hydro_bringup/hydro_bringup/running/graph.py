@@ -250,16 +250,11 @@ class GraphRunner:
     def _claim(self) -> None:
         """Claim this rig's node names on its domain (hydro_bringup.running.rig_lock);
         RigCollision (one line: how to run beside it) if another rig holds them."""
-        if not self.claims_rig:
-            return
-        names = [*NODE_MODULES, *self.standby, RECORDER]
-        self._lock = RigLock(self.context.get_domain_id(), self.namespace, names,
-                             str(self.config))
-        try:
-            self._lock.acquire()
-        except BaseException:
-            self._lock = None
-            raise
+        if self.claims_rig:
+            lock = RigLock(self.context.get_domain_id(), self.namespace,
+                           [*NODE_MODULES, *self.standby, RECORDER], str(self.config))
+            lock.acquire()
+            self._lock = lock
 
     def _run_record(self) -> RunRecord:
         return run_record(self.config, self.timing, self.processes, self.scenario,
