@@ -417,6 +417,7 @@ class GraphRunner:
 
     def close(self) -> None:
         """Stop the children, destroy the nodes, close the bag, shut the context down."""
+        self._fifo.__exit__()  # first: the caller's thread gets its policy back whatever fails
         try:
             if self._children is not None:
                 self._children.stop()
@@ -445,7 +446,6 @@ class GraphRunner:
             if self._lock is not None:
                 self._lock.release()
                 self._lock = None
-            self._fifo.__exit__()
 
 
 def run_graph(
