@@ -40,10 +40,12 @@ class Topology:
     recorded: dict[str, str]  # topic -> type
 
 
-def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None = None
-             ) -> Topology:
-    """Expected subscriptions per published topic: each consumer of the standard graph, and
-    the recorder; the same in one process and in several."""
+def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None = None,
+             standby: int = 0) -> Topology:
+    """Expected subscriptions per published topic: each consumer of the standard graph, the
+    recorder and the ``standby`` controllers (each takes the active controller's inputs, and
+    its commands: counted short, a gate would open before the plant or the active controller
+    had matched); the same in one process and in several."""
     plant_p = scenario.params[PLANT]
     observer_fb = scenario.state_source == "observer"
     pressure = bool(plant_p.get("publish_pressure", False) or plant_p.get("ideal_state_sensor",
@@ -59,13 +61,16 @@ def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None =
     paced = timing == LOCKSTEP and not observer_fb
     overrides = {
         PLANT: {**common, "lockstep.await_estimate": paced,
-                "expected_subscribers.position": 3,  # observer, controller, recorder
+                # observer, controller, recorder, standbys
+                "expected_subscribers.position": 3 + standby,
                 "expected_subscribers.pressure_difference":
-                    (1 + (not observer_fb)) if pressure else 0,
+                    (1 + (not observer_fb) * (1 + standby)) if pressure else 0,
                 "expected_subscribers.truth": 1 if truth else 0,
                 "expected_subscribers.clock": 1 if timing == LOCKSTEP else 0},
-        OBSERVER: {**common, "expected_subscribers.estimate": 1 + observer_fb + paced},
-        CONTROLLER: {**common, "expected_subscribers.command": 3},  # plant, observer, recorder
+        OBSERVER: {**common,
+                   "expected_subscribers.estimate": 1 + observer_fb * (1 + standby) + paced},
+        # plant, observer, recorder, standbys
+        CONTROLLER: {**common, "expected_subscribers.command": 3 + standby},
     }
     declared = rig_specs()  # a node's own section holds only its own parameters (strict)
     overrides = {node: {k: v for k, v in o.items() if k in declared[f"/{node}"]}
@@ -102,11 +107,14 @@ class RunPlan:
 
     def standby_overrides(self, name: str) -> dict[str, Any]:
         """A further controller's parameters: the controller's, its own, the runner's; it
-        starts inactive (tracking the state)."""
+        starts inactive (tracking the state), its commands watched by the other standbys but
+        not by the active controller."""
         declared = rig_specs()[f"/{CONTROLLER}"]
+        own = self.topology.overrides[CONTROLLER]
         return {**{k: v for k, v in controller_params(self.per_node, name).items()
                    if k in declared},
-                **self.topology.overrides[CONTROLLER], "lifecycle.start": INACTIVE}
+                **own, "expected_subscribers.command": own["expected_subscribers.command"] - 1,
+                "lifecycle.start": INACTIVE}
 
 
 def plan_run(config: Path, *, duration: float | None = None, timing: str | None = None,
@@ -134,8 +142,9 @@ def plan_run(config: Path, *, duration: float | None = None, timing: str | None 
         scenario.controller, DesignBounds.from_params(scenario.params[CONTROLLER]),
         observer_fed=scenario.state_source == "observer", observer=scenario.observer,
         te=scenario.te)
-    return RunPlan(config, per_node, given, scenario, chosen, topology(scenario, chosen, given),
-                   names, namespace, max_missed, tuple(conditions))
+    return RunPlan(config, per_node, given, scenario, chosen,
+                   topology(scenario, chosen, given, len(names)), names, namespace, max_missed,
+                   tuple(conditions))
 
 
 __all__ = ["NODE_MODULES", "RunPlan", "Topology", "controller_params", "plan_run", "topology"]
