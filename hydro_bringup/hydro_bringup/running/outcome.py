@@ -143,7 +143,8 @@ class Outcome:
 
     def _completed(self, result: RunResult, stopped_at: int | None) -> int:
         """The samples the run completed: contiguous from 0 (lockstep), or all recorded
-        (realtime), or the plant's count where a dropped sample leaves a gap."""
+        (realtime), or the plant's count where a dropped sample leaves a gap; a stopped run's,
+        no further than every accounted topic has them without a hole."""
         rec = self.recorder
         before = rec.evicted_contiguous  # samples summarised before the window, from 0 on
         contiguous = before + int(np.argmin(np.append(
@@ -155,7 +156,14 @@ class Outcome:
             completed = contiguous
         else:  # the positions have gaps where samples were dropped: the plant's count
             completed = min(self.scenario.samples, result.counter(PLANT, "sample"))
-        return completed if stopped_at is None else min(completed, stopped_at)
+        if stopped_at is None:
+            return completed
+        # a stopped run is complete up to where every accounted topic is: an observer beside
+        # the loop (fig5) may not have published the last samples the plant had
+        unpublished = self.unpublished()
+        behind = [ledger.contiguous() for topic, ledger in self.accounted().items()
+                  if not unpublished.get(topic)]
+        return min(completed, stopped_at, *behind)
 
 
 __all__ = ["Outcome"]
