@@ -247,14 +247,16 @@ def test_hydro_switch_uses_the_lifecycle_services(tmp_path: Path, ros_context: A
 def test_killing_the_controller_trips_the_watchdog_and_a_new_one_resumes(
     tmp_path: Path, own_domain_context: Any
 ) -> None:
-    """Realtime, four processes: SIGKILL the active controller; the plant applies the
-    fail-safe current within watchdog.timeout; a standby controller process, started with the
-    rig (inactive, tracking the state), is activated once the plant has reported the trip,
-    and takes over. Each step waits on the one before, none on a discovery: a controller
-    process spawned after the kill took 1.5-3.5 s under load to be discovered and active and
-    missed the end of the run about 1 time in 12; the standby's services answered before
-    sample 0 (the runner releases the plant once every child's parameters are in), so the
-    handover is two service round trips."""
+    """Realtime, four processes: SIGKILL the active controller (once it commands the plant);
+    the plant applies the fail-safe current within watchdog.timeout; a standby controller
+    process, started with the rig (inactive, tracking the state), is activated once the plant
+    has reported the trip, and takes over. Each step waits on the one before, none on a
+    discovery or a guessed time: a controller process spawned after the kill took 1.5-3.5 s
+    under load to be discovered and active and missed the end of the run about 1 time in 12;
+    the standby's services answered before sample 0 (the runner releases the plant once every
+    child's parameters are in), so the handover is two service round trips. A kill at a fixed
+    sample could also come before the controller's start gate had opened under load (no
+    command at all before it, 1 run in 12)."""
     te, timeout = 0.001, 0.05  # fig5 is full-state: the observer only runs beside (and its
     # Euler step diverges after a few seconds at 2 ms: the run cannot be longer than ~5 s)
     # x3_ref = 0, mid-stroke: under the fail-safe current the rod drifts at about 0.1 m/s
@@ -264,25 +266,33 @@ def test_killing_the_controller_trips_the_watchdog_and_a_new_one_resumes(
     params = {"Te": te, "u_max": 0.01, "watchdog.timeout": timeout,
               "watchdog.failsafe_current": 0.0, "x3_ref": 0.0}
     out = tmp_path / "bag"
-    c, kill = "hydro_controller_c", 500  # the kill 0.5 s in: the rest of the run is slack
+    c = "hydro_controller_c"
+    killed: list[int] = []  # the sample the kill came at
     switching: list[Any] = []
 
-    def switch_once_reported(r: GraphRunner) -> None:
-        """Activate the standby once the plant has reported (WARN) that its watchdog tripped
-        after the kill, and 0.3 s of drift after the trip (the rod ~20 mm off)."""
-        assert r.recorder is not None
-        report = r.recorder.last_reports().get(PLANT, {})
+    def step(r: GraphRunner) -> None:
+        """Kill the controller once it has commanded 200 samples (its start gate is open: the
+        plant has matched it); activate the standby once the plant has reported (WARN) that
+        its watchdog tripped after the kill, and 0.3 s of drift after the trip (the rod ~20 mm
+        off)."""
+        rec = r.recorder
+        assert rec is not None
+        if not killed:
+            if rec.counts[topics.COMMAND] >= 200:
+                killed.append(rec.newest_sample)
+                r.kill(CONTROLLER)  # the trip 50 samples after its last command
+            return
+        report = rec.last_reports().get(PLANT, {})
         trips = [int(k) for k in report.get("watchdog_trip_samples", "").split()]
-        if (not switching and trips and trips[-1] > kill and "watchdog" in report["message"]
-                and r.recorder.newest_sample >= trips[-1] + 300):
+        if (not switching and trips and trips[-1] > killed[0] and "watchdog" in report["message"]
+                and rec.newest_sample >= trips[-1] + 300):
             switching.append(r.switch_to(c))
 
     with GraphRunner(CONFIG / "fig5.yaml", out, duration=4.8, timing="realtime",
                      processes=True, params=params, context=own_domain_context,
                      log_dir=tmp_path / "logs", standby=[c]) as runner:
-        runner.at(kill, lambda r: r.kill(CONTROLLER))  # the trip 50 samples later
-        for k in range(kill, runner.scenario.samples, 20):
-            runner.at(k, switch_once_reported)
+        for k in range(500, runner.scenario.samples, 20):
+            runner.at(k, step)
         result = runner.run()
     assert result.error is None, result.error
     assert runner.exited.get(CONTROLLER) == -9
