@@ -8,7 +8,7 @@ the plant.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from hydro_bringup.running.children import Children
@@ -83,8 +83,28 @@ class Watch:
                     f"{self.waiting()}")
         if started and since_progress > self.limits.stall_timeout_s:
             return (f"no progress for {self.limits.stall_timeout_s:g} s at sample "
-                    f"{rec.counts[rec.x3_topic]}")
+                    f"{rec.counts[rec.x3_topic]}"
+                    f"{stall_reason(rec.counts, rec.x3_topic, rec.last_reports())}")
         return None
 
 
-__all__ = ["Limits", "Progress", "Watch"]
+REFUSALS = ("out_of_range", "bad_messages", "rejected_commands", "nonfinite_commands")
+"""The counters of a node that refused what it was sent (a stalled lockstep run's likely why)."""
+
+
+def stall_reason(counts: Mapping[str, int], x3_topic: str,
+                 reports: Mapping[str, Mapping[str, str]]) -> str:
+    """What a stalled run waits for, for its one line: the topics behind the plant's samples
+    and the nodes that refused inputs ('' if nothing says)."""
+    behind = [f"{topic} has {n}" for topic, n in counts.items()
+              if topic != x3_topic and n < counts[x3_topic] and topic.rsplit("/", 1)[-1]
+              in ("position", "estimate", "command")]
+    refused = [f"{node.lstrip('/')} {name} {value}" for node, report in sorted(reports.items())
+               for name, value in report.items()
+               if name in REFUSALS and value not in ("0", "")]
+    parts = (["; ".join(behind)] if behind else []) + (
+        ["refused: " + ", ".join(refused)] if refused else [])
+    return f" ({'; '.join(parts)})" if parts else ""
+
+
+__all__ = ["Limits", "Progress", "Watch", "stall_reason"]
