@@ -31,6 +31,7 @@ from hydro_plant.params import (
     ServoParams,
     as_scalar,
     require_nonnegative,
+    require_plausible,
     require_positive,
 )
 
@@ -315,23 +316,20 @@ def make_controller(params: Mapping[str, Any]) -> LinearSMC | SecondOrderSMC | N
                              f"a gain of {variant}: {list(GAIN_NAMES[variant])}")
     if "lambda" in gains:
         gains["lam"] = gains.pop("lambda")
-    law = {"linear_smc": LinearSMC, "second_order_smc": SecondOrderSMC}.get(variant, NestedSMC)
+    law: type[LinearSMC | SecondOrderSMC | NestedSMC] = {
+        "linear_smc": LinearSMC, "second_order_smc": SecondOrderSMC}.get(variant, NestedSMC)
     _plausible_gains(variant, law, gains)
     gains["u_max"] = float(require_nonnegative("u_max", params.get("u_max", 0.0)))
     if variant == "nested_smc_tanh":
         gains = {**DEFAULT_TANH_SLOPES, **gains}
-    return law(servo, x3_ref, **gains)  # type: ignore[no-any-return]
+    return law(servo, x3_ref, **gains)
 
 
 def _plausible_gains(variant: str, law: type, gains: Mapping[str, float]) -> None:
-    """Each gain at most ServoParams.PLAUSIBLE times its default, as the model's parameters:
-    beyond, the laws' products (lambda^2 m_t in (7), for one) overflow a float."""
+    """Each gain at most PLAUSIBLE times its default, as the model's parameters: beyond, the
+    laws' products (lambda^2 m_t in (7), for one) overflow a float."""
     defaults: dict[str, Any] = {**{f.name: f.default for f in fields(law)},
                                 **DEFAULT_TANH_SLOPES}
     for gain, value in gains.items():
-        limit = ServoParams.PLAUSIBLE * float(defaults[gain])
-        if value > limit:
-            name = f"{variant}.{'lambda' if gain == 'lam' else gain}"
-            raise ParameterError(name, value, f"a finite number in (0, {limit:g}] "
-                                 f"({ServoParams.PLAUSIBLE:g} times the default "
-                                 f"{defaults[gain]:g})")
+        name = f"{variant}.{'lambda' if gain == 'lam' else gain}"
+        require_plausible(name, value, float(defaults[gain]), "the default")

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from functools import cached_property
-from typing import Any, ClassVar, cast
+from typing import Any, cast
 
 import numpy as np
 
@@ -19,6 +19,18 @@ from hydro_msgs_py.parameters import Array as Array
 from hydro_msgs_py.parameters import ParameterError, require_nonnegative, require_positive
 from hydro_msgs_py.parameters import Scalar as Scalar
 from hydro_msgs_py.parameters import as_scalar as as_scalar
+
+PLAUSIBLE = 1e6
+"""How many times its reference value a model parameter or a gain may be."""
+
+
+def require_plausible(name: str, value: Scalar, reference: float, of: str) -> None:
+    """ParameterError unless ``value`` (positive, checked before) is at most PLAUSIBLE times
+    ``reference`` (``of``: whose value that is, for the message: "the paper's")."""
+    limit = PLAUSIBLE * reference
+    if not np.all(np.asarray(value) <= limit):
+        raise ParameterError(name, value, f"a finite number in (0, {limit:g}] "
+                             f"({PLAUSIBLE:g} times {of} {reference:g})")
 
 
 @dataclass(frozen=True)
@@ -30,8 +42,6 @@ class ServoParams:
     another million times larger is not one (and the gain conditions' products of such values,
     4BS^2/V_t among them, overflow a float).
     """
-
-    PLAUSIBLE: ClassVar[float] = 1e6
 
     B: Scalar = 2.2e9  # effective bulk modulus [Pa]
     Ps: Scalar = 300e5  # supply pressure [Pa]
@@ -51,10 +61,7 @@ class ServoParams:
             name = f"model.{f.name}"
             value = getattr(self, f.name)
             checked = require_positive(name, value)
-            limit = self.PLAUSIBLE * float(cast(float, f.default))
-            if not np.all(np.asarray(checked) <= limit):
-                raise ParameterError(name, value, f"a finite number in (0, {limit:g}] "
-                                     f"({self.PLAUSIBLE:g} times the paper's {f.default:g})")
+            require_plausible(name, checked, float(cast(float, f.default)), "the paper's")
             object.__setattr__(self, f.name, checked)
         if not np.all(np.asarray(self.Ps) > np.asarray(self.Pr)):
             raise ParameterError("model.Ps", self.Ps, f"> model.Pr = {self.Pr}")

@@ -43,6 +43,7 @@ from hydro_bringup.composed.supervision import NoController
 from hydro_bringup.running.ledger import Loss
 from hydro_bringup.running.result import DEFAULT_MAX_MISSED, RunResult, provenance, summary_metadata
 from hydro_bringup.running.topology import plan_run
+from hydro_bringup.running.watch import Progress
 from hydro_controller.laws import make_controller, state_source
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME
@@ -58,10 +59,6 @@ REALTIME_FLUSH_S = 0.1
 """Realtime: the bag is brought up to date on disk this often (what waits in memory for the
 next write stays small)."""
 PROGRESS_S = 0.1  # wall seconds between progress calls
-
-Progress = Callable[[int, int, float], None]
-"""progress(sample, samples, wall seconds since sample 0), as the graph runner's."""
-
 
 class ComposedRunner:
     """One composed run; a context manager that closes its bag on every path."""
