@@ -146,9 +146,8 @@ def realtime_warning(te: float, processes: bool) -> str | None:
 
 def run(args: argparse.Namespace) -> int:
     from hydro_bringup.closed_loop.scenarios import ScenarioNotFound, resolve_scenario
+    from hydro_bringup.running.drive import drive
     from hydro_bringup.running.graph import GraphRunner
-    from hydro_bringup.running.progress import ProgressBar
-    from hydro_bringup.running.rig_lock import RigCollision
     from hydro_msgs_py import topics
     from hydro_msgs_py.bag import BagError
     from hydro_msgs_py.qos import REALTIME
@@ -186,17 +185,16 @@ def run(args: argparse.Namespace) -> int:
         namespace = topics.check_namespace(args.namespace)
     except ValueError as exc:
         return usage_error(str(exc))
-    if args.composed:
-        from hydro_bringup.composed.command import run_composed
-
-        return run_composed(args, params, out)
     # Until the graph runs, Ctrl-C and SIGTERM abort (KeyboardInterrupt); during the run they
     # ask it to stop, and the bag is closed with what was recorded. Also where a shell started
     # us with SIGINT ignored (a background job).
     previous = {sig: signal.signal(sig, _raise_interrupt)
                 for sig in (signal.SIGINT, signal.SIGTERM)}
-    bar: ProgressBar | None = None
     try:
+        if args.composed:
+            from hydro_bringup.composed.command import run_composed
+
+            return run_composed(args, params, out)
         try:
             runner = GraphRunner(args.config, out, duration=args.duration, timing=args.mode,
                                  processes=args.processes, params=params,
@@ -216,28 +214,7 @@ def run(args: argparse.Namespace) -> int:
             return usage_error(str(exc))
         if warning is not None:
             print(f"hydro: {warning}", file=sys.stderr)
-        bar = None if args.quiet else ProgressBar(runner.scenario.te)
-        runner.progress = bar
-        for sig in previous:
-            signal.signal(sig, runner.request_stop)
-        try:
-            with runner:
-                try:
-                    runner.start()
-                except (ParameterError, BagError, RigCollision) as exc:
-                    return usage_error(str(exc))
-                result = runner.run()
-        except KeyboardInterrupt:  # during start-up or shutdown: nothing more to report
-            if bar is not None:
-                bar.end()
-            print(f"hydro run: interrupted; the bag {out} is closed", file=sys.stderr)
-            return EXIT_OK
-        if bar is not None:
-            bar.end()
-        print(format_summary(result))
-        if result.usage_error:
-            return EXIT_USAGE
-        return EXIT_FAILED if result.status in ("FAILED", "DEGRADED") else EXIT_OK
+        return drive(runner, out, args.quiet)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)

@@ -1,0 +1,61 @@
+"""``hydro run``'s drive of one runner, the topic graph's (running.graph.GraphRunner) or the
+composed rig's (composed.runner.ComposedRunner): the progress bar, Ctrl-C and SIGTERM as a stop
+that keeps the bag, the summary and the exit code."""
+
+from __future__ import annotations
+
+import signal
+import sys
+from pathlib import Path
+from typing import Any, Protocol
+
+from hydro_bringup.running.progress import ProgressBar
+from hydro_bringup.running.result import RunResult
+from hydro_bringup.running.rig_lock import RigCollision
+from hydro_bringup.running.summary import format_summary
+from hydro_bringup.usage import EXIT_FAILED, EXIT_OK, EXIT_USAGE, usage_error
+from hydro_msgs_py.bag import BagError
+from hydro_plant.params import ParameterError
+
+
+class Runner(Protocol):
+    """What both runners offer: a context manager that stops what it started."""
+
+    scenario: Any
+    progress: Any
+
+    def __enter__(self) -> Any: ...
+    def __exit__(self, *_: object) -> None: ...
+    def start(self) -> None: ...
+    def run(self) -> RunResult: ...
+    def request_stop(self, signum: int = ..., frame: Any = None) -> None: ...
+
+
+def drive(runner: Runner, out: Path, quiet: bool) -> int:
+    """Start and run ``runner`` into the bag ``out``, print its summary; hydro run's exit
+    code. SIGINT and SIGTERM ask the run to stop (the caller gives the previous handlers
+    back); a KeyboardInterrupt during start-up or shutdown ends it with nothing to report."""
+    bar = None if quiet else ProgressBar(runner.scenario.te)
+    runner.progress = bar
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, runner.request_stop)
+    try:
+        with runner:
+            try:
+                runner.start()
+            except (ParameterError, BagError, RigCollision) as exc:
+                return usage_error(str(exc))
+            result = runner.run()
+    except KeyboardInterrupt:
+        print(f"hydro run: interrupted; the bag {out} is closed", file=sys.stderr)
+        return EXIT_OK
+    finally:
+        if bar is not None:
+            bar.end()
+    print(format_summary(result))
+    if result.usage_error:
+        return EXIT_USAGE
+    return EXIT_FAILED if result.status in ("FAILED", "DEGRADED") else EXIT_OK
+
+
+__all__ = ["Runner", "drive"]
