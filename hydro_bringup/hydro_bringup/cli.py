@@ -36,6 +36,7 @@ from hydro_bringup.usage import (
     positive_float,
     usage_error,
 )
+from hydro_node_common.keep_awake import KEEP_AWAKE_MODES
 from hydro_node_common.sched import DEFAULT_PRIORITY, FIFO_MODES
 
 __all__ = ["COMMANDS", "EXIT_FAILED", "EXIT_OK", "EXIT_USAGE", "build_parser", "format_summary",
@@ -75,6 +76,10 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fifo", choices=FIFO_MODES, default="auto",
                         help="SCHED_FIFO for every rig process, priority HYDRO_RT_PRIORITY "
                         f"(default {DEFAULT_PRIORITY}); auto: realtime runs only (default)")
+    parser.add_argument("--keep-awake", choices=KEEP_AWAKE_MODES, default="auto",
+                        help="keep every CPU out of halt with an idle-priority busy process "
+                        "(a halted vCPU wakes late: docs/performance.md); auto: realtime runs "
+                        "only (default)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="set a parameter of every node that has it, on top of the file "
                         "(rcl's -p syntax and typing: 1.0 is a double, 1 an integer)")
@@ -201,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
                                  log_level=None if args.verbose else "warn",
                                  standby=args.standby, namespace=namespace,
                                  max_missed=args.max_missed / 100.0, fifo=args.fifo,
-                                 paired=args.paired)
+                                 keep_awake=args.keep_awake, paired=args.paired)
         except ScenarioError as exc:  # names its file already
             return usage_error(str(exc))
         except ParameterError as exc:

@@ -43,6 +43,13 @@ def priority_from_env(env: Mapping[str, str], default: int = DEFAULT_PRIORITY) -
     return value
 
 
+def helper_priority(priority: int) -> int:
+    """The priority of the threads and processes that serve a loop at ``priority`` (a bag's
+    writer, a ROS executor, DDS): one below, so that the loop preempts them (SCHED_FIFO does
+    not preempt within a priority), 1 at least."""
+    return max(1, priority - 1)
+
+
 def wants_fifo(mode: str, realtime: bool) -> bool:
     """Whether a run in ``mode`` (FIFO_MODES) takes SCHED_FIFO. 'auto': realtime runs only, since
     a lockstep run is deterministic under any scheduling and, running flat out, would hold a core

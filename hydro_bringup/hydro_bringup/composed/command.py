@@ -26,7 +26,8 @@ def run_composed(args: argparse.Namespace, params: dict[str, Any], out: Path) ->
     try:
         runner = ComposedRunner(args.config, out, duration=args.duration, timing=args.mode,
                                 params=params, max_missed=args.max_missed / 100.0,
-                                standby=args.standby)
+                                standby=args.standby, fifo=args.fifo,
+                                keep_awake=args.keep_awake)
     except ScenarioError as exc:
         return usage_error(str(exc))
     except (ParameterError, ValueError, RuntimeError) as exc:

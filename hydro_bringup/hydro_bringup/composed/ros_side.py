@@ -3,8 +3,11 @@ of the rig process, the monitor timer, and the switches the controllers ask for.
 
 The loop's thread never waits for it: it hands over the newest sample (:attr:`RosSide.latest`,
 one reference swapped per block) and picks up a requested switch between blocks
-(:meth:`RosSide.take_switch`). Before any node exists, the rig claims its node names on its
-domain (running.rig_lock), as the graph runner does.
+(:meth:`RosSide.take_switch`). In lockstep a timer of the ROS thread publishes the monitor; in
+realtime the loop's thread does, after a tick's samples (:meth:`RosSide.monitor_due`): the
+interpreter is shared, and a ROS thread publishing at 1 kHz held it when a tick began.
+Before any node exists, the rig claims its node names on its domain (running.rig_lock), as
+the graph runner does.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.composed.faces import MONITOR_RATE, ControllerFace, Face, Sample, monitor
 from hydro_bringup.running.rig_lock import RigLock
 from hydro_msgs_py import convert, topics
+from hydro_msgs_py.qos import REALTIME
 from hydro_node_common.overrides import rig_specs
 
 SPIN_S = 0.05  # the ROS thread looks at the stop request this often
@@ -93,9 +97,11 @@ class RosSide:
             face.add_publishers([topics.COMMAND], self.timing)
             self.controllers[face.get_fully_qualified_name()] = face
             self.nodes.append(face)
-        rate = float(self.plant.values.get(MONITOR_RATE, 1000.0))
-        self.plant.create_timer(1.0 / rate, self._monitor,
-                                clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.monitor_period = 1.0 / float(self.plant.values.get(MONITOR_RATE, 1000.0))
+        self._next_monitor = 0.0
+        if self.timing != REALTIME:
+            self.plant.create_timer(self.monitor_period, self._monitor,
+                                    clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._executor = _executor(self.context)
         for node in self.nodes:
             self._executor.add_node(node)
@@ -129,6 +135,12 @@ class RosSide:
     def active(self) -> ControllerFace | None:
         """The controller whose law the loop runs (the last one activated and still active)."""
         return next((c for c in self.controllers.values() if c.active), None)
+
+    def monitor_due(self, now: float) -> None:
+        """Realtime: publish the monitor if its period has passed at ``now`` (monotonic s)."""
+        if now >= self._next_monitor:
+            self._next_monitor = max(self._next_monitor + self.monitor_period, now)
+            self._monitor()
 
     def _monitor(self) -> None:
         sample = self.latest

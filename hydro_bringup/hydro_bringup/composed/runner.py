@@ -47,7 +47,8 @@ from hydro_bringup.running.watch import Progress
 from hydro_controller.laws import make_controller, state_source
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME
-from hydro_node_common.sched import FifoScope, priority_from_env
+from hydro_node_common.keep_awake import KeepAwake, wants_keep_awake
+from hydro_node_common.sched import FifoScope, helper_priority, priority_from_env, wants_fifo
 
 LOG = logging.getLogger("hydro.composed")
 BLOCK = 4096
@@ -77,12 +78,16 @@ class ComposedRunner:
         faces: bool = True,
         standby: Sequence[str] = (),
         context: Context | None = None,
+        fifo: str = "auto",
+        keep_awake: str = "auto",
     ) -> None:
         """Load and check the scenario as the graph runner does (ParameterError /
         ScenarioError: one line, nothing started). ``out``: the bag directory, None for no
         bag. ``faces``: the rig's ROS nodes (faces.py; False: the loop and its bag alone).
         ``standby``: more controller nodes, inactive, for ``hydro switch``. ``context``: the
-        rclpy Context of the faces (default: one of their own)."""
+        rclpy Context of the faces (default: one of their own). ``fifo``, ``keep_awake``: as
+        the graph runner's (SCHED_FIFO for the rig's threads and its bag process, CPUs kept
+        out of halt; 'auto': realtime runs)."""
         self.config = Path(config)
         self.plan = plan_run(self.config, duration=duration, timing=timing, params=params,
                              standby=standby, max_missed=max_missed)  # the graph runner's checks
@@ -106,14 +111,16 @@ class ComposedRunner:
         self._stop = False
         self._bag: LocalBag | BagProcess | None = None
         self._fifo: FifoScope | None = None  # realtime: SCHED_FIFO from start() to close()
-        self._priority = priority_from_env(os.environ) if self.timing == REALTIME else 0
+        realtime = self.timing == REALTIME
+        self._priority = priority_from_env(os.environ) if wants_fifo(fifo, realtime) else 0
+        self._awake = KeepAwake() if wants_keep_awake(keep_awake, realtime) else None
         self._started = False
         self.counts = dict.fromkeys(self.topology.recorded, 0)  # messages per rig topic
         plant_p = self.scenario.params[PLANT]
         self._x3_from_truth = topics.TRUTH in self.topology.recorded
         self._ideal = bool(plant_p.get("ideal_state_sensor", False))
         self._series = SampleSeries(self.scenario.samples, self.scenario.controller.x3_ref,
-                               self.scenario.te)
+                                    self.scenario.te, defer=self.timing == REALTIME)
 
     def __enter__(self) -> ComposedRunner:
         return self
@@ -131,8 +138,10 @@ class ComposedRunner:
         if self._started:
             return
         self._started = True
-        if self.timing == REALTIME:  # the bag process and the ROS thread inherit it
-            self._fifo = FifoScope(self._priority).__enter__()
+        if self._awake is not None:  # before SCHED_FIFO: the pollers start at the normal policy
+            self._awake.__enter__()
+        if self._priority > 0:  # the bag process and the ROS threads inherit it, one below
+            self._fifo = FifoScope(helper_priority(self._priority)).__enter__()
             if self._fifo.warning is not None:
                 LOG.warning("%s", self._fifo.warning)
         s = self.scenario
@@ -288,8 +297,9 @@ class ComposedRunner:
         def log_ns(block: Block) -> Any:
             return epoch + np.arange(block.k0, block.k0 + block.n, dtype=np.int64) * te_ns
 
-        try:
-            self._tick_on(pacing, log_ns, t0)
+        try:  # the loop's thread above its bag process and ROS threads (FIFO preempts none of
+            with FifoScope(self._priority):  # its own priority: a chunk would hold the CPU)
+                self._tick_on(pacing, log_ns, t0)
         except KeyboardInterrupt:
             self._stop = True
 
@@ -302,6 +312,9 @@ class ComposedRunner:
                 self._step(due - k0, log_ns)
                 self.overruns += pacing.overruns(k0, self.loop.k, time.monotonic())
             now = time.monotonic()
+            if self.ros is not None:
+                self.ros.monitor_due(now)
+            self._series.tidy()  # in the slack: the tick's samples are computed
             if self.progress is not None and now - last >= PROGRESS_S:
                 self.progress(self.loop.k, self.scenario.samples, now - t0)
                 last = now
@@ -341,3 +354,5 @@ class ComposedRunner:
             if self._fifo is not None:
                 self._fifo.__exit__()
                 self._fifo = None
+            if self._awake is not None:
+                self._awake.__exit__()

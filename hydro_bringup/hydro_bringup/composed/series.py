@@ -11,14 +11,22 @@ from hydro_bringup.closed_loop.blocks import Block
 from hydro_bringup.running.recorder import WINDOW
 
 SUMMARY_SAMPLES = 8192  # samples the running summary takes at once (beyond WINDOW)
+TIDY_SAMPLES = 2048  # deferred summary: the samples one tidy takes at least (~0.3 ms here)
+DEFERRED_LIMIT = WINDOW // 2
+"""Deferred summary (realtime): :meth:`SampleSeries.add` summarises itself beyond this many
+waiting samples, should the loop never find the time (it does at every tick it has slack)."""
 
 
 class SampleSeries:
     """x3_k and u_k of the run for its summary: the last WINDOW samples in ring buffers, and a
     running summary of them all beyond WINDOW (the recorder's rule: flat memory)."""
 
-    def __init__(self, samples: int, x3_ref: float, te: float) -> None:
+    def __init__(self, samples: int, x3_ref: float, te: float, defer: bool = False) -> None:
+        """``defer``: the summary waits for :meth:`tidy` (a realtime loop calls it in the slack
+        after a tick's samples, where summarising 8192 samples at once, ~1 ms, made that
+        tick's samples late)."""
         self.x3_ref, self.te = x3_ref, te
+        self.defer = defer
         self.keep = max(1, min(samples, WINDOW))
         self.k = np.full(self.keep, -1, dtype=np.int64)
         self.x3, self.u = np.zeros(self.keep), np.zeros(self.keep)
@@ -41,12 +49,17 @@ class SampleSeries:
         if self.summary is not None:  # a few numpy calls per SUMMARY_SAMPLES, not per tick
             self._pending.append((k, x3.copy(), u.copy()))
             self._pending_n += k.size
-            if self._pending_n >= SUMMARY_SAMPLES:
+            if self._pending_n >= (DEFERRED_LIMIT if self.defer else SUMMARY_SAMPLES):
                 self._summarise()
         k, x3, u = k[-self.keep:], x3[-self.keep:], u[-self.keep:]
         slots = k % self.keep
         self.k[slots], self.x3[slots], self.u[slots] = k, x3, u
         self.last = block.k0 + block.n - 1
+
+    def tidy(self) -> None:
+        """Summarise what waits (deferred summary), once there are TIDY_SAMPLES of it."""
+        if self._pending_n >= TIDY_SAMPLES:
+            self._summarise()
 
     def _summarise(self) -> None:
         if self.summary is not None and self._pending:

@@ -93,6 +93,7 @@ from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.bag.run_records import RunRecord, write_parameters, write_run, write_summary
 from hydro_msgs_py.qos import REALTIME
 from hydro_node_common import StopRequest, resolved_parameters, sched
+from hydro_node_common.keep_awake import KeepAwake, wants_keep_awake
 
 SPIN_S = 0.1  # longest time the runner spins idle before it looks at progress and children
 TICK_S = 0.1  # period of the runner's checks (progress, errors, children) while it spins
@@ -124,6 +125,7 @@ class GraphRunner:
         namespace: str = "",
         max_missed: float = DEFAULT_MAX_MISSED,
         fifo: str = "auto",
+        keep_awake: str = "auto",
         paired: bool = False,
     ) -> None:
         """Load and check the scenario (ParameterError / ScenarioError: one line, nothing
@@ -139,8 +141,10 @@ class GraphRunner:
         ``max_missed``: realtime, the share of samples that may miss their deadline with the
         run still OK (RunResult.timing_held). ``fifo``: SCHED_FIFO for every rig process
         (hydro_node_common.sched.FIFO_MODES; 'auto': realtime runs; the priority is
-        HYDRO_RT_PRIORITY's, default 50). ``paired``: with ``processes``, the observer and
-        the controller in one process (running.observer_controller)."""
+        HYDRO_RT_PRIORITY's, default 50). ``keep_awake``: every CPU kept out of halt during
+        the run (hydro_node_common.keep_awake; 'auto': realtime runs). ``paired``: with
+        ``processes``, the observer and the controller in one process
+        (running.observer_controller)."""
         self.plan = plan_run(Path(config), duration=duration, timing=timing, params=params,
                              standby=standby, namespace=namespace, max_missed=max_missed)
         self.config, self.scenario, self.timing = self.plan.config, self.plan.scenario, \
@@ -155,6 +159,8 @@ class GraphRunner:
         self.rt_priority = (sched.priority_from_env(os.environ)
                             if sched.wants_fifo(fifo, self.timing == REALTIME) else 0)
         self._fifo = sched.FifoScope(self.rt_priority)
+        self._awake = KeepAwake() if wants_keep_awake(keep_awake, self.timing == REALTIME) \
+            else None
         self.progress = progress
         self.limits = Limits(start_timeout_s, stall_timeout_s)
         self.log_dir = None if log_dir is None else Path(log_dir)
@@ -211,6 +217,8 @@ class GraphRunner:
         self._started = True
         sweep()  # what a runner killed earlier left in /dev/shm (only a later run can)
         self._shm_before = shm_entries()
+        if self._awake is not None:  # before SCHED_FIFO: the pollers start at the normal policy
+            self._awake.__enter__()
         self._fifo.__enter__()  # before rclpy.init: the DDS threads inherit it
         if self._fifo.warning is not None:
             print(f"hydro: warning: {self._fifo.warning}", file=sys.stderr)
@@ -418,6 +426,8 @@ class GraphRunner:
     def close(self) -> None:
         """Stop the children, destroy the nodes, close the bag, shut the context down."""
         self._fifo.__exit__()  # first: the caller's thread gets its policy back whatever fails
+        if self._awake is not None:
+            self._awake.__exit__()
         try:
             if self._children is not None:
                 self._children.stop()
