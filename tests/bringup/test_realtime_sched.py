@@ -64,3 +64,37 @@ def test_lockstep_runs_stay_under_the_normal_policy_unless_asked(tmp_path: Path)
     assert forced.rt_priority == sched.priority_from_env(os.environ)
     with pytest.raises(ValueError, match="paired needs processes=True"):
         GraphRunner(CONFIG, None, duration=0.01, paired=True)
+
+
+@pytest.mark.skipif(not _permitted(), reason="SCHED_FIFO not permitted here")
+def test_the_composed_loop_runs_above_its_bag_process_and_ros_threads(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Within one SCHED_FIFO priority nothing preempts: the loop's thread one above the bag's
+    process and the faces' threads, each CPU with its idle poller, all back after the run."""
+    from hydro_bringup.composed.runner import ComposedRunner
+
+    monkeypatch.setenv(sched.PRIORITY_ENV, "33")
+    before = sched.current()
+    seen: dict[str, Any] = {}
+
+    with ComposedRunner(CONFIG.with_name("fig7.yaml"), tmp_path / "bag", duration=0.3,
+                        timing="realtime") as runner:
+
+        def look(k: int, total: int, wall: float) -> None:  # the loop's progress call
+            bag = getattr(runner._bag, "_process", None)
+            assert bag is not None and runner.ros is not None and runner._awake is not None
+            seen.setdefault("loop", sched.current())
+            seen.setdefault("bag", sched.current(bag.pid))
+            thread = runner.ros._thread
+            assert thread is not None and thread.native_id is not None
+            seen.setdefault("ros", sched.current(thread.native_id))
+            seen.setdefault("pollers", [os.sched_getscheduler(p) for p in runner._awake.pids])
+
+        runner.progress = look
+        result = runner.run()
+    assert result.completed == 15_000
+    assert seen["loop"] == sched.Policy(os.SCHED_FIFO, 33)
+    assert seen["bag"] == seen["ros"] == sched.Policy(os.SCHED_FIFO, 32)
+    assert seen["pollers"] == [os.SCHED_IDLE] * len(os.sched_getaffinity(0))
+    assert sched.current() == before
