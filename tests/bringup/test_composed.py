@@ -201,3 +201,25 @@ def test_a_run_longer_than_the_window_is_summarised_on_the_way() -> None:
     assert result.metrics is not None
     for name, value in result.metrics.as_dict().items():
         assert value == pytest.approx(expected[name], rel=1e-9, abs=1e-15, nan_ok=True), name
+
+
+def test_the_bag_process_may_lag_seconds_before_the_loop_waits() -> None:
+    """The loop's socket to the bag's process buffers SEND_BUFFER_BYTES (the default 208 KB
+    held ~40 ms of fig7's samples: any longer pause of the child stalled the loop's tick)."""
+    import socket
+
+    from hydro_bringup.composed.bag_process import SEND_BUFFER_BYTES, enlarge_send_buffer
+
+    ours, theirs = socket.socketpair()
+    with ours, theirs:
+        size = enlarge_send_buffer(ours.fileno(), SEND_BUFFER_BYTES)
+        limit = int(Path("/proc/sys/net/core/wmem_max").read_text()) * 2  # unprivileged
+        assert size >= min(SEND_BUFFER_BYTES, limit)
+        ours.setblocking(False)
+        sent = 0
+        try:  # what fits before a write would block: the lag the child may have
+            while sent < SEND_BUFFER_BYTES:
+                sent += ours.send(b"\0" * 65536)
+        except BlockingIOError:
+            pass
+        assert sent >= min(SEND_BUFFER_BYTES, limit) // 4  # kernel bookkeeping per buffer

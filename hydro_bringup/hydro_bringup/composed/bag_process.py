@@ -3,17 +3,20 @@
 Building a chunk costs ~2 us per sample of interpreter time; in a thread of the loop's process
 it holds the interpreter lock in the loop's ticks (measured: a tick late every chunk). Here a
 child process (spawned, under the loop's scheduling policy, which it inherits) owns the
-BagWriter and the BlockRecorder; the loop sends each block's arrays down a pipe (~5 KB per 1 ms
-tick, the pipe enlarged to hold about a second of them), and the records (metadata,
-attachments) as pickles. :meth:`BagProcess.close` waits for the child to close the bag and
-returns its counts; an error in the child comes back as a BagError.
+BagWriter and the BlockRecorder; the loop sends each block's arrays down a Unix socket (~5 KB
+per 1 ms tick; its send buffer enlarged to SEND_BUFFER_BYTES, ~12 s of fig7, where it had
+208 KB, ~40 ms: a child that paused longer, sealing the file or writing back pages, made the
+loop wait in its tick), and the records (metadata, attachments) as pickles.
+:meth:`BagProcess.close` waits for the child to close the bag and returns its counts; an error
+in the child comes back as a BagError.
 """
 
 from __future__ import annotations
 
-import fcntl
 import multiprocessing
+import os
 import pickle
+import socket
 from collections.abc import Mapping
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -24,10 +27,11 @@ import numpy as np
 from hydro_bringup.closed_loop.blocks import Block
 from hydro_msgs_py.bag import BagError, BagWriter
 
-F_SETPIPE_SZ = 1031  # Linux fcntl
-PIPE_BYTES = 1 << 20  # the most an unprivileged process may ask (fs.pipe-max-size default)
+SEND_BUFFER_BYTES = 64 << 20
+"""The socket's send buffer: what the child may lag behind before the loop waits."""
+SO_SNDBUFFORCE = 32  # Linux: SO_SNDBUF beyond net.core.wmem_max (CAP_NET_ADMIN)
 CLOSE_TIMEOUT_S = 120.0
-SEND_SAMPLES = 256  # samples per write to the pipe (~5 ticks at Te = 20 us)
+SEND_SAMPLES = 256  # samples per write to the socket (~5 ticks at Te = 20 us)
 START_TIMEOUT_S = 60.0
 _BLOCK, _CALL = b"B", b"C"
 _COLUMNS = 3 + 3 + 1 + 1 + 4 + 1  # x, z_hat, u, u_applied, measured, log time (as bits)
@@ -88,6 +92,20 @@ def serve(conn: Connection, directory: str, recorder_args: dict[str, Any],
         conn.close()
 
 
+def enlarge_send_buffer(fd: int, size: int) -> int:
+    """Give socket ``fd`` a send buffer of ``size`` bytes (without the privilege, as much as
+    net.core.wmem_max allows); the size it has now."""
+    sock = socket.socket(fileno=os.dup(fd))
+    try:
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, SO_SNDBUFFORCE, size)
+        except PermissionError:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, size)
+        return sock.getsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF)
+    finally:
+        sock.close()
+
+
 class BagProcess:
     """A composed bag written by a child process (see the module docstring)."""
 
@@ -95,10 +113,7 @@ class BagProcess:
                  flush_interval_s: float) -> None:
         context = multiprocessing.get_context("spawn")
         self._conn, child = context.Pipe()
-        try:
-            fcntl.fcntl(self._conn.fileno(), F_SETPIPE_SZ, PIPE_BYTES)
-        except OSError:
-            pass  # the default 64 KB: ~13 ticks of lag before the loop waits
+        enlarge_send_buffer(self._conn.fileno(), SEND_BUFFER_BYTES)
         self._process = context.Process(
             target=serve, args=(child, str(directory), dict(recorder_args), flush_interval_s),
             name="hydro-composed-bag", daemon=True)
@@ -121,7 +136,7 @@ class BagProcess:
             raise BagError(f"{value}")
 
     def record(self, block: Block, log_ns: np.ndarray | None) -> None:
-        """Block ``block``, sent with the next ones once SEND_SAMPLES wait (a write to the pipe
+        """Block ``block``, sent with the next ones once SEND_SAMPLES wait (a write to the socket
         wakes the child: ~0.1 ms of the loop's tick, paid once per few ticks)."""
         if log_ns is None:
             raise ValueError("the bag process takes each block's log times")
