@@ -18,6 +18,7 @@ import json
 import logging
 import os
 import signal
+import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -60,6 +61,8 @@ REALTIME_FLUSH_S = 0.1
 """Realtime: the bag is brought up to date on disk this often (what waits in memory for the
 next write stays small)."""
 PROGRESS_S = 0.1  # wall seconds between progress calls
+SWITCH_INTERVAL_S = 2e-4
+"""Realtime: the interpreter's switch interval during the loop (Python's default: 5 ms)."""
 
 class ComposedRunner:
     """One composed run; a context manager that closes its bag on every path."""
@@ -297,11 +300,17 @@ class ComposedRunner:
         def log_ns(block: Block) -> Any:
             return epoch + np.arange(block.k0, block.k0 + block.n, dtype=np.int64) * te_ns
 
+        # a thread waiting for the interpreter gets it after the switch interval at most: the
+        # ROS thread's bursts (discovery at the start, a parameter call) held it up to 5 ms
+        switch = sys.getswitchinterval()
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         try:  # the loop's thread above its bag process and ROS threads (FIFO preempts none of
             with FifoScope(self._priority):  # its own priority: a chunk would hold the CPU)
                 self._tick_on(pacing, log_ns, t0)
         except KeyboardInterrupt:
             self._stop = True
+        finally:
+            sys.setswitchinterval(switch)
 
     def _tick_on(self, pacing: Pacing, log_ns: Callable[[Block], Any], t0: float) -> None:
         last = t0
