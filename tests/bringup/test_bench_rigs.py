@@ -67,15 +67,15 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
                    "python_us_per_sample": 25.0, "python_samples": 2500,
                    "compiled_speedup": 100.0},
         "ratio_to_engine": {"one_process": 1.0, "three_processes": 1.0, "paired": 0.5},
-        "realtime_three_processes": [{"rate_hz": 1000.0, "late_fraction": 0.5,
+        "realtime_three_processes": [{"rate_hz": 1000.0, "missing_fraction": 0.5,
                                       "plant_overruns": 3, "held": False, "missed_fraction": 0.75,
                                       "paired": False, "rt_priority": 50,
                                       "latency_us": {"p50": 812.0, "p99": 2345.0,
                                                      "max": 6789.0}}],
-        "realtime_paired": [{"rate_hz": 1000.0, "late_fraction": 0.001, "plant_overruns": 1,
+        "realtime_paired": [{"rate_hz": 1000.0, "missing_fraction": 0.001, "plant_overruns": 1,
                              "held": True, "missed_fraction": 0.002, "paired": True,
                              "rt_priority": 50, "latency_us": {}}],
-        "realtime_no_fifo": [{"rate_hz": 1000.0, "late_fraction": 0.25, "plant_overruns": 9,
+        "realtime_no_fifo": [{"rate_hz": 1000.0, "missing_fraction": 0.25, "plant_overruns": 9,
                               "held": False, "missed_fraction": 0.3, "paired": True,
                               "rt_priority": 0, "latency_us": {}}],
         "realtime_highest_rate_held_hz": 0.0,
@@ -102,10 +102,10 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
             "overruns (0.01 %; held)") in table
     assert "compiled cores        0.250 us/sample, first call 21.50 s" in table
     assert "Python cores         25.000 us/sample (2500 samples; compiled 100 x faster)" in table
-    assert ("1000 Hz, 3 proc. FIFO 50     50.000 % late or missing, 3 plant overruns (not "
+    assert ("1000 Hz, 3 proc. FIFO 50     50.000 % missing commands, 3 plant overruns (not "
             "held: 75 % missed)") in table
-    assert "1000 Hz, paired  FIFO 50      0.100 % late or missing, 1 plant overruns (held" in table
-    assert "1000 Hz, paired  no FIFO     25.000 % late or missing" in table
+    assert "1000 Hz, paired  FIFO 50      0.100 % missing commands, 1 plant overruns (held" in table
+    assert "1000 Hz, paired  no FIFO     25.000 % missing commands" in table
     assert "lockstep, paired               1234 loops/s (0.500 x engine)" in table
     assert "highest rate held 0 Hz (3 processes), 1000 Hz (paired)" in table
     assert "p50     812 us, p99    2345 us, max    6789 us" in table

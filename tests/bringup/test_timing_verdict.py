@@ -1,5 +1,6 @@
 """A realtime run is OK only if it held its timing: at most ``max_missed`` (default 0.5 %) of
-its samples missed their deadline (a late or missing command, or an overrun). Beyond that the
+its samples missed their deadline (a missing command, late or never come, or an overrun; a
+late command's sample is among the missing, counted once). Beyond that the
 run is DEGRADED, with the counts, in the summary, the bag's hydro_summary and the report."""
 
 from __future__ import annotations
@@ -29,8 +30,9 @@ def _result(timing: str, late: int, missing: int, overruns: int, samples: int = 
 
 @pytest.mark.parametrize(("late", "missing", "overruns", "status"), [
     (0, 0, 0, "OK"),
-    (2, 2, 1, "OK"),  # 5 of 1000 = 0.5 %: the limit itself holds
-    (3, 2, 1, "DEGRADED"),  # 6 of 1000
+    (2, 4, 1, "OK"),  # 5 of 1000 = 0.5 %: the limit itself holds; the 2 late are of the 4
+    (4, 4, 1, "OK"),  # every missing command came late: still 5 samples, not 9
+    (3, 5, 1, "DEGRADED"),  # 6 of 1000
     (0, 0, 6, "DEGRADED"),  # overruns count as misses too
 ])
 def test_a_realtime_run_beyond_its_missed_share_is_degraded(
@@ -38,24 +40,24 @@ def test_a_realtime_run_beyond_its_missed_share_is_degraded(
 ) -> None:
     assert DEFAULT_MAX_MISSED == 0.005
     result = _result("realtime", late, missing, overruns)
-    assert result.missed == late + missing + overruns
+    assert result.missed == missing + overruns
     assert result.status == status and result.ok == (status == "OK")
     line = result.status_line()
     if status == "DEGRADED":
-        assert line == (f"DEGRADED: realtime timing not held: {late} late and {missing} missing "
-                        f"commands, {overruns} overruns in 1000 samples (0.6 % > 0.5 %, "
-                        "--max-missed)")
+        assert line == (f"DEGRADED: realtime timing not held: {missing} missing commands "
+                        f"({late} of them came late), {overruns} overruns in 1000 samples "
+                        "(0.6 % > 0.5 %, --max-missed)")
     else:
         assert line == "OK"
 
 
 def test_the_share_is_the_run_s_own_and_lockstep_has_none() -> None:
-    assert _result("realtime", 50, 0, 0, max_missed=0.05).status == "OK"
-    assert _result("realtime", 51, 0, 0, max_missed=0.05).status == "DEGRADED"
-    assert _result("realtime", 1, 0, 0, max_missed=0.0).status == "DEGRADED"
+    assert _result("realtime", 0, 50, 0, max_missed=0.05).status == "OK"
+    assert _result("realtime", 0, 51, 0, max_missed=0.05).status == "DEGRADED"
+    assert _result("realtime", 0, 1, 0, max_missed=0.0).status == "DEGRADED"
     # lockstep: every sample waits for its command; the counters are no timing verdict
-    assert _result("lockstep", 500, 0, 0).missed == 0
-    assert _result("lockstep", 500, 0, 0).status == "OK"
+    assert _result("lockstep", 0, 500, 0).missed == 0
+    assert _result("lockstep", 0, 500, 0).status == "OK"
 
 
 def test_a_realtime_run_that_cannot_keep_up_says_so_everywhere(

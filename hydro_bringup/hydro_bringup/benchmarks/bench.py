@@ -2,8 +2,8 @@
 
 Prints a table and writes JSON: lockstep loops per wall second in one process and in three
 (recording on), the recorder's throughput and the bag's bytes per simulated second, realtime
-mode across processes (the highest sample rate held, by the run's own verdict: late, missing
-and overrun samples within RunResult.max_missed; and the command latency at each rate), the
+mode across processes (the highest sample rate held, by the run's own verdict: missing
+commands and overruns within RunResult.max_missed; and the command latency at each rate), the
 cost curve of 1, 2, 4 namespaced rigs at once (one process per rig: aggregate and per-rig
 loops/s, max RSS; :mod:`hydro_bringup.benchmarks.bench_rigs`),
 and the direct engine (one run, a batch, a plain loop), with each ROS figure as a ratio to the
@@ -74,10 +74,10 @@ class RealtimeFigures:
     paired: bool  # plant | observer + controller (running.observer_controller), else three
     rt_priority: int  # the SCHED_FIFO priority the rig ran at (0: the normal policy)
     samples: int
-    late_or_missing: int
-    late_fraction: float
+    missing: int  # samples whose command had not come by the next tick (late ones among them)
+    missing_fraction: float
     plant_overruns: int  # samples the plant itself started behind its wall-clock schedule
-    missed_fraction: float  # late + missing + overruns over the run's samples (the verdict's)
+    missed_fraction: float  # missing + overruns over the run's samples (the verdict's)
     held: bool  # RunResult.timing_held: the same definition as hydro run's status
     # command k received - truth x_k received, both at the recorder (a fourth process), over
     # the samples it got both of: p50, p99, max [us]
@@ -124,8 +124,9 @@ def _realtime(out: Path, period: float, duration: float, paired: bool = False,
     samples = result.counter(PLANT, "published")
     if samples == 0:
         raise RuntimeError(f"no final report from the plant at {1.0 / period:.0f} Hz")
-    bad = sum(result.counter(PLANT, name) for name in ("late_commands", "missing_commands"))
-    return RealtimeFigures(1.0 / period, paired, result.rt_priority, samples, bad, bad / samples,
+    missing = result.counter(PLANT, "missing_commands")
+    return RealtimeFigures(1.0 / period, paired, result.rt_priority, samples, missing,
+                           missing / samples,
                            result.counter(PLANT, "overruns"),
                            result.missed / max(result.samples, 1), result.timing_held,
                            {name: value * 1e6 for name, value in result.latency_s.items()})
@@ -231,7 +232,7 @@ def format_table(figures: dict[str, Any]) -> str:
         layout = "paired " if r["paired"] else "3 proc."
         fifo = f"FIFO {r['rt_priority']}" if r["rt_priority"] else "no FIFO"
         lines.append(f"  realtime {r['rate_hz']:7.0f} Hz, {layout} {fifo:8s} "
-                     f"{r['late_fraction'] * 100:9.3f} % late or missing, "
+                     f"{r['missing_fraction'] * 100:9.3f} % missing commands, "
                      f"{r['plant_overruns']} plant overruns "
                      f"({'held' if r['held'] else 'not held'}: "
                      f"{r['missed_fraction'] * 100:.3g} % missed)")

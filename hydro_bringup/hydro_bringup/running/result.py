@@ -21,10 +21,15 @@ from hydro_msgs_py.bag.run_records import REPORT_PREFIX, RunRecord, SummaryRecor
 from hydro_msgs_py.qos import REALTIME
 from hydro_plant.params import GainCondition
 
-MISSED_COUNTERS: Final = ("late_commands", "missing_commands", "overruns")
+MISSED_COUNTERS: Final = ("missing_commands", "overruns")
+"""The plant's counters of the samples that missed their deadline, each sample once: a missing
+command (none had come for the sample when the next tick came) or an overrun (a sample the
+plant integrated unpublished). A late command (its 'late_commands') is one that came after
+that tick: its sample is already among the missing, and adding the two counted it twice
+(fig5 at 1 kHz under load said '118 %' of its samples)."""
 DEFAULT_MAX_MISSED: Final = 0.005
-"""The share of a realtime run's samples that may miss their deadline (a late or missing
-command, or an overrun: a sample the plant integrated unpublished) with the run still OK: 0.5 %,
+"""The share of a realtime run's samples that may miss their deadline (MISSED_COUNTERS) with
+the run still OK: 0.5 %,
 the target across processes in docs/performance.md. ``hydro run --max-missed`` sets it. The one
 definition of a realtime run's timing: ``hydro run``'s status and ``hydro bench``'s "held" both
 read RunResult.timing_held."""
@@ -131,10 +136,11 @@ class RunResult:
         return self.missed <= self.max_missed * max(self.samples, 1)
 
     def _timing_line(self) -> str:
-        late, missing, overruns = (self.counter(PLANT, name) for name in MISSED_COUNTERS)
+        missing, overruns = (self.counter(PLANT, name) for name in MISSED_COUNTERS)
+        late = self.counter(PLANT, "late_commands")
         share = 100.0 * self.missed / max(self.samples, 1)
-        return (f"realtime timing not held: {late} late and {missing} missing commands, "
-                f"{overruns} overruns in {self.samples} samples ({share:.3g} % > "
+        return (f"realtime timing not held: {missing} missing commands ({late} of them came "
+                f"late), {overruns} overruns in {self.samples} samples ({share:.3g} % > "
                 f"{100.0 * self.max_missed:.3g} %, --max-missed)")
 
     def counter(self, node: str, name: str) -> int:
