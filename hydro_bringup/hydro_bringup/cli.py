@@ -178,6 +178,7 @@ def run(args: argparse.Namespace) -> int:
         args.mode = recorded.timing if args.mode is None else args.mode
         args.processes = args.processes or recorded.processes
         args.composed = args.composed or recorded.composed
+        args.paired = args.paired or recorded.paired
     try:
         args.config = resolve_scenario(args.config)
     except ScenarioNotFound as exc:

@@ -12,6 +12,7 @@ from hydro_bringup.closed_loop.engine import Scenario
 from hydro_bringup.running.rerun import rerun_config
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError, read_messages
+from hydro_msgs_py.bag.run_records import read_run_records
 from hydro_node_common import DIAGNOSTICS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -43,6 +44,28 @@ def test_rerun_from_bag_is_deterministic(tmp_path: Path) -> None:
     # The event topics are recorded too, with wall-clock content (recorder.py): the plant's,
     # observer's and controller's final reports at least.
     assert sum(1 for _ in read_messages(out, topics=[DIAGNOSTICS])) >= 3
+
+
+def _hydro_run(*args: str) -> str:
+    done = subprocess.run([sys.executable, "-m", "hydro_bringup.cli", "run", *args, "--quiet"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+def test_a_paired_run_reruns_paired(tmp_path: Path) -> None:
+    """`hydro run --processes --paired` says so in hydro_run, and its bag alone runs that
+    layout again (observer and controller in one process); an unpaired run records nothing."""
+    first, again = tmp_path / "paired", tmp_path / "again"
+    _hydro_run(str(ROOT / "config" / "fig7.yaml"), "--processes", "--paired", "--duration",
+               "0.002", "--out", str(first))
+    assert read_run_records(first)["run"].get("paired") is True
+    summary = _hydro_run("--from-bag", str(first), "--out", str(again))
+    assert "two processes, observer + controller paired" in summary
+    run = read_run_records(again)["run"]
+    assert (run["processes"], run.get("paired")) == (True, True)
+    assert "paired" not in read_run_records(RECORDED)["run"]
+    assert not rerun_config(RECORDED, tmp_path / "x.yaml").paired
 
 
 def test_a_bag_without_parameters_is_refused(tmp_path: Path) -> None:

@@ -266,7 +266,7 @@ class GraphRunner:
 
     def _run_record(self) -> RunRecord:
         return run_record(self.config, self.timing, self.processes, self.scenario,
-                          self.namespace)
+                          self.namespace, self.paired)
 
     def _in_process_plant(self) -> InProcessPlant:
         return cast(InProcessPlant, self.nodes[PLANT])  # a PlantNode, checked in _start_nodes

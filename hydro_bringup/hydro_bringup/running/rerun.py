@@ -29,6 +29,7 @@ class RecordedRun:
     processes: bool
     duration: float
     composed: bool = False  # hydro run --composed
+    paired: bool = False  # hydro run --processes --paired
 
 
 def rerun_config(bag: Path, dest: Path) -> RecordedRun:
@@ -44,4 +45,5 @@ def rerun_config(bag: Path, dest: Path) -> RecordedRun:
     dump_params_file(per_node, dest)
     run = records["run"]
     return RecordedRun(config=dest, timing=run["timing"], processes=run["processes"],
-                       duration=run["duration"], composed=run.get("composed", False))
+                       duration=run["duration"], composed=run.get("composed", False),
+                       paired=run.get("paired", False))

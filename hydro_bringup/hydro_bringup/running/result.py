@@ -152,14 +152,18 @@ class RunResult:
 
 
 def run_record(config: Path, timing: str, processes: bool, scenario: Scenario,
-               namespace: str) -> RunRecord:
-    """``hydro_run``: how the rig ran, and what made it (:func:`provenance`)."""
+               namespace: str, paired: bool = False) -> RunRecord:
+    """``hydro_run``: how the rig ran (``paired``: observer and controller in one process, for
+    ``--from-bag`` to run again so), and what made it (:func:`provenance`)."""
     revision, python, packages = _provenance()
-    return RunRecord(config=str(config), timing=timing, processes=processes,
-                     duration=float(scenario.duration), Te=scenario.te, samples=scenario.samples,
-                     state_source=scenario.state_source,
-                     controller=type(scenario.controller).__name__, namespace=namespace,
-                     git_revision=revision, python=python, packages=packages)
+    record = RunRecord(config=str(config), timing=timing, processes=processes,
+                       duration=float(scenario.duration), Te=scenario.te,
+                       samples=scenario.samples, state_source=scenario.state_source,
+                       controller=type(scenario.controller).__name__, namespace=namespace,
+                       git_revision=revision, python=python, packages=packages)
+    if paired:
+        record["paired"] = True
+    return record
 
 
 def summary_record(result: RunResult) -> SummaryRecord:

@@ -62,6 +62,7 @@ class RunRecord(TypedDict):
     packages: dict[str, str]  # distribution -> version
     recorded_by: NotRequired[str]  # 'hydro record'
     composed: NotRequired[bool]  # hydro run --composed
+    paired: NotRequired[bool]  # hydro run --processes --paired: observer + controller in one
 
 
 class SummaryRecord(TypedDict, total=False):
