@@ -22,6 +22,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from hydro_plant.limits import stroke
 from hydro_plant.model import Guard, components, valve_root
 from hydro_plant.numeric import sign, tanh
 from hydro_plant.params import (
@@ -301,6 +302,10 @@ def make_controller(params: Mapping[str, Any]) -> LinearSMC | SecondOrderSMC | N
         raise ParameterError("variant", variant, f"one of {list(VARIANTS)}")
     servo = ServoParams.from_params(params)
     x3_ref = float(as_scalar("x3_ref", params.get("x3_ref", 0.2)))
+    half = float(stroke(servo))
+    if abs(x3_ref) > half:  # at start and live: the law would drive the rod into a stop
+        raise ParameterError("x3_ref", x3_ref, "a position within the stroke, |x3_ref| <= "
+                             f"V_t/(2 S) = {half:g} m")
     gains: dict[str, float] = {}
     for gain in GAIN_NAMES[variant]:
         key = f"{variant}.{gain}"

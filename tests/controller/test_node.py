@@ -107,6 +107,12 @@ def test_violated_gain_conditions_are_reported_and_the_law_switches_live(
         assert ok.successful and isinstance(node.law, LinearSMC)
         [bad] = node.set_parameters([Parameter("linear_smc.W", value=-1.0)])
         assert not bad.successful and "linear_smc.W" in bad.reason
+        # a new step, live, is a position the rod can reach: fig7's stroke is +-0.3 m
+        [far] = node.set_parameters([Parameter("x3_ref", value=5.0)])
+        assert not far.successful and "within the stroke" in far.reason
+        assert node.law.x3_ref == 0.2
+        [near] = node.set_parameters([Parameter("x3_ref", value=-0.25)])
+        assert near.successful and node.law.x3_ref == -0.25
         [ro] = node.set_parameters([Parameter("state_source", value="full_state")])
         assert not ro.successful and node.state_source == "observer"
     finally:

@@ -148,8 +148,9 @@ def _state(name: str, state: Any, ranges: MeasurementRanges) -> None:
 
 def check_scenario(scenario: Scenario) -> None:
     """What is refused of a scenario whose every parameter is valid: fewer than one sample, a
-    period below the stamps' 1 ns, stamps past int32 seconds, x3_ref or an initial state out
-    of the stroke V_t/(2 S), a pressure difference beyond P_s (hydro_plant.limits)."""
+    period below the stamps' 1 ns, stamps past int32 seconds, an initial state out of the
+    stroke V_t/(2 S), a pressure difference beyond P_s (hydro_plant.limits); an x3_ref out of
+    the stroke the law refuses itself (hydro_controller.laws.make_controller, live too)."""
     te, duration = scenario.te, scenario.duration
     if round(te * NS_PER_S) < 1:
         raise ParameterError("Te", te, "a sample period >= 1e-09 s (stamps count nanoseconds)")
@@ -159,11 +160,7 @@ def check_scenario(scenario: Scenario) -> None:
     if duration > INT32_MAX:
         raise ParameterError("duration", duration,
                              f"<= {INT32_MAX} s (the stamps' int32 seconds)")
-    ranges = MeasurementRanges.of(scenario.plant.servo)
-    x3_ref = float(scenario.controller.x3_ref)
-    if ranges.position_error(x3_ref) is not None:
-        raise ParameterError("x3_ref", x3_ref, "a position within the stroke, |x3_ref| <= "
-                             f"V_t/(2 S) = {ranges.stroke:g} m")
+    ranges = MeasurementRanges.of(scenario.plant.servo)  # x3_ref: make_controller's own check
     _state(f"{PLANT}.initial_state", scenario.x0, ranges)
     _state(f"{OBSERVER}.initial_state", scenario.z0, ranges)
 
