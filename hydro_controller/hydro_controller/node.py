@@ -36,13 +36,13 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, cast
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import FluidPressure, JointState
 
+from hydro_controller.compiled import LawStep
 from hydro_controller.conditions import check_conditions
 from hydro_controller.laws import Controller, make_controller, state_source
 from hydro_controller.specs import CONTROLLER_SPECS
@@ -114,6 +114,7 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
 
     def _live(self, setup: ControllerSetup, changed: list[str]) -> None:
         self.law = setup.controller
+        self.stepper = LawStep(self.law)
         self.conditions = setup.conditions
         self._log_conditions()
 
@@ -122,6 +123,7 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
                                      (ParameterError,))
         setup = self.params.built
         self.law = setup.controller
+        self.stepper = LawStep(self.law)  # law.command, compiled (hydro_controller.compiled)
         self.conditions = setup.conditions
         self.state_source = setup.state_source
         self.te, self.samples, self.timing = setup.te, setup.samples, setup.timing
@@ -306,7 +308,7 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
         if got is None:
             self._on_estimate(deserialize_message(data, JointState))
         elif self._keep(got[0], "estimate"):
-            self.first[got[0]] = np.array(got[1], dtype=np.float64)
+            self.first[got[0]] = got[1]
             self._answer(got[0])
 
     def _on_position(self, msg: JointState) -> None:
@@ -349,7 +351,8 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
             self.counters.add("bad_messages", warn=f"ignoring a bad estimate message: {exc}")
             return
         if self._keep(k, "estimate"):
-            self.first[k] = zhat
+            z1, z2, z3 = (float(v) for v in zhat)
+            self.first[k] = (z1, z2, z3)
             self._answer(k)
 
     def _on_pressure(self, msg: FluidPressure) -> None:
@@ -370,15 +373,14 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
             return
         first, second = self.first.pop(k), self.second.pop(k)
         if self.state_source == "observer":
-            xhat, y = first, second
+            (x1, x2, x3), y = first, second
         else:
             x3, x2 = second
-            xhat, y = np.array([first, x2, x3], dtype=np.float64), x3
-        u, guarded = self.law.command(xhat, y)
-        self.counters.add("guards", int(np.sum(guarded)),
-                          warn="the law's valve-inversion guard acted")
-        u = float(u)
-        if not np.isfinite(u):
+            x1, y = float(first), x3
+        u, guards = self.stepper.command(x1, x2, x3, y)
+        if guards:
+            self.counters.add("guards", guards, warn="the law's valve-inversion guard acted")
+        if not math.isfinite(u):
             self.counters.add("nonfinite_commands", warn=f"the law gave u = {u} at sample {k} "
                               "(the plant rejects it and holds its last command)", error=True)
         self.tracked[k] = u

@@ -18,12 +18,12 @@ estimate ends the observer's run with an error. Commands are arbitrated as the p
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
@@ -40,7 +40,8 @@ from hydro_node_common import (
     run_node_main,
     run_settings,
 )
-from hydro_observer.smo import ObserverState, SlidingModeObserver, observer_from_params
+from hydro_observer.compiled import ObserverStep
+from hydro_observer.smo import SlidingModeObserver, observer_from_params
 from hydro_observer.specs import OBSERVER_SPECS
 from hydro_plant.limits import RATED_CURRENT, MeasurementRanges, rated
 from hydro_plant.model import initial_state
@@ -70,15 +71,18 @@ class ObserverNode(RigNode):
 
     def _live(self, setup: ObserverSetup, changed: list[str]) -> None:
         self.obs = setup.observer  # gains may change live; the state carries on
+        self.stepper = ObserverStep(self.obs)
 
     def _setup(self) -> None:
         self.params = LiveParameters(self, OBSERVER_SPECS, build_observer, self._live,
                                      (ParameterError,))
         setup = self.params.built
         self.obs = setup.observer
+        self.stepper = ObserverStep(self.obs)  # estimate and advance, compiled
         self.te, self.samples, self.timing = setup.te, setup.samples, setup.timing
         self.te_ns = convert.period_ns(self.te)
-        self.state: ObserverState = self.obs.start(setup.z0)
+        z1, z2, z3 = (float(v) for v in setup.z0)
+        self.z, self.s_filtered = (z1, z2, z3), 0.0  # the state at sample s (obs.start)
         self.s = 0  # the sample of the observer state
         self.estimated = -1  # the last sample estimated
         # Held over samples without a measurement: the last measured y (before any, the
@@ -208,17 +212,16 @@ class ObserverNode(RigNode):
             fresh = s in self.ys
             if fresh and self.estimated < s:
                 y = self.ys[s]
-                zhat = self.obs.estimate(self.state, y)
-                if not np.all(np.isfinite(zhat)):
-                    self._fail(s, zhat)
+                z1, z2, z3 = self.stepper.estimate(*self.z, self.s_filtered, y)
+                if not (math.isfinite(z1) and math.isfinite(z2) and math.isfinite(z3)):
+                    self._fail(s, (z1, z2, z3))
                     return
-                z1, z2, z3 = (float(v) for v in np.asarray(zhat, dtype=np.float64).reshape(3))
                 self.gate.publish(self.pub_estimate, cdr.estimate_cdr(s, self.te_ns, z1, z2, z3))
                 self.y_hold, self.estimated = y, s
                 if s + 1 == self.samples:
                     self.diagnostics.message = f"finished: {self.samples} samples"
                     self.diagnostics.publish(final=True)
-            later = any(j > s for j in self.ys)
+            later = bool(self.ys) and max(self.ys) > s
             if lockstep and fresh:
                 if s not in self.us:
                     return
@@ -231,15 +234,16 @@ class ObserverNode(RigNode):
                 self.counters.add("skipped_samples", warn=f"no measurement for sample {s} "
                                   "(dropped or lost); stepping over it on the held y and u")
             self.ys.pop(s, None)
-            self.state, guarded = self.obs.advance(self.state, self.u_hold, self.y_hold,
-                                                   self.te)
-            self.counters.add("guards", int(np.sum(guarded)),
-                              warn="the observer's square-root guard acted")
+            z1, z2, z3, self.s_filtered, guards = self.stepper.advance(
+                *self.z, self.s_filtered, self.u_hold, self.y_hold, self.te)
+            self.z = (z1, z2, z3)
+            if guards:
+                self.counters.add("guards", guards, warn="the observer's square-root guard acted")
             self.s = s + 1
 
-    def _fail(self, k: int, zhat: Array) -> None:
+    def _fail(self, k: int, zhat: tuple[float, float, float]) -> None:
         self.failed = True
-        text = f"the estimate is not finite at sample {k}: {list(map(float, zhat))}; stopped"
+        text = f"the estimate is not finite at sample {k}: {list(zhat)}; stopped"
         self.get_logger().error(text)
         self.diagnostics.fail(text)
 

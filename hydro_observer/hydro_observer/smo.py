@@ -101,9 +101,9 @@ class SlidingModeObserver:
         self, state: ObserverState, u: Scalar, y: Scalar, te: float
     ) -> tuple[ObserverState, Guard]:
         """From sample k to k+1 with u_k and y_k held over T_e."""
-        dz, guarded = self.derivative(state.z, u, y)
-        s_filtered = smo_filtered(self, state.s_filtered, components(state.z)[2], y, te)
-        return ObserverState(state.z + te * dz, s_filtered), guarded
+        z1, z2, z3, s_filtered, guarded = smo_advance(self, *components(state.z),
+                                                      state.s_filtered, u, y, te)
+        return ObserverState(pack(z1, z2, z3), s_filtered), guarded
 
     def estimate(self, state: ObserverState, y: Scalar) -> Array:
         """z~ = [z~1, z~2, z3] for the controller, eqs. (40) and (44)."""
@@ -161,6 +161,17 @@ def smo_filtered(o: Any, s_filtered: Scalar, z3: Scalar, y: Scalar, te: float) -
         filtered: Scalar = s_filtered + a * (sign(y - z3) - s_filtered)
         return filtered
     return s_filtered
+
+
+def smo_advance(
+    o: Any, z1: Scalar, z2: Scalar, z3: Scalar, s_filtered: Scalar, u: Scalar, y: Scalar,
+    te: float
+) -> tuple[Scalar, Scalar, Scalar, Scalar, Guard]:
+    """SlidingModeObserver.advance on the components, forward Euler over T_e:
+    (z1, z2, z3, s_filtered) at k+1 and the guard."""
+    dz1, dz2, dz3, guarded = smo_rates(o, z1, z2, z3, u, y)
+    s_next = smo_filtered(o, s_filtered, z3, y, te)
+    return z1 + te * dz1, z2 + te * dz2, z3 + te * dz3, s_next, guarded
 
 
 def smo_estimate(

@@ -41,13 +41,18 @@ def stroke(servo: ServoParams) -> Any:
     return servo.Vt / (2.0 * servo.S)
 
 
+def physical(x1: float, x2: float, x3: float, half_stroke: float) -> bool:
+    """Whether one run's state is finite with the rod within +-half_stroke (`stroke`)."""
+    return (math.isfinite(x1) and math.isfinite(x2) and math.isfinite(x3)
+            and abs(x3) <= half_stroke)
+
+
 def physical_state(x: Any, servo: ServoParams) -> Any:
     """Whether each state x[..., 3] is finite with the rod within the stroke (per run)."""
     x = np.asarray(x)
     if x.ndim == 1:  # one run: math on floats, ~10 x faster than numpy on a 50 kHz loop
         x1, x2, x3 = x.tolist()
-        return (math.isfinite(x1) and math.isfinite(x2) and math.isfinite(x3)
-                and abs(x3) <= stroke(servo))
+        return physical(x1, x2, x3, stroke(servo))
     with np.errstate(invalid="ignore"):
         return np.all(np.isfinite(x), axis=-1) & (np.abs(x[..., 2]) <= stroke(servo))
 
@@ -87,5 +92,5 @@ class MeasurementRanges:
         return (f"pressure difference {x1:.6g} Pa beyond +-P_s = +-{self.pressure:g} Pa")
 
 
-__all__ = ["RATED_CURRENT", "MeasurementRanges", "physical_state", "rated", "state_fault",
-           "stroke"]
+__all__ = ["RATED_CURRENT", "MeasurementRanges", "physical", "physical_state", "rated",
+           "state_fault", "stroke"]

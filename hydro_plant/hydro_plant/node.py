@@ -45,14 +45,15 @@ from hydro_node_common import (
     run_node_main,
     run_settings,
 )
+from hydro_plant.compiled import PlantStep
 from hydro_plant.faults import (
     ActuatorChain,
     FaultConfig,
     faults_from_params,
 )
 from hydro_plant.guard import CommandGuard, CommandIntake
-from hydro_plant.limits import state_fault
-from hydro_plant.model import Plant, initial_state, plant_from_params
+from hydro_plant.limits import physical, state_fault, stroke
+from hydro_plant.model import Plant, initial_state, plant_from_params, saturate
 from hydro_plant.outputs import PlantOutputs
 from hydro_plant.pacing import CommandHold, SampleClock
 from hydro_plant.params import Array, ParameterError
@@ -89,13 +90,23 @@ class PlantNode(RigNode):
     """The simulated servo-cylinder (see the module docstring)."""
 
     plant: Plant
-    x: Array
 
     default_name = NODE_NAME
 
+    @property
+    def x(self) -> Array:
+        """The state x_k = [x1, x2, x3] of the sample published last."""
+        return np.array(self._x, dtype=np.float64)
+
+    def _use(self, plant: Plant) -> None:
+        self.plant = plant  # dk_l, disturbance.*, u_max may change live
+        self.stepper = PlantStep(plant)  # Plant.step, compiled (hydro_plant.compiled)
+        self._S = float(plant.servo.S)  # for the truth's effort S*x1
+        self._stroke = float(stroke(plant.servo))
+        self._limit = plant.current_limit
+
     def _live_plant(self, setup: PlantSetup, changed: list[str]) -> None:
-        self.plant = setup.plant  # dk_l, disturbance.*, u_max, watchdog.* may change live
-        self._S = float(self.plant.servo.S)
+        self._use(setup.plant)
         self.safety = setup.safety
         if "start.hold" in changed:
             self._ready()
@@ -110,12 +121,12 @@ class PlantNode(RigNode):
                                      (ParameterError,))
         setup = self.params.built
         values = self.params.values
-        self.plant = setup.plant
-        self._S = float(self.plant.servo.S)  # for the truth's effort S*x1
+        self._use(setup.plant)
         self.te, self.samples, self.timing = setup.te, setup.samples, setup.timing
         self.safety = setup.safety
         self.te_ns = convert.period_ns(self.te)
-        self.x = np.array(setup.x0, dtype=np.float64)
+        x1, x2, x3 = (float(v) for v in setup.x0)
+        self._x = (x1, x2, x3)
         faults = setup.faults
         self.faults = faults
         self.coil = ActuatorChain(faults) if faults.actuator_active else None
@@ -255,7 +266,7 @@ class PlantNode(RigNode):
         if self._lockstep_timer is not None:
             self._sample_wall = time.monotonic()
         self.diagnostics.stamp = cdr.stamp(k, self.te_ns)
-        x1, x2, x3 = (float(v) for v in self.x)
+        x1, x2, x3 = self._x
         self.fresh = self.outputs.publish(k, x1, x2, x3, self._S)
         if not self.fresh:
             self.counters.add("dropped_samples", warn="the sensor dropped a sample (fault "
@@ -278,17 +289,18 @@ class PlantNode(RigNode):
             self.counters.add("over_rated_commands", warn=f"a current of {u:g} A for sample {k}, "
                               f"beyond the valve's rated {self.plant.rated_current:g} A: the "
                               "plant applies the rated current", error=True)
-        u_applied, saturated = self.plant.saturate(u)
+        u_applied, saturated = saturate(u, self._limit)
         if self.coil is not None:
             u_applied, _ = self.coil.apply(k * self.te, u_applied)
-        with np.errstate(all="ignore"):  # divergence is detected below, not warned
-            x, guards = self.plant.step(self.x, u_applied, k * self.te, self.te)
-        self.counters.add("guards", int(guards), warn="the valve square-root guard acted")
-        self.counters.add("saturated", int(saturated), warn="the valve current saturated")
-        if not self.plant.physical(x):
-            self._diverged(k + 1, x)
+        x1, x2, x3, guards = self.stepper.step(*self._x, float(u_applied), k * self.te, self.te)
+        if guards:
+            self.counters.add("guards", guards, warn="the valve square-root guard acted")
+        if saturated:
+            self.counters.add("saturated", 1, warn="the valve current saturated")
+        if not physical(x1, x2, x3, self._stroke):
+            self._diverged(k + 1, np.array((x1, x2, x3)))
             return False
-        self.x = x
+        self._x = (x1, x2, x3)
         if k + 1 >= self.samples:
             self.k = k + 1
             self._finish()

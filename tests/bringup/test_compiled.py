@@ -4,7 +4,10 @@ bit.
 Every Trajectory field is compared exactly (states, estimates, commands, currents, guard and
 saturation counts, diverged_at): for every scenario in config/, with each disturbance kind and
 RK4 substeps, with every sensor fault and the coil fault, in a stressed run that hits the guards
-and diverges, and for batches. No timing here: speed is `hydro bench`'s.
+and diverges, and for batches; and the nodes' per-sample kernels (hydro_plant.compiled.PlantStep,
+hydro_observer.compiled.ObserverStep, hydro_controller.compiled.LawStep), compiled and as their
+Python fallback, replaying the engine's loop sample by sample as the nodes call them. No timing
+here: speed is `hydro bench`'s.
 """
 
 from __future__ import annotations
@@ -21,7 +24,12 @@ import pytest
 
 from hydro_bringup.closed_loop import compiled
 from hydro_bringup.closed_loop.engine import Scenario, Trajectory, simulate, sweep
+from hydro_controller.compiled import LawStep
 from hydro_msgs_py.scenario import load_params_file
+from hydro_observer.compiled import ObserverStep
+from hydro_plant.compiled import PlantStep
+from hydro_plant.limits import rated
+from hydro_plant.model import saturate
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 SCENARIOS = sorted(p.stem for p in CONFIG.glob("fig*.yaml"))
@@ -214,3 +222,71 @@ def test_a_controller_of_its_own_runs_as_python() -> None:
     own = dataclasses.replace(sc, controller=Delegating(sc.controller))
     assert compiled.supports(sc) and not compiled.supports(own)
     assert_identical(simulate(own), simulate(sc))
+
+
+# --- the nodes' per-sample kernels --------------------------------------------------------
+
+STEP_DURATION = 0.01  # 500 samples at Te = 20 us
+
+
+def replay(sc: Scenario, compiled: bool) -> dict[str, np.ndarray]:
+    """engine.simulate's loop through the nodes' steps (no sensor faults: y = x3)."""
+    plant, observer, law = PlantStep(sc.plant), ObserverStep(sc.observer), LawStep(sc.controller)
+    if not compiled:
+        plant.kernel, law.kernel = None, None
+        observer._estimate = observer._advance = None
+    else:
+        assert plant.kernel is not None and law.kernel is not None
+        assert observer._estimate is not None and observer._advance is not None
+    x1, x2, x3 = (float(v) for v in sc.x0)
+    z1, z2, z3 = (float(v) for v in sc.z0)
+    s_filtered, te, limit = 0.0, sc.te, sc.plant.current_limit
+    out: dict[str, list[object]] = {"x": [], "z_hat": [], "u": [], "u_applied": []}
+    for k in range(sc.samples):
+        y = x3
+        zt = observer.estimate(z1, z2, z3, s_filtered, y)
+        if sc.state_source == "observer":
+            u, _ = law.command(*zt, y)
+        else:
+            u, _ = law.command(x1, x2, y, y)
+        u_applied, _ = saturate(u, limit)
+        for name, value in (("x", (x1, x2, x3)), ("z_hat", zt), ("u", u),
+                            ("u_applied", u_applied)):
+            out[name].append(value)
+        x1, x2, x3, _ = plant.step(x1, x2, x3, u_applied, k * te, te)
+        z1, z2, z3, s_filtered, _ = observer.advance(z1, z2, z3, s_filtered, rated(u), y, te)
+    return {name: np.array(values) for name, values in out.items()}
+
+
+def assert_replayed(sc: Scenario) -> None:
+    engine = simulate(sc, compiled=False)
+    for kernels in (True, False):
+        steps = replay(sc, kernels)
+        for name, values in steps.items():
+            reference = getattr(engine, name)
+            assert np.array_equal(reference, values), (
+                f"{name} (compiled={kernels}): first difference at "
+                f"{np.argwhere(reference != values)[:1].tolist()}")
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_every_scenario_step_by_step(name: str) -> None:
+    assert_replayed(scenario(name, STEP_DURATION))
+
+
+@pytest.mark.parametrize("kind", sorted(DISTURBANCES))
+def test_disturbances_and_substeps_step_by_step(kind: str) -> None:
+    assert_replayed(scenario("fig7", STEP_DURATION, hydro_plant={**DISTURBANCES[kind],
+                                                            "substeps": 3}))
+
+
+def test_the_replay_can_fail() -> None:
+    """A law off by one ulp in its gain makes the replay differ: the comparison sees it."""
+    sc = scenario("fig7", 0.002)
+    other = scenario("fig7", 0.002, hydro_controller={
+        "nested_smc_tanh.W": float(np.nextafter(4.5e6, 5e6))})
+    with pytest.raises(AssertionError, match="first difference"):
+        engine = simulate(sc, compiled=False)
+        steps = replay(other, True)
+        for name, values in steps.items():
+            assert np.array_equal(getattr(engine, name), values), f"{name}: first difference"

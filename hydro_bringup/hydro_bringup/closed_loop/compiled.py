@@ -1,23 +1,16 @@
 """The compiled cores: the direct engine's closed loop, one numba function call per run.
 
-One source of truth. The formulas are the reference's own plain functions, compiled by numba
-as they are (numba.extending.register_jitable: Python callers keep the plain function, compiled
-callers get its machine code): the plant's RK4 under zero-order hold over eqs. (1)-(3) and its
-saturation (hydro_plant.model.rk4, rates, valve_root, leakage_flow, saturate), the valve's
-rating the observer sees (hydro_plant.limits.rated), the observer's (37)-(40)
-(hydro_observer.smo.smo_rates, smo_estimate, ...), the four laws
-(hydro_controller.laws.linear_command, second_order_command, nested_command with invert_valve
-and limit_command) and the float/array helpers of hydro_plant.numeric. Those take their
-parameters duck-typed: here named tuples with the dataclasses' field names, filled from the
-reference objects themselves (derived constants such as C2, m_t or the stroke are read from
-their properties, never recomputed). Written here, as a copy of the reference code they mirror,
-are only the glue of the sample loop: d(t) of the four disturbance kinds (_disturbance, in
-place of model.disturbance_at, a method call numba cannot make), the coil fault of
-ActuatorChain.apply, the SensorChain's delay line and drop (its bias, noise and quantization
-are faults.sensor_reading; its random draws are drawn here from the chain's own streams, in
-its order, before the loop) and engine.simulate's bookkeeping. tests/bringup/test_compiled.py
-is the guard: compiled == Python bit for bit for every config/ scenario, with each
-disturbance, every fault, guards, divergence and batches.
+One source of truth. The loop runs the packages' own plain functions, compiled where they are
+(hydro_plant.compiled: the plant's RK4 under zero-order hold over eqs. (1)-(3), its
+saturation, the valve's rating, the sensor chain's bias, noise and quantization and d(t);
+hydro_observer.compiled: the observer's (37)-(40); hydro_controller.compiled: the four laws),
+on the same named-tuple images of the reference objects the nodes' kernels use. Written
+here, as a copy of the reference code they mirror, are only the glue of the sample loop: the
+coil fault of ActuatorChain.apply, the SensorChain's delay line and drop (its random draws
+are drawn here from the chain's own streams, in its order, before the loop) and
+engine.simulate's bookkeeping. tests/bringup/test_compiled.py is the guard: compiled ==
+Python bit for bit for every config/ scenario, with each disturbance, every fault, guards,
+divergence and batches.
 
 Bit identity holds because numba never uses fast-math here (no FMA contraction, IEEE order of
 operations as written), everything is float64, sqrt is correctly rounded in both, and numba's
@@ -34,116 +27,37 @@ or numba missing, runs the Python cores instead, with one warning.
 from __future__ import annotations
 
 import functools
-import hashlib
-import logging
 import math
-import os
 from collections.abc import Callable
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from hydro_controller import laws
+from hydro_controller import compiled as law_cores
+from hydro_controller.compiled import LAW_VARIANTS, LawImage, law_command, law_of
+from hydro_observer import compiled as observer_cores
 from hydro_observer import smo
-from hydro_plant import faults, limits, model, numeric
+from hydro_observer.compiled import ObserverImage, observer_of
+from hydro_plant import compiled as plant_cores
+from hydro_plant import faults, limits, model
+from hydro_plant.compiled import Dist, Servo, digest, dist_of, register, scalar_at, servo_of
 from hydro_plant.disturbance import Constant, Piecewise, Sine, Step
 from hydro_plant.faults import STREAM_DROP, STREAM_POSITION_NOISE, STREAM_PRESSURE_NOISE
 from hydro_plant.faults import _stream as fault_stream
-from hydro_plant.params import Array, ServoParams
+from hydro_plant.params import Array
 
 if TYPE_CHECKING:
     from hydro_bringup.closed_loop.engine import Scenario
 
-LOG = logging.getLogger("hydro.compiled")
-CORES = (numeric, limits, model, faults, laws, smo)
+CORES = (*observer_cores.CORES, observer_cores, law_cores.laws, law_cores)
 """The modules whose functions the compiled loop runs (their sources key the cache)."""
-JITTED = (
-    numeric.sign, numeric.sqrt, numeric.tanh, numeric.absolute, numeric.negative_part_clamped,
-    faults.sensor_reading, faults.quantize, limits.rated,
-    model.valve_root, model.leakage_flow, model.rates, model.saturate, model.rk4,
-    laws.invert_valve, laws.limit_command, laws.switch,
-    laws.linear_surface, laws.linear_command,
-    laws.second_order_sliding, laws.second_order_drift, laws.second_order_command,
-    laws.nested_sigma1, laws.nested_surface, laws.nested_command,
-    smo.smo_gate, smo.smo_switch3, smo.smo_corrected, smo.smo_rates, smo.smo_filtered,
-    smo.smo_estimate,
-)
-LINEAR, SECOND_ORDER, NESTED = 0, 1, 2
-LAW_VARIANTS: dict[type, int] = {laws.LinearSMC: LINEAR, laws.SecondOrderSMC: SECOND_ORDER,
-                                 laws.NestedSMC: NESTED}
-CONSTANT, STEP, SINE, PIECEWISE = 0, 1, 2, 3
+JITTED = (*plant_cores.JITTED, *observer_cores.JITTED, *law_cores.JITTED, law_command,
+          plant_cores.disturbance_value, plant_cores.servo_at, observer_cores.observer_at,
+          law_cores.law_at)
 PROGRESS_CHUNK = 1 << 14  # samples per compiled call when a progress callback is given
 BLOCK_BYTES = 64 << 20  # a batch's runs are computed in blocks of about this many bytes
 NO_ROWS = np.zeros((0, 4))  # the loop's `ms` when nobody reads the published measurements
 
-
-class Servo(NamedTuple):
-    """ServoParams' fields and derived constants, as floats."""
-
-    B: float
-    Ps: float
-    Pr: float
-    m: float
-    m0: float
-    S: float
-    Vt: float
-    b: float
-    kl: float
-    k: float
-    alpha: float
-    gamma: float
-    mt: float
-    Pd: float
-    hydraulic_gain: float
-
-
-class Law(NamedTuple):
-    """The union of the laws' fields and properties (a law's absent ones are 0)."""
-
-    servo: Servo
-    x3_ref: float
-    u_max: float
-    lam: float
-    W: float
-    C2: float
-    C3: float
-    h: float
-    W1: float
-    W2: float
-    K1: float
-    K2: float
-    W3: float
-    mu_e: float
-    mu_sigma1: float
-    mu_sigma: float
-
-
-class Observer(NamedTuple):
-    """SlidingModeObserver's fields."""
-
-    servo: Servo
-    L1: float
-    L2: float
-    L3: float
-    gate_tolerance: float
-    output_filter_tau: float
-    phi1: float
-    phi2: float
-    phi3: float
-
-
-class Dist(NamedTuple):
-    """d(t) of any hydro_plant.disturbance kind: the kind and its fields (the others 0)."""
-
-    kind: int
-    level: float
-    t_step: float
-    amplitude: float
-    frequency: float
-    offset: float
-    times: Array
-    values: Array
 
 
 class PlantK(NamedTuple):
@@ -168,35 +82,8 @@ class PlantK(NamedTuple):
     failsafe_current: float = 0.0
 
 
-def _disturbance(disturbance: Dist, t: float) -> float:
-    """model.disturbance_at in the compiled loop: Constant, Step, Sine, Piecewise .value."""
-    d = disturbance
-    if d.kind == CONSTANT:
-        return d.level
-    if d.kind == STEP:
-        return d.level if t >= d.t_step else 0.0 * d.level
-    if d.kind == SINE:
-        return d.offset + d.amplitude * math.sin(2.0 * math.pi * d.frequency * t)
-    i = np.searchsorted(d.times, t, side="right") - 1
-    return 0.0 if i < 0 else d.values[i]
-
-
-def _disturbance_at(disturbance, t):  # type: ignore[no-untyped-def]
-    """The overload of model.disturbance_at (numba wants its parameters, unannotated)."""
-    return _disturbance(disturbance, t)
-
-
-def _command(law: Law, variant: int, f1: Any, f2: Any, f3: Any, y: Any) -> Any:
-    """Controller.command of the law `variant` on the feedback (f1, f2, f3) and y."""
-    if variant == LINEAR:
-        return laws.linear_command(law, f1, f2, f3)
-    if variant == SECOND_ORDER:
-        return laws.second_order_command(law, f1, f2, f3)
-    return laws.nested_command(law, f1, f2, f3, y)
-
-
 def _loop(
-    k0: int, k1: int, te: float, pk: PlantK, law: Law, variant: int, obs: Observer,
+    k0: int, k1: int, te: float, pk: PlantK, law: LawImage, variant: int, obs: ObserverImage,
     use_observer: bool, draws: Array, st: Array, cnt: Array, line: Array,
     xs: Array, zs: Array, us: Array, uas: Array, base: int, ms: Array,
 ) -> None:
@@ -230,9 +117,9 @@ def _loop(
             zt1, zt2, zt3 = smo.smo_estimate(obs, z1, z2, z3, s_f, y)
         if commanded:
             if use_observer:
-                u, c_guard = _command(law, variant, zt1, zt2, zt3, y)
+                u, c_guard = law_command(law, variant, zt1, zt2, zt3, y)
             else:
-                u, c_guard = _command(law, variant, pressure, x2, y, y)
+                u, c_guard = law_command(law, variant, pressure, x2, y, y)
             cnt[2] += c_guard
         u_valve = u
         if pk.failsafe_from >= 0 and k >= pk.failsafe_from:
@@ -250,9 +137,8 @@ def _loop(
             ms[r, 2], ms[r, 3] = 1.0 if fresh else 0.0, 1.0 if commanded else 0.0
         stepped: Any = model.rk4(pk, x1, x2, x3, u_applied, t, te)
         x1, x2, x3, p_guard = stepped
-        dz1, dz2, dz3, o_guard = smo.smo_rates(obs, z1, z2, z3, limits.rated(u), y)
-        s_f = smo.smo_filtered(obs, s_f, z3, y, te)
-        z1, z2, z3 = z1 + te * dz1, z2 + te * dz2, z3 + te * dz3
+        z1, z2, z3, s_f, o_guard = smo.smo_advance(obs, z1, z2, z3, s_f, limits.rated(u), y,
+                                                   te)
         cnt[0] += p_guard
         cnt[1] += o_guard
         physical = (math.isfinite(x1) and math.isfinite(x2) and math.isfinite(x3)
@@ -262,21 +148,14 @@ def _loop(
     st[:] = (x1, x2, x3, z1, z2, z3, s_f, y, pressure, u, zt1, zt2, zt3)
 
 
-def _digest() -> str:
-    """sha256 of the compiled sources: part of the cache key (numba checks only this file)."""
-    h = hashlib.sha256()
-    for path in (*(str(m.__file__) for m in CORES), __file__):
-        h.update(Path(path).read_bytes())
-    return h.hexdigest()
-
-
 def _keyed(digest: str) -> Callable[..., None]:
     """_loop behind a closure over the sources' digest: numba's cache key holds the closure's
     values, so an edit of a core compiles anew instead of loading a stale loop."""
 
-    def loop(k0: int, k1: int, te: float, pk: PlantK, law: Law, variant: int, obs: Observer,
-             use_observer: bool, draws: Array, st: Array, cnt: Array, line: Array,
-             xs: Array, zs: Array, us: Array, uas: Array, base: int, ms: Array) -> None:
+    def loop(k0: int, k1: int, te: float, pk: PlantK, law: LawImage, variant: int,
+             obs: ObserverImage, use_observer: bool, draws: Array, st: Array, cnt: Array,
+             line: Array, xs: Array, zs: Array, us: Array, uas: Array, base: int, ms: Array
+             ) -> None:
         if len(digest) > 0:  # a closure holds only the names its body uses
             _loop(k0, k1, te, pk, law, variant, obs, use_observer, draws, st, cnt, line,
                   xs, zs, us, uas, base, ms)
@@ -288,22 +167,11 @@ def _keyed(digest: str) -> Callable[..., None]:
 def compiled_loop() -> Callable[..., None] | None:
     """The compiled loop (cached on disk), or None, with one warning, when HYDRO_COMPILED=0 or
     numba is not installed: the caller then runs the Python cores."""
-    if os.environ.get("HYDRO_COMPILED", "1") == "0":
-        LOG.warning("HYDRO_COMPILED=0: the direct engine runs the Python cores (~100x slower)")
+    numba = register(*JITTED, _loop)
+    if numba is None:
         return None
-    try:
-        import numba
-        from numba.extending import overload, register_jitable
-    except ImportError as error:
-        LOG.warning("numba is not importable (%s): the direct engine runs the Python cores "
-                    "(~100x slower; pip install -r requirements.txt)", error)
-        return None
-
-    for function in (*JITTED, _disturbance, _command, _loop):
-        register_jitable(function)
-    overload(model.disturbance_at)(lambda disturbance, t: _disturbance_at)
     # nogil: the composed rig's recording thread runs while a block is computed
-    loop: Callable[..., None] = numba.njit(cache=True, nogil=True)(_keyed(_digest()))
+    loop: Callable[..., None] = numba.njit(cache=True, nogil=True)(_keyed(digest(CORES, __file__)))
     return loop
 
 
@@ -321,46 +189,11 @@ def supports(scenario: Scenario) -> bool:
             and type(scenario.plant.disturbance) in (Constant, Step, Sine, Piecewise))
 
 
-def _scalar(value: Any, index: tuple[int, ...], shape: tuple[int, ...]) -> float:
-    """One run's value of a parameter that is a float or an array over the batch."""
-    if isinstance(value, np.ndarray):
-        return float(np.broadcast_to(value, shape)[index])
-    return float(value)
-
-
-def _servo(p: ServoParams, index: tuple[int, ...], shape: tuple[int, ...]) -> Servo:
-    return Servo(*(_scalar(getattr(p, name), index, shape) for name in Servo._fields))
-
-
-def law_of(c: Any, index: tuple[int, ...], shape: tuple[int, ...]) -> tuple[Law, int]:
-    variant = LAW_VARIANTS[type(c)]
-    values = [_scalar(getattr(c, name, 0.0), index, shape) for name in Law._fields[1:]]
-    return Law(_servo(c.servo, index, shape), *values), variant
-
-
-def observer_of(o: smo.SlidingModeObserver) -> Observer:
-    return Observer(_servo(o.servo, (), ()), *(float(getattr(o, n)) for n in Observer._fields[1:]))
-
-
 def plant_of(scenario: Scenario, index: tuple[int, ...], shape: tuple[int, ...]) -> PlantK:
     plant, f = scenario.plant, scenario.faults
-    d = plant.disturbance
-    kind, level, t_step, amplitude, frequency, offset = CONSTANT, 0.0, 0.0, 0.0, 0.0, 0.0
-    times, values = np.zeros(1), np.zeros(1)
-    if isinstance(d, Constant):
-        level = _scalar(d.level, index, shape)
-    elif isinstance(d, Step):
-        kind, level, t_step = STEP, _scalar(d.level, index, shape), d.t_step
-    elif isinstance(d, Sine):
-        kind, frequency = SINE, d.frequency
-        amplitude, offset = _scalar(d.amplitude, index, shape), _scalar(d.offset, index, shape)
-    elif isinstance(d, Piecewise):
-        kind, times, values = PIECEWISE, np.array(d.times), np.array(d.values)
-    else:
-        raise TypeError(f"no compiled form of the disturbance {type(d).__name__}")
     return PlantK(
-        _servo(plant.servo, index, shape), _scalar(plant.dk_l, index, shape), plant.substeps,
-        Dist(kind, level, t_step, amplitude, frequency, offset, times, values),
+        servo_of(plant.servo, index, shape), scalar_at(plant.dk_l, index, shape),
+        plant.substeps, dist_of(plant.disturbance, index, shape),
         float(plant.current_limit), float(limits.stroke(plant.servo)), f.coil_open_at,
         f.sensor_active, f.bias, f.noise_std, f.quantization, f.delay_samples,
         f.drop_probability, f.pressure_noise_std,
