@@ -16,6 +16,7 @@ import pytest
 
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.running.graph import GraphRunner
+from hydro_bringup.running.summary import format_summary
 from hydro_node_common import sched
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig5.yaml"
@@ -51,6 +52,7 @@ def test_every_process_of_a_realtime_run_is_under_fifo(
     fifo = sched.Policy(os.SCHED_FIFO, 33)
     assert seen == {"runner": fifo, PLANT: fifo, OBSERVER: fifo, CONTROLLER: fifo}
     assert result.rt_priority == 33 and result.paired
+    assert result.kept_awake == len(os.sched_getaffinity(0))  # one idle poller per CPU
     assert sched.current() == before  # the test's thread is back to its own policy
 
 
@@ -71,7 +73,8 @@ def test_the_composed_loop_runs_above_its_bag_process_and_ros_threads(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Within one SCHED_FIFO priority nothing preempts: the loop's thread one above the bag's
-    process and the faces' threads, each CPU with its idle poller, all back after the run."""
+    process and the faces' threads, each CPU with its idle poller (test_keep_awake: their
+    policy), all back after the run."""
     from hydro_bringup.composed.runner import ComposedRunner
 
     monkeypatch.setenv(sched.PRIORITY_ENV, "33")
@@ -83,18 +86,20 @@ def test_the_composed_loop_runs_above_its_bag_process_and_ros_threads(
 
         def look(k: int, total: int, wall: float) -> None:  # the loop's progress call
             bag = getattr(runner._bag, "_process", None)
-            assert bag is not None and runner.ros is not None and runner._awake is not None
+            assert bag is not None and runner.ros is not None
             seen.setdefault("loop", sched.current())
             seen.setdefault("bag", sched.current(bag.pid))
             thread = runner.ros._thread
             assert thread is not None and thread.native_id is not None
             seen.setdefault("ros", sched.current(thread.native_id))
-            seen.setdefault("pollers", [os.sched_getscheduler(p) for p in runner._awake.pids])
 
         runner.progress = look
         result = runner.run()
     assert result.completed == 15_000
+    ncpus = len(os.sched_getaffinity(0))
+    assert result.rt_priority == 33 and result.kept_awake == ncpus
+    assert f"(realtime, composed, one compiled loop, SCHED_FIFO 33, {ncpus} CPUs kept awake)" \
+        in format_summary(result)
     assert seen["loop"] == sched.Policy(os.SCHED_FIFO, 33)
     assert seen["bag"] == seen["ros"] == sched.Policy(os.SCHED_FIFO, 32)
-    assert seen["pollers"] == [os.SCHED_IDLE] * len(os.sched_getaffinity(0))
     assert sched.current() == before

@@ -186,6 +186,9 @@ class ComposedRunner:
                            s.te, s.controller.x3_ref, conditions=list(self.conditions),
                            max_missed=self.max_missed)
         result.composed = True
+        result.rt_priority = self._priority if self._fifo is not None and self._fifo.active \
+            else 0
+        result.kept_awake = 0 if self._awake is None else self._awake.running
         result.faults = s.faults.describe()
         t0 = time.monotonic()
         result.setup_s = t0 - t_start

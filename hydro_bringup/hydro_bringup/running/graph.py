@@ -340,7 +340,8 @@ class GraphRunner:
                            self.scenario.te, self.scenario.controller.x3_ref,
                            conditions=list(self.plan.conditions), namespace=self.namespace,
                            max_missed=self.plan.max_missed, paired=self.paired,
-                           rt_priority=self.rt_priority if self._fifo.active else 0)
+                           rt_priority=self.rt_priority if self._fifo.active else 0,
+                           kept_awake=0 if self._awake is None else self._awake.running)
         done = self._done
         if not self.processes:
             plant_finished = self._in_process_plant().finished

@@ -72,6 +72,7 @@ class RunResult:
     composed: bool = False  # the composed rig (hydro_bringup.composed): one compiled loop
     paired: bool = False  # processes: the observer and the controller in one process
     rt_priority: int = 0  # the SCHED_FIFO priority the rig's processes ran at (0: none)
+    kept_awake: int = 0  # CPUs kept out of halt during the run (hydro_node_common.keep_awake)
 
     @property
     def loops_per_s(self) -> float:

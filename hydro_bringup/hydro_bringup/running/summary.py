@@ -19,6 +19,7 @@ def format_summary(result: Any) -> str:
     where = "composed, one compiled loop" if getattr(r, "composed", False) else where
     where = "two processes, observer + controller paired" if r.paired else where
     where += f", SCHED_FIFO {r.rt_priority}" if r.rt_priority else ""
+    where += f", {r.kept_awake} CPUs kept awake" if r.kept_awake else ""
     where += f", namespace {r.namespace}" if r.namespace else ""
     lines = [f"hydro run: {r.config} -> {r.bag or '(no bag)'} ({r.timing}, {where})"]
     lines.append(
