@@ -117,6 +117,7 @@ class LawStep:
         self.kernel = command_kernel() if self.variant >= 0 else None
         if self.kernel is not None:
             self.array = flat(law_of(law)[0])
+            self.kernel(self.array, self.variant, 0.0, 0.0, 0.0, 0.0)  # now (PlantStep)
 
     def command(self, x1: float, x2: float, x3: float, y: float) -> tuple[float, int]:
         if self.kernel is not None:

@@ -91,6 +91,9 @@ class ObserverStep:
         self.array = flat(observer_of(observer))
         self._estimate: Any = None if kernels is None else kernels[0]
         self._advance: Any = None if kernels is None else kernels[1]
+        if kernels is not None:  # compiled now, not at the first sample (PlantStep)
+            kernels[0](self.array, 0.0, 0.0, 0.0, 0.0, 0.0)
+            kernels[1](self.array, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-5)
 
     def estimate(self, z1: float, z2: float, z3: float, s_filtered: float, y: float
                  ) -> tuple[float, float, float]:

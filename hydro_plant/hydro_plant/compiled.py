@@ -249,6 +249,9 @@ class PlantStep:
         image = PlantImage(servo_of(plant.servo), scalar_at(plant.dk_l), plant.substeps, d)
         self.array = flat((*image[:3], *d[:6]))
         self.times, self.values = d.times, d.values
+        # compiled (or loaded from the disk cache) now, not at the node's first sample: a
+        # first compile takes seconds, and a node that took them then missed its peers' waits
+        self.kernel(self.array, self.times, self.values, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-5)
 
     def step(self, x1: float, x2: float, x3: float, u: float, t: float, te: float
              ) -> tuple[float, float, float, int]:
