@@ -32,9 +32,12 @@ DIAGNOSTICS_PERIOD_S: Final = 1.0
 class Diagnostics:
     """Publishes a node's counters and state on /diagnostics: every second and when asked."""
 
-    def __init__(self, node: Node, values: Callable[[], Mapping[str, Any]]) -> None:
+    def __init__(self, node: Node, values: Callable[[], Mapping[str, Any]],
+                 sink: Callable[[DiagnosticArray], None] | None = None) -> None:
+        """``sink``: gets each report published too (the composed rig's bag)."""
         self._node = node
         self._values = values
+        self._sink = sink
         self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.level = DiagnosticStatus.OK
         self.message = "running"
@@ -58,6 +61,8 @@ class Diagnostics:
         elif self.stamp is not None:
             array.header.stamp = self.stamp
         self.pub.publish(array)
+        if self._sink is not None:
+            self._sink(array)
 
     def fail(self, message: str) -> None:
         """Report an error that ends the run (divergence): level ERROR, published at once."""

@@ -17,12 +17,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hydro_bringup.closed_loop.engine import PLANT, Scenario
+from hydro_bringup.analysis import bagdata
+from hydro_bringup.analysis.counters import diagnostic_counters, report_counters
+from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.composed import runner as composed_runner
 from hydro_bringup.composed.pacing import Pacing
 from hydro_bringup.composed.runner import ComposedRunner
 from hydro_bringup.running.graph import run_graph
 from hydro_msgs_py import bag, topics
+from hydro_msgs_py.bag.run_records import read_run_records
+from hydro_node_common import DIAGNOSTICS, FINAL_KEY, status_values
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config"
@@ -86,6 +90,12 @@ def test_the_composed_bag_is_the_topic_graph_s_bag(
     np.testing.assert_array_equal(composed.u, graph.u)
     assert composed.metrics is not None and graph.metrics is not None
     np.testing.assert_equal(composed.metrics.as_dict(), graph.metrics.as_dict())  # NaN: unsettled
+    # the analysis reads both bags' counters alike (/diagnostics over the summary's reports):
+    # the composed rig's are the graph's (it has a few more, for what crosses DDS)
+    counters = {layout: bagdata.load_bag(tmp_path / layout).guards
+                for layout in ("graph", "composed")}
+    assert {"plant_guards", "observer_guards", "controller_guards"} <= set(counters["composed"])
+    assert counters["composed"] == {k: counters["graph"][k] for k in counters["composed"]}
 
 
 def test_a_composed_bag_opens_in_the_standard_readers(tmp_path: Path) -> None:
@@ -99,11 +109,46 @@ def test_a_composed_bag_opens_in_the_standard_readers(tmp_path: Path) -> None:
     with AnyReader([tmp_path / "bag"]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         seen = dict.fromkeys(counts, 0)
+        finals = set()
         for connection, _, raw in reader.messages():
-            reader.deserialize(raw, connection.msgtype)
+            message = reader.deserialize(raw, connection.msgtype)
             seen[connection.topic] += 1
+            if connection.topic == DIAGNOSTICS:
+                finals |= {s.hardware_id for s in message.status if status_values(s)[FINAL_KEY]
+                           == "true"}
     assert seen == counts
+    assert counts.pop(DIAGNOSTICS) >= 3 and finals == {PLANT, OBSERVER, CONTROLLER}
     assert counts == {t: result.samples for t in result.accounted}
+
+
+@pytest.mark.parametrize("timing", ["lockstep", "realtime"])
+def test_the_faces_reports_are_in_the_bag(
+    timing: str, tmp_path: Path, ros_context: Any
+) -> None:
+    """The faces' /diagnostics reports go into the bag (lockstep: this process's BagWriter,
+    realtime: the bag process), as the graph's recorder logs them: at the latest sample's time
+    in lockstep, on the system clock in realtime; each node's final report holds the counters
+    of the run's summary."""
+    out = tmp_path / "bag"
+    with ComposedRunner(CONFIG / "fig7.yaml", out, duration=0.1, timing=timing,
+                        context=ros_context) as runner:
+        result = runner.run()
+    assert result.error is None and result.completed == 5000
+    reports = list(bag.read_messages(out, topics=[DIAGNOSTICS]))
+    finals = {s.hardware_id: s for m in reports for s in m.message.status
+              if status_values(s)[FINAL_KEY] == "true"}
+    assert set(finals) == {PLANT, OBSERVER, CONTROLLER}
+    assert int(status_values(finals[PLANT])["sample"]) == 5000
+    log_ns = [m.log_time_ns for m in reports]
+    if timing == "lockstep":
+        assert max(log_ns) == 4999 * 20_000
+    else:
+        assert min(log_ns) > 1_600_000_000 * 10**9  # wall-clock nanoseconds (after 2020)
+    summary: dict[str, int] = {}
+    for node, report in read_run_records(out)["reports"].items():
+        summary.update(report_counters(node, report))
+    assert "plant_guards" in summary
+    assert diagnostic_counters(m.message for m in reports) == summary
 
 
 class _Clock:

@@ -6,9 +6,9 @@ child process (spawned, under the loop's scheduling policy, which it inherits) o
 BagWriter and the BlockRecorder; the loop sends each block's arrays down a Unix socket (~5 KB
 per 1 ms tick; its send buffer enlarged to SEND_BUFFER_BYTES, ~12 s of fig7, where it had
 208 KB, ~40 ms: a child that paused longer, sealing the file or writing back pages, made the
-loop wait in its tick), and the records (metadata, attachments) as pickles.
-:meth:`BagProcess.close` waits for the child to close the bag and returns its counts; an error
-in the child comes back as a BagError.
+loop wait in its tick), and the records (metadata, attachments, the faces' /diagnostics
+reports) as pickles. :meth:`BagProcess.close` waits for the child to close the bag and returns
+its counts; an error in the child comes back as a BagError.
 """
 
 from __future__ import annotations
@@ -20,12 +20,15 @@ import socket
 from collections.abc import Mapping
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from hydro_bringup.closed_loop.blocks import Block
 from hydro_msgs_py.bag import BagError, BagWriter
+
+if TYPE_CHECKING:
+    from hydro_bringup.composed.recording import EventLog
 
 SEND_BUFFER_BYTES = 64 << 20
 """The socket's send buffer: what the child may lag behind before the loop waits."""
@@ -59,7 +62,7 @@ def _unpack(data: bytes) -> tuple[Block, np.ndarray]:
 def serve(conn: Connection, directory: str, recorder_args: dict[str, Any],
           flush_interval_s: float) -> None:
     """The child: a bag at ``directory`` fed from ``conn`` until a 'close' call or EOF."""
-    from hydro_bringup.composed.recording import BlockRecorder
+    from hydro_bringup.composed.recording import RECORDER_CALLS, BlockRecorder
 
     writer: BagWriter | None = None
     try:
@@ -77,7 +80,7 @@ def serve(conn: Connection, directory: str, recorder_args: dict[str, Any],
             name, args = pickle.loads(data[1:])
             if name == "close":
                 break
-            getattr(recorder if name == "set_sender" else writer, name)(*args)
+            getattr(recorder if name in RECORDER_CALLS else writer, name)(*args)
         recorder.flush()
         counts = dict(recorder.counts)
         writer.close()
@@ -110,7 +113,10 @@ class BagProcess:
     """A composed bag written by a child process (see the module docstring)."""
 
     def __init__(self, directory: Path, recorder_args: Mapping[str, Any],
-                 flush_interval_s: float) -> None:
+                 flush_interval_s: float, events: EventLog | None = None) -> None:
+        """``events``: the faces' reports, sent with the blocks and at the end."""
+        self.events = events
+        recorder_args = {**recorder_args, "diagnostics": events is not None}
         context = multiprocessing.get_context("spawn")
         self._conn, child = context.Pipe()
         enlarge_send_buffer(self._conn.fileno(), SEND_BUFFER_BYTES)
@@ -142,12 +148,18 @@ class BagProcess:
             raise ValueError("the bag process takes each block's log times")
         if block.n == 0:
             return
+        self._send_events()
         if not self._rows:
             self._k0 = block.k0
         self._rows.append(_rows(block, log_ns))
         self._waiting += block.n
         if self._waiting >= SEND_SAMPLES:
             self._send_rows()
+
+    def _send_events(self) -> None:
+        if self.events is not None:
+            for data, log_ns in self.events.take():
+                self.call("write_event", data, log_ns)
 
     def _send_rows(self) -> None:
         if self._rows:
@@ -156,7 +168,7 @@ class BagProcess:
 
     def call(self, name: str, *args: Any) -> None:
         """BagWriter.<name>(*args) in the child (add_metadata, add_attachment), or the
-        recorder's set_sender, after the blocks recorded before it."""
+        recorder's (recording.RECORDER_CALLS), after the blocks recorded before it."""
         self._send_rows()
         self._send(_CALL + pickle.dumps((name, args)))
 
@@ -180,6 +192,7 @@ class BagProcess:
             return
         try:
             try:
+                self._send_events()
                 self._send_rows()
                 self._conn.send_bytes(_CALL + pickle.dumps(("close", ())))
             except (BrokenPipeError, ConnectionResetError, BagError):

@@ -4,10 +4,11 @@ the rig process, while their cores run in the compiled loop.
 Each face is the node a user of the topic graph knows, under the same name: its parameters
 (declared from its node's own spec table, from the same parameter file, so `ros2 param get`
 answers as it would), its /diagnostics report (the loop's counters for that node, every second
-and a final one), and its topics, published at a monitoring rate (the plant's
-``composed.monitor_rate``, 1 kHz by default, of wall time) with the newest sample: truth,
-measurement, pressure and /clock from the plant, the estimate from the observer, the command
-from the controller. The bag, not these topics, holds every sample (recording.py).
+and a final one; each report also to the bag), and its topics, published at a monitoring rate
+(the plant's ``composed.monitor_rate``, 1 kHz by default, of wall time) with the newest sample:
+truth, measurement, pressure and /clock from the plant, the estimate from the observer, the
+command from the controller (remembered, so that the plant face's intake knows its echoes:
+intake.py). The bag, not these topics, holds every sample (recording.py).
 
 Controllers are lifecycle nodes, as in the graph: they announce their state on
 /hydro/controller/state, so ``hydro switch --to NODE`` finds them and drives their lifecycle
@@ -18,10 +19,11 @@ and the commands carry its name from that sample on.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
 
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -38,6 +40,9 @@ from hydro_node_common.specs import Spec, declare
 MONITOR_RATE = "composed.monitor_rate"
 """The plant's parameter: the rate [Hz of wall time] of the faces' topics."""
 ANNOUNCE_PERIOD_S = 1.0
+ECHOES = 4096
+"""Commands a controller face remembers having published (4 s at 1 kHz; the plant face's
+intake takes them for its echoes: intake.py): more than a lockstep reader's history holds."""
 MESSAGE_CLASSES = {topics.TRUTH: JointState, topics.POSITION: JointState,
                    topics.PRESSURE_DIFFERENCE: FluidPressure, topics.CLOCK: ClockMsg,
                    topics.ESTIMATE: JointState, topics.COMMAND: JointState}
@@ -56,18 +61,40 @@ class Sample(NamedTuple):
     commanded: bool  # a controller's law commanded it (one was active)
 
 
+class Sent:
+    """The last ``size`` messages a face published on a topic, as their CDR bytes."""
+
+    def __init__(self, size: int = ECHOES) -> None:
+        self._order: deque[bytes] = deque()
+        self._set: set[bytes] = set()
+        self._size = size
+
+    def add(self, data: bytes) -> None:
+        if len(self._order) == self._size:
+            self._set.discard(self._order.popleft())
+        self._order.append(data)
+        self._set.add(data)
+
+    def __contains__(self, data: object) -> bool:
+        return data in self._set
+
+
+Recorder = Callable[[DiagnosticArray], None]
+"""Gets each /diagnostics report a face publishes (the composed bag: recording.EventLog)."""
+
+
 class Face(RigNode):
     """One rig node of the composed rig (see the module docstring)."""
 
     def __init__(self, name: str, specs: Sequence[Spec], report: Callable[[], Mapping[str, Any]],
                  *, context: Any, cli_args: Sequence[str],
-                 overrides: Sequence[Parameter]) -> None:
-        self._specs, self._report = list(specs), report
+                 overrides: Sequence[Parameter], record: Recorder | None = None) -> None:
+        self._specs, self._report, self._record = list(specs), report, record
         super().__init__(name, context=context, cli_args=cli_args, parameter_overrides=overrides)
 
     def _setup(self) -> None:
         self.values = declare(self, self._specs)
-        self.diagnostics = Diagnostics(self, self._report)
+        self.diagnostics = Diagnostics(self, self._report, self._record)
         self.publishers_by_topic: dict[str, Any] = {}
 
     def add_publishers(self, names: Sequence[str], timing: str) -> None:
@@ -87,15 +114,17 @@ class ControllerFace(LifecycleNodeMixin, Face):
 
     def __init__(self, name: str, specs: Sequence[Spec], report: Callable[[], Mapping[str, Any]],
                  on_active: Callable[[ControllerFace], None], *, context: Any,
-                 cli_args: Sequence[str], overrides: Sequence[Parameter]) -> None:
+                 cli_args: Sequence[str], overrides: Sequence[Parameter],
+                 record: Recorder | None = None) -> None:
         self._on_active = on_active
         Face.__init__(self, name, specs, report, context=context, cli_args=cli_args,
-                      overrides=overrides)
+                      overrides=overrides, record=record)
 
     def _setup(self) -> None:
         super()._setup()
         self.lifecycle_state = "unconfigured"
         self.answered = -1  # the last sample this controller's law commanded
+        self.sent = Sent()  # its commands published, for the plant face's intake
         self.pub_state = self.create_publisher(DiagnosticStatus, topics.CONTROLLER_STATE,
                                                CONTROLLER_STATE_QOS)
         self.create_timer(ANNOUNCE_PERIOD_S, self._reannounce,
@@ -114,6 +143,11 @@ class ControllerFace(LifecycleNodeMixin, Face):
         if machine is not None:
             machine.destroy_when_not_in_use()
         super().destroy_node()
+
+    def publish(self, topic: str, message: Any) -> None:
+        if topic == topics.COMMAND:  # remembered first: its echo may come at once
+            self.sent.add(message)
+        super().publish(topic, message)
 
     @property
     def active(self) -> bool:

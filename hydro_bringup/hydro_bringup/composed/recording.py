@@ -7,22 +7,27 @@ truth x_k (S*x1 as effort), /clock t_k (lockstep), the measurement y_k and the p
 difference as the sensor chain gave them, the estimate z~_k, the command u_k under its
 sender's name. A sample the sensor dropped has no measurement, estimate or command (nobody
 answers it), as in the graph. Log time: t_k in lockstep (the recorder's sim time), the wall
-clock the sample was due at in realtime.
+clock the sample was due at in realtime. The faces' /diagnostics reports go in too
+(:class:`EventLog`), as the graph's recorder logs them.
 """
 
 from __future__ import annotations
 
+import time
+from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 
 from hydro_bringup.closed_loop.blocks import Block, copy_block, join_blocks
 from hydro_msgs_py import bag, cdr, convert, topics
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.chunks import ChunkBuilder, FixedMessage
-from hydro_msgs_py.qos import qos_for
+from hydro_msgs_py.qos import LOCKSTEP, qos_for
+from hydro_node_common import DIAGNOSTICS, DIAGNOSTICS_QOS
 from hydro_plant.params import Array
 
 PUBLISHED, COMMANDED = 2, 3  # the columns of Block.measured that say who published a sample
@@ -79,8 +84,9 @@ class BlockRecorder:
 
     def __init__(self, writer: BagWriter, recorded: Mapping[str, str], timing: str, te: float,
                  ideal: bool, S: float, sender: str = topics.DEFAULT_CONTROLLER,
-                 namespace: str = "", chunk_samples: int = 1) -> None:
-        """``recorded``: topic -> type, the topology's recorded topics (added to the bag)."""
+                 namespace: str = "", chunk_samples: int = 1, diagnostics: bool = False) -> None:
+        """``recorded``: topic -> type, the topology's recorded topics (added to the bag);
+        ``diagnostics``: /diagnostics too (:meth:`write_event`)."""
         self.writer, self.te_ns, self.timing = writer, convert.period_ns(te), timing
         self.recorded = dict(recorded)
         self.ideal, self.S, self.namespace = ideal, S, namespace
@@ -89,6 +95,10 @@ class BlockRecorder:
             writer.add_topic(self.names[topic], type_name, [qos_for(topic, timing)])
         self.counts = dict.fromkeys(recorded, 0)
         self.chunk_samples = chunk_samples
+        self._diagnostics = topics.namespaced(DIAGNOSTICS, namespace)
+        if diagnostics:
+            writer.add_topic(self._diagnostics, "diagnostic_msgs/msg/DiagnosticArray",
+                             [DIAGNOSTICS_QOS])
         self._pending: list[tuple[Block, Array]] = []
         self._pending_n = 0
         self.sender = ""
@@ -107,6 +117,10 @@ class BlockRecorder:
         self._kept_by = [(i, KEPT_BY[t]) for i, t in enumerate(self._order) if t in KEPT_BY]
         self._builder = ChunkBuilder([(self.writer.channel_id(self.names[t]), messages[t][0])
                                       for t in self._order])
+
+    def write_event(self, data: bytes, log_ns: int) -> None:
+        """A /diagnostics report (its CDR bytes) at ``log_ns``."""
+        self.writer.write(self._diagnostics, data, log_ns)
 
     def record(self, block: Block, log_ns: Array | None = None) -> None:
         """Block ``block``, in the next chunk; ``log_ns``: its samples' log times (realtime; t_k
@@ -148,24 +162,62 @@ class BlockRecorder:
             self.counts[topic] += block.n if kept is None else int(kept[:, i].sum())
 
 
+RECORDER_CALLS = ("set_sender", "write_event")
+"""The bags' calls that go to the BlockRecorder (the others to its BagWriter)."""
+
+
+class EventLog:
+    """The faces' /diagnostics reports on their way to the bag: added by the ROS thread
+    (:meth:`add`, the faces' Recorder), taken by the loop's thread, which alone writes the bag
+    (a BagWriter is not thread-safe; the bag process's pipe has one writer). Log time as the
+    graph's recorder gives it: in lockstep the latest sample's time (``sample()``: the loop's
+    next sample), in realtime the system clock when the report was published."""
+
+    def __init__(self, timing: str, te_ns: int, sample: Callable[[], int]) -> None:
+        self._lockstep, self._te_ns, self._sample = timing == LOCKSTEP, te_ns, sample
+        self._queue: deque[tuple[bytes, int]] = deque()
+
+    def add(self, message: DiagnosticArray) -> None:
+        log_ns = max(self._sample() - 1, 0) * self._te_ns if self._lockstep \
+            else time.time_ns()
+        self._queue.append((bag.serialize(message), log_ns))
+
+    def take(self) -> list[tuple[bytes, int]]:
+        """The reports added since the last call, in order."""
+        out = []
+        while self._queue:
+            out.append(self._queue.popleft())
+        return out
+
+
 class LocalBag:
     """The bag in this process (lockstep): a BagWriter and its BlockRecorder."""
 
-    def __init__(self, directory: Path, recorder: dict[str, Any]) -> None:
-        """``recorder``: BlockRecorder's arguments but the writer."""
+    def __init__(self, directory: Path, recorder: dict[str, Any],
+                 events: EventLog | None = None) -> None:
+        """``recorder``: BlockRecorder's arguments but the writer; ``events``: the faces'
+        reports, written with each block and at the end."""
         self.writer = BagWriter(directory)
-        self.recorder = BlockRecorder(self.writer, **recorder)
+        self.recorder = BlockRecorder(self.writer, **recorder, diagnostics=events is not None)
+        self.events = events
 
     def call(self, name: str, *args: Any) -> None:
-        """BagWriter.<name>(*args), or the recorder's set_sender."""
-        target = self.recorder if name == "set_sender" else self.writer
+        """BagWriter.<name>(*args), or the recorder's (RECORDER_CALLS)."""
+        target = self.recorder if name in RECORDER_CALLS else self.writer
         getattr(target, name)(*args)
 
+    def _write_events(self) -> None:
+        if self.events is not None:
+            for data, log_ns in self.events.take():
+                self.recorder.write_event(data, log_ns)
+
     def record(self, block: Block, log_ns: Any) -> None:
+        self._write_events()
         self.recorder.record(block, log_ns)
 
     def close(self) -> None:
         try:
+            self._write_events()
             self.recorder.flush()
         finally:
             self.writer.close()

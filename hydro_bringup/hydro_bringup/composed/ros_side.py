@@ -1,5 +1,6 @@
 """The ROS side of a composed run: the faces (faces.py) in one rclpy Context, spun in a thread
-of the rig process, the monitor timer, and the switches the controllers ask for.
+of the rig process, the monitor timer, the switches the controllers ask for, and the plant
+face's intake of the command topic (intake.py: the arbitration).
 
 The loop's thread never waits for it: it hands over the newest sample (:attr:`RosSide.latest`,
 one reference swapped per block) and picks up a requested switch between blocks
@@ -28,7 +29,15 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
-from hydro_bringup.composed.faces import MONITOR_RATE, ControllerFace, Face, Sample, monitor
+from hydro_bringup.composed.faces import (
+    MONITOR_RATE,
+    ControllerFace,
+    Face,
+    Recorder,
+    Sample,
+    monitor,
+)
+from hydro_bringup.composed.intake import CommandIntake
 from hydro_bringup.running.rig_lock import RigLock
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.qos import REALTIME
@@ -46,9 +55,11 @@ class RosSide:
 
     def __init__(self, config: Path, overrides: Mapping[str, Mapping[str, Any]],
                  standby: Sequence[str], recorded: Sequence[str], timing: str, te: float,
-                 S: float, ideal: bool, reports: Reports, context: Context | None = None
-                 ) -> None:
-        """``overrides``: node -> the parameters the runner sets on top of the file."""
+                 S: float, ideal: bool, reports: Reports, context: Context | None = None,
+                 record: Recorder | None = None) -> None:
+        """``overrides``: node -> the parameters the runner sets on top of the file;
+        ``record``: gets the faces' /diagnostics reports (the bag)."""
+        self._record = record
         self.timing, self.te_ns, self.S, self.ideal = timing, convert.period_ns(te), S, ideal
         self._owns_context = context is None
         self.context = context if context is not None else Context()
@@ -81,22 +92,26 @@ class RosSide:
             values = {**overrides.get(node, {}), **extra}
             return [Parameter(k, value=v) for k, v in values.items() if k in declared]
 
+        record = self._record
         self.plant = Face(PLANT, specs[PLANT], functools.partial(reports, PLANT),
                           context=self.context,
-                          cli_args=cli, overrides=given(PLANT))
+                          cli_args=cli, overrides=given(PLANT), record=record)
         self.plant.add_publishers([t for t in PLANT_TOPICS if t in recorded], self.timing)
         self.observer = Face(OBSERVER, specs[OBSERVER], functools.partial(reports, OBSERVER),
-                             context=self.context, cli_args=cli, overrides=given(OBSERVER))
+                             context=self.context, cli_args=cli, overrides=given(OBSERVER),
+                             record=record)
         self.observer.add_publishers([topics.ESTIMATE], self.timing)
         self.nodes = [self.plant, self.observer]
         self.controllers: dict[str, ControllerFace] = {}
         for name in (CONTROLLER, *standby):  # a standby's overrides start it inactive
             face = ControllerFace(name, specs[CONTROLLER], functools.partial(reports, name),
                                   self._on_active, context=self.context, cli_args=cli,
-                                  overrides=given(CONTROLLER, overrides.get(name, {})))
+                                  overrides=given(CONTROLLER, overrides.get(name, {})),
+                                  record=record)
             face.add_publishers([topics.COMMAND], self.timing)
             self.controllers[face.get_fully_qualified_name()] = face
             self.nodes.append(face)
+        self.intake = CommandIntake(self.plant, self.controllers, self.te_ns, self.timing)
         self.monitor_period = 1.0 / float(self.plant.values.get(MONITOR_RATE, 1000.0))
         self._next_monitor = 0.0
         if self.timing != REALTIME:
@@ -149,6 +164,12 @@ class RosSide:
             monitor(self.plant, self.observer, self.active, sample, self.te_ns, self.S,
                     self.ideal, self.timing)
 
+    def statuses(self) -> dict[str, dict[str, str]]:
+        """Each face's status now: its level (as an integer) and message, the keys the graph's
+        recorder adds to a node's last report."""
+        return {node.get_name(): {"level": str(_level(node.diagnostics.level)),
+                                  "message": node.diagnostics.message} for node in self.nodes}
+
     def parameters(self) -> dict[str, dict[str, Any]]:
         """Each face's declared parameter values."""
         return {node.get_name(): dict(node.values) for node in self.nodes}
@@ -163,6 +184,9 @@ class RosSide:
                 self._thread.join()
             if self._executor is not None:
                 self._executor.shutdown()
+            intake = getattr(self, "intake", None)  # None: the nodes failed to start
+            if intake is not None:
+                intake.close()
             for node in self.nodes:
                 node.destroy_node()
             self.nodes = []
@@ -183,3 +207,8 @@ def _executor(context: Context) -> Executor:
         return EventsExecutor(context=context)
     except io.UnsupportedOperation:
         return SingleThreadedExecutor(context=context)
+
+
+def _level(level: bytes | int) -> int:
+    """A DiagnosticStatus level (rclpy: one byte) as an integer."""
+    return int.from_bytes(level, "little") if isinstance(level, bytes) else int(level)

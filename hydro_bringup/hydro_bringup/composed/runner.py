@@ -35,6 +35,7 @@ from hydro_bringup.composed.pacing import Pacing
 from hydro_bringup.composed.recording import (
     COMMANDED,
     PUBLISHED,
+    EventLog,
     LocalBag,
     message_counts,
 )
@@ -148,13 +149,15 @@ class ComposedRunner:
             if self._fifo.warning is not None:
                 LOG.warning("%s", self._fifo.warning)
         s = self.scenario
+        events = None if self.out is None or not self.faces else EventLog(
+            self.timing, convert.period_ns(s.te), lambda: self.loop.k)
         if self.faces:
             overrides = {**{n: {**self.params, **o} for n, o in self.topology.overrides.items()},
                          **{name: self.plan.standby_overrides(name) for name in self.standby}}
             self.ros = RosSide(self.config, overrides,
                                self.standby, list(self.topology.recorded), self.timing, s.te,
                                float(s.plant.servo.S), self._ideal, self._report,
-                               self._context)
+                               self._context, None if events is None else events.add)
             self.ros.start()
         if self.out is None:
             return
@@ -162,9 +165,9 @@ class ComposedRunner:
                     "ideal": self._ideal, "S": float(s.plant.servo.S)}
         if self.timing == REALTIME:
             self._bag = BagProcess(self.out, {**recorder, "chunk_samples": REALTIME_CHUNK},
-                                   REALTIME_FLUSH_S)
+                                   REALTIME_FLUSH_S, events)
         else:
-            self._bag = LocalBag(self.out, recorder)
+            self._bag = LocalBag(self.out, recorder, events)
         bag = self._bag
         bag.call("add_attachment", self.config.name, self.config.read_bytes(),
                  "application/yaml")
@@ -259,13 +262,15 @@ class ComposedRunner:
         """A node's counters now, as its /diagnostics report and the run's result show them."""
         loop, counts = self.loop, self.loop.counts
         if node == PLANT:
+            intake = {} if self.ros is None else self.ros.intake.report()
             return {"sample": str(loop.k), "timing": self.timing, "guards": str(int(counts[0])),
                     "saturated": str(int(counts[3])), "diverged_at": str(loop.diverged_at),
                     "dropped_samples": str(self._series.dropped),
                     "overruns": str(self.overruns), "late_commands": "0",
                     "missing_commands": str(self.missing_commands),
                     "watchdog_trips": str(self._no_controller.trips),
-                    "faults": self.scenario.faults.describe()}
+                    "faults": self.scenario.faults.describe(),
+                    **{key: str(value) for key, value in intake.items()}}
         if node == OBSERVER:
             return {"guards": str(int(counts[1]))}
         active = f"/{node}" == self.sender
@@ -338,8 +343,13 @@ class ComposedRunner:
         counts = loop.counts
         result.completed = loop.k
         result.diverged_at = loop.diverged_at
+        if self.ros is not None:  # every publisher of the command topic named
+            self.ros.intake.check()
         result.reports = {node: self._report(node)
                           for node in (PLANT, OBSERVER, CONTROLLER, *self.standby)}
+        if self.ros is not None:  # the levels and messages, as the graph's reports have them
+            for node, status in self.ros.statuses().items():
+                result.reports[node].update(status)
         result.parameters = self._parameters()
         if self._bag is not None:
             result.counts = dict(self.counts)
@@ -356,9 +366,11 @@ class ComposedRunner:
     def close(self) -> None:
         """Close the bag (BagError if the bag process failed)."""
         try:
-            if self.ros is not None:
-                ros, self.ros = self.ros, None
-                ros.close()
+            if self.ros is not None:  # its final reports still have the intake's counts
+                try:
+                    self.ros.close()
+                finally:
+                    self.ros = None
             if self._bag is not None:
                 bag, self._bag = self._bag, None
                 bag.close()
