@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from rclpy.node import Node
@@ -14,7 +14,12 @@ from hydro_msgs_py import topics
 class RigNode(Node):
     """A hydro-rig node: the constructor every node shares (rclpy's arguments, explicit
     declarations only), then the subclass's `_setup` and `_after_setup`; a failed setup
-    destroys the node."""
+    destroys the node.
+
+    ``taps``: topic (as hydro_msgs_py.topics names it) -> a sink in this process that gets the
+    CDR bytes of every message the node publishes on it, as it publishes them (`tap`). The
+    graph runner's recorder, when it shares the nodes' process, takes the topics only it
+    reads this way instead of over DDS (running.topology.TAPPED); empty otherwise."""
 
     default_name = "hydro_node"
 
@@ -27,6 +32,7 @@ class RigNode(Node):
         parameter_overrides: Sequence[Parameter] | None = None,
         namespace: str | None = None,
     ) -> None:
+        self.taps: dict[str, Callable[[bytes], None]] = {}
         super().__init__(
             node_name or self.default_name, context=context,
             cli_args=list(cli_args) if cli_args else None,
@@ -50,6 +56,12 @@ class RigNode(Node):
 
     def get_publishers_info_by_topic(self, topic_name: str, no_mangle: bool = False) -> Any:
         return super().get_publishers_info_by_topic(topics.relative(topic_name), no_mangle)
+
+    def tap(self, topic: str, data: bytes) -> None:
+        """Hand the CDR bytes just published on ``topic`` to its in-process sink, if any."""
+        sink = self.taps.get(topic)
+        if sink is not None:
+            sink(data)
 
     def _setup(self) -> None:
         raise NotImplementedError

@@ -216,7 +216,10 @@ class ObserverNode(RigNode):
                 if not (math.isfinite(z1) and math.isfinite(z2) and math.isfinite(z3)):
                     self._fail(s, (z1, z2, z3))
                     return
-                self.gate.publish(self.pub_estimate, cdr.estimate_cdr(s, self.te_ns, z1, z2, z3))
+                data = cdr.estimate_cdr(s, self.te_ns, z1, z2, z3)
+                self.gate.publish(self.pub_estimate, data)
+                if self.taps:
+                    self.tap(topics.ESTIMATE, data)
                 self.y_hold, self.estimated = y, s
                 if s + 1 == self.samples:
                     self.diagnostics.message = f"finished: {self.samples} samples"

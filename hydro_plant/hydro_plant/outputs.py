@@ -9,21 +9,22 @@ from collections.abc import Mapping
 from typing import Any
 
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, qos_for
+from hydro_node_common import RigNode
 from hydro_plant.faults import FaultConfig, SensorChain
 
 
 class PlantOutputs:
     """The plant's publishers and its sensor chain, from the plant's parameter ``values``."""
 
-    def __init__(self, node: Node, values: Mapping[str, Any], timing: str, te_ns: int,
+    def __init__(self, node: RigNode, values: Mapping[str, Any], timing: str, te_ns: int,
                  faults: FaultConfig) -> None:
         self.te_ns = te_ns
+        self.taps, self.tap = node.taps, node.tap  # in-process sinks (RigNode.taps)
         self.sensors = SensorChain(faults) if faults.sensor_active else None
         self.velocity = bool(values["ideal_state_sensor"])  # x2 on the position topic
 
@@ -57,11 +58,17 @@ class PlantOutputs:
     def publish(self, k: int, x1: float, x2: float, x3: float, S: float) -> bool:
         """Sample k of the state [x1, x2, x3] (S: the piston area, for the truth's effort S x1);
         False when the sensor dropped the measurement (the truth and /clock still go out)."""
-        te_ns = self.te_ns
+        te_ns, taps = self.te_ns, self.taps
         if self.truth is not None:
-            self.truth.publish(cdr.truth_cdr(k, te_ns, x1, x2, x3, S))
+            data = cdr.truth_cdr(k, te_ns, x1, x2, x3, S)
+            self.truth.publish(data)
+            if taps:
+                self.tap(topics.TRUTH, data)
         if self.clock is not None:
-            self.clock.publish(cdr.clock_cdr(*cdr.stamp(k, te_ns)))
+            data = cdr.clock_cdr(*cdr.stamp(k, te_ns))
+            self.clock.publish(data)
+            if taps:
+                self.tap(topics.CLOCK, data)
         y, pressure = x3, x1
         if self.sensors is not None:
             m = self.sensors.measure(k, x3, x1)
@@ -70,5 +77,8 @@ class PlantOutputs:
             y, pressure = m.position, m.pressure
         if self.pressure is not None:
             self.pressure.publish(convert.pressure_msg(k, te_ns, pressure))
-        self.position.publish(cdr.position_cdr(k, te_ns, float(y), x2 if self.velocity else None))
+        data = cdr.position_cdr(k, te_ns, float(y), x2 if self.velocity else None)
+        self.position.publish(data)
+        if taps:
+            self.tap(topics.POSITION, data)
         return True

@@ -138,11 +138,15 @@ def test_the_bag_holds_every_node_s_resolved_parameters_and_the_config(
 
 @pytest.mark.parametrize("name", ["fig7", "fig2"])
 def test_no_observer_or_controller_subscribes_to_the_truth(name: str, ros_context: Any) -> None:
-    """DESIGN.md: the truth is recorded, never fed back; only the recorder subscribes."""
+    """DESIGN.md: the truth is recorded, never fed back; nobody subscribes to it in one
+    process (the recorder takes it in-process: topology.TAPPED), only the recorder across
+    processes (test_three_processes_are_the_engine_bit_for_bit)."""
     with GraphRunner(CONFIG / f"{name}.yaml", duration=0.001, context=ros_context) as graph:
         graph.start()
         assert graph.spin_until(lambda: bool(graph.subscribers_of(topics.POSITION)), 5.0)
-        assert graph.subscribers_of(topics.TRUTH) == [RECORDER]
+        assert graph.subscribers_of(topics.TRUTH) == []
+        assert RECORDER not in graph.subscribers_of(topics.POSITION)
+        assert RECORDER in graph.subscribers_of(topics.COMMAND)
         for node in (graph.nodes[OBSERVER], graph.nodes[CONTROLLER]):
             subscribed = {s.topic_name for s in node.subscriptions}
             assert topics.TRUTH not in subscribed and topics.POSITION in subscribed

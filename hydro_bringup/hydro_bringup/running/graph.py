@@ -4,7 +4,9 @@ It starts the plant, the observer and the controller with a scenario's parameter
 recorder, runs ``duration`` of simulated time and stops everything cleanly:
 
 - in one process (default): the three nodes and the recorder in ONE rclpy Context, spun by ONE
-  EventsExecutor in the calling (main) thread;
+  EventsExecutor in the calling (main) thread; the recorder takes the topics only it reads
+  (topology.TAPPED: position, truth, /clock, estimate) in-process, from the publishing nodes
+  (RigNode.taps), and subscribes to the others;
 - with ``processes=True``: each node as its own OS process (hydro_bringup.running.children),
   the recorder in this process; the plant holds sample 0 until the runner releases it
   (hydro_bringup.running.plant_view.PlantRelease), and the run ends with its final
@@ -50,6 +52,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, cast
 
@@ -92,7 +95,7 @@ from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.bag.run_records import RunRecord, write_parameters, write_run, write_summary
 from hydro_msgs_py.qos import REALTIME
-from hydro_node_common import StopRequest, resolved_parameters, sched
+from hydro_node_common import RigNode, StopRequest, resolved_parameters, sched
 from hydro_node_common.keep_awake import KeepAwake, wants_keep_awake
 
 SPIN_S = 0.1  # longest time the runner spins idle before it looks at progress and children
@@ -145,8 +148,10 @@ class GraphRunner:
         the run (hydro_node_common.keep_awake; 'auto': realtime runs). ``paired``: with
         ``processes``, the observer and the controller in one process
         (running.observer_controller)."""
-        self.plan = plan_run(Path(config), duration=duration, timing=timing, params=params,
-                             standby=standby, namespace=namespace, max_missed=max_missed)
+        plan = plan_run(Path(config), duration=duration, timing=timing, params=params,
+                        standby=standby, namespace=namespace, max_missed=max_missed)
+        # in one process the recorder takes the topics only it reads in-process (TAPPED)
+        self.plan = plan if processes else replace(plan, topology=plan.topology.in_process())
         self.config, self.scenario, self.timing = self.plan.config, self.plan.scenario, \
             self.plan.timing
         self.topology, self.namespace = self.plan.topology, self.plan.namespace
@@ -238,11 +243,14 @@ class GraphRunner:
         self.recorder = Recorder(self._writer, self.topology.recorded, self.timing,
                                  self.scenario.te, context=self.context,
                                  samples=self.scenario.samples, namespace=self.namespace,
-                                 x3_ref=self.scenario.controller.x3_ref)
+                                 x3_ref=self.scenario.controller.x3_ref,
+                                 tapped=self.topology.tapped)
         self._fetch = ParameterFetch(self.recorder, self._store_parameters)
         self._executor = EventsExecutor(context=self.context)
         self._executor.add_node(self.recorder)
         for name, node in self.nodes.items():
+            if isinstance(node, RigNode):
+                node.taps.update(self.recorder.sinks)
             self._executor.add_node(node)
             self._store_parameters(name, resolved_parameters(node))
         if self.processes:

@@ -1,9 +1,13 @@
 """A minimal recorder node 'hydro_recorder': raw subscriptions into a rosbag2/MCAP BagWriter.
 
 Messages are written as the CDR bytes they arrived in (raw=True subscriptions, nothing decoded
-and re-encoded). Log time: in lockstep the message's own sample time (header.stamp, or the
-/clock time), so that a lockstep bag is the same from run to run, as ``ros2 bag record
---use-sim-time`` would stamp it; in realtime the receive time on the system clock.
+and re-encoded). Where the recorder shares the nodes' process, the topics only it reads
+(``tapped``: running.topology.TAPPED) come in-process instead, the same bytes handed over by
+the publishing node as it publishes them (RigNode.taps, the recorder's ``sinks``): no DDS
+delivery, and the receive time is the publish time. Log time: in lockstep the message's own
+sample time (header.stamp, or the /clock time), so that a lockstep bag is the same from run
+to run, as ``ros2 bag record --use-sim-time`` would stamp it; in realtime the receive time on
+the system clock.
 
 For the run's progress and summary the recorder also reads x3 per sample (from the truth, or the
 measured position when there is no truth) and u per sample from the command, straight from the
@@ -27,7 +31,7 @@ stores; of the global /parameter_events it keeps the events of its own namespace
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from typing import Any, Final
 
 import numpy as np
@@ -153,6 +157,7 @@ class Recorder(Node):
         namespace: str = "",
         window: int = WINDOW,
         x3_ref: float = 0.0,
+        tapped: Collection[str] = (),
     ) -> None:
         super().__init__(node_name, context=context, namespace=namespace,
                          start_parameter_services=False,
@@ -184,10 +189,16 @@ class Recorder(Node):
         self.first_at: float | None = None  # monotonic time of the first sample (x3_topic)
         self.last_at: float | None = None
         self.subscriptions_by_topic = {}
+        self.sinks: dict[str, Callable[[bytes], None]] = {}
+        """The ``tapped`` topics' callbacks: the nodes in this process hand them what they
+        publish (RigNode.taps), instead of a subscription."""
         for topic, type_name in topic_types.items():
             name = topics.namespaced(topic, self.namespace)
             if writer is not None:
                 writer.add_topic(name, type_name, [qos_for(topic, timing)])
+            if topic in tapped:
+                self.sinks[topic] = self._callback(topic, name)
+                continue
             self.subscriptions_by_topic[topic] = self.create_subscription(
                 MESSAGE_CLASSES[type_name], name, self._callback(topic, name),
                 recording_qos(topic, timing), raw=True)
@@ -227,11 +238,14 @@ class Recorder(Node):
             counts[topic] += 1
             stamp = cdr.stamp_ns(data) if len(data) >= 12 else -1  # -1: no stamp in it
             k, rest = divmod(stamp, te_ns)
-            if not rest and k >= 0:
+            if k == ledger.next and not rest:  # SampleLedger.add's usual case, inline
+                ledger.next = k + 1
+            elif not rest and k >= 0:
                 ledger.add(k)
             if writer is not None:
                 log_ns = max(stamp, 0) if sim_time else self.get_clock().now().nanoseconds
-                self.last_stamp_ns = max(self.last_stamp_ns, log_ns)
+                if log_ns > self.last_stamp_ns:
+                    self.last_stamp_ns = log_ns
                 writer.write(name, data, log_ns)
             if track is not None:
                 track(data)

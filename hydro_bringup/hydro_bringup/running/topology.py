@@ -1,6 +1,7 @@
 """What a run starts: its checked arguments (:class:`RunPlan`, :func:`plan_run`), and per node
 the parameters the runner adds to the scenario's file and the topics it records
-(:class:`Topology`, the same in one process and in several).
+(:class:`Topology`; in one process the recorder takes TAPPED in-process, not over DDS:
+:meth:`Topology.in_process`).
 
 Start-up without sleeping: each node holds its first messages until its publishers have
 matched the subscriptions counted here (``expected_subscribers.*``), so sample 0 is published
@@ -10,7 +11,7 @@ only when every consumer is matched.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -30,14 +31,38 @@ NODE_MODULES = {PLANT: "hydro_plant.node", OBSERVER: "hydro_observer.node",
                 CONTROLLER: "hydro_controller.node"}
 
 
+TAPPED: dict[str, tuple[str, str]] = {
+    topics.POSITION: (PLANT, "expected_subscribers.position"),
+    topics.TRUTH: (PLANT, "expected_subscribers.truth"),
+    topics.CLOCK: (PLANT, "expected_subscribers.clock"),
+    topics.ESTIMATE: (OBSERVER, "expected_subscribers.estimate"),
+}
+"""The rig topics a recorder in the nodes' process takes in-process (RigNode.taps), with the
+node and parameter that count its subscribers: what the nodes publish as CDR bytes and no
+node needs to see the recorder take (the command stays a subscription: the recorder
+arbitrates every sender's commands as the plant does; the pressure difference is a message
+object)."""
+
+
 @dataclass(frozen=True)
 class Topology:
     """What the runner starts for a scenario: per node the parameters it adds to the file's,
-    and the topics it records."""
+    the topics it records, and of those the ones it takes in-process (``tapped``)."""
 
     timing: str
     overrides: dict[str, dict[str, Any]]
     recorded: dict[str, str]  # topic -> type
+    tapped: tuple[str, ...] = ()
+
+    def in_process(self) -> Topology:
+        """This topology with the recorder in the nodes' process: TAPPED taken in-process, the
+        recorder no longer among those topics' expected subscribers."""
+        overrides = {node: dict(values) for node, values in self.overrides.items()}
+        tapped = tuple(t for t in self.recorded if t in TAPPED)
+        for topic in tapped:
+            node, key = TAPPED[topic]
+            overrides[node][key] -= 1
+        return replace(self, overrides=overrides, tapped=tapped)
 
 
 def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None = None,
@@ -45,7 +70,7 @@ def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None =
     """Expected subscriptions per published topic: each consumer of the standard graph, the
     recorder and the ``standby`` controllers (each takes the active controller's inputs, and
     its commands: counted short, a gate would open before the plant or the active controller
-    had matched); the same in one process and in several."""
+    had matched); a recorder in the nodes' process: :meth:`Topology.in_process`."""
     plant_p = scenario.params[PLANT]
     observer_fb = scenario.state_source == "observer"
     pressure = bool(plant_p.get("publish_pressure", False) or plant_p.get("ideal_state_sensor",
@@ -147,4 +172,5 @@ def plan_run(config: Path, *, duration: float | None = None, timing: str | None 
                    tuple(conditions))
 
 
-__all__ = ["NODE_MODULES", "RunPlan", "Topology", "controller_params", "plan_run", "topology"]
+__all__ = ["NODE_MODULES", "TAPPED", "RunPlan", "Topology", "controller_params", "plan_run",
+           "topology"]

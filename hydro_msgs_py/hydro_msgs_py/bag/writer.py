@@ -168,18 +168,20 @@ class BagWriter:
         log time: when it was received (the recorder's clock); publish time: when it was sent
         (the log time unless given).
         """
-        self._check_open()
+        if self._closed:  # _check_open, inline: this runs for every message of a run
+            raise BagError(f"{self.directory}: the bag is closed")
         entry = self._topics.get(topic)
         if entry is None:
             raise BagError(f"{self.directory}: topic {topic!r} was not added")
         if log_time_ns < 0:
             raise BagError(f"{self.directory}: log time {log_time_ns} ns is negative")
-        data = bytes(serialized_cdr)
-        self._pending.append((entry, data, log_time_ns,
-                              log_time_ns if publish_time_ns is None else publish_time_ns))
+        data = serialized_cdr if type(serialized_cdr) is bytes else bytes(serialized_cdr)
+        pending = self._pending
+        pending.append((entry, data, log_time_ns,
+                        log_time_ns if publish_time_ns is None else publish_time_ns))
         self._pending_bytes += len(data)
         if (self._pending_bytes >= self._chunk_size if self._direct
-                else len(self._pending) >= WRITE_BATCH) or (
+                else len(pending) >= WRITE_BATCH) or (
             self._flush_interval_s is not None
             and time.monotonic() - self._last_flush >= self._flush_interval_s
         ):
