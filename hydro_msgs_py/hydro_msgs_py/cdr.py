@@ -211,6 +211,14 @@ def clock_cdr(sec: int, nanosec: int) -> bytes:
     return _CLOCK.pack(_HEADER, sec, nanosec)
 
 
+# The readers below keep their last few answers: in one process the same bytes reach several
+# readers (a command: the plant, the observer and the recorder; a position: the observer and
+# the controller), and a cached answer costs ~0.2 us of a ~1.2-1.8 us read. Pure functions of
+# immutable bytes: the cache changes no answer.
+READ_CACHE = 8
+
+
+@functools.lru_cache(maxsize=READ_CACHE)
 def read_position(data: bytes, te_ns: int) -> tuple[int, float, float | None] | None:
     """convert.read_position of CDR bytes of our layouts; None: use the contract's reader."""
     got = POSITION.decode(data, te_ns)
@@ -222,6 +230,7 @@ def read_position(data: bytes, te_ns: int) -> tuple[int, float, float | None] | 
     return None
 
 
+@functools.lru_cache(maxsize=READ_CACHE)
 def read_command(data: bytes, te_ns: int) -> tuple[str, int, float] | None:
     """(sender, k, u) as convert.read_command and the frame_id give them, of CDR bytes of our
     layout; None: use the contract's reader."""
@@ -232,6 +241,7 @@ def read_command(data: bytes, te_ns: int) -> tuple[str, int, float] | None:
     return None if got is None else (sender, got[0], got[1][0])
 
 
+@functools.lru_cache(maxsize=READ_CACHE)
 def read_estimate(data: bytes, te_ns: int) -> tuple[int, tuple[float, float, float]] | None:
     """convert.read_estimate's (k, (z1, z2, z3)) of CDR bytes of our layout (velocity[1] any
     finite value, as the reader accepts); None: use the contract's reader."""
