@@ -75,7 +75,7 @@ def state_fault(x: Any, servo: ServoParams) -> str | None:
     supply = float(servo.Ps)
     if abs(values[0]) > supply:
         return (f"the pressure difference left +-P_s (|x1| = {abs(values[0]):.6g} Pa > "
-                f"{supply:.6g} Pa: the integrator overshot; a smaller Te or more substeps "
+                f"{supply:.6g} Pa: the integrator overshot; a smaller Te or plant.substeps "
                 "follows a current this large)")
     return None
 

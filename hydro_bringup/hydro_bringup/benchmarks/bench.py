@@ -49,9 +49,6 @@ REALTIME_PERIODS_S = (5e-3, 2e-3, 1e-3, 5e-4, 2e-4)  # the observer's Euler step
 # blow up) with the valve saturated at its rating, which keeps the plant bounded at any rate.
 REALTIME_CONFIG = Path(__file__).resolve().parents[3] / "config" / "fig5.yaml"
 REALTIME_PARAMS = {"u_max": 0.01}
-INTEGRATION_STEP_S = 2e-5
-"""The realtime rows' plant integrates at the paper's 20 us whatever their Te (substeps): RK4
-in one step of 1 ms overshot |x1| > P_s (a divergence, hydro_plant.limits)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,8 +116,7 @@ def _realtime(out: Path, period: float, duration: float, paired: bool = False,
               fifo: str = "auto") -> RealtimeFigures:
     result = run_graph(REALTIME_CONFIG, out, duration=duration, timing="realtime",
                        processes=True, paired=paired, fifo=fifo,
-                       params={**REALTIME_PARAMS, "Te": period,
-                               "substeps": max(1, round(period / INTEGRATION_STEP_S))})
+                       params={**REALTIME_PARAMS, "Te": period})
     if result.error is not None or result.diverged_at >= 0:
         raise RuntimeError(f"benchmark run failed: {result.error}")
     # The plant steps on the wall clock whether or not answers come; the samples the recorder
