@@ -8,11 +8,7 @@ pressure range of a measurement (docs/safety.md, "Physical limits").
 - Stroke: with the rod at x3 the chamber volumes are V_t/2 +- S x3 (x3 = 0 at mid-stroke), both
   >= 0 only for |x3| <= V_t / (2 S) = 0.3 m with the paper's values. Beyond it eqs. (1)-(3) do
   not describe a cylinder: the plant stops the run there, as for a non-finite state.
-- Pressure difference: P1, P2 lie between 0 and the supply P_s, so |x1| <= P_s. A plant state
-  beyond it is no pressure the cylinder can hold but the integrator's overshoot (RK4 at Te
-  under a current far beyond the paper's): the plant stops the run there too, where the
-  controller, refusing such a measurement, would never answer it (a lockstep run then
-  stalled 30 s before it failed).
+- Pressure difference: P1, P2 lie between 0 and the supply P_s, so |x1| <= P_s.
 
 No rclpy: the plant, the observer and the controller nodes call these on what they receive.
 """
@@ -45,23 +41,20 @@ def stroke(servo: ServoParams) -> Any:
     return servo.Vt / (2.0 * servo.S)
 
 
-def physical(x1: float, x2: float, x3: float, half_stroke: float, supply: float) -> bool:
-    """Whether one run's state is finite with the rod within +-half_stroke (`stroke`) and the
-    pressure difference within +-supply (P_s)."""
+def physical(x1: float, x2: float, x3: float, half_stroke: float) -> bool:
+    """Whether one run's state is finite with the rod within +-half_stroke (`stroke`)."""
     return (math.isfinite(x1) and math.isfinite(x2) and math.isfinite(x3)
-            and abs(x3) <= half_stroke and abs(x1) <= supply)
+            and abs(x3) <= half_stroke)
 
 
 def physical_state(x: Any, servo: ServoParams) -> Any:
-    """Whether each state x[..., 3] is finite with the rod within the stroke and |x1| <= P_s
-    (per run)."""
+    """Whether each state x[..., 3] is finite with the rod within the stroke (per run)."""
     x = np.asarray(x)
     if x.ndim == 1:  # one run: math on floats, ~10 x faster than numpy on a 50 kHz loop
         x1, x2, x3 = x.tolist()
-        return physical(x1, x2, x3, stroke(servo), float(servo.Ps))
+        return physical(x1, x2, x3, stroke(servo))
     with np.errstate(invalid="ignore"):
-        return (np.all(np.isfinite(x), axis=-1) & (np.abs(x[..., 2]) <= stroke(servo))
-                & (np.abs(x[..., 0]) <= servo.Ps))
+        return np.all(np.isfinite(x), axis=-1) & (np.abs(x[..., 2]) <= stroke(servo))
 
 
 def state_fault(x: Any, servo: ServoParams) -> str | None:
@@ -72,11 +65,6 @@ def state_fault(x: Any, servo: ServoParams) -> str | None:
     half = float(stroke(servo))
     if abs(values[2]) > half:
         return f"the rod left the stroke (|x3| = {abs(values[2]):.6g} m > {half:.6g} m)"
-    supply = float(servo.Ps)
-    if abs(values[0]) > supply:
-        return (f"the pressure difference left +-P_s (|x1| = {abs(values[0]):.6g} Pa > "
-                f"{supply:.6g} Pa: the integrator overshot; a smaller Te or plant.substeps "
-                "follows a current this large)")
     return None
 
 

@@ -119,8 +119,8 @@ class Plant:
         return saturate(u, self.current_limit)
 
     def physical(self, x: Array) -> Any:
-        """Per run, whether state x[..., 3] is finite with the rod within the stroke and
-        |x1| <= P_s: the run fails at the first sample where it is not (hydro_plant.limits)."""
+        """Per run, whether state x[..., 3] is finite with the rod within the stroke: the run
+        fails at the first sample where it is not (hydro_plant.limits)."""
         return physical_state(x, self.servo)
 
     def step(self, x: Array, u: Scalar, t: float, te: float) -> tuple[Array, Scalar]:

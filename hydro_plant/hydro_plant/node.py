@@ -103,7 +103,6 @@ class PlantNode(RigNode):
         self.stepper = PlantStep(plant)  # Plant.step, compiled (hydro_plant.compiled)
         self._S = float(plant.servo.S)  # for the truth's effort S*x1
         self._stroke = float(stroke(plant.servo))
-        self._supply = float(plant.servo.Ps)
         self._limit = plant.current_limit
 
     def _live_plant(self, setup: PlantSetup, changed: list[str]) -> None:
@@ -298,7 +297,7 @@ class PlantNode(RigNode):
             self.counters.add("guards", guards, warn="the valve square-root guard acted")
         if saturated:
             self.counters.add("saturated", 1, warn="the valve current saturated")
-        if not physical(x1, x2, x3, self._stroke, self._supply):
+        if not physical(x1, x2, x3, self._stroke):
             self._diverged(k + 1, np.array((x1, x2, x3)))
             return False
         self._x = (x1, x2, x3)

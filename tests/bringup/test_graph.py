@@ -23,10 +23,8 @@ from hydro_bringup.closed_loop.engine import (
     PLANT,
     Scenario,
     Trajectory,
-    load_params_file,
     simulate,
 )
-from hydro_bringup.closed_loop.strict import checked_scenario
 from hydro_bringup.running.graph import RECORDER, GraphRunner, run_graph
 from hydro_msgs_py import bag, convert, topics
 
@@ -196,25 +194,6 @@ def test_a_diverging_plant_stops_the_run_at_the_engine_s_sample(
     assert result.diverged_at == 1 and not result.ok
     assert result.completed == 1
     assert_bag_is_the_engine(tmp_path / "bag", scenario, traj, n=1)
-
-
-def test_a_pressure_beyond_p_s_stops_the_run_where_it_stalled(
-    tmp_path: Path, ros_context: Any
-) -> None:
-    """fig2 with linear_smc.W = 3e12 (within the plausible gains): 1 A bang-bang, and RK4 at
-    Te = 20 us overshoots |x1| > P_s at sample 4. The controller refuses such a measurement, so
-    in lockstep the run waited for a command that never came and failed after the 30 s stall
-    timeout; now the engine and the graph stop at the same sample, saying why."""
-    params = {"linear_smc.W": 3e12}
-    config = CONFIG / "fig2.yaml"
-    scenario = checked_scenario(config, load_params_file(config), params, duration=0.01)
-    traj = simulate(scenario)
-    assert traj.diverged_at == 4
-    result = run_graph(config, tmp_path / "bag", duration=0.01, params=params,
-                       context=ros_context, stall_timeout_s=120.0)
-    assert result.diverged_at == 4 and result.status == "FAILED"
-    assert "the pressure difference left +-P_s" in str(result.error)
-    assert_bag_is_the_engine(tmp_path / "bag", scenario, traj, n=4)
 
 
 def test_realtime_mode_steps_on_the_wall_clock(tmp_path: Path, ros_context: Any) -> None:

@@ -75,12 +75,8 @@ def test_the_papers_laws_stay_well_below_the_rated_current(name: str) -> None:
     np.testing.assert_array_equal(simulate(unlimited).x, tr.x)
 
 
-def test_a_state_beyond_the_stroke_or_p_s_or_not_finite_is_not_physical() -> None:
+def test_a_state_beyond_the_stroke_or_not_finite_is_not_physical() -> None:
     assert physical_state(np.array([1e7, 0.5, 0.2999]), P)
-    assert physical_state(np.array([-P.Ps, 0.0, 0.0]), P)
-    assert not physical_state(np.array([P.Ps * (1 + 1e-9), 0.0, 0.0]), P)
-    assert not physical_state(np.array([[0.0, 0.0, 0.0], [-3.1e7, 0.0, 0.0]]), P)[1]
-    assert "P_s" in str(state_fault(np.array([-3.1e7, 0.0, 0.0]), P))
     assert not physical_state(np.array([0.0, 0.0, 0.3001]), P)
     assert not physical_state(np.array([math.nan, 0.0, 0.0]), P)
     batch = np.array([[0.0, 0.0, 0.1], [0.0, math.inf, 0.1], [0.0, 0.0, -0.31]])

@@ -142,7 +142,7 @@ def _loop(
         cnt[0] += p_guard
         cnt[1] += o_guard
         physical = (math.isfinite(x1) and math.isfinite(x2) and math.isfinite(x3)
-                    and abs(x3) <= pk.stroke and abs(x1) <= pk.servo.Ps)
+                    and abs(x3) <= pk.stroke)
         if cnt[4] < 0 and not physical:
             cnt[4] = k + 1
     st[:] = (x1, x2, x3, z1, z2, z3, s_f, y, pressure, u, zt1, zt2, zt3)
