@@ -92,6 +92,9 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
     law: Controller
 
     default_name = NODE_NAME
+    estimate_in_process = False
+    """True where the observer hands this node its estimates in-process (take_estimate: the
+    observer and the controller in one process): no estimate subscription then."""
 
     __init__ = RigNode.__init__  # not LifecycleNodeMixin's, first in the method order
 
@@ -185,7 +188,7 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
         self._inputs = [self.create_subscription(
             JointState, topics.POSITION, self._on_position_cdr, qos_for(topics.POSITION, t),
             raw=True)]
-        if self.state_source == "observer":
+        if self.state_source == "observer" and not self.estimate_in_process:
             self._inputs.append(self.create_subscription(
                 JointState, topics.ESTIMATE, self._on_estimate_cdr, qos_for(topics.ESTIMATE, t),
                 raw=True))
@@ -302,6 +305,14 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
             self._on_position(deserialize_message(data, JointState))
         else:
             self._position(*got)
+
+    def take_estimate(self, data: bytes) -> None:
+        """An estimate's CDR bytes, handed over in-process as the observer publishes them
+        (RigNode.taps), as a subscription would deliver them; ignored by a controller on
+        full-state feedback, which subscribes to no estimate (fig5: the observer beside the
+        loop), as its pressure takes the estimate's place among its inputs."""
+        if self.state_source == "observer":
+            self._on_estimate_cdr(data)
 
     def _on_estimate_cdr(self, data: bytes) -> None:
         got = cdr.read_estimate(data, self.te_ns)

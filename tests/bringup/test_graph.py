@@ -164,6 +164,8 @@ def test_three_processes_are_the_engine_bit_for_bit(
                      log_dir=tmp_path / "log") as graph:
         result = graph.run()
         assert graph.subscribers_of(topics.TRUTH) == [RECORDER]
+        # paired: the controller takes the observer's estimate in-process, not over DDS
+        assert (graph.subscribers_of(topics.ESTIMATE) == [RECORDER]) is paired
         pids = [c.pid for c in graph.children.values()]
         assert (graph.children[OBSERVER] is graph.children[CONTROLLER]) is paired
     assert len(set(pids)) == 3 - paired

@@ -19,7 +19,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_controller.laws import LinearSMC, make_controller
 from hydro_controller.node import ControllerNode
-from hydro_msgs_py import convert, topics
+from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, qos_for
 from hydro_msgs_py.scenario import load_params_file, params_for
 
@@ -126,3 +126,21 @@ def test_an_unknown_variant_exits_2_with_one_line() -> None:
     assert done.stderr.strip() == (
         "hydro_controller: parameter 'variant' = 'pid' is invalid: allowed one of "
         "['linear_smc', 'second_order_smc', 'nested_smc', 'nested_smc_tanh']")
+
+
+@pytest.mark.parametrize("name", ["fig7", "fig2"])  # observer feedback, full-state feedback
+def test_an_estimate_handed_over_in_process_is_an_input_only_on_observer_feedback(
+    name: str, ros_context: Any
+) -> None:
+    """The paired process hands the observer's estimates to the controller as it publishes
+    them (take_estimate). On full-state feedback (fig2; fig5's observer beside the loop) the
+    pressure holds the estimate's place among the inputs of a sample: taking the estimate
+    there made a sample's state a tuple where a pressure was ('float() argument ... not
+    tuple', fig5 paired at 1 kHz, sample 4779)."""
+    node = _controller(ros_context, name)
+    try:
+        te_ns = convert.period_ns(float(node.te))
+        node.take_estimate(cdr.estimate_cdr(3, te_ns, 1.0e6, 0.01, 0.1))
+        assert (3 in node.first) is (name == "fig7")
+    finally:
+        node.destroy_node()

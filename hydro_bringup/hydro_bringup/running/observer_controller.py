@@ -4,8 +4,11 @@
 ``python -m hydro_bringup.running.observer_controller --ros-args --params-file CONFIG ...``:
 the same nodes, names, parameters, topics and exit codes as ``hydro_observer.node`` and
 ``hydro_controller.node`` started apart, but the estimate goes from the observer to the
-controller inside one process, so a sample crosses between processes twice (measurement out of
-the plant's, command back) instead of four times.
+controller as a call (the observer's tap, ControllerNode.take_estimate) as it is published,
+with no DDS delivery: a sample crosses DDS twice (measurement out of the plant's process,
+command back) instead of four times (three with the estimate delivered inside the process,
+before). The observer publishes the estimate for the recorder as ever; the paired controller
+does not subscribe to it (running.processes lowers the observer's expected subscribers).
 """
 
 from __future__ import annotations
@@ -15,15 +18,33 @@ from collections.abc import Sequence
 
 from hydro_controller.node import NODE_NAME as CONTROLLER
 from hydro_controller.node import ControllerNode
+from hydro_msgs_py import topics
 from hydro_msgs_py.parameters import ParameterError
 from hydro_node_common.main import run_nodes_main
 from hydro_observer.node import NODE_NAME as OBSERVER
 from hydro_observer.node import ObserverNode
 
 
+class PairedController(ControllerNode):
+    """The controller of the pair: its estimates come from the observer's tap."""
+
+    estimate_in_process = True
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Exit 0 when stopped, 2 for a bad parameter of either node (one line naming it)."""
-    return run_nodes_main([(OBSERVER, ObserverNode), (CONTROLLER, ControllerNode)], args,
+    built: list[ObserverNode] = []
+
+    def observer() -> ObserverNode:
+        built.append(ObserverNode())
+        return built[0]
+
+    def controller() -> ControllerNode:
+        node: ControllerNode = PairedController()
+        built[0].taps[topics.ESTIMATE] = node.take_estimate
+        return node
+
+    return run_nodes_main([(OBSERVER, observer), (CONTROLLER, controller)], args,
                           (ParameterError,))
 
 

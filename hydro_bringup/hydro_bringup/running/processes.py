@@ -50,8 +50,11 @@ class ProcessRig:
                                           **({"start.hold": True} if name == PLANT else {})})
                  for name, module in NODE_MODULES.items()
                  if not (self.paired and name in (OBSERVER, CONTROLLER))]
-        if self.paired:
-            specs.append(ChildSpec(OBSERVER, PAIRED_MODULE, overrides[OBSERVER],
+        if self.paired:  # an observer-fed controller takes the estimate in-process
+            observer = dict(overrides[OBSERVER])
+            if self.plan.scenario.state_source == "observer":
+                observer["expected_subscribers.estimate"] -= 1
+            specs.append(ChildSpec(OBSERVER, PAIRED_MODULE, observer,
                                    partners=((CONTROLLER, overrides[CONTROLLER]),)))
         return specs + [ChildSpec(name, NODE_MODULES[CONTROLLER],
                                   self.plan.standby_overrides(name), rename=True)
