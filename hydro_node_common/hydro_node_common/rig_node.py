@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import inspect
+import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -45,6 +47,11 @@ class RigNode(Node):
         except BaseException:
             self.destroy_node()
             raise
+        # rclpy's logger takes its caller's frame info (inspect.getframeinfo), and the first
+        # such call of a process maps every loaded module to its file: 38 ms here, paid by the
+        # realtime plant's first warning in its tick (fig5 at 1 kHz: ~30 overruns in every
+        # run, one gap of 27-35 samples). Paid here, before any sample.
+        inspect.getframeinfo(inspect.currentframe() or sys._getframe())
 
     # The rig's topics are relative names under the node's namespace (topics.relative): the
     # nodes spell them as in hydro_msgs_py.topics, and `-r __ns:=/rig1` moves them all.
