@@ -86,7 +86,8 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
         "rclpy_floor": [{"topology": "rig", "processes": True, "loops_per_s": 5123.0,
                          "publishes_per_sample": 5, "deliveries_per_sample": 10, "samples": 1,
                          "latency_us": {"p50": 450.0, "p99": 1100.0, "max": 2000.0}}],
-        "ratio_to_floor": {"one_process": 0.5, "three_processes": 0.25, "composed": 40.0},
+        "ratio_to_floor": {"one_process": 0.5, "one_process_tap": 0.4, "three_processes": 0.25,
+                           "composed": 40.0},
         "composed_lockstep": {"samples": 100000, "loops_per_s": 250000.0, "us_per_sample": 4.0,
                               "no_bag_loops_per_s": 2e6, "recording_us_per_sample": 3.5,
                               "bag_bytes_per_sim_s": 2.2e7, "lossless": True},
@@ -111,5 +112,5 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
     assert "p50     812 us, p99    2345 us, max    6789 us" in table
     assert ("rig              processes     5123 loops/s (5 pub., 10 deliveries), round trip "
             "p50   450 us, p99   1100 us") in table
-    assert "rig floor: one process 0.50, processes 0.25" in table
+    assert "rig floor: one process 0.50 (of rig_tap 0.40), processes 0.25" in table
     assert "   4               2468           617   600     0.90   85 MiB  340 MiB" in table

@@ -140,9 +140,12 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
     engine = bench_engine(config, runs=batch_runs, duration=0.5, single_duration=duration)
     composed = composed_lockstep(config, work / "composed", composed_duration)
     composed_rt = composed_realtime(config, work / "composed_rt", composed_realtime_s)
+    # each floor right after its graph rows: the ratio compares one moment of a shared machine
     one = _graph(config, work / "one", duration, processes=False)
+    floor = [measure_floor(t, processes=False) for t in TOPOLOGIES]
     three = _graph(config, work / "three", duration, processes=True)
     paired = _graph(config, work / "paired", duration, processes=True, paired=True)
+    floor += [measure_floor(t, processes=True) for t in TOPOLOGIES]
     realtime = [_realtime(work / f"rt{i}", period, realtime_duration)
                 for i, period in enumerate(REALTIME_PERIODS_S)]
     realtime_paired = [_realtime(work / f"rtp{i}", period, realtime_duration, paired=True)
@@ -152,7 +155,6 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
     held = [r.rate_hz for r in realtime if r.held]
     held_paired = [r.rate_hz for r in realtime_paired if r.held]
     curve = [cost_point(config, work / f"rigs{n}", duration, n) for n in rigs]
-    floor = [measure_floor(t, processes=p) for p in (False, True) for t in TOPOLOGIES]
     return {
         "config": str(config),
         "engine": dataclasses.asdict(engine),
@@ -171,7 +173,10 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
         "realtime_paired_highest_rate_held_hz": max(held_paired) if held_paired else 0.0,
         "cost_curve": [dataclasses.asdict(point) for point in curve],
         "rclpy_floor": [dataclasses.asdict(f) for f in floor],
+        # one process: against 'rig' (the rig's topics, every one over DDS) and 'rig_tap'
+        # (the same with the recorder's topics taken in-process, as the graph now does)
         "ratio_to_floor": {"one_process": one.loops_per_s / floor[0].loops_per_s,
+                           "one_process_tap": one.loops_per_s / floor[1].loops_per_s,
                            "three_processes":
                                three.loops_per_s / floor[len(TOPOLOGIES)].loops_per_s,
                            "composed": composed.loops_per_s / floor[0].loops_per_s},
@@ -260,7 +265,8 @@ def format_table(figures: dict[str, Any]) -> str:
                      f"deliveries), round trip p50 {lat['p50']:5.0f} us, p99 {lat['p99']:6.0f} us")
     ratio = figures["ratio_to_floor"]
     lines.append(f"  lockstep as a fraction of the rig floor: one process "
-                 f"{ratio['one_process']:.2f}, processes {ratio['three_processes']:.2f}")
+                 f"{ratio['one_process']:.2f} (of rig_tap {ratio['one_process_tap']:.2f}), "
+                 f"processes {ratio['three_processes']:.2f}")
     return "\n".join(lines)
 
 
