@@ -219,12 +219,17 @@ def test_two_active_controllers_are_a_fault_and_neither_is_followed(
     config = tmp_path / "two.yaml"
     config.write_text(CONFIG.read_text() + f"\n{b}:\n  ros__parameters:\n    variant: "
                       "nested_smc\n")
-    with GraphRunner(config, tmp_path / "two", duration=DURATION, context=ros_context,
+    # the plant learns of B's activation from its announcement and a lifecycle query (wall
+    # time), not at a sample: the run must outlast that on a loaded machine (500 samples, ~50 ms
+    # of a one-process run since the compiled cores, ended OK first 1 run in CI); the plant's
+    # ERROR ends it long before its end
+    with GraphRunner(config, tmp_path / "two", duration=0.5, context=ros_context,
                      standby=[b]) as runner:
         runner.at(100, lambda r: r.nodes[b].trigger_activate())  # A stays active
         result = runner.run()
     # the plant's ERROR ends the run (the runner stops on a node's ERROR report), named
     assert result.diverged_at < 0 and not result.ok
+    assert result.completed < result.samples  # it did end the run
     assert f"/{CONTROLLER}" in str(result.error) and f"/{b}" in str(result.error)
     report = result.reports[PLANT]
     assert report["conflict"] == f"/{CONTROLLER} /{b}"
