@@ -58,7 +58,8 @@ class CommandGuard:
         self.diagnostics, self.finished, self.owned = diagnostics, finished, owned
         self.watchdog_tripped = watchdog_tripped
         self.command_publishers = 0
-        self.rogue_publishers: tuple[str, ...] = ()
+        self._command_names: tuple[str, ...] = ()  # the command topic's publishers last counted
+        self.rogue_publishers: tuple[str, ...] = ()  # those of no confirmed controller
         self._rogue_since: dict[str, float] = {}  # rogue -> when first seen (monotonic)
         self._rogues_logged: set[str] = set()
         self.intruders: tuple[tuple[str, str], ...] = ()  # (topic, node) not the rig's own
@@ -170,7 +171,11 @@ class CommandGuard:
 
     def update_level(self) -> None:
         """WARN with the reasons as the message, else OK; ERROR once two controllers were
-        active at once; an ERROR (divergence) or a finished run stays."""
+        active at once; an ERROR (divergence) or a finished run stays. The rogues are those
+        of the publishers last counted that no confirmation admits now (the arbitration calls
+        this on each confirmation: a controller confirmed after the last count is no rogue,
+        in a report published before the next count, such as a divergence's final one)."""
+        self.rogue_publishers = self.arbitration.arbiter.rogues(self._command_names)
         self._publish_confirmations()
         conflict = self.arbitration.conflict
         if conflict and not set(conflict) <= set(self.conflict_seen):
@@ -213,8 +218,9 @@ class CommandGuard:
             node.get_logger().warning(
                 f"publishers on {topics.COMMAND} that are not announced controllers: "
                 f"{', '.join(overdue)}; their commands are refused")
+        self._command_names = tuple(names)
         if len(infos) != self.command_publishers or rogues != self.rogue_publishers:
-            self.command_publishers, self.rogue_publishers = len(infos), rogues
+            self.command_publishers = len(infos)
             self.update_level()
         self._check_intruders()
         return len(infos)

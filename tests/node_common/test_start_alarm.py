@@ -12,6 +12,7 @@ from types import SimpleNamespace
 from typing import Any
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -19,6 +20,7 @@ from hydro_msgs_py import topics
 from hydro_msgs_py.qos import qos_for
 from hydro_node_common import (
     ARBITRATION_GRACE_S,
+    CONTROLLER_STATE_QOS,
     Arbitration,
     Counters,
     arbitration,
@@ -120,6 +122,41 @@ def test_the_plant_logs_a_command_publisher_only_after_the_grace(
         plant.check_command_publishers()
         err = capfd.readouterr().err
         assert err.count(f"that are not announced controllers: {CONTROLLER}") == 1
+    finally:
+        ros_executor.remove_node(plant)
+        plant.destroy_node()
+
+
+def test_a_controller_confirmed_after_the_count_is_no_rogue_in_the_next_report(
+    ros_context: Any, ros_executor: Any, make_node: Callable[..., Node]
+) -> None:
+    """The plant counts the command topic's publishers every ARBITRATION_PERIOD_S; one counted
+    a moment before its controller's confirmation is no rogue once confirmed, in a report
+    published before the next count (a run that diverged at sample 4 named its own
+    /hydro_controller a rogue in its final report), while a foreign publisher stays one."""
+    plant = plant_node.PlantNode(
+        context=ros_context,
+        cli_args=["--ros-args", "--params-file", str(ROOT / "config" / "fig2.yaml")],
+        parameter_overrides=[Parameter("expected_subscribers.position", value=1)])
+    plant.guard._timer.cancel()  # noqa: SLF001 (no count but the test's)
+    try:
+        ros_executor.add_node(plant)
+        controller = lifecycle_controller(make_node("probe"), CONTROLLER)
+        qos = qos_for(topics.COMMAND, "lockstep")
+        controller.create_publisher(plant_node.JointState, topics.COMMAND, qos)
+        make_node("rogue").create_publisher(plant_node.JointState, topics.COMMAND, qos)
+        both = (CONTROLLER, "/rogue")
+        assert wait_for(lambda: plant.check_command_publishers() == 2
+                        and plant.guard.rogue_publishers == both, ros_executor, timeout=30), \
+            plant.guard.rogue_publishers
+        announcements = controller.create_publisher(
+            DiagnosticStatus, topics.CONTROLLER_STATE, CONTROLLER_STATE_QOS)
+        announcements.publish(state_announcement(controller, "active", -1))
+        assert wait_for(lambda: CONTROLLER in plant.arbitration.arbiter.controllers,
+                        ros_executor, timeout=30)
+        assert plant.guard.rogue_publishers == ("/rogue",)
+        assert "not announced controllers: /rogue" in plant.diagnostics.message
+        assert CONTROLLER not in plant.diagnostics.message
     finally:
         ros_executor.remove_node(plant)
         plant.destroy_node()
