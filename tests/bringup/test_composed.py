@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import struct
+import time
 from pathlib import Path
 from typing import Any
 
@@ -224,6 +225,18 @@ def test_hydro_run_composed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
                  "--out", str(tmp_path / "other")]) == 2
     assert "--processes is for the topic graph" in capsys.readouterr().err
     assert not (tmp_path / "other").exists()
+
+
+def test_the_start_up_runs_from_the_runner_to_its_first_sample(tmp_path: Path) -> None:
+    """As `hydro run` drives it (start(), then run()), the summary's start-up holds start()'s
+    faces and bag, as the topic graph's does (it said 'start-up 0.00 s': it was timed from
+    run(), after start() had run)."""
+    with ComposedRunner(CONFIG / "fig7.yaml", tmp_path / "bag", duration=0.002) as runner:
+        before = time.monotonic()
+        runner.start()
+        started_s = time.monotonic() - before
+        result = runner.run()
+    assert result.setup_s >= started_s > 0
 
 
 def test_a_run_longer_than_the_window_is_summarised_on_the_way() -> None:

@@ -119,6 +119,7 @@ class ComposedRunner:
         self._priority = priority_from_env(os.environ) if wants_fifo(fifo, realtime) else 0
         self._awake = KeepAwake() if wants_keep_awake(keep_awake, realtime) else None
         self._started = False
+        self._t0 = time.monotonic()  # the runner's start: start-up runs from here to sample 0
         self.counts = dict.fromkeys(self.topology.recorded, 0)  # messages per rig topic
         plant_p = self.scenario.params[PLANT]
         self._x3_from_truth = topics.TRUTH in self.topology.recorded
@@ -182,7 +183,6 @@ class ComposedRunner:
 
     def run(self) -> RunResult:
         """Run to the end of the duration (or a divergence, :meth:`request_stop`)."""
-        t_start = time.monotonic()
         self.start()
         s = self.scenario
         result = RunResult(self.config, self.out, self.timing, False, s.samples, 0, 0.0, 0.0,
@@ -194,7 +194,7 @@ class ComposedRunner:
         result.kept_awake = 0 if self._awake is None else self._awake.running
         result.faults = s.faults.describe()
         t0 = time.monotonic()
-        result.setup_s = t0 - t_start
+        result.setup_s = t0 - self._t0  # as the topic graph's: start() may have run before
         try:
             if self.timing == REALTIME:
                 self._run_realtime(t0)
