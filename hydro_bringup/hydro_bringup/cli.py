@@ -44,8 +44,8 @@ __all__ = ["COMMANDS", "EXIT_FAILED", "EXIT_OK", "EXIT_USAGE", "build_parser", "
 
 LOCKSTEP_LOOPS_PER_S = {False: 2855, True: 1089}
 """Lockstep loops/s with recording, one process / three processes (docs/performance.md)."""
-REALTIME_HELD_HZ = 200.0
-"""The highest realtime rate held across processes, 0 % late (docs/performance.md)."""
+REALTIME_HELD_HZ = 500.0
+"""The highest realtime rate held across processes in the status run (docs/performance.md)."""
 
 
 # --- hydro run -----------------------------------------------------------------------------
@@ -143,9 +143,9 @@ def realtime_warning(te: float, processes: bool) -> str | None:
             "one compiled loop: realtime at Te = 20 us)")
     if rate > REALTIME_HELD_HZ:
         return (f"warning: realtime at {rate:.4g} Hz {layout}: realtime held {REALTIME_HELD_HZ:g}"
-                " Hz across processes; under SCHED_FIFO on a busy 2-core machine 0.4-1 % of the "
-                "samples missed their deadline at 500 Hz, 1-4 % at 1 kHz, 30-60 % without it "
-                "(docs/performance.md); expect late commands and overruns")
+                " Hz across processes; under SCHED_FIFO on this 2-core machine 0.2-0.4 % of the "
+                "samples missed their deadline at 1 kHz in a good hour, 1.5-50 % in a bad one, "
+                "60 % without it (docs/performance.md); expect missing commands and overruns")
     return None
 
 

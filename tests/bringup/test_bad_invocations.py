@@ -225,7 +225,7 @@ def test_a_bad_invocation_exits_2_with_one_line_and_touches_nothing(
 
 
 def test_a_realtime_run_beyond_the_held_rate_is_warned_about() -> None:
-    """1 kHz in one process: below the ~2 855 loops/s the loop runs at all, above the 200 Hz
+    """1 kHz in one process: below the ~2 855 loops/s the loop runs at all, above the 500 Hz
     realtime held across processes (docs/performance.md): a warning, not a refusal."""
     warning = cli.realtime_warning(1e-3, processes=False)
     assert warning is not None and "docs/performance.md" in warning
