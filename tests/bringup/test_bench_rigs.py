@@ -114,3 +114,14 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
             "p50   450 us, p99   1100 us") in table
     assert "rig floor: one process 0.50 (of rig_tap 0.40), processes 0.25" in table
     assert "   4               2468           617   600     0.90   85 MiB  340 MiB" in table
+
+
+def test_the_composed_realtime_row_runs_in_a_process_of_its_own(tmp_path: Path) -> None:
+    """The bench's process is busy with what ran before (4.15 % overruns there against
+    0.056-0.073 % as hydro run): the row runs as a spawned child; its figures and its bag
+    come back from there."""
+    from hydro_bringup.benchmarks.bench_composed import composed_realtime
+
+    row = composed_realtime(CONFIG, tmp_path / "rt", 0.2)
+    assert row.samples == 10_000 and row.rate_hz == pytest.approx(50_000.0)
+    assert (tmp_path / "rt" / "metadata.yaml").exists()

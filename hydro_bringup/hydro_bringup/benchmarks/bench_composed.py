@@ -5,6 +5,8 @@ factor and overruns, by the run's own verdict)."""
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from hydro_bringup.closed_loop.engine import PLANT
@@ -56,7 +58,16 @@ def composed_lockstep(config: Path, out: Path, duration: float) -> ComposedLocks
 
 
 def composed_realtime(config: Path, out: Path, duration: float) -> ComposedRealtime:
-    """``config`` composed in realtime for ``duration`` seconds at its own Te."""
+    """``config`` composed in realtime for ``duration`` seconds at its own Te, in a process of
+    its own (spawned), as ``hydro run`` runs it: in the bench's process, after the engine's
+    batch and the lockstep rows (a large heap, their threads), the same 5 s overran 4.15 % of
+    its samples where two 60 s runs of hydro run right after overran 0.056 % and 0.073 %."""
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
+        return pool.submit(_composed_realtime, config, out, duration).result()
+
+
+def _composed_realtime(config: Path, out: Path, duration: float) -> ComposedRealtime:
     with ComposedRunner(config, out, duration=duration, timing=REALTIME) as runner:
         result = runner.run()
     if result.error is not None or result.diverged_at >= 0:
