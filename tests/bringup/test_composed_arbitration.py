@@ -4,8 +4,6 @@ topic graph's plant counts it, and changes nothing; the rig's own commands are n
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -21,19 +19,12 @@ from hydro_msgs_py import bag, cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
 from hydro_node_common import DIAGNOSTICS, status_values
 
+from support.ros import poll_until
+
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig7.yaml"
 STANDBY = "hydro_controller_b"
 TE_NS = 20_000
 WARN = 1
-
-
-def _wait(condition: Callable[[], bool], timeout_s: float = 30.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
 
 
 def test_a_foreign_publisher_is_refused_and_counted(tmp_path: Path, ros_context: Any) -> None:
@@ -49,7 +40,7 @@ def test_a_foreign_publisher_is_refused_and_counted(tmp_path: Path, ros_context:
         runner.start()
         assert runner.ros is not None
         intake = runner.ros.intake
-        assert _wait(lambda: pub.get_subscription_count() >= 1)  # the plant face's intake
+        assert poll_until(lambda: pub.get_subscription_count() >= 1)  # the plant face's intake
         for k in range(3):
             pub.publish(cdr.command_cdr(k, TE_NS, 0.05, "/rogue"))
         nonfinite = convert.command_msg(3, TE_NS, 0.0, "/rogue")
@@ -58,8 +49,8 @@ def test_a_foreign_publisher_is_refused_and_counted(tmp_path: Path, ros_context:
         pub.publish(JointState(name=["bad"]))  # no stamp, no effort: no command
         pub.publish(cdr.command_cdr(4, TE_NS, 0.05, f"/{STANDBY}"))
         pub.publish(cdr.command_cdr(5, TE_NS, 0.05, f"/{CONTROLLER}"))
-        assert _wait(lambda: sum(intake.counters.counts.values()) == 7), intake.counters.counts
-        assert _wait(lambda: intake.rogue_publishers == ("/rogue",))
+        assert poll_until(lambda: sum(intake.counters.counts.values()) == 7), intake.counters.counts
+        assert poll_until(lambda: intake.rogue_publishers == ("/rogue",))
         result = runner.run()
         sent = runner.ros.controllers[f"/{CONTROLLER}"].sent
     rogue.destroy_node()
@@ -101,7 +92,7 @@ def test_the_rig_s_own_commands_are_no_refusal(ros_context: Any) -> None:
         assert runner.ros is not None
         face = runner.ros.controllers[f"/{CONTROLLER}"]
         publisher = face.publishers_by_topic[topics.COMMAND]
-        assert _wait(lambda: publisher.get_subscription_count() >= 1)  # the intake
+        assert poll_until(lambda: publisher.get_subscription_count() >= 1)  # the intake
         result = runner.run()
     report = result.reports[PLANT]
     assert int(report["echoed_commands"]) > 0

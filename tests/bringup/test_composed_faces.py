@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
@@ -22,17 +21,10 @@ from hydro_controller.laws import make_controller
 from hydro_msgs_py import bag, convert, topics
 from hydro_msgs_py.qos import qos_for
 
+from support.ros import poll_until
+
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 STANDBY = "hydro_controller_b"
-
-
-def _wait(condition: Any, timeout_s: float = 30.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
 
 
 def test_the_faces_are_the_rig_s_nodes(tmp_path: Path, ros_context: Any) -> None:
@@ -83,10 +75,10 @@ def test_the_faces_publish_at_the_monitoring_rate(tmp_path: Path, ros_context: A
             runner.start()
             assert runner.ros is not None
             publisher = runner.ros.plant.publishers_by_topic[topics.POSITION]
-            assert _wait(lambda: publisher.get_subscription_count() >= 1)
+            assert poll_until(lambda: publisher.get_subscription_count() >= 1)
             result = runner.run()
         assert result.completed == 50_000
-        assert _wait(lambda: len(got) > 0)
+        assert poll_until(lambda: len(got) > 0)
     finally:
         spinning.set()
         thread.join()

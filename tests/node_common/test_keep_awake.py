@@ -7,24 +7,13 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from hydro_node_common.keep_awake import KeepAwake, wants_keep_awake
 
-STATE_TIMEOUT_S = 30.0  # a loaded machine starts (and reaps) a Python process in well under
-
-
-def _until(predicate: object, timeout: float = STATE_TIMEOUT_S) -> bool:
-    assert callable(predicate)
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)  # polling the OS's state, not waiting for a ROS peer
-    return True
+from support.ros import poll_until
 
 
 def _alive(pid: int) -> bool:
@@ -48,7 +37,7 @@ def test_one_idle_poller_per_cpu_while_it_lasts() -> None:
         pollers = awake.pids
         assert len(pollers) == len(cpus)
         # each takes its CPU, then SCHED_IDLE, as its first act
-        assert _until(lambda: all(_alive(p) and os.sched_getscheduler(p) == os.SCHED_IDLE
+        assert poll_until(lambda: all(_alive(p) and os.sched_getscheduler(p) == os.SCHED_IDLE
                                   for p in pollers))
         assert sorted(min(os.sched_getaffinity(p)) for p in pollers) == cpus
         assert all(len(os.sched_getaffinity(p)) == 1 for p in pollers)
@@ -67,9 +56,9 @@ def test_the_pollers_end_with_a_killed_rig() -> None:
     try:
         assert rig.stdout is not None
         pollers = [int(p) for p in rig.stdout.readline().split()]
-        assert pollers and _until(lambda: all(_alive(p) for p in pollers))
-        assert _until(lambda: all(os.sched_getscheduler(p) == os.SCHED_IDLE for p in pollers))
+        assert pollers and poll_until(lambda: all(_alive(p) for p in pollers))
+        assert poll_until(lambda: all(os.sched_getscheduler(p) == os.SCHED_IDLE for p in pollers))
     finally:
         rig.send_signal(signal.SIGKILL)
         rig.wait()
-    assert _until(lambda: not any(_alive(p) for p in pollers))
+    assert poll_until(lambda: not any(_alive(p) for p in pollers))

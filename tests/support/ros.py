@@ -34,6 +34,17 @@ def wait_for(predicate: Callable[[], bool], executor: Spinnable, timeout: float)
         executor.spin_once(timeout_sec=min(0.05, remaining))
 
 
+def poll_until(condition: Callable[[], bool], timeout: float = 30.0) -> bool:
+    """Poll ``condition()`` every 10 ms until it holds; False if ``timeout`` seconds pass first.
+    For state a spinning thread or another process changes (no executor to spin here)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def matched_count(entity: Any) -> int:
     """Peers matched with a publisher (its subscriptions) or a subscription (its publishers)."""
     if hasattr(entity, "get_subscription_count"):
