@@ -203,7 +203,16 @@ def test_pacing_dues_and_deadlines() -> None:
     assert p.overruns(9, 11, 10.0105) == 0
     assert p.overruns(0, 5, 10.001) == 0
     assert p.overruns(0, 1, 10.0020001) == 1  # k = 0: computable at once, deadline 2 ms
-    assert math.isclose(p.next_tick(10.0031), 10.004)
+    # sample k is computed at the first tick at or after it is due, as due() rounds: k = 5
+    # (due at 10.005) at the 10.006 tick; for fig7's Te = 20 us on the 1 ms tick too
+    assert math.isclose(p.wake(5), 10.006) and p.wake(0) == 10.0
+    fig7 = Pacing(t0=1234.5, te=2e-5, samples=10**6)
+    for pacing in (p, fig7):
+        for k in range(0, pacing.samples, max(pacing.samples // 5000, 1)):
+            wake = pacing.wake(k)
+            n = round((wake - pacing.t0) / pacing.tick)  # a tick boundary, the first with k due
+            assert wake == pacing.t0 + n * pacing.tick
+            assert pacing.due(wake) > k >= pacing.due(pacing.t0 + (n - 1) * pacing.tick), k
 
 
 def test_hydro_run_composed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

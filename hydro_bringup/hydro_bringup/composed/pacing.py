@@ -42,7 +42,10 @@ class Pacing:
         late_below = math.floor(last_tick * self.tick / self.te) + 1 if last_tick >= 0 else 0
         return max(0, min(k1, late_below) - k0)
 
-    def next_tick(self, now: float) -> float:
-        """When to look again: the next tick boundary after ``now`` (from t0)."""
-        ticks = math.floor((now - self.t0) / self.tick) + 1
-        return self.t0 + ticks * self.tick
+    def wake(self, k: int) -> float:
+        """When to compute sample ``k``: the first tick at or after it is due (in the past
+        when a tick ran past the next boundary: the loop then does not sleep through it)."""
+        n = max(math.floor(k * self.te / self.tick) - 1, 0)
+        while self.due(self.t0 + n * self.tick) <= k:  # as due() rounds: at most 3 steps
+            n += 1
+        return self.t0 + n * self.tick

@@ -335,8 +335,8 @@ class ComposedRunner:
             if self.progress is not None and now - last >= PROGRESS_S:
                 self.progress(self.loop.k, self.scenario.samples, now - t0)
                 last = now
-            if not self._ended():
-                time.sleep(max(0.0, pacing.next_tick(now) - time.monotonic()))
+            if not self._ended():  # to the tick of the next sample, not the tick after now
+                time.sleep(max(0.0, pacing.wake(self.loop.k) - time.monotonic()))
 
     def _collect(self, result: RunResult) -> None:
         loop = self.loop
