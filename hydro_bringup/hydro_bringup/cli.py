@@ -76,10 +76,11 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fifo", choices=FIFO_MODES, default="auto",
                         help="SCHED_FIFO for every rig process, priority HYDRO_RT_PRIORITY "
                         f"(default {DEFAULT_PRIORITY}); auto: realtime runs only (default)")
-    parser.add_argument("--keep-awake", choices=KEEP_AWAKE_MODES, default="auto",
+    parser.add_argument("--keep-awake", choices=KEEP_AWAKE_MODES, default="off",
                         help="keep every CPU out of halt with an idle-priority busy process "
-                        "(a halted vCPU wakes late: docs/performance.md); auto: realtime runs "
-                        "only (default)")
+                        "(a halted vCPU wakes late, but on this VM the busy CPUs cost more "
+                        "in stolen time than they save: docs/performance.md); auto: realtime "
+                        "runs only; default off")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="set a parameter of every node that has it, on top of the file "
                         "(rcl's -p syntax and typing: 1.0 is a double, 1 an integer)")

@@ -10,6 +10,12 @@ lowest weight; a waking thread preempts it at once, as user code is always preem
 it keeps the CPU out of halt at almost no cost to the rig, which is what ``idle=poll`` or the
 guest's haltpoll do machine-wide. The pollers die with the process that started them
 (PR_SET_PDEATHSIG), whatever ends it.
+
+Off by default (``hydro run --keep-awake off``): on this VM the host charges the pollers' busy
+CPUs to the VM's share, and takes it back as stolen time in stalls of milliseconds. Measured
+2026-12-23, fig7 composed realtime, 60 s runs alternating: kept awake 13 385 overruns (0.45 %)
+with 60 jiffies of steal; not, 579 and 888 (0.02-0.03 %) with 3 each; fig5 at 1 kHz across
+processes, three pairs of 5 s runs: no better kept awake (11-64 missed against 0-19).
 """
 
 from __future__ import annotations

@@ -52,7 +52,7 @@ def test_every_process_of_a_realtime_run_is_under_fifo(
     fifo = sched.Policy(os.SCHED_FIFO, 33)
     assert seen == {"runner": fifo, PLANT: fifo, OBSERVER: fifo, CONTROLLER: fifo}
     assert result.rt_priority == 33 and result.paired
-    assert result.kept_awake == len(os.sched_getaffinity(0))  # one idle poller per CPU
+    assert result.kept_awake == 0  # --keep-awake off by default (the composed test: on)
     assert sched.current() == before  # the test's thread is back to its own policy
 
 
@@ -73,8 +73,8 @@ def test_the_composed_loop_runs_above_its_bag_process_and_ros_threads(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Within one SCHED_FIFO priority nothing preempts: the loop's thread one above the bag's
-    process and the faces' threads, each CPU with its idle poller (test_keep_awake: their
-    policy), all back after the run."""
+    process and the faces' threads, each CPU with its idle poller where asked (--keep-awake
+    on; test_keep_awake: their policy), all back after the run."""
     from hydro_bringup.composed.runner import ComposedRunner
 
     monkeypatch.setenv(sched.PRIORITY_ENV, "33")
@@ -82,7 +82,7 @@ def test_the_composed_loop_runs_above_its_bag_process_and_ros_threads(
     seen: dict[str, Any] = {}
 
     with ComposedRunner(CONFIG.with_name("fig7.yaml"), tmp_path / "bag", duration=0.3,
-                        timing="realtime") as runner:
+                        timing="realtime", keep_awake="on") as runner:
 
         def look(k: int, total: int, wall: float) -> None:  # the loop's progress call
             bag = getattr(runner._bag, "_process", None)

@@ -83,7 +83,7 @@ class ComposedRunner:
         standby: Sequence[str] = (),
         context: Context | None = None,
         fifo: str = "auto",
-        keep_awake: str = "auto",
+        keep_awake: str = "off",
     ) -> None:
         """Load and check the scenario as the graph runner does (ParameterError /
         ScenarioError: one line, nothing started). ``out``: the bag directory, None for no

@@ -128,7 +128,7 @@ class GraphRunner:
         namespace: str = "",
         max_missed: float = DEFAULT_MAX_MISSED,
         fifo: str = "auto",
-        keep_awake: str = "auto",
+        keep_awake: str = "off",
         paired: bool = False,
     ) -> None:
         """Load and check the scenario (ParameterError / ScenarioError: one line, nothing
