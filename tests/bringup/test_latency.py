@@ -21,3 +21,20 @@ def test_latency_percentiles_are_measured(tmp_path: Path, ros_context: Any) -> N
     # The loop is sequential: sample k's latency lies inside its own period, so the whole run
     # takes at least the sum of the latencies, more than samples/2 times the median.
     assert result.wall_s >= lat["p50"] * (result.completed - 1) / 2
+
+
+def test_a_realtime_summary_shows_the_command_latency() -> None:
+    """The issue's bound (p99 < 1 ms at 1 kHz) is read off the summary of a realtime run; a
+    lockstep run waits for each command, so its latency is no timing figure and not shown."""
+    from hydro_bringup.running.result import RunResult
+    from hydro_bringup.running.summary import format_summary
+
+    def summary(timing: str) -> str:
+        result = RunResult(CONFIG.with_name("fig5.yaml"), None, timing, True, 1000, 1000, 1.0,
+                           0.1, 1e-3, 0.2)
+        result.latency_s = {"p50": 2.5e-4, "p99": 6.25e-4, "max": 1.2e-2}
+        return format_summary(result)
+
+    assert ("  latency       command k after measurement k, at the recorder: p50 0.25 ms, "
+            "p99 0.625 ms, max 12 ms") in summary("realtime").splitlines()
+    assert "latency" not in summary("lockstep")

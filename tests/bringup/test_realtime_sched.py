@@ -1,8 +1,8 @@
 """SCHED_FIFO across a realtime rig (hydro_node_common.sched, the runner's ``fifo``): every
-process of the run (the runner's thread with its recorder, each child from before its
-rclpy.init) runs under SCHED_FIFO at HYDRO_RT_PRIORITY's priority, and the runner's thread gets
-its policy back when the run ends. Policies are read while the run goes (``GraphRunner.at``),
-never timed."""
+process of the run (each child from before its rclpy.init; the runner's thread with its
+recorder one priority below, off the command path) runs under SCHED_FIFO at HYDRO_RT_PRIORITY's
+priority, and the runner's thread gets its policy back when the run ends. Policies are read
+while the run goes (``GraphRunner.at``), never timed."""
 
 from __future__ import annotations
 
@@ -49,8 +49,9 @@ def test_every_process_of_a_realtime_run_is_under_fifo(
         graph.at(10, look)
         result = graph.run()
     assert result.error is None, result.error
-    fifo = sched.Policy(os.SCHED_FIFO, 33)
-    assert seen == {"runner": fifo, PLANT: fifo, OBSERVER: fifo, CONTROLLER: fifo}
+    fifo = sched.Policy(os.SCHED_FIFO, 33)  # the recorder's process one below the rig's
+    assert seen == {"runner": sched.Policy(os.SCHED_FIFO, 32), PLANT: fifo, OBSERVER: fifo,
+                    CONTROLLER: fifo}
     assert result.rt_priority == 33 and result.paired
     assert result.kept_awake == 0  # --keep-awake off by default (the composed test: on)
     assert sched.current() == before  # the test's thread is back to its own policy

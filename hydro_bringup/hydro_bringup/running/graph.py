@@ -163,7 +163,11 @@ class GraphRunner:
         self.paired = paired
         self.rt_priority = (sched.priority_from_env(os.environ)
                             if sched.wants_fifo(fifo, self.timing == REALTIME) else 0)
-        self._fifo = sched.FifoScope(self.rt_priority)
+        # across processes this one hosts the recorder and the supervision, off the command
+        # path: one priority below the rig's processes (its chunk seals took 13-27 ms of a CPU
+        # every ~0.6 s at the rig's priority, where FIFO preempts nothing)
+        self._fifo = sched.FifoScope(sched.helper_priority(self.rt_priority)
+                                     if processes and self.rt_priority else self.rt_priority)
         self._awake = KeepAwake() if wants_keep_awake(keep_awake, self.timing == REALTIME) \
             else None
         self.progress = progress

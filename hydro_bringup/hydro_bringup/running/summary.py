@@ -50,6 +50,11 @@ def format_summary(result: Any) -> str:
         + "; bad messages "
         + ", ".join(f"{n.removeprefix('hydro_')} {r.counter(n, 'bad_messages')}"
                     for n in (PLANT, OBSERVER, CONTROLLER)))
+    latency = r.latency_s
+    if r.timing == "realtime" and latency:
+        lines.append(
+            f"  latency       command k after measurement k, at the recorder: p50 "
+            f"{_ms(latency['p50'])}, p99 {_ms(latency['p99'])}, max {_ms(latency['max'])}")
     for node, report in sorted(r.reports.items()):
         if report.get("handover_sample"):
             lines.append(
