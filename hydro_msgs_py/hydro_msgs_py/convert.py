@@ -234,6 +234,19 @@ def nonfinite_command_index(msg: Any, Te_ns: int) -> int | None:
         return None
 
 
+def read_command_or_nonfinite(msg: Any, Te_ns: int) -> tuple[int, float]:
+    """(k, u [A]) of a command message as read_command gives them, or (k, nan) for one whose
+    only fault is a non-finite current (the plant and the observer hold the last good command
+    at that sample); any other fault raises read_command's MessageError."""
+    try:
+        return read_command(msg, Te_ns)
+    except MessageError:
+        k = nonfinite_command_index(msg, Te_ns)
+        if k is None:
+            raise
+        return k, math.nan
+
+
 def clock_msg(k: int, Te_ns: int) -> Clock:
     """Simulated time t_k for /clock."""
     return Clock(clock=_time(k, Te_ns))

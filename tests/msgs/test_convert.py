@@ -266,3 +266,27 @@ def test_reader_with_other_period_refuses_the_stamp() -> None:
     msg = convert.command_msg(3, TE_NS, 0.5)
     with pytest.raises(MessageError, match="not a multiple of Te = 200000 ns"):
         convert.read_command(msg, 2 * TE_NS)
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_command_whose_only_fault_is_a_non_finite_current_reads_as_nan(value: float) -> None:
+    msg = over_the_wire(convert.command_msg(3, TE_NS, value, sender="/rig/hydro_controller_b"))
+    k, u = convert.read_command_or_nonfinite(msg, TE_NS)
+    assert k == 3 and math.isnan(u)
+    assert convert.read_command_or_nonfinite(convert.command_msg(3, TE_NS, -0.25), TE_NS) == (
+        3, -0.25)
+
+
+@pytest.mark.parametrize("mutate", [_set("name", ["rod"]), _set("position", [1.0]),
+                                    _set("effort", [math.nan, 0.5]), _misaligned])
+def test_command_with_another_fault_raises_the_readers_error(
+    mutate: Callable[[Any], None]
+) -> None:
+    for u in (0.5, math.nan):  # a non-finite current does not excuse another fault
+        msg = convert.command_msg(1, TE_NS, u)
+        mutate(msg)
+        with pytest.raises(MessageError) as expected:
+            convert.read_command(msg, TE_NS)
+        with pytest.raises(MessageError) as got:
+            convert.read_command_or_nonfinite(msg, TE_NS)
+        assert str(got.value) == str(expected.value)
