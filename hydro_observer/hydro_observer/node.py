@@ -156,20 +156,17 @@ class ObserverNode(RigNode):
 
     def _on_command(self, msg: JointState) -> None:
         try:
-            k, u = convert.read_command(msg, self.te_ns)
+            k, u = convert.read_command_or_nonfinite(msg, self.te_ns)
         except convert.MessageError as exc:
-            bad_k = convert.nonfinite_command_index(msg, self.te_ns)
-            if bad_k is None:
-                self.counters.add("bad_messages", warn=f"ignoring a bad command message: {exc}")
-                return
-            if not self.arbitration.admit(msg.header.frame_id, bad_k, self.u_hold):
-                return
+            self.counters.add("bad_messages", warn=f"ignoring a bad command message: {exc}")
+            return
+        fresh = math.isfinite(u)
+        if not self.arbitration.admit(msg.header.frame_id, k, u if fresh else self.u_hold):
+            return
+        if not fresh:
             self.counters.add("rejected_commands", warn=f"a non-finite command for sample "
-                              f"{bad_k}; holding the last good command (as the plant does)")
-            k, u = bad_k, self.u_hold
-        else:
-            if not self.arbitration.admit(msg.header.frame_id, k, u):
-                return
+                              f"{k}; holding the last good command (as the plant does)")
+            u = self.u_hold
         self._command(k, u)
 
     def _readmitted(self, k: int, u: float, _received: float) -> None:

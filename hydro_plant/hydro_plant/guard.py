@@ -10,6 +10,7 @@ and its intake of the command topic, through the arbitration and the guard.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from collections.abc import Callable, Hashable, Sequence
@@ -277,20 +278,16 @@ class CommandIntake:
             return
         sender = msg.header.frame_id
         try:
-            k, u = convert.read_command(msg, self.te_ns)
+            k, u = convert.read_command_or_nonfinite(msg, self.te_ns)
         except convert.MessageError as exc:
-            bad_k = convert.nonfinite_command_index(msg, self.te_ns)
-            if bad_k is None:
-                self.counters.add("bad_messages", warn=f"ignoring a bad command: {exc}")
-                return
-            if not self.arbitration.admit(sender, bad_k, self.held()):
-                return
-            self.guard.commanded(sender, bad_k)
-            self.counters.add("rejected_commands",
-                              warn=f"rejected a non-finite command for sample {bad_k}; "
-                              "holding the last good command", error=True)
-            self.deliver(bad_k, self.held(), False)
+            self.counters.add("bad_messages", warn=f"ignoring a bad command: {exc}")
             return
-        if self.arbitration.admit(sender, k, u):
-            self.guard.commanded(sender, k)
-            self.deliver(k, u, True)
+        fresh = math.isfinite(u)
+        if not self.arbitration.admit(sender, k, u if fresh else self.held()):
+            return
+        self.guard.commanded(sender, k)
+        if not fresh:
+            self.counters.add("rejected_commands",
+                              warn=f"rejected a non-finite command for sample {k}; "
+                              "holding the last good command", error=True)
+        self.deliver(k, u if fresh else self.held(), fresh)

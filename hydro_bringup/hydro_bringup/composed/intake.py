@@ -116,13 +116,10 @@ class CommandIntake:
         """(sender, k, u) through the contract's reader; a non-finite command has its sample,
         as the graph's plant arbitrates it; None: no command (counted as a bad message)."""
         try:
-            k, u = convert.read_command(msg, self.te_ns)
+            k, u = convert.read_command_or_nonfinite(msg, self.te_ns)
         except convert.MessageError as exc:
-            bad_k = convert.nonfinite_command_index(msg, self.te_ns)
-            if bad_k is None:
-                self.counters.add("bad_messages", warn=f"ignoring a bad command: {exc}")
-                return None
-            return msg.header.frame_id, bad_k, float("nan")
+            self.counters.add("bad_messages", warn=f"ignoring a bad command: {exc}")
+            return None
         return msg.header.frame_id, k, u
 
     def _refuse(self, sender: str, k: int) -> None:
