@@ -47,7 +47,8 @@ CORES: tuple[ModuleType, ...] = (numeric, limits, model, faults)
 """The modules whose functions the plant's kernel runs, but this one (their sources key the
 cache)."""
 JITTED = (
-    numeric.sign, numeric.sqrt, numeric.tanh, numeric.absolute, numeric.negative_part_clamped,
+    numeric.sign, numeric.sqrt, numeric.tanh, numeric.absolute, numeric.clamped,
+    numeric.negative_part_clamped,
     faults.sensor_reading, faults.quantize, limits.rated,
     model.valve_root, model.leakage_flow, model.rates, model.saturate, model.rk4,
 )

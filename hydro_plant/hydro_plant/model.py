@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from hydro_plant.disturbance import Constant, Disturbance, disturbance_from_params
 from hydro_plant.limits import RATED_CURRENT, physical_state
-from hydro_plant.numeric import absolute, negative_part_clamped, sign, sqrt
+from hydro_plant.numeric import absolute, clamped, negative_part_clamped, sign, sqrt
 from hydro_plant.params import (
     Array,
     ParameterError,
@@ -152,7 +152,13 @@ def rk4(
 ) -> tuple[Scalar, Scalar, Scalar, Scalar]:
     """Plant.step on the components: `substeps` classic RK4 steps of `rates` over [t, t + te]
     under the held current u; the new state and the guard hits. `plant` is the Plant (or the
-    compiled loop's image of it, same field names)."""
+    compiled loop's image of it, same field names).
+
+    Each step ends with x1 projected onto [-P_d, P_d]: each chamber's pressure lies between
+    P_r and P_s, so |P1 - P2| <= P_d, where the valve root of (1) is zero. RK4 steps toward
+    that zero overshoot it (0.5-3 % of P_d where the pressure saturates, with absurd gains far
+    more), which a measurement check downstream (|x1| <= P_s) then refuses; a projection that
+    acts is counted with the guard hits."""
     h = te / plant.substeps
     p, dk, dist = plant.servo, plant.dk_l, plant.disturbance
     guards: Scalar = 0
@@ -166,10 +172,10 @@ def rk4(
                                u, d_mid, p, dk)
         e1, e2, e3, g4 = rates(x1 + h * c1, x2 + h * c2, x3 + h * c3, u,
                                disturbance_at(dist, ti + h), p, dk)
-        x1 = x1 + (h / 6.0) * (a1 + 2.0 * b1 + 2.0 * c1 + e1)
+        x1, g5 = clamped(x1 + (h / 6.0) * (a1 + 2.0 * b1 + 2.0 * c1 + e1), p.Pd)
         x2 = x2 + (h / 6.0) * (a2 + 2.0 * b2 + 2.0 * c2 + e2)
         x3 = x3 + (h / 6.0) * (a3 + 2.0 * b3 + 2.0 * c3 + e3)
-        guards = guards + g1 + g2 + g3 + g4
+        guards = guards + g1 + g2 + g3 + g4 + g5
     return x1, x2, x3, guards
 
 

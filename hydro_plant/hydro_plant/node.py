@@ -294,7 +294,8 @@ class PlantNode(RigNode):
             u_applied, _ = self.coil.apply(k * self.te, u_applied)
         x1, x2, x3, guards = self.stepper.step(*self._x, float(u_applied), k * self.te, self.te)
         if guards:
-            self.counters.add("guards", guards, warn="the valve square-root guard acted")
+            self.counters.add("guards", guards, warn="the valve square-root guard or the "
+                              "pressure bound +-P_d acted")
         if saturated:
             self.counters.add("saturated", 1, warn="the valve current saturated")
         if not physical(x1, x2, x3, self._stroke):

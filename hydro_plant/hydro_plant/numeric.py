@@ -61,6 +61,13 @@ def absolute(x: float | Array) -> float | Array:
     return np.abs(x)
 
 
+def clamped(x: float | Array, bound: float) -> tuple[float | Array, bool | NDArray[np.bool_]]:
+    """(x clipped to +-bound, whether the clip acted); x within comes back bit for bit."""
+    if isinstance(x, float):
+        return (bound, True) if x > bound else ((-bound, True) if x < -bound else (x, False))
+    return np.clip(x, -bound, bound), np.abs(x) > bound
+
+
 def negative_part_clamped(arg: float | Array) -> tuple[float | Array, bool | NDArray[np.bool_]]:
     """(max(arg, 0), arg < 0): the square-root guard."""
     if isinstance(arg, float):

@@ -65,16 +65,30 @@ def test_halving_the_step_over_the_whole_run(name: str) -> None:
 
 
 def test_guards_and_saturation_are_counted() -> None:
-    """Start beyond the supply pressure with a positive current: every RK4 stage of the first
-    sample clamps sqrt(P_d - x1); and a 1 mA limit saturates the Figure 2 law."""
+    """Start beyond the supply pressure: the first step ends projected onto P_d (a guard hit),
+    and the load pressure stays within +-P_d from then on; a 1 mA limit saturates the Figure 2
+    law."""
     sc = Scenario.from_file(CONFIG / "fig2.yaml", duration=0.002)
     sc = dataclasses.replace(
         sc, x0=np.array([350e5, 0.0, 0.0]), plant=dataclasses.replace(sc.plant, u_max=1e-3)
     )
     tr = simulate(sc)
-    assert tr.plant_guards >= 4
+    assert tr.plant_guards >= 1
+    assert np.all(np.abs(tr.x[1:, 0]) <= sc.plant.servo.Pd) and tr.x[0, 0] == 350e5
     assert tr.saturated > 0
     assert np.all(np.abs(tr.u_applied) <= 1e-3)
+
+
+def test_absurd_gains_saturate_the_pressure_within_the_supply() -> None:
+    """fig2 with W = 3e12 drives the valve at its rating into a saturated chamber: the load
+    pressure stays within +-P_d (before the bound RK4 overshot P_s and the graph's controller
+    refused the measurement, a 30 s lockstep stall); a single run, as the nodes take it."""
+    sc = Scenario.from_file(CONFIG / "fig2.yaml", duration=0.02)
+    absurd, _ = sweep(sc, W=np.array(3e12))
+    tr = simulate(absurd)
+    pd = sc.plant.servo.Pd
+    assert tr.plant_guards > 0 and int(tr.diverged_at) == -1
+    assert np.max(np.abs(tr.x[..., 0])) == pd  # it gets to the bound, never past it
 
 
 def test_sweep_rejects_unknown_gain() -> None:

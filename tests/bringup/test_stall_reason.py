@@ -1,6 +1,7 @@
 """A stalled lockstep run says what it waits for: the topics behind the plant's samples and the
-nodes that refused their inputs (fig2 with linear_smc.W = 3e12 said only 'no progress for 30 s
-at sample 5': its controller had ignored an out-of-range measurement and never answered)."""
+nodes that refused their inputs (fig2 with linear_smc.W = 3e12, before the plant bounded its
+load pressure, said only 'no progress for 30 s at sample 5': its controller had ignored an
+out-of-range measurement and never answered)."""
 
 from __future__ import annotations
 

@@ -85,8 +85,31 @@ def test_valve_root_guard_counts_negative_argument() -> None:
     np.testing.assert_array_equal(guarded, [True, False])
     assert root[0] == 0.0
     plant = Plant(P, 0.0, Constant(0.0))
-    _, guards = plant.step(np.array([P.Pd * 1.5, 0.0, 0.0]), 1e-3, 0.0, 2e-5)
-    assert guards == 4  # all four RK4 stages hit it
+    x, guards = plant.step(np.array([P.Pd * 1.5, 0.0, 0.0]), 1e-3, 0.0, 2e-5)
+    assert guards == 5  # all four RK4 stages hit it, and the step ends projected onto P_d
+    assert x[0] == P.Pd
+
+
+def test_the_load_pressure_stays_within_plus_minus_pd() -> None:
+    """|x1| <= P_d after every step, however hard the valve is driven (full current into a
+    saturated chamber: RK4 alone overshoots the valve root's zero), for one run and a batch;
+    a step that stays inside is untouched, bit for bit."""
+    plant = Plant(P, 0.0, Constant(0.0))
+    x = np.array([0.99 * P.Pd, 0.0, 0.0])
+    for u in (1.0, -1.0):
+        y = x * np.sign(u)
+        overshoots = 0
+        for k in range(200):
+            y, guards = plant.step(y, u, k * 2e-5, 2e-5)
+            assert abs(y[0]) <= P.Pd
+            overshoots += guards
+        assert overshoots > 0 and y[0] == P.Pd * np.sign(u)  # it got there, and was held
+    batch = np.array([[1.2 * P.Pd, 0.0, 0.0], [-1.2 * P.Pd, 0.0, 0.0], [1e6, 0.01, 0.1]])
+    stepped, guards = plant.step(batch, np.array([1.0, -1.0, 1e-3]), 0.0, 2e-5)
+    np.testing.assert_array_equal(stepped[:2, 0], [P.Pd, -P.Pd])
+    assert guards[2] == 0
+    inside, _ = plant.step(batch[2], 1e-3, 0.0, 2e-5)  # one run on floats, as the node does
+    np.testing.assert_array_equal(stepped[2], inside)
 
 
 def test_saturation_clips_and_flags() -> None:
