@@ -119,6 +119,7 @@ def test_a_composed_bag_opens_in_the_standard_readers(tmp_path: Path) -> None:
                            == "true"}
     assert seen == counts
     assert counts.pop(DIAGNOSTICS) >= 3 and finals == {PLANT, OBSERVER, CONTROLLER}
+    assert counts.pop(topics.CONTROLLER_STATE) >= 3  # announced, confirmed
     assert counts == {t: result.samples for t in result.accounted}
 
 

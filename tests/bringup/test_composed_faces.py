@@ -14,11 +14,13 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from hydro_bringup.analysis.applied_commands import applied_commands
 from hydro_bringup.closed_loop.blocks import BlockLoop
 from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT, Scenario
 from hydro_bringup.composed.runner import ComposedRunner
 from hydro_controller.laws import make_controller
 from hydro_msgs_py import bag, convert, topics
+from hydro_msgs_py.arbitration import is_confirmation
 from hydro_msgs_py.qos import qos_for
 
 from support.ros import poll_until
@@ -91,7 +93,8 @@ def test_a_switch_lands_on_a_sample_boundary(tmp_path: Path, ros_context: Any) -
     """hydro_controller deactivated and a standby with other gains activated (the lifecycle
     transitions `hydro switch` asks for) during the first block: from the next block on the
     loop runs the standby's law, bit for bit a loop switched at that sample, and the commands
-    carry its name."""
+    carry its name. The plant face confirms the states the loop took (the old controller
+    answered up to sample 99), so a bag's analysis applies every command."""
     text = (CONFIG / "fig7.yaml").read_text() + (
         f"\n{STANDBY}:\n  ros__parameters:\n    nested_smc_tanh:\n      W3: 40.0\n")
     config = tmp_path / "switch.yaml"
@@ -129,6 +132,17 @@ def test_a_switch_lands_on_a_sample_boundary(tmp_path: Path, ros_context: Any) -
     assert not np.array_equal(np.concatenate(u)[100:],
                               BlockLoop(scenario, 300).step(300).u[100:])
     assert result.reports[STANDBY]["active"] == "true"
+    confirmed = sorted((s.name, s.message, s.values[0].value) for s in (
+        m.message for m in bag.read_messages(tmp_path / "bag", topics=[topics.CONTROLLER_STATE]))
+        if is_confirmation(s))
+    assert confirmed == [(f"/{CONTROLLER}", "active", "-1"), (f"/{CONTROLLER}", "inactive", "99"),
+                         (f"/{STANDBY}", "active", "-1"), (f"/{STANDBY}", "inactive", "-1")]
+    notes: list[str] = []
+    applied, spans = applied_commands(
+        [(m.topic, m.message) for m in bag.read_messages(
+            tmp_path / "bag", topics=[topics.CONTROLLER_STATE, topics.COMMAND])], 20_000, notes)
+    assert notes == [] and [k for k, _ in applied] == list(range(300))
+    assert spans == ((f"/{CONTROLLER}", 0, 99), (f"/{STANDBY}", 100, 299))
 
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")

@@ -6,9 +6,9 @@ child process (spawned, under the loop's scheduling policy, which it inherits) o
 BagWriter and the BlockRecorder; the loop sends each block's arrays down a Unix socket (~5 KB
 per 1 ms tick; its send buffer enlarged to SEND_BUFFER_BYTES, ~12 s of fig7, where it had
 208 KB, ~40 ms: a child that paused longer, sealing the file or writing back pages, made the
-loop wait in its tick), and the records (metadata, attachments, the faces' /diagnostics
-reports) as pickles. :meth:`BagProcess.close` waits for the child to close the bag and returns
-its counts; an error in the child comes back as a BagError.
+loop wait in its tick), and the records (metadata, attachments, the messages no block holds:
+recording.EventLog) as pickles. :meth:`BagProcess.close` waits for the child to close the bag
+and returns its counts; an error in the child comes back as a BagError.
 """
 
 from __future__ import annotations
@@ -114,9 +114,9 @@ class BagProcess:
 
     def __init__(self, directory: Path, recorder_args: Mapping[str, Any],
                  flush_interval_s: float, events: EventLog | None = None) -> None:
-        """``events``: the faces' reports, sent with the blocks and at the end."""
+        """``events``: the messages no block holds, sent with the blocks and at the end."""
         self.events = events
-        recorder_args = {**recorder_args, "diagnostics": events is not None}
+        recorder_args = {**recorder_args, "events": events is not None}
         context = multiprocessing.get_context("spawn")
         self._conn, child = context.Pipe()
         enlarge_send_buffer(self._conn.fileno(), SEND_BUFFER_BYTES)
@@ -158,8 +158,8 @@ class BagProcess:
 
     def _send_events(self) -> None:
         if self.events is not None:
-            for data, log_ns in self.events.take():
-                self.call("write_event", data, log_ns)
+            for topic, data, log_ns in self.events.take():
+                self.call("write_event", topic, data, log_ns)
 
     def _send_rows(self) -> None:
         if self._rows:

@@ -11,10 +11,11 @@ command from the controller (remembered, so that the plant face's intake knows i
 intake.py). The bag, not these topics, holds every sample (recording.py).
 
 Controllers are lifecycle nodes, as in the graph: they announce their state on
-/hydro/controller/state, so ``hydro switch --to NODE`` finds them and drives their lifecycle
-services. Activating one hands the loop its law at the next block boundary (ComposedRunner
-.switch_to: a switch at a sample boundary, bumpless as the laws hold no state of their own),
-and the commands carry its name from that sample on.
+/hydro/controller/state (states.py, with the plant face's confirmations), so ``hydro switch
+--to NODE`` finds them and drives their lifecycle services. Activating one hands the loop its
+law at the next block boundary (ComposedRunner.switch_to: a switch at a sample boundary,
+bumpless as the laws hold no state of their own), and the commands carry its name from that
+sample on.
 """
 
 from __future__ import annotations
@@ -23,17 +24,19 @@ from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import FluidPressure, JointState
 
+from hydro_bringup.composed.states import Recorder, StateTopic
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import ACTIVE, INACTIVE
 from hydro_msgs_py.qos import LOCKSTEP, qos_for
-from hydro_node_common import CONTROLLER_STATE_QOS, Diagnostics, RigNode
+from hydro_node_common import CONTROLLER_STATE_QOS, DIAGNOSTICS, Diagnostics, RigNode
 from hydro_node_common.arbitration import state_announcement
 from hydro_node_common.specs import Spec, declare
 
@@ -79,10 +82,6 @@ class Sent:
         return data in self._set
 
 
-Recorder = Callable[[DiagnosticArray], None]
-"""Gets each /diagnostics report a face publishes (the composed bag: recording.EventLog)."""
-
-
 class Face(RigNode):
     """One rig node of the composed rig (see the module docstring)."""
 
@@ -94,7 +93,9 @@ class Face(RigNode):
 
     def _setup(self) -> None:
         self.values = declare(self, self._specs)
-        self.diagnostics = Diagnostics(self, self._report, self._record)
+        record = self._record
+        self.diagnostics = Diagnostics(self, self._report, None if record is None else (
+            lambda report: record(DIAGNOSTICS, serialize_message(report))))
         self.publishers_by_topic: dict[str, Any] = {}
 
     def add_publishers(self, names: Sequence[str], timing: str) -> None:
@@ -110,13 +111,13 @@ class Face(RigNode):
 
 class ControllerFace(LifecycleNodeMixin, Face):
     """A controller of the composed rig: a lifecycle node whose activation gives the loop its
-    law (``on_active(face)``)."""
+    law (``on_active(face)``); its announcements go through ``states``."""
 
     def __init__(self, name: str, specs: Sequence[Spec], report: Callable[[], Mapping[str, Any]],
-                 on_active: Callable[[ControllerFace], None], *, context: Any,
-                 cli_args: Sequence[str], overrides: Sequence[Parameter],
+                 on_active: Callable[[ControllerFace], None], states: StateTopic, *,
+                 context: Any, cli_args: Sequence[str], overrides: Sequence[Parameter],
                  record: Recorder | None = None) -> None:
-        self._on_active = on_active
+        self._on_active, self._states = on_active, states
         Face.__init__(self, name, specs, report, context=context, cli_args=cli_args,
                       overrides=overrides, record=record)
 
@@ -155,12 +156,13 @@ class ControllerFace(LifecycleNodeMixin, Face):
 
     def _announce(self, state: str) -> None:
         self.lifecycle_state = state
-        self.pub_state.publish(state_announcement(self, state, self.answered))
+        self._states.publish(self.pub_state, state_announcement(self, state, self.answered))
         self.diagnostics.publish()
 
     def _reannounce(self) -> None:
         if self.lifecycle_state != "unconfigured":
-            self.pub_state.publish(state_announcement(self, self.lifecycle_state, self.answered))
+            self._states.publish(self.pub_state,
+                                 state_announcement(self, self.lifecycle_state, self.answered))
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._announce(INACTIVE)

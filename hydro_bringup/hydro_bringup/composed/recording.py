@@ -7,8 +7,9 @@ truth x_k (S*x1 as effort), /clock t_k (lockstep), the measurement y_k and the p
 difference as the sensor chain gave them, the estimate z~_k, the command u_k under its
 sender's name. A sample the sensor dropped has no measurement, estimate or command (nobody
 answers it), as in the graph. Log time: t_k in lockstep (the recorder's sim time), the wall
-clock the sample was due at in realtime. The faces' /diagnostics reports go in too
-(:class:`EventLog`), as the graph's recorder logs them.
+clock the sample was due at in realtime. What no block holds goes in too, as the graph's
+recorder logs it (:class:`EventLog`): the faces' /diagnostics reports and every message of
+/hydro/controller/state (the faces' announcements and confirmations, anyone else's).
 """
 
 from __future__ import annotations
@@ -20,14 +21,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
 
 from hydro_bringup.closed_loop.blocks import Block, copy_block, join_blocks
 from hydro_msgs_py import bag, cdr, convert, topics
 from hydro_msgs_py.bag import BagWriter
 from hydro_msgs_py.chunks import ChunkBuilder, FixedMessage
 from hydro_msgs_py.qos import LOCKSTEP, qos_for
-from hydro_node_common import DIAGNOSTICS, DIAGNOSTICS_QOS
+from hydro_node_common import CONTROLLER_STATE_QOS, DIAGNOSTICS, DIAGNOSTICS_QOS
 from hydro_plant.params import Array
 
 PUBLISHED, COMMANDED = 2, 3  # the columns of Block.measured that say who published a sample
@@ -36,6 +36,11 @@ KEPT_BY: dict[str, int] = {topics.POSITION: PUBLISHED, topics.PRESSURE_DIFFERENC
 """Topic -> the column of Block.measured saying whether a sample has a message on it: a sample
 the sensor dropped has no measurement, estimate or command (nobody answers it); a sample no
 controller commanded (none active) has no command. The other topics have every sample."""
+
+EVENT_TOPICS: tuple[tuple[str, str, Any], ...] = (
+    (topics.CONTROLLER_STATE, "diagnostic_msgs/msg/DiagnosticStatus", CONTROLLER_STATE_QOS),
+    (DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_QOS))
+"""The event topics of a composed bag: (topic, type, QoS), as the graph's recorder adds them."""
 
 
 def message_counts(block: Block, recorded: Iterable[str]) -> dict[str, int]:
@@ -84,9 +89,9 @@ class BlockRecorder:
 
     def __init__(self, writer: BagWriter, recorded: Mapping[str, str], timing: str, te: float,
                  ideal: bool, S: float, sender: str = topics.DEFAULT_CONTROLLER,
-                 namespace: str = "", chunk_samples: int = 1, diagnostics: bool = False) -> None:
+                 namespace: str = "", chunk_samples: int = 1, events: bool = False) -> None:
         """``recorded``: topic -> type, the topology's recorded topics (added to the bag);
-        ``diagnostics``: /diagnostics too (:meth:`write_event`)."""
+        ``events``: /diagnostics and /hydro/controller/state too (:meth:`write_event`)."""
         self.writer, self.te_ns, self.timing = writer, convert.period_ns(te), timing
         self.recorded = dict(recorded)
         self.ideal, self.S, self.namespace = ideal, S, namespace
@@ -95,10 +100,10 @@ class BlockRecorder:
             writer.add_topic(self.names[topic], type_name, [qos_for(topic, timing)])
         self.counts = dict.fromkeys(recorded, 0)
         self.chunk_samples = chunk_samples
-        self._diagnostics = topics.namespaced(DIAGNOSTICS, namespace)
-        if diagnostics:
-            writer.add_topic(self._diagnostics, "diagnostic_msgs/msg/DiagnosticArray",
-                             [DIAGNOSTICS_QOS])
+        if events:  # the graph recorder's channels
+            for topic, type_name, qos in EVENT_TOPICS:
+                self.names[topic] = topics.namespaced(topic, namespace)
+                writer.add_topic(self.names[topic], type_name, [qos])
         self._pending: list[tuple[Block, Array]] = []
         self._pending_n = 0
         self.sender = ""
@@ -118,9 +123,9 @@ class BlockRecorder:
         self._builder = ChunkBuilder([(self.writer.channel_id(self.names[t]), messages[t][0])
                                       for t in self._order])
 
-    def write_event(self, data: bytes, log_ns: int) -> None:
-        """A /diagnostics report (its CDR bytes) at ``log_ns``."""
-        self.writer.write(self._diagnostics, data, log_ns)
+    def write_event(self, topic: str, data: bytes, log_ns: int) -> None:
+        """A message of event topic ``topic`` (its CDR bytes) at ``log_ns``."""
+        self.writer.write(self.names[topic], data, log_ns)
 
     def record(self, block: Block, log_ns: Array | None = None) -> None:
         """Block ``block``, in the next chunk; ``log_ns``: its samples' log times (realtime; t_k
@@ -167,23 +172,24 @@ RECORDER_CALLS = ("set_sender", "write_event")
 
 
 class EventLog:
-    """The faces' /diagnostics reports on their way to the bag: added by the ROS thread
-    (:meth:`add`, the faces' Recorder), taken by the loop's thread, which alone writes the bag
-    (a BagWriter is not thread-safe; the bag process's pipe has one writer). Log time as the
-    graph's recorder gives it: in lockstep the latest sample's time (``sample()``: the loop's
-    next sample), in realtime the system clock when the report was published."""
+    """The messages no block holds on their way to the bag: added by the ROS threads and the
+    loop's (:meth:`add`, the faces' Recorder), taken by the loop's thread, which alone writes
+    the bag (a BagWriter is not thread-safe; the bag process's pipe has one writer). Log time
+    as the graph's recorder gives it: in lockstep the latest sample's time (``sample()``: the
+    loop's next sample), in realtime the system clock when it was published or received."""
 
     def __init__(self, timing: str, te_ns: int, sample: Callable[[], int]) -> None:
         self._lockstep, self._te_ns, self._sample = timing == LOCKSTEP, te_ns, sample
-        self._queue: deque[tuple[bytes, int]] = deque()
+        self._queue: deque[tuple[str, bytes, int]] = deque()
 
-    def add(self, message: DiagnosticArray) -> None:
+    def add(self, topic: str, data: bytes) -> None:
+        """A message of event topic ``topic`` (rig name)."""
         log_ns = max(self._sample() - 1, 0) * self._te_ns if self._lockstep \
             else time.time_ns()
-        self._queue.append((bag.serialize(message), log_ns))
+        self._queue.append((topic, data, log_ns))
 
-    def take(self) -> list[tuple[bytes, int]]:
-        """The reports added since the last call, in order."""
+    def take(self) -> list[tuple[str, bytes, int]]:
+        """The messages added since the last call, in order."""
         out = []
         while self._queue:
             out.append(self._queue.popleft())
@@ -195,10 +201,10 @@ class LocalBag:
 
     def __init__(self, directory: Path, recorder: dict[str, Any],
                  events: EventLog | None = None) -> None:
-        """``recorder``: BlockRecorder's arguments but the writer; ``events``: the faces'
-        reports, written with each block and at the end."""
+        """``recorder``: BlockRecorder's arguments but the writer; ``events``: the messages
+        no block holds, written with each block and at the end."""
         self.writer = BagWriter(directory)
-        self.recorder = BlockRecorder(self.writer, **recorder, diagnostics=events is not None)
+        self.recorder = BlockRecorder(self.writer, **recorder, events=events is not None)
         self.events = events
 
     def call(self, name: str, *args: Any) -> None:
@@ -208,8 +214,8 @@ class LocalBag:
 
     def _write_events(self) -> None:
         if self.events is not None:
-            for data, log_ns in self.events.take():
-                self.recorder.write_event(data, log_ns)
+            for topic, data, log_ns in self.events.take():
+                self.recorder.write_event(topic, data, log_ns)
 
     def record(self, block: Block, log_ns: Any) -> None:
         self._write_events()

@@ -33,11 +33,11 @@ from hydro_bringup.composed.faces import (
     MONITOR_RATE,
     ControllerFace,
     Face,
-    Recorder,
     Sample,
     monitor,
 )
 from hydro_bringup.composed.intake import CommandIntake
+from hydro_bringup.composed.states import Recorder, StateTopic
 from hydro_bringup.running.rig_lock import RigLock
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.qos import REALTIME
@@ -58,7 +58,7 @@ class RosSide:
                  S: float, ideal: bool, reports: Reports, context: Context | None = None,
                  record: Recorder | None = None) -> None:
         """``overrides``: node -> the parameters the runner sets on top of the file;
-        ``record``: gets the faces' /diagnostics reports (the bag)."""
+        ``record``: gets the messages for the bag that no block holds (recording.EventLog)."""
         self._record = record
         self.timing, self.te_ns, self.S, self.ideal = timing, convert.period_ns(te), S, ideal
         self._owns_context = context is None
@@ -102,10 +102,11 @@ class RosSide:
                              record=record)
         self.observer.add_publishers([topics.ESTIMATE], self.timing)
         self.nodes = [self.plant, self.observer]
+        self.states = StateTopic(self.plant, record)
         self.controllers: dict[str, ControllerFace] = {}
         for name in (CONTROLLER, *standby):  # a standby's overrides start it inactive
             face = ControllerFace(name, specs[CONTROLLER], functools.partial(reports, name),
-                                  self._on_active, context=self.context, cli_args=cli,
+                                  self._on_active, self.states, context=self.context, cli_args=cli,
                                   overrides=given(CONTROLLER, overrides.get(name, {})),
                                   record=record)
             face.add_publishers([topics.COMMAND], self.timing)
@@ -145,6 +146,10 @@ class RosSide:
         """The controller activated since the last call (None: no switch)."""
         face, self._switch = self._switch, None
         return face
+
+    def confirm(self, sender: str, k: int) -> None:
+        """The plant face's confirmations before sample ``k`` (states.StateTopic.confirm)."""
+        self.states.confirm(self.controllers, sender, k)
 
     @property
     def active(self) -> ControllerFace | None:

@@ -160,6 +160,7 @@ class ComposedRunner:
                                float(s.plant.servo.S), self._ideal, self._report,
                                self._context, None if events is None else events.add)
             self.ros.start()
+            self.ros.confirm(self.sender, 0)
         if self.out is None:
             return
         recorder = {"recorded": self.topology.recorded, "timing": self.timing, "te": s.te,
@@ -209,6 +210,7 @@ class ComposedRunner:
 
     def _step(self, count: int, log_ns: Callable[[Block], Any] | None = None) -> Block:
         if self.ros is not None:  # between blocks: a switch, or no controller at all
+            self.ros.confirm(self.sender, self.loop.k)  # what the loop ran until now
             face = self.ros.take_switch()
             if face is not None:
                 self._switch(face.get_fully_qualified_name(), face.values)
@@ -343,8 +345,9 @@ class ComposedRunner:
         counts = loop.counts
         result.completed = loop.k
         result.diverged_at = loop.diverged_at
-        if self.ros is not None:  # every publisher of the command topic named
-            self.ros.intake.check()
+        if self.ros is not None:  # every publisher of the command topic named, the states
+            self.ros.intake.check()  # confirmed as the run ended
+            self.ros.confirm(self.sender, loop.k)
         result.reports = {node: self._report(node)
                           for node in (PLANT, OBSERVER, CONTROLLER, *self.standby)}
         if self.ros is not None:  # the levels and messages, as the graph's reports have them
