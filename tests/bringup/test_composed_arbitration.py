@@ -1,7 +1,8 @@
 """The composed rig's command arbitration (hydro_bringup.composed.intake, states): a foreign
 publisher on /hydro/controller/command, in a participant of its own on real DDS, is refused and
-counted as the topic graph's plant counts it, and changes nothing; the rig's own commands are
-no refusal; the bag's /hydro/controller/state is the topic graph's."""
+counted as the topic graph's plant counts it, and changes nothing but the bag, which records its
+messages as the graph's recorder does; the rig's own commands are no refusal; the bag's
+/hydro/controller/state is the topic graph's."""
 
 from __future__ import annotations
 
@@ -42,7 +43,8 @@ def test_a_foreign_publisher_is_refused_and_counted(tmp_path: Path, ros_context:
     under the active controller's. Each is refused and counted under the graph plant's name
     for it, the publisher is named a rogue, the plant's status says why (WARN), the summary
     shows it as the graph's does, and the run is the undisturbed run, bit for bit. The bag has
-    the rogue's own announcement on /hydro/controller/state, as the graph's recorder would."""
+    each of those messages on the command topic, and the rogue's own announcement on
+    /hydro/controller/state, as the graph's recorder would."""
     duration = 0.01
     rogue = Node("rogue", context=ros_context)  # not the rig's Context: a participant of its own
     pub = rogue.create_publisher(JointState, topics.COMMAND, qos_for(topics.COMMAND, LOCKSTEP))
@@ -87,12 +89,16 @@ def test_a_foreign_publisher_is_refused_and_counted(tmp_path: Path, ros_context:
     values = status_values(final)
     assert values["final"] == "true" and values["foreign_commands"] == "4"
     assert final.level == WARN and "refused commands from '/rogue'" in final.message
-    # nothing of them reached the loop
+    # recorded as the graph's recorder records them (log time: their stamps), and nothing of
+    # them reached the loop
     recorded = list(bag.read_messages(tmp_path / "bag", topics=[topics.COMMAND]))
+    assert sorted(m.data for m in recorded if m.data in foreign) == sorted(foreign)
+    assert {m.log_time_ns for m in recorded if m.data in foreign} == {
+        k * TE_NS for k in range(6)}  # the one with no stamp at 0
     claims = [m.data for m in bag.read_messages(tmp_path / "bag",
                                                  topics=[topics.CONTROLLER_STATE])]
     assert claims.count(claim) == 1
-    commands = [convert.read_command(m.message, TE_NS) for m in recorded]
+    commands = [convert.read_command(m.message, TE_NS) for m in recorded if m.data not in foreign]
     samples = Scenario.from_file(CONFIG, duration).samples
     assert [k for k, _ in commands] == list(range(samples))
     np.testing.assert_array_equal([u for _, u in commands],

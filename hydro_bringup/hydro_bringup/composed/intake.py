@@ -16,7 +16,9 @@ a foreign publisher (a hand-started controller, a stray tool) does not go unnoti
   commanded that sample itself (someone publishes under its name: ``impersonated``), and
   ``bad_messages`` for a message that is no command;
 - every publisher of the command topic whose node is none of the rig's controllers is a rogue
-  (``rogue_publishers``, looked for every CHECK_PERIOD_S and at the end).
+  (``rogue_publishers``, looked for every CHECK_PERIOD_S and at the end);
+- every message but an echo goes to the bag (``record``), as the graph's recorder records every
+  message of the topic.
 
 The subscription is the plant's, but no executor serves it: the intake takes what waited every
 POLL_S (up to DEPTH messages). Served message by message, the echoes cost the ROS thread
@@ -34,7 +36,7 @@ foreign (the loop runs only the laws it loaded; the graph's plant would follow i
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, Final
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -63,9 +65,11 @@ class CommandIntake:
     """The plant face's subscription to the command topic (see the module docstring)."""
 
     def __init__(self, plant: Face, controllers: Mapping[str, ControllerFace], te_ns: int,
-                 timing: str) -> None:
-        """``controllers``: the rig's controller faces by fully qualified name."""
+                 timing: str, record: Callable[[bytes], None] | None = None) -> None:
+        """``controllers``: the rig's controller faces by fully qualified name; ``record``:
+        gets each message not an echo (its CDR bytes: the bag)."""
         self.plant, self.controllers, self.te_ns = plant, controllers, te_ns
+        self._record = record
         self.counters = Counters(plant, COUNTERS)
         self.arbiter = CommandArbiter()
         self.foreign: dict[str, int] = {}  # sender -> its commands refused as foreign
@@ -106,6 +110,8 @@ class CommandIntake:
         if any(data in face.sent for face in self.controllers.values()):
             self.echoes += 1
             return
+        if self._record is not None:
+            self._record(data)
         got = cdr.read_command(data, self.te_ns)
         if got is None:
             got = self._read(deserialize_message(data, JointState))

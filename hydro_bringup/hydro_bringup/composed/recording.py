@@ -8,8 +8,9 @@ difference as the sensor chain gave them, the estimate z~_k, the command u_k und
 sender's name. A sample the sensor dropped has no measurement, estimate or command (nobody
 answers it), as in the graph. Log time: t_k in lockstep (the recorder's sim time), the wall
 clock the sample was due at in realtime. What no block holds goes in too, as the graph's
-recorder logs it (:class:`EventLog`): the faces' /diagnostics reports and every message of
-/hydro/controller/state (the faces' announcements and confirmations, anyone else's).
+recorder logs it (:class:`EventLog`): the faces' /diagnostics reports, every message of
+/hydro/controller/state (the faces' announcements and confirmations, anyone else's), and the
+commands of other publishers that the plant face's intake refused (composed/intake.py).
 """
 
 from __future__ import annotations
@@ -124,8 +125,11 @@ class BlockRecorder:
                                       for t in self._order])
 
     def write_event(self, topic: str, data: bytes, log_ns: int) -> None:
-        """A message of event topic ``topic`` (its CDR bytes) at ``log_ns``."""
-        self.writer.write(self.names[topic], data, log_ns)
+        """A message of ``topic`` (its CDR bytes) at ``log_ns``: an event topic's, or a
+        foreign command (dropped where the command topic is not recorded)."""
+        name = self.names.get(topic)
+        if name is not None:
+            self.writer.write(name, data, log_ns)
 
     def record(self, block: Block, log_ns: Array | None = None) -> None:
         """Block ``block``, in the next chunk; ``log_ns``: its samples' log times (realtime; t_k
@@ -175,17 +179,22 @@ class EventLog:
     """The messages no block holds on their way to the bag: added by the ROS threads and the
     loop's (:meth:`add`, the faces' Recorder), taken by the loop's thread, which alone writes
     the bag (a BagWriter is not thread-safe; the bag process's pipe has one writer). Log time
-    as the graph's recorder gives it: in lockstep the latest sample's time (``sample()``: the
-    loop's next sample), in realtime the system clock when it was published or received."""
+    as the graph's recorder gives it: in lockstep an event's the latest sample's time
+    (``sample()``: the loop's next sample) and a command's its own stamp, in realtime the
+    system clock when it was published or received."""
 
     def __init__(self, timing: str, te_ns: int, sample: Callable[[], int]) -> None:
         self._lockstep, self._te_ns, self._sample = timing == LOCKSTEP, te_ns, sample
         self._queue: deque[tuple[str, bytes, int]] = deque()
 
     def add(self, topic: str, data: bytes) -> None:
-        """A message of event topic ``topic`` (rig name)."""
-        log_ns = max(self._sample() - 1, 0) * self._te_ns if self._lockstep \
-            else time.time_ns()
+        """A message of ``topic`` (rig name): an event topic's or a foreign command."""
+        if not self._lockstep:
+            log_ns = time.time_ns()
+        elif topic == topics.COMMAND:
+            log_ns = max(cdr.stamp_ns(data) if len(data) >= 12 else -1, 0)
+        else:
+            log_ns = max(self._sample() - 1, 0) * self._te_ns
         self._queue.append((topic, data, log_ns))
 
     def take(self) -> list[tuple[str, bytes, int]]:

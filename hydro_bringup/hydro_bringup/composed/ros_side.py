@@ -112,7 +112,9 @@ class RosSide:
             face.add_publishers([topics.COMMAND], self.timing)
             self.controllers[face.get_fully_qualified_name()] = face
             self.nodes.append(face)
-        self.intake = CommandIntake(self.plant, self.controllers, self.te_ns, self.timing)
+        self.intake = CommandIntake(self.plant, self.controllers, self.te_ns, self.timing,
+                                    None if record is None else functools.partial(
+                                        record, topics.COMMAND))
         self.monitor_period = 1.0 / float(self.plant.values.get(MONITOR_RATE, 1000.0))
         self._next_monitor = 0.0
         if self.timing != REALTIME:
