@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 import sys
 from collections.abc import Callable, Sequence
 
@@ -18,6 +19,15 @@ from hydro_msgs_py.parameters import ParameterError
 from hydro_node_common import sched
 from hydro_node_common.overrides import check_overrides, ros_args_params_files
 from hydro_node_common.stop import StopRequest, parent_is_gone
+
+TEARDOWN_S = 10.0
+"""The longest a node process may take to destroy its nodes and shut rclpy down, after which
+the kernel ends it (SIGALRM's default action, whatever holds the interpreter). Fast DDS 2.14
+can deadlock there: a discovery callback for a sibling's departing writer waits on a mutex
+while the main thread, destroying the participant, spins in DomainParticipant::set_listener
+until that callback ends. Found as an observer process at 83 % CPU for 15 minutes, orphaned
+by a test that killed its runner (tests/bringup/test_crash_bags.py); a live runner ends such a
+child itself (Children.stop), an orphan has nobody else."""
 
 
 def _one_line(text: str) -> str:
@@ -113,6 +123,9 @@ def run_nodes_main(
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
     finally:
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)  # a bounded teardown (TEARDOWN_S)
+        signal.setitimer(signal.ITIMER_REAL, TEARDOWN_S)
         for node in reversed(built):
             node.destroy_node()
         rclpy.try_shutdown()
+        signal.setitimer(signal.ITIMER_REAL, 0.0)

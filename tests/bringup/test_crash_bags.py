@@ -68,6 +68,9 @@ def test_a_killed_run_leaves_a_bag_that_every_reader_opens_as_metadata_says(
     deadline = time.monotonic() + 30
     while any(Path(f"/proc/{pid}").exists() for pid in nodes) and time.monotonic() < deadline:
         time.sleep(0.05)  # the nodes stop on their parent's death (PR_SET_PDEATHSIG)
+    # none is left behind: one orphan once spun for good in a Fast DDS teardown deadlock
+    # (hydro_node_common.main.TEARDOWN_S bounds it)
+    assert not [pid for pid in nodes if Path(f"/proc/{pid}").exists()]
     claimed = metadata_counts(out)
     assert claimed.get(topics.TRUTH, 0) > 0
     assert reader_counts(out) == dict.fromkeys(READERS, claimed)
