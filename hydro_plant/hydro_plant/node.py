@@ -55,7 +55,7 @@ from hydro_plant.guard import CommandGuard, CommandIntake
 from hydro_plant.limits import physical, state_fault, stroke
 from hydro_plant.model import Plant, initial_state, plant_from_params, saturate
 from hydro_plant.outputs import PlantOutputs
-from hydro_plant.pacing import CommandHold, SampleClock
+from hydro_plant.pacing import CommandHold, CommandLatency, SampleClock
 from hydro_plant.params import Array, ParameterError
 from hydro_plant.specs import PLANT_SPECS
 from hydro_plant.watchdog import (
@@ -145,6 +145,7 @@ class PlantNode(RigNode):
         ))
         self.clock = SampleClock(self.te)  # realtime: its start is set when the run starts
         self.watchdog = CommandWatchdog(self.clock)
+        self.latency = CommandLatency()  # realtime: measurement k out -> command k in
         self._sample_wall = 0.0  # lockstep with a timeout policy: when sample k went out
         self._lockstep_timer: Any = None
         t = self.timing
@@ -188,6 +189,7 @@ class PlantNode(RigNode):
                 "coil_open": bool(self.faults.actuator_active
                                   and self.k * self.te >= self.faults.coil_open_at),
                 **self.guard.report(),
+                **self.latency.report(),
                 **self.counters.counts}
 
     # --- safety ----------------------------------------------------------------------------
@@ -267,6 +269,8 @@ class PlantNode(RigNode):
             self._sample_wall = time.monotonic()
         self.diagnostics.stamp = cdr.stamp(k, self.te_ns)
         x1, x2, x3 = self._x
+        if self.timing == REALTIME:
+            self.latency.sent(k, time.monotonic())
         self.fresh = self.outputs.publish(k, x1, x2, x3, self._S)
         if not self.fresh:
             self.counters.add("dropped_samples", warn="the sensor dropped a sample (fault "
@@ -373,6 +377,7 @@ class PlantNode(RigNode):
     # --- realtime --------------------------------------------------------------------------
 
     def _realtime_command(self, k: int, u: float, fresh: bool = True) -> None:
+        self.latency.received(k, time.monotonic())
         receipt = self.hold.receive(k, u, self.k, fresh)
         if receipt.fresh:  # a newer sample's command (a repeat is not fresh)
             self._fresh_command()

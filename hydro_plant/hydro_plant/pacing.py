@@ -71,3 +71,59 @@ class CommandHold:
     def missing(self, k: int, published: bool) -> bool:
         """Whether published sample ``k`` went without its command until the next tick."""
         return published and self.k != k
+
+
+LATENCY_BIN_S = 1e-5  # the command latency's resolution: 10 us
+LATENCY_SPAN_S = 0.1  # binned up to here (a later command counts in the last bin; max is exact)
+LATENCY_RING = 4096  # samples whose publish time is kept (a command older than this: not timed)
+
+
+class CommandLatency:
+    """Realtime: from the plant sending measurement k to the plant receiving command k, the
+    command path's whole round trip where its deadline is kept (issue #13: p99 < 1 ms at
+    1 kHz). Binned at LATENCY_BIN_S; each sample timed once, by its first command."""
+
+    def __init__(self) -> None:
+        self._sent_k = [-1] * LATENCY_RING  # the sample whose publish time is at k % ring
+        self._sent_t = [0.0] * LATENCY_RING
+        self._bins = [0] * (int(round(LATENCY_SPAN_S / LATENCY_BIN_S)) + 1)
+        self.count = 0
+        self.max_s = 0.0
+
+    def sent(self, k: int, t: float) -> None:
+        """Measurement ``k`` goes out at ``t`` (monotonic s)."""
+        slot = k % LATENCY_RING
+        self._sent_k[slot], self._sent_t[slot] = k, t
+
+    def received(self, k: int, t: float) -> None:
+        """A command for sample ``k`` came at ``t``; only the first of sample k is timed."""
+        slot = k % LATENCY_RING
+        if self._sent_k[slot] != k:
+            return
+        self._sent_k[slot] = -1
+        latency = max(t - self._sent_t[slot], 0.0)
+        self._bins[min(int(latency / LATENCY_BIN_S), len(self._bins) - 1)] += 1
+        self.count += 1
+        self.max_s = max(self.max_s, latency)
+
+    def percentile(self, q: float) -> float:
+        """The q-th percentile [s], as the upper edge of its bin (0 before any command)."""
+        if not self.count:
+            return 0.0
+        rank = q / 100.0 * self.count
+        seen = 0
+        last = len(self._bins) - 1  # beyond the span: its edge is the max
+        for i, n in enumerate(self._bins):
+            seen += n
+            if seen >= rank and n:
+                return self.max_s if i == last else min((i + 1) * LATENCY_BIN_S, self.max_s)
+        return self.max_s
+
+    def report(self) -> dict[str, float | int]:
+        """The plant report's keys (microseconds), none before the first timed command."""
+        if not self.count:
+            return {}
+        return {"latency_samples": self.count,
+                "latency_p50_us": round(self.percentile(50) * 1e6, 1),
+                "latency_p99_us": round(self.percentile(99) * 1e6, 1),
+                "latency_max_us": round(self.max_s * 1e6, 1)}

@@ -6,6 +6,8 @@ Te = 2^-10 s and tick times on binary fractions of it: every sample index is exa
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from hydro_plant.pacing import CommandHold, Receipt, SampleClock
@@ -108,3 +110,30 @@ def test_a_published_sample_without_its_command_is_missing(
 def test_the_hold_starts_at_zero_with_nothing_held() -> None:
     hold = CommandHold()
     assert (hold.u, hold.k) == (0.0, -1)
+
+
+def test_the_command_latency_is_timed_once_per_sample_from_its_measurement() -> None:
+    """Measurement k out at t_k, command k in: the first command of each sample is timed, a
+    repeat or a command for a sample never sent (or sent too long ago) is not; percentiles
+    are bin edges (10 us), max exact."""
+    from hydro_plant.pacing import LATENCY_RING, CommandLatency
+
+    lat = CommandLatency()
+    assert lat.report() == {}  # nothing timed: nothing reported
+    for k in range(100):  # binary fractions: exact latencies of 2^-12 s (244.140625 us)
+        lat.sent(k, at(k))
+        lat.received(k, at(k) + (2.0**-12 if k < 99 else 2.0**-9))  # one late answer
+        lat.received(k, at(k + 0.5))  # a repeat: not timed again
+    lat.received(500, at(600))  # never sent
+    lat.sent(1000, at(1000))
+    lat.sent(1000 + LATENCY_RING, at(1000 + LATENCY_RING))  # same slot: 1000's time is gone
+    lat.received(1000, at(1001))
+    assert lat.count == 100
+    assert math.isclose(lat.percentile(50), 2.5e-4)  # 244 us lies in the bin [240, 250) us
+    assert math.isclose(lat.percentile(99), 2.5e-4)  # 99 of 100 there
+    assert lat.max_s == 2.0**-9
+    assert lat.report() == {"latency_samples": 100, "latency_p50_us": 250.0,
+                            "latency_p99_us": 250.0, "latency_max_us": 1953.1}
+    lat.sent(2000, at(2000))
+    lat.received(2000, at(2000) + 1.0)  # beyond the binned span: the last bin, the exact max
+    assert lat.percentile(100) == lat.max_s == 1.0

@@ -79,8 +79,8 @@ class RealtimeFigures:
     plant_overruns: int  # samples the plant itself started behind its wall-clock schedule
     missed_fraction: float  # missing + overruns over the run's samples (the verdict's)
     held: bool  # RunResult.timing_held: the same definition as hydro run's status
-    # command k received - truth x_k received, both at the recorder (a fourth process), over
-    # the samples it got both of: p50, p99, max [us]
+    # measurement k sent to command k received, both at the plant (its own clock: the round
+    # trip its deadline is kept on; hydro_plant.pacing.CommandLatency): p50, p99, max [us]
     latency_us: dict[str, float]
 
 

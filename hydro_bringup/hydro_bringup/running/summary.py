@@ -12,6 +12,13 @@ def _ms(value: float) -> str:
     return f"{value * 1e3:.4g} ms"
 
 
+def where_measured(result: Any) -> str:
+    """Where the run's command latency was measured: the plant's own clock in realtime across
+    processes, else the recorder's receipts."""
+    return ", at the plant" if "latency_p50_us" in result.reports.get(PLANT, {}) \
+        else ", at the recorder"
+
+
 def format_summary(result: Any) -> str:
     """The one-screen summary of a graph run (a hydro_bringup.running.result.RunResult)."""
     r = result
@@ -53,7 +60,7 @@ def format_summary(result: Any) -> str:
     latency = r.latency_s
     if r.timing == "realtime" and latency:
         lines.append(
-            f"  latency       command k after measurement k, at the recorder: p50 "
+            f"  latency       command k after measurement k{where_measured(r)}: p50 "
             f"{_ms(latency['p50'])}, p99 {_ms(latency['p99'])}, max {_ms(latency['max'])}")
     for node, report in sorted(r.reports.items()):
         if report.get("handover_sample"):
