@@ -38,3 +38,22 @@ def test_a_realtime_summary_shows_the_command_latency() -> None:
     assert ("  latency       command k after measurement k, at the recorder: p50 0.25 ms, "
             "p99 0.625 ms, max 12 ms") in summary("realtime").splitlines()
     assert "latency" not in summary("lockstep")
+
+
+def test_a_realtime_run_takes_the_latency_the_plant_measured(
+    tmp_path: Path, ros_context: Any
+) -> None:
+    """In realtime the plant times each sample's round trip on its own clock and reports it;
+    the run's latency is that (the recorder's receipts are a fourth party's)."""
+    from hydro_bringup.closed_loop.engine import PLANT
+    from hydro_bringup.running.outcome import plant_latency
+
+    with GraphRunner(CONFIG.with_name("fig5.yaml"), None, duration=0.1, timing="realtime",
+                     params={"Te": 0.005, "u_max": 0.01}, context=ros_context) as graph:
+        result = graph.run()
+    assert result.error is None, result.error
+    report = result.reports[PLANT]
+    assert 0 < int(report["latency_samples"]) <= result.completed
+    assert result.latency_s == plant_latency(report)
+    lat = result.latency_s
+    assert 0.0 < lat["p50"] <= lat["p99"] <= lat["max"] < 1.0
