@@ -134,24 +134,27 @@ def _realtime(out: Path, period: float, duration: float, paired: bool = False,
 
 def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
               realtime_duration: float, rigs: Sequence[int] = (1, 2, 4),
-              composed_duration: float = 2.0, composed_realtime_s: float = 5.0
+              composed_duration: float = 2.0, composed_realtime_s: float = 60.0
               ) -> dict[str, Any]:
     """Every figure, as one JSON-able dict."""
-    engine = bench_engine(config, runs=batch_runs, duration=0.5, single_duration=duration)
-    composed = composed_lockstep(config, work / "composed", composed_duration)
+    # the realtime rows first, on a rested machine: after the throughput rows (both CPUs at
+    # 100 % for a minute) this VM's host takes time back as steal, and the composed 60 s row
+    # overran 0.44 % and 1.29 % of its samples there where hydro run right after overran 0.06 %
     composed_rt = composed_realtime(config, work / "composed_rt", composed_realtime_s)
-    # each floor right after its graph rows: the ratio compares one moment of a shared machine
-    one = _graph(config, work / "one", duration, processes=False)
-    floor = [measure_floor(t, processes=False) for t in TOPOLOGIES]
-    three = _graph(config, work / "three", duration, processes=True)
-    paired = _graph(config, work / "paired", duration, processes=True, paired=True)
-    floor += [measure_floor(t, processes=True) for t in TOPOLOGIES]
     realtime = [_realtime(work / f"rt{i}", period, realtime_duration)
                 for i, period in enumerate(REALTIME_PERIODS_S)]
     realtime_paired = [_realtime(work / f"rtp{i}", period, realtime_duration, paired=True)
                        for i, period in enumerate(REALTIME_PERIODS_S)]
     no_fifo = [_realtime(work / f"rtn{i}", 1e-3, realtime_duration, paired=p, fifo="off")
                for i, p in enumerate((False, True))]
+    engine = bench_engine(config, runs=batch_runs, duration=0.5, single_duration=duration)
+    composed = composed_lockstep(config, work / "composed", composed_duration)
+    # each floor right after its graph rows: the ratio compares one moment of a shared machine
+    one = _graph(config, work / "one", duration, processes=False)
+    floor = [measure_floor(t, processes=False) for t in TOPOLOGIES]
+    three = _graph(config, work / "three", duration, processes=True)
+    paired = _graph(config, work / "paired", duration, processes=True, paired=True)
+    floor += [measure_floor(t, processes=True) for t in TOPOLOGIES]
     held = [r.rate_hz for r in realtime if r.held]
     held_paired = [r.rate_hz for r in realtime_paired if r.held]
     curve = [cost_point(config, work / f"rigs{n}", duration, n) for n in rigs]
@@ -281,10 +284,10 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
                         help="rig counts of the cost curve (default 1,2,4; '' for none)")
     parser.add_argument("--composed-duration", type=positive_float, default=2.0,
                         help="simulated seconds of the composed lockstep run (default 2)")
-    parser.add_argument("--composed-realtime", type=positive_float, default=5.0,
+    parser.add_argument("--composed-realtime", type=positive_float, default=60.0,
                         metavar="SECONDS",
                         help="wall seconds of the composed realtime run at the config's Te "
-                        "(default 5)")
+                        "(default 60: issue #13's fig7 for 60 s)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
 
 
