@@ -116,12 +116,17 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
     assert "   4               2468           617   600     0.90   85 MiB  340 MiB" in table
 
 
-def test_the_composed_realtime_row_runs_in_a_process_of_its_own(tmp_path: Path) -> None:
-    """The bench's process is busy with what ran before (4.15 % overruns there against
-    0.056-0.073 % as hydro run): the row runs as a spawned child; its figures and its bag
-    come back from there."""
+def test_the_composed_realtime_row_is_hydro_run_s_own(tmp_path: Path) -> None:
+    """The row is the user's command, `hydro run CONFIG --composed --mode realtime`, in a
+    process of its own (in the bench's process, or a child it spawned, the same run overran
+    0.3-4 % of its samples against 0.003-0.06 % as hydro run); its figures come from the bag's
+    summary, and a run that fails is one line."""
     from hydro_bringup.benchmarks.bench_composed import composed_realtime
 
     row = composed_realtime(CONFIG, tmp_path / "rt", 0.2)
     assert row.samples == 10_000 and row.rate_hz == pytest.approx(50_000.0)
+    assert 0.0 < row.realtime_factor <= 1.0 and row.overruns >= 0
     assert (tmp_path / "rt" / "metadata.yaml").exists()
+    with pytest.raises(RuntimeError, match=r"composed realtime run failed \(exit 2\): .*"
+                       "cannot read"):
+        composed_realtime(tmp_path / "none.yaml", tmp_path / "rt2", 0.2)

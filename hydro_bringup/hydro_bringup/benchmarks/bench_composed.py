@@ -5,12 +5,14 @@ factor and overruns, by the run's own verdict)."""
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
+import subprocess
+import sys
 from pathlib import Path
 
 from hydro_bringup.closed_loop.engine import PLANT
 from hydro_bringup.composed.runner import ComposedRunner
+from hydro_msgs_py.bag.reader import read_metadata
+from hydro_msgs_py.bag.run_records import RunRecords, decode_records
 from hydro_msgs_py.qos import REALTIME
 
 
@@ -58,21 +60,22 @@ def composed_lockstep(config: Path, out: Path, duration: float) -> ComposedLocks
 
 
 def composed_realtime(config: Path, out: Path, duration: float) -> ComposedRealtime:
-    """``config`` composed in realtime for ``duration`` seconds at its own Te, in a process of
-    its own (spawned), as ``hydro run`` runs it: in the bench's process, after the engine's
-    batch and the lockstep rows (a large heap, their threads), the same 5 s overran 4.15 % of
-    its samples where two 60 s runs of hydro run right after overran 0.056 % and 0.073 %."""
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
-        return pool.submit(_composed_realtime, config, out, duration).result()
-
-
-def _composed_realtime(config: Path, out: Path, duration: float) -> ComposedRealtime:
-    with ComposedRunner(config, out, duration=duration, timing=REALTIME) as runner:
-        result = runner.run()
-    if result.error is not None or result.diverged_at >= 0:
-        raise RuntimeError(f"composed realtime run failed: {result.status_line()}")
-    overruns = result.counter(PLANT, "overruns")
-    return ComposedRealtime(1.0 / result.te, result.completed, result.wall_s,
-                            result.realtime_factor, overruns,
-                            overruns / max(result.samples, 1), result.timing_held)
+    """``config`` composed in realtime for ``duration`` seconds at its own Te, run as the
+    command a user types (``hydro run CONFIG --composed --mode realtime``) in a process of its
+    own, its figures read back from the bag's hydro_summary. In the bench's own process, and
+    in a child spawned by it, the same run overran 0.3-4 % of its samples in hours where
+    ``hydro run`` overran 0.003-0.06 %."""
+    command = [sys.executable, "-m", "hydro_bringup.cli", "run", str(config), "--composed",
+               "--mode", REALTIME, "--duration", f"{duration:g}", "--out", str(out), "--quiet"]
+    proc = subprocess.run(command, capture_output=True, text=True)
+    records = decode_records(read_metadata(out)) if out.exists() else RunRecords()
+    summary, report = records.get("summary"), records.get("reports", {}).get(PLANT, {})
+    if summary is None or summary["error"] or summary["diverged_at"] >= 0 or not report:
+        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"composed realtime run failed (exit {proc.returncode}): {tail}")
+    te = float(records["parameters"][PLANT]["Te"])
+    overruns = int(report["overruns"])
+    samples = summary["samples"]
+    return ComposedRealtime(1.0 / te, summary["completed"], summary["completed"] / (
+        summary["loops_per_s"] or 1.0), summary["loops_per_s"] * te, overruns,
+        overruns / max(samples, 1), summary["status"] == "OK")
