@@ -44,7 +44,7 @@ __all__ = ["COMMANDS", "EXIT_FAILED", "EXIT_OK", "EXIT_USAGE", "build_parser", "
 
 LOCKSTEP_LOOPS_PER_S = {False: 2855, True: 1089}
 """Lockstep loops/s with recording, one process / three processes (docs/performance.md)."""
-REALTIME_HELD_HZ = 500.0
+REALTIME_HELD_HZ = 1000.0
 """The highest realtime rate held across processes in the status run (docs/performance.md)."""
 
 
@@ -144,9 +144,9 @@ def realtime_warning(te: float, processes: bool) -> str | None:
             "one compiled loop: realtime at Te = 20 us)")
     if rate > REALTIME_HELD_HZ:
         return (f"warning: realtime at {rate:.4g} Hz {layout}: realtime held {REALTIME_HELD_HZ:g}"
-                " Hz across processes; under SCHED_FIFO on this 2-core machine 0.2-0.4 % of the "
-                "samples missed their deadline at 1 kHz in a good hour, 1.5-50 % in a bad one, "
-                "60 % without it (docs/performance.md); expect missing commands and overruns")
+                " Hz across processes in a good hour (0-0.5 % of the samples missed at 1 kHz "
+                "under SCHED_FIFO, 2 kHz 0.55-0.63 %; in a bad hour 1 kHz 0.4-14 %: "
+                "docs/performance.md); expect missing commands and overruns")
     return None
 
 

@@ -225,11 +225,11 @@ def test_a_bad_invocation_exits_2_with_one_line_and_touches_nothing(
 
 
 def test_a_realtime_run_beyond_the_held_rate_is_warned_about() -> None:
-    """1 kHz in one process: below the ~2 855 loops/s the loop runs at all, above the 500 Hz
+    """2 kHz in one process: below the ~2 855 loops/s the loop runs at all, above the 1 kHz
     realtime held across processes (docs/performance.md): a warning, not a refusal."""
-    warning = cli.realtime_warning(1e-3, processes=False)
+    warning = cli.realtime_warning(5e-4, processes=False)
     assert warning is not None and "docs/performance.md" in warning
-    assert cli.realtime_warning(5e-3, processes=True) is None
+    assert cli.realtime_warning(1e-3, processes=True) is None
     with pytest.raises(ValueError, match="cannot be held"):
         cli.realtime_warning(5e-4, processes=True)
 
