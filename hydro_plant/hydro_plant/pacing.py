@@ -8,6 +8,7 @@ late integrates the samples it missed unpublished (``overruns``), so it never ru
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 
@@ -127,3 +128,12 @@ class CommandLatency:
                 "latency_p50_us": round(self.percentile(50) * 1e6, 1),
                 "latency_p99_us": round(self.percentile(99) * 1e6, 1),
                 "latency_max_us": round(self.max_s * 1e6, 1)}
+
+
+def reported_latency(report: Mapping[str, str]) -> dict[str, float]:
+    """p50, p99, max [s] from a plant report's values (:meth:`CommandLatency.report`, as
+    strings in its /diagnostics); empty if it has none."""
+    try:
+        return {name: float(report[f"latency_{name}_us"]) * 1e-6 for name in ("p50", "p99", "max")}
+    except (KeyError, ValueError):
+        return {}

@@ -46,7 +46,7 @@ def test_a_realtime_run_takes_the_latency_the_plant_measured(
     """In realtime the plant times each sample's round trip on its own clock and reports it;
     the run's latency is that (the recorder's receipts are a fourth party's)."""
     from hydro_bringup.closed_loop.engine import PLANT
-    from hydro_bringup.running.outcome import plant_latency
+    from hydro_plant.pacing import reported_latency
 
     with GraphRunner(CONFIG.with_name("fig5.yaml"), None, duration=0.1, timing="realtime",
                      params={"Te": 0.005, "u_max": 0.01}, context=ros_context) as graph:
@@ -54,6 +54,6 @@ def test_a_realtime_run_takes_the_latency_the_plant_measured(
     assert result.error is None, result.error
     report = result.reports[PLANT]
     assert 0 < int(report["latency_samples"]) <= result.completed
-    assert result.latency_s == plant_latency(report)
+    assert result.latency_s == reported_latency(report)
     lat = result.latency_s
     assert 0.0 < lat["p50"] <= lat["p99"] <= lat["max"] < 1.0

@@ -116,7 +116,7 @@ def test_the_command_latency_is_timed_once_per_sample_from_its_measurement() -> 
     """Measurement k out at t_k, command k in: the first command of each sample is timed, a
     repeat or a command for a sample never sent (or sent too long ago) is not; percentiles
     are bin edges (10 us), max exact."""
-    from hydro_plant.pacing import LATENCY_RING, CommandLatency
+    from hydro_plant.pacing import LATENCY_RING, CommandLatency, reported_latency
 
     lat = CommandLatency()
     assert lat.report() == {}  # nothing timed: nothing reported
@@ -134,6 +134,10 @@ def test_the_command_latency_is_timed_once_per_sample_from_its_measurement() -> 
     assert lat.max_s == 2.0**-9
     assert lat.report() == {"latency_samples": 100, "latency_p50_us": 250.0,
                             "latency_p99_us": 250.0, "latency_max_us": 1953.1}
+    # read back from the report's strings (its /diagnostics values), as the runner reads it
+    assert reported_latency({k: str(v) for k, v in lat.report().items()}) == pytest.approx(
+        {"p50": 2.5e-4, "p99": 2.5e-4, "max": 1.9531e-3})
+    assert reported_latency({}) == {} and reported_latency({"latency_p50_us": "x"}) == {}
     lat.sent(2000, at(2000))
     lat.received(2000, at(2000) + 1.0)  # beyond the binned span: the last bin, the exact max
     assert lat.percentile(100) == lat.max_s == 1.0

@@ -21,15 +21,8 @@ from hydro_bringup.running.recorder import Recorder
 from hydro_bringup.running.result import RunResult
 from hydro_msgs_py import topics
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME
+from hydro_plant.pacing import reported_latency
 
-
-def plant_latency(report: dict[str, str]) -> dict[str, float]:
-    """p50, p99, max [s] of the command latency the plant measured (realtime: measurement k
-    out to command k in, hydro_plant.pacing.CommandLatency); empty if it reported none."""
-    try:
-        return {name: float(report[f"latency_{name}_us"]) * 1e-6 for name in ("p50", "p99", "max")}
-    except (KeyError, ValueError):
-        return {}
 
 class Outcome:
     """The questions the runner asks at the end of a run, of its recorder and plant."""
@@ -130,7 +123,7 @@ class Outcome:
         if self.plant.exit_code() == 1 and result.diverged_at < 0:
             result.diverged_at = 0  # diverged, but its report did not come through
         result.k, result.x3, result.u = rec.series(n)  # the window: a long run's last samples
-        result.latency_s = plant_latency(result.reports.get(PLANT, {})) or rec.latency_s()
+        result.latency_s = reported_latency(result.reports.get(PLANT, {})) or rec.latency_s()
         result.completed = self._completed(result, stopped_at)
         # every sample the run reports, of every accounted topic, is in the bag: a finished run
         # all n of them, an ended one those before where it ended

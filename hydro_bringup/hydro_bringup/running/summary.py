@@ -6,6 +6,7 @@ import math
 from typing import Any
 
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
+from hydro_plant.pacing import reported_latency
 
 
 def _ms(value: float) -> str:
@@ -15,7 +16,7 @@ def _ms(value: float) -> str:
 def where_measured(result: Any) -> str:
     """Where the run's command latency was measured: the plant's own clock in realtime across
     processes, else the recorder's receipts."""
-    return ", at the plant" if "latency_p50_us" in result.reports.get(PLANT, {}) \
+    return ", at the plant" if reported_latency(result.reports.get(PLANT, {})) \
         else ", at the recorder"
 
 
