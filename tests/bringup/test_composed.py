@@ -24,10 +24,11 @@ from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenar
 from hydro_bringup.composed import runner as composed_runner
 from hydro_bringup.composed.pacing import Pacing
 from hydro_bringup.composed.runner import ComposedRunner
-from hydro_bringup.running.graph import run_graph
 from hydro_msgs_py import bag, topics
 from hydro_msgs_py.bag.run_records import read_run_records
 from hydro_node_common import DIAGNOSTICS, FINAL_KEY, status_values
+
+from support.twins import graph_and_composed
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config"
@@ -71,11 +72,7 @@ def test_the_composed_bag_is_the_topic_graph_s_bag(
     measurement, estimate or command for them): the same messages on every rig topic."""
     config = _with_faults(tmp_path, "fig2") if name == "fig2_faults" else CONFIG / "fig7.yaml"
     duration = 0.01
-    graph = run_graph(config, tmp_path / "graph", duration=duration, context=ros_context)
-    assert graph.ok, graph.status_line()
-    with ComposedRunner(config, tmp_path / "composed", duration=duration) as runner:
-        composed = runner.run()
-    assert composed.ok, composed.status_line()
+    graph, composed = graph_and_composed(config, tmp_path, duration, ros_context)
     assert composed.completed == graph.completed == Scenario.from_file(config, duration).samples
     a, b = _messages(tmp_path / "graph"), _messages(tmp_path / "composed")
     assert sorted(a) == sorted(b) == sorted(graph.accounted)

@@ -21,7 +21,6 @@ from hydro_bringup.closed_loop.blocks import BlockLoop
 from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT, Scenario
 from hydro_bringup.composed import faces
 from hydro_bringup.composed.runner import ComposedRunner
-from hydro_bringup.running.graph import run_graph
 from hydro_bringup.running.summary import format_summary
 from hydro_controller import node as controller_node
 from hydro_msgs_py import bag, cdr, convert, topics
@@ -30,6 +29,7 @@ from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
 from hydro_node_common import CONTROLLER_STATE_QOS, DIAGNOSTICS, state_announcement, status_values
 
 from support.ros import poll_until
+from support.twins import graph_and_composed
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig7.yaml"
 STANDBY = "hydro_controller_b"
@@ -159,12 +159,7 @@ def test_the_controller_states_are_the_topic_graph_s(
     with the last sample answered) are put off, as each run's wall time is the machine's."""
     monkeypatch.setattr(controller_node, "ANNOUNCE_PERIOD_S", 3600.0)
     monkeypatch.setattr(faces, "ANNOUNCE_PERIOD_S", 3600.0)
-    duration = 0.01
-    graph = run_graph(CONFIG, tmp_path / "graph", duration=duration, context=ros_context)
-    assert graph.ok, graph.status_line()
-    with ComposedRunner(CONFIG, tmp_path / "composed", duration=duration) as runner:
-        composed = runner.run()
-    assert composed.ok, composed.status_line()
+    graph_and_composed(CONFIG, tmp_path, 0.01, ros_context)
     states = _states(tmp_path / "graph")
     assert [s[2:4] for s in states] == [("active", "confirmed:/hydro_plant"),
                                         ("active", "hydro_servo_valve"),
