@@ -1,14 +1,16 @@
-"""A node's side of the command arbitration (hydro_msgs_py.arbitration): the controllers'
-announcements, confirmed by their lifecycle state, and the commands refused meanwhile."""
+"""A node's side of the command arbitration (hydro_msgs_py.arbitration): which managed nodes
+are controllers and in which lifecycle state, learnt from the ROS graph (docs/safety.md,
+"Managed controllers and command arbitration"; the contract: docs/controllers.md)."""
 
 from __future__ import annotations
 
 import time
 from collections import deque
 from collections.abc import Callable
-from typing import Final
+from typing import Any, Final
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from lifecycle_msgs.msg import TransitionEvent
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -18,6 +20,7 @@ from hydro_msgs_py.arbitration import (
     ACTIVE,
     ADMITTED,
     FOREIGN,
+    INACTIVE,
     LAST_ANSWERED_KEY,
     Announcement,
     CommandArbiter,
@@ -37,22 +40,35 @@ CONTROLLER_STATE_QOS: Final = QoSProfile(
 per controller writer; the depth covers many controllers announcing at once)."""
 
 ARBITRATION_GRACE_S: Final = 1.0
-"""How long a sender may command before its announcement arrives without being warned about."""
+"""How long a sender may command before its lifecycle state is confirmed without a warning."""
+
+DISCOVERY_PERIOD_S: Final = 0.5
+"""How often the command topic's publishers are looked up for controllers not yet known."""
+
+GUIDE: Final = "docs/controllers.md"
+"""Where the controller contract is written (named in the refusal of a non-managed sender)."""
 
 
 class Arbitration:
-    """A node's side of hydro_msgs_py.arbitration: the subscription to the controllers' state
-    announcements, and the refused commands.
+    """A node's side of hydro_msgs_py.arbitration: which nodes are controllers, in which
+    confirmed lifecycle state, and the commands refused meanwhile.
 
-    Commands and announcements travel on different topics, so a controller's first commands
-    may arrive before its 'active': the newest ``keep`` refused commands of each sender are
-    kept, and when an announcement admits them ``on_admitted(k, u, received)`` gets each, in
-    order, with the monotonic time it arrived
-    (counted as 'readmitted_commands'). What stays refused is counted as 'foreign_commands' (not
-    an announced controller) or 'inactive_commands' (an announced one, not active for that
-    sample); a sender still unannounced after ARBITRATION_GRACE_S is logged once as a warning.
-    The plant and the observer wait for one command at a time and keep one; the recorder keeps
-    a whole run's worth.
+    A controller is found three ways, each only a reason to ask its ``get_state`` service
+    (LifecycleCheck): it publishes on the command topic (looked up every DISCOVERY_PERIOD_S),
+    a command names it in frame_id, or it announces itself on topics.CONTROLLER_STATE
+    (optional). Once confirmed, its ``<node>/transition_event`` triggers a new check at each
+    transition. A controller confirmed inactive after being active may still have commands
+    in flight: those for samples up to its announced ``last_answered``, or where it announces
+    nothing, up to ``horizon()`` (the newest sample the receiving node has seen) are admitted.
+
+    Commands and confirmations travel apart, so a controller's first commands may arrive
+    before it is confirmed: the newest ``keep`` refused commands of each sender are kept, and
+    when a confirmation admits them ``on_admitted(k, u, received)`` gets each, in order, with
+    the monotonic time it arrived ('readmitted_commands'). What stays refused is counted as
+    'foreign_commands' (no confirmed controller) or 'inactive_commands' (one not active for
+    that sample); a sender still refused after ARBITRATION_GRACE_S is logged once, with what
+    it lacks. The plant and the observer keep one refused command per sender; the recorder a
+    whole run's worth.
     """
 
     COUNTERS: Final = ("foreign_commands", "inactive_commands", "readmitted_commands",
@@ -61,10 +77,16 @@ class Arbitration:
     def __init__(self, node: Node, counters: Counters,
                  on_admitted: Callable[[int, float, float], None],
                  on_change: Callable[[], None] | None = None, keep: int = 1,
-                 topic: str | None = topics.CONTROLLER_STATE) -> None:
+                 topic: str | None = topics.CONTROLLER_STATE,
+                 horizon: Callable[[], int] | None = None) -> None:
         """``topic``: the announcements' topic to subscribe to; None: the node already takes
-        them (the recorder records them) and hands each to :meth:`on_state`."""
+        them (the recorder records them) and hands each to :meth:`on_state`. ``horizon``: the
+        newest sample this node has seen (the in-flight bound of a controller that announces
+        nothing); None: -1."""
         self._node = node
+        self._horizon = horizon or (lambda: -1)
+        self._events: dict[str, Any] = {}  # controller -> its transition_event subscription
+        self._probed: set[str] = set()  # nodes asked once because they publish or command
         self._keep = keep
         self._counters = counters
         self._on_admitted = on_admitted
@@ -80,12 +102,56 @@ class Arbitration:
         if topic is not None:
             node.create_subscription(DiagnosticStatus, topic, self.on_state,
                                      CONTROLLER_STATE_QOS)
-        node.create_timer(ARBITRATION_GRACE_S, self._warn_foreign,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        node.create_timer(ARBITRATION_GRACE_S, self._warn_foreign, clock=steady)
+        node.create_timer(DISCOVERY_PERIOD_S, self.discover, clock=steady)
+
+    def discover(self) -> None:
+        """Ask the lifecycle state of each publisher of the command topic not known yet."""
+        for info in self._node.get_publishers_info_by_topic(topics.COMMAND):
+            if "_NODE_NAME_UNKNOWN_" not in info.node_name:
+                self.probe(f"{info.node_namespace.rstrip('/')}/{info.node_name}")
+
+    def probe(self, name: str) -> None:
+        """Check ``name``'s lifecycle state once, unless it is known or being checked."""
+        if name and name not in self._probed and name not in self.arbiter.controllers:
+            self._probed.add(name)
+            self.check.request(name)
+
+    def forget(self, name: str) -> None:
+        """``name`` left the ROS graph: no longer a controller, checked or watched."""
+        self.check.forget(name)
+        self._probed.discard(name)
+        sub = self._events.pop(name, None)
+        if sub is not None:
+            self._node.destroy_subscription(sub)
+
+    def refusal(self, sender: str) -> str:
+        """Why the commands of ``sender`` are refused, in one line that points to the guide."""
+        known = self.arbiter.controllers.get(sender)
+        if known is not None:
+            return f"{sender} is {known.state}, not active"
+        present = {f"{ns.rstrip('/')}/{n}" for n, ns in
+                   self._node.get_node_names_and_namespaces()}
+        if sender not in present:
+            return (f"no node named {sender} is in the ROS graph (a forged frame_id?); a "
+                    f"command names its controller in frame_id: see {GUIDE}")
+        if sender in self.check.not_lifecycle:
+            return (f"{sender} is not a managed node (it offers no {sender}/get_state, "
+                    f"lifecycle_msgs/srv/GetState); a controller must be a ROS 2 lifecycle "
+                    f"node: see {GUIDE}")
+        return f"the lifecycle state of {sender} is not confirmed yet"
 
     def foreign_senders(self) -> tuple[str, ...]:
-        """Senders of refused commands that are still not announced controllers."""
+        """Senders of refused commands that are still no confirmed controllers."""
         return tuple(sorted(s for s in self.refused if s not in self.arbiter.controllers))
+
+    def no_controller(self) -> str:
+        """One line on why no controller is active: each known one's state, each refused
+        sender and what it lacks."""
+        parts = [f"{n} is {a.state}" for n, a in sorted(self.arbiter.controllers.items())]
+        parts += [f"{s} is refused: {self.refusal(s)}" for s in self.foreign_senders()]
+        return "; ".join(parts) or f"no node publishes on {topics.COMMAND}"
 
     def _warn_foreign(self) -> None:
         """Warn once of each sender refused for ARBITRATION_GRACE_S and still unannounced: a
@@ -96,9 +162,8 @@ class Arbitration:
                     and now - self._first_refused[sender] >= ARBITRATION_GRACE_S:
                 self._warned.add(sender)
                 self._node.get_logger().warning(
-                    f"refusing the commands of {sender!r}: not an announced controller on "
-                    f"{topics.CONTROLLER_STATE} (a rogue publisher?); counted as "
-                    "'foreign_commands'")
+                    f"refusing the commands of {sender!r}: {self.refusal(sender)}; counted "
+                    "as 'foreign_commands'")
 
     def unconfirmed(self) -> tuple[str, ...]:
         """Announced controllers whose announcement the ROS graph does not confirm (yet): no
@@ -128,8 +193,23 @@ class Arbitration:
         if known is not None and known.state == state:
             self._update_conflict()
             return
-        last = claim.last_answered if claim is not None and claim.state == state else -1
+        if claim is not None and claim.state == state:
+            last = claim.last_answered
+        elif known is not None and known.state == ACTIVE and state == INACTIVE:
+            last = self._horizon()  # announces nothing: what it may have answered while active
+        else:
+            last = -1
+        self._watch(node)
         self._confirmed(Announcement(node, state, last))
+
+    def _watch(self, controller: str) -> None:
+        """Check ``controller`` again at each of its lifecycle transitions."""
+        if controller not in self._events:
+            def changed(_event: TransitionEvent) -> None:
+                self.check.request(controller)
+
+            self._events[controller] = self._node.create_subscription(
+                TransitionEvent, f"{controller}/transition_event", changed, 10)
 
     def _update_conflict(self) -> None:
         active = self.arbiter.active()
@@ -176,6 +256,8 @@ class Arbitration:
         verdict = self.arbiter.admit(sender, k)
         if verdict == ADMITTED:
             return True
+        if verdict == FOREIGN:
+            self.probe(sender)
         new_sender = sender not in self.refused
         if new_sender:
             self._first_refused[sender] = time.monotonic()

@@ -32,6 +32,7 @@ from hydro_node_common import (
     Counters,
     Diagnostics,
 )
+from hydro_plant.audit import TransitionAudit
 
 REPEAT_WINDOW = 64  # the samples per sender a repeated command is looked for in
 ARBITRATION_PERIOD_S = 0.5  # how often the publishers of the command topic are counted
@@ -54,10 +55,12 @@ class CommandGuard:
 
     def __init__(self, node: Node, counters: Counters, arbitration: Arbitration,
                  diagnostics: Diagnostics, finished: Future, owned: Sequence[Any],
-                 watchdog_tripped: Callable[[], bool]) -> None:
+                 watchdog_tripped: Callable[[], bool],
+                 audit: TransitionAudit | None = None) -> None:
         self.node, self.counters, self.arbitration = node, counters, arbitration
         self.diagnostics, self.finished, self.owned = diagnostics, finished, owned
         self.watchdog_tripped = watchdog_tripped
+        self.audit = audit or TransitionAudit()
         self.command_publishers = 0
         self._command_names: tuple[str, ...] = ()  # the command topic's publishers last counted
         self.rogue_publishers: tuple[str, ...] = ()  # those of no confirmed controller
@@ -96,7 +99,9 @@ class CommandGuard:
                 "intruders": " ".join(f"{t}:{n}" for t, n in self.intruders) or "none",
                 "conflict": " ".join(self.conflict_seen) or "none",
                 "conflict_at": self.conflict_at,
-                "impersonated": " ".join(self.impersonated) or "none"}
+                "impersonated": " ".join(self.impersonated) or "none",
+                "foreign_transition_samples": " ".join(
+                    f"{t.node}:{t.state}:{t.sample}" for t in self.audit.foreign) or "none"}
 
     def conflict_sample(self, k: int) -> None:
         """Sample k goes under the fail-safe current (follows_none)."""
@@ -134,10 +139,13 @@ class CommandGuard:
                            + ", ".join(self.conflict_seen) + "; neither was followed "
                            "(fail-safe current" + (", now" if self.arbitration.conflict else "")
                            + ")")
+        if self.audit.foreign:
+            reasons.append("lifecycle changes from outside the rig: "
+                           + ", ".join(t.describe() for t in self.audit.foreign))
         if self.watchdog_tripped():
             reasons.append("command watchdog tripped: applying the fail-safe current")
         if self.rogue_publishers:
-            reasons.append(f"publishers on {topics.COMMAND} that are not announced controllers: "
+            reasons.append(f"publishers on {topics.COMMAND} that are no confirmed controllers: "
                            + ", ".join(self.rogue_publishers))
         foreign = self.arbitration.foreign_senders()
         if foreign:
@@ -206,7 +214,7 @@ class CommandGuard:
         node = self.node
         present = [f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces()]
         for name in self.arbitration.arbiter.forget_absent(present):
-            self.arbitration.check.forget(name)
+            self.arbitration.forget(name)
             node.get_logger().warning(f"controller {name} left the ROS graph without a word "
                                       "(killed?); it is no longer admitted")
         infos = node.get_publishers_info_by_topic(topics.COMMAND)
@@ -215,10 +223,10 @@ class CommandGuard:
         rogues = self.arbitration.arbiter.rogues(names)
         self._rogues_logged &= set(rogues)
         overdue = _overdue(rogues, self._rogue_since, self._rogues_logged, time.monotonic())
-        if overdue:
+        for rogue in overdue:
             node.get_logger().warning(
-                f"publishers on {topics.COMMAND} that are not announced controllers: "
-                f"{', '.join(overdue)}; their commands are refused")
+                f"{rogue} publishes on {topics.COMMAND} and is no confirmed controller: "
+                f"{self.arbitration.refusal(rogue)}; its commands are refused")
         self._command_names = tuple(names)
         if len(infos) != self.command_publishers or rogues != self.rogue_publishers:
             self.command_publishers = len(infos)

@@ -80,7 +80,7 @@ def test_a_foreign_publisher_is_refused_and_counted(tmp_path: Path, ros_context:
     assert int(report["command_publishers"]) == 3  # the two controller faces and the rogue
     assert report["level"] == str(WARN)
     assert "refused commands from '/rogue'" in report["message"]
-    assert "not announced controllers: /rogue" in report["message"]
+    assert "no confirmed controllers: /rogue" in report["message"]
     assert ("arbitration   refused 4 commands of unannounced senders; rogue publishers: /rogue"
             in format_summary(result))
     # the plant's last /diagnostics report in the bag says the same

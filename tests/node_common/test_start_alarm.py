@@ -92,7 +92,8 @@ def test_a_sender_unannounced_past_the_grace_is_logged_once(
     arbitration._warn_foreign()
     arbitration._warn_foreign()
     err = capfd.readouterr().err
-    assert err.count("refusing the commands of '/rogue': not an announced controller") == 1
+    assert err.count("refusing the commands of '/rogue': no node named /rogue is in the ROS "
+                     "graph") == 1
 
 
 def test_the_plant_logs_a_command_publisher_only_after_the_grace(
@@ -116,12 +117,13 @@ def test_the_plant_logs_a_command_publisher_only_after_the_grace(
         assert plant.guard.rogue_publishers == (CONTROLLER,)
         clock.now += ARBITRATION_GRACE_S / 2
         plant.check_command_publishers()
-        assert "not announced controllers" not in capfd.readouterr().err
+        assert "is no confirmed controller" not in capfd.readouterr().err
         clock.now += ARBITRATION_GRACE_S
         plant.check_command_publishers()
         plant.check_command_publishers()
         err = capfd.readouterr().err
-        assert err.count(f"that are not announced controllers: {CONTROLLER}") == 1
+        assert err.count(f"{CONTROLLER} publishes on {topics.COMMAND} and is no confirmed "
+                         "controller: ") == 1
     finally:
         ros_executor.remove_node(plant)
         plant.destroy_node()
@@ -155,7 +157,7 @@ def test_a_controller_confirmed_after_the_count_is_no_rogue_in_the_next_report(
         assert wait_for(lambda: CONTROLLER in plant.arbitration.arbiter.controllers,
                         ros_executor, timeout=30)
         assert plant.guard.rogue_publishers == ("/rogue",)
-        assert "not announced controllers: /rogue" in plant.diagnostics.message
+        assert "no confirmed controllers: /rogue" in plant.diagnostics.message
         assert CONTROLLER not in plant.diagnostics.message
     finally:
         ros_executor.remove_node(plant)

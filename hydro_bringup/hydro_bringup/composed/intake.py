@@ -173,7 +173,7 @@ class CommandIntake:
         """What makes the plant's status WARN, in the graph's words."""
         reasons = []
         if self.rogue_publishers:
-            reasons.append(f"publishers on {topics.COMMAND} that are not announced controllers: "
+            reasons.append(f"publishers on {topics.COMMAND} that are no confirmed controllers: "
                            + ", ".join(self.rogue_publishers))
         if self.foreign:
             reasons.append("refused commands from " + ", ".join(map(repr, sorted(self.foreign))))
