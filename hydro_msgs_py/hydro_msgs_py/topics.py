@@ -55,6 +55,11 @@ CONTROLLER_STATE: Final = "/hydro/controller/state"
 """Lifecycle state of each managed controller (name = node, message = state): what the plant
 and the observer arbitrate the command topic by."""
 
+CONTROLLER_REQUESTS: Final = "/hydro/controller/requests"
+"""The lifecycle transitions the rig's tools ask of a controller (DiagnosticStatus: name = the
+controller, message = the transition, hardware_id = who asks), published before each request:
+how the plant tells a switch from a lifecycle call from outside the rig (docs/safety.md)."""
+
 DEFAULT_CONTROLLER: Final = "/hydro_controller"
 """Fully qualified name of the default controller node (a command's default sender)."""
 
@@ -96,7 +101,8 @@ CYLINDER_FRAME: Final = "hydro_cylinder"
 VALVE_FRAME: Final = "hydro_servo_valve"
 """hardware_id of the controllers' state announcements: the servo valve they drive."""
 
-RIG_TOPICS: Final[tuple[str, ...]] = (*ALL_TOPICS, DIAGNOSTICS, CONTROLLER_STATE)
+RIG_TOPICS: Final[tuple[str, ...]] = (*ALL_TOPICS, DIAGNOSTICS, CONTROLLER_STATE,
+                                       CONTROLLER_REQUESTS)
 """The topics a rig's nodes use, all of them moved under a rig's namespace."""
 
 _NAMESPACE = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")

@@ -11,7 +11,8 @@ controller has tracked the state in standby and answers the first unanswered sam
 
 :class:`Switch` runs on any node's executor without blocking it (the graph runner uses it from
 its own recorder node, between samples); the command below wraps it in a node of its own, and
-finds the controllers from their state announcements (/hydro/controller/state).
+finds the controllers in the ROS graph: the managed nodes on the command topic, and those
+announced on /hydro/controller/state.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from hydro_msgs_py import topics
 from hydro_node_common import CONTROLLER_STATE_QOS
 
 POLL_S = 0.01
+REQUEST_MATCH_S = 2.0  # how long a switch waits for the plant to hear its requests
 TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,
                "activate": Transition.TRANSITION_ACTIVATE,
                "deactivate": Transition.TRANSITION_DEACTIVATE}
@@ -80,6 +82,9 @@ class Switch:
         self._get = {n: node.create_client(GetState, f"{n}/get_state") for n in self.names}
         self._change = {n: node.create_client(ChangeState, f"{n}/change_state")
                         for n in self.names}
+        namespace = self.target.rpartition("/")[0]
+        self._requests = node.create_publisher(
+            DiagnosticStatus, f"{namespace}{topics.CONTROLLER_REQUESTS}", CONTROLLER_STATE_QOS)
         self._t0 = time.monotonic()
         self._steps: list[tuple[str, str]] = []
         self._timer: Any = node.create_timer(POLL_S, self._wait_for_services,
@@ -93,6 +98,7 @@ class Switch:
             self._timer = None
         for client in [*self._get.values(), *self._change.values()]:
             self.node.destroy_client(client)
+        self.node.destroy_publisher(self._requests)
         self.result.error = error
         self.result.wall_s = time.monotonic() - self._t0
         self.done.set_result(self.result)
@@ -100,7 +106,9 @@ class Switch:
     def _wait_for_services(self) -> None:
         missing = [n for n in self.names if not self._get[n].service_is_ready()
                    or not self._change[n].service_is_ready()]
-        if not missing:
+        heard = self._requests.get_subscription_count() > 0 \
+            or time.monotonic() - self._t0 > REQUEST_MATCH_S  # no plant to tell: go on
+        if not missing and heard:
             assert self._timer is not None
             self.node.destroy_timer(self._timer)
             self._timer = None
@@ -139,6 +147,8 @@ class Switch:
             self._finish()
             return
         name, label = self._steps.pop(0)
+        self._requests.publish(DiagnosticStatus(
+            name=name, message=label, hardware_id=self.node.get_fully_qualified_name()))
         request = ChangeState.Request()
         request.transition.id = TRANSITIONS[label]
         future = self._change[name].call_async(request)
@@ -155,9 +165,11 @@ class Switch:
 
 
 class ControllerStates:
-    """The controllers' last announced states (name -> label), from /hydro/controller/state."""
+    """The controllers a switch may involve: those announced on /hydro/controller/state (name ->
+    label) and the managed nodes that publish on the command topic (:meth:`names`)."""
 
     def __init__(self, node: Node) -> None:
+        self.node = node
         self.states: dict[str, str] = {}
         node.create_subscription(DiagnosticStatus, topics.CONTROLLER_STATE, self._on_msg,
                                  CONTROLLER_STATE_QOS)
@@ -165,12 +177,30 @@ class ControllerStates:
     def _on_msg(self, msg: DiagnosticStatus) -> None:
         self.states[msg.name] = msg.message
 
+    def managed_publishers(self) -> list[str]:
+        """The command topic's publishers that offer ``<node>/get_state``."""
+        found = []
+        for info in self.node.get_publishers_info_by_topic(topics.COMMAND):
+            name = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+            try:
+                services = self.node.get_service_names_and_types_by_node(
+                    info.node_name, info.node_namespace)
+            except Exception:  # noqa: BLE001 - rclpy's NodeNameNonExistentError: it left
+                continue
+            if any(s == f"{name}/get_state" for s, _ in services):
+                found.append(name)
+        return found
+
+    def names(self) -> list[str]:
+        """Every controller known now, sorted."""
+        return sorted({*self.states, *self.managed_publishers()})
+
 
 # --- hydro switch --------------------------------------------------------------------------
 
 
 ANNOUNCE_GRACE_S = 1.0
-"""How long after the first controller's announcement the target may still be discovered."""
+"""How long after the first controller is found the others may still be discovered."""
 
 
 def _arguments(parser: argparse.ArgumentParser) -> None:
@@ -197,27 +227,28 @@ def switch(args: argparse.Namespace) -> int:
         first: float | None = None  # when the first controller was announced
         # the others' announcements arrive with discovery, as the target's services do
         probe = node.create_client(GetState, f"{target}/get_state")
-        while not probe.service_is_ready() or "active" not in announced.states.values():
+        known: list[str] = []
+        while True:  # the controllers are found with discovery, as the target's services are
             now = time.monotonic()
-            if first is None and announced.states:
+            known = announced.names()
+            if first is None and known:
                 first = now
-            if now > deadline:
+            settled = first is not None and now - first > ANNOUNCE_GRACE_S
+            if (probe.service_is_ready() and settled) or now > deadline:
                 break
-            if first is not None and now - first > ANNOUNCE_GRACE_S \
-                    and target not in announced.states and not probe.service_is_ready():
-                print(f"hydro switch: no controller {target}: the controllers announced on "
-                      f"{topics.CONTROLLER_STATE} are {', '.join(sorted(announced.states))}",
-                      file=sys.stderr)
+            if settled and target not in known and not probe.service_is_ready():
+                print(f"hydro switch: no controller {target}: the controllers in the rig are "
+                      f"{', '.join(known)}", file=sys.stderr)
                 return EXIT_USAGE
             executor.spin_once(timeout_sec=POLL_S)
         ready = probe.service_is_ready()
         node.destroy_client(probe)
-        if not announced.states and not ready:
-            print(f"hydro switch: no controller announced itself on {topics.CONTROLLER_STATE} "
-                  f"and no {target}/get_state within {args.timeout:g} s (is a rig running?)",
-                  file=sys.stderr)
+        if not known and not ready:
+            print(f"hydro switch: no managed node publishes on {topics.COMMAND} or announces "
+                  f"itself on {topics.CONTROLLER_STATE}, and no {target}/get_state within "
+                  f"{args.timeout:g} s (is a rig running?)", file=sys.stderr)
             return EXIT_USAGE
-        job = Switch(node, target, list(announced.states), max(0.1, deadline - time.monotonic()))
+        job = Switch(node, target, known, max(0.1, deadline - time.monotonic()))
         executor.spin_until_future_complete(job.done, timeout_sec=args.timeout + 1.0)
         result = job.result
         if not job.done.done():
