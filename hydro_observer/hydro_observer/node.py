@@ -85,6 +85,7 @@ class ObserverNode(RigNode):
         self.z, self.s_filtered = (z1, z2, z3), 0.0  # the state at sample s (obs.start)
         self.s = 0  # the sample of the observer state
         self.estimated = -1  # the last sample estimated
+        self._estimate: bytes | None = None  # the CDR of the last estimate published
         # Held over samples without a measurement: the last measured y (before any, the
         # observer's own z3(0), i.e. no correction) and the command that answered it (0 before).
         self.y_hold = float(setup.z0[2])
@@ -146,6 +147,9 @@ class ObserverNode(RigNode):
         if wrong is not None:
             self.counters.add("out_of_range", warn=f"ignoring a position for sample {k}: "
                               f"{wrong}", error=True)
+            return
+        if k == self.estimated == self.s and y == self.y_hold and self._estimate is not None:
+            self._publish(self._estimate)  # the plant re-offers the sample (a switch)
             return
         if k < self.s or k <= self.estimated:
             self.counters.add("stale_messages", warn=f"ignoring a position for sample {k}, "
@@ -213,10 +217,8 @@ class ObserverNode(RigNode):
                 if not (math.isfinite(z1) and math.isfinite(z2) and math.isfinite(z3)):
                     self._fail(s, (z1, z2, z3))
                     return
-                data = cdr.estimate_cdr(s, self.te_ns, z1, z2, z3)
-                self.gate.publish(self.pub_estimate, data)
-                if self.taps:
-                    self.tap(topics.ESTIMATE, data)
+                self._estimate = cdr.estimate_cdr(s, self.te_ns, z1, z2, z3)
+                self._publish(self._estimate)
                 self.y_hold, self.estimated = y, s
                 if s + 1 == self.samples:
                     self.diagnostics.message = f"finished: {self.samples} samples"
@@ -240,6 +242,11 @@ class ObserverNode(RigNode):
             if guards:
                 self.counters.add("guards", guards, warn="the observer's square-root guard acted")
             self.s = s + 1
+
+    def _publish(self, data: bytes) -> None:
+        self.gate.publish(self.pub_estimate, data)
+        if self.taps:
+            self.tap(topics.ESTIMATE, data)
 
     def _fail(self, k: int, zhat: tuple[float, float, float]) -> None:
         self.failed = True

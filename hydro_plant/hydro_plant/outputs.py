@@ -36,6 +36,7 @@ class PlantOutputs:
                                   bool(values["publish_pressure"]) or self.velocity)
         self.truth = publisher(JointState, topics.TRUTH, bool(values["publish_truth"]))
         self.clock = publisher(ClockMsg, topics.CLOCK, timing == LOCKSTEP)
+        self._last: tuple[Any, bytes] | None = None  # the last measurement (pressure, position)
         self.expected = [(self.position, values["expected_subscribers.position"]),
                          (self.pressure, values["expected_subscribers.pressure_difference"]),
                          (self.truth, values["expected_subscribers.truth"]),
@@ -75,10 +76,21 @@ class PlantOutputs:
             if m is None:
                 return False
             y, pressure = m.position, m.pressure
-        if self.pressure is not None:
-            self.pressure.publish(convert.pressure_msg(k, te_ns, pressure))
+        msg = convert.pressure_msg(k, te_ns, pressure) if self.pressure is not None else None
         data = cdr.position_cdr(k, te_ns, float(y), x2 if self.velocity else None)
-        self.position.publish(data)
-        if taps:
-            self.tap(topics.POSITION, data)
+        self._last = (msg, data)
+        self._measure(msg, data)
         return True
+
+    def _measure(self, pressure: Any, position: bytes) -> None:
+        if pressure is not None:
+            self.pressure.publish(pressure)
+        self.position.publish(position)
+        if self.taps:
+            self.tap(topics.POSITION, position)
+
+    def republish(self) -> None:
+        """The last measurement again, as it went out (lockstep: a sample re-offered to a
+        controller activated while it waited)."""
+        if self._last is not None:
+            self._measure(*self._last)

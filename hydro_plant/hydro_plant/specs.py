@@ -78,6 +78,10 @@ PLANT_SPECS: Final[tuple[Spec, ...]] = (
     Spec("lockstep.timeout", _SAFETY.lockstep_timeout, "lockstep: wall time a sample waits for "
          "its command before lockstep.on_timeout acts [s] (unused with 'wait')", read_only=True,
          low=0.0, low_open=True),
+    Spec("lockstep.no_controller_timeout", _SAFETY.no_controller_timeout, "lockstep with "
+         "on_timeout 'wait': wall time a sample may wait while no controller is active before "
+         "the run fails, naming what the command topic's senders lack [s]; 0 = wait for ever",
+         read_only=True, low=0.0),
     Spec("lockstep.await_estimate", False, "lockstep: also wait for the observer's estimate of "
          "each sample before the next one, where the observer runs beside the loop (the graph "
          "runner sets it): unpaced, it falls behind on a busy machine and loses samples",

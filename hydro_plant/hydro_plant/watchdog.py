@@ -28,10 +28,12 @@ class Safety:
     failsafe_current: float = 0.0  # [A]
     on_timeout: str = ON_TIMEOUT_WAIT
     lockstep_timeout: float = 1.0  # [s of wall time]
+    no_controller_timeout: float = 5.0  # lockstep 'wait' [s of wall time]; 0 = wait for ever
 
     @property
     def lockstep_waits(self) -> bool:
-        """'wait': no timer and no wall clock, so a lockstep run stays bit-exact."""
+        """'wait': no sample is ever integrated on a timeout, so a lockstep run stays
+        bit-exact."""
         return self.on_timeout == ON_TIMEOUT_WAIT
 
     @property
@@ -66,7 +68,52 @@ def safety_from_params(values: Mapping[str, Any]) -> Safety:
     timeout = float(values.get("lockstep.timeout", d.lockstep_timeout))
     if not (math.isfinite(timeout) and timeout > 0.0):
         raise ParameterError("lockstep.timeout", timeout, "a finite number > 0")
-    return Safety(watchdog, failsafe, on_timeout, timeout)
+    alone = float(values.get("lockstep.no_controller_timeout", d.no_controller_timeout))
+    if not (math.isfinite(alone) and alone >= 0.0):
+        raise ParameterError("lockstep.no_controller_timeout", alone, "a finite number >= 0")
+    return Safety(watchdog, failsafe, on_timeout, timeout, alone)
+
+
+REOFFER_S = 0.1
+"""Lockstep: how long a controller activated while a sample waits may take to answer it
+before the plant publishes that sample's measurement again (for a controller that answers
+only what arrives once it is active)."""
+
+
+@dataclass
+class LockstepSupervision:
+    """Lockstep, while a sample waits for its command: when to re-offer it to a controller
+    activated meanwhile, and when no controller has been active for too long.
+
+    The caller tells it each change of the confirmed active controllers (:meth:`active`) and
+    asks it at a steady period (:meth:`due`) with the sample waiting, if any.
+    """
+
+    no_controller_timeout: float  # [s]; 0 = never give up
+    since: float | None = None  # wall time since which no controller is active
+    reoffer: tuple[int, float] | None = None  # (sample, wall time it is re-offered at)
+
+    def active(self, now: float, any_active: bool, activated: bool, waiting: int | None) -> None:
+        """The confirmed active controllers changed at ``now``: ``any_active`` whether one is
+        active, ``activated`` whether one became active, ``waiting`` the sample waiting for
+        its command (None: none)."""
+        self.since = None if any_active else (now if self.since is None else self.since)
+        if activated and waiting is not None:
+            self.reoffer = (waiting, now + REOFFER_S)
+
+    def due(self, now: float, waiting: int | None) -> tuple[int | None, float]:
+        """At ``now`` with sample ``waiting`` unanswered (None: none): (the sample to publish
+        again now, or None; for how long no controller has been active once that reached the
+        timeout, else 0)."""
+        again = None
+        if self.reoffer is not None:
+            k, at = self.reoffer
+            if waiting != k:
+                self.reoffer = None
+            elif now >= at:
+                again, self.reoffer = k, None
+        alone = 0.0 if waiting is None or self.since is None else now - self.since
+        return again, alone if 0 < self.no_controller_timeout <= alone else 0.0
 
 
 @dataclass(frozen=True)
