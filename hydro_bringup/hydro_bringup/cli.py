@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import shlex
 import signal
 import sys
 import tempfile
@@ -20,6 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from hydro_bringup.closed_loop.engine import CONTROLLER
 from hydro_bringup.running.result import DEFAULT_MAX_MISSED
 from hydro_bringup.running.summary import format_summary
 from hydro_bringup.usage import (
@@ -89,6 +91,17 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="start one more controller node NODE, inactive (tracking the "
                         "state), with the controller's section of the file under NODE's own; "
                         "`hydro switch --to NODE` makes it the active one")
+    parser.add_argument("--controller-exe", action="append", default=[], metavar="NAME=COMMAND",
+                        type=controller_exe,
+                        help="with --processes: start COMMAND (a controller executable that is "
+                        "not ours, with its own arguments) as the controller node NAME, given "
+                        "the scenario's file, the rig's namespace and -r __node:=NAME "
+                        "(docs/controllers.md); a standby unless --active NAME")
+    parser.add_argument("--active", default=CONTROLLER, metavar="NAME", type=base_node_name,
+                        help="the controller that drives the valve from sample 0: "
+                        f"{CONTROLLER} (default) or the NAME of a --controller-exe, which the "
+                        f"runner configures and activates before sample 0 ({CONTROLLER} "
+                        "then starts inactive)")
     parser.add_argument("--namespace", default="", metavar="NS",
                         help="run the rig's nodes and topics under NS ('/rig1'), so that several "
                         "rigs run side by side on one machine (default: none)")
@@ -100,6 +113,15 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", action="store_true",
                         help="the nodes' info messages too (default: warnings and errors)")
+
+
+def controller_exe(text: str) -> tuple[str, list[str]]:
+    """'NAME=COMMAND ARGS...' of --controller-exe: the node name and the command line."""
+    name, sep, command = text.partition("=")
+    words = shlex.split(command)
+    if not sep or not words:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=COMMAND [ARGS...]")
+    return base_node_name(name), words
 
 
 def parse_param(text: str) -> tuple[str, Any]:
@@ -208,11 +230,14 @@ def run(args: argparse.Namespace) -> int:
                                  log_level=None if args.verbose else "warn",
                                  standby=args.standby, namespace=namespace,
                                  max_missed=args.max_missed / 100.0, fifo=args.fifo,
-                                 keep_awake=args.keep_awake, paired=args.paired)
+                                 keep_awake=args.keep_awake, paired=args.paired,
+                                 external=args.controller_exe, active=args.active)
         except ScenarioError as exc:  # names its file already
             return usage_error(str(exc))
         except ParameterError as exc:
             return usage_error(f"{args.config}: {exc}")
+        except ValueError as exc:
+            return usage_error(str(exc))
         try:
             check_new_directory(out)
             warning = realtime_warning(runner.scenario.te, args.processes) \

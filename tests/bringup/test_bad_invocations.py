@@ -256,6 +256,6 @@ def test_a_switch_to_a_controller_that_is_not_there_fails_fast(own_domain_contex
     finally:
         node.destroy_node()
     assert done.returncode == 2, done.stderr
-    assert done.stderr.strip() == ("hydro switch: no controller /ghost: the controllers "
-                                   "announced on /hydro/controller/state are /hydro_controller")
+    assert done.stderr.strip() == ("hydro switch: no controller /ghost: the controllers in "
+                                   "the rig are /hydro_controller")
     assert wall < 15.0  # process start, discovery and the 1 s grace; the timeout is 30 s

@@ -5,6 +5,7 @@ publisher that is not a managed node ends a lockstep run within seconds, named."
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -16,8 +17,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from hydro_bringup.running.graph import run_graph
 from hydro_bringup.running.switch import Switch
-from hydro_msgs_py import topics
+from hydro_msgs_py import bag, cdr, topics
 from hydro_msgs_py.qos import qos_for
 from hydro_plant.node import PlantNode
 
@@ -26,6 +28,7 @@ from support.ros import wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLES = 1000  # 0.02 s at Te = 20 us
+GUIDE = ROOT / "tests" / "support" / "guide_controller.py"
 
 
 @pytest.fixture
@@ -155,3 +158,19 @@ def test_a_lifecycle_call_from_outside_the_rig_is_named_and_ends_a_lockstep_run(
     assert "no active controller for" in message and "/my_controller is inactive" in message
     report = plant._report()  # noqa: SLF001 - the keys the plant's /diagnostics carries
     assert report["foreign_transition_samples"].startswith("/my_controller:inactive:")
+
+
+def test_hydro_run_drives_the_rig_with_a_controller_executable_not_ours(tmp_path: Path) -> None:
+    """`--controller-exe guide=... --active guide`: the guide's controller as its own process,
+    configured and activated by the runner, ours a standby; every sample recorded and answered
+    by it, its parameters in the bag."""
+    out = tmp_path / "bag"
+    result = run_graph(ROOT / "config" / "fig7.yaml", out, duration=SAMPLES * 2e-5,
+                       processes=True, active="guide",
+                       external=[("guide", [sys.executable, str(GUIDE)])])
+    assert result.ok, result.status_line()
+    senders = {cdr.read_command(m.data, 20_000)[0]  # type: ignore[index]
+               for m in bag.read_messages(out, [topics.COMMAND])}
+    assert senders == {"/guide"}
+    assert "guide" in result.parameters and "hydro_controller" in result.parameters
+    assert result.parameters["hydro_controller"]["lifecycle.start"] == "inactive"

@@ -1,9 +1,11 @@
 """A controller written from docs/controllers.md alone: a plain rclpy lifecycle node, no hydro_*
 import, a proportional law on the measured position; it answers only what arrives while it is
-active, and announces nothing on /hydro/controller/state."""
+active, and announces nothing on /hydro/controller/state. Run as a script it is an executable
+`hydro run --controller-exe` starts (unconfigured: the runner configures and activates it)."""
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -29,6 +31,9 @@ class GuideController(LifecycleNode):
                                                     LOCKSTEP_QOS)
         self._sub = self.create_subscription(JointState, "hydro/plant/position",
                                              self._on_position, LOCKSTEP_QOS)
+        # the estimate is taken as the rig's own controller takes it (unused by this law)
+        self._estimate = self.create_subscription(JointState, "hydro/observer/estimate",
+                                                  lambda _msg: None, LOCKSTEP_QOS)
         return TransitionCallbackReturn.SUCCESS
 
     def _on_position(self, msg: JointState) -> None:
@@ -45,3 +50,22 @@ class GuideController(LifecycleNode):
     def destroy_node(self) -> None:
         self._state_machine.destroy_when_not_in_use()  # rclpy 7.1 keeps the handle otherwise
         super().destroy_node()
+
+
+def main() -> None:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=sys.argv)
+    node = GuideController("guide_controller", rclpy.get_default_context())
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -45,6 +45,7 @@ class ChildSpec:
     params: Mapping[str, Any]
     rename: bool = False
     partners: tuple[tuple[str, Mapping[str, Any]], ...] = ()  # more nodes in the process
+    executable: tuple[str, ...] = ()  # a command line of its own instead of the module's
 
     @property
     def nodes(self) -> dict[str, Mapping[str, Any]]:
@@ -56,7 +57,7 @@ def command(spec: ChildSpec, node_args: Sequence[str], overrides: Path,
             log_level: str | None) -> list[str]:
     """The child's command line (``node_args``: --ros-args, the scenario's file, the
     namespace)."""
-    cmd = [sys.executable, "-m", spec.module, *node_args]
+    cmd = [*(spec.executable or (sys.executable, "-m", spec.module)), *node_args]
     if spec.rename:
         cmd += ["-r", f"__node:={spec.name}"]
     cmd += ["--params-file", str(overrides)]

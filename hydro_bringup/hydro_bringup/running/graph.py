@@ -130,6 +130,8 @@ class GraphRunner:
         fifo: str = "auto",
         keep_awake: str = "off",
         paired: bool = False,
+        external: Sequence[tuple[str, Sequence[str]]] = (),
+        active: str = CONTROLLER,
     ) -> None:
         """Load and check the scenario (ParameterError / ScenarioError: one line, nothing
         started). ``out``: the bag directory (absent or empty), None for no bag. ``params``:
@@ -147,9 +149,16 @@ class GraphRunner:
         HYDRO_RT_PRIORITY's, default 50). ``keep_awake``: every CPU kept out of halt during
         the run (hydro_node_common.keep_awake; 'auto': realtime runs). ``paired``: with
         ``processes``, the observer and the controller in one process
-        (running.observer_controller)."""
+        (running.observer_controller). ``external``: (node name, command line) of controllers
+        that are not ours, each started as a process of its own (``processes`` only) under
+        that node name; ``active``: the controller that drives the valve from sample 0, ours
+        or one of them (ours then starts as a standby)."""
+        if external and not processes:
+            raise ValueError("a controller executable needs processes=True (--processes): "
+                             "it runs as a process of its own")
         plan = plan_run(Path(config), duration=duration, timing=timing, params=params,
-                        standby=standby, namespace=namespace, max_missed=max_missed)
+                        standby=standby, namespace=namespace, max_missed=max_missed,
+                        external=external, active=active)
         # in one process the recorder takes the topics only it reads in-process (TAPPED)
         self.plan = plan if processes else replace(plan, topology=plan.topology.in_process())
         self.config, self.scenario, self.timing = self.plan.config, self.plan.scenario, \
@@ -272,7 +281,8 @@ class GraphRunner:
         RigCollision (one line: how to run beside it) if another rig holds them."""
         if self.claims_rig:
             lock = RigLock(self.context.get_domain_id(), self.namespace,
-                           [*NODE_MODULES, *self.standby, RECORDER], str(self.config))
+                           [*NODE_MODULES, *self.plan.controllers[1:], RECORDER],
+                           str(self.config))
             lock.acquire()
             self._lock = lock
 
@@ -301,7 +311,7 @@ class GraphRunner:
         """The controller nodes this runner started, but those it killed (a killed one never
         answers a lifecycle service again: a switch would wait for it)."""
         killed = set() if self._children is None else self._children.killed
-        return [n for n in (CONTROLLER, *self.standby) if n not in killed]
+        return [n for n in self.plan.controllers if n not in killed]
 
     def switch_to(self, name: str) -> Future:
         """Make ``name`` the active controller (hydro_bringup.running.switch, break-before-make);

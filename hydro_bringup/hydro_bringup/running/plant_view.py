@@ -97,11 +97,13 @@ class PlantRelease:
     the controllers to wait for."""
 
     def __init__(self, recorder: Recorder, fetch: ParameterFetch, plant: str,
-                 controllers: Callable[[], list[str]]) -> None:
+                 controllers: Callable[[], list[str]],
+                 active: Callable[[], list[str]] = list) -> None:
         self.recorder = recorder
         self.fetch = fetch
         self.plant = plant  # the plant's fully qualified name (its confirmations' sender)
         self.controllers = controllers
+        self.active = active  # controllers the plant must have confirmed active
         self._sent: tuple[Future, float] | None = None
 
     def unconfirmed(self) -> list[str]:
@@ -111,7 +113,8 @@ class PlantRelease:
         get_state response costs lifecycle_check.REQUEST_TIMEOUT_S)."""
         confirmed = self.recorder.confirmed.get(self.plant, {})
         announced = self.recorder.announced
-        return [n for n in self.controllers() if confirmed.get(n, "") != announced.get(n)]
+        return [n for n in self.controllers() if confirmed.get(n, "") != announced.get(n)] \
+            + [n for n in self.active() if confirmed.get(n, "") != "active"]
 
     def poll(self) -> None:
         """Release the plant when it may start; ask again when a request is refused or lost."""

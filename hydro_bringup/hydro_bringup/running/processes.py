@@ -14,6 +14,7 @@ from hydro_bringup.running.children import Children, ChildSpec
 from hydro_bringup.running.param_fetch import ParameterFetch
 from hydro_bringup.running.plant_view import ChildPlant, PlantRelease, PlantView
 from hydro_bringup.running.recorder import Recorder
+from hydro_bringup.running.switch import Switch
 from hydro_bringup.running.topology import NODE_MODULES, RunPlan
 
 PAIRED_MODULE = "hydro_bringup.running.observer_controller"  # observer + controller
@@ -35,7 +36,8 @@ class ProcessRig:
         self.parameters = parameters
         self.plant: PlantView = ChildPlant(children, recorder)
         self.release = PlantRelease(recorder, fetch, f"{plan.namespace}/{PLANT}",
-                                    self.announcing)
+                                    self.announcing, self.must_be_active)
+        self._switch: Switch | None = None
 
     @property
     def log_dir(self) -> Path | None:
@@ -56,9 +58,13 @@ class ProcessRig:
                 observer["expected_subscribers.estimate"] -= 1
             specs.append(ChildSpec(OBSERVER, PAIRED_MODULE, observer,
                                    partners=((CONTROLLER, overrides[CONTROLLER]),)))
+        common = {k: v for k, v in overrides[CONTROLLER].items()
+                  if k in ("Te", "duration", "timing")}
         return specs + [ChildSpec(name, NODE_MODULES[CONTROLLER],
                                   self.plan.standby_overrides(name), rename=True)
-                        for name in self.plan.standby]
+                        for name in self.plan.standby] + [
+            ChildSpec(name, "", common, rename=True, executable=command)
+            for name, command in self.plan.external]
 
     def start(self) -> None:
         for spec in self.specs():
@@ -70,15 +76,38 @@ class ProcessRig:
         """The controllers started here that announce their state (one that starts
         unconfigured announces nothing), fully qualified: the plant confirms them before
         sample 0."""
+        outside = {name for name, _ in self.plan.external}  # announce nothing
         return [f"{self.plan.namespace}/{n}" for n in self.controllers()
-                if n in self.children.procs
+                if n in self.children.procs and n not in outside
                 and self.parameters.get(n, {}).get("lifecycle.start") != "unconfigured"]
 
     def each_tick(self) -> None:
+        self._activate()
         self.release.poll()
+
+    def _activate(self) -> None:
+        """An external controller that drives the valve from sample 0: configured and
+        activated through its lifecycle services once its parameters are in, before the
+        plant is released."""
+        plan = self.plan
+        if plan.active == CONTROLLER or self._switch is not None \
+                or plan.active not in self.parameters:
+            return
+        ns = plan.namespace
+        self._switch = Switch(self.recorder, f"{ns}/{plan.active}",
+                              [f"{ns}/{c}" for c in self.controllers()], timeout_s=30.0)
+
+    def must_be_active(self) -> list[str]:
+        """The controller the plant must have confirmed active before sample 0 (an external
+        one, which announces nothing), fully qualified; none where ours drives the valve."""
+        plan = self.plan
+        return [] if plan.active == CONTROLLER else [f"{plan.namespace}/{plan.active}"]
 
     def waiting(self) -> str:
         """What sample 0 still waits for."""
+        if self._switch is not None and self._switch.done.done() \
+                and not self._switch.result.ok:
+            return f"; activating {self.plan.active} failed: {self._switch.result.error}"
         unconfirmed = self.release.unconfirmed()
         if unconfirmed:
             return f"; the plant has not confirmed the state of {', '.join(unconfirmed)}"

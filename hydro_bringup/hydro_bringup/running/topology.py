@@ -66,11 +66,13 @@ class Topology:
 
 
 def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None = None,
-             standby: int = 0) -> Topology:
+             standby: int = 0, external: int = 0, active: str = CONTROLLER) -> Topology:
     """Expected subscriptions per published topic: each consumer of the standard graph, the
-    recorder and the ``standby`` controllers (each takes the active controller's inputs, and
+    recorder, the ``standby`` controllers (each takes the active controller's inputs, and
     its commands: counted short, a gate would open before the plant or the active controller
-    had matched); a recorder in the nodes' process: :meth:`Topology.in_process`."""
+    had matched) and the ``external`` controllers (the inputs ours take, not the commands:
+    docs/controllers.md); a recorder in the nodes' process: :meth:`Topology.in_process`.
+    ``active``: the controller that drives the valve; ours starts inactive when it is another."""
     plant_p = scenario.params[PLANT]
     observer_fb = scenario.state_source == "observer"
     pressure = bool(plant_p.get("publish_pressure", False) or plant_p.get("ideal_state_sensor",
@@ -86,16 +88,17 @@ def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None =
     paced = timing == LOCKSTEP and not observer_fb
     overrides = {
         PLANT: {**common, "lockstep.await_estimate": paced,
-                # observer, controller, recorder, standbys
-                "expected_subscribers.position": 3 + standby,
+                # observer, controller, recorder, standbys, external controllers
+                "expected_subscribers.position": 3 + standby + external,
                 "expected_subscribers.pressure_difference":
-                    (1 + (not observer_fb) * (1 + standby)) if pressure else 0,
+                    (1 + (not observer_fb) * (1 + standby + external)) if pressure else 0,
                 "expected_subscribers.truth": 1 if truth else 0,
                 "expected_subscribers.clock": 1 if timing == LOCKSTEP else 0},
-        OBSERVER: {**common,
-                   "expected_subscribers.estimate": 1 + observer_fb * (1 + standby) + paced},
+        OBSERVER: {**common, "expected_subscribers.estimate":
+                   1 + observer_fb * (1 + standby + external) + paced},
         # plant, observer, recorder, standbys
-        CONTROLLER: {**common, "expected_subscribers.command": 3 + standby},
+        CONTROLLER: {**common, "expected_subscribers.command": 3 + standby,
+                     **({} if active == CONTROLLER else {"lifecycle.start": INACTIVE})},
     }
     declared = rig_specs()  # a node's own section holds only its own parameters (strict)
     overrides = {node: {k: v for k, v in o.items() if k in declared[f"/{node}"]}
@@ -129,6 +132,13 @@ class RunPlan:
     namespace: str
     max_missed: float
     conditions: tuple[GainCondition, ...]
+    external: tuple[tuple[str, tuple[str, ...]], ...] = ()  # (node name, command line)
+    active: str = CONTROLLER  # the controller that drives the valve from sample 0
+
+    @property
+    def controllers(self) -> tuple[str, ...]:
+        """Every controller node of the run: ours, the standbys, the external ones."""
+        return (CONTROLLER, *self.standby, *(name for name, _ in self.external))
 
     def standby_overrides(self, name: str) -> dict[str, Any]:
         """A further controller's parameters: the controller's, its own, the runner's; it
@@ -144,19 +154,30 @@ class RunPlan:
 
 def plan_run(config: Path, *, duration: float | None = None, timing: str | None = None,
              params: Mapping[str, Any] | None = None, standby: Sequence[str] = (),
-             namespace: str = "", max_missed: float = DEFAULT_MAX_MISSED) -> RunPlan:
+             namespace: str = "", max_missed: float = DEFAULT_MAX_MISSED,
+             external: Sequence[tuple[str, Sequence[str]]] = (),
+             active: str = CONTROLLER) -> RunPlan:
     """Load and check a run's arguments (GraphRunner's); ParameterError / ScenarioError: one
-    line, ValueError for a malformed namespace or max_missed."""
+    line, ValueError for a malformed namespace or max_missed. ``external``: (node name,
+    command line) of controllers that are not ours; ``active``: ours or one of them."""
     namespace = topics.check_namespace(namespace)
     if not 0.0 <= max_missed <= 1.0:
         raise ValueError(f"max_missed = {max_missed!r}: allowed a share in [0, 1]")
     names = tuple(n.strip("/") for n in standby)
-    for name in names:
+    outside = tuple((n.strip("/"), tuple(cmd)) for n, cmd in external)
+    every = (*names, *(n for n, _ in outside))
+    for kind, name in [*(("standby", n) for n in names), *(("controller-exe", n)
+                                                           for n, _ in outside)]:
         if not NODE_TOKEN.fullmatch(name):
-            raise ParameterError("standby", name, "a node name: letters, digits and '_', "
+            raise ParameterError(kind, name, "a node name: letters, digits and '_', "
                                  "not starting with a digit")
-        if name in NODE_MODULES or name == RECORDER or names.count(name) > 1:
-            raise ParameterError("standby", name, "distinct node names other than the rig's")
+        if name in NODE_MODULES or name == RECORDER or every.count(name) > 1:
+            raise ParameterError(kind, name, "distinct node names other than the rig's")
+    if any(not cmd for _, cmd in outside):
+        raise ParameterError("controller-exe", "", "NAME=COMMAND, with a command")
+    active = active.strip("/")
+    if active not in (CONTROLLER, *(n for n, _ in outside)):
+        raise ParameterError("active", active, f"{CONTROLLER} or the NAME of a --controller-exe")
     per_node = load_params_file(config)
     given = dict(params or {})
     scenario = checked_scenario(config, per_node, given, duration, names)  # fills per_node
@@ -168,8 +189,8 @@ def plan_run(config: Path, *, duration: float | None = None, timing: str | None 
         observer_fed=scenario.state_source == "observer", observer=scenario.observer,
         te=scenario.te)
     return RunPlan(config, per_node, given, scenario, chosen,
-                   topology(scenario, chosen, given, len(names)), names, namespace, max_missed,
-                   tuple(conditions))
+                   topology(scenario, chosen, given, len(names), len(outside), active), names,
+                   namespace, max_missed, tuple(conditions), outside, active)
 
 
 __all__ = ["NODE_MODULES", "TAPPED", "RunPlan", "Topology", "controller_params", "plan_run",
