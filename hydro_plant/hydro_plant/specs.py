@@ -85,6 +85,11 @@ PLANT_SPECS: Final[tuple[Spec, ...]] = (
     Spec("composed.monitor_rate", 1000.0, "composed rig (hydro run --composed): rate of the "
          "rig's topics [Hz of wall time]; the bag holds every sample", read_only=True,
          low=1.0, high=100000.0),
+    Spec("composed.law", "", "composed rig and direct engine: the law plugin (entry point of "
+         "group hydro_rig.laws) that commands in place of the controller's law; '' = the "
+         "controller's (docs/controllers.md)", read_only=True),
+    Spec("composed.law_node", "", "the section of the scenario file with the law plugin's "
+         "parameters; '' = the plugin's NODE_NAME", read_only=True),
     Spec("start.hold", False, "hold sample 0 until this is set to false (the graph runner's "
          "start signal, once its recorder has matched every publisher and it has each node's "
          "parameters)"),

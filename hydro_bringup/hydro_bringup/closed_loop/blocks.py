@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from hydro_bringup.closed_loop import compiled
 from hydro_bringup.closed_loop.engine import Scenario
+from hydro_bringup.closed_loop.plugins import LawPlugin, PythonStep, image
 from hydro_controller.laws import Controller
 from hydro_plant.faults import FaultConfig
 from hydro_plant.params import Array
@@ -69,7 +71,11 @@ class BlockLoop:
         self.samples = scenario.samples
         self.capacity = max(1, capacity)
         self.k = 0  # the next sample
+        self._law: Any
         self._law, self._variant = compiled.law_of(scenario.controller, (), ())
+        self._python_law: PythonStep | None = None
+        if scenario.law is not None:  # a plugin commands in place of the controller's law
+            self.set_plugin(scenario.law)
         self._observer = compiled.observer_of(scenario.observer)
         self._use_observer = scenario.state_source == "observer"
         self._prepare_faults(scenario)
@@ -112,6 +118,8 @@ class BlockLoop:
                    self._observer, self._use_observer, self._draws, self.state, self.counts,
                    self._line, self._x, self._z, self._u, self._ua, k0, self._ms)
         self.k = k1
+        if self._python_law is not None:
+            self._python_law.check()  # a Python law's exception: PluginError, one line
         n = k1 - k0
         return Block(k0, self._x[:n], self._z[:n], self._u[:n], self._ua[:n], self._ms[:n])
 
@@ -120,7 +128,16 @@ class BlockLoop:
         laws hold no state of their own, so the new law's first command is bumpless as far as
         the state it is fed allows)."""
         self._law, self._variant = compiled.law_of(controller, (), ())
-        self.scenario = dataclasses.replace(self.scenario, controller=controller)
+        self._python_law = None
+        self.scenario = dataclasses.replace(self.scenario, controller=controller, law=None)
+
+    def set_plugin(self, plugin: LawPlugin) -> None:
+        """A law plugin commands from the next step on (a new instance of its law, fed
+        (k, y, z~1, z~2, z3) of each commanded sample; closed_loop.plugins)."""
+        self.plugin_law = plugin.make(self.scenario.te)  # the instance the loop calls
+        self._law, self._python_law = image(plugin, self.plugin_law)
+        self._variant = -1
+        self.scenario = dataclasses.replace(self.scenario, law=plugin)
 
     def hold(self) -> None:
         """From the next sample on no law commands: the last command is held (no controller is

@@ -33,6 +33,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
+from hydro_bringup.closed_loop import plugins
+from hydro_bringup.closed_loop.plugins import PluginImage, PythonStep
 from hydro_controller import compiled as law_cores
 from hydro_controller.compiled import LAW_VARIANTS, LawImage, law_command, law_of
 from hydro_observer import compiled as observer_cores
@@ -117,9 +119,9 @@ def _loop(
             zt1, zt2, zt3 = smo.smo_estimate(obs, z1, z2, z3, s_f, y)
         if commanded:
             if use_observer:
-                u, c_guard = law_command(law, variant, zt1, zt2, zt3, y)
+                u, c_guard = law_sample(law, variant, k, zt1, zt2, zt3, y)
             else:
-                u, c_guard = law_command(law, variant, pressure, x2, y, y)
+                u, c_guard = law_sample(law, variant, k, pressure, x2, y, y)
             cnt[2] += c_guard
         u_valve = u
         if pk.failsafe_from >= 0 and k >= pk.failsafe_from:
@@ -148,6 +150,40 @@ def _loop(
     st[:] = (x1, x2, x3, z1, z2, z3, s_f, y, pressure, u, zt1, zt2, zt3)
 
 
+def law_sample(law: Any, variant: int, k: int, x1: float, x2: float, x3: float, y: float
+               ) -> tuple[float, int]:
+    """Sample k's command and guard hits: a built-in law (a LawImage: law_command) or a
+    plugin (a PluginImage: its step on (k, y, x1, x2, x3), x the feedback, the observer's
+    z~1, z~2, z3 as the estimate topic carries them). Compiled by its overload below, which
+    picks the branch by the type of ``law``."""
+    if isinstance(law, PluginImage):
+        if law.state.size or law.params.size or not hasattr(law.step, "__wrapper_address__"):
+            return float(law.step(law.state, law.params, k, y, x1, x2, x3)), 0
+        return float(law.step(k, y, x1, x2, x3)), 0
+    u, guarded = law_command(law, variant, x1, x2, x3, y)
+    return u, int(guarded)
+
+
+def _law_sample_overload(law: Any, variant: Any, k: Any, x1: Any, x2: Any, x3: Any, y: Any
+                         ) -> Any:
+    # numba compares the implementation's parameters (names and annotations) with these
+    if getattr(law, "instance_class", None) is not PluginImage:
+        def builtin(law: Any, variant: Any, k: Any, x1: Any, x2: Any, x3: Any,
+                    y: Any) -> Any:
+            return law_command(law, variant, x1, x2, x3, y)
+        return builtin
+    if len(law.types[0].signature.args) == 7:  # a compiled plugin: its arrays passed
+        def compiled_plugin(law: Any, variant: Any, k: Any, x1: Any, x2: Any, x3: Any,
+                            y: Any) -> Any:
+            return law.step(law.state, law.params, k, y, x1, x2, x3), 0
+        return compiled_plugin
+
+    def python_plugin(law: Any, variant: Any, k: Any, x1: Any, x2: Any, x3: Any,
+                      y: Any) -> Any:
+        return law.step(k, y, x1, x2, x3), 0
+    return python_plugin
+
+
 def _keyed(digest: str) -> Callable[..., None]:
     """_loop behind a closure over the sources' digest: numba's cache key holds the closure's
     values, so an edit of a core compiles anew instead of loading a stale loop."""
@@ -170,9 +206,18 @@ def compiled_loop() -> Callable[..., None] | None:
     numba = register(*JITTED, _loop)
     if numba is None:
         return None
+    _overload_law_sample(numba)
     # nogil: the composed rig's recording thread runs while a block is computed
-    loop: Callable[..., None] = numba.njit(cache=True, nogil=True)(_keyed(digest(CORES, __file__)))
+    keyed = _keyed(digest(CORES, __file__, plugins.__file__))
+    loop: Callable[..., None] = numba.njit(cache=True, nogil=True)(keyed)
     return loop
+
+
+@functools.cache
+def _overload_law_sample(numba: Any) -> None:
+    from numba.extending import overload
+
+    overload(law_sample)(_law_sample_overload)
 
 
 def available() -> bool:
@@ -243,10 +288,19 @@ def simulate(
     # run by run, each sample would be a strided write to its own cache line.
     xs, zs = np.empty((per_block, n, 3)), np.empty((per_block, n, 3))
     us, uas = np.empty((per_block, n)), np.empty((per_block, n))
+    plugin: tuple[PluginImage, PythonStep | None] | None = None
+    if scenario.law is not None:
+        if batch_shape:
+            raise ValueError(f"a law plugin ({scenario.law.name}) runs one run at a time, "
+                             "not a batch")
+        plugin = plugins.image(scenario.law, scenario.law.make(te))
     for r0 in range(0, len(runs), per_block):
         block = runs[r0:r0 + per_block]
         for j, index in enumerate(block):
+            law: Any
             law, variant = law_of(scenario.controller, index, batch_shape)
+            if plugin is not None:
+                law = plugin[0]
             pk = plant_of(scenario, index, batch_shape)
             x, z = x0[index], z0[index]
             y = x[2] if not pk.sensors else z[2]  # no measurement yet: z3(0), as the nodes
@@ -257,6 +311,8 @@ def simulate(
                 k1 = min(n, k0 + chunk)
                 loop(k0, k1, te, pk, law, variant, obs, use_observer, draws, st, cnt, line,
                      xs[j], zs[j], us[j], uas[j], 0, NO_ROWS)
+                if plugin is not None and plugin[1] is not None:
+                    plugin[1].check()
                 if progress is not None and chunk < n:
                     progress(k1, n)
             out["x_final"][index] = st[:3]

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from hydro_bringup.closed_loop import compiled as compiled_cores
+from hydro_bringup.closed_loop.plugins import LawPlugin
 from hydro_controller.conditions import check_conditions
 from hydro_controller.laws import Controller, make_controller, state_source
 from hydro_msgs_py.parameters import sample_period
@@ -65,6 +66,8 @@ class Scenario:
     state_source: str
     params: Mapping[str, Mapping[str, Any]]
     faults: FaultConfig = dataclasses.field(default_factory=FaultConfig)
+    law: LawPlugin | None = None
+    """A law plugin that commands in place of ``controller`` (closed_loop.plugins)."""
 
     @property
     def samples(self) -> int:
@@ -182,9 +185,12 @@ def simulate(
     if scenario.faults.sensor_active and batch_shape:
         raise ParameterError("faults", scenario.faults.describe(),
                              "no sensor faults in a batch (sensor chains are per run)")
+    if scenario.law is not None and batch_shape:
+        raise ParameterError("composed.law", scenario.law.name, "one run at a time (no batch)")
     if compiled and compiled_cores.supports(scenario) and compiled_cores.available():
         return Trajectory(t=np.arange(n) * te,
                           **compiled_cores.simulate(scenario, batch_shape, progress))
+    law = None if scenario.law is None else scenario.law.make(te)
     sensors = SensorChain(scenario.faults) if scenario.faults.sensor_active else None
     coil = ActuatorChain(scenario.faults) if scenario.faults.actuator_active else None
     x = np.broadcast_to(scenario.x0, (*batch_shape, 3)).astype(np.float64)
@@ -218,7 +224,11 @@ def simulate(
                 z_hat = obs.estimate(ostate, y)
                 feedback = z_hat if use_observer else np.stack(
                     np.broadcast_arrays(pressure, x[..., 1], y), axis=-1)
-                u, c_guard = ctrl.command(feedback, y)
+                c_guard: Any
+                if law is not None:  # a plugin: (k, y, z~1, z~2, z3) as the topics carry them
+                    u, c_guard = float(law.command(k, float(y), *map(float, feedback))), 0
+                else:
+                    u, c_guard = ctrl.command(feedback, y)
                 counts["c"] += c_guard
             u_applied: Any
             u_applied, sat = plant.saturate(u)

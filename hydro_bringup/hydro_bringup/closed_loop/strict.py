@@ -22,6 +22,7 @@ exit code 2.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Collection, Iterable, Mapping, Sequence
 from pathlib import Path
@@ -30,6 +31,7 @@ from typing import Any, Final
 import numpy as np
 
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario
+from hydro_bringup.closed_loop.plugins import LawPlugin, scenario_law, with_values
 from hydro_msgs_py.convert import INT32_MAX, NS_PER_S
 from hydro_msgs_py.scenario import ScenarioError, Value, load_params_file, matches
 from hydro_node_common import ROS_OWN_PARAMETERS, TYPE_WORDS, Spec, unknown_parameter
@@ -42,11 +44,16 @@ ROS_OWN: Final = frozenset(ROS_OWN_PARAMETERS)
 _PYTHON_TYPES: Final = {"BOOL": bool, "INTEGER": int, "DOUBLE": float, "STRING": str}
 
 
-def rig_specs(standby: Iterable[str] = ()) -> dict[str, dict[str, Spec]]:
+def rig_specs(standby: Iterable[str] = (), law: LawPlugin | None = None
+              ) -> dict[str, dict[str, Spec]]:
     """Fully qualified node name -> its declared parameters, for the rig's nodes (and the
-    standby controllers, which declare the controller's)."""
+    standby controllers, which declare the controller's; a law plugin's node its
+    PARAMETERS, doubles)."""
     nodes = {f"/{n}": {s.name: s for s in specs} for n, specs in node_specs().items()}
     nodes.update({f"/{name.strip('/')}": nodes[f"/{CONTROLLER}"] for name in standby})
+    if law is not None:
+        nodes[f"/{law.node}"] = {name: Spec(name, default, f"{law.name}'s parameter")
+                                 for name, default in law.defaults.items()}
     return nodes
 
 
@@ -129,9 +136,11 @@ def check_sections(path: object, file_params: Mapping[str, Mapping[str, Value]],
 
 
 def check_file(path: object, file_params: Mapping[str, Mapping[str, Value]],
-               overrides: Mapping[str, Any] | None = None, standby: Sequence[str] = ()) -> None:
-    """Everything :mod:`strict` checks before the cores are built: names, sections, values."""
-    nodes = rig_specs(standby)
+               overrides: Mapping[str, Any] | None = None, standby: Sequence[str] = (),
+               law: LawPlugin | None = None) -> None:
+    """Everything :mod:`strict` checks before the cores are built: names, sections, values
+    (a law plugin's section as the node it names would take it)."""
+    nodes = rig_specs(standby, law)
     check_names(path, file_params, nodes, overrides or {})
     check_sections(path, file_params, (PLANT, OBSERVER, CONTROLLER))
     check_values(file_params, nodes, overrides)
@@ -169,15 +178,23 @@ def checked_scenario(path: object, per_node: dict[str, dict[str, Value]],
                      params: Mapping[str, Any] | None = None, duration: float | None = None,
                      standby: Sequence[str] = ()) -> Scenario:
     """The Scenario of a loaded parameter file with ``params`` (``-p``) on top, checked by
-    :func:`check_file` before the cores are built and by :func:`check_scenario` after.
+    :func:`check_file` before the cores are built and by :func:`check_scenario` after; a
+    law plugin the file selects (``composed.law``) goes into the Scenario with its values
+    (PluginError, one line, where it is not installed or refuses them).
     ``params`` go into each rig node's own section of ``per_node`` (changed in place), so
     that they win over the file as a ``-p`` of the runner's does."""
     params = dict(params or {})
-    check_file(path, per_node, params, standby)
+    law = scenario_law(per_node, params, (PLANT, OBSERVER, CONTROLLER, *standby))
+    check_file(path, per_node, params, standby, law)
     for name in (PLANT, OBSERVER, CONTROLLER):
         key = next((k for k in per_node if k.strip("/") == name), f"/{name}")
         per_node[key] = {**per_node.get(key, {}), **params}
     scenario = Scenario.from_params(per_node, duration)
+    if law is not None:
+        own = {k: v for k, v in params.items() if k in law.defaults}
+        scenario = dataclasses.replace(scenario, law=with_values(law, per_node, own))
+        assert scenario.law is not None
+        scenario.law.make(scenario.te)  # its own checks of its parameters, before any start
     check_scenario(scenario)
     return scenario
 
