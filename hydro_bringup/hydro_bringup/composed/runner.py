@@ -29,6 +29,7 @@ from rclpy.context import Context
 
 from hydro_bringup.closed_loop.blocks import Block, BlockLoop
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.closed_loop.plugins import PluginError, check_realtime
 from hydro_bringup.composed.bag_process import BagProcess
 from hydro_bringup.composed.faces import Sample
 from hydro_bringup.composed.pacing import Pacing
@@ -111,6 +112,11 @@ class ComposedRunner:
         self.ros: RosSide | None = None
         self._context = context
         self.sender = topics.DEFAULT_CONTROLLER  # the controller whose law the loop runs
+        self.plugin = self.scenario.law  # a law plugin the controller face stands for
+        if self.plugin is not None and self.timing == REALTIME and not self.plugin.has_compiled:
+            x, z = self.scenario.x0, self.scenario.z0  # refused here, before anything starts
+            check_realtime(self.plugin, self.scenario.te, float(x[2]),
+                           (float(z[0]), float(z[1]), float(z[2])))
         self.switches: list[tuple[int, str]] = []  # (first sample, controller) of each switch
         self._stop = False
         self._bag: LocalBag | BagProcess | None = None
@@ -177,7 +183,8 @@ class ComposedRunner:
             "config": str(self.config), "timing": self.timing, "processes": "false",
             "composed": "true", "duration": repr(s.duration), "Te": repr(s.te),
             "samples": str(s.samples), "state_source": s.state_source,
-            "controller": type(s.controller).__name__, "namespace": "", **provenance()})
+            "controller": type(s.controller).__name__ if self.plugin is None
+            else f"plugin:{self.plugin.name}", "namespace": "", **provenance()})
         for node, values in self._parameters().items():
             bag.call("add_metadata", f"parameters/{node}",
                      {k: json.dumps(v) for k, v in sorted(values.items())})
@@ -202,6 +209,9 @@ class ComposedRunner:
             else:
                 self._run_lockstep(t0)
         except KeyboardInterrupt:
+            self._stop = True
+        except PluginError as exc:  # the law plugin's command raised: the run FAILED with it
+            result.error = str(exc)
             self._stop = True
         result.wall_s = time.monotonic() - t0
         result.interrupted = self._stop and not self.loop.done
@@ -248,13 +258,15 @@ class ComposedRunner:
         sample on; its commands carry its name."""
         if name == self.sender:
             return
-        law = make_controller(values)
-        if state_source(values) != self.scenario.state_source:
-            LOG.error("%s: a controller on %s feedback cannot take over a loop on %s feedback; "
-                      "the loop keeps %s", name, state_source(values),
-                      self.scenario.state_source, self.sender)
-            return
-        self.loop.set_controller(law)
+        if self.plugin is not None and name == topics.DEFAULT_CONTROLLER:
+            self.loop.set_plugin(self.plugin)  # the plugin's face: a new instance of its law
+        else:
+            if state_source(values) != self.scenario.state_source:
+                LOG.error("%s: a controller on %s feedback cannot take over a loop on %s "
+                          "feedback; the loop keeps %s", name, state_source(values),
+                          self.scenario.state_source, self.sender)
+                return
+            self.loop.set_controller(make_controller(values))
         self.sender = name
         self.switches.append((self.loop.k, name))
         if self._bag is not None:
@@ -282,10 +294,11 @@ class ComposedRunner:
     def _parameters(self) -> dict[str, dict[str, Any]]:
         """Each node's parameters: the faces' declared values, or (no faces) the file's
         section and the runner's overrides."""
+        law = {} if self.plugin is None else {self.plugin.node: dict(self.plugin.values)}
         if self.ros is not None:
-            return self.ros.parameters()
-        return {node: {**self.scenario.params[node], **self.topology.overrides.get(node, {})}
-                for node in (PLANT, OBSERVER, CONTROLLER)}
+            return {**self.ros.parameters(), **law}
+        return {**{node: {**self.scenario.params[node], **self.topology.overrides.get(node, {})}
+                   for node in (PLANT, OBSERVER, CONTROLLER)}, **law}
 
     def _ended(self) -> bool:
         return self.loop.done or self._stop or self.loop.diverged_at >= 0
