@@ -6,9 +6,10 @@
 #
 # 1. creates the venv with python3.11 (override with PYTHON=...),
 # 2. installs the pinned requirements.txt,
-# 3. installs the six hydro_* packages editable (console scripts on the venv's bin/) and
-#    registers them in the venv's ament index (share/ament_index, share/<pkg>/package.xml),
-#    which setuptools' editable installs leave out (scripts/link_data_files.py),
+# 3. installs the six hydro_* packages and the example controller (examples/) editable
+#    (console scripts on the venv's bin/) and registers them in the venv's ament index
+#    (share/ament_index, share/<pkg>/package.xml), which setuptools' editable installs leave
+#    out (scripts/link_data_files.py),
 # 4. marks the venv COLCON_IGNORE so that `colcon build` at the top level skips it.
 # Steps 2-3 are skipped while requirements.txt and the packages' metadata are unchanged.
 set -euo pipefail
@@ -16,8 +17,10 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="${HYDRO_VENV:-$root/.venv}"
 python="${PYTHON:-python3.11}"
-packages=(hydro_msgs_py hydro_node_common hydro_plant hydro_observer hydro_controller hydro_bringup)
-scripts=(hydro_plant_node hydro_observer_node hydro_controller_node hydro)
+# package folders; a package's name is its folder's
+packages=(hydro_msgs_py hydro_node_common hydro_plant hydro_observer hydro_controller hydro_bringup
+          examples/pi_servo_controller)
+scripts=(hydro_plant_node hydro_observer_node hydro_controller_node hydro pi_servo_controller_node)
 
 cd "$root"
 
@@ -45,7 +48,7 @@ for exe in "${scripts[@]}"; do
   [ -x "$venv/bin/$exe" ] || installed=0
 done
 for pkg in "${packages[@]}"; do
-  [ -e "$venv/share/ament_index/resource_index/packages/$pkg" ] || installed=0
+  [ -e "$venv/share/ament_index/resource_index/packages/$(basename "$pkg")" ] || installed=0
 done
 
 if [ "$installed" = 1 ] && [ "$(cat "$stamp" 2>/dev/null)" = "$want" ]; then
