@@ -17,7 +17,7 @@ from dds_discovery_check import udp_bind_addresses
 from support.ros import SpinAll, wait_for, wait_for_matched
 
 PACKAGES = ["hydro_msgs_py", "hydro_node_common", "hydro_plant", "hydro_observer",
-            "hydro_controller", "hydro_bringup"]
+            "hydro_controller", "hydro_bringup", "pi_servo_controller"]
 
 
 def test_run_has_its_own_domain_on_localhost(ros_context: Context, ros_domain_id: int) -> None:

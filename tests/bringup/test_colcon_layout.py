@@ -1,4 +1,5 @@
-"""The six packages as colcon builds them: the layout `ros2 run` expects.
+"""The seven packages (six hydro_*, the example controller) as colcon builds them: the layout
+`ros2 run` expects.
 
 One `colcon build` of the repository into a temporary folder (about 10 s), then: each
 executable is installed at install/<pkg>/lib/<pkg>/<exe>, each package has its ament index
@@ -24,7 +25,11 @@ EXECUTABLES = {
     "hydro_observer": ["hydro_observer_node"],
     "hydro_controller": ["hydro_controller_node"],
     "hydro_bringup": ["hydro"],
+    "pi_servo_controller": ["pi_servo_controller_node"],
 }
+SOURCES = {**{pkg: REPO / pkg for pkg in EXECUTABLES},
+           "pi_servo_controller": REPO / "examples" / "pi_servo_controller"}
+"""Each package's folder (setup.py, package.xml): the example controller's is under examples/."""
 PACKAGE_EXES = [(pkg, exe) for pkg, exes in EXECUTABLES.items() for exe in exes]
 NODE_EXES = [(pkg, exe) for pkg, exe in PACKAGE_EXES if exe.endswith("_node")]
 
@@ -61,7 +66,7 @@ def install_base(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return base / "install"
 
 
-def test_colcon_finds_exactly_the_six_packages(tmp_path: Path) -> None:
+def test_colcon_finds_exactly_the_seven_packages(tmp_path: Path) -> None:
     """`colcon build` at the top level builds ours only: the venv (COLCON_IGNORE, written by
     scripts/setup.sh) holds package.xml files of every ROS package installed from wheels."""
     result = colcon(["list", "--names-only", "--base-paths", str(REPO)], tmp_path, timeout=120)
@@ -86,15 +91,21 @@ def test_scenarios_and_launch_file_installed(install_base: Path) -> None:
     assert launch.read_bytes() == (REPO / "hydro_bringup/launch/rig.launch.py").read_bytes()
 
 
+def test_example_parameter_and_launch_files_installed(install_base: Path) -> None:
+    share = install_base / "pi_servo_controller" / "share" / "pi_servo_controller"
+    for name in ("config/pi_servo.yaml", "launch/pi_servo.launch.py"):
+        assert (share / name).read_bytes() == (SOURCES["pi_servo_controller"] / name).read_bytes()
+
+
 @pytest.mark.parametrize("package", sorted(EXECUTABLES))
 def test_every_module_of_every_subpackage_installed(install_base: Path, package: str) -> None:
     """hydro_bringup's subpackages (closed_loop, running, analysis, benchmarks) are built with
     it: every source module is installed, at its place."""
     site = next((install_base / package).glob("lib/python3*/site-packages"))
-    sources = sorted((REPO / package).glob(f"{package}/**/*.py"))
+    sources = sorted(SOURCES[package].glob(f"{package}/**/*.py"))
     assert sources
     for source in sources:
-        assert (site / source.relative_to(REPO / package)).is_file(), source
+        assert (site / source.relative_to(SOURCES[package])).is_file(), source
 
 
 @pytest.mark.parametrize(("package", "exe"), PACKAGE_EXES)

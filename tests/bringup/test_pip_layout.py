@@ -1,4 +1,5 @@
-"""The six packages as pip installs them: console scripts on bin/, ament index under share/.
+"""The seven packages (six hydro_*, the example controller) as pip installs them: console
+scripts on bin/, ament index under share/.
 
 setup.cfg's [install] install_scripts=$base/lib/<pkg> is for colcon (`setup.py install`); pip
 builds a wheel, whose console scripts pip writes to the environment's bin/ whatever setup.cfg
@@ -24,20 +25,24 @@ EXECUTABLES = {
     "hydro_observer": ["hydro_observer_node"],
     "hydro_controller": ["hydro_controller_node"],
     "hydro_bringup": ["hydro"],
+    "pi_servo_controller": ["pi_servo_controller_node"],
 }
+SOURCES = {**{pkg: REPO / pkg for pkg in EXECUTABLES},
+           "pi_servo_controller": REPO / "examples" / "pi_servo_controller"}
+"""Each package's folder (setup.py, package.xml): the example controller's is under examples/."""
 PACKAGE_EXES = [(pkg, exe) for pkg, exes in EXECUTABLES.items() for exe in exes]
 
 
 @pytest.fixture(scope="module")
 def pip_prefix(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """`pip install --prefix` of copies of the six packages (copies: pip's wheel build writes
+    """`pip install --prefix` of copies of the seven packages (copies: pip's wheel build writes
     build/ and *.egg-info next to setup.py)."""
     base = tmp_path_factory.mktemp("pip")
     sources = []
     for package in EXECUTABLES:
         dest = base / "src" / package
         shutil.copytree(
-            REPO / package,
+            SOURCES[package],
             dest,
             ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"),
         )
@@ -88,6 +93,9 @@ def test_pip_installs_scenarios_and_launch_file(pip_prefix: Path) -> None:
     for source in scenarios:
         assert (share / "config" / source.name).read_bytes() == source.read_bytes()
     assert (share / "launch" / "rig.launch.py").is_file()
+    example = pip_prefix / "share" / "pi_servo_controller"
+    assert (example / "config" / "pi_servo.yaml").is_file()
+    assert (example / "launch" / "pi_servo.launch.py").is_file()
 
 
 def test_pip_installs_every_module_of_every_subpackage(pip_prefix: Path) -> None:
@@ -95,10 +103,10 @@ def test_pip_installs_every_module_of_every_subpackage(pip_prefix: Path) -> None
     benchmarks): every source module is installed, at its place."""
     site = next(pip_prefix.glob("lib/python3*/site-packages"))
     for package in EXECUTABLES:
-        sources = sorted((REPO / package).glob(f"{package}/**/*.py"))
+        sources = sorted(SOURCES[package].glob(f"{package}/**/*.py"))
         assert sources
         for source in sources:
-            assert (site / source.relative_to(REPO / package)).is_file(), source
+            assert (site / source.relative_to(SOURCES[package])).is_file(), source
 
 
 @pytest.mark.parametrize(("package", "exe"), PACKAGE_EXES)

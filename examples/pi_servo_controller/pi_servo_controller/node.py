@@ -63,21 +63,26 @@ class PiServoNode(LifecycleNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        for name, default in PiServoLaw.PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=DESCRIPTIONS[name], read_only=True))
-        self.declare_parameter("Te", 2.0e-5, ParameterDescriptor(
-            description="sample period [s]: the rig's '/**' Te", read_only=True))
-        self.declare_parameter("timing", "lockstep", ParameterDescriptor(
-            description="lockstep or realtime: the rig's '/**' timing (picks the QoS)",
-            read_only=True))
-        self.declare_parameter("expected_subscribers.command", 2, ParameterDescriptor(
-            description="hold the first commands until the command topic has this many "
-            "matched subscriptions (lockstep: the plant and the observer; 3 with a recorder)",
-            read_only=True))
-        self.declare_parameter("autostart", False, ParameterDescriptor(
-            description="configure and activate at start-up, without a lifecycle manager",
-            read_only=True))
+        try:  # a bad parameter ends the node at start, with one line
+            for name, default in PiServoLaw.PARAMETERS.items():
+                self.declare_parameter(name, default, ParameterDescriptor(
+                    description=DESCRIPTIONS[name], read_only=True))
+            self.declare_parameter("Te", 2.0e-5, ParameterDescriptor(
+                description="sample period [s]: the rig's '/**' Te", read_only=True))
+            self.declare_parameter("timing", "lockstep", ParameterDescriptor(
+                description="lockstep or realtime: the rig's '/**' timing (picks the QoS)",
+                read_only=True))
+            self.declare_parameter("expected_subscribers.command", 2, ParameterDescriptor(
+                description="hold the first commands until the command topic has this many "
+                "matched subscriptions (lockstep: the plant and the observer; 3 with a recorder)",
+                read_only=True))
+            self.declare_parameter("autostart", False, ParameterDescriptor(
+                description="configure and activate at start-up, without a lifecycle manager",
+                read_only=True))
+            self.checked_parameters()
+        except Exception:
+            self.destroy_node()  # what was made so far, its DDS participant included
+            raise
         self.law: PiServoLaw | None = None
         self.active = False
         self.sender = self.get_fully_qualified_name()
@@ -88,6 +93,7 @@ class PiServoNode(LifecycleNode):
         self.gate_open = False
         self.te_ns = 1
         self.bad_messages = 0
+        self.passed_inactive = 0  # samples that arrived while inactive (not answered)
         self._entities: list[Any] = []
         if self.get_parameter("autostart").value:
             if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
@@ -95,13 +101,17 @@ class PiServoNode(LifecycleNode):
 
     # --- lifecycle ---------------------------------------------------------------------
 
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+    def checked_parameters(self) -> tuple[PiServoLaw, str]:
+        """The law built from the parameters, and the timing; ValueError (one line) if bad."""
         values = {name: self.get_parameter(name).value for name in PiServoLaw.PARAMETERS}
         timing = self.get_parameter("timing").value
+        if timing not in TIMINGS:
+            raise ValueError(f"timing = {timing!r}: expected one of {', '.join(TIMINGS)}")
+        return PiServoLaw(values, self.get_parameter("Te").value), timing
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
-            if timing not in TIMINGS:
-                raise ValueError(f"timing = {timing!r}: expected one of {', '.join(TIMINGS)}")
-            self.law = PiServoLaw(values, self.get_parameter("Te").value)
+            self.law, timing = self.checked_parameters()
         except ValueError as exc:
             self.get_logger().error(f"configure refused: {exc}")
             return TransitionCallbackReturn.FAILURE
@@ -116,7 +126,9 @@ class PiServoNode(LifecycleNode):
         self.gate_open = False
         self.gate = self.create_timer(GATE_POLL_S, self.release,
                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f"configured: {timing}, {values}, Te = {self.law.params[-1]:g} s")
+        names = ", ".join(PiServoLaw.PARAMETERS)
+        self.get_logger().info(f"configured: {timing}, ({names}) = {self.law.params[:-1]}, "
+                               f"Te {self.law.params[-1]:g} s")
         return super().on_configure(state)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -199,7 +211,8 @@ class PiServoNode(LifecycleNode):
             for old in [k for k in pending if k < key]:
                 del pending[old]
         if not self.active:
-            return  # a simple controller: samples that arrive inactive are not answered
+            self.passed_inactive += 1  # a simple controller: answers only while active
+            return
         self.last_ns = key  # one command per sample: nothing at or before it is answered again
         u = self.law.command(key // self.te_ns, y, z1, z2, z3)
         msg = JointState(name=["servo_valve"], effort=[u])
@@ -236,12 +249,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     node: PiServoNode | None = None
     try:
         node = PiServoNode()
-        if node.get_parameter("autostart").value and not node.active:
-            return 2  # configure refused: its error line is in the log
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception as exc:  # a bad parameter type from the command line or a file
+    except ValueError as exc:  # a bad parameter value
+        print(f"{NODE_NAME}: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bad parameter type, from the command line or a file
         print(f"{NODE_NAME}: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2
     finally:
