@@ -58,8 +58,11 @@ class ProcessRig:
                 observer["expected_subscribers.estimate"] -= 1
             specs.append(ChildSpec(OBSERVER, PAIRED_MODULE, observer,
                                    partners=((CONTROLLER, overrides[CONTROLLER]),)))
-        common = {k: v for k, v in overrides[CONTROLLER].items()
-                  if k in ("Te", "duration", "timing")}
+        # the plant, the observer, the recorder, the standbys (ours in standby too)
+        watching = 3 + len(self.plan.standby) + (self.plan.active != CONTROLLER)
+        common = {**{k: v for k, v in overrides[CONTROLLER].items()
+                     if k in ("Te", "duration", "timing")},
+                  "expected_subscribers.command": watching}
         return specs + [ChildSpec(name, NODE_MODULES[CONTROLLER],
                                   self.plan.standby_overrides(name), rename=True)
                         for name in self.plan.standby] + [
