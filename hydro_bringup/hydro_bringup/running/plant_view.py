@@ -98,12 +98,12 @@ class PlantRelease:
 
     def __init__(self, recorder: Recorder, fetch: ParameterFetch, plant: str,
                  controllers: Callable[[], list[str]],
-                 active: Callable[[], list[str]] = list) -> None:
+                 states: Callable[[], dict[str, str]] = dict) -> None:
         self.recorder = recorder
         self.fetch = fetch
         self.plant = plant  # the plant's fully qualified name (its confirmations' sender)
         self.controllers = controllers
-        self.active = active  # controllers the plant must have confirmed active
+        self.states = states  # controllers the plant must have confirmed in these states
         self._sent: tuple[Future, float] | None = None
 
     def unconfirmed(self) -> list[str]:
@@ -114,7 +114,7 @@ class PlantRelease:
         confirmed = self.recorder.confirmed.get(self.plant, {})
         announced = self.recorder.announced
         return [n for n in self.controllers() if confirmed.get(n, "") != announced.get(n)] \
-            + [n for n in self.active() if confirmed.get(n, "") != "active"]
+            + [n for n, state in self.states().items() if confirmed.get(n, "") != state]
 
     def poll(self) -> None:
         """Release the plant when it may start; ask again when a request is refused or lost."""

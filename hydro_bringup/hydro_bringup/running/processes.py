@@ -36,8 +36,8 @@ class ProcessRig:
         self.parameters = parameters
         self.plant: PlantView = ChildPlant(children, recorder)
         self.release = PlantRelease(recorder, fetch, f"{plan.namespace}/{PLANT}",
-                                    self.announcing, self.must_be_active)
-        self._switch: Switch | None = None
+                                    self.announcing, self.must_be)
+        self._switches: dict[str, Switch] = {}  # external controller -> its start-up switch
 
     @property
     def log_dir(self) -> Path | None:
@@ -89,28 +89,30 @@ class ProcessRig:
         self.release.poll()
 
     def _activate(self) -> None:
-        """An external controller that drives the valve from sample 0: configured and
-        activated through its lifecycle services once its parameters are in, before the
-        plant is released."""
-        plan = self.plan
-        if plan.active == CONTROLLER or self._switch is not None \
-                or plan.active not in self.parameters:
-            return
-        ns = plan.namespace
-        self._switch = Switch(self.recorder, f"{ns}/{plan.active}",
-                              [f"{ns}/{c}" for c in self.controllers()], timeout_s=30.0)
+        """The external controllers, once their parameters are in and before the plant is
+        released: each configured through its lifecycle services (a standby), the one that
+        drives the valve from sample 0 activated too."""
+        ns = self.plan.namespace
+        for name, _ in self.plan.external:
+            if name in self._switches or name not in self.parameters:
+                continue
+            self._switches[name] = Switch(
+                self.recorder, f"{ns}/{name}", [f"{ns}/{c}" for c in self.controllers()],
+                timeout_s=30.0, standby_only=name != self.plan.active)
 
-    def must_be_active(self) -> list[str]:
-        """The controller the plant must have confirmed active before sample 0 (an external
-        one, which announces nothing), fully qualified; none where ours drives the valve."""
-        plan = self.plan
-        return [] if plan.active == CONTROLLER else [f"{plan.namespace}/{plan.active}"]
+    def must_be(self) -> dict[str, str]:
+        """The external controllers (which announce nothing) and the state the plant must
+        have confirmed each in before sample 0, fully qualified."""
+        ns, plan = self.plan.namespace, self.plan
+        return {f"{ns}/{n}": "active" if n == plan.active else "inactive"
+                for n, _ in plan.external}
 
     def waiting(self) -> str:
         """What sample 0 still waits for."""
-        if self._switch is not None and self._switch.done.done() \
-                and not self._switch.result.ok:
-            return f"; activating {self.plan.active} failed: {self._switch.result.error}"
+        failed = [f"{n}: {j.result.error}" for n, j in self._switches.items()
+                  if j.done.done() and not j.result.ok]
+        if failed:
+            return "; starting the external controllers failed: " + "; ".join(failed)
         unconfirmed = self.release.unconfirmed()
         if unconfirmed:
             return f"; the plant has not confirmed the state of {', '.join(unconfirmed)}"

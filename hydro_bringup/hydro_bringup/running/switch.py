@@ -69,11 +69,14 @@ def fully_qualified(name: str) -> str:
 
 
 class Switch:
-    """One break-before-make switch to ``target`` among ``controllers`` (node names)."""
+    """One break-before-make switch to ``target`` among ``controllers`` (node names);
+    ``standby_only``: only configure ``target`` (if unconfigured), leaving it inactive and the
+    others as they are."""
 
     def __init__(self, node: Node, target: str, controllers: Sequence[str],
-                 timeout_s: float = 10.0) -> None:
+                 timeout_s: float = 10.0, standby_only: bool = False) -> None:
         self.node = node
+        self.standby_only = standby_only
         self.target = fully_qualified(target)
         self.names = sorted({fully_qualified(n) for n in controllers} | {self.target})
         self.timeout_s = timeout_s
@@ -126,7 +129,8 @@ class Switch:
             states = {n: f.result().current_state for n, f in futures.items()}
             self.result.states = {n: s.label for n, s in states.items()}
             for n, s in states.items():
-                if n != self.target and s.id == State.PRIMARY_STATE_ACTIVE:
+                if n != self.target and s.id == State.PRIMARY_STATE_ACTIVE \
+                        and not self.standby_only:
                     self._steps.append((n, "deactivate"))
             target = states[self.target].id
             if target == State.PRIMARY_STATE_UNCONFIGURED:
@@ -135,7 +139,7 @@ class Switch:
                 self._finish(f"{self.target} is {states[self.target].label}: it cannot be "
                              "activated")
                 return
-            if target != State.PRIMARY_STATE_ACTIVE:
+            if target != State.PRIMARY_STATE_ACTIVE and not self.standby_only:
                 self._steps.append((self.target, "activate"))
             self._next()
 
