@@ -11,6 +11,7 @@ PlotJuggler read our bags without our code. One module per concern:
 - ``run_records``: what the rig writes into the bag's metadata records (TypedDicts);
 - ``sealed_file``: the MCAP file kept complete and indexed on disk between chunks;
 - ``writer``: :class:`BagWriter`; ``reader``: :func:`read_messages` and the records;
+- ``integrity``: every chunk's and section's CRC checked (:func:`verify_bag`);
 - ``repair``: ``hydro repair`` (:func:`repair_bag`).
 
 bags/README.md describes a bag's layout and records.
@@ -30,6 +31,7 @@ from hydro_msgs_py.bag.layout import (
     STORAGE_ID,
     WRITE_BATCH,
     BagError,
+    BagWriteError,
 )
 from hydro_msgs_py.bag.reader import (
     BagAttachment,
@@ -38,6 +40,7 @@ from hydro_msgs_py.bag.reader import (
     read_messages,
     read_metadata,
     read_topics,
+    verify_bag,
 )
 from hydro_msgs_py.bag.repair import repair_bag
 from hydro_msgs_py.bag.writer import BagWriter
@@ -56,6 +59,7 @@ __all__ = [
     "BagAttachment",
     "BagError",
     "BagMessage",
+    "BagWriteError",
     "BagWriter",
     "message_definition",
     "read_attachments",
@@ -65,4 +69,5 @@ __all__ = [
     "repair_bag",
     "serialize",
     "type_description_hash",
+    "verify_bag",
 ]

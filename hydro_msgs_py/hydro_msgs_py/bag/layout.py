@@ -37,3 +37,12 @@ COMPRESSION: Final = {
 
 class BagError(RuntimeError):
     """A bag cannot be written, read or repaired; the message says which and why."""
+
+
+class BagWriteError(BagError):
+    """The bag's storage refused a write (a full disk): the bag holds what its last seal
+    wrote; ``errno`` is the OSError's (errno.ENOSPC for a full disk)."""
+
+    def __init__(self, message: str, errno: int | None) -> None:
+        super().__init__(message)
+        self.errno = errno

@@ -1,8 +1,8 @@
 """The one reader of our bags: messages (CDR bytes and decoded), metadata records, attachments.
 
 Every message is decoded from the bag's own schema (mcap_ros2), so no interface package is
-needed to read a bag. A file that is not a finished MCAP (a recorder killed inside a write)
-raises BagError naming ``hydro repair``.
+needed to read a bag. A file that is not a finished MCAP (a recorder killed inside a write), or
+fails a CRC (hydro_msgs_py.bag.integrity), raises BagError naming ``hydro repair``.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from typing import IO, Any, NamedTuple
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from hydro_msgs_py.bag.integrity import verify
 from hydro_msgs_py.bag.layout import BagError
 from hydro_msgs_py.bag.rosbag2_metadata import bag_files, read_bag_info
 
@@ -44,11 +45,20 @@ def _unreadable(path: Path, exc: BaseException) -> BagError:
 
 def _open_reader(path: Path, stream: IO[bytes]) -> Any:
     try:
-        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        reader = make_reader(stream, validate_crcs=True, decoder_factories=[DecoderFactory()])
         reader.get_summary()
     except Exception as exc:  # noqa: BLE001 - any failure here means the file is unfinished
         raise _unreadable(path, exc) from None
+    verify(path)
     return reader
+
+
+def verify_bag(directory: str | Path) -> None:
+    """Raise BagError (one line) unless every storage file of the bag is a finished MCAP file
+    whose chunk, data section and summary CRCs all hold (OSError if one cannot be opened)."""
+    for path in bag_files(Path(directory)):
+        with path.open("rb") as stream:
+            _open_reader(path, stream)
 
 
 def read_messages(

@@ -1,4 +1,7 @@
-"""``hydro repair BAG``: an interrupted bag made complete again from its readable records."""
+"""``hydro repair BAG``: an interrupted or corrupt bag made complete again from its intact records.
+
+bags/README.md ("Integrity", "Crash safety") says what is kept.
+"""
 
 from __future__ import annotations
 
@@ -10,10 +13,10 @@ from typing import Any
 
 import yaml
 from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 from mcap.writer import Writer
 
+from hydro_msgs_py.bag.integrity import Scan, walk
 from hydro_msgs_py.bag.layout import CHUNK_SIZE, COMPRESSION, ROSBAG2_RECORD, BagError
 from hydro_msgs_py.bag.rosbag2_metadata import (
     Counts,
@@ -50,39 +53,31 @@ class _Recovered:
             self.attachments.append(record)
 
 
-def _recover(path: Path) -> _Recovered:
-    """Read every whole record up to the first one that is cut off or corrupt."""
+def _recover(path: Path) -> tuple[_Recovered, Scan]:
+    """Read every intact record: the messages of every chunk whose CRC holds, the records
+    outside chunks up to the end of the file or the first broken one (integrity.walk)."""
+    result = Scan(size=path.stat().st_size)
+    recovered: _Recovered | None = None
     with path.open("rb") as stream:
-        records = StreamReader(stream, emit_chunks=True, validate_crcs=False).records
-        try:
-            header = next(records)
-        except Exception:  # noqa: BLE001 - cut off before the header ends
-            header = None
-        if not isinstance(header, Header):
-            raise BagError(f"{path}: no readable MCAP header; nothing to recover")
-        recovered = _Recovered(header)
-        try:
-            for record in records:
-                if isinstance(record, Chunk):
-                    inner = breakup_chunk(record, validate_crc=True)
-                    if recovered.compression is None and record.compression in COMPRESSION:
-                        recovered.compression = record.compression
-                    for item in inner:
-                        recovered.add(item)
-                else:
-                    recovered.add(record)
-        except Exception:  # noqa: BLE001, S110 - the first bad record ends the readable part
-            pass
-    return recovered
+        for _, record in walk(stream, result):
+            if recovered is None:
+                if not isinstance(record, Header):
+                    break
+                recovered = _Recovered(record)
+            recovered.add(record)
+    if recovered is None:
+        raise BagError(f"{path}: no readable MCAP header; nothing to recover")
+    if result.compression in COMPRESSION:
+        recovered.compression = result.compression
+    return recovered, result
 
 
 def _rewrite(path: Path, recovered: _Recovered) -> None:
     """Write the recovered records as a complete MCAP file in place of ``path``."""
     temporary = path.with_name(f".{path.name}.repair.tmp")
     with temporary.open("wb") as stream:
-        writer = Writer(
-            stream, chunk_size=CHUNK_SIZE, compression=COMPRESSION[recovered.compression]
-        )
+        writer = Writer(stream, chunk_size=CHUNK_SIZE,
+                        compression=COMPRESSION[recovered.compression], enable_data_crcs=True)
         writer.start(profile=recovered.header.profile, library=recovered.header.library)
         schema_ids = {
             s.id: writer.register_schema(name=s.name, encoding=s.encoding, data=s.data)
@@ -145,12 +140,32 @@ def _describe(
     return topics, counts
 
 
-def repair_bag(directory: str | Path) -> int:
-    """Make an interrupted bag complete again; return how many messages it holds.
+@dataclass(frozen=True)
+class Repaired:
+    """What ``hydro repair`` did: the messages the bag holds now, whether the MCAP file was
+    rewritten, what was wrong with it (the bad chunks by number and byte offset)."""
 
-    Rewrites the MCAP file from its readable records when it lacks a summary (a run killed
-    between chunks) or is cut off (killed mid-chunk: that chunk is lost), then rebuilds
-    metadata.yaml from the file. A complete bag only gets its metadata.yaml rebuilt.
+    messages: int
+    rewritten: bool
+    chunks: int
+    problems: tuple[str, ...]
+
+    def describe(self) -> str:
+        """One line for ``hydro repair``."""
+        line = f"holds {self.messages} messages; metadata.yaml counts them"
+        if self.problems:
+            line += f"; rewritten without: {'; '.join(self.problems)}"
+        return line
+
+
+def repair(directory: str | Path) -> Repaired:
+    """Make an interrupted or corrupt bag complete again.
+
+    Rewrites the MCAP file from its intact records when it lacks a summary (a run killed
+    between chunks), is cut off (killed mid-chunk: that chunk is lost) or fails a CRC (the
+    chunks that fail theirs are left out, every other chunk is kept), then rebuilds
+    metadata.yaml from the file. An intact bag only gets its metadata.yaml rebuilt.
+    Raises BagError (one line) when nothing can be recovered.
     """
     directory = Path(directory)
     try:
@@ -165,9 +180,16 @@ def repair_bag(directory: str | Path) -> int:
             summary = make_reader(stream).get_summary()
         except Exception:  # noqa: BLE001 - no valid footer: the file was cut off
             summary = None
-    recovered = _recover(path)
-    if summary is None:
+    recovered, result = _recover(path)
+    rewrite = summary is None or not result.intact
+    if rewrite:
         _rewrite(path, recovered)
     topics, counts = _describe(recovered.schemas, recovered.channels, recovered.messages)
     write_metadata_file(directory, bag_info(path.name, topics, counts))
-    return counts.total
+    problems = tuple(p for p in result.problems() if rewrite)
+    return Repaired(counts.total, rewrite, result.chunks, problems)
+
+
+def repair_bag(directory: str | Path) -> int:
+    """:func:`repair`; return how many messages the bag holds."""
+    return repair(directory).messages

@@ -10,7 +10,8 @@ is, with the counts of metadata.yaml (an unindexed file would not do: rosbags re
 if its log times are in file order, and a late message breaks that). A process killed inside
 those writes leaves a torn file, which ``hydro repair BAG`` (hydro_msgs_py.bag.repair) turns
 back into a complete bag, losing only the chunk being written. This protects against the
-death of the process, not of the machine (the writer never calls fsync).
+death of the process, not of the machine (the writer never calls fsync). A write that fails
+(a full disk) puts the previous summary back: the file stays the one of the last seal.
 """
 
 from __future__ import annotations
@@ -47,33 +48,41 @@ class Summary:
         self._chunk_indexes = bytearray()
         self._chunks = 0
 
-    def trailer(self, data_end: int, counts: Mapping[int, int], start: int, end: int) -> bytes:
+    def trailer(self, data_end: int, counts: Mapping[int, int], start: int, end: int,
+                data_crc: int = 0) -> bytes:
         """The end of a file whose data ends at ``data_end``, holding ``counts`` messages per
-        channel logged from ``start`` to ``end``."""
+        channel logged from ``start`` to ``end``; ``data_crc``: the data section's CRC-32."""
         state = self._state
         chunk_indices = state["chunk_indices"]
-        if self._chunks < len(chunk_indices):
+        n = len(chunk_indices)  # those of the data up to data_end (fewer: a failed seal's)
+        while n and chunk_indices[n - 1].chunk_start_offset >= data_end:
+            n -= 1
+        if self._chunks < n:
             builder = RecordBuilder()
-            for index in chunk_indices[self._chunks :]:
+            for index in chunk_indices[self._chunks : n]:
                 index.write(builder)
             self._chunk_indexes += builder.end()
-            self._chunks = len(chunk_indices)
+            self._chunks = n
+        chunk_indexes = (bytes(self._chunk_indexes) if n == self._chunks
+                         else records(chunk_indices[:n]))
+        attachments = [a for a in state["attachment_indexes"] if a.offset < data_end]
+        metadata = [m for m in state["metadata_indexes"] if m.offset < data_end]
         total = sum(counts.values())
         statistics = Statistics(
-            attachment_count=len(state["attachment_indexes"]),
+            attachment_count=len(attachments),
             channel_count=len(state["channels"]), channel_message_counts=dict(counts),
-            chunk_count=self._chunks, message_count=total,
+            chunk_count=n, message_count=total,
             message_end_time=end if total else 0, message_start_time=start if total else 0,
-            metadata_count=len(state["metadata_indexes"]), schema_count=len(state["schemas"]))
+            metadata_count=len(metadata), schema_count=len(state["schemas"]))
         groups: list[tuple[Opcode, bytes]] = [
             (Opcode.SCHEMA, records(state["schemas"].values())),
             (Opcode.CHANNEL, records(state["channels"].values())),
             (Opcode.STATISTICS, records([statistics])),
-            (Opcode.CHUNK_INDEX, bytes(self._chunk_indexes)),
-            (Opcode.ATTACHMENT_INDEX, records(state["attachment_indexes"])),
-            (Opcode.METADATA_INDEX, records(state["metadata_indexes"])),
+            (Opcode.CHUNK_INDEX, chunk_indexes),
+            (Opcode.ATTACHMENT_INDEX, records(attachments)),
+            (Opcode.METADATA_INDEX, records(metadata)),
         ]
-        head = records([DataEnd(data_section_crc=0)])
+        head = records([DataEnd(data_section_crc=data_crc)])
         summary_start = data_end + len(head)
         offsets, position = [], summary_start
         for opcode, data in groups:
@@ -101,23 +110,42 @@ _WRITER_STATE: Final = ("schemas", "channels", "chunk_indices", "attachment_inde
 """The mcap Writer's records (its private attributes, mcap 1.6) that its summary is made of."""
 
 
+def _pwrite_all(fd: int, data: memoryview, offset: int) -> int:
+    """Write all of ``data`` at ``offset``; return the offset after it. The views it makes
+    are released whatever happens (a failed write's traceback must not pin the buffer)."""
+    view = data
+    try:
+        while view:
+            written = os.pwrite(fd, view, offset)
+            rest = view[written:]
+            view.release()
+            view, offset = rest, offset + written
+    finally:
+        view.release()
+    return offset
+
+
 class SealedFile:
     """The stream the MCAP writer writes to: it keeps what the writer wrote since the last
     :meth:`seal` in memory, and a seal writes it, then a new summary and footer, at the end of
     the data, over the previous summary, so that the file is a complete, indexed MCAP between
-    seals (a process killed inside those writes leaves a torn file)."""
+    seals (a process killed inside those writes leaves a torn file). A seal that fails
+    (OSError: a full disk) writes the previous trailer back: the file is the last seal's."""
 
     def __init__(self, path: Path) -> None:
         self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         self._end = 0  # data on disk (the summary after it is replaced by the next seal)
         self._size = 0  # the file's size
+        self._trailer = b""  # what follows the data on disk (the last seal's summary)
         self._buffer = bytearray()
         self.dirty = False
         self.writes = 0  # how many writes the MCAP writer made (a new one: a chunk or a record)
+        self.crc = 0  # CRC-32 of everything written so far (the data section, until finish)
 
     def write(self, data: bytes) -> int:
         if data:
             self._buffer += data
+            self.crc = zlib.crc32(data, self.crc)
             self.dirty = True
             self.writes += 1
         return len(data)
@@ -125,30 +153,67 @@ class SealedFile:
     def tell(self) -> int:
         return self._end + len(self._buffer)
 
+    @property
+    def sealed_end(self) -> int:
+        """Where the data of the last seal ends in the file."""
+        return self._end
+
     def flush(self) -> None:
         """Nothing: what the writer wrote reaches the file with the next seal or close."""
 
-    def _write_at_end(self, trailer: bytes) -> None:
+    def _write_at_end(self, trailer: bytes, upto: int | None = None) -> None:
+        """The buffered data (up to file offset ``upto``: the rest is dropped), then
+        ``trailer``, over the last trailer."""
         offset = self._end
-        with memoryview(self._buffer) as buffered:  # the data, then the trailer: a copy of
-            for data in (buffered, memoryview(trailer)):  # the data would cost as much as
-                while data:  # writing it (tens of MB a second from the composed rig)
-                    written = os.pwrite(self._fd, data, offset)
-                    data, offset = data[written:], offset + written
-        if offset < self._size:
-            os.ftruncate(self._fd, offset)
+        length = len(self._buffer) if upto is None else upto - self._end
+        try:
+            # the data, then the trailer: a copy of the data would cost as much as writing it
+            # (tens of MB a second from the composed rig)
+            with memoryview(self._buffer) as whole, whole[:length] as buffered:
+                offset = _pwrite_all(self._fd, buffered, offset)
+            offset = _pwrite_all(self._fd, memoryview(trailer), offset)
+            if offset < self._size:
+                os.ftruncate(self._fd, offset)
+        except OSError:
+            self._restore()
+            raise
         self._size = offset
-        self._end += len(self._buffer)
+        self._end += length
+        self._trailer = trailer
         self._buffer.clear()
         self.dirty = False
 
-    def seal(self, trailer: Callable[[int], bytes]) -> None:
-        """Write the buffered data followed by ``trailer(end of the data)``."""
-        self._write_at_end(trailer(self.tell()))
+    def _restore(self) -> None:
+        """The last seal's trailer back after the data it ended (its bytes were on disk, so no
+        new space is needed), the file cut there: the file of the last seal."""
+        try:
+            offset = _pwrite_all(self._fd, memoryview(self._trailer), self._end)
+            os.ftruncate(self._fd, offset)
+            self._size = offset
+        except OSError:  # nothing more can be done: hydro repair reads what is there
+            pass
+
+    def seal(self, trailer: Callable[[int, int], bytes]) -> None:
+        """Write the buffered data followed by ``trailer(end of the data, its CRC-32)``."""
+        self._write_at_end(trailer(self.tell(), self.crc))
+
+    def seal_prefix(self, upto: int, crc: int, trailer: Callable[[int, int], bytes]) -> None:
+        """Write the buffered data up to file offset ``upto`` (whose data section CRC-32 is
+        ``crc``), followed by ``trailer(upto, crc)``, and drop the rest of the buffer: what a
+        failed :meth:`seal` can still keep."""
+        if not self._end <= upto <= self.tell():
+            raise ValueError(f"offset {upto} is outside the buffered data")
+        self._write_at_end(trailer(upto, crc), upto)
 
     def close(self) -> None:
-        """Write what is buffered (Writer.finish's own summary and footer) and close."""
-        try:
-            self._write_at_end(b"")
-        finally:
-            os.close(self._fd)
+        """Write what is buffered (Writer.finish's own summary and footer) and close; a write
+        that fails leaves the file open (:meth:`seal_prefix` may keep part of the buffer, then
+        :meth:`release`)."""
+        self._write_at_end(b"")
+        self.release()
+
+    def release(self) -> None:
+        """Close the file (once)."""
+        if self._fd >= 0:
+            fd, self._fd = self._fd, -1
+            os.close(fd)

@@ -6,11 +6,13 @@ The MCAP file has profile ``ros2``; one schema per message type, encoding ``ros2
 ``rosbag2`` metadata record holding the serialized bag metadata, as rosbag2_storage_mcap writes
 it on close. Messages are written as the CDR bytes they arrived in (a raw subscription, or
 hydro_msgs_py.bag.cdr_size.serialize for a message built in-process): nothing is decoded and
-encoded again. Between chunks the file is complete and indexed (hydro_msgs_py.bag.sealed_file).
+encoded again. Between chunks the file is complete and indexed (hydro_msgs_py.bag.sealed_file);
+a write that fails (a full disk) leaves the bag of the last seal and raises BagWriteError.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from collections.abc import Mapping, Sequence
@@ -30,6 +32,7 @@ from hydro_msgs_py.bag.layout import (
     SERIALIZATION_FORMAT,
     WRITE_BATCH,
     BagError,
+    BagWriteError,
 )
 from hydro_msgs_py.bag.rosbag2_metadata import (
     Counts,
@@ -102,6 +105,11 @@ class BagWriter:
         self._writes = 0
         self._written: tuple[dict[int, int], Counts] = ({}, Counts())
         self._chunks_written = False  # write_chunk has written one
+        self._sealed_total = 0  # messages in the file and metadata.yaml of the last seal
+        # every state since the last seal that a seal could end at: (file offset, the counts
+        # of _written, the data section's CRC), the last first-hand one being _written's
+        self._boundaries: list[tuple[int, tuple[dict[int, int], Counts], int]] = []
+        self.failure: str | None = None  # why the bag stopped taking writes (a full disk)
         self._seal()
 
     def __enter__(self) -> Self:
@@ -124,11 +132,53 @@ class BagWriter:
         counts, written = self._written
         metadata = bag_info(self.file_name, list(self._topics.values()), written)
         temporary = self.directory / f".{METADATA_FILE}.tmp"
-        temporary.write_text(metadata_file_text(metadata), encoding="utf-8")
-        self._stream.seal(lambda data_end: self._summary.trailer(
-            data_end, counts, written.start, written.end))
-        os.replace(temporary, self.directory / METADATA_FILE)
+        try:
+            temporary.write_text(metadata_file_text(metadata), encoding="utf-8")
+            self._stream.seal(lambda data_end, crc: self._summary.trailer(
+                data_end, counts, written.start, written.end, crc))
+            os.replace(temporary, self.directory / METADATA_FILE)
+        except OSError as exc:
+            self._seal_what_fits(temporary)
+            raise self._failed(exc, temporary) from None
+        self._sealed_total = written.total
+        self._boundaries.clear()
         self._last_seal = time.monotonic()
+
+    def _seal_what_fits(self, temporary: Path) -> None:
+        """After a failed seal: the latest state since the last seal whose chunks still fit
+        (each try that fails puts the last seal back; sealed_file)."""
+        try:
+            room = os.statvfs(self.directory)
+            free = room.f_bavail * room.f_frsize
+        except OSError:
+            free = 0
+        topics = list(self._topics.values())
+        for end, (counts, written), crc in reversed(self._boundaries):
+            if end >= self._stream.tell() or end - self._stream.sealed_end > free:
+                continue  # the state that failed, or more data than the disk has room for
+            try:
+                temporary.write_text(metadata_file_text(bag_info(self.file_name, topics,
+                                                                 written)), encoding="utf-8")
+                self._stream.seal_prefix(end, crc, functools.partial(
+                    self._prefix_trailer, counts=counts, written=written))
+                os.replace(temporary, self.directory / METADATA_FILE)
+            except OSError:
+                continue
+            self._sealed_total = written.total
+            return
+
+    def _prefix_trailer(self, data_end: int, data_crc: int, *, counts: dict[int, int],
+                        written: Counts) -> bytes:
+        return self._summary.trailer(data_end, counts, written.start, written.end, data_crc)
+
+    def _failed(self, exc: OSError, temporary: Path) -> BagWriteError:
+        """The bag closed where a write failed: the file and metadata.yaml of the last seal
+        (sealed_file put its trailer back), no temporary file left."""
+        self._closed = True
+        temporary.unlink(missing_ok=True)
+        self.failure = (f"{self.directory}: cannot write the bag ({exc.strerror or exc}); it "
+                        f"holds the {self._sealed_total} messages up to its last complete chunk")
+        return BagWriteError(self.failure, exc.errno)
 
     def add_topic(self, name: str, type_name: str, offered_qos: Sequence[QoSProfile] = ()) -> None:
         """Declare a topic before its first message.
@@ -278,6 +328,7 @@ class BagWriter:
         added = self._added
         self._written = ({t.channel_id: t.count for t in self._topics.values() if t.count},
                          Counts(dict(added.per_topic), added.start, added.end))
+        self._boundaries.append((self._stream.tell(), self._written, self._stream.crc))
 
     def _after_write(self) -> None:
         if self._stream.dirty:  # the MCAP writer closed a chunk or wrote a record
@@ -328,10 +379,20 @@ class BagWriter:
         self._closed = True
         topics = list(self._topics.values())
         metadata = bag_info(self.file_name, topics, self._added)
+        temporary = self.directory / f".{METADATA_FILE}.tmp"
         try:
-            self._writer.add_metadata(ROSBAG2_RECORD, {"serialized_metadata": dump(metadata)})
-            self._writer.finish()
-        finally:
-            self._stream.close()
-        write_metadata_file(self.directory, metadata)
+            try:
+                self._writer.add_metadata(ROSBAG2_RECORD, {"serialized_metadata": dump(metadata)})
+                self._writer.flush()  # the last chunk before the data section's CRC is taken
+                self._writer._Writer__data_section_crc = self._stream.crc  # type: ignore[attr-defined]
+                self._writer.finish()
+                self._stream.close()
+            except OSError:
+                self._seal_what_fits(temporary)
+                raise
+            finally:
+                self._stream.release()
+            write_metadata_file(self.directory, metadata)
+        except OSError as exc:
+            raise self._failed(exc, temporary) from None
 
