@@ -235,15 +235,19 @@ def _repair_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def repair(args: argparse.Namespace) -> int:
-    """Rewrite the bag's MCAP file from its whole records and rebuild metadata.yaml
-    (hydro_msgs_py.bag.repair_bag); the chunk a crash cut off is lost."""
-    from hydro_msgs_py.bag import BagError, repair_bag
+    """Rewrite the bag's MCAP file from its intact records and rebuild metadata.yaml
+    (hydro_msgs_py.bag.repair.repair); the chunk a crash cut off, and every chunk that fails
+    its CRC, is lost and named."""
+    from hydro_msgs_py.bag import BagError
+    from hydro_msgs_py.bag.repair import repair as repair_bag
 
     try:
-        kept = repair_bag(args.bag)
+        repaired = repair_bag(args.bag)
     except BagError as exc:
         return usage_error(f"repair: {exc}")
-    print(f"hydro repair: {args.bag} holds {kept} messages; metadata.yaml counts them")
+    except OSError as exc:
+        return usage_error(f"repair: {exc.filename or args.bag}: {exc.strerror or exc}")
+    print(f"hydro repair: {args.bag} {repaired.describe()}")
     return EXIT_OK
 
 
@@ -252,7 +256,7 @@ def repair(args: argparse.Namespace) -> int:
 
 RUN = Subcommand("run", "run a scenario as a ROS 2 graph and record it to a bag", _run_arguments,
                  run)
-REPAIR = Subcommand("repair", "make a bag torn by a crash (cut inside a chunk) complete again",
+REPAIR = Subcommand("repair", "make a bag torn by a crash or failing a CRC complete again",
                     _repair_arguments, repair)
 COMMANDS: dict[str, str] = {
     "replay": "hydro_bringup.analysis.replay",

@@ -388,7 +388,7 @@ class GraphRunner:
         result.log_dir = self.log_dir if self.processes else None
         outcome.collect(result, setup_from=self._t0, stopped_at=self._stopped_at,
                         parameters=self.parameters)
-        if self._writer is not None:
+        if self._writer is not None and self._writer.failure is None:
             write_summary(self._writer, summary_record(result), result.reports)
         return result
 
@@ -431,7 +431,7 @@ class GraphRunner:
 
     def _store_parameters(self, name: str, values: dict[str, Any]) -> None:
         self.parameters[name] = values
-        if self._writer is not None:
+        if self._writer is not None and self._writer.failure is None:
             write_parameters(self._writer, name, values)
 
     # --- stop ------------------------------------------------------------------------------

@@ -47,7 +47,7 @@ from hydro_bringup.analysis.metrics import RunningMetrics
 from hydro_bringup.running.ledger import SampleLedger
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import CONFIRMED_PREFIX, is_confirmation
-from hydro_msgs_py.bag import BagWriter
+from hydro_msgs_py.bag import BagError, BagWriter
 from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
 from hydro_node_common import (
     CONTROLLER_STATE_QOS,
@@ -184,6 +184,7 @@ class Recorder(Node):
         self.reports: dict[str, DiagnosticStatus] = {}
         self.finals: set[str] = set()  # nodes that have sent their final report
         self.errors: list[str] = []
+        self.bag_error: str | None = None  # the write that failed (a full disk): the run ends
         self.announced: dict[str, str] = {}  # controller -> the state it last announced
         self.confirmed: dict[str, dict[str, str]] = {}  # confirmer -> controller -> state
         self.first_at: float | None = None  # monotonic time of the first sample (x3_topic)
@@ -246,7 +247,10 @@ class Recorder(Node):
                 log_ns = max(stamp, 0) if sim_time else self.get_clock().now().nanoseconds
                 if log_ns > self.last_stamp_ns:
                     self.last_stamp_ns = log_ns
-                writer.write(name, data, log_ns)
+                try:
+                    writer.write(name, data, log_ns)
+                except BagError as exc:
+                    self._bag_failed(exc)
             if track is not None:
                 track(data)
             if first:
@@ -267,7 +271,10 @@ class Recorder(Node):
             self.event_counts[topic] += 1
             if self.writer is not None:
                 log_ns = self.last_stamp_ns if sim_time else self.get_clock().now().nanoseconds
-                self.writer.write(name, data, log_ns)
+                try:
+                    self.writer.write(name, data, log_ns)
+                except BagError as exc:
+                    self._bag_failed(exc)
             if topic == DIAGNOSTICS:
                 self._on_diagnostics(deserialize_message(data, DiagnosticArray))
             elif topic == topics.CONTROLLER_STATE:
@@ -276,6 +283,12 @@ class Recorder(Node):
                 self.arbitration.on_state(status)
 
         return on_event
+
+    def _bag_failed(self, exc: BagError) -> None:
+        """The bag refused a write (BagWriter closed it at its last complete chunk): the first
+        reason is kept for the runner's checks (watch.py), which end the run."""
+        if self.bag_error is None:
+            self.bag_error = str(exc)
 
     def _own_event(self, data: bytes) -> bool:
         """A parameter event of a node in this recorder's namespace (not of another rig's)."""

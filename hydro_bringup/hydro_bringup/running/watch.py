@@ -1,8 +1,8 @@
 """The runner's checks while a run goes on, every TICK_S (on a steady timer: a busy executor
 does not return from its spin, and a timer is an event like any other): progress, the
 children's parameters, the release of a held plant, the actions due, a stop request, and what
-ends the run: a node's ERROR report, a dead child, no start or no progress in time, the end of
-the plant.
+ends the run: a bag that can no longer be written (a full disk), a node's ERROR report, a dead
+child, no start or no progress in time, the end of the plant.
 """
 
 from __future__ import annotations
@@ -69,8 +69,11 @@ class Watch:
         return "plant" if self.plant.done() else None
 
     def _check(self, started: bool, since_progress: float) -> str | None:
-        """An error that ends the run: a node's ERROR report, a dead child, no progress."""
+        """An error that ends the run: the bag's failed write, a node's ERROR report, a dead
+        child, no progress."""
         rec = self.recorder
+        if rec.bag_error is not None:
+            return f"the bag could not be written: {rec.bag_error}"
         if rec.errors and not self.plant.done():
             return rec.errors[0]
         if self.children is not None:
