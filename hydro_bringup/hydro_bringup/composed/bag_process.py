@@ -8,7 +8,9 @@ per 1 ms tick; its send buffer enlarged to SEND_BUFFER_BYTES, ~12 s of fig7, whe
 208 KB, ~40 ms: a child that paused longer, sealing the file or writing back pages, made the
 loop wait in its tick), and the records (metadata, attachments, the messages no block holds:
 recording.EventLog) as pickles. :meth:`BagProcess.close` waits for the child to close the bag
-and returns its counts; an error in the child comes back as a BagError.
+and returns its counts; an error in the child comes back as a BagError. The child ignores
+SIGINT and SIGTERM (a Ctrl-C reaches the whole process group): the loop's process stops the
+run and has it close the bag, or the child closes it when that process is gone.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import pickle
+import signal
 import socket
 from collections.abc import Mapping
 from multiprocessing.connection import Connection
@@ -64,6 +67,8 @@ def serve(conn: Connection, directory: str, recorder_args: dict[str, Any],
     """The child: a bag at ``directory`` fed from ``conn`` until a 'close' call or EOF."""
     from hydro_bringup.composed.recording import RECORDER_CALLS, BlockRecorder
 
+    for sig in (signal.SIGINT, signal.SIGTERM):  # the loop's process says when to close
+        signal.signal(sig, signal.SIG_IGN)
     writer: BagWriter | None = None
     try:
         writer = BagWriter(directory, flush_interval_s=flush_interval_s)
@@ -85,14 +90,25 @@ def serve(conn: Connection, directory: str, recorder_args: dict[str, Any],
         counts = dict(recorder.counts)
         writer.close()
         writer = None
-        conn.send(("ok", counts))
+        _answer(conn, ("ok", counts))
     except Exception as error:  # the parent raises it as a BagError
-        conn.send(("error", str(error) if isinstance(error, BagError)
-                   else f"{type(error).__name__}: {error}"))
+        _answer(conn, ("error", str(error) if isinstance(error, BagError)
+                       else f"{type(error).__name__}: {error}"))
     finally:
         if writer is not None:
-            writer.close()
+            try:
+                writer.close()
+            except BagError:  # a failed bag is closed at its last complete chunk already
+                pass
         conn.close()
+
+
+def _answer(conn: Connection, reply: tuple[str, Any]) -> None:
+    """Send the child's last word, unless the loop's process is gone (the bag is closed)."""
+    try:
+        conn.send(reply)
+    except (BrokenPipeError, ConnectionResetError):
+        pass
 
 
 def enlarge_send_buffer(fd: int, size: int) -> int:
@@ -126,6 +142,7 @@ class BagProcess:
         self._process.start()
         child.close()
         self.counts: dict[str, int] = {}
+        self.failure: str | None = None  # the child's error once a send found it gone
         self._rows: list[np.ndarray] = []  # blocks not sent yet, from sample self._k0 on
         self._k0, self._waiting = 0, 0
         # the bag exists (or the reason it does not) before the loop's first tick
@@ -179,16 +196,24 @@ class BagProcess:
             self._fail("the bag process ended early")
 
     def _fail(self, why: str) -> None:
-        if self._conn.poll(1.0):
-            status, value = self._conn.recv()
-            if status == "error":
-                why = str(value)
-        raise BagError(f"the composed bag: {why}")
+        try:
+            if self._conn.poll(1.0):
+                status, value = self._conn.recv()
+                if status == "error":
+                    why = str(value)
+        except (EOFError, OSError):
+            pass
+        self.failure = f"the composed bag: {why}"
+        raise BagError(self.failure)
 
     def close(self) -> None:
         """Have the child close the bag; its counts in :attr:`counts`. BagError if it failed
         or did not answer within CLOSE_TIMEOUT_S."""
         if self._conn.closed:
+            return
+        if self.failure is not None:  # the child said why and ended: the bag is closed
+            self._conn.close()
+            self._process.join(CLOSE_TIMEOUT_S)
             return
         try:
             try:

@@ -231,6 +231,8 @@ class LocalBag:
         self.recorder.record(block, log_ns)
 
     def close(self) -> None:
+        if self.writer.failure is not None:  # closed at its last complete chunk already
+            return
         try:
             self._write_events()
             self.recorder.flush()

@@ -48,6 +48,7 @@ from hydro_bringup.running.topology import plan_run
 from hydro_bringup.running.watch import Progress
 from hydro_controller.laws import make_controller, state_source
 from hydro_msgs_py import convert, topics
+from hydro_msgs_py.bag import BagError
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME
 from hydro_node_common.keep_awake import KeepAwake, wants_keep_awake
 from hydro_node_common.sched import FifoScope, helper_priority, priority_from_env, wants_fifo
@@ -113,6 +114,7 @@ class ComposedRunner:
         self.sender = topics.DEFAULT_CONTROLLER  # the controller whose law the loop runs
         self.switches: list[tuple[int, str]] = []  # (first sample, controller) of each switch
         self._stop = False
+        self.bag_error: str | None = None  # a write the bag refused (a full disk): the run stops
         self._bag: LocalBag | BagProcess | None = None
         self._fifo: FifoScope | None = None  # realtime: SCHED_FIFO from start() to close()
         realtime = self.timing == REALTIME
@@ -204,9 +206,25 @@ class ComposedRunner:
         except KeyboardInterrupt:
             self._stop = True
         result.wall_s = time.monotonic() - t0
-        result.interrupted = self._stop and not self.loop.done
+        result.interrupted = self._stop and not self.loop.done and self.bag_error is None
         self._collect(result)
+        if self.bag_error is not None:
+            result.error = f"the bag could not be written: {self.bag_error}"
         return result
+
+    def _bag_failed(self, exc: BagError) -> None:
+        """The bag refused a write (it is closed at its last complete chunk): the loop stops
+        after this block, no further sample is integrated, the run ends FAILED."""
+        if self.bag_error is None:
+            self.bag_error = str(exc)
+        self._stop = True
+
+    def _bag_call(self, name: str, *args: Any) -> None:
+        if self._bag is not None and self.bag_error is None:
+            try:
+                self._bag.call(name, *args)
+            except BagError as exc:
+                self._bag_failed(exc)
 
     def _step(self, count: int, log_ns: Callable[[Block], Any] | None = None) -> Block:
         if self.ros is not None:  # between blocks: a switch, or no controller at all
@@ -216,8 +234,11 @@ class ComposedRunner:
                 self._switch(face.get_fully_qualified_name(), face.values)
             self._watch(self.ros.active is not None)
         block = self.loop.step(count)
-        if self._bag is not None:
-            self._bag.record(block, None if log_ns is None else log_ns(block))
+        if self._bag is not None and self.bag_error is None:
+            try:
+                self._bag.record(block, None if log_ns is None else log_ns(block))
+            except BagError as exc:
+                self._bag_failed(exc)
         for topic, count in message_counts(block, self.counts).items():
             self.counts[topic] += count
         self.missing_commands += int(np.count_nonzero(block.measured[:, PUBLISHED])
@@ -257,8 +278,7 @@ class ComposedRunner:
         self.loop.set_controller(law)
         self.sender = name
         self.switches.append((self.loop.k, name))
-        if self._bag is not None:
-            self._bag.call("set_sender", name)
+        self._bag_call("set_sender", name)
 
     def _report(self, node: str) -> dict[str, str]:
         """A node's counters now, as its /diagnostics report and the run's result show them."""
@@ -363,8 +383,7 @@ class ComposedRunner:
             result.losses = [Loss(topics.COMMAND, self.missing_commands, loop.k, None)]
         result.k, result.x3, result.u = self._series.window()
         result.metrics = self._series.metrics(int(counts[3]))
-        if self._bag is not None:
-            self._bag.call("add_metadata", "hydro_summary", summary_metadata(result))
+        self._bag_call("add_metadata", "hydro_summary", summary_metadata(result))
 
     def close(self) -> None:
         """Close the bag (BagError if the bag process failed)."""
