@@ -39,6 +39,7 @@ def drive(runner: Runner, out: Path, quiet: bool) -> int:
     runner.progress = bar
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, runner.request_stop)
+    result: RunResult | None = None
     try:
         with runner:
             try:
@@ -49,6 +50,11 @@ def drive(runner: Runner, out: Path, quiet: bool) -> int:
     except KeyboardInterrupt:
         print(f"hydro run: interrupted; the bag {out} is closed", file=sys.stderr)
         return EXIT_OK
+    except BagError as exc:  # the bag's last writes, at its close, failed (a full disk)
+        if result is None:
+            print(f"hydro run: FAILED: {exc}", file=sys.stderr)
+            return EXIT_FAILED
+        result.error = result.error or f"the bag could not be closed: {exc}"
     finally:
         if bar is not None:
             bar.end()

@@ -92,7 +92,7 @@ from hydro_bringup.running.topology import (
 )
 from hydro_bringup.running.watch import Limits, Progress, Watch
 from hydro_msgs_py import topics
-from hydro_msgs_py.bag import BagWriter
+from hydro_msgs_py.bag import BagError, BagWriter
 from hydro_msgs_py.bag.run_records import RunRecord, write_parameters, write_run, write_summary
 from hydro_msgs_py.qos import REALTIME
 from hydro_node_common import RigNode, StopRequest, resolved_parameters, sched
@@ -454,9 +454,13 @@ class GraphRunner:
             if self._executor is not None:
                 self._executor.shutdown()
                 self._executor = None
+            closing: BagError | None = None
             if self._writer is not None:
-                self._writer.close()
-                self._writer = None
+                writer, self._writer = self._writer, None
+                try:
+                    writer.close()
+                except BagError as exc:  # the last writes failed (a full disk): said below
+                    closing = exc
             if self._owns_context and self._context is not None:
                 rclpy.try_shutdown(context=self._context)
                 self._context = None
@@ -469,6 +473,8 @@ class GraphRunner:
             if self._lock is not None:
                 self._lock.release()
                 self._lock = None
+            if closing is not None:
+                raise closing
 
 
 def run_graph(
