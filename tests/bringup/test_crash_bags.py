@@ -118,3 +118,36 @@ def test_hydro_repair_of_a_missing_bag_says_so_in_one_line(
     assert cli.main(["repair", str(tmp_path / "none")]) == cli.EXIT_USAGE
     err = capsys.readouterr().err.strip()
     assert err.startswith("hydro: repair: ") and "\n" not in err
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_composed_realtime_run_signalled_as_a_group_closes_its_bag_without_a_traceback(
+    sig: signal.Signals, tmp_path: Path
+) -> None:
+    """Ctrl-C (or a service manager's SIGTERM) reaches the whole process group, the composed
+    realtime rig's bag process included: it ignores it, and the loop's process stops the run
+    and has it close the bag."""
+    out = tmp_path / "run"
+    child = subprocess.Popen(
+        [sys.executable, "-m", "hydro_bringup.cli", "run", str(CONFIG), "--composed", "--mode",
+         "realtime", "--duration", "10", "--out", str(out), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while _truth_on_disk(out) == 0 and child.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)  # polls the bag on disk; the run owes us no signal
+        assert child.poll() is None, "the run ended before its first chunk reached the disk"
+        os.killpg(child.pid, sig)
+        output, _ = child.communicate(timeout=120)
+    finally:
+        if child.poll() is None:
+            os.killpg(child.pid, signal.SIGKILL)
+            child.wait()
+    assert "Traceback" not in output and "Error" not in output, output
+    assert child.returncode == cli.EXIT_OK, output
+    assert "INTERRUPTED" in output, output
+    claimed = metadata_counts(out)
+    assert claimed.get(topics.TRUTH, 0) > 0
+    assert reader_counts(out) == dict.fromkeys(READERS, claimed)
+    bag.verify_bag(out)
+    assert load_bag(out).status.startswith("INTERRUPTED")  # closed: its summary is in it

@@ -510,3 +510,79 @@ def test_a_bag_killed_between_chunks_with_late_messages_opens_in_every_reader(
     assert 0 < sum(claimed.values()) < len(messages) + 120
     assert reader_counts(killed) == dict.fromkeys(("rosbags", "mcap", "mcap_ros2"), claimed)
     assert reader_counts(tmp_path / "run")["rosbags"] == metadata_counts(tmp_path / "run")
+
+
+# --- a full disk ----------------------------------------------------------------------------
+
+
+def _disk_of(monkeypatch: pytest.MonkeyPatch, capacity: int) -> None:
+    """The bag's file on a disk of ``capacity`` bytes: a write beyond it fails with ENOSPC
+    (after writing what fits, as a real short write does)."""
+    import errno
+
+    from hydro_msgs_py.bag import sealed_file
+
+    real = os.pwrite
+
+    def pwrite(fd: int, data: Any, offset: int) -> int:
+        room = capacity - offset
+        if room >= len(data):
+            return real(fd, data, offset)
+        if room > 0:
+            return real(fd, data[:room], offset)
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(sealed_file.os, "pwrite", pwrite)
+
+
+@pytest.mark.parametrize("flush_interval_s", [None, 1.0], ids=["seal_each_chunk", "seal_at_end"])
+@pytest.mark.parametrize("fraction", [0.02, 0.3, 0.7, 0.99])
+def test_a_full_disk_leaves_the_bag_of_its_last_complete_chunk(
+    flush_interval_s: float | None, fraction: float, tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Seal by seal (flush_interval_s None) the write that fails is a chunk's; with all chunks
+    waiting for one seal (a run shorter than flush_interval_s) it is the close's: either way
+    BagWriteError (ENOSPC) in one line, the file the last state that fits, metadata.yaml
+    counting exactly it, no .tmp."""
+    import errno
+
+    messages = sample_messages(300, seed=7)
+    write_bag(tmp_path / "whole", messages, chunk_size=8 * 1024).close()
+    size = (tmp_path / "whole" / "whole_0.mcap").stat().st_size
+    _disk_of(monkeypatch, int(size * fraction))
+    out = tmp_path / "run"
+    with pytest.raises(bag.BagWriteError) as raised:
+        write_bag(out, messages, chunk_size=8 * 1024, flush_interval_s=flush_interval_s).close()
+    monkeypatch.undo()
+    assert raised.value.errno == errno.ENOSPC
+    line = str(raised.value)
+    assert "\n" not in line and "No space left on device" in line
+    assert sorted(p.name for p in out.iterdir()) == ["metadata.yaml", "run_0.mcap"]
+    assert (out / "run_0.mcap").stat().st_size <= size * fraction
+    claimed = metadata_counts(out)
+    kept = sum(claimed.values())
+    assert f"holds the {kept} messages" in line
+    assert reader_counts(out) == dict.fromkeys(("rosbags", "mcap", "mcap_ros2"), claimed)
+    bag.verify_bag(out)
+    # the first messages written, in whole chunks: none lost before the last one kept
+    assert by_topic(read_with_mcap_ros2(out)) == expected(messages[:kept])
+    if fraction >= 0.3:
+        assert kept > 0
+
+
+def test_a_bag_fails_its_crc_where_one_bit_of_a_chunk_flips(tmp_path: Path) -> None:
+    """The reader checks the chunk CRCs (the mcap reader alone reads the bit as data)."""
+    write_bag(tmp_path / "run", sample_messages(300, seed=2), chunk_size=8 * 1024).close()
+    path = tmp_path / "run" / "run_0.mcap"
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    chunk = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)[2]
+    data = bytearray(path.read_bytes())
+    data[chunk.chunk_start_offset + chunk.chunk_length // 2] ^= 1
+    path.write_bytes(bytes(data))
+    with pytest.raises(BagError, match=r"corrupt bag: chunk 3 \(byte \d+: CRC mismatch\)"):
+        list(bag.read_messages(tmp_path / "run"))
+    with pytest.raises(BagError, match="corrupt bag"):
+        bag.read_metadata(tmp_path / "run")
