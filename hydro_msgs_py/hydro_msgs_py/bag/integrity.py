@@ -36,7 +36,7 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
-from mcap.stream_reader import breakup_chunk
+from mcap.stream_reader import breakup_chunk, get_chunk_data_stream
 from mcap.writer import MCAP0_MAGIC
 
 from hydro_msgs_py.bag.layout import BagError
@@ -132,10 +132,10 @@ def _summary_crc_ok(stream: IO[bytes], size: int, footer: Footer) -> bool | None
     return crc == footer.summary_crc
 
 
-def walk(stream: IO[bytes], result: Scan) -> Iterator[Item]:
-    """Yield the records of ``stream`` outside chunks and the messages of its intact chunks,
-    noting in ``result`` what is corrupt; a record whose framing is broken is stepped over to
-    the next chunk the summary indexes, or ends the walk."""
+def walk(stream: IO[bytes], result: Scan, messages: bool = True) -> Iterator[Item]:
+    """Yield the records of ``stream`` outside chunks and (``messages``) the messages of its
+    intact chunks, noting in ``result`` what is corrupt; a record whose framing is broken is
+    stepped over to the next chunk the summary indexes, or ends the walk."""
     offsets = _chunk_offsets(stream)
     size = result.size
     magic = stream.read(len(MCAP0_MAGIC))
@@ -183,7 +183,8 @@ def walk(stream: IO[bytes], result: Scan) -> Iterator[Item]:
         elif isinstance(record, Chunk):
             result.chunks += 1
             try:
-                inner = breakup_chunk(record, validate_crc=True)
+                inner = (breakup_chunk(record, validate_crc=True) if messages
+                         else _checked(record))
             except Exception as exc:  # noqa: BLE001 - CRC mismatch or a broken compression
                 why = "CRC mismatch" if "crc" in str(exc).lower() else type(exc).__name__
                 result.bad_chunks.append(BadChunk(result.chunks, offset,
@@ -205,11 +206,17 @@ def walk(stream: IO[bytes], result: Scan) -> Iterator[Item]:
         offset += 9 + length
 
 
+def _checked(chunk: Chunk) -> list[Any]:
+    """Nothing, once the chunk's records (decompressed) match its CRC; raises otherwise."""
+    get_chunk_data_stream(chunk, validate_crc=True)
+    return []
+
+
 def scan(path: Path) -> Scan:
     """Walk the MCAP file at ``path`` and say what is corrupt (OSError if it cannot be read)."""
     result = Scan(size=os.stat(path).st_size)
     with path.open("rb") as stream:
-        for _ in walk(stream, result):
+        for _ in walk(stream, result, messages=False):
             pass
     return result
 
