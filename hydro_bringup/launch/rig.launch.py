@@ -10,17 +10,29 @@ namespace: the rig's namespace; its nodes, topics and the file's node sections m
 record: true makes the rig wait for `hydro record --out DIR [--namespace NS]`: each publisher
 counts the recorder among its subscribers and the plant holds sample 0 until the recorder
 releases it, so that a lockstep bag has every sample.
+controller: PACKAGE/EXECUTABLE of a controller of one's own (docs/controllers.md) in place of
+hydro_controller, named controller_name, given the scenario file and controller_params_file;
+launch configures and activates it.
+
+    ros2 launch hydro_bringup rig.launch.py \
+        controller:=pi_servo_controller/pi_servo_controller_node \
+        controller_name:=pi_servo_controller controller_params_file:=/path/to/pi_servo.yaml
 """
 
 from __future__ import annotations
 
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from launch import LaunchContext, LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.events import matches_action
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
+from launch_ros.event_handlers import OnStateTransition
+from launch_ros.events.lifecycle import ChangeState
+from lifecycle_msgs.msg import Transition
 
 from hydro_bringup.closed_loop.scenarios import resolve_scenario
 from hydro_bringup.running.record import recording_overrides
@@ -28,7 +40,30 @@ from hydro_msgs_py import topics
 from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
 
 
-def _rig(context: LaunchContext) -> list[Node]:
+def _own_controller(context: LaunchContext, params_file: Path, common: dict[str, Any]
+                    ) -> list[Any]:
+    """A controller executable of one's own, configured then activated by launch's
+    lifecycle events; [] for the rig's hydro_controller."""
+    chosen = LaunchConfiguration("controller").perform(context)
+    if not chosen:
+        return []
+    package, _, executable = chosen.partition("/")
+    if not package or not executable:
+        raise ValueError(f"controller:={chosen!r}: expected PACKAGE/EXECUTABLE")
+    name = LaunchConfiguration("controller_name").perform(context) or executable
+    own = LaunchConfiguration("controller_params_file").perform(context)
+    node = LifecycleNode(package=package, executable=executable, name=name,
+                         parameters=[str(params_file), *([own] if own else [])], **common)
+    configure = EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(node),
+                                            transition_id=Transition.TRANSITION_CONFIGURE))
+    activate = RegisterEventHandler(OnStateTransition(
+        target_lifecycle_node=node, goal_state="inactive",
+        entities=[EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(node),
+                                              transition_id=Transition.TRANSITION_ACTIVATE))]))
+    return [node, activate, configure]
+
+
+def _rig(context: LaunchContext) -> list[Any]:
     namespace = topics.check_namespace(LaunchConfiguration("namespace").perform(context))
     params_file = resolve_scenario(Path(LaunchConfiguration("params_file").perform(context)))
     wait = LaunchConfiguration("record").perform(context).lower() == "true"
@@ -39,15 +74,16 @@ def _rig(context: LaunchContext) -> list[Node]:
         params_file = moved
     # the nodes' topic names are relative: the namespace moves them (topics.relative)
     common = {"namespace": namespace, "output": "screen"}
+    own = _own_controller(context, params_file, common)
     return [
         Node(package="hydro_plant", executable="hydro_plant_node", name="hydro_plant",
              parameters=[str(params_file), overrides.get("hydro_plant", {})], **common),
         Node(package="hydro_observer", executable="hydro_observer_node", name="hydro_observer",
              parameters=[str(params_file), overrides.get("hydro_observer", {})], **common),
-        LifecycleNode(package="hydro_controller", executable="hydro_controller_node",
-                      name="hydro_controller",
-                      parameters=[str(params_file), overrides.get("hydro_controller", {})],
-                      **common),
+        *(own or [LifecycleNode(
+            package="hydro_controller", executable="hydro_controller_node",
+            name="hydro_controller",
+            parameters=[str(params_file), overrides.get("hydro_controller", {})], **common)]),
     ]
 
 
@@ -60,5 +96,12 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("record", default_value="false",
                               description="true: the rig waits for `hydro record` (every "
                               "sample in the bag)"),
+        DeclareLaunchArgument("controller", default_value="",
+                              description="PACKAGE/EXECUTABLE of a controller of one's own "
+                              "in place of hydro_controller; '' for ours"),
+        DeclareLaunchArgument("controller_name", default_value="",
+                              description="its node name ('' : the executable's name)"),
+        DeclareLaunchArgument("controller_params_file", default_value="",
+                              description="its own parameter file, after the scenario's"),
         OpaqueFunction(function=_rig),
     ])

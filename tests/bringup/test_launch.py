@@ -55,7 +55,8 @@ def console_scripts(package: str) -> dict[str, str]:
 
 
 def test_the_nodes_are_the_runners() -> None:
-    calls = node_calls()
+    # the rig's nodes, named in the file; a controller of one's own is named at launch
+    calls = [(cls, kw) for cls, kw in node_calls() if "name" in kw]
     assert sorted(kw["name"] for _, kw in calls) == sorted(NODE_MODULES)
     for cls, kw in calls:
         assert cls == ("LifecycleNode" if kw["name"] == CONTROLLER else "Node")
@@ -81,11 +82,16 @@ def launch_nodes(monkeypatch: pytest.MonkeyPatch, **arguments: str) -> list[_Rec
     """The nodes the launch file's OpaqueFunction returns for these launch arguments (the
     declared defaults for the others)."""
     modules = {name: types.ModuleType(name) for name in
-               ("launch", "launch.actions", "launch.substitutions", "launch_ros",
-                "launch_ros.actions")}
+               ("launch", "launch.actions", "launch.events", "launch.substitutions",
+                "launch_ros", "launch_ros.actions", "launch_ros.event_handlers",
+                "launch_ros.events", "launch_ros.events.lifecycle")}
     for attr, module in [("LaunchDescription", "launch"), ("LaunchContext", "launch"),
                          ("DeclareLaunchArgument", "launch.actions"),
-                         ("OpaqueFunction", "launch.actions"),
+                         ("OpaqueFunction", "launch.actions"), ("EmitEvent", "launch.actions"),
+                         ("RegisterEventHandler", "launch.actions"),
+                         ("matches_action", "launch.events"),
+                         ("OnStateTransition", "launch_ros.event_handlers"),
+                         ("ChangeState", "launch_ros.events.lifecycle"),
                          ("Node", "launch_ros.actions"), ("LifecycleNode", "launch_ros.actions")]:
         setattr(modules[module], attr, type(attr, (_Recorded,), {}))
     modules["launch.substitutions"].LaunchConfiguration = _Configuration  # type: ignore[attr-defined]
@@ -130,3 +136,29 @@ def test_namespaced_launch_moves_what_the_runner_moves(
     assert overrides == recording_overrides(config)
     assert overrides["hydro_plant"]["start.hold"] is True
     assert overrides["hydro_plant"]["expected_subscribers.position"] == 3
+
+
+def test_a_controller_of_ones_own_replaces_ours_and_is_activated(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """controller:=PACKAGE/EXECUTABLE: that lifecycle node in hydro_controller's place, with the
+    scenario and its own file, configured at launch and activated once inactive."""
+    mine = "/tmp/pi_servo.yaml"
+    entities = launch_nodes(monkeypatch, controller="pi_servo_controller/pi_servo_controller_node",
+                            controller_name="pi", controller_params_file=mine)
+    nodes = [e for e in entities if type(e).__name__ in ("Node", "LifecycleNode")]
+    assert sorted(n.kwargs["name"] for n in nodes) == ["hydro_observer", "hydro_plant", "pi"]
+    (pi,) = [n for n in nodes if n.kwargs["name"] == "pi"]
+    assert type(pi).__name__ == "LifecycleNode"
+    assert (pi.kwargs["package"], pi.kwargs["executable"]) == ("pi_servo_controller",
+                                                               "pi_servo_controller_node")
+    assert pi.kwargs["parameters"] == [str(resolve_scenario(Path("fig7"))), mine]
+    events = [e for e in entities if type(e).__name__ in ("EmitEvent", "RegisterEventHandler")]
+    (configure,) = [e for e in events if type(e).__name__ == "EmitEvent"]
+    assert configure.kwargs["event"].kwargs["transition_id"] == 1  # TRANSITION_CONFIGURE
+    (handler,) = [e for e in events if type(e).__name__ == "RegisterEventHandler"]
+    on_inactive = handler.args[0]
+    assert on_inactive.kwargs["target_lifecycle_node"] is pi
+    assert on_inactive.kwargs["goal_state"] == "inactive"
+    (activate,) = on_inactive.kwargs["entities"]
+    assert activate.kwargs["event"].kwargs["transition_id"] == 3  # TRANSITION_ACTIVATE
