@@ -3,7 +3,8 @@
 #
 #   bash scripts/test.sh [pytest arguments...]
 #
-# ruff, mypy and pytest all run, and the command fails if any of them fails.  pytest's exit
+# ruff, the commit-message check, mypy and pytest all run, and the command fails if any of
+# them fails.  pytest's exit
 # status 5 ("no tests collected") is a failure too.
 set -euo pipefail
 
@@ -19,6 +20,9 @@ failed=()
 
 echo "== ruff check"
 "$venv/bin/ruff" check . || failed+=(ruff)
+
+echo "== commit messages"
+"$venv/bin/python" scripts/check_commits.py || failed+=(commits)
 
 echo "== mypy"
 "$venv/bin/mypy" || failed+=(mypy)

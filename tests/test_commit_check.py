@@ -1,0 +1,20 @@
+"""The commit-message convention's checker (scripts/check_commits.py)."""
+
+from __future__ import annotations
+
+import pytest
+from check_commits import problems
+
+BODY = "\n\nWhy it changed, the numbers, what stayed the same.\n"
+
+
+@pytest.mark.parametrize(("message", "wanted"), [
+    ("plant: clamp x1 to +-P_d in RK4" + BODY, []),
+    ("docs, README: say what a scenario is" + BODY, []),
+    ("plant: " + "x" * 66 + BODY, ["subject of 73 characters (at most 72)"]),
+    ("Clamp x1 to +-P_d in RK4" + BODY, ["subject not 'area: what changed'"]),
+    ("plant: clamp x1\nno blank line", ["no blank line and body after the subject"]),
+    ("plant: clamp x1\n", ["no blank line and body after the subject"]),
+])
+def test_each_rule_of_the_convention_is_checked(message: str, wanted: list[str]) -> None:
+    assert problems(message) == wanted
