@@ -185,6 +185,7 @@ class Recorder(Node):
         self.finals: set[str] = set()  # nodes that have sent their final report
         self.errors: list[str] = []
         self.announced: dict[str, str] = {}  # controller -> the state it last announced
+        self.announced_states: dict[str, set[str]] = {}  # controller -> every state it announced
         self.confirmed: dict[str, dict[str, str]] = {}  # confirmer -> controller -> state
         self.first_at: float | None = None  # monotonic time of the first sample (x3_topic)
         self.last_at: float | None = None
@@ -324,6 +325,27 @@ class Recorder(Node):
             self.confirmed.setdefault(confirmer, {})[status.name] = status.message
         else:
             self.announced[status.name] = status.message
+            self.announced_states.setdefault(status.name, set()).add(status.message)
+
+    def unheard(self) -> list[str]:
+        """The controllers whose own announcements have not all reached the recorder yet,
+        while they still publish on the announcements' topic (transient local: their history
+        comes on its own once matched): each state the plant confirmed of a controller, and
+        any announcement of one whose commands the recorder has seen. Fully qualified names,
+        sorted; empty when the bag has every announcement it can get."""
+        wanted: dict[str, set[str]] = {}
+        for states in self.confirmed.values():
+            for controller, state in states.items():
+                wanted.setdefault(controller, set()).add(state)
+        for sender in self.arbitration.refused:
+            wanted.setdefault(sender, set())
+        if not wanted:
+            return []
+        name = topics.namespaced(topics.CONTROLLER_STATE, self.namespace)
+        publishing = {f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                      for i in self.get_publishers_info_by_topic(name)}
+        return sorted(c for c, states in wanted.items() if c in publishing and (
+            not self.announced_states.get(c) or not states <= self.announced_states[c]))
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
