@@ -102,6 +102,7 @@ SPIN_S = 0.1  # longest time the runner spins idle before it looks at progress a
 TICK_S = 0.1  # period of the runner's checks (progress, errors, children) while it spins
 DRAIN_S = 10.0  # longest wait for the last messages and final reports after the plant finished
 STOP_DRAIN_S = 5.0  # stopped run: longest wait for every topic up to the sample it stopped at
+ANNOUNCE_WAIT_S = 5.0  # longest wait for the announcements of the controllers seen (unheard)
 
 
 class GraphRunner:
@@ -377,6 +378,7 @@ class GraphRunner:
                                 STOP_DRAIN_S)
             else:
                 self.spin_until(lambda: self._drained(outcome, result), DRAIN_S)
+            self._announcements_in()
             rec = self.recorder
             if self.progress is not None and rec.first_at is not None and rec.last_at:
                 self.progress(rec.counts[rec.x3_topic], n, rec.last_at - rec.first_at)
@@ -388,9 +390,26 @@ class GraphRunner:
         result.log_dir = self.log_dir if self.processes else None
         outcome.collect(result, setup_from=self._t0, stopped_at=self._stopped_at,
                         parameters=self.parameters)
+        self._judge(result, outcome)
         if self._writer is not None:
             write_summary(self._writer, summary_record(result), result.reports)
         return result
+
+    def _judge(self, result: RunResult, outcome: Outcome) -> None:
+        """The last word on a collected result, before the bag's summary is written (a joined
+        rig's recorder says what it missed: hydro_bringup.running.record)."""
+
+    def _announcements_in(self) -> None:
+        """Before the bag closes, however short the run: every announcement of the
+        controllers the recorder has seen confirmed or commanding (Recorder.unheard; their
+        transient-local history may come after a short run's last sample), within
+        ANNOUNCE_WAIT_S; a warning naming those still unheard."""
+        assert self.recorder is not None
+        recorder = self.recorder
+        if not self.spin_until(lambda: not recorder.unheard(), ANNOUNCE_WAIT_S):
+            recorder.get_logger().warning(
+                "the bag lacks announcements of " + ", ".join(recorder.unheard())
+                + f" (not received within {ANNOUNCE_WAIT_S:g} s)")
 
     def _tick(self) -> None:
         if self._watch is not None and not self._done.done():
@@ -416,8 +435,13 @@ class GraphRunner:
             return True
         if result.error:  # a dead node, no progress: nothing more is coming
             return True
-        return outcome.drained(list(NODE_MODULES),
-                               all(name in self.parameters for name in NODE_MODULES))
+        nodes = self._reporting_nodes()
+        return outcome.drained(nodes, all(name in self.parameters for name in nodes)
+                               and self._fetch.complete())
+
+    def _reporting_nodes(self) -> list[str]:
+        """The nodes whose final /diagnostics report and parameters the drain waits for."""
+        return list(NODE_MODULES)
 
     def request_stop(self, signum: int = signal.SIGINT, frame: Any = None) -> None:
         """Stop the run soon (within TICK_S), keeping what was recorded; safe as a signal
