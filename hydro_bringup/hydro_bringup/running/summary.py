@@ -81,7 +81,7 @@ def format_summary(result: Any) -> str:
     if violated:
         lines.append(f"  conditions    {len(violated)} of {len(r.conditions)} VIOLATED:")
         lines += [f"                {c.describe()}" for c in violated]
-    else:
+    elif r.conditions:
         lines.append(f"  conditions    all {len(r.conditions)} of the paper's gain conditions hold")
     if r.accounted:
         lost = sum(loss.lost for loss in r.losses)
