@@ -10,6 +10,7 @@ report of `hydro run` for the same scenario and duration, figure for figure.
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import re
 import signal
@@ -207,3 +208,130 @@ def _progress(stderr: str) -> float:
     """The simulated time the last progress bar shows, 0 before the first."""
     times = re.findall(r"t=([0-9.]+)/", stderr)
     return float(times[-1]) if times else 0.0
+
+
+# --- every start order ends with a true statement, in bounded time -----------------------
+
+ORDER_DURATION = 0.004
+PLAIN = ROOT / "tests" / "bringup" / "fixtures" / "plain_controller.py"
+HINT = "start it with start.hold:=true"
+
+
+def _node(tmp: Path, name: str, *args: str, hold: bool = False,
+          extra: tuple[str, ...] = ()) -> subprocess.Popen[bytes]:
+    """One rig node by hand, from the scenario's file and nothing else (no recorder counted)."""
+    command = [str(Path(sys.prefix) / "bin" / EXES[name])] if name in EXES else [
+        sys.executable, str(PLAIN), *args]
+    with (tmp / f"{name}.log").open("ab") as log:
+        return subprocess.Popen(
+            [*command, "--ros-args", "--params-file", str(CONFIG), "-p",
+             f"duration:={ORDER_DURATION}", *(["-p", "start.hold:=true"] if hold else []),
+             *extra, "--log-level", "warn"],
+            stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
+
+
+def _record(out: Path, *args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(_hydro("record", "--out", str(out), "--quiet", "--wait", "20",
+                                   *args),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+ORDERS = {
+    # order: the steps, in turn ("record", a node's name, "+hold": held; "wait": the plant ends)
+    "recorder first, plant held": ("record", "hydro_plant+hold", "hydro_observer",
+                                   "hydro_controller"),
+    "recorder first, no hold": ("record", "hydro_plant", "hydro_observer", "hydro_controller"),
+    "plant first": ("hydro_plant", "record", "hydro_observer", "hydro_controller"),
+    "nodes first, then the recorder": ("hydro_plant", "hydro_observer", "hydro_controller",
+                                       "wait", "record"),
+}
+
+
+@pytest.mark.parametrize("order", list(ORDERS))
+def test_every_start_order_ends_with_a_true_statement(order: str, tmp_path: Path) -> None:
+    """Whatever the order the nodes and `hydro record` start in, it exits in bounded time and
+    its last word is true: OK with every sample in the bag, or what the bag lacks and why (the
+    plant ran before the recorder joined: start.hold), or no rig and why; a held plant is
+    recorded complete."""
+    out = tmp_path / "bag"
+    children: list[subprocess.Popen[bytes]] = []
+    rec: subprocess.Popen[str] | None = None
+    try:
+        for step in ORDERS[order]:
+            if step == "record":
+                rec = _record(out)
+                time.sleep(2)  # it is waiting for the rig
+            elif step == "wait":
+                assert children[0].wait(timeout=60) == 0  # the plant ran its duration
+            else:
+                name = step.removesuffix("+hold")
+                children.append(_node(tmp_path, name, hold=step.endswith("+hold")))
+        assert rec is not None
+        stdout, stderr = rec.communicate(timeout=150)  # bounded: never a hang
+    finally:
+        _stop(children + ([rec] if rec is not None else []))  # type: ignore[list-item]
+    said = stdout + stderr
+    if "no complete rig" in stderr:  # the plant had ended before the recorder looked
+        assert rec.returncode == 1 and HINT in stderr and not out.exists(), said
+        assert order == "nodes first, then the recorder", said
+        return
+    summary = bag.read_metadata(out)["hydro_summary"]
+    truth = {m.log_time_ns for m in bag.read_messages(out, [topics.TRUTH])}
+    if "status        OK" in stdout:
+        assert rec.returncode == 0 and len(truth) == SAMPLES, said
+        assert f"samples       {SAMPLES} / {SAMPLES}" in stdout and "none missing" in stdout
+    else:
+        assert order != "recorder first, plant held", said
+        assert rec.returncode == 1 and HINT in stdout, said
+        assert "the plant ran before the recorder joined" in summary["status_line"]
+        lost = json_losses(summary)
+        assert lost[topics.TRUTH] == SAMPLES - len(truth) > 0, said  # what it says it lacks
+        assert f"{sum(lost.values())} samples missing" in stdout, said
+
+
+def json_losses(summary: dict[str, str]) -> dict[str, int]:
+    """The bag summary's losses, topic -> samples lost."""
+    return {str(k): int(v) for k, v in json.loads(summary["losses"]).items()}
+
+
+# --- whatever controllers are in the rig, by what they do, their parameters included ------
+
+CONTROLLER_RIGS = {
+    # rig: (the controller nodes, extra ROS arguments of every node)
+    "ours active, a plain managed node beside it": (("hydro_controller", "plain_standby"), ()),
+    "only a plain managed node, commanding": (("plain_active",), ("-p", "timing:=realtime")),
+}
+
+
+@pytest.mark.parametrize("rig", list(CONTROLLER_RIGS))
+def test_every_controller_in_the_rig_is_recorded(rig: str, tmp_path: Path) -> None:
+    """`hydro record` assumes no controller's name: a plain rclpy managed node (written in the
+    tests against the standard contract) is found by what it does, its parameters and
+    commands are in the bag; the paper's gain conditions are printed only beside a
+    controller of ours."""
+    names, extra = CONTROLLER_RIGS[rig]
+    out = tmp_path / "bag"
+    children = []
+    try:
+        for name in names:  # the plain node first: it answers ROS a moment after ours
+            activate = ["--activate"] if name == "plain_active" else []
+            children.append(_node(tmp_path, name, *activate, extra=extra))
+        children += [_node(tmp_path, "hydro_plant", hold=True, extra=extra),
+                     _node(tmp_path, "hydro_observer", extra=extra)]
+        rec = _record(out)
+        stdout, stderr = rec.communicate(timeout=150)
+    finally:
+        _stop(children)
+    assert out.exists(), stdout + stderr
+    records = bag.read_metadata(out)
+    assert "parameters/plain_controller" in records, stdout + stderr
+    assert json.loads(records["parameters/plain_controller"]["gain"]) == 0.05
+    conditions = "of the paper's gain conditions" in stdout or "VIOLATED" in stdout
+    if "hydro_controller" in names:
+        assert "parameters/hydro_controller" in records and conditions, stdout
+        assert "status        OK" in stdout, stdout + stderr
+    else:
+        assert "parameters/hydro_controller" not in records and not conditions, stdout
+        senders = {m.message.header.frame_id
+                   for m in bag.read_messages(out, [topics.COMMAND])}
+        assert senders == {"/plain_controller"}, senders
