@@ -3,6 +3,7 @@ share/hydro_bringup/config/fig7.yaml through the ament index; a path still works
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -24,6 +25,21 @@ def test_every_scenario_is_installed() -> None:
     for name in SCENARIOS:
         source = ROOT / "config" / f"{name}.yaml"
         assert (config / f"{name}.yaml").read_bytes() == source.read_bytes()
+
+
+@pytest.mark.parametrize("ament", [None, "", "/nonexistent"])
+def test_a_name_resolves_without_the_ament_index(
+    ament: str | None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No `source scripts/env.sh`: the venv's own share/hydro_bringup/config (sys.prefix)."""
+    if ament is None:
+        monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    else:
+        monkeypatch.setenv("AMENT_PREFIX_PATH", ament)
+    monkeypatch.chdir(tmp_path)
+    config = config_directory()
+    assert config == Path(sys.prefix, "share", "hydro_bringup", "config")
+    assert resolve_scenario(Path("fig7")) == config / "fig7.yaml"
 
 
 @pytest.mark.parametrize("given", ["fig7", "fig7.yaml"])
@@ -63,6 +79,14 @@ def test_hydro_run_by_name_elsewhere(tmp_path: Path) -> None:
     first = done.stdout.splitlines()[0]
     assert "share/hydro_bringup/config/fig7.yaml -> b " in first, first
     assert (tmp_path / "b" / "metadata.yaml").is_file()
+    bare = {k: v for k, v in os.environ.items() if k != "AMENT_PREFIX_PATH"}
+    plain = subprocess.run(  # the venv's hydro without env.sh
+        [str(Path(sys.executable).parent / "hydro"), "run", "fig7", "--out", "c", "--quiet",
+         "--duration", "0.002"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=60, env=bare,
+    )
+    assert plain.returncode == 0 and "Traceback" not in plain.stderr, plain.stderr
+    assert (tmp_path / "c" / "metadata.yaml").is_file()
     bad = subprocess.run(
         [sys.executable, "-m", "hydro_bringup.cli", "run", "fig9", "--quiet"],
         cwd=tmp_path, capture_output=True, text=True, timeout=60,

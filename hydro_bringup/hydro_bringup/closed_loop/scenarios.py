@@ -2,8 +2,8 @@
 
 hydro_bringup installs the repository's config/*.yaml to share/hydro_bringup/config (setup.py's
 data_files; colcon copies them, scripts/setup.sh links them into the venv). A name is looked up
-there through the ament index (AMENT_PREFIX_PATH), then in this interpreter's own prefix (a
-plain venv that nobody sourced anything in); a path that exists is taken as it is.
+there through the ament index (AMENT_PREFIX_PATH, where it is set), then in this interpreter's
+own prefix (a plain venv that nobody sourced anything in); a path that exists is taken as is.
 """
 
 from __future__ import annotations
@@ -22,12 +22,16 @@ def config_directory() -> Path | None:
     """share/hydro_bringup/config of the installed package, or None when it is not installed."""
     from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
+    candidates = []
     try:
-        share = Path(get_package_share_directory(PACKAGE))
-    except PackageNotFoundError:
-        share = Path(sys.prefix, "share", PACKAGE)
-    config = share / "config"
-    return config if config.is_dir() else None
+        candidates.append(Path(get_package_share_directory(PACKAGE)))
+    except (PackageNotFoundError, OSError):  # OSError: AMENT_PREFIX_PATH not set (no env.sh)
+        pass
+    candidates.append(Path(sys.prefix, "share", PACKAGE))
+    for share in candidates:
+        if (share / "config").is_dir():
+            return share / "config"
+    return None
 
 
 def installed_scenarios() -> list[str]:
