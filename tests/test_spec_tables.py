@@ -17,7 +17,8 @@ from hydro_plant.specs import PLANT_SPECS
 TABLES = {"hydro_plant": PLANT_SPECS, "hydro_observer": OBSERVER_SPECS,
           "hydro_controller": CONTROLLER_SPECS}
 # where bounds cannot say it: a bound relative to another parameter, an array's layout
-WRITTEN = {"dk_l", "disturbance.times", "disturbance.values", "initial_state"}
+WRITTEN = {"dk_l", "disturbance.times", "disturbance.values", "initial_state",
+           "disturbance.value", "disturbance.amplitude", "disturbance.offset"}
 
 
 def test_the_runtime_declares_each_nodes_table() -> None:

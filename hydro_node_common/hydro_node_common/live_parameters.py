@@ -26,7 +26,8 @@ class LiveParameters(Generic[T]):
     ``build(values)`` makes the core objects (raising the cores' ParameterError for a bad
     value); it runs at start-up (errors propagate: the node does not start), in the on-set
     callback for a candidate change (errors reject the change with the one-line reason), and
-    in the post-set callback, whose result goes to ``apply``.
+    in the post-set callback, whose result goes to ``apply``. While ``running()`` is true a
+    change to a ``run_locked`` spec (a safety setting) is refused, whatever its value.
     """
 
     def __init__(
@@ -36,6 +37,7 @@ class LiveParameters(Generic[T]):
         build: Callable[[Mapping[str, Any]], T],
         apply: Callable[[T, list[str]], None] | None = None,
         errors: tuple[type[Exception], ...] = (ValueError,),
+        running: Callable[[], bool] | None = None,
     ) -> None:
         self.specs = {s.name: s for s in specs}
         self.values = declare(node, specs)
@@ -44,6 +46,7 @@ class LiveParameters(Generic[T]):
         self._errors: tuple[type[Exception], ...] = (ParameterError, *errors)
         self.built: T = build(self.values)
         self._node = node
+        self._running = running
         node.add_on_set_parameters_callback(self._validate)
         node.add_post_set_parameters_callback(self._commit)
 
@@ -56,6 +59,14 @@ class LiveParameters(Generic[T]):
         return values
 
     def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        if self._running is not None and self._running():
+            locked = [p.name for p in params
+                      if p.name in self.specs and self.specs[p.name].run_locked]
+            if locked:
+                return SetParametersResult(
+                    successful=False, reason=f"parameter '{locked[0]}' is read-only while the "
+                    "run is live (a safety setting: set it at start, or before start.hold is "
+                    "released)")
         try:
             self._build(self._candidate(params))
         except self._errors as exc:

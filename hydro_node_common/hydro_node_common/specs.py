@@ -26,6 +26,7 @@ POSITIVE: Final = "a finite number > 0"
 NONNEGATIVE: Final = "a finite number >= 0"
 FINITE: Final = "a finite number"
 INF: Final = math.inf
+RUN_LOCKED: Final = " (read-only while the run is live)"
 
 
 TYPE_WORDS: Final = {
@@ -69,6 +70,8 @@ class Spec:
     """One declared parameter: ``default`` is a value, or a Parameter.Type for 'no default'.
 
     ``low``/``high``: an inclusive range put into the descriptor (rclpy checks it);
+    ``run_locked``: settable before the run starts, read-only while it runs (a safety
+    setting; :class:`hydro_node_common.live_parameters.LiveParameters` refuses the change);
     ``low_open``: ``low`` itself is refused too (> low; a descriptor's range is closed, so the
     core refuses it); ``choices``: the allowed strings of a string parameter. ``allowed``, the
     text of the one-line error, is derived from them (:func:`allowed_text`); write it only for
@@ -84,6 +87,7 @@ class Spec:
     high: float | None = None
     choices: tuple[str, ...] = ()
     low_open: bool = False
+    run_locked: bool = False
 
     def __post_init__(self) -> None:
         if not self.allowed:
@@ -97,8 +101,9 @@ class Spec:
         return cast(Parameter.Type, Parameter.Type.from_parameter_value(self.default))
 
     def descriptor(self) -> ParameterDescriptor:
+        description = self.description + (RUN_LOCKED if self.run_locked else "")
         d = ParameterDescriptor(
-            description=self.description, read_only=self.read_only, type=self.type.value
+            description=description, read_only=self.read_only, type=self.type.value
         )
         if self.choices:
             d.additional_constraints = "one of " + ", ".join(self.choices)

@@ -82,6 +82,36 @@ def components(x: Array) -> tuple[Scalar, Scalar, Scalar]:
     return x[..., 0], x[..., 1], x[..., 2]
 
 
+DK_L_MULTIPLE = 10.0
+"""The plausible stiffness uncertainty: -k_l < dk_l <= DK_L_MULTIPLE k_l (docs/safety.md,
+"Plausibility bounds"; the paper's is 0.2 k_l)."""
+
+_DISTURBANCE_LEVEL = {"Sine": "|disturbance.offset| + |disturbance.amplitude|",
+                      "Piecewise": "disturbance.values"}
+DISTURBANCE_LEVELS = ("disturbance.value", "disturbance.amplitude", "disturbance.offset",
+                      "disturbance.values")
+"""The parameters that are a level of d [m/s], each bounded by :func:`reachable_velocity`."""
+
+
+def _reach_text(reach: float) -> str:
+    return (f"a finite number with |d| <= {reach:.6g} m/s (the rod speed the valve drives at "
+            "its rated current, k rated_current sqrt(Ps - Pr) / S)")
+
+
+def dk_l_allowed(servo: ServoParams) -> str:
+    """The one-line error's "allowed" text of dk_l, with this servo's k_l."""
+    kl = float(np.max(np.asarray(servo.kl)))
+    return (f"a finite number in (-model.kl, {DK_L_MULTIPLE:g} model.kl] = "
+            f"({-kl:g}, {DK_L_MULTIPLE * kl:g}]")
+
+
+def reachable_velocity(servo: ServoParams, rated_current: float) -> Scalar:
+    """The fastest the valve moves the rod, k I sqrt(P_s - P_r) / S at the rated current I
+    [m/s]: the bound of a plausible velocity perturbation |d| (docs/safety.md)."""
+    value: Scalar = servo.k * rated_current * np.sqrt(servo.Pd) / servo.S
+    return value
+
+
 @dataclass(frozen=True)
 class Plant:
     """The true plant: nominal parameters plus the uncertainty dk_l and the perturbation d(t).
@@ -99,14 +129,21 @@ class Plant:
 
     def __post_init__(self) -> None:
         as_scalar("dk_l", self.dk_l)
-        if not np.all(np.asarray(self.servo.kl + self.dk_l) > 0.0):
-            raise ParameterError("dk_l", self.dk_l, f"> -model.kl = {-self.servo.kl}")
+        kl = np.asarray(self.servo.kl)
+        if not np.all((kl + self.dk_l > 0.0) & (self.dk_l <= DK_L_MULTIPLE * kl)):
+            raise ParameterError("dk_l", self.dk_l, dk_l_allowed(self.servo))
         if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) \
                 or not 1 <= self.substeps <= 1000:
             raise ParameterError("substeps", self.substeps, "an integer in [1, 1000]")
         require_nonnegative("u_max", self.u_max)
         if not (math.isfinite(self.rated_current) and self.rated_current > 0.0):
             raise ParameterError("rated_current", self.rated_current, "a finite number > 0")
+        reach = reachable_velocity(self.servo, self.rated_current)
+        if not np.all(np.asarray(self.disturbance.bound) <= reach):
+            raise ParameterError(_DISTURBANCE_LEVEL.get(type(self.disturbance).__name__,
+                                                        "disturbance.value"),
+                                 np.asarray(self.disturbance.bound).tolist(),
+                                 _reach_text(float(np.min(reach))))
 
     @property
     def current_limit(self) -> float:
@@ -182,15 +219,28 @@ def rk4(
 def plant_from_params(params: Mapping[str, Any]) -> Plant:
     """Build the plant from the hydro_plant node's flattened parameters."""
     substeps = params.get("substeps", 1)
+    servo, rated = ServoParams.from_params(params), rated_current_param(params)
+    reach = float(np.min(reachable_velocity(servo, rated)))
+    for name in DISTURBANCE_LEVELS:  # each level given, whichever kind uses it
+        if name in params and not np.all(np.abs(as_scalar(name, params[name])) <= reach):
+            raise ParameterError(name, params[name], _reach_text(reach))
     return Plant(
-        servo=ServoParams.from_params(params),
+        servo=servo,
         dk_l=as_scalar("dk_l", params.get("dk_l", 25000.0)),
         disturbance=disturbance_from_params(params),
         substeps=substeps,
         u_max=float(require_nonnegative("u_max", params.get("u_max", 0.0))),
-        rated_current=float(as_scalar("rated_current", params.get("rated_current",
-                                                                  RATED_CURRENT))),
+        rated_current=rated,
     )
+
+
+def rated_current_param(params: Mapping[str, Any]) -> float:
+    """The ``rated_current`` parameter: a finite number in (0, RATED_CURRENT] (a valve's
+    rating may be lower than the rig's valve's, never above it; hydro_plant.limits)."""
+    value = float(as_scalar("rated_current", params.get("rated_current", RATED_CURRENT)))
+    if not 0.0 < value <= RATED_CURRENT:
+        raise ParameterError("rated_current", value, f"a finite number in (0, {RATED_CURRENT:g}]")
+    return value
 
 
 def initial_state(params: Mapping[str, Any], name: str = "initial_state") -> Array:

@@ -111,6 +111,10 @@ class PlantNode(RigNode):
         if "start.hold" in changed:
             self._ready()
 
+    def _running(self) -> bool:
+        """Whether the run is live: started and not finished (the safety settings are locked)."""
+        return bool(getattr(self, "started", False)) and not self.finished.done()
+
     def _ready(self) -> None:
         """Start once the subscribers are matched and nobody holds the start."""
         if not self.started and self.gate.open and not self.params.values["start.hold"]:
@@ -118,7 +122,7 @@ class PlantNode(RigNode):
 
     def _setup(self) -> None:
         self.params = LiveParameters(self, PLANT_SPECS, build_plant, self._live_plant,
-                                     (ParameterError,))
+                                     (ParameterError,), running=self._running)
         setup = self.params.built
         values = self.params.values
         self._use(setup.plant)

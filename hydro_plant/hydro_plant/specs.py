@@ -14,10 +14,13 @@ from hydro_node_common import Spec, common_specs, expected_subscribers_spec
 from hydro_plant.disturbance import DISTURBANCE_KINDS
 from hydro_plant.faults import MAX_DELAY_SAMPLES, FaultConfig
 from hydro_plant.limits import RATED_CURRENT
+from hydro_plant.model import DK_L_MULTIPLE
 from hydro_plant.params import ServoParams
 from hydro_plant.watchdog import ON_TIMEOUT, Safety
 
 _FAULTS = FaultConfig()  # every fault off
+# a velocity perturbation no faster than the valve drives the rod (hydro_plant.model.Plant)
+_REACH = "a finite number with |d| <= k rated_current sqrt(Ps - Pr) / S"
 _SAFETY = Safety()
 # faults.* are read-only: the sensor chain carries state (delay line, random streams) from
 # sample 0 on
@@ -25,22 +28,23 @@ _SAFETY = Safety()
 PLANT_SPECS: Final[tuple[Spec, ...]] = (
     *common_specs(ServoParams),
     Spec("dk_l", 25000.0, "stiffness uncertainty added to model.kl [N/m] (true plant only)",
-         "a finite number > -model.kl"),
+         f"a finite number in (-model.kl, {DK_L_MULTIPLE:g} model.kl]"),
     Spec("disturbance.kind", "constant", "velocity perturbation d(t) of eq. (3)",
          choices=DISTURBANCE_KINDS),
-    Spec("disturbance.value", 0.1, "constant/step level of d [m/s]"),
+    Spec("disturbance.value", 0.1, "constant/step level of d [m/s]", _REACH),
     Spec("disturbance.t_step", 0.0, "step time of d [s]", low=0.0),
-    Spec("disturbance.amplitude", 0.1, "sine amplitude of d [m/s]"),
+    Spec("disturbance.amplitude", 0.1, "sine amplitude of d [m/s]", _REACH),
     Spec("disturbance.frequency", 1.0, "sine frequency of d [Hz]", low=0.0),
-    Spec("disturbance.offset", 0.0, "sine offset of d [m/s]"),
+    Spec("disturbance.offset", 0.0, "sine offset of d [m/s]", _REACH),
     Spec("disturbance.times", Parameter.Type.DOUBLE_ARRAY,
          "piecewise d: switching times [s], increasing", "an increasing list of numbers"),
     Spec("disturbance.values", Parameter.Type.DOUBLE_ARRAY,
-         "piecewise d: levels [m/s], one per time", "a list of numbers"),
+         "piecewise d: levels [m/s], one per time", "a list of numbers, each " + _REACH),
     Spec("substeps", 1, "RK4 steps per control period", read_only=True, low=1, high=1000),
     Spec("u_max", 0.0, "valve current saturation [A]; 0 = none (the paper has none)", low=0.0),
     Spec("rated_current", RATED_CURRENT, "the valve's physical current limit [A], always "
-         "applied before u_max (docs/safety.md)", read_only=True, low=0.0, low_open=True),
+         "applied before u_max; at most the rig valve's (docs/safety.md)", read_only=True,
+         low=0.0, low_open=True, high=RATED_CURRENT),
     Spec("initial_state", [0.0, 0.0, 0.0], "x(0) = [x1 Pa, x2 m/s, x3 m]",
          "a list of 3 numbers [x1 Pa, x2 m/s, x3 m]", read_only=True),
     Spec("publish_pressure", False, "publish x1 on /hydro/plant/pressure_difference",
@@ -67,10 +71,11 @@ PLANT_SPECS: Final[tuple[Spec, ...]] = (
          "pressure-difference noise [Pa]", read_only=True, low=0.0),
     Spec("watchdog.timeout", _SAFETY.watchdog_timeout, "realtime: apply "
          "watchdog.failsafe_current when no fresh command has arrived for this long [s of wall "
-         "time]; 0 = no watchdog", low=0.0),
+         "time]; 0 = no watchdog", low=0.0, run_locked=True),
     Spec("watchdog.failsafe_current", _SAFETY.failsafe_current, "valve current applied while "
          "the watchdog is tripped, and by lockstep.on_timeout 'failsafe' [A] (saturated by "
-         "u_max like any command)"),
+         "u_max like any command; within +-rated_current)", low=-RATED_CURRENT,
+         high=RATED_CURRENT, run_locked=True),
     Spec("lockstep.on_timeout", _SAFETY.on_timeout, "lockstep: what to do with a sample nobody "
          "answers within lockstep.timeout: wait (for ever; deterministic), hold (integrate it "
          "under the last command) or failsafe (under watchdog.failsafe_current)", read_only=True,

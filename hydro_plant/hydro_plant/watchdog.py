@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from hydro_plant.limits import RATED_CURRENT
 from hydro_plant.pacing import SampleClock
 from hydro_plant.params import ParameterError
 
@@ -58,8 +59,11 @@ def safety_from_params(values: Mapping[str, Any]) -> Safety:
     if not (math.isfinite(watchdog) and watchdog >= 0.0):
         raise ParameterError("watchdog.timeout", watchdog, "a finite number >= 0")
     failsafe = float(values.get("watchdog.failsafe_current", d.failsafe_current))
-    if not math.isfinite(failsafe):
-        raise ParameterError("watchdog.failsafe_current", failsafe, "a finite number")
+    rated = min(float(values.get("rated_current", RATED_CURRENT)), RATED_CURRENT)
+    if not (math.isfinite(failsafe) and abs(failsafe) <= rated):
+        raise ParameterError("watchdog.failsafe_current", failsafe,
+                             f"a finite number in [-{rated:g}, {rated:g}] (within the valve's "
+                             "rated_current)")
     on_timeout = values.get("lockstep.on_timeout", d.on_timeout)
     if on_timeout not in ON_TIMEOUT:
         raise ParameterError("lockstep.on_timeout", on_timeout, f"one of {list(ON_TIMEOUT)}")

@@ -56,10 +56,10 @@ def test_a_current_within_the_limits_comes_back_bit_for_bit() -> None:
     np.testing.assert_array_equal(saturated_a, [False, True, True, False])
 
 
-def test_the_rated_current_is_a_plant_parameter() -> None:
-    assert plant_from_params({"rated_current": 2.5}).rated_current == 2.5
+def test_the_rated_current_is_a_plant_parameter_never_above_the_valves() -> None:
+    assert plant_from_params({"rated_current": 0.25}).rated_current == 0.25
     assert plant_from_params({}).rated_current == RATED_CURRENT
-    for bad in (0.0, -1.0, math.nan, math.inf):
+    for bad in (0.0, -1.0, math.nan, math.inf, 2.5, 1e6):
         with pytest.raises(ParameterError, match="rated_current"):
             plant_from_params({"rated_current": bad})
 

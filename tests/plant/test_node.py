@@ -11,6 +11,7 @@ import math
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -125,13 +126,14 @@ def test_lockstep_handshake_counts_bad_commands_and_holds_the_last_good_one(
 def test_a_non_finite_state_stops_the_run_and_is_never_published(
     ros_context: Any, ros_executor: Any, make_node: Any
 ) -> None:
-    # a valve rated for 1e300 A: the only way left to overflow the state
-    plant = _plant(ros_context, samples=10, rated_current=1e300)
+    # no parameter within the bounds overflows the state (docs/safety.md): the integrator does
+    plant = _plant(ros_context, samples=10)
+    plant.stepper = SimpleNamespace(step=lambda *_: (math.inf, 0.0, 0.0, 0))
     ros_executor.add_node(plant)
     try:
         probe = Probe(make_node)
         assert wait_for(lambda: 0 in probe.positions, ros_executor, 5.0)
-        probe.command(0, 1e300)  # finite, but the state overflows
+        probe.command(0, 0.001)
         assert wait_for(lambda: plant.finished.done(), ros_executor, 2.0)
         assert plant.diverged_at == 1 and plant.exit_code == 1
         assert "not finite" in plant.diagnostics.message
@@ -213,7 +215,8 @@ def _run_node(module: str, *args: str) -> subprocess.CompletedProcess[str]:
          "hydro_plant: parameter 'substeps' = 2.5 is invalid: allowed an integer in [1, 1000], "
          "as an integer"),
         (["-p", "dk_l:=-200000.0"],  # a node section of a file would win over a -p
-         "hydro_plant: parameter 'dk_l' = -200000.0 is invalid: allowed > -model.kl = -125000.0"),
+         "hydro_plant: parameter 'dk_l' = -200000.0 is invalid: allowed a finite number in "
+         "(-model.kl, 10 model.kl] = (-125000, 1.25e+06]"),
     ],
 )
 def test_a_bad_parameter_exits_2_with_one_line(args: list[str], line: str) -> None:

@@ -178,10 +178,13 @@ def test_the_settings_from_parameters(values: dict[str, Any], expected: Safety) 
     assert safety_from_params(values) == expected
 
 
+_WITHIN_RATED = "a finite number in [-1, 1] (within the valve's rated_current)"
 BAD = [
     ("watchdog.timeout", -1.0, "a finite number >= 0"),
     ("watchdog.timeout", math.inf, "a finite number >= 0"),
-    ("watchdog.failsafe_current", math.nan, "a finite number"),
+    ("watchdog.failsafe_current", math.nan, _WITHIN_RATED),
+    ("watchdog.failsafe_current", 1e6, _WITHIN_RATED),
+    ("watchdog.failsafe_current", -1.5, _WITHIN_RATED),
     ("lockstep.on_timeout", "later", "one of ['wait', 'hold', 'failsafe']"),
     ("lockstep.timeout", 0.0, "a finite number > 0"),
     ("lockstep.timeout", math.nan, "a finite number > 0"),

@@ -36,6 +36,7 @@ from hydro_node_common import ROS_OWN_PARAMETERS, TYPE_WORDS, Spec, unknown_para
 from hydro_node_common.overrides import rig_specs as node_specs
 from hydro_plant.limits import MeasurementRanges
 from hydro_plant.params import ParameterError
+from hydro_plant.watchdog import safety_from_params
 
 ROS_OWN: Final = frozenset(ROS_OWN_PARAMETERS)
 
@@ -160,6 +161,7 @@ def check_scenario(scenario: Scenario) -> None:
     if duration > INT32_MAX:
         raise ParameterError("duration", duration,
                              f"<= {INT32_MAX} s (the stamps' int32 seconds)")
+    safety_from_params(scenario.params[PLANT])  # the fail-safe current within the rating
     ranges = MeasurementRanges.of(scenario.plant.servo)  # x3_ref: make_controller's own check
     _state(f"{PLANT}.initial_state", scenario.x0, ranges)
     _state(f"{OBSERVER}.initial_state", scenario.z0, ranges)
