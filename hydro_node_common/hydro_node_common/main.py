@@ -17,7 +17,11 @@ from rclpy.task import Future
 
 from hydro_msgs_py.parameters import ParameterError
 from hydro_node_common import sched
-from hydro_node_common.overrides import check_overrides, ros_args_params_files
+from hydro_node_common.overrides import (
+    check_overrides,
+    overridden_plain,
+    ros_args_params_files,
+)
 from hydro_node_common.stop import StopRequest, parent_is_gone
 
 TEARDOWN_S = 10.0
@@ -76,6 +80,8 @@ def run_nodes_main(
         if unknown is not None:
             print(f"{node_name}: {_one_line(unknown)}", file=sys.stderr)
             return 2
+        for warning in overridden_plain(node_name, argv):
+            print(f"{node_name}: {_one_line(warning)}", file=sys.stderr)
     try:  # before rclpy.init, so that the DDS threads inherit it (hydro_node_common.sched)
         refused = sched.apply_from_env(os.environ)
     except ValueError as exc:

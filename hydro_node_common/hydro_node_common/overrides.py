@@ -9,9 +9,10 @@ from typing import Final
 from hydro_node_common.specs import Spec
 
 
-def _ros_args_values(args: Sequence[str], flags: tuple[str, ...]) -> list[str]:
-    """The values following any of ``flags`` in the ``--ros-args`` parts of a command line."""
-    values, in_ros = [], False
+def _ros_args_items(args: Sequence[str], flags: tuple[str, ...]) -> list[tuple[str, str]]:
+    """(flag, value) for each of ``flags`` in the ``--ros-args`` parts of a command line, in
+    order."""
+    found, in_ros = [], False
     items = list(args)
     for i, a in enumerate(items):
         if a == "--ros-args":
@@ -19,8 +20,19 @@ def _ros_args_values(args: Sequence[str], flags: tuple[str, ...]) -> list[str]:
         elif a == "--":
             in_ros = False
         elif in_ros and a in flags and i + 1 < len(items):
-            values.append(items[i + 1])
-    return values
+            found.append((a, items[i + 1]))
+    return found
+
+
+def _ros_args_values(args: Sequence[str], flags: tuple[str, ...]) -> list[str]:
+    """The values following any of ``flags`` in the ``--ros-args`` parts of a command line."""
+    return [value for _, value in _ros_args_items(args, flags)]
+
+
+def scoped_name(name: str) -> tuple[str, str]:
+    """rcl's node-scoped ``-p node:name:=value``: (node, name); ('', name) for a plain one."""
+    node, sep, param = name.rpartition(":")
+    return (node, param) if sep else ("", name)
 
 
 def ros_args_params_files(args: Sequence[str]) -> list[str]:
@@ -89,19 +101,59 @@ def check_overrides(node_name: str, args: Sequence[str]) -> str | None:
     fqn = _node_fqn(node_name, args)
     own = set(ROS_OWN_PARAMETERS) | {s.name for s in specs[node_name]}
     shared = own.union(*({s.name for s in node} for node in specs.values()))
-    for path in ros_args_params_files(args):
+    files = ros_args_params_files(args)
+    seen: list[str] = []
+    for path in files:
         try:
             sections = load_params_file(path)
         except ScenarioError as exc:
             return str(exc)
+        seen += [p for p in sections if p not in seen]
         for pattern, params in sections.items():
             if matches(pattern, fqn):
                 known = shared if "*" in pattern else own
                 for key in params:
                     if key not in known:
                         return unknown_parameter(f"{path}: {pattern} ", key, known)
+    if files and not any(matches(pattern, fqn) for pattern in seen):
+        return (f"no section of {', '.join(files)} reaches {fqn} (its sections: "
+                f"{', '.join(seen) or 'none'}): name one '{fqn}:' or '/**/{fqn.rsplit('/', 1)[1]}:'"
+                ", or give '/**:' what every node takes")
     for item in _ros_args_values(args, ("-p", "--param")):
-        name = item.partition(":=")[0]
-        if name not in shared:
-            return unknown_parameter("-p ", name, shared)
+        node, name = scoped_name(item.partition(":=")[0])
+        known = own if node and matches(node, fqn) else shared
+        if name not in known:
+            return unknown_parameter(f"-p {node}:" if node else "-p ", name, known)
     return None
+
+
+def overridden_plain(node_name: str, args: Sequence[str]) -> list[str]:
+    """A warning line for each plain ``-p name:=value`` that a parameter file's section beats
+    for this node, as rcl orders them: a section naming the node (not '/**') wins over any
+    plain ``-p``, a '/**' section of a later file over an earlier ``-p``."""
+    from hydro_msgs_py.scenario import ScenarioError, load_params_file, matches
+
+    fqn = _node_fqn(node_name, args)
+    items = _ros_args_items(args, ("-p", "--param", "--params-file"))
+    plain = {scoped_name(v.partition(":=")[0])[1]: (i, v) for i, (f, v) in enumerate(items)
+             if f != "--params-file" and not scoped_name(v.partition(":=")[0])[0]}
+    warned: dict[str, str] = {}
+    for i, (flag, path) in enumerate(items):
+        if flag != "--params-file":
+            continue
+        try:
+            sections = load_params_file(path)
+        except ScenarioError:
+            continue
+        for pattern, params in sections.items():
+            if not matches(pattern, fqn):
+                continue
+            for name in params:
+                if name not in plain or name in warned:
+                    continue
+                at, given = plain[name]
+                if pattern.strip("/") != "**" or i > at:
+                    warned[name] = (f"warning: -p {given} is overridden by {path}'s section "
+                                    f"{pattern} ({name} = {params[name]!r}); to set it, give "
+                                    f"-p {node_name}:{given} after the file")
+    return list(warned.values())

@@ -34,6 +34,7 @@ from hydro_msgs_py.convert import INT32_MAX, NS_PER_S
 from hydro_msgs_py.scenario import ScenarioError, Value, load_params_file, matches
 from hydro_node_common import ROS_OWN_PARAMETERS, TYPE_WORDS, Spec, unknown_parameter
 from hydro_node_common.overrides import rig_specs as node_specs
+from hydro_node_common.overrides import scoped_name
 from hydro_plant.limits import MeasurementRanges
 from hydro_plant.params import ParameterError
 from hydro_plant.watchdog import safety_from_params
@@ -167,6 +168,35 @@ def check_scenario(scenario: Scenario) -> None:
     _state(f"{OBSERVER}.initial_state", scenario.z0, ranges)
 
 
+def split_scoped(params: Mapping[str, Any], standby: Sequence[str] = ()) -> tuple[
+        dict[str, Any], dict[str, dict[str, Any]]]:
+    """The plain ``-p`` values, and rcl's node-scoped ``-p node:name:=value`` ones per node
+    name (each checked: a node of the rig, a parameter it declares, a value it would take;
+    ScenarioError, one line)."""
+    plain: dict[str, Any] = {}
+    scoped: dict[str, dict[str, Any]] = {}
+    nodes = rig_specs(standby)
+    for given, value in params.items():
+        node, name = scoped_name(given)
+        if not node:
+            plain[given] = value
+            continue
+        reached = [fqn for fqn in nodes if matches(node, fqn)]
+        if not reached:
+            raise ScenarioError(f"-p {given}: no node of the rig is named {node} (the rig's "
+                                f"nodes: {', '.join(n.strip('/') for n in nodes)})")
+        for fqn in reached:
+            if name not in nodes[fqn] and name not in ROS_OWN:
+                raise ScenarioError(unknown_parameter(f"-p {node}:", name, nodes[fqn]))
+            if name in nodes[fqn]:
+                try:
+                    check_value(nodes[fqn][name], value)
+                except ParameterError as exc:
+                    raise ScenarioError(f"-p {node}:{exc}") from None
+            scoped.setdefault(fqn.strip("/"), {})[name] = value
+    return plain, scoped
+
+
 def checked_scenario(path: object, per_node: dict[str, dict[str, Value]],
                      params: Mapping[str, Any] | None = None, duration: float | None = None,
                      standby: Sequence[str] = ()) -> Scenario:
@@ -174,11 +204,11 @@ def checked_scenario(path: object, per_node: dict[str, dict[str, Value]],
     :func:`check_file` before the cores are built and by :func:`check_scenario` after.
     ``params`` go into each rig node's own section of ``per_node`` (changed in place), so
     that they win over the file as a ``-p`` of the runner's does."""
-    params = dict(params or {})
+    params, scoped = split_scoped(params or {}, standby)
     check_file(path, per_node, params, standby)
-    for name in (PLANT, OBSERVER, CONTROLLER):
+    for name in (PLANT, OBSERVER, CONTROLLER, *scoped):
         key = next((k for k in per_node if k.strip("/") == name), f"/{name}")
-        per_node[key] = {**per_node.get(key, {}), **params}
+        per_node[key] = {**per_node.get(key, {}), **params, **scoped.get(name, {})}
     scenario = Scenario.from_params(per_node, duration)
     check_scenario(scenario)
     return scenario

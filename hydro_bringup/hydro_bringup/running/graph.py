@@ -235,7 +235,9 @@ class GraphRunner:
             self._context = Context()
             # No rclpy signal handlers: they would shut the context down before the bag is
             # complete. The caller stops a run with request_stop (hydro run installs it).
-            rclpy.init(context=self._context, signal_handler_options=SignalHandlerOptions.NO)
+            # not sys.argv: a -p node:name:=value of ours is no rcl argument
+            rclpy.init(args=[], context=self._context,
+                       signal_handler_options=SignalHandlerOptions.NO)
         self._claim()  # before any node: a refused rig sends nothing, not even an announcement
         if not self.processes:  # first: a parameter a node rejects leaves no bag behind
             self.nodes = start_nodes(self.plan, self.context, self._args.arguments(),

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario
-from hydro_bringup.closed_loop.strict import checked_scenario, rig_specs
+from hydro_bringup.closed_loop.strict import checked_scenario, rig_specs, split_scoped
 from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_bringup.running.result import DEFAULT_MAX_MISSED
 from hydro_bringup.usage import NODE_TOKEN
@@ -80,7 +80,8 @@ def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None =
     recorded += [topics.TRUTH] if truth else []
     recorded += [topics.PRESSURE_DIFFERENCE] if pressure else []
     recorded += [topics.CLOCK] if timing == LOCKSTEP else []
-    common = {**(params or {}), "duration": float(scenario.duration), "timing": timing}
+    plain, scoped = split_scoped(params or {})
+    common = {**plain, "duration": float(scenario.duration), "timing": timing}
     # lockstep with the observer beside the loop (the controller does not wait for it): the
     # plant waits for its estimates too, or it falls behind and loses samples
     paced = timing == LOCKSTEP and not observer_fb
@@ -98,8 +99,13 @@ def topology(scenario: Scenario, timing: str, params: Mapping[str, Any] | None =
         CONTROLLER: {**common, "expected_subscribers.command": 3 + standby},
     }
     declared = rig_specs()  # a node's own section holds only its own parameters (strict)
-    overrides = {node: {k: v for k, v in o.items() if k in declared[f"/{node}"]}
-                 for node, o in overrides.items()}
+    # a node-scoped -p wins over a plain one (as in rcl); the runner's own values over both
+    def own(node: str, given: bool) -> dict[str, Any]:
+        return {k: v for k, v in overrides[node].items()
+                if (k in plain) == given and k in declared[f"/{node}"]}
+
+    overrides = {node: {**own(node, True), **scoped.get(node, {}), **own(node, False)}
+                 for node in overrides}
     order = [t for t in topics.ALL_TOPICS if t in recorded]
     return Topology(timing, overrides, {t: topics.MESSAGE_TYPES[t] for t in order})
 
