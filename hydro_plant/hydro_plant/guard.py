@@ -32,6 +32,7 @@ from hydro_node_common import (
     Counters,
     Diagnostics,
 )
+from hydro_plant.stamp_window import FUTURE, IN_WINDOW, OutsideWindow, StampWindow
 
 REPEAT_WINDOW = 64  # the samples per sender a repeated command is looked for in
 ARBITRATION_PERIOD_S = 0.5  # how often the publishers of the command topic are counted
@@ -253,15 +254,61 @@ class CommandGuard:
 
 class CommandIntake:
     """The command topic's messages to the plant: read (the CDR fast path, anything unusual
-    through the contract's reader), admitted by the arbitration, each admitted one told to the
-    guard; ``deliver(k, u, fresh)`` gets the admitted commands. A non-finite command is counted
-    and delivered as the held command ``held()``, not fresh (it does not feed the watchdog)."""
+    through the contract's reader), kept to the stamp window (hydro_plant.stamp_window),
+    admitted by the arbitration, each admitted one told to the guard; ``deliver(k, u, fresh)``
+    gets the admitted commands in the window. A command for a sample not yet published goes
+    no further, whoever sent it; one far behind is told to the guard (a repeat is still an
+    impersonation) but not delivered; both are counted under their sender. A non-finite
+    command is counted and delivered as the held command ``held()``, not fresh (it does not
+    feed the watchdog). ``published()``: the sample the plant published last (-1: none)."""
 
     def __init__(self, te_ns: int, counters: Counters, arbitration: Arbitration,
                  guard: CommandGuard, held: Callable[[], float],
-                 deliver: Callable[[int, float, bool], None]) -> None:
+                 deliver: Callable[[int, float, bool], None],
+                 window: StampWindow | None = None,
+                 published: Callable[[], int] = lambda: -1) -> None:
         self.te_ns, self.counters, self.arbitration = te_ns, counters, arbitration
         self.guard, self.held, self.deliver = guard, held, deliver
+        self.window, self.published = window, published
+        self.outside = OutsideWindow()
+        self.last_sender = ""  # the sender of the last command delivered fresh
+
+    def _verdict(self, k: int) -> str:
+        return IN_WINDOW if self.window is None else self.window.classify(k, self.published())
+
+    def _refuse(self, sender: str, k: int, verdict: str) -> None:
+        """Count a command outside the window ('future_commands', 'stale_commands')."""
+        published = self.published()
+        if verdict == FUTURE:
+            self.counters.add("future_commands", warn=f"refused a command of {sender!r} for "
+                              f"sample {k}, which the plant has not measured (it published "
+                              f"{published} last): a forged stamp?", error=True)
+        else:
+            behind = 0 if self.window is None else self.window.behind
+            self.counters.add("stale_commands", warn=f"ignoring a command of {sender!r} for "
+                              f"sample {k}, more than {behind} samples behind sample "
+                              f"{published}")
+        self.outside.refuse(sender, verdict)
+
+    def _take(self, sender: str, k: int, u: float, fresh: bool) -> None:
+        """An admissible command: through the window, the arbitration and the guard."""
+        verdict = self._verdict(k)
+        if verdict == FUTURE:
+            self._refuse(sender, k, verdict)
+            return
+        if not self.arbitration.admit(sender, k, u if fresh else self.held()):
+            return
+        self.guard.commanded(sender, k)
+        if verdict != IN_WINDOW:
+            self._refuse(sender, k, verdict)
+            return
+        if not fresh:
+            self.counters.add("rejected_commands",
+                              warn=f"rejected a non-finite command for sample {k}; "
+                              "holding the last good command", error=True)
+        else:
+            self.last_sender = sender
+        self.deliver(k, u if fresh else self.held(), fresh)
 
     def on_cdr(self, data: bytes) -> None:
         if self.guard.finished.done():
@@ -269,25 +316,20 @@ class CommandIntake:
         got = cdr.read_command(data, self.te_ns)
         if got is None:
             self.on_message(deserialize_message(data, JointState))
-        elif self.arbitration.admit(*got):
-            self.guard.commanded(got[0], got[1])
-            self.deliver(got[1], got[2], True)
+        else:
+            self._take(*got, True)
 
     def on_message(self, msg: JointState) -> None:
         if self.guard.finished.done():
             return
-        sender = msg.header.frame_id
         try:
             k, u = convert.read_command_or_nonfinite(msg, self.te_ns)
         except convert.MessageError as exc:
             self.counters.add("bad_messages", warn=f"ignoring a bad command: {exc}")
             return
-        fresh = math.isfinite(u)
-        if not self.arbitration.admit(sender, k, u if fresh else self.held()):
-            return
-        self.guard.commanded(sender, k)
-        if not fresh:
-            self.counters.add("rejected_commands",
-                              warn=f"rejected a non-finite command for sample {k}; "
-                              "holding the last good command", error=True)
-        self.deliver(k, u if fresh else self.held(), fresh)
+        self._take(msg.header.frame_id, k, u, math.isfinite(u))
+
+    def report(self) -> dict[str, Any]:
+        """The intake's keys of the plant's /diagnostics status: who sent commands outside
+        the stamp window (stamp_window.OutsideWindow.report)."""
+        return self.outside.report()

@@ -58,6 +58,7 @@ from hydro_plant.outputs import PlantOutputs
 from hydro_plant.pacing import CommandHold, CommandLatency, SampleClock
 from hydro_plant.params import Array, ParameterError
 from hydro_plant.specs import PLANT_SPECS
+from hydro_plant.stamp_window import StampWindow
 from hydro_plant.watchdog import (
     ON_TIMEOUT_FAILSAFE,
     CommandWatchdog,
@@ -141,7 +142,8 @@ class PlantNode(RigNode):
             "guards", "saturated", "stale_commands", "rejected_commands", "bad_messages",
             "late_commands", "missing_commands", "overruns", "dropped_samples",
             "watchdog_trips", "watchdog_recoveries", "lockstep_timeouts", "over_rated_commands",
-            "conflicts", "conflict_samples", "repeated_commands", *Arbitration.COUNTERS,
+            "conflicts", "conflict_samples", "repeated_commands", "future_commands",
+            *Arbitration.COUNTERS,
         ))
         self.clock = SampleClock(self.te)  # realtime: its start is set when the run starts
         self.watchdog = CommandWatchdog(self.clock)
@@ -164,8 +166,11 @@ class PlantNode(RigNode):
         self.guard = CommandGuard(self, self.counters, self.arbitration, self.diagnostics,
                                   self.finished, self.outputs.publishers,
                                   lambda: self.watchdog.tripped)
-        intake = CommandIntake(self.te_ns, self.counters, self.arbitration, self.guard,
-                               lambda: self.hold.u, self._command)
+        self.intake = intake = CommandIntake(
+            self.te_ns, self.counters, self.arbitration, self.guard, lambda: self.hold.u,
+            self._command, StampWindow(self.te, t == REALTIME), self._published_last)
+        self.trip_senders: list[str] = []  # who had fed the watchdog last, at each trip
+        self.recovery_senders: list[str] = []  # whose command cleared each trip
         self.create_subscription(JointState, topics.COMMAND, intake.on_cdr,  # raw: read as CDR
                                  qos_for(topics.COMMAND, t), raw=True)
         self.gate = MatchGate(self, [(p, n) for p, n in self.outputs.expected if p is not None],
@@ -188,11 +193,19 @@ class PlantNode(RigNode):
                 "faults": self.faults.describe().removeprefix("faults: "),
                 "coil_open": bool(self.faults.actuator_active
                                   and self.k * self.te >= self.faults.coil_open_at),
+                "watchdog_trip_senders": " ".join(self.trip_senders),
+                "watchdog_recovery_senders": " ".join(self.recovery_senders),
                 **self.guard.report(),
+                **self.intake.report(),
                 **self.latency.report(),
                 **self.counters.counts}
 
     # --- safety ----------------------------------------------------------------------------
+
+    def _published_last(self) -> int:
+        """The sample published last, whose command the stamp window is about (-1 before the
+        run starts; realtime: a sample the sensor dropped counts as published)."""
+        return self.k if self.started else -1
 
     def check_command_publishers(self) -> int:
         """Count the publishers of the command topic now (hydro_plant.guard)."""
@@ -201,9 +214,10 @@ class PlantNode(RigNode):
     def _fresh_command(self) -> None:
         """Realtime: a fresh command arrived; it feeds the watchdog and clears a trip."""
         if self.watchdog.feed(time.monotonic()):
-            self._recovered()
+            self._recovered(self.intake.last_sender)
 
-    def _recovered(self) -> None:
+    def _recovered(self, sender: str = "") -> None:
+        self.recovery_senders.append(sender or "none")
         self.counters.add("watchdog_recoveries")
         self.get_logger().info("command watchdog: a fresh command arrived; the plant applies "
                                "the commands again")
@@ -214,8 +228,9 @@ class PlantNode(RigNode):
         watchdog has not tripped; hydro_plant.watchdog.CommandWatchdog)."""
         verdict = self.watchdog.check(now, self.k, self.safety.watchdog_timeout)
         if verdict.recovered:  # disabled live while tripped
-            self._recovered()
+            self._recovered("(disabled)")
         if verdict.tripped:
+            self.trip_senders.append(self.intake.last_sender or "none")
             self.counters.add("watchdog_trips")
             self.get_logger().warning(
                 f"command watchdog: no fresh command for {self.safety.watchdog_timeout:g} s "

@@ -93,10 +93,11 @@ def test_lockstep_handshake_counts_bad_commands_and_holds_the_last_good_one(
 
         probe.command(0, 0.001, names=("valve",))  # wrong joint name: counted, no crash
         assert wait_for(lambda: counts["bad_messages"] == 1, ros_executor, 2.0)
-        probe.command(5, 0.001)  # not the sample the plant waits for (nor a later one: a
-        # second command for a sample under one name would be an impersonation)
-        assert wait_for(lambda: counts["stale_commands"] == 1, ros_executor, 2.0)
+        probe.command(5, 0.001)  # a sample the plant has not measured: outside the stamp
+        # window, refused before the arbitration (never an impersonation, never applied)
+        assert wait_for(lambda: counts["future_commands"] == 1, ros_executor, 2.0)
         assert plant.k == 0 and 1 not in probe.positions
+        assert plant.intake.report()["future_senders"].endswith(":1")
 
         probe.command(0, 0.002)
         assert wait_for(lambda: 1 in probe.positions, ros_executor, 2.0)

@@ -405,3 +405,44 @@ def test_a_repeated_command_under_one_name_is_an_impersonation_the_plant_follows
     finally:
         ros_executor.remove_node(plant)
         plant.destroy_node()
+
+
+def test_future_stamped_commands_under_the_controller_s_name_are_refused_counted_and_named(
+    ros_context: Any, ros_executor: Any, make_node: Any
+) -> None:
+    """Realtime: a bare publisher answers each measured sample k under the active controller's
+    name, stamped k + 100000 (no stamp repeats). None is applied, none feeds the watchdog (it
+    trips as with no controller at all); each is counted as 'future_commands' and the sender is
+    named on /diagnostics."""
+    forged, failsafe = 0.009, -0.0025
+    plant = _plant(ros_context, timing=REALTIME, Te=RT_TE, duration=60.0,
+                   **{"expected_subscribers.position": 0, "watchdog.timeout": 0.05,
+                      "watchdog.failsafe_current": failsafe})
+    applied = _record_applied(plant)
+    ros_executor.add_node(plant)
+    try:
+        te_ns = convert.period_ns(RT_TE)
+        probe = make_node("forger")
+        announce_controller(probe, "/ctrl")
+        pub = probe.create_publisher(JointState, topics.COMMAND, qos_for(topics.COMMAND, REALTIME))
+        probe.create_subscription(
+            JointState, topics.POSITION,
+            lambda m: pub.publish(convert.command_msg(
+                convert.read_position(m, te_ns)[0] + 100_000, te_ns, forged, "/ctrl")),
+            qos_for(topics.POSITION, REALTIME))
+        diagnostics = DiagnosticsProbe(make_node)
+        counts = plant.counters.counts
+        assert wait_for(lambda: plant.arbitration.arbiter.active() == ("/ctrl",),
+                        ros_executor, 5.0)
+        assert wait_for(lambda: counts["future_commands"] >= 100, ros_executor, 10.0)
+        assert wait_for(lambda: plant.watchdog.tripped, ros_executor, 2.0)
+        assert counts["watchdog_recoveries"] == 0  # never fed
+        assert forged not in applied and applied[-1] == failsafe
+        assert plant.hold.k == -1  # nothing held: no command ever reached the hold
+        assert wait_for(lambda: (diagnostics.value("future_senders") or "").startswith("/ctrl:"),
+                        ros_executor, 3.0)
+        assert diagnostics.value("watchdog_trip_senders") == "none"  # no one had fed it
+        assert counts["repeated_commands"] == 0 and plant.guard.impersonated == ()
+    finally:
+        ros_executor.remove_node(plant)
+        plant.destroy_node()
