@@ -88,7 +88,9 @@ class CommandWatchdog:
     The trip is placed on the sample clock, not at the tick that notices it: its sample is the
     one in which the timeout ran out after the last feed, so that a tick that comes late under
     load integrates the samples it missed under the fail-safe current from there on. Every
-    trip is recorded (``trip_samples``) with the sample of its last feed (``fed_samples``).
+    trip is recorded (``trip_samples``) with the sample of its last feed (``fed_samples``) and
+    the sample at which a fresh command cleared it (``recovered_samples``; one per trip but
+    the last, which may last to the end of the run).
     """
 
     clock: SampleClock
@@ -96,18 +98,22 @@ class CommandWatchdog:
     tripped: bool = False
     trip_samples: list[int] = field(default_factory=list)
     fed_samples: list[int] = field(default_factory=list)
+    recovered_samples: list[int] = field(default_factory=list)
 
     def feed(self, now: float) -> bool:
         """A fresh command at wall time ``now``; True when it cleared a trip."""
         self.fed = now
         recovered, self.tripped = self.tripped, False
+        if recovered:
+            self.recovered_samples.append(self.clock.sample_at(now))
         return recovered
 
     def report(self) -> dict[str, Any]:
         """The watchdog's keys of the plant's /diagnostics status (docs/safety.md)."""
         return {"watchdog_tripped": self.tripped,
                 "watchdog_trip_samples": " ".join(map(str, self.trip_samples)),
-                "watchdog_fed_samples": " ".join(map(str, self.fed_samples))}
+                "watchdog_fed_samples": " ".join(map(str, self.fed_samples)),
+                "watchdog_recovered_samples": " ".join(map(str, self.recovered_samples))}
 
     def check(self, now: float, k: int, timeout: float) -> Verdict:
         """A tick at wall time ``now`` with sample ``k`` published last; ``timeout`` <= 0

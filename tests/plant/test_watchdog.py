@@ -212,9 +212,10 @@ def test_the_watchdog_and_the_pacing_import_no_ros() -> None:
 def test_the_report_lists_the_state_and_every_trip_with_its_feed() -> None:
     dog = _watchdog()
     assert dog.report() == {"watchdog_tripped": False, "watchdog_trip_samples": "",
-                            "watchdog_fed_samples": ""}
+                            "watchdog_fed_samples": "", "watchdog_recovered_samples": ""}
     dog.check(at(70.0), 70, TIMEOUT)
     dog.feed(at(100.25))
     dog.check(at(200.0), 180, TIMEOUT)
+    # the first trip cleared at sample 100, the second lasts (no recovery yet)
     assert dog.report() == {"watchdog_tripped": True, "watchdog_trip_samples": "70 180",
-                            "watchdog_fed_samples": "0 100"}
+                            "watchdog_fed_samples": "0 100", "watchdog_recovered_samples": "100"}
