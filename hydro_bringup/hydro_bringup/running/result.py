@@ -16,6 +16,7 @@ import numpy as np
 
 from hydro_bringup.analysis.metrics import RunMetrics
 from hydro_bringup.closed_loop.engine import PLANT, Scenario
+from hydro_bringup.running.events import loop_events
 from hydro_bringup.running.ledger import Loss
 from hydro_msgs_py.bag.run_records import REPORT_PREFIX, RunRecord, SummaryRecord, encode
 from hydro_msgs_py.qos import REALTIME
@@ -92,11 +93,12 @@ class RunResult:
     @property
     def status(self) -> str:
         """FAILED (an error, a divergence, samples short), DEGRADED (samples missing from the
-        bag, or a realtime run that did not hold its timing), INTERRUPTED (stopped, complete up
-        to where it stopped) or OK."""
+        bag, a realtime run that did not hold its timing, or a loop cut off: a watchdog trip,
+        a hang, forged stamps refused; :attr:`events`), INTERRUPTED (stopped, complete up to
+        where it stopped) or OK."""
         if self.error is not None or self.diverged_at >= 0:
             return "FAILED"
-        if self.losses or not self.timing_held:
+        if self.losses or not self.timing_held or self.events:
             return "DEGRADED"
         if self.interrupted:
             return "INTERRUPTED"
@@ -116,12 +118,19 @@ class RunResult:
             return "DEGRADED: " + "; ".join(
                 [loss.describe() for loss in self.losses]
                 + ([] if self.timing_held else [self._timing_line()])
+                + self.events
                 + ([stopped] if self.interrupted else []))
         if status == "INTERRUPTED":
             return f"INTERRUPTED at sample {self.completed}; the bag is closed and kept"
         if status == "FAILED":
             return f"FAILED: {self.completed} of {self.samples} samples"
         return "OK"
+
+    @property
+    def events(self) -> list[str]:
+        """What cut the loop off, from the plant's final report (running.events.loop_events):
+        each watchdog trip, with the hang or handover behind it, and refused forged stamps."""
+        return loop_events(self.reports.get(PLANT, {}), self.te)
 
     @property
     def missed(self) -> int:

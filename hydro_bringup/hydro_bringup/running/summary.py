@@ -74,6 +74,8 @@ def format_summary(result: Any) -> str:
     if foreign or rogues != "none":
         lines.append(f"  arbitration   refused {foreign} commands of unannounced senders; rogue "
                      f"publishers: {rogues}")
+    for i, event in enumerate(r.events):  # what cut the loop off (running.events)
+        lines.append(f"  {'events' if i == 0 else '':<14}{event}")
     if r.faults != "faults: off":
         lines.append(f"  faults        {r.faults.removeprefix('faults: ')}; dropped "
                      f"{r.counter(PLANT, 'dropped_samples')} samples")
