@@ -15,6 +15,11 @@ a foreign publisher (a hand-started controller, a stray tool) does not go unnoti
   not active for that sample, ``repeated_commands`` under the name of the active one, whose law
   commanded that sample itself (someone publishes under its name: ``impersonated``), and
   ``bad_messages`` for a message that is no command;
+- a command for a sample the loop has not reached yet (the stamp window,
+  hydro_plant.stamp_window: the graph plant refuses it before its arbitration, whoever sent it)
+  is counted as ``future_commands`` and its sender named (``future_senders``), not arbitrated;
+  before the loop's first sample the window is not applied (nothing is measured, and nothing
+  of the topic reaches the valve here in any case);
 - every publisher of the command topic whose node is none of the rig's controllers is a rogue
   (``rogue_publishers``, looked for every CHECK_PERIOD_S and at the end);
 - every message but an echo goes to the bag (``record``), as the graph's recorder records every
@@ -48,8 +53,9 @@ from sensor_msgs.msg import JointState
 
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import FOREIGN, NOT_ACTIVE, Announcement, CommandArbiter
-from hydro_msgs_py.qos import qos_for
+from hydro_msgs_py.qos import REALTIME, qos_for
 from hydro_node_common import Counters
+from hydro_plant.stamp_window import FUTURE, OutsideWindow, StampWindow
 
 if TYPE_CHECKING:
     from hydro_bringup.composed.faces import ControllerFace, Face
@@ -58,18 +64,24 @@ CHECK_PERIOD_S: Final = 0.5  # the graph plant's ARBITRATION_PERIOD_S
 POLL_S: Final = 0.05
 DEPTH: Final = 10_000
 """Messages the subscription keeps between two polls: 200 kHz of them (the echoes: 1 kHz)."""
-COUNTERS: Final = ("foreign_commands", "inactive_commands", "repeated_commands", "bad_messages")
+COUNTERS: Final = ("foreign_commands", "inactive_commands", "repeated_commands", "bad_messages",
+                   "future_commands")
 
 
 class CommandIntake:
     """The plant face's subscription to the command topic (see the module docstring)."""
 
     def __init__(self, plant: Face, controllers: Mapping[str, ControllerFace], te_ns: int,
-                 timing: str, record: Callable[[bytes], None] | None = None) -> None:
+                 timing: str, record: Callable[[bytes], None] | None = None,
+                 published: Callable[[], int | None] = lambda: None) -> None:
         """``controllers``: the rig's controller faces by fully qualified name; ``record``:
-        gets each message not an echo (its CDR bytes: the bag)."""
+        gets each message not an echo (its CDR bytes: the bag); ``published``: the latest
+        sample the loop has run (None before its first: no stamp window yet)."""
         self.plant, self.controllers, self.te_ns = plant, controllers, te_ns
         self._record = record
+        self.window = StampWindow(te_ns * 1e-9, timing == REALTIME)
+        self.published = published
+        self.outside = OutsideWindow()
         self.counters = Counters(plant, COUNTERS)
         self.arbiter = CommandArbiter()
         self.foreign: dict[str, int] = {}  # sender -> its commands refused as foreign
@@ -115,8 +127,21 @@ class CommandIntake:
         got = cdr.read_command(data, self.te_ns)
         if got is None:
             got = self._read(deserialize_message(data, JointState))
-        if got is not None:
+        if got is not None and self._in_window(got[0], got[1]):
             self._refuse(got[0], got[1])
+
+    def _in_window(self, sender: str, k: int) -> bool:
+        """Whether a command for sample ``k`` may be arbitrated: not one for a sample the loop
+        has not reached (counted, its sender named)."""
+        published = self.published()
+        if published is None or self.window.classify(k, published) != FUTURE:
+            return True
+        self.counters.add("future_commands", warn=f"refused a command of {sender!r} for sample "
+                          f"{k}, which the loop has not reached (sample {published}): a forged "
+                          "stamp?")
+        if self.outside.refuse(sender, FUTURE):
+            self.update_level()
+        return False
 
     def _read(self, msg: JointState) -> tuple[str, int, float] | None:
         """(sender, k, u) through the contract's reader; a non-finite command has its sample,
@@ -177,6 +202,10 @@ class CommandIntake:
                            + ", ".join(self.rogue_publishers))
         if self.foreign:
             reasons.append("refused commands from " + ", ".join(map(repr, sorted(self.foreign))))
+        future = self.outside.senders(FUTURE)
+        if future:
+            reasons.append("refused commands stamped for samples not yet measured from "
+                           + ", ".join(map(repr, future)))
         if self.impersonated:
             reasons.append("commands repeated under the name of " + ", ".join(self.impersonated)
                            + " (another node publishes under it?); the loop keeps its own")
@@ -194,4 +223,5 @@ class CommandIntake:
         return {**self.counters.counts, "echoed_commands": self.echoes,
                 "command_publishers": self.command_publishers,
                 "rogue_publishers": " ".join(self.rogue_publishers) or "none",
-                "impersonated": " ".join(self.impersonated) or "none"}
+                "impersonated": " ".join(self.impersonated) or "none",
+                "future_senders": self.outside.report()["future_senders"]}

@@ -114,7 +114,8 @@ class RosSide:
             self.nodes.append(face)
         self.intake = CommandIntake(self.plant, self.controllers, self.te_ns, self.timing,
                                     None if record is None else functools.partial(
-                                        record, topics.COMMAND))
+                                        record, topics.COMMAND),
+                                    lambda: None if self.latest is None else self.latest.k)
         self.monitor_period = 1.0 / float(self.plant.values.get(MONITOR_RATE, 1000.0))
         self._next_monitor = 0.0
         if self.timing != REALTIME:
