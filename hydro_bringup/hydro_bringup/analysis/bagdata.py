@@ -26,7 +26,7 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
-from hydro_bringup.analysis.applied_commands import Span, applied_commands
+from hydro_bringup.analysis.applied_commands import PLANT_SAMPLES, Span, Window, applied_commands
 from hydro_bringup.analysis.counters import diagnostic_counters
 from hydro_bringup.analysis.run_config import (
     GUARD_COUNTS,
@@ -156,6 +156,7 @@ class _Recorded:
         default_factory=lambda: {t: [] for t in (*_LOOP_TOPICS, DIAGNOSTICS)})
     counts: dict[str, int] = field(default_factory=dict)
     arbitration: list[tuple[str, Any]] = field(default_factory=list)  # (topic, message)
+    # (the announcements, the commands and the plant's samples: applied_commands)
 
 
 def _read_topics(path: Path, namespace: str) -> _Recorded:
@@ -168,7 +169,7 @@ def _read_topics(path: Path, namespace: str) -> _Recorded:
             recorded.counts[topic] = recorded.counts.get(topic, 0) + 1
             if topic in recorded.by_topic:
                 recorded.by_topic[topic].append(message.message)
-            if topic in (topics.CONTROLLER_STATE, topics.COMMAND):
+            if topic in (topics.CONTROLLER_STATE, topics.COMMAND, *PLANT_SAMPLES):
                 recorded.arbitration.append((topic, message.message))
     except bag.BagError as exc:
         raise DataError(str(exc)) from None
@@ -214,10 +215,13 @@ def _sample_period(path: Path, config: RunConfig, recorded: _Recorded,
 Rows = list[tuple[Any, ...]]
 
 
-def _rows(path: Path, recorded: _Recorded, te_ns: int, notes: list[str]
+def _rows(path: Path, recorded: _Recorded, te_ns: int, notes: list[str], forged: bool
           ) -> tuple[dict[str, Rows], tuple[Span, ...]]:
-    """Each loop topic's messages through the contract's reader: (k, values...) rows; the
-    commands those the plant applied (applied_commands) when the bag has announcements."""
+    """Each loop topic's messages through the contract's reader: (k, values...) rows, none
+    beyond the plant's last sample (its truth or measurement); the commands those the plant
+    applied (applied_commands: in the stamp window, in the bag's order too where the plant
+    refused commands stamped ahead, ``forged``; of the active controller when the bag has
+    announcements)."""
 
     def read_all(topic: str, reader: Callable[[Any, int], tuple[Any, ...]]) -> Rows:
         out: Rows = []
@@ -235,11 +239,35 @@ def _rows(path: Path, recorded: _Recorded, te_ns: int, notes: list[str]
         topics.ESTIMATE: read_all(topics.ESTIMATE, convert.read_estimate),
         REDRIVE_COMMAND: read_all(REDRIVE_COMMAND, convert.read_command),
     }
+    plant = [int(r[0]) for t in PLANT_SAMPLES for r in rows[t]]
+    last = max(plant) if plant else max(
+        (int(r[0]) for t in rows for r in rows[t]), default=-1)
+    for topic in (topics.PRESSURE_DIFFERENCE, topics.ESTIMATE, REDRIVE_COMMAND):
+        beyond = sum(int(r[0]) > last for r in rows[topic])
+        if beyond:
+            notes.append(f"{topic}: {beyond} messages stamped beyond the plant's last sample "
+                         f"{last} left out")
+            rows[topic] = [r for r in rows[topic] if int(r[0]) <= last]
+    window = Window(last if plant else 2**62, forged)
     controllers: tuple[Span, ...] = ()
     if recorded.counts.get(topics.CONTROLLER_STATE):
-        rows[topics.COMMAND], controllers = applied_commands(recorded.arbitration, te_ns, notes)
+        rows[topics.COMMAND], controllers = applied_commands(recorded.arbitration, te_ns, notes,
+                                                             window)
     else:
-        rows[topics.COMMAND] = read_all(topics.COMMAND, convert.read_command)
+        commands = []
+        for topic, msg in recorded.arbitration:
+            if topic in PLANT_SAMPLES:
+                stamp = msg.header.stamp
+                window.seen((int(stamp.sec) * convert.NS_PER_S + int(stamp.nanosec)) // te_ns)
+            elif topic == topics.COMMAND:
+                try:
+                    k, u = convert.read_command(msg, te_ns)
+                except convert.MessageError as exc:
+                    raise DataError(f"{path}: {topics.COMMAND}: {exc}") from None
+                if window.admits(msg.header.frame_id, k):
+                    commands.append((k, u))
+        window.note(notes)
+        rows[topics.COMMAND] = commands
     return rows, controllers
 
 
@@ -308,7 +336,9 @@ def load_bag(
     recorded = _read_topics(path, records["run"]["namespace"] if "run" in records else "")
     te_ns, te = _sample_period(path, config, recorded, notes)
     S = _servo_area(config)
-    rows, controllers = _rows(path, recorded, te_ns, notes)
+    guards = _guards(config, recorded.by_topic[DIAGNOSTICS])
+    rows, controllers = _rows(path, recorded, te_ns, notes,
+                              guards.get("plant_future_commands", 0) > 0)
     n = 1 + max(int(r[0]) for topic_rows in rows.values() for r in topic_rows)
 
     column = _Columns(n, notes)
@@ -366,7 +396,7 @@ def load_bag(
         u_max=u_max,
         S=S,
         config=config,
-        guards=_guards(config, recorded.by_topic[DIAGNOSTICS]),
+        guards=guards,
         saturated_samples=saturated,
         missing=column.missing,
         notes=tuple(dict.fromkeys(notes)),

@@ -17,6 +17,7 @@ NODE_NAMES: Final = (PLANT, OBSERVER, CONTROLLER)
 EVENT_COUNTERS: Final = frozenset({
     "guards", "saturated", "bad_messages", "stale_messages", "stale_commands", "late_commands",
     "missing_commands", "rejected_commands", "nonfinite_commands", "overruns",
+    "future_commands", "watchdog_trips",
 })
 """The diagnostics keys of the rig nodes that count events a report shows (among them the
 guards and the valve's saturation); the other keys are states, totals or names."""
