@@ -21,14 +21,18 @@ from sensor_msgs.msg import JointState
 
 from hydro_bringup.analysis import bagdata
 from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT
+from hydro_bringup.composed.runner import ComposedRunner
 from hydro_bringup.running.events import watchdog_trips
 from hydro_bringup.running.graph import GraphRunner
 from hydro_bringup.running.summary import format_summary
 from hydro_msgs_py import cdr, convert, topics
-from hydro_msgs_py.qos import REALTIME, qos_for
+from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
+
+from support.ros import poll_until
 
 ROOT = Path(__file__).resolve().parents[2]
 FIG5 = ROOT / "config" / "fig5.yaml"
+FIG7 = ROOT / "config" / "fig7.yaml"
 TE = 1e-3  # fig5 at 1 kHz: a period the test machine keeps up with
 FORGED_U = 1.0  # [A]: held, it drove the rod to the end of the stroke in 48 ms
 AHEAD = 100_000
@@ -139,3 +143,33 @@ def test_a_sigstopped_controller_is_a_hang_the_status_line_names(
             f"for {duration:.4g} s: the watchdog tripped at sample {hang.trip}") in line, line
     assert "  events        " in format_summary(result)
     assert bagdata.load_bag(out).status == line
+
+
+def test_the_composed_intake_applies_the_window(tmp_path: Path, ros_context: Any) -> None:
+    """The composed rig, lockstep: with the loop at sample 10, a command stamped 10 + 100000
+    under the active controller's name is refused as future-stamped (not as a repeat, which
+    it was counted as before), its sender named, and the run DEGRADED saying so."""
+    te_ns = 20_000  # fig7's
+    rogue = Node("stamp_rogue", context=ros_context)  # a participant of its own
+    pub = rogue.create_publisher(JointState, topics.COMMAND, qos_for(topics.COMMAND, LOCKSTEP))
+    with ComposedRunner(FIG7, tmp_path / "bag", duration=0.01) as runner:
+        runner.start()
+        assert runner.ros is not None
+        intake = runner.ros.intake
+        intake.published = lambda: 10  # the loop at sample 10
+        assert poll_until(lambda: pub.get_subscription_count() >= 1)
+        pub.publish(cdr.command_cdr(10 + AHEAD, te_ns, 0.05, C))
+        pub.publish(cdr.command_cdr(10, te_ns, 0.05, C))  # in the window: a repeat
+        assert poll_until(lambda: sum(intake.counters.counts.values()) == 2), \
+            intake.counters.counts
+        result = runner.run()
+    rogue.destroy_node()
+    report = result.reports[PLANT]
+    assert report["future_commands"] == "1" and report["future_senders"] == f"{C}:1"
+    assert report["repeated_commands"] == "1"  # the one in the window, as before
+    assert "refused commands stamped for samples not yet measured from " + repr(C) \
+        in report["message"]
+    assert result.status == "DEGRADED"
+    assert result.status_line().endswith(
+        "refused 1 command stamped for samples the plant had not measured (a forged stamp): "
+        f"1 from {C}")

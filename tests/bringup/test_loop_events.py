@@ -63,6 +63,9 @@ def _trips(trips: str, fed: str, recovered: str, senders: str, resumed: str) -> 
     ({"future_commands": "350", "future_senders": f"{C}:350"},
      [f"refused 350 commands stamped for samples the plant had not measured (a forged stamp): "
       f"350 from {C}"]),
+    ({"future_commands": "1", "future_senders": f"{C}:1"},
+     [f"refused 1 command stamped for samples the plant had not measured (a forged stamp): "
+      f"1 from {C}"]),
     ({"future_commands": "0", "future_senders": "none"}, []),
 ])
 def test_each_trip_and_forgery_is_an_event_of_the_verdict(

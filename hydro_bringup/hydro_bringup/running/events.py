@@ -87,7 +87,8 @@ def loop_events(report: Mapping[str, str], te: float) -> list[str]:
         count = 0
     if count or future:
         named = ", ".join(f"{n} from {s}" for s, n in future.items())
-        events.append(f"refused {max(count, sum(future.values()))} commands stamped for "
-                      "samples the plant had not measured (a forged stamp)"
+        n = max(count, sum(future.values()))
+        events.append(f"refused {n} command{'s' * (n != 1)} stamped for samples the plant "
+                      "had not measured (a forged stamp)"
                       + (f": {named}" if named else ""))
     return events
