@@ -80,12 +80,6 @@ class PlantSetup(RunSettings):
     safety: Safety = Safety()
 
 
-COMMAND_READER_DEPTH = 16
-"""The plant's reader of the command topic keeps this many messages (realtime's profile keeps
-one): another publisher's messages cannot push the active controller's command out of the
-reader's history before the plant takes it (docs/safety.md, "The stamp window")."""
-
-
 def build_plant(values: Mapping[str, Any]) -> PlantSetup:
     """Check the parameters through the cores' constructors (ParameterError: one line)."""
     return PlantSetup.of(run_settings(values), plant=plant_from_params(values),
@@ -177,10 +171,8 @@ class PlantNode(RigNode):
             self._command, StampWindow(self.te, t == REALTIME), self._published_last)
         self.trip_senders: list[str] = []  # who had fed the watchdog last, at each trip
         self.recovery_senders: list[str] = []  # whose command cleared each trip
-        command_qos = qos_for(topics.COMMAND, t)
-        command_qos.depth = max(command_qos.depth, COMMAND_READER_DEPTH)
         self.create_subscription(JointState, topics.COMMAND, intake.on_cdr,  # raw: read as CDR
-                                 command_qos, raw=True)
+                                 qos_for(topics.COMMAND, t), raw=True)
         self.gate = MatchGate(self, [(p, n) for p, n in self.outputs.expected if p is not None],
                               self._ready)
         self._timer: Any = None
