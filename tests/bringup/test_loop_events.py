@@ -43,6 +43,11 @@ def _trips(trips: str, fed: str, recovered: str, senders: str, resumed: str) -> 
      [f"{C} stopped answering at sample 300 (t = 0.3 s): the watchdog tripped at sample 350 "
       "(t = 0.35 s) and applied the fail-safe current until /standby commanded at sample 800, "
       "0.5 s later"]),
+    # the watchdog disabled live while tripped
+    (_trips("350", "300", "900", C, "(disabled)"),
+     [f"{C} stopped answering at sample 300 (t = 0.3 s): the watchdog tripped at sample 350 "
+      "(t = 0.35 s) and applied the fail-safe current until the watchdog was disabled at "
+      "sample 900"]),
     # never came back
     (_trips("350", "300", "", C, ""),
      [f"{C} stopped answering at sample 300 (t = 0.3 s): the watchdog tripped at sample 350 "

@@ -11,6 +11,9 @@ from dataclasses import dataclass
 
 from hydro_plant.stamp_window import parse_senders
 
+DISABLED = "(disabled)"
+"""The plant's recovery sender for a trip cleared by disabling the watchdog (timeout 0)."""
+
 
 def _ints(value: str | None) -> list[int]:
     try:
@@ -44,6 +47,8 @@ class WatchdogTrip:
         if self.recovered is None:
             return f"{stopped}: {trip} to the end of the run"
         lasted = (self.recovered - self.fed) * te
+        if self.resumed_by == DISABLED:
+            return f"{stopped}: {trip} until the watchdog was disabled at sample {self.recovered}"
         if self.resumed_by in ("", self.sender):
             return (f"hang: {stopped} for {lasted:.4g} s: {trip} until sample "
                     f"{self.recovered}")
