@@ -147,6 +147,8 @@ class PlantNode(RigNode):
         ))
         self.clock = SampleClock(self.te)  # realtime: its start is set when the run starts
         self.watchdog = CommandWatchdog(self.clock)
+        self.trip_senders: list[str] = []  # who had fed the watchdog last, at each trip
+        self.recovery_senders: list[str] = []  # whose command cleared each trip
         self.latency = CommandLatency()  # realtime: measurement k out -> command k in
         self._sample_wall = 0.0  # lockstep with a timeout policy: when sample k went out
         self._lockstep_timer: Any = None
@@ -169,8 +171,6 @@ class PlantNode(RigNode):
         self.intake = intake = CommandIntake(
             self.te_ns, self.counters, self.arbitration, self.guard, lambda: self.hold.u,
             self._command, StampWindow(self.te, t == REALTIME), self._published_last)
-        self.trip_senders: list[str] = []  # who had fed the watchdog last, at each trip
-        self.recovery_senders: list[str] = []  # whose command cleared each trip
         self.create_subscription(JointState, topics.COMMAND, intake.on_cdr,  # raw: read as CDR
                                  qos_for(topics.COMMAND, t), raw=True)
         self.gate = MatchGate(self, [(p, n) for p, n in self.outputs.expected if p is not None],
@@ -196,7 +196,7 @@ class PlantNode(RigNode):
                 "watchdog_trip_senders": " ".join(self.trip_senders),
                 "watchdog_recovery_senders": " ".join(self.recovery_senders),
                 **self.guard.report(),
-                **self.intake.report(),
+                **(self.intake.report() if hasattr(self, "intake") else {}),
                 **self.latency.report(),
                 **self.counters.counts}
 
