@@ -47,7 +47,7 @@ from hydro_node_common import (
     run_node_main,
     run_settings,
 )
-from hydro_plant.audit import Transition, TransitionAudit
+from hydro_plant.audit import GRACE_S, Transition, TransitionAudit
 from hydro_plant.compiled import PlantStep
 from hydro_plant.faults import (
     ActuatorChain,
@@ -272,8 +272,10 @@ class PlantNode(RigNode):
             self._active = active
             self.supervision.active(time.monotonic(), bool(active), activated, self._waiting())
 
-    def _settle_audit(self) -> None:
-        for t in self.audit.settle(time.monotonic()):
+    def _settle_audit(self, final: bool = False) -> None:
+        """Judge the transitions out of 'active' whose grace is over (``final``: all of them,
+        for the run's last report)."""
+        for t in self.audit.settle(time.monotonic() + (GRACE_S if final else 0.0)):
             self.counters.add("foreign_transitions", warn=f"{t.node} left 'active' for "
                               f"'{t.state}' at sample {t.sample} on a lifecycle request from "
                               "outside the rig (not hydro switch or the runner; any node on "
@@ -402,6 +404,7 @@ class PlantNode(RigNode):
 
     def _abort(self, text: str, k: int | None = None) -> None:
         """End the run as failed (exit 1), ``text`` in the log and the final status."""
+        self._settle_audit(final=True)
         self.get_logger().error(text)
         self.exit_code = 1
         self._stop()
@@ -417,6 +420,7 @@ class PlantNode(RigNode):
 
     def _finish(self) -> None:
         self._stop()
+        self._settle_audit(final=True)
         self.guard.finish(f"finished: {self.samples} samples")
         self.diagnostics.publish(final=True)
         self.get_logger().info(

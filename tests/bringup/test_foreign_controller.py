@@ -17,7 +17,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from hydro_bringup.running.graph import run_graph
+from hydro_bringup.running.graph import GraphRunner, run_graph
 from hydro_bringup.running.switch import Switch
 from hydro_msgs_py import bag, cdr, topics
 from hydro_msgs_py.qos import qos_for
@@ -174,3 +174,28 @@ def test_hydro_run_drives_the_rig_with_a_controller_executable_not_ours(tmp_path
     assert senders == {"/guide"}
     assert "guide" in result.parameters and "hydro_controller" in result.parameters
     assert result.parameters["hydro_controller"]["lifecycle.start"] == "inactive"
+
+
+def test_a_foreign_deactivation_in_realtime_is_in_the_verdict(tmp_path: Path) -> None:
+    """Realtime, one process: a node that is not the rig's deactivates the active controller;
+    the watchdog covers the gap, and the status line names the call from outside, not only
+    the timing."""
+    with GraphRunner(ROOT / "config" / "fig5.yaml", tmp_path / "bag", timing="realtime",
+                     duration=1.0, params={"Te": 1e-3}) as runner:
+        runner.start()
+        intruder = Node("intruder", context=runner.context)
+        runner.add_node(intruder)
+        client = intruder.create_client(ChangeState, "/hydro_controller/change_state")
+
+        def deactivate(_: GraphRunner) -> None:
+            request = ChangeState.Request()
+            request.transition.id = Transition.TRANSITION_DEACTIVATE
+            client.call_async(request)
+
+        runner.at(300, deactivate)
+        result = runner.run()
+        intruder.destroy_node()
+    assert result.status == "DEGRADED", result.status_line()
+    line = result.status_line()
+    assert "/hydro_controller was made inactive at sample" in line
+    assert "by a lifecycle call from outside the rig" in line

@@ -72,6 +72,11 @@ def _trips(trips: str, fed: str, recovered: str, senders: str, resumed: str) -> 
      [f"refused 1 command stamped for samples the plant had not measured (a forged stamp): "
       f"1 from {C}"]),
     ({"future_commands": "0", "future_senders": "none"}, []),
+    # a lifecycle call from outside the rig
+    ({"foreign_transition_samples": f"{C}:inactive:1234"},
+     [f"{C} was made inactive at sample 1234 by a lifecycle call from outside the rig (not "
+      "hydro switch or the runner)"]),
+    ({"foreign_transition_samples": "none"}, []),
 ])
 def test_each_trip_and_forgery_is_an_event_of_the_verdict(
     report: dict[str, str], events: list[str]

@@ -1,7 +1,7 @@
 """What cut a run's loop off, from the plant's final report: each watchdog trip (and the hang
-behind it: the controller that stopped answering, from which sample, for how long) and the
-commands refused by the stamp window as forged (docs/safety.md, "Hangs and watchdog trips in
-the verdict"). Pure: reads report values, writes sentences.
+behind it), the commands refused by the stamp window as forged, and the controllers changed
+by lifecycle calls from outside the rig (docs/safety.md). Pure: reads report values, writes
+sentences.
 """
 
 from __future__ import annotations
@@ -75,13 +75,28 @@ def watchdog_trips(report: Mapping[str, str]) -> list[WatchdogTrip]:
             for i, k in enumerate(trips)]
 
 
+def foreign_transitions(report: Mapping[str, str]) -> list[str]:
+    """The plant's ``foreign_transition_samples`` (``node:state:sample`` each; 'none'), as
+    sentences: a controller taken out of 'active' by a lifecycle call from outside the rig."""
+    found = []
+    for item in (report.get("foreign_transition_samples") or "none").split():
+        node, _, rest = item.partition(":")
+        state, _, sample = rest.rpartition(":")
+        if item != "none" and node and state and sample.isdigit():
+            found.append(f"{node} was made {state} at sample {sample} by a lifecycle call "
+                         "from outside the rig (not hydro switch or the runner)")
+    return found
+
+
 def loop_events(report: Mapping[str, str], te: float) -> list[str]:
     """The events of a plant report that cut the loop off or forged its commands, each a
-    clause of the run's status line: every watchdog trip (a hang named as one) and the
-    commands refused as stamped for samples not yet measured, with their senders."""
+    clause of the run's status line: every lifecycle change from outside the rig, every
+    watchdog trip (a hang named as one) and the commands refused as stamped for samples not
+    yet measured, with their senders."""
     trips = watchdog_trips(report)
     unplaced = sum(trip.trip < 0 for trip in trips)
-    events = [trip.describe(te) for trip in trips if trip.trip >= 0]
+    events = foreign_transitions(report)
+    events += [trip.describe(te) for trip in trips if trip.trip >= 0]
     if unplaced:
         events.append(f"the watchdog tripped {unplaced} time{'s' * (unplaced != 1)} and "
                       "applied the fail-safe current")
