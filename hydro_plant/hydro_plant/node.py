@@ -47,6 +47,7 @@ from hydro_node_common import (
     run_node_main,
     run_settings,
 )
+from hydro_node_common.run_agreement import SHARED, RunAgreement
 from hydro_plant.audit import GRACE_S, Transition, TransitionAudit
 from hydro_plant.compiled import PlantStep
 from hydro_plant.faults import (
@@ -97,6 +98,8 @@ class PlantNode(RigNode):
     """The simulated servo-cylinder (see the module docstring)."""
 
     plant: Plant
+    gate: MatchGate
+    _agreement: RunAgreement | None  # the run parameters compared before the start
 
     default_name = NODE_NAME
 
@@ -123,9 +126,26 @@ class PlantNode(RigNode):
         return bool(getattr(self, "started", False)) and not self.finished.done()
 
     def _ready(self) -> None:
-        """Start once the subscribers are matched and nobody holds the start."""
-        if not self.started and self.gate.open and not self.params.values["start.hold"]:
+        """Start once the subscribers are matched, nobody holds the start and the other nodes
+        on the position topic run the same Te, duration and timing (RunAgreement)."""
+        if self.started or not self.gate.open or self.params.values["start.hold"] \
+                or self.finished.done():
+            return
+        if self._agreement is None:
+            own = {k: self.params.values[k] for k in SHARED}
+            self._agreement = RunAgreement(self, self.outputs.position, own, self._agreed)
+        elif self._agreed_ok:
             self._start()
+
+    def _agreed(self, disagree: list[str]) -> None:
+        if disagree:
+            own = ", ".join(f"{k} = {self.params.values[k]!r}" for k in SHARED)
+            self._abort(f"refusing to start: the rig's nodes disagree on the run ("
+                        f"{'; '.join(disagree)}; this plant {own}): give every node the same "
+                        "scenario file")
+            return
+        self._agreed_ok = True
+        self._ready()
 
     def _setup(self) -> None:
         self.params = LiveParameters(self, PLANT_SPECS, build_plant, self._live_plant,
@@ -192,6 +212,8 @@ class PlantNode(RigNode):
             self._command, StampWindow(self.te, t == REALTIME), self._published_last)
         self.create_subscription(JointState, topics.COMMAND, intake.on_cdr,  # raw: read as CDR
                                  qos_for(topics.COMMAND, t), raw=True)
+        self._agreement = None
+        self._agreed_ok = False
         self.gate = MatchGate(self, [(p, n) for p, n in self.outputs.expected if p is not None],
                               self._ready)
         self._timer: Any = None
