@@ -115,10 +115,16 @@ def check_overrides(node_name: str, args: Sequence[str]) -> str | None:
                 for key in params:
                     if key not in known:
                         return unknown_parameter(f"{path}: {pattern} ", key, known)
+    base = fqn.rsplit("/", 1)[1]
     if files and not any(matches(pattern, fqn) for pattern in seen):
         return (f"no section of {', '.join(files)} reaches {fqn} (its sections: "
-                f"{', '.join(seen) or 'none'}): name one '{fqn}:' or '/**/{fqn.rsplit('/', 1)[1]}:'"
+                f"{', '.join(seen) or 'none'}): name one '{fqn}:' or '/**/{base}:'"
                 ", or give '/**:' what every node takes")
+    missed = [p for p in seen if "*" not in p and p.strip("/") == node_name]
+    if missed and not any(matches(p, fqn) for p in seen if "*" not in p):
+        return (f"the section {missed[0]} of {', '.join(files)} does not reach {fqn} (renamed "
+                f"or moved), so only '/**' does and its own parameters would be the defaults: "
+                f"name a section '{fqn}:' or '/**/{base}:' (e.g. a copy of {missed[0]})")
     for item in _ros_args_values(args, ("-p", "--param")):
         node, name = scoped_name(item.partition(":=")[0])
         known = own if node and matches(node, fqn) else shared

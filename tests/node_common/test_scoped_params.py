@@ -92,6 +92,28 @@ def test_a_file_that_reaches_no_section_of_the_node_is_refused(
         assert "its sections: /hydro_plant" in found and "reaches /" in found
 
 
+WITH_WILDCARD = "/**:\n  ros__parameters:\n    Te: 2.0e-05\n" + ONLY_NODES
+
+
+@pytest.mark.parametrize(("remap", "extra", "refused"), [
+    ([], "", False),
+    (["-r", "__node:=plant_b"], "", True),  # only '/**' reaches it: its own values lost
+    (["-r", "__ns:=/rig1"], "", True),
+    (["-r", "__node:=plant_b"], "plant_b:\n  ros__parameters:\n    dk_l: 0.0\n", False),
+    (["-r", "__ns:=/rig1"], "/rig1/hydro_plant:\n  ros__parameters:\n    dk_l: 0.0\n", False),
+])
+def test_a_node_its_own_section_misses_is_refused_though_a_wildcard_reaches_it(
+        remap: list[str], extra: str, refused: bool, tmp_path: Path) -> None:
+    own = tmp_path / "plant.yaml"
+    own.write_text(WITH_WILDCARD + extra)
+    found = check_overrides("hydro_plant", ["--ros-args", *remap, "--params-file", str(own)])
+    if not refused:
+        assert found is None, found
+    else:
+        assert found is not None and "\n" not in found
+        assert found.startswith("the section /hydro_plant of ") and "does not reach" in found
+
+
 def test_a_moved_node_refuses_to_start_in_one_line(tmp_path: Path) -> None:
     own = tmp_path / "plant.yaml"
     own.write_text(ONLY_NODES)
