@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BASE_FILE = ROOT / ".ci" / "commit-base"
 SUBJECT_MAX = 72
 SUBJECT = re.compile(r"[A-Za-z0-9_./-]+(, [A-Za-z0-9_./-]+)*: \S.*")
+REVERT = re.compile(r'Revert "(.*)"')  # git's own subject for a revert of a commit
 
 
 def problems(message: str) -> list[str]:
@@ -33,7 +34,8 @@ def problems(message: str) -> list[str]:
     found = []
     if len(subject) > SUBJECT_MAX:
         found.append(f"subject of {len(subject)} characters (at most {SUBJECT_MAX})")
-    if not SUBJECT.fullmatch(subject):
+    reverted = REVERT.fullmatch(subject)
+    if not SUBJECT.fullmatch(reverted.group(1) if reverted else subject):
         found.append("subject not 'area: what changed'")
     if len(lines) < 3 or lines[1] != "" or not any(line.strip() for line in lines[2:]):
         found.append("no blank line and body after the subject")

@@ -15,6 +15,8 @@ BODY = "\n\nWhy it changed, the numbers, what stayed the same.\n"
     ("Clamp x1 to +-P_d in RK4" + BODY, ["subject not 'area: what changed'"]),
     ("plant: clamp x1\nno blank line", ["no blank line and body after the subject"]),
     ("plant: clamp x1\n", ["no blank line and body after the subject"]),
+    ('Revert "plant: clamp x1"' + BODY, []),  # git's subject for a revert
+    ('Revert "clamp x1"' + BODY, ["subject not 'area: what changed'"]),
 ])
 def test_each_rule_of_the_convention_is_checked(message: str, wanted: list[str]) -> None:
     assert problems(message) == wanted
