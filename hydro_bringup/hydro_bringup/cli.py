@@ -13,11 +13,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
+import os
 import shlex
 import signal
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -41,13 +44,50 @@ from hydro_bringup.usage import (
 from hydro_node_common.keep_awake import KEEP_AWAKE_MODES
 from hydro_node_common.sched import DEFAULT_PRIORITY, FIFO_MODES
 
-__all__ = ["COMMANDS", "EXIT_FAILED", "EXIT_OK", "EXIT_USAGE", "build_parser", "format_summary",
-           "main", "parse_param", "realtime_warning"]
+__all__ = ["BENCH_ENV", "COMMANDS", "EXIT_FAILED", "EXIT_OK", "EXIT_USAGE", "BenchLimits",
+           "bench_limits", "build_parser", "format_summary", "main", "parse_param",
+           "realtime_warning"]
 
-LOCKSTEP_LOOPS_PER_S = {False: 2855, True: 1089}
-"""Lockstep loops/s with recording, one process / three processes (docs/performance.md)."""
-REALTIME_HELD_HZ = 1000.0
-"""The highest realtime rate held across processes in the status run (docs/performance.md)."""
+BENCH_ENV = "HYDRO_BENCH"
+"""The environment variable naming a ``hydro bench --json`` file (the default of --bench)."""
+
+
+@dataclass(frozen=True)
+class BenchLimits:
+    """What a ``hydro bench --json`` file measured of a machine's topic graph.
+
+    ``lockstep``: lockstep loops/s with recording, by layout ('one process', 'three processes',
+    'paired'); ``held_hz``: the highest realtime rate held across processes, by layout
+    ('three processes', 'paired'; 0: none held); ``source``: the file.
+    """
+
+    source: str
+    lockstep: Mapping[str, float]
+    held_hz: Mapping[str, float]
+
+
+def bench_limits(text: str) -> BenchLimits:
+    """--bench FILE: the limits of a ``hydro bench --json`` file.
+
+    Raises:
+        argparse.ArgumentTypeError: the file cannot be read or is no bench's figures.
+    """
+    path = Path(text)
+    try:
+        figures = json.loads(path.read_text(encoding="utf-8"))
+        return BenchLimits(
+            text,
+            {"one process": float(figures["lockstep_one_process"]["loops_per_s"]),
+             "three processes": float(figures["lockstep_three_processes"]["loops_per_s"]),
+             "paired": float(figures["lockstep_paired"]["loops_per_s"])},
+            {"three processes": float(figures["realtime_highest_rate_held_hz"]),
+             "paired": float(figures["realtime_paired_highest_rate_held_hz"])})
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"{text}: cannot read: {exc.strerror or exc}") from None
+    except (ValueError, TypeError, KeyError) as exc:
+        why = f"no {exc.args[0]!r}" if isinstance(exc, KeyError) else describe(exc)
+        raise argparse.ArgumentTypeError(
+            f"{text}: not the figures of hydro bench --json ({why})") from None
 
 
 # --- hydro run -----------------------------------------------------------------------------
@@ -70,8 +110,8 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run plant, observer and controller as three OS processes")
     parser.add_argument("--composed", action="store_true",
                         help="run plant, observer and controller laws in one compiled loop in "
-                        "this process, every sample recorded (the paper's 50 kHz in real time; "
-                        "docs/design.md, The composed rig)")
+                        "this process, every sample recorded (made for realtime at the paper's "
+                        "Te = 20 us; docs/design.md, The composed rig)")
     parser.add_argument("--paired", action="store_true",
                         help="with --processes: the observer and the controller in one process "
                         "(one DDS round trip per sample; the plant apart)")
@@ -80,9 +120,13 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
                         f"(default {DEFAULT_PRIORITY}); auto: realtime runs only (default)")
     parser.add_argument("--keep-awake", choices=KEEP_AWAKE_MODES, default="off",
                         help="keep every CPU out of halt with an idle-priority busy process "
-                        "(a halted vCPU wakes late, but on this VM the busy CPUs cost more "
-                        "in stolen time than they save: docs/performance.md); auto: realtime "
-                        "runs only; default off")
+                        "(a halted CPU wakes late; on a VM busy CPUs can come back as stolen "
+                        "time: docs/performance.md); auto: realtime runs only; default off")
+    parser.add_argument("--bench", type=bench_limits, default=os.environ.get(BENCH_ENV),
+                        metavar="FILE",
+                        help="realtime topic graph: check Te against the rates a `hydro bench "
+                        f"--json FILE` measured on this machine (default: ${BENCH_ENV}); "
+                        "without one the run warns that its rate is unmeasured")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="set a parameter of every node that has it, on top of the file "
                         "(rcl's -p syntax and typing: 1.0 is a double, 1 an integer)")
@@ -150,25 +194,45 @@ def _raise_interrupt(signum: int, frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-def realtime_warning(te: float, processes: bool) -> str | None:
-    """Whether a realtime run at ``te`` can be held by the layout, from the rates measured on
-    this machine (docs/performance.md): ValueError where the loop cannot run that fast even in
-    lockstep; the warning to print where it is beyond what realtime held; else None."""
+def realtime_warning(te: float, processes: bool, paired: bool = False,
+                     bench: BenchLimits | None = None) -> str | None:
+    """Whether a realtime topic-graph run at ``te`` can hold its timing, by a bench's figures.
+
+    Args:
+        te: the sample period [s].
+        processes: one process per node (else the whole graph in one process).
+        paired: with ``processes``, the observer and the controller in one process.
+        bench: what ``hydro bench --json`` measured on this machine; None: nothing measured.
+
+    Returns:
+        The warning to print (the rate is above the highest one realtime held in the bench, or
+        there is no bench to say), or None (the bench held it).
+
+    Raises:
+        ValueError: the bench's lockstep loop ran slower than ``1 / te`` in this layout.
+    """
     rate = 1.0 / te
-    layout = "across processes" if processes else "in one process"
-    most = LOCKSTEP_LOOPS_PER_S[processes]
+    layout = ("paired" if paired else "three processes") if processes else "one process"
+    where = "across processes, paired" if paired else \
+        "across processes" if processes else "in one process"
+    if bench is None:
+        return (f"warning: realtime at {rate:.4g} Hz {where}, on a machine not measured: "
+                "`hydro bench --json FILE` measures what each layout holds (docs/performance.md)"
+                f" and --bench FILE (or ${BENCH_ENV}) checks Te against it")
+    most = bench.lockstep[layout]
+    held = bench.held_hz["paired" if paired else "three processes"]
     if rate > most:
+        instead = f", Te >= {1.0 / held:g} s (held across processes there)" if held > 0 else ""
         raise ValueError(
-            f"realtime at Te = {te:g} s ({rate:.4g} Hz) cannot be held: the loop runs at most "
-            f"~{most} samples/s {layout}, even in lockstep (docs/performance.md); use --mode "
-            f"lockstep (any Te, deterministic), Te >= {1.0 / REALTIME_HELD_HZ:g} s "
-            f"({REALTIME_HELD_HZ:g} Hz, held across processes), or --composed (the laws in "
-            "one compiled loop: realtime at Te = 20 us)")
-    if rate > REALTIME_HELD_HZ:
-        return (f"warning: realtime at {rate:.4g} Hz {layout}: realtime held {REALTIME_HELD_HZ:g}"
-                " Hz across processes in a good hour (0-0.5 % of the samples missed at 1 kHz "
-                "under SCHED_FIFO, 2 kHz 0.55-0.63 %; in a bad hour 1 kHz 0.4-14 %: "
-                "docs/performance.md); expect missing commands and overruns")
+            f"realtime at Te = {te:g} s ({rate:.4g} Hz) cannot be held: the loop ran at most "
+            f"{most:.0f} samples/s {where} even in lockstep ({bench.source}); use --mode "
+            f"lockstep (any Te, deterministic){instead}, or --composed (the laws in one "
+            "compiled loop)")
+    if rate > held:
+        beyond = f"above the {held:g} Hz that realtime held" if held > 0 else \
+            "realtime held no rate"
+        return (f"warning: realtime at {rate:.4g} Hz {where}: {beyond} across processes in "
+                f"{bench.source}; expect missing commands and overruns")
     return None
 
 
@@ -240,8 +304,8 @@ def run(args: argparse.Namespace) -> int:
             return usage_error(str(exc))
         try:
             check_new_directory(out)
-            warning = realtime_warning(runner.scenario.te, args.processes) \
-                if runner.timing == REALTIME else None
+            warning = realtime_warning(runner.scenario.te, args.processes, args.paired,
+                                       args.bench) if runner.timing == REALTIME else None
         except ValueError as exc:
             return usage_error(str(exc))
         if warning is not None:

@@ -1,4 +1,4 @@
-"""Every bad invocation of issue 11 (and its kind): exit code 2, one line on stderr that names
+"""Every bad invocation we know of (and its kind): exit code 2, one line on stderr that names
 the problem, no traceback, and nothing on disk touched.
 
 One table: each row is an argv (``{tmp}`` is the test's directory, ``{config}`` the repository's
@@ -11,6 +11,7 @@ a node started by hand, a command that starts DDS).
 from __future__ import annotations
 
 import hashlib
+import json
 import shlex
 import shutil
 import subprocess
@@ -61,6 +62,18 @@ def _chatter_bag(tmp: Path) -> None:
     with BagWriter(tmp / "chatter") as writer:
         writer.add_topic("/chatter", "std_msgs/msg/String")
         writer.write("/chatter", serialize_message(String(data="hello")), 0)
+
+
+# what a `hydro bench --json` measured (the figures --bench reads; the rest left out)
+BENCH = {"lockstep_one_process": {"loops_per_s": 2855.0},
+         "lockstep_three_processes": {"loops_per_s": 1089.0},
+         "lockstep_paired": {"loops_per_s": 1500.0},
+         "realtime_highest_rate_held_hz": 1000.0,
+         "realtime_paired_highest_rate_held_hz": 500.0}
+
+
+def _bench(tmp: Path, figures: dict[str, Any] = BENCH) -> None:
+    (tmp / "bench.json").write_text(json.dumps(figures))
 
 
 def _files(tmp: Path) -> None:
@@ -139,8 +152,17 @@ CASES: dict[str, Bad] = {
     "p-mapping": Bad(RUN + " -p 'x3_ref:={{a: 1.0}}'", "expected one value, not a mapping"),
     "p-nan": Bad(RUN + " -p u_max:=nan", "-p parameter 'u_max' = nan"),
     "standby-bad-name": Bad(RUN + " --standby 'bad name'", "'bad name' is no node name"),
-    "realtime-20us": Bad("run {config}/fig5.yaml --mode realtime --out {tmp}/rt",
-                         "realtime at Te = 2e-05 s (5e+04 Hz) cannot be held"),
+    "realtime-20us": Bad("run {config}/fig5.yaml --mode realtime --out {tmp}/rt "
+                         "--bench {tmp}/bench.json",
+                         "realtime at Te = 2e-05 s (5e+04 Hz) cannot be held: the loop ran at "
+                         "most 2855 samples/s in one process even in lockstep", _bench),
+    "bench-missing": Bad(RUN + " --bench {tmp}/nothing.json",
+                         "nothing.json: cannot read: No such file"),
+    "bench-not-figures": Bad(RUN + " --bench {tmp}/bench.json",
+                             "bench.json: not the figures of hydro bench --json (no "
+                             "'lockstep_paired')",
+                             lambda t: _bench(t, {k: v for k, v in BENCH.items()
+                                                  if k != "lockstep_paired"})),
     "from-bag-missing-file": Bad("run --from-bag {tmp}/bag --out {tmp}/rerun",
                                  "cannot read gone_0.mcap: No such file", _bag_missing_file),
     # --- the other subcommands
@@ -224,14 +246,34 @@ def test_a_bad_invocation_exits_2_with_one_line_and_touches_nothing(
     assert not Path(UNWRITABLE / "hydro-bag").exists()
 
 
-def test_a_realtime_run_beyond_the_held_rate_is_warned_about() -> None:
-    """2 kHz in one process: below the ~2 855 loops/s the loop runs at all, above the 1 kHz
-    realtime held across processes (docs/performance.md): a warning, not a refusal."""
-    warning = cli.realtime_warning(5e-4, processes=False)
-    assert warning is not None and "docs/performance.md" in warning
-    assert cli.realtime_warning(1e-3, processes=True) is None
-    with pytest.raises(ValueError, match="cannot be held"):
-        cli.realtime_warning(5e-4, processes=True)
+def test_a_realtime_run_is_checked_against_the_rates_a_bench_measured(tmp_path: Path) -> None:
+    """A bench that ran the loop at 2 855 loops/s in one process, 1 089 across processes and
+    held 1 kHz in realtime there: 2 kHz in one process is a warning, not a refusal; across
+    processes a refusal; 1 kHz across processes is held. The figures quoted are the file's."""
+    _bench(tmp_path)
+    bench = cli.bench_limits(str(tmp_path / "bench.json"))
+    warning = cli.realtime_warning(5e-4, processes=False, bench=bench)
+    assert warning == (f"warning: realtime at 2000 Hz in one process: above the 1000 Hz that "
+                       f"realtime held across processes in {tmp_path}/bench.json; expect "
+                       "missing commands and overruns")
+    assert cli.realtime_warning(1e-3, processes=True, bench=bench) is None
+    with pytest.raises(ValueError, match="cannot be held: the loop ran at most 1089 samples/s "
+                       "across processes even in lockstep") as refused:
+        cli.realtime_warning(5e-4, processes=True, bench=bench)
+    assert "Te >= 0.001 s (held across processes there)" in str(refused.value)
+    # paired: its own lockstep rate and its own held rate
+    assert cli.realtime_warning(1e-3, processes=True, paired=True, bench=bench) is not None
+    assert cli.realtime_warning(2e-3, processes=True, paired=True, bench=bench) is None
+
+
+def test_a_realtime_run_on_an_unmeasured_machine_is_warned_about() -> None:
+    """No bench, no rate to quote: every realtime topic-graph run says so in one line and
+    points to the measurement, whatever its rate."""
+    for te in (1e-3, 2e-5):
+        warning = cli.realtime_warning(te, processes=True)
+        assert warning is not None and len(warning.splitlines()) == 1
+        assert "not measured" in warning and "hydro bench --json FILE" in warning
+        assert "docs/performance.md" in warning and "--bench FILE" in warning
 
 
 def test_a_switch_to_a_controller_that_is_not_there_fails_fast(own_domain_context: Any) -> None:

@@ -137,9 +137,8 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
               composed_duration: float = 2.0, composed_realtime_s: float = 60.0
               ) -> dict[str, Any]:
     """Every figure, as one JSON-able dict."""
-    # the realtime rows first, on a rested machine: after the throughput rows (both CPUs at
-    # 100 % for a minute) this VM's host takes time back as steal, and the composed 60 s row
-    # overran 0.44 % and 1.29 % of its samples there where hydro run right after overran 0.06 %
+    # the realtime rows first, on a rested machine: after the throughput rows (both CPUs busy
+    # for a minute) a VM's host takes time back as steal (docs/performance.md)
     composed_rt = composed_realtime(config, work / "composed_rt", composed_realtime_s)
     realtime = [_realtime(work / f"rt{i}", period, realtime_duration)
                 for i, period in enumerate(REALTIME_PERIODS_S)]
@@ -287,7 +286,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--composed-realtime", type=positive_float, default=60.0,
                         metavar="SECONDS",
                         help="wall seconds of the composed realtime run at the config's Te "
-                        "(default 60: issue #13's fig7 for 60 s)")
+                        "(default 60)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
 
 
