@@ -1,10 +1,12 @@
 """The three nodes' parameter tables (hydro_plant.specs, hydro_observer.specs,
 hydro_controller.specs): what the runtime declares, each name once, every default allowed by
-its own bounds, and the "allowed" prose derived from the bounds except where they cannot say it.
+its own bounds, the "allowed" prose derived from the bounds except where they cannot say it,
+and docs/parameters.md generated from them (scripts/gen_docs.py), never stale.
 """
 
 from __future__ import annotations
 
+import gen_docs
 import pytest
 from rclpy.parameter import Parameter
 
@@ -50,3 +52,26 @@ def test_the_default_is_allowed_and_the_prose_comes_from_the_bounds(node: str,
         assert spec.allowed and spec.allowed != derived
     else:
         assert spec.allowed == derived
+
+
+def test_every_parameter_is_described() -> None:
+    assert [f"{n}:{s.name}" for n, s in _rows() if not s.description.strip()] == []
+
+
+def test_the_parameter_reference_is_the_tables() -> None:
+    """docs/parameters.md is what scripts/gen_docs.py writes from the tables today."""
+    assert gen_docs.PARAMETERS_MD.read_text(encoding="utf-8") == gen_docs.parameters_md(), \
+        "docs/parameters.md is stale: run python scripts/gen_docs.py"
+
+
+def test_the_reference_has_a_row_for_each_parameter_of_each_node() -> None:
+    text = gen_docs.parameters_md()
+    sections = {title.split("\n", 1)[0]: body for title, body in
+                (part.split("\n", 1) for part in text.split("\n## ")[1:])}
+    shared = sections.pop("Every node (`/**`)")
+    assert list(sections) == list(TABLES)
+    for node, table in TABLES.items():
+        for spec in table:
+            row = f"| `{spec.name}` | {spec.type.name.lower()} | "
+            assert (row in sections[node]) != (row in shared), f"{node}:{spec.name}"
+            assert sections[node].count(row) + shared.count(row) == 1, f"{node}:{spec.name}"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gen_docs
 import pytest
 from rclpy.qos import (
     DurabilityPolicy,
@@ -67,3 +68,23 @@ def test_unknown_topic_or_timing_names_the_allowed_values() -> None:
         qos.qos_for(topics.COMMAND, "fast")
     with pytest.raises(ValueError, match="/hydro/plant/position"):
         qos.qos_for("/hydro/other", qos.LOCKSTEP)
+
+
+def test_the_qos_table_of_the_interfaces_doc_is_qos_py() -> None:
+    """docs/interfaces.md's QoS table is what scripts/gen_docs.py writes from qos.py today."""
+    current = gen_docs.INTERFACES_MD.read_text(encoding="utf-8")
+    assert gen_docs.interfaces_md(current) == current, \
+        "docs/interfaces.md's QoS table is stale: run python scripts/gen_docs.py"
+    profile = qos.qos_for(topics.COMMAND, qos.LOCKSTEP)
+    assert (f"| {topics.COMMAND} | RELIABLE, VOLATILE, KEEP_LAST {profile.depth} | "
+            "BEST_EFFORT, VOLATILE, KEEP_LAST 1 |") in current
+
+
+def test_a_stale_qos_table_is_rewritten_and_a_missing_one_refused() -> None:
+    stale = (f"before\n{gen_docs.QOS_BEGIN}\n| /clock | BEST_EFFORT, VOLATILE, KEEP_LAST 1 |\n"
+             f"{gen_docs.QOS_END}\nafter\n")
+    assert gen_docs.interfaces_md(stale) == (f"before\n{gen_docs.QOS_BEGIN}\n"
+                                             f"{gen_docs.qos_table()}\n{gen_docs.QOS_END}\n"
+                                             "after\n")
+    with pytest.raises(ValueError, match="block"):
+        gen_docs.interfaces_md("no markers\n")
