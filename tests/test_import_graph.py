@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import re
 from pathlib import Path
 
 from test_dependencies import PACKAGES, REPO
@@ -147,3 +148,51 @@ def test_a_node_package_takes_only_pure_cores_from_another() -> None:
         if target.split(".")[0] in NODE_PACKAGES and target.split(".")[0] != name.split(".")[0]
         and runtime_bound(target))
     assert reach_ins == []
+
+
+DESIGN = REPO / "docs" / "design.md"
+LAYERS_MARK = "<!-- the layers, top first: tests/test_import_graph.py reads this block -->"
+
+
+def design_layers(text: str) -> list[tuple[str, list[str]]]:
+    """The layers of docs/design.md's block, top first: (label, module names)."""
+    block = text.split(LAYERS_MARK, 1)[1].split("```", 2)[1]
+    layers = []
+    for line in block.splitlines()[1:]:  # the first line is the fence's language
+        if line.strip():
+            label, names = re.split(r"\s{2,}", line.strip(), maxsplit=1)
+            layers.append((label, [n.strip() for n in names.split(",")]))
+    return layers
+
+
+def layer_of(module: str, layers: list[tuple[str, list[str]]]) -> int | None:
+    """The index of the layer whose longest matching name covers ``module`` (0: the top)."""
+    best: tuple[int, int] | None = None
+    for index, (_, names) in enumerate(layers):
+        for name in names:
+            if (module == name or module.startswith(name + ".")) and \
+                    (best is None or len(name) > best[0]):
+                best = (len(name), index)
+    return None if best is None else best[1]
+
+
+def test_the_design_doc_places_every_module_and_no_import_goes_up() -> None:
+    """docs/design.md's picture of the layers is the code's: every module in one layer, and
+    each import to the importer's own layer or one below it."""
+    layers = design_layers(DESIGN.read_text(encoding="utf-8"))
+    graph = import_graph()
+    unplaced = sorted(m for m in graph if layer_of(m, layers) is None)
+    assert unplaced == [], f"docs/design.md places no layer for {unplaced}"
+    upward = sorted(
+        f"{name} ({layers[a][0]}) -> {target} ({layers[b][0]})"
+        for name, targets in graph.items() for target in targets
+        if (a := layer_of(name, layers)) is not None and (b := layer_of(target, layers))
+        is not None and b < a)
+    assert upward == [], "imports up the layers of docs/design.md: " + "; ".join(upward)
+
+
+def test_the_layer_check_sees_an_upward_import() -> None:
+    layers = design_layers(f"{LAYERS_MARK}\n```text\ntop     a\nbottom  b, a.low\n```\n")
+    assert layers == [("top", ["a"]), ("bottom", ["b", "a.low"])]
+    assert (layer_of("a.x", layers), layer_of("a.low.y", layers), layer_of("c", layers)) == \
+        (0, 1, None)

@@ -1,2 +1,1 @@
-"""hydro-rig bringup: the `hydro` command (cli, usage) over closed_loop (the direct engine),
-running (the ROS 2 graph), analysis (bags to metrics, reports, figures, replay) and benchmarks."""
+"""hydro-rig bringup: the `hydro` command and the layouts it runs (docs/design.md)."""
