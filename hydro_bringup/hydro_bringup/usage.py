@@ -111,7 +111,7 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def default_bag(config: Path) -> Path:
-    """bags/<config stem>-<local time> (DESIGN.md: runs are recorded to bags/ by default)."""
+    """bags/<config stem>-<local time>: where a run is recorded by default."""
     return Path("bags") / f"{config.stem}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 

@@ -1,4 +1,4 @@
-"""The attacks of issue 11, item 1, each by a separate rclpy node on the live lockstep graph.
+"""The forged-input attacks of docs/safety.md, each by its own node on the live lockstep graph.
 
 A rogue node publishes a position of 1e300, a 1e6 A command under the active controller's
 name, a forged 'active' announcement and then commands, a forged 'inactive' for

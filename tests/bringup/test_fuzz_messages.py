@@ -1,4 +1,4 @@
-"""Messages fuzzed onto every rig topic of a live graph (hypothesis; issue 11, "Fuzzing").
+"""Messages fuzzed onto every rig topic of a live graph (hypothesis).
 
 Values (NaN, inf, 1e300, beyond the stroke or P_s), sizes (array lengths, joint names),
 stamps (any sec/nanosec, samples past the run), senders (frame_id) and announcements are

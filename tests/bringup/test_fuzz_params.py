@@ -1,4 +1,4 @@
-"""Property-based tests over parameter files (issue 11, "Fuzzing"): whatever a file or a ``-p``
+"""Property-based tests over parameter files: whatever a file or a ``-p``
 holds, checking it (hydro_bringup.closed_loop.strict, what ``hydro run`` does before any node
 starts) either
 refuses it with our one-line error or accepts only values every node would declare: known

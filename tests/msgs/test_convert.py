@@ -161,7 +161,7 @@ def test_truth_carries_force_s_times_x1() -> None:
     x, S = np.array([2.345678e6, -0.0123, 0.0456]), 1.1309733552923255e-3
     k, x3, x2, force = convert.read_truth(over_the_wire(convert.truth_msg(9, TE_NS, x, S)), TE_NS)
     assert (k, bits(x3), bits(x2)) == (9, bits(0.0456), bits(-0.0123))
-    assert bits(force) == bits(S * 2.345678e6)  # DESIGN.md: effort [S*x1, N]
+    assert bits(force) == bits(S * 2.345678e6)  # docs/interfaces.md: effort [S*x1, N]
 
 
 def test_clock_is_the_sample_time() -> None:

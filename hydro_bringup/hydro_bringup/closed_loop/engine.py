@@ -1,6 +1,6 @@
 """The direct engine: the closed loop of the core objects without DDS, for one run or a batch.
 
-It is the reference the ROS graph must match sample for sample. Per sample k (DESIGN.md, Time):
+It is the reference the ROS graph must match sample for sample. Per sample k (interfaces.md):
 the plant's position y_k = x3(t_k) is measured; the observer gives z~_k from z_k and y_k; the
 controller gives u_k from the chosen state source; the plant integrates [t_k, t_k + T_e] under u_k
 (zero-order hold, saturated at the valve's rated current, and at u_max if set); the observer

@@ -1,6 +1,6 @@
 """Strict parameters: a scenario is checked as a whole before any node starts.
 
-A typo must never pass silently (issue 11): every section of a parameter file must apply to a
+A typo must never pass silently: every section of a parameter file must apply to a
 node of the rig, every key must be a parameter that one of the nodes it applies to declares,
 every ``-p`` name a parameter of some node of the rig; the error names the closest known one
 (difflib)::
