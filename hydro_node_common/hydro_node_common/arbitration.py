@@ -66,9 +66,10 @@ class Arbitration:
     when a confirmation admits them ``on_admitted(k, u, received)`` gets each, in order, with
     the monotonic time it arrived ('readmitted_commands'). What stays refused is counted as
     'foreign_commands' (no confirmed controller) or 'inactive_commands' (one not active for
-    that sample); a sender still refused after ARBITRATION_GRACE_S is logged once, with what
-    it lacks. The plant and the observer keep one refused command per sender; the recorder a
-    whole run's worth.
+    that sample); a sender still refused ARBITRATION_GRACE_S after its first refused command
+    is logged once, with what it lacks (one readmitted meanwhile, as a new controller's first
+    commands at a switch, logs nothing). The plant and the observer keep one refused command
+    per sender; the recorder a whole run's worth.
     """
 
     COUNTERS: Final = ("foreign_commands", "inactive_commands", "readmitted_commands",
@@ -154,16 +155,18 @@ class Arbitration:
         return "; ".join(parts) or f"no node publishes on {topics.COMMAND}"
 
     def _warn_foreign(self) -> None:
-        """Warn once of each sender refused for ARBITRATION_GRACE_S and still unannounced: a
-        controller's first commands, ahead of its announcement at start, log nothing."""
+        """Warn once of each sender still refused ARBITRATION_GRACE_S after its first refused
+        command: a controller's first commands, ahead of the confirmation of its start or of
+        its activation at a switch (readmitted meanwhile), log nothing."""
         now = time.monotonic()
-        for sender in self.foreign_senders():
+        for sender in sorted(self.refused):
             if sender not in self._warned \
                     and now - self._first_refused[sender] >= ARBITRATION_GRACE_S:
                 self._warned.add(sender)
+                k, _, counter, _ = self.refused[sender][-1]
                 self._node.get_logger().warning(
                     f"refusing the commands of {sender!r}: {self.refusal(sender)}; counted "
-                    "as 'foreign_commands'")
+                    f"as '{counter}' (the last for sample {k})")
 
     def unconfirmed(self) -> tuple[str, ...]:
         """Announced controllers whose announcement the ROS graph does not confirm (yet): no
@@ -264,11 +267,7 @@ class Arbitration:
         counter = "foreign_commands" if verdict == FOREIGN else "inactive_commands"
         self.refused.setdefault(sender, deque(maxlen=self._keep)).append(
             (k, u, counter, time.monotonic()))
-        if verdict == FOREIGN:
-            self._counters.add(counter)  # warned about after the grace (_warn_foreign)
-        else:
-            self._counters.add(counter, warn=f"refused a command for sample {k} from {sender}, "
-                               "which is not the active controller")
+        self._counters.add(counter)  # warned about after the grace (_warn_foreign)
         if new_sender and self._on_change is not None:
             self._on_change()
         return False

@@ -23,7 +23,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hydro_bringup.analysis import bagdata
-from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT, Scenario, simulate
+from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario, simulate
 from hydro_bringup.running.graph import GraphRunner, controller_params, run_graph
 from hydro_controller.laws import Controller, make_controller
 from hydro_msgs_py import bag, cdr, convert, topics
@@ -86,9 +86,11 @@ def _statuses(directory: Path, topic: str = topics.DIAGNOSTICS) -> list[Any]:
 
 
 def test_a_switch_mid_run_is_bumpless_and_is_the_engine_with_the_same_handover(
-    tmp_path: Path, ros_context: Any
+    tmp_path: Path, ros_context: Any, capfd: Any
 ) -> None:
-    """fig7 (observer feedback, tanh law) hands over to the discontinuous nested SMC mid-run."""
+    """fig7 (observer feedback, tanh law) hands over to the discontinuous nested SMC mid-run.
+    A clean handover logs no refusal: the new controller's first commands, ahead of the
+    confirmation of its activation, are readmitted, not refused."""
     config = _with_standby(tmp_path, "fig7", "    variant: nested_smc\n")
     duration, out = 0.03, tmp_path / "bag"
     with GraphRunner(config, out, duration=duration, context=ros_context,
@@ -140,6 +142,10 @@ def test_a_switch_mid_run_is_bumpless_and_is_the_engine_with_the_same_handover(
     assert float(report["handover_law_step"]) == u[k0] - float(own)
     assert result.counter(PLANT, "stale_commands") == 0
     assert result.counter(PLANT, "foreign_commands") == 0
+    for node in (PLANT, OBSERVER):
+        assert result.counter(node, "inactive_commands") == 0, result.reports[node]
+    logged = capfd.readouterr().err
+    assert "refus" not in logged, logged
     states = [(s.name, s.message) for s in _statuses(out, topics.CONTROLLER_STATE)]
     assert dict(states) == {f"/{CONTROLLER}": "inactive", f"/{B}": "active"}  # the last of each
     assert states.index((f"/{CONTROLLER}", "inactive")) < states.index((f"/{B}", "active"))

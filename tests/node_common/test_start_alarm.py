@@ -1,7 +1,7 @@
-"""No false alarm at start: a controller's commands (and its publisher) seen before its
-announcement, within ARBITRATION_GRACE_S, log nothing; a sender still unannounced after the
-grace is logged once. The log is the node's real rclpy output (stderr, captured by capfd);
-the monotonic clock the grace reads is stepped by hand, so no test waits for it.
+"""No false alarm at start or at a switch: a controller's commands (and its publisher) seen
+before its confirmed state, within ARBITRATION_GRACE_S, log nothing; a sender still refused
+after the grace is logged once. The log is the node's real rclpy output (stderr, captured by
+capfd); the monotonic clock the grace reads is stepped by hand, so no test waits for it.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from hydro_msgs_py import topics
+from hydro_msgs_py.arbitration import Announcement
 from hydro_msgs_py.qos import qos_for
 from hydro_node_common import (
     ARBITRATION_GRACE_S,
@@ -33,6 +34,7 @@ from support.ros import lifecycle_controller, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 CONTROLLER = "/hydro_controller"
+STANDBY = "/hydro_controller_b"
 
 
 class Clock:
@@ -94,6 +96,45 @@ def test_a_sender_unannounced_past_the_grace_is_logged_once(
     err = capfd.readouterr().err
     assert err.count("refusing the commands of '/rogue': no node named /rogue is in the ROS "
                      "graph") == 1
+
+
+def test_a_standby_s_first_commands_at_a_switch_log_nothing(
+    make_node: Callable[..., Node], clock: Clock, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """At a clean handover the new controller answers before its activation is confirmed
+    here: its first commands are refused, then readmitted, and nothing is logged."""
+    _, arbitration, admitted = _arbitration(make_node)
+    arbitration.arbiter.announce(Announcement(STANDBY, "inactive", -1))  # tracked in standby
+    assert not arbitration.admit(STANDBY, 4059, 0.001)
+    clock.now += ARBITRATION_GRACE_S / 2
+    arbitration._warn_foreign()
+    arbitration._confirmed(Announcement(STANDBY, "active", -1))  # its get_state answered
+    assert admitted == [4059]
+    clock.now += 10 * ARBITRATION_GRACE_S
+    arbitration._warn_foreign()
+    assert "refus" not in capfd.readouterr().err
+    counts = arbitration._counters.counts
+    assert counts["inactive_commands"] == 0 and counts["readmitted_commands"] == 1
+
+
+def test_an_inactive_controller_still_refused_past_the_grace_is_logged_once(
+    make_node: Callable[..., Node], clock: Clock, capfd: pytest.CaptureFixture[str]
+) -> None:
+    _, arbitration, admitted = _arbitration(make_node)
+    arbitration.arbiter.announce(Announcement(STANDBY, "inactive", 10))
+    assert arbitration.admit(STANDBY, 10, 0.001)  # in flight: it had answered it
+    assert not arbitration.admit(STANDBY, 11, 0.001)
+    clock.now += ARBITRATION_GRACE_S / 2
+    arbitration._warn_foreign()
+    assert "refus" not in capfd.readouterr().err
+    assert not arbitration.admit(STANDBY, 12, 0.001)
+    clock.now += ARBITRATION_GRACE_S
+    arbitration._warn_foreign()
+    arbitration._warn_foreign()
+    err = capfd.readouterr().err
+    assert err.count(f"refusing the commands of '{STANDBY}': {STANDBY} is inactive, not "
+                     "active; counted as 'inactive_commands' (the last for sample 12)") == 1, err
+    assert arbitration._counters.counts["inactive_commands"] == 2 and admitted == []
 
 
 def test_the_plant_logs_a_command_publisher_only_after_the_grace(
