@@ -200,11 +200,47 @@ class ControllerStates:
         return sorted({*self.states, *self.managed_publishers()})
 
 
+class Departures:
+    """Which of a switch's controllers ``names`` (fully qualified, ``target`` among them) have
+    left the ROS graph: seen in it once, absent now. A name not seen yet is not gone: node
+    discovery may lag its services."""
+
+    def __init__(self, names: Sequence[str], target: str) -> None:
+        self.names = tuple(sorted({*names, target}))
+        self.target = target
+        self.seen: set[str] = set()
+
+    def update(self, present: Sequence[str]) -> tuple[str, ...]:
+        """The names that have left, given the fully qualified node names ``present`` now."""
+        here = set(present)
+        self.seen |= here & set(self.names)
+        return tuple(n for n in self.names if n in self.seen and n not in here)
+
+    def hopeless(self, left: Sequence[str]) -> bool:
+        """Whether a switch cannot end: every controller seen has left, or the target has."""
+        return bool(left) and (set(left) >= self.seen or self.target in left)
+
+    def line(self, left: Sequence[str]) -> str:
+        """One line on the controllers that left (``left``: :meth:`update`'s answer)."""
+        if set(left) >= self.seen:
+            return (f"the controllers are gone: {', '.join(left)} left the ROS graph before "
+                    "answering (the run has ended?)")
+        return f"{', '.join(left)} left the ROS graph before answering"
+
+
+def graph_names(node: Node) -> list[str]:
+    """The fully qualified names of the nodes in ``node``'s ROS graph now."""
+    return [f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces()]
+
+
 # --- hydro switch --------------------------------------------------------------------------
 
 
 ANNOUNCE_GRACE_S = 1.0
 """How long after the first controller is found the others may still be discovered."""
+
+GONE_CHECK_S = 0.25
+"""How often a switch under way looks whether its controllers have left the ROS graph."""
 
 
 def _arguments(parser: argparse.ArgumentParser) -> None:
@@ -253,10 +289,19 @@ def switch(args: argparse.Namespace) -> int:
                   f"{args.timeout:g} s (is a rig running?)", file=sys.stderr)
             return EXIT_USAGE
         job = Switch(node, target, known, max(0.1, deadline - time.monotonic()))
-        executor.spin_until_future_complete(job.done, timeout_sec=args.timeout + 1.0)
+        departures = Departures(job.names, job.target)
+        left = departures.update(graph_names(node))
+        end = time.monotonic() + args.timeout + 1.0
+        while not job.done.done() and not departures.hopeless(left) \
+                and time.monotonic() < end:
+            executor.spin_until_future_complete(job.done, timeout_sec=GONE_CHECK_S)
+            left = departures.update(graph_names(node))
         result = job.result
-        if not job.done.done():
-            result.error = "the lifecycle services did not answer"
+        if left and (not job.done.done() or result.error is not None):
+            result.error = departures.line(left)
+        elif not job.done.done():
+            result.error = (f"the lifecycle services of {', '.join(job.names)} did not answer "
+                            f"within {args.timeout + 1.0:g} s")
         if result.error is not None:
             print(f"hydro switch: {result.error} (after {time.monotonic() - start:.3g} s)",
                   file=sys.stderr)
