@@ -63,6 +63,11 @@ def _chatter_bag(tmp: Path) -> None:
         writer.write("/chatter", serialize_message(String(data="hello")), 0)
 
 
+def _figures(tmp: Path) -> None:
+    (tmp / "figs").mkdir()
+    (tmp / "figs" / "fig2.png").write_bytes(b"a committed figure\n")
+
+
 def _files(tmp: Path) -> None:
     _config(tmp)
     (tmp / "existing").write_text("mine\n")
@@ -163,7 +168,10 @@ CASES: dict[str, Bad] = {
     "switch-bad-name": Bad("switch --to 'bad name'", "'bad name' is no node name"),
     "switch-no-rig": Bad("switch --to ghost --timeout 0.5", "within 0.5 s", subprocess=True),
     "figures-into-a-file": Bad("figures --from-engine {config} --only 2 --duration 0.001 "
-                               "--out {tmp}/existing", "existing/figures: Not a directory"),
+                               "--out {tmp}/existing", "existing: not a directory"),
+    "figures-over-existing": Bad("figures --from-engine {config} --only 2 --duration 0.001 "
+                                 "--out {tmp}/figs", "figs/fig2.png exist: pass --force",
+                                 _figures),
     # --- nodes started by hand
     "node-p-unknown": Bad("hydro_plant.node --ros-args --params-file {tmp}/f.yaml -p foo:=1",
                           "hydro_plant: -p foo: unknown parameter", subprocess=True),

@@ -8,6 +8,7 @@ them must be equal, not close.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 from pathlib import Path
@@ -315,8 +316,15 @@ def test_figures_from_bags_and_from_the_engine(
     assert figures.main(["--bags", str(bags), "--out", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err
     assert "skipped fig2" in err  # the other five bags are missing: said, not fatal
-    assert (tmp_path / "a" / "figures" / "fig7.png").read_bytes()[:8] == PNG_MAGIC
-    assert sorted(p.name for p in (tmp_path / "a" / "figures").iterdir()) == ["fig7.png"]
+    assert (tmp_path / "a" / "fig7.png").read_bytes()[:8] == PNG_MAGIC  # OUT/figN.png
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["fig7.png"]
+    again = ["--bags", str(bags), "--out", str(tmp_path / "a")]
+    before = (tmp_path / "a" / "fig7.png").stat().st_mtime_ns
+    assert figures.main(again) == 2  # an existing figure is not overwritten ...
+    assert "fig7.png exist: pass --force" in capsys.readouterr().err
+    assert (tmp_path / "a" / "fig7.png").stat().st_mtime_ns == before
+    assert figures.main([*again, "--force"]) == 0  # ... unless asked to
+    capsys.readouterr()
     rc = figures.main(
         [
             "--from-engine",
@@ -331,10 +339,14 @@ def test_figures_from_bags_and_from_the_engine(
         ]
     )
     assert rc == 0
-    written = sorted(p.name for p in (tmp_path / "b" / "figures").iterdir())
+    written = sorted(p.name for p in (tmp_path / "b").iterdir())
     assert written == ["fig2.png", "fig6.png"]
     assert figures.main(["--bags", str(tmp_path / "nothing"), "--out", str(tmp_path / "c")]) == 2
     assert capsys.readouterr().err.strip().endswith("no such directory")
+    parser = argparse.ArgumentParser()
+    figures.configure_parser(parser)
+    assert parser.parse_args(["--bags", "b"]).out == Path("reports/figures")  # not tracked
+    assert "OUT/figN.png (default reports/figures/)" in " ".join(parser.format_help().split())
 
 
 def test_a_graph_recording_is_read_with_its_configuration_and_counters() -> None:

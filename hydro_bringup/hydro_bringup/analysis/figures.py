@@ -1,10 +1,11 @@
 """``hydro figures``: regenerate the paper's Figures 2-7 as PNG, from bags or the direct engine.
 
-    hydro figures --bags DIR [--out docs/]             # bags DIR/fig2 ... DIR/fig7
-    hydro figures --from-engine config/ [--out docs/]  # runs config/fig2.yaml ... fig7.yaml
+    hydro figures --bags DIR [--out OUT] [--force]   # bags DIR/fig2 ... DIR/fig7
+    hydro figures --from-engine config/ [--out OUT]  # runs config/fig2.yaml ... fig7.yaml
 
-Each figure goes to OUT/figures/figN.png (OUT itself if it is named ``figures``) and shows
-what the paper's figure shows:
+Each figure goes to OUT/figN.png (default reports/figures/); a figure file that exists is
+not overwritten without ``--force`` (docs/figures/ holds the committed ones). Each shows what
+the paper's figure shows:
 
 - Figures 2-5 (the behaviour of the system under the four controllers): rod position x3 and
   the reference x3ref, with a zoom of the steady state (the paper zooms in Figure 4), the load
@@ -102,10 +103,18 @@ def _system_only(run: RunData) -> RunData:
     return dataclasses.replace(run, z_hat=None)
 
 
-def figure_dir(out: Path) -> Path:
-    """OUT/figures, or OUT itself when it is already a folder named 'figures'
-    (``--out docs`` and ``--out docs/figures`` both write docs/figures/figN.png)."""
-    return out if out.name == "figures" else out / "figures"
+DEFAULT_OUT: Final = Path("reports/figures")
+"""Where the PNGs go without ``--out`` (reports/ is not tracked)."""
+
+
+def figure_path(out: Path, number: int) -> Path:
+    """OUT/figN.png, the file of Figure ``number``."""
+    return out / f"fig{number}.png"
+
+
+def existing(out: Path, numbers: Sequence[int]) -> list[Path]:
+    """The figure files among ``numbers`` that already exist in ``out``."""
+    return [p for p in (figure_path(out, n) for n in numbers) if p.exists()]
 
 
 def find_bag(directory: Path, number: int) -> Path | None:
@@ -128,8 +137,14 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out",
         type=Path,
-        default=Path("docs"),
-        help="the PNGs go to OUT/figures/figN.png (default docs/)",
+        default=DEFAULT_OUT,
+        help=f"the PNGs go to OUT/figN.png (default {DEFAULT_OUT}/); figure files that exist "
+        "there are refused without --force (e.g. --out docs/figures, the committed ones)",
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite the figure files that exist in OUT",
     )
     parser.add_argument(
         "--only",
@@ -155,6 +170,12 @@ def _error(message: str) -> int:
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``hydro figures``."""
     numbers = sorted(set(args.only or FIGURES))
+    if args.out.exists() and not args.out.is_dir():
+        return _error(f"{args.out}: not a directory (--out names the folder of the PNGs)")
+    there = existing(args.out, numbers)
+    if there and not args.force:
+        return _error(f"{', '.join(map(str, there))} exist: pass --force to overwrite "
+                      f"{'it' if len(there) == 1 else 'them'}, or choose another --out")
     written: list[Path] = []
     skipped: list[str] = []
     for number in numbers:
@@ -173,7 +194,7 @@ def run(args: argparse.Namespace) -> int:
                     skipped.append(f"fig{number}: no bag {args.bags / f'fig{number}'}")
                     continue
                 data = load_bag(found, name=f"fig{number}")
-            path = figure(number, data, figure_dir(args.out) / f"fig{number}.png")
+            path = figure(number, data, figure_path(args.out, number))
         except (DataError, ValueError, OSError) as exc:
             return _error(describe(exc))
         written.append(path)
