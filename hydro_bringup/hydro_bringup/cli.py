@@ -173,6 +173,15 @@ def realtime_warning(te: float, processes: bool) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``hydro run``; with --from-bag, the parameter file written from the bag lives in a
+    temporary folder removed when the run ends, however it ends."""
+    if args.from_bag is None:
+        return _run(args, None)
+    with tempfile.TemporaryDirectory(prefix="hydro-rerun-") as tmp:
+        return _run(args, Path(tmp))
+
+
+def _run(args: argparse.Namespace, rerun_dir: Path | None) -> int:
     from hydro_bringup.closed_loop.scenarios import ScenarioNotFound, resolve_scenario
     from hydro_bringup.running.drive import drive
     from hydro_bringup.running.graph import GraphRunner
@@ -188,8 +197,8 @@ def run(args: argparse.Namespace) -> int:
         from hydro_bringup.running.rerun import rerun_config
 
         try:
-            recorded = rerun_config(args.from_bag, Path(tempfile.mkdtemp(prefix="hydro-rerun-"))
-                                    / f"{args.from_bag.name}.yaml")
+            assert rerun_dir is not None
+            recorded = rerun_config(args.from_bag, rerun_dir / f"{args.from_bag.name}.yaml")
         except OSError as exc:  # a file its metadata.yaml names
             name = Path(exc.filename).name if exc.filename else "a file"
             return usage_error(f"--from-bag {args.from_bag}: cannot read {name}: "

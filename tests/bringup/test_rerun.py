@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -30,11 +31,14 @@ def test_the_bag_gives_back_the_scenario(tmp_path: Path) -> None:
 
 
 def test_rerun_from_bag_is_deterministic(tmp_path: Path) -> None:
-    out = tmp_path / "again"
+    out, tmp = tmp_path / "again", tmp_path / "tmp"
+    tmp.mkdir()
     done = subprocess.run([sys.executable, "-m", "hydro_bringup.cli", "run", "--from-bag",
                            str(RECORDED), "--out", str(out), "--quiet"],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "TMPDIR": str(tmp)})
     assert done.returncode == 0, done.stderr
+    assert list(tmp.iterdir()) == []  # the parameter file written from the bag: removed
 
     def content(bag: Path) -> list[tuple[str, int, str]]:
         return sorted((m.topic, m.log_time_ns, str(m.message))
