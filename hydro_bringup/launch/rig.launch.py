@@ -6,7 +6,8 @@
 
 params_file: a path, or the name of an installed scenario (share/hydro_bringup/config/<name>.yaml).
 namespace: the rig's namespace; its nodes, topics and the file's node sections move there, as
-`hydro run --namespace` does.
+`hydro run --namespace` does (the moved file lives in a temporary folder of this launch,
+removed when the launch shuts down).
 record: true makes the rig wait for `hydro record --out DIR [--namespace NS]`: each publisher
 counts the recorder among its subscribers and the plant holds sample 0 until the recorder
 releases it, so that a lockstep bag has every sample.
@@ -21,12 +22,14 @@ launch configures and activates it.
 
 from __future__ import annotations
 
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Any
 
 from launch import LaunchContext, LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnShutdown
 from launch.events import matches_action
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
@@ -68,10 +71,15 @@ def _rig(context: LaunchContext) -> list[Any]:
     params_file = resolve_scenario(Path(LaunchConfiguration("params_file").perform(context)))
     wait = LaunchConfiguration("record").perform(context).lower() == "true"
     overrides = recording_overrides(params_file) if wait else {}
+    cleanup: list[Any] = []
     if namespace:  # the node sections moved under the namespace, as the graph runner does
-        moved = Path(tempfile.mkdtemp(prefix="hydro-launch-")) / params_file.name
+        folder = Path(tempfile.mkdtemp(prefix="hydro-launch-"))
+        moved = folder / params_file.name
         dump_params_file(under_namespace(load_params_file(params_file), namespace), moved)
         params_file = moved
+        # the nodes read it when they start: it goes when the launch shuts down
+        cleanup.append(RegisterEventHandler(OnShutdown(
+            on_shutdown=lambda _event, _context: shutil.rmtree(folder, ignore_errors=True))))
     # the nodes' topic names are relative: the namespace moves them (topics.relative)
     common = {"namespace": namespace, "output": "screen"}
     own = _own_controller(context, params_file, common)
@@ -84,6 +92,7 @@ def _rig(context: LaunchContext) -> list[Any]:
             package="hydro_controller", executable="hydro_controller_node",
             name="hydro_controller",
             parameters=[str(params_file), overrides.get("hydro_controller", {})], **common)]),
+        *cleanup,
     ]
 
 

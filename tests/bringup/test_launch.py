@@ -82,7 +82,8 @@ def launch_nodes(monkeypatch: pytest.MonkeyPatch, **arguments: str) -> list[_Rec
     """The nodes the launch file's OpaqueFunction returns for these launch arguments (the
     declared defaults for the others)."""
     modules = {name: types.ModuleType(name) for name in
-               ("launch", "launch.actions", "launch.events", "launch.substitutions",
+               ("launch", "launch.actions", "launch.event_handlers", "launch.events",
+                "launch.substitutions",
                 "launch_ros", "launch_ros.actions", "launch_ros.event_handlers",
                 "launch_ros.events", "launch_ros.events.lifecycle")}
     for attr, module in [("LaunchDescription", "launch"), ("LaunchContext", "launch"),
@@ -90,6 +91,7 @@ def launch_nodes(monkeypatch: pytest.MonkeyPatch, **arguments: str) -> list[_Rec
                          ("OpaqueFunction", "launch.actions"), ("EmitEvent", "launch.actions"),
                          ("RegisterEventHandler", "launch.actions"),
                          ("matches_action", "launch.events"),
+                         ("OnShutdown", "launch.event_handlers"),
                          ("OnStateTransition", "launch_ros.event_handlers"),
                          ("ChangeState", "launch_ros.events.lifecycle"),
                          ("Node", "launch_ros.actions"), ("LifecycleNode", "launch_ros.actions")]:
@@ -123,7 +125,9 @@ def test_namespaced_launch_moves_what_the_runner_moves(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     config = ROOT / "config" / "fig4.yaml"
-    nodes = launch_nodes(monkeypatch, params_file=str(config), namespace="rig1", record="true")
+    entities = launch_nodes(monkeypatch, params_file=str(config), namespace="rig1",
+                            record="true")
+    nodes = [e for e in entities if type(e).__name__ in ("Node", "LifecycleNode")]
     # the runner's node arguments under /rig1: its namespace only, as the launch file's
     assert topics.namespace_arguments("/rig1") == ["-r", "__ns:=/rig1"]
     for node in nodes:
@@ -136,6 +140,12 @@ def test_namespaced_launch_moves_what_the_runner_moves(
     assert overrides == recording_overrides(config)
     assert overrides["hydro_plant"]["start.hold"] is True
     assert overrides["hydro_plant"]["expected_subscribers.position"] == 3
+    # the moved file's folder (one per launch) is removed when the launch shuts down
+    (folder,) = {Path(n.kwargs["parameters"][0]).parent for n in nodes}
+    (handler,) = [e for e in entities if type(e).__name__ == "RegisterEventHandler"]
+    assert type(handler.args[0]).__name__ == "OnShutdown" and folder.is_dir()
+    handler.args[0].kwargs["on_shutdown"](None, None)
+    assert not folder.exists()
 
 
 def test_a_controller_of_ones_own_replaces_ours_and_is_activated(
