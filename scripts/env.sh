@@ -5,7 +5,11 @@
 # - FASTRTPS_DEFAULT_PROFILES_FILE / FASTDDS_DEFAULT_PROFILES_FILE: config/fastdds_localhost.xml
 #   (shared memory + loopback-only UDP, faster initial announcements), unless already set.
 # - ROS_DOMAIN_ID: a free id in 1..100 (scripts/ros_domain.py), unless already set.
-# - ROS_LOG_DIR: a fresh temporary folder, unless already set.
+# - ROS_LOG_DIR: one folder per user, ${TMPDIR:-/tmp}/hydro-roslog-<uid> (mode 700, reused by
+#   every shell that sources this; a fresh mktemp folder if that name is not a folder of
+#   ours), unless already set. It holds ROS's log files as ~/.ros/log would, and nothing
+#   removes them: `rm -rf "$ROS_LOG_DIR"` clears them. scripts/test.sh uses a folder of its
+#   own and removes it when it ends.
 # - AMENT_PREFIX_PATH: the venv prefix added, so that ament_index_python finds the ROS packages
 #   installed from wheels and the hydro_* packages (scripts/setup.sh registers them there).
 # - PATH: the venv's bin/ first (hydro, hydro_plant_node, ...).
@@ -20,8 +24,15 @@ export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_hydro
 export FASTDDS_DEFAULT_PROFILES_FILE="${FASTDDS_DEFAULT_PROFILES_FILE:-$FASTRTPS_DEFAULT_PROFILES_FILE}"
 
 if [ -z "${ROS_LOG_DIR:-}" ]; then
-  ROS_LOG_DIR="$(mktemp -d "${TMPDIR:-/tmp}/hydro-roslog.XXXXXX")"
+  _hydro_log="${TMPDIR:-/tmp}/hydro-roslog-$(id -u)"
+  mkdir -p -m 700 "$_hydro_log" 2>/dev/null || true
+  if [ -d "$_hydro_log" ] && [ ! -L "$_hydro_log" ] && [ -O "$_hydro_log" ]; then
+    ROS_LOG_DIR="$_hydro_log"
+  else  # someone else's, or not a folder: one of our own
+    ROS_LOG_DIR="$(mktemp -d "${TMPDIR:-/tmp}/hydro-roslog.XXXXXX")"
+  fi
   export ROS_LOG_DIR
+  unset _hydro_log
 fi
 
 if [ -z "${ROS_DOMAIN_ID:-}" ]; then

@@ -11,6 +11,11 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 
 bash scripts/setup.sh
+if [ -z "${ROS_LOG_DIR:-}" ]; then  # a log folder of this run's own, removed when it ends
+  ROS_LOG_DIR="$(mktemp -d "${TMPDIR:-/tmp}/hydro-test-roslog.XXXXXX")"
+  export ROS_LOG_DIR
+  trap 'rm -rf "$ROS_LOG_DIR"' EXIT
+fi
 # shellcheck source=scripts/env.sh
 source scripts/env.sh
 venv="${HYDRO_VENV:-$root/.venv}"
