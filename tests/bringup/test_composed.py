@@ -10,7 +10,10 @@ the verdict they give, without a timed assertion.
 from __future__ import annotations
 
 import math
+import os
 import struct
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -244,6 +247,31 @@ def test_the_start_up_runs_from_the_runner_to_its_first_sample(tmp_path: Path) -
         started_s = time.monotonic() - before
         result = runner.run()
     assert result.setup_s >= started_s > 0
+
+
+def test_the_compile_is_counted_in_the_summary(tmp_path: Path) -> None:
+    """A first composed run compiles the loop (seconds) before its start-up: the summary says
+    so on a line of its own; the next run loads it from numba's disk cache and says that.
+    A topic graph run has no such line."""
+    from hydro_bringup.cli import format_summary
+    from hydro_bringup.running.result import RunResult
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}  # a cold cache
+    lines = []
+    for n in (1, 2):
+        done = subprocess.run(
+            [sys.executable, "-m", "hydro_bringup.cli", "run", str(CONFIG / "fig7.yaml"),
+             "--composed", "--duration", "0.002", "--out", str(tmp_path / f"bag{n}")],
+            capture_output=True, text=True, timeout=300, env=env)
+        assert done.returncode == 0, done.stderr
+        (line,) = [x for x in done.stdout.splitlines() if x.startswith("  compile ")]
+        lines.append(line)
+        assert float(line.split()[1]) > 0, line
+    assert lines[0].endswith("the loop compiled (numba; cached on disk for the next runs)")
+    assert lines[1].endswith("the compiled loop loaded from numba's disk cache"), lines
+    graph = RunResult(CONFIG / "fig7.yaml", None, "lockstep", False, 10, 10, 1.0, 0.1, 2e-5,
+                      0.2)
+    assert "compile" not in format_summary(graph)
 
 
 def test_a_run_longer_than_the_window_is_summarised_on_the_way() -> None:

@@ -12,6 +12,7 @@ plant publishes (after the sensor chain). Between two blocks the caller may repl
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -59,6 +60,9 @@ class BlockLoop:
     """One run of ``scenario``'s compiled loop, ``capacity`` samples at most per step."""
 
     def __init__(self, scenario: Scenario, capacity: int = 4096) -> None:
+        """``load_s``: how long the loop took to load or compile (numba, its import too);
+        ``compiled_now``: whether it was compiled here, not loaded from the disk cache."""
+        t0 = time.monotonic()
         if not compiled.supports(scenario):
             raise ValueError("the composed loop runs the compiled cores only (a controller, "
                              "observer, plant or disturbance of another type)")
@@ -88,6 +92,8 @@ class BlockLoop:
         self._x, self._z = np.empty((m, 3)), np.empty((m, 3))
         self._u, self._ua, self._ms = np.empty(m), np.empty(m), np.empty((m, 4))
         self.step(0)  # loads (or compiles) the loop now, not in the first block of a run
+        self.load_s = time.monotonic() - t0
+        self.compiled_now = compiled.cache_misses(loop) > 0
 
     def _prepare_faults(self, scenario: Scenario) -> None:
         n = self.samples

@@ -213,6 +213,13 @@ def compiled_loop() -> Callable[..., None] | None:
     return loop
 
 
+def cache_misses(dispatcher: Any) -> int:
+    """How many signatures a numba ``dispatcher`` compiled in this process rather than load
+    from its disk cache (0 for anything else)."""
+    misses = getattr(getattr(dispatcher, "stats", None), "cache_misses", None)
+    return sum(misses.values()) if misses else 0
+
+
 @functools.cache
 def _overload_law_sample(numba: Any) -> None:
     from numba.extending import overload

@@ -199,6 +199,7 @@ class ComposedRunner:
                            s.te, s.controller.x3_ref, conditions=list(self.conditions),
                            max_missed=self.max_missed)
         result.composed = True
+        result.compile_s, result.compiled_now = self.loop.load_s, self.loop.compiled_now
         result.rt_priority = self._priority if self._fifo is not None and self._fifo.active \
             else 0
         result.kept_awake = 0 if self._awake is None else self._awake.running

@@ -73,6 +73,8 @@ class RunResult:
     paired: bool = False  # processes: the observer and the controller in one process
     rt_priority: int = 0  # the SCHED_FIFO priority the rig's processes ran at (0: none)
     kept_awake: int = 0  # CPUs kept out of halt during the run (hydro_node_common.keep_awake)
+    compile_s: float = 0.0  # composed: loading (or compiling) the compiled loop, before start-up
+    compiled_now: bool = False  # composed: compiled in this run (not in numba's disk cache)
 
     @property
     def loops_per_s(self) -> float:

@@ -34,6 +34,10 @@ def format_summary(result: Any) -> str:
         f"  samples       {r.completed} / {r.samples} (Te = {r.te:g} s, "
         f"{r.completed * r.te:.4g} s simulated) in {r.wall_s:.3g} s: {r.loops_per_s:.0f} "
         f"loops/s, real-time factor {r.realtime_factor:.3g}; start-up {r.setup_s:.2f} s")
+    if r.compile_s > 0:
+        lines.append(f"  compile       {r.compile_s:.2f} s, before start-up: " + (
+            "the loop compiled (numba; cached on disk for the next runs)" if r.compiled_now
+            else "the compiled loop loaded from numba's disk cache"))
     m = r.metrics
     if m is not None:
         settle = "not settled" if math.isnan(m.settling_time_2pct) \
