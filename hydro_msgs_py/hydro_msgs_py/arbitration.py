@@ -1,27 +1,8 @@
 """Command arbitration: which commands on the command topic may reach the valve.
 
-Every managed controller (a lifecycle node, hydro_controller.node) announces each of its
-lifecycle transitions on topics.CONTROLLER_STATE: DiagnosticStatus name = its fully qualified
-node name, message = the state label, value ``last_answered`` = the last sample it commanded.
-Only an active controller publishes commands (its lifecycle publisher), and each command names
-its sender in header.frame_id. The plant (before the valve) and the observer (before its
-advance) ask one :class:`CommandArbiter` per node whether a command is admitted:
-
-- from a controller whose last announcement is ``active``: admitted;
-- from a controller announced ``inactive`` (deactivated), for a sample it had answered before
-  the transition (``k <= last_answered``: a command still in flight when the state arrived):
-  admitted; any later sample: refused;
-- from any other sender (never announced: a rogue publisher, ``ros2 topic pub``, a test
-  tool): refused, counted, and reported.
-
-The announcements are transient local, so a plant started after its controllers knows them.
-An announcement is only a claim: the nodes feed a :class:`CommandArbiter` the states that the
-controllers' lifecycle services confirm (hydro_node_common.lifecycle_check), never a bare message.
-A sender that forges a confirmed controller's name in frame_id cannot be told apart in rclpy
-7.1 (its message info carries no publisher id); the plant still reports every publisher of the
-command topic whose node is not a confirmed controller (:meth:`rogues`).
-
-No rclpy here: the nodes wire it to the topic (hydro_node_common.arbitration.Arbitration).
+The admission rule, for one receiving node, from the controllers' confirmed lifecycle states
+(docs/safety.md, "Managed controllers and command arbitration"). No rclpy here: the nodes wire
+it to the topic (hydro_node_common.arbitration).
 """
 
 from __future__ import annotations
@@ -46,7 +27,13 @@ NOT_ACTIVE: Final = "not_active"  # an announced controller that was not active 
 
 @dataclass(frozen=True)
 class Announcement:
-    """One controller's last announced lifecycle state."""
+    """One controller's last announced (or confirmed) lifecycle state.
+
+    Attributes:
+        node: the fully qualified node name, e.g. '/hydro_controller'.
+        state: the lifecycle state label: 'unconfigured', 'inactive', 'active', 'finalized'.
+        last_answered: the last sample it commanded before this transition (-1: none, unknown).
+    """
 
     node: str  # fully qualified node name, e.g. '/hydro_controller'
     state: str  # lifecycle state label: 'unconfigured', 'inactive', 'active', 'finalized'
@@ -54,7 +41,14 @@ class Announcement:
 
 
 def announcement_values(values: Mapping[str, str]) -> int:
-    """``last_answered`` of an announcement's key/values (-1 when absent or not an integer)."""
+    """``last_answered`` of an announcement.
+
+    Args:
+        values: the announcement's key/values.
+
+    Returns:
+        The sample, or -1 when absent or not an integer.
+    """
     try:
         return int(values.get(LAST_ANSWERED_KEY, -1))
     except ValueError:
@@ -62,29 +56,61 @@ def announcement_values(values: Mapping[str, str]) -> int:
 
 
 def is_confirmation(status: object) -> bool:
-    """Whether an announcement (a DiagnosticStatus) is a plant's confirmation."""
+    """Whether an announcement is a plant's confirmation (hardware_id ``confirmed:<plant>``).
+
+    Args:
+        status: a DiagnosticStatus (or anything with ``hardware_id``).
+
+    Returns:
+        True for a confirmation.
+    """
     return str(getattr(status, "hardware_id", "")).startswith(CONFIRMED_PREFIX)
 
 
 class CommandArbiter:
-    """The admission rule of the module docstring, for one receiving node."""
+    """The admission rule for one receiving node (docs/safety.md, "Arbitration").
+
+    A command is admitted from a controller whose state is 'active', or, once it is 'inactive',
+    for a sample up to its ``last_answered`` (a command still in flight at the transition); any
+    other sender's is refused. Feed it confirmed states only (hydro_node_common.lifecycle_check),
+    never a bare announcement.
+    """
 
     def __init__(self) -> None:
         self.controllers: dict[str, Announcement] = {}
         self._seen: set[str] = set()  # announced controllers seen in the ROS graph
 
     def announce(self, announcement: Announcement) -> bool:
-        """Record a controller's state; True when the set of active controllers changed."""
+        """Record a controller's state.
+
+        Args:
+            announcement: its confirmed state.
+
+        Returns:
+            True when the set of active controllers changed.
+        """
         before = self.active()
         self.controllers[announcement.node] = announcement
         return self.active() != before
 
     def active(self) -> tuple[str, ...]:
-        """The controllers whose last announcement is 'active', sorted."""
+        """The controllers whose last state is 'active'.
+
+        Returns:
+            Their fully qualified names, sorted.
+        """
         return tuple(sorted(n for n, a in self.controllers.items() if a.state == ACTIVE))
 
     def admit(self, sender: str, k: int) -> str:
-        """ADMITTED, FOREIGN or NOT_ACTIVE for a command of ``sender`` for sample ``k``."""
+        """Whether a command may reach the valve.
+
+        Args:
+            sender: the command's header.frame_id.
+            k: the sample it answers.
+
+        Returns:
+            ADMITTED, FOREIGN (not a known controller) or NOT_ACTIVE.
+        """
         known = self.controllers.get(sender)
         if known is None:
             return FOREIGN
@@ -93,10 +119,17 @@ class CommandArbiter:
         return NOT_ACTIVE
 
     def forget_absent(self, present: Iterable[str]) -> tuple[str, ...]:
-        """Drop the controllers that were in the ROS graph and have left it (``present``: the
-        fully qualified node names now); returns those dropped. A controller killed without a
-        word stays announced until then (until its participant's lease expires). One not seen
-        in the graph yet is kept: node discovery may lag its announcement."""
+        """Drop the controllers that were in the ROS graph and have left it.
+
+        A controller killed without a word stays known until then (until its participant's lease
+        expires). One not seen in the graph yet is kept: node discovery may lag its announcement.
+
+        Args:
+            present: the fully qualified names of the nodes in the graph now.
+
+        Returns:
+            The names dropped, sorted.
+        """
         alive = set(present)
         self._seen |= alive & set(self.controllers)
         gone = tuple(sorted(n for n in self.controllers if n in self._seen and n not in alive))
@@ -106,8 +139,17 @@ class CommandArbiter:
         return gone
 
     def rogues(self, publishers: Iterable[str]) -> tuple[str, ...]:
-        """The publishers of the command topic (fully qualified node names) that are not
-        announced controllers, sorted."""
+        """The publishers of the command topic that are no known controller.
+
+        Rclpy's message info carries no publisher id, so a sender that forges a controller's name in
+        frame_id cannot be told apart by its commands; the graph still shows it.
+
+        Args:
+            publishers: the fully qualified node names publishing on the command topic.
+
+        Returns:
+            Those that are not known controllers, sorted.
+        """
         return tuple(sorted({p for p in publishers if p not in self.controllers}))
 
 
@@ -117,10 +159,18 @@ Command = tuple[str, int, float]
 
 def replay(events: Iterable[Announcement | Command]
            ) -> tuple[dict[int, tuple[float, str]], dict[str, int]]:
-    """The currents the plant applied, from a recording's announcements and commands in order:
-    per sample the first admitted command; a refused one is kept and admitted if its sender's
-    announcement comes later (as the nodes do). Returns (k -> (u, sender), sender -> commands
-    refused for good)."""
+    """The currents the plant applied, from a recording's announcements and commands in order.
+
+    Per sample the first admitted command; a refused one is kept and admitted if its sender's
+    announcement comes later, as the nodes do. A bag's analysis thus replays what the plant
+    admitted, not what anyone claimed.
+
+    Args:
+        events: :class:`Announcement` and :data:`Command` (sender, k, u) items in recorded order.
+
+    Returns:
+        (k -> (u, sender), sender -> number of commands refused for good).
+    """
     arbiter = CommandArbiter()
     applied: dict[int, tuple[float, str]] = {}
     kept: dict[str, list[tuple[int, float]]] = {}

@@ -1,19 +1,8 @@
 """Hand-rolled CDR (XCDR1, little endian) for the control path's JointState messages.
 
-The lockstep loop in one process spends most of its time building, serializing and
-deserializing ``sensor_msgs/JointState`` objects (docs/performance-profile.md). Everything in
-our messages but the stamp and the doubles is constant for a given (frame_id, names, lengths),
-so a :class:`Layout` precomputes the bytes once and then
-
-- :meth:`Layout.encode` packs (stamp, doubles) into the CDR bytes a publisher sends as is
-  (``Publisher.publish(bytes)``; padding is zero, so the bytes are deterministic);
-- :meth:`Layout.decode` reads (k, doubles) from received CDR bytes (a ``raw=True``
-  subscription) if, and only if, the bytes have exactly this layout, a valid sample stamp and
-  finite values; otherwise it returns None and the caller falls back to
-  ``deserialize_message`` and the contract's readers (hydro_msgs_py.convert), so that every
-  unusual message is still judged (and counted) by the one reader that defines the contract.
-
-The values are the same float64 bits either way.
+A :class:`Layout` precomputes the constant bytes of one message layout and packs or reads only
+the stamp and the doubles; anything else falls back to rclpy and hydro_msgs_py.convert
+(docs/design.md, "Control path on raw subscriptions").
 """
 
 from __future__ import annotations
@@ -38,7 +27,17 @@ _HEADER = b"\x00\x01\x00\x00"  # CDR_LE encapsulation, options 0
 
 
 class Layout:
-    """The CDR layout of a JointState with fixed frame_id, names and array lengths."""
+    """The CDR layout of a JointState with fixed frame_id, names and array lengths.
+
+    Everything but the stamp and the doubles is constant for a layout, so its bytes are computed
+    once. Padding is zero, so the bytes are deterministic; the values are the same float64 bits
+    as rclpy's serialization gives.
+
+    Args:
+        frame_id: header.frame_id.
+        names: the joint names.
+        lengths: the lengths of position, velocity and effort.
+    """
 
     def __init__(self, frame_id: str, names: Sequence[str], lengths: tuple[int, int, int]
                  ) -> None:
@@ -113,8 +112,19 @@ class Layout:
         self.count = len(doubles)
 
     def encode(self, k: int, te_ns: int, values: Sequence[float]) -> bytes:
-        """CDR bytes of the message stamped t_k = k*te_ns with ``values`` (position, then
-        velocity, then effort). Raises ValueError as convert's builders do."""
+        """The CDR bytes of the message stamped t_k, for ``Publisher.publish(bytes)``.
+
+        Args:
+            k: the sample index, >= 0.
+            te_ns: the sample period [ns].
+            values: the doubles: position, then velocity, then effort.
+
+        Returns:
+            The serialized message, encapsulation header included.
+
+        Raises:
+            ValueError: k < 0, t_k past stamp.sec's int32, or the wrong number of values.
+        """
         if k < 0:
             raise ValueError(f"sample index k must be >= 0; got {k}")
         sec, nanosec = divmod(k * te_ns, NS_PER_S)
@@ -131,8 +141,17 @@ class Layout:
         return self._enc.pack(*args)
 
     def decode(self, data: bytes, te_ns: int) -> tuple[int, tuple[float, ...]] | None:
-        """(k, values) of CDR bytes of exactly this layout, a sample stamp and finite values;
-        None for anything else (the caller then uses the contract's reader)."""
+        """Read CDR bytes of exactly this layout.
+
+        Args:
+            data: the bytes of a ``raw=True`` subscription.
+            te_ns: the sample period [ns].
+
+        Returns:
+            (k, values), or None for bytes of another layout, a stamp that is not a sample time or a
+            non-finite value: the caller then falls back to ``deserialize_message`` and the
+            contract's reader (hydro_msgs_py.convert), which judges and counts the message.
+        """
         if len(data) < self.size:
             return None
         for a, b, expected in self.checks:
@@ -162,19 +181,61 @@ _U32 = struct.Struct("<I")
 
 
 def position_cdr(k: int, te_ns: int, x3: float, x2: float | None = None) -> bytes:
-    """convert.position_msg as CDR bytes."""
+    """convert.position_msg as CDR bytes.
+
+    Args:
+        k: the sample index.
+        te_ns: the sample period [ns].
+        x3: the rod position [m].
+        x2: the rod velocity [m/s], or None for none.
+
+    Returns:
+        The serialized message.
+
+    Raises:
+        ValueError: as :meth:`Layout.encode`.
+    """
     if x2 is None:
         return POSITION.encode(k, te_ns, (x3,))
     return POSITION_VELOCITY.encode(k, te_ns, (x3, x2))
 
 
 def truth_cdr(k: int, te_ns: int, x1: float, x2: float, x3: float, S: float) -> bytes:
-    """convert.truth_msg as CDR bytes: position x3, velocity x2, effort S*x1."""
+    """convert.truth_msg as CDR bytes: position x3, velocity x2, effort S*x1.
+
+    Args:
+        k: the sample index.
+        te_ns: the sample period [ns].
+        x1: the pressure difference [Pa].
+        x2: the rod velocity [m/s].
+        x3: the rod position [m].
+        S: the piston area [m^2].
+
+    Returns:
+        The serialized message.
+
+    Raises:
+        ValueError: as :meth:`Layout.encode`.
+    """
     return TRUTH.encode(k, te_ns, (x3, x2, S * x1))
 
 
 def estimate_cdr(k: int, te_ns: int, z1: float, z2: float, z3: float) -> bytes:
-    """convert.estimate_msg as CDR bytes: position [z3, z1], velocity [z2, 0.0]."""
+    """convert.estimate_msg as CDR bytes: position [z3, z1], velocity [z2, 0.0].
+
+    Args:
+        k: the sample index.
+        te_ns: the sample period [ns].
+        z1: the estimated pressure difference [Pa].
+        z2: the estimated rod velocity [m/s].
+        z3: the estimated rod position [m].
+
+    Returns:
+        The serialized message.
+
+    Raises:
+        ValueError: as :meth:`Layout.encode`.
+    """
     return ESTIMATE.encode(k, te_ns, (z3, z1, z2, 0.0))
 
 
@@ -183,18 +244,45 @@ MAX_SENDER_BYTES = 256  # longer frame_ids are not a node name: left to the cont
 
 @functools.lru_cache(maxsize=64)
 def command_layout(sender: str) -> Layout:
-    """The command's layout for one sender (header.frame_id = the controller's node name)."""
+    """The command's layout for one sender (cached).
+
+    Args:
+        sender: header.frame_id, the controller's fully qualified node name.
+
+    Returns:
+        The layout.
+    """
     return Layout(sender, COMMAND_NAMES, (0, 0, 1))
 
 
 def command_cdr(k: int, te_ns: int, u: float, sender: str = DEFAULT_CONTROLLER) -> bytes:
-    """convert.command_msg as CDR bytes."""
+    """convert.command_msg as CDR bytes.
+
+    Args:
+        k: the sample index it answers.
+        te_ns: the sample period [ns].
+        u: the valve current [A].
+        sender: the controller's fully qualified node name.
+
+    Returns:
+        The serialized message.
+
+    Raises:
+        ValueError: as :meth:`Layout.encode`.
+    """
     return command_layout(sender).encode(k, te_ns, (u,))
 
 
 def frame_id(data: bytes) -> str | None:
-    """header.frame_id of little-endian CDR bytes of a message that starts with a Header (None
-    if the bytes are not that, or the text is longer than MAX_SENDER_BYTES)."""
+    """header.frame_id of the little-endian CDR bytes of a message that starts with a Header.
+
+    Args:
+        data: the bytes.
+
+    Returns:
+        The frame id, or None if the bytes are not that or the text is longer than
+        MAX_SENDER_BYTES.
+    """
     if len(data) < 16 or data[:4] != _HEADER:
         return None
     (n,) = _U32.unpack_from(data, 12)
@@ -207,20 +295,36 @@ def frame_id(data: bytes) -> str | None:
 
 
 def clock_cdr(sec: int, nanosec: int) -> bytes:
-    """rosgraph_msgs/Clock as CDR bytes."""
+    """rosgraph_msgs/Clock as CDR bytes.
+
+    Args:
+        sec: the stamp's seconds.
+        nanosec: the stamp's nanoseconds.
+
+    Returns:
+        The serialized message.
+    """
     return _CLOCK.pack(_HEADER, sec, nanosec)
 
 
 # The readers below keep their last few answers: in one process the same bytes reach several
 # readers (a command: the plant, the observer and the recorder; a position: the observer and
-# the controller), and a cached answer costs ~0.2 us of a ~1.2-1.8 us read. Pure functions of
-# immutable bytes: the cache changes no answer.
+# the controller), and a cached answer is cheaper than a read. Pure functions of immutable
+# bytes: the cache changes no answer.
 READ_CACHE = 8
 
 
 @functools.lru_cache(maxsize=READ_CACHE)
 def read_position(data: bytes, te_ns: int) -> tuple[int, float, float | None] | None:
-    """convert.read_position of CDR bytes of our layouts; None: use the contract's reader."""
+    """convert.read_position of CDR bytes of our layouts.
+
+    Args:
+        data: the bytes.
+        te_ns: the sample period [ns].
+
+    Returns:
+        (k, x3, x2 or None), or None: use the contract's reader.
+    """
     got = POSITION.decode(data, te_ns)
     if got is not None:
         return got[0], got[1][0], None
@@ -232,8 +336,15 @@ def read_position(data: bytes, te_ns: int) -> tuple[int, float, float | None] | 
 
 @functools.lru_cache(maxsize=READ_CACHE)
 def read_command(data: bytes, te_ns: int) -> tuple[str, int, float] | None:
-    """(sender, k, u) as convert.read_command and the frame_id give them, of CDR bytes of our
-    layout; None: use the contract's reader."""
+    """convert.read_command of CDR bytes of our layout, with the sender.
+
+    Args:
+        data: the bytes.
+        te_ns: the sample period [ns].
+
+    Returns:
+        (sender, k, u), or None: use the contract's reader.
+    """
     sender = frame_id(data)
     if sender is None:
         return None
@@ -243,8 +354,17 @@ def read_command(data: bytes, te_ns: int) -> tuple[str, int, float] | None:
 
 @functools.lru_cache(maxsize=READ_CACHE)
 def read_estimate(data: bytes, te_ns: int) -> tuple[int, tuple[float, float, float]] | None:
-    """convert.read_estimate's (k, (z1, z2, z3)) of CDR bytes of our layout (velocity[1] any
-    finite value, as the reader accepts); None: use the contract's reader."""
+    """convert.read_estimate of CDR bytes of our layout.
+
+    velocity[1] may be any finite value, as the reader accepts.
+
+    Args:
+        data: the bytes.
+        te_ns: the sample period [ns].
+
+    Returns:
+        (k, (z1, z2, z3)), or None: use the contract's reader.
+    """
     got = ESTIMATE.decode(data, te_ns)
     if got is None:
         return None
@@ -253,7 +373,18 @@ def read_estimate(data: bytes, te_ns: int) -> tuple[int, tuple[float, float, flo
 
 
 def stamp(k: int, te_ns: int) -> tuple[int, int]:
-    """(sec, nanosec) of t_k = k*te_ns, checked as convert's builders check it."""
+    """The stamp of sample k, checked as convert's builders check it.
+
+    Args:
+        k: the sample index, >= 0.
+        te_ns: the sample period [ns].
+
+    Returns:
+        (sec, nanosec) of t_k = k*te_ns.
+
+    Raises:
+        ValueError: k < 0, or t_k past stamp.sec's int32.
+    """
     if k < 0:
         raise ValueError(f"sample index k must be >= 0; got {k}")
     sec, nanosec = divmod(k * te_ns, NS_PER_S)
@@ -305,8 +436,18 @@ class _Cdr:
 def joint_state_cdr(
     cdr: bytes,
 ) -> tuple[int, tuple[str, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
-    """(stamp [ns], name, position, velocity, effort) of a CDR sensor_msgs/JointState, read
-    without building a message (a few us, where deserialize_message takes some 20)."""
+    """Read any CDR sensor_msgs/JointState without building a message.
+
+    Args:
+        cdr: the bytes.
+
+    Returns:
+        (stamp [ns], name, position, velocity, effort).
+
+    Raises:
+        struct.error: bytes too short for what they announce.
+        UnicodeDecodeError: a frame id or name that is not UTF-8.
+    """
     c = _Cdr(cdr)
     stamp = stamp_ns(cdr)
     c.pos = 12
@@ -316,10 +457,16 @@ def joint_state_cdr(
 
 
 def stamp_ns(cdr: bytes) -> int:
-    """The first builtin_interfaces/Time of a CDR message (header.stamp, Clock.clock) in ns.
+    """The first builtin_interfaces/Time of a CDR message (header.stamp, Clock.clock).
 
     Every recorded type starts with one; bytes 0-3 are the CDR encapsulation header (byte 1:
     1 = little endian, 0 = big endian).
+
+    Args:
+        cdr: the bytes.
+
+    Returns:
+        The time [ns].
     """
     sec, nanosec = (_STAMP if cdr[1] else _STAMP_BE).unpack_from(cdr, 4)
     return int(sec) * NS_PER_S + int(nanosec)

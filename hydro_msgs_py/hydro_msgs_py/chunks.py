@@ -1,14 +1,8 @@
 """MCAP chunks of many fixed-layout messages, built with numpy (the composed rig's recording).
 
-A rig topic's CDR has a fixed layout: everything but the stamp and the doubles is constant
-(hydro_msgs_py.cdr). :class:`FixedMessage` takes that layout from the contract's own encoder
-(one message encoded with sentinel values, whose bytes it then locates), and
-:class:`ChunkBuilder` lays out a block of samples, one message of each topic per sample in a
-fixed order, as the records of one MCAP chunk: a template row of Message records repeated,
-the sequence numbers, log times, stamps and doubles written into it as numpy columns, then the
-message indexes. A message a sample does not have (a dropped measurement) is cut out of the
-rows. The bytes are those mcap's own ChunkBuilder writes for the same messages
-(tests/msgs/test_chunks.py); :meth:`hydro_msgs_py.bag.BagWriter.write_chunk` puts one in a bag.
+:class:`FixedMessage` locates the stamp and the doubles in one topic's CDR; :class:`ChunkBuilder`
+lays out a block of samples as one MCAP chunk, byte for byte what mcap's own ChunkBuilder writes
+(tests/msgs/test_chunks.py). bags/README.md describes the bag.
 """
 
 from __future__ import annotations
@@ -34,7 +28,12 @@ NS_PER_S = 1_000_000_000
 
 @dataclass(frozen=True)
 class FixedMessage:
-    """A message's CDR template and the byte offsets of its varying doubles."""
+    """A message's CDR template and the byte offsets of its varying doubles.
+
+    Attributes:
+        template: the message's bytes with the stamp and the doubles zeroed.
+        doubles: the offsets of the doubles, in the encoder's order.
+    """
 
     template: bytes
     doubles: tuple[int, ...]
@@ -42,8 +41,20 @@ class FixedMessage:
     @classmethod
     def of(cls, encode: Callable[[int, int, Sequence[float]], bytes], count: int
            ) -> FixedMessage:
-        """The layout of ``encode(k, te_ns, values)`` with ``count`` doubles; ValueError if the
-        bytes do not show each value exactly once and the stamp at its place."""
+        """The layout of an encoder's messages, from the contract's own encoder.
+
+        One message is encoded with sentinel values, whose bytes are then located.
+
+        Args:
+            encode: ``encode(k, te_ns, values) -> bytes``.
+            count: the number of doubles it takes.
+
+        Returns:
+            The layout.
+
+        Raises:
+            ValueError: the bytes do not show each value exactly once and the stamp at its place.
+        """
         sentinels = [float.fromhex(f"0x1.{i + 1:x}3c5a7e9b1d2fp-777") for i in range(count)]
         data = encode(_PROBE_K, _PROBE_TE_NS, sentinels)
         sec, nanosec = divmod(_PROBE_K * _PROBE_TE_NS, NS_PER_S)
@@ -64,6 +75,7 @@ class FixedMessage:
 
     @property
     def size(self) -> int:
+        """The message's size in bytes."""
         return len(self.template)
 
 
@@ -78,9 +90,17 @@ class PreparedChunk:
     index: dict[int, tuple[Array, Array]]  # channel id -> (log times, offsets in records)
 
     def write(self, at: int, prefix: bytes = b"") -> tuple[bytes, ChunkIndex]:
-        """The Chunk record and its MessageIndex records, to be written at file offset ``at``,
-        and the ChunkIndex that points at them; ``prefix``: records (schemas, channels) that
-        go in the chunk before the messages. The records are copied once, into the result."""
+        """The chunk's records as they go into the file.
+
+        The records are copied once, into the result.
+
+        Args:
+            at: the file offset the Chunk record is written at.
+            prefix: records (schemas, channels) that go in the chunk before the messages.
+
+        Returns:
+            (the Chunk record and its MessageIndex records, the ChunkIndex that points at them).
+        """
         records = (self.records.data if isinstance(self.records, np.ndarray)  # not copied
                    else memoryview(self.records))
         size = len(prefix) + records.nbytes
@@ -105,10 +125,18 @@ class PreparedChunk:
 
 
 class ChunkBuilder:
-    """Blocks of samples, one message per topic per sample in ``topics``' order, as chunks."""
+    """Blocks of samples as MCAP chunks, one message per topic per sample in ``topics``' order.
+
+    A template row of Message records is repeated, the sequence numbers, log times, stamps and
+    doubles written into it as numpy columns; a message a sample does not have (a dropped
+    measurement) is cut out of the rows. :meth:`hydro_msgs_py.bag.BagWriter.write_chunk` puts a
+    chunk in a bag.
+
+    Args:
+        topics: (channel id, layout) in the order of a sample's messages.
+    """
 
     def __init__(self, topics: Sequence[tuple[int, FixedMessage]]) -> None:
-        """``topics``: (channel id, layout) in the order of a sample's messages."""
         self.channels = [channel for channel, _ in topics]
         self.messages = [message for _, message in topics]
         sizes = [_PREFIX + m.size for m in self.messages]
@@ -130,9 +158,16 @@ class ChunkBuilder:
               sequences: Sequence[int], kept: Array | None = None) -> PreparedChunk:
         """The chunk of samples k0 .. k0 + n - 1 (n = log_ns.size).
 
-        log_ns: (n,) int64 log and publish time of each sample's messages; values[i]: topic i's
-        doubles, (n, len(doubles)) (None for none); sequences[i]: the sequence number of topic
-        i's first message here; kept: (n, topics) bool, False for a message not recorded.
+        Args:
+            k0: the first sample.
+            te_ns: the sample period [ns].
+            log_ns: (n,) int64 log and publish time of each sample's messages.
+            values: topic i's doubles, (n, len(doubles)); None for a topic without doubles.
+            sequences: the sequence number of each topic's first message here.
+            kept: (n, topics) bool, False for a message not recorded; None keeps all.
+
+        Returns:
+            The prepared chunk.
         """
         n = int(log_ns.size)
         rows = np.empty((n, self.row), dtype=np.uint8)

@@ -1,18 +1,7 @@
 """Pure conversions between core values and the graph's messages, stamped with sample time.
 
-Sample k is stamped t_k = k*Te in integer nanoseconds. Te is converted once, by
-:func:`period_ns`, to an integer number of nanoseconds Te_ns, and every stamp is the exact
-integer product k*Te_ns: stamps never drift, and a stamp gives back its k exactly. Builders
-take Te_ns; only :func:`stamp_of` takes Te in seconds, for callers that hold nothing else.
-
-Values travel as float64 and come back bit for bit. x1 travels in Pa, never as S*x1, on the
-control path (see topics.py).
-
-Readers validate what they receive and raise :class:`MessageError`, with one line saying what
-is wrong, for a message of the wrong layout (joint names, array lengths), a non-finite value or
-a stamp that is not a sample time; a node counts and reports these and never crashes on them.
-Readers only read attributes, so they accept the messages rclpy delivers and those that the
-mcap_ros2 and rosbags decoders return when reading a bag.
+Builders stamp sample k at t_k = k*Te_ns in integer nanoseconds; readers check what they receive
+and raise :class:`MessageError` with one line (docs/interfaces.md, "Topics").
 """
 
 from __future__ import annotations
@@ -46,13 +35,29 @@ COMMAND_NAMES: Final = (VALVE_JOINT,)
 
 
 class MessageError(ValueError):
-    """A received message does not follow the interface contract."""
+    """A received message does not follow the interface contract.
+
+    The message is one line saying what is wrong: the joint names, an array's length, a
+    non-finite value, or a stamp that is not a sample time. A node counts and reports these and
+    never crashes on them. Readers only read attributes, so they accept the messages rclpy
+    delivers and those that the mcap_ros2 and rosbags decoders return.
+    """
 
 
 def period_ns(Te: float) -> int:
-    """Return the sample period Te [s] as an integer number of nanoseconds, round(Te*1e9).
+    """The sample period as an integer number of nanoseconds, round(Te*1e9).
 
-    Raises ValueError if Te is not finite or rounds to less than one nanosecond.
+    Every stamp is the exact integer product k*Te_ns, so stamps never drift and a stamp gives
+    back its k exactly. Builders take Te_ns; only :func:`stamp_of` takes Te in seconds.
+
+    Args:
+        Te: the sample period [s].
+
+    Returns:
+        Te_ns, at least 1.
+
+    Raises:
+        ValueError: Te is not finite or rounds to less than one nanosecond.
     """
     if not math.isfinite(Te) or round(Te * 1e9) < 1:
         raise ValueError(f"sample period Te must be a finite number >= 1 ns; got {Te!r} s")
@@ -69,16 +74,35 @@ def _time(k: int, Te_ns: int) -> Time:
 
 
 def stamp_of(k: int, Te: float) -> tuple[int, int]:
-    """Return (sec, nanosec) of t_k = k*Te, computed as k*round(Te*1e9) in integer ns."""
+    """The stamp of sample k, computed as k*round(Te*1e9) in integer nanoseconds.
+
+    Args:
+        k: the sample index, >= 0.
+        Te: the sample period [s].
+
+    Returns:
+        (sec, nanosec) of t_k.
+
+    Raises:
+        ValueError: Te is invalid (:func:`period_ns`), k < 0, or t_k is past stamp.sec's int32.
+    """
     stamp = _time(k, period_ns(Te))
     return stamp.sec, stamp.nanosec
 
 
 def sample_index(stamp: Any, Te_ns: int) -> int:
-    """Return k of a stamp (anything with ``sec`` and ``nanosec``) that is t_k = k*Te_ns.
+    """The sample index of a stamp that is t_k = k*Te_ns.
 
-    Raises MessageError for a negative stamp, a nanosec outside [0, 1e9) or a stamp that is not
-    a multiple of Te_ns (a node with another Te, or a stamp that is not a sample time).
+    Args:
+        stamp: anything with ``sec`` and ``nanosec``.
+        Te_ns: the sample period [ns].
+
+    Returns:
+        k.
+
+    Raises:
+        MessageError: the stamp is negative, its nanosec is outside [0, 1e9), or it is not a
+            multiple of Te_ns (a node with another Te, or a stamp that is not a sample time).
     """
     sec, nanosec = int(stamp.sec), int(stamp.nanosec)
     if sec < 0 or not 0 <= nanosec < NS_PER_S:
@@ -146,13 +170,34 @@ def _read_joint_state(
 
 
 def position_msg(k: int, Te_ns: int, x3: float, x2: float | None = None) -> JointState:
-    """Measurement y_k: rod position x3 [m]; velocity x2 [m/s] only for an ideal state sensor."""
+    """The measurement y_k on the position topic.
+
+    Args:
+        k: the sample index.
+        Te_ns: the sample period [ns].
+        x3: the rod position [m].
+        x2: the rod velocity [m/s], only for an ideal state sensor; None leaves velocity empty.
+
+    Returns:
+        A JointState named ['rod'] stamped t_k.
+    """
     velocity = () if x2 is None else (x2,)
     return _joint_state(k, Te_ns, POSITION_NAMES, CYLINDER_FRAME, (x3,), velocity)
 
 
 def read_position(msg: Any, Te_ns: int) -> tuple[int, float, float | None]:
-    """Return (k, x3, x2) of a position message; x2 is None when the message has no velocity."""
+    """Read a position message.
+
+    Args:
+        msg: the message (rclpy's, or a bag decoder's).
+        Te_ns: the sample period [ns].
+
+    Returns:
+        (k, x3 [m], x2 [m/s] or None when the message has no velocity).
+
+    Raises:
+        MessageError: the message breaks the contract.
+    """
     k, v = _read_joint_state(
         "position",
         msg,
@@ -164,26 +209,67 @@ def read_position(msg: Any, Te_ns: int) -> tuple[int, float, float | None]:
 
 
 def pressure_msg(k: int, Te_ns: int, x1: float) -> FluidPressure:
-    """Measured pressure difference x1 [Pa]; variance 0 (unknown, by the message's convention)."""
+    """The measured pressure difference on its topic.
+
+    Args:
+        k: the sample index.
+        Te_ns: the sample period [ns].
+        x1: the pressure difference [Pa].
+
+    Returns:
+        A FluidPressure stamped t_k, variance 0 (unknown, by the message's convention).
+    """
     return FluidPressure(
         header=_header(k, Te_ns, CYLINDER_FRAME), fluid_pressure=float(x1), variance=0.0
     )
 
 
 def read_pressure(msg: Any, Te_ns: int) -> tuple[int, float]:
-    """Return (k, x1 [Pa]) of a pressure-difference message."""
+    """Read a pressure-difference message.
+
+    Args:
+        msg: the message.
+        Te_ns: the sample period [ns].
+
+    Returns:
+        (k, x1 [Pa]).
+
+    Raises:
+        MessageError: the message breaks the contract.
+    """
     k = _stamped_index("pressure", msg, Te_ns)
     return k, _floats("pressure", "fluid_pressure", (msg.fluid_pressure,), (1,))[0]
 
 
 def truth_msg(k: int, Te_ns: int, x: ArrayLike, S: float) -> JointState:
-    """Ground truth of x = [x1 Pa, x2 m/s, x3 m]: position x3, velocity x2, effort S*x1 [N]."""
+    """The ground truth of sample k.
+
+    Args:
+        k: the sample index.
+        Te_ns: the sample period [ns].
+        x: the state [x1 Pa, x2 m/s, x3 m].
+        S: the piston area [m^2], for effort = S*x1 [N].
+
+    Returns:
+        A JointState named ['rod']: position x3, velocity x2, effort S*x1.
+    """
     x1, x2, x3 = (float(v) for v in np.asarray(x, dtype=np.float64).reshape(3))
     return _joint_state(k, Te_ns, TRUTH_NAMES, CYLINDER_FRAME, (x3,), (x2,), (S * x1,))
 
 
 def read_truth(msg: Any, Te_ns: int) -> tuple[int, float, float, float]:
-    """Return (k, x3 [m], x2 [m/s], S*x1 [N]) of a truth message."""
+    """Read a truth message.
+
+    Args:
+        msg: the message.
+        Te_ns: the sample period [ns].
+
+    Returns:
+        (k, x3 [m], x2 [m/s], S*x1 [N]).
+
+    Raises:
+        MessageError: the message breaks the contract.
+    """
     k, v = _read_joint_state(
         "truth", msg, Te_ns, TRUTH_NAMES, {"position": (1,), "velocity": (1,), "effort": (1,)}
     )
@@ -191,13 +277,33 @@ def read_truth(msg: Any, Te_ns: int) -> tuple[int, float, float, float]:
 
 
 def estimate_msg(k: int, Te_ns: int, zhat: ArrayLike) -> JointState:
-    """Estimate zhat = [z1 Pa, z2 m/s, z3 m]: position [z3, z1], velocity [z2, 0.0]."""
+    """The observer's estimate of sample k.
+
+    Args:
+        k: the sample index.
+        Te_ns: the sample period [ns].
+        zhat: [z1 Pa, z2 m/s, z3 m].
+
+    Returns:
+        A JointState named ['rod', 'pressure_difference']: position [z3, z1], velocity [z2, 0.0].
+    """
     z1, z2, z3 = (float(v) for v in np.asarray(zhat, dtype=np.float64).reshape(3))
     return _joint_state(k, Te_ns, ESTIMATE_NAMES, CYLINDER_FRAME, (z3, z1), (z2, 0.0))
 
 
 def read_estimate(msg: Any, Te_ns: int) -> tuple[int, NDArray[np.float64]]:
-    """Return (k, [z1, z2, z3]) of an estimate message, as a float64 array of shape (3,)."""
+    """Read an estimate message.
+
+    Args:
+        msg: the message.
+        Te_ns: the sample period [ns].
+
+    Returns:
+        (k, [z1, z2, z3] as a float64 array of shape (3,)).
+
+    Raises:
+        MessageError: the message breaks the contract.
+    """
     k, v = _read_joint_state(
         "estimate", msg, Te_ns, ESTIMATE_NAMES, {"position": (2,), "velocity": (2,), "effort": (0,)}
     )
@@ -206,13 +312,34 @@ def read_estimate(msg: Any, Te_ns: int) -> tuple[int, NDArray[np.float64]]:
 
 
 def command_msg(k: int, Te_ns: int, u: float, sender: str = DEFAULT_CONTROLLER) -> JointState:
-    """Servo-valve command u_k [A], carried in effort; header.frame_id = ``sender``, the fully
-    qualified name of the controller node (what the plant arbitrates by)."""
+    """The servo-valve command u_k.
+
+    Args:
+        k: the sample index it answers.
+        Te_ns: the sample period [ns].
+        u: the valve current [A], carried in effort.
+        sender: the controller node's fully qualified name, put in header.frame_id (what the
+            plant arbitrates by).
+
+    Returns:
+        A JointState named ['servo_valve'] stamped t_k.
+    """
     return _joint_state(k, Te_ns, COMMAND_NAMES, sender, effort=(u,))
 
 
 def read_command(msg: Any, Te_ns: int) -> tuple[int, float]:
-    """Return (k, u [A]) of a command message."""
+    """Read a command message.
+
+    Args:
+        msg: the message.
+        Te_ns: the sample period [ns].
+
+    Returns:
+        (k, u [A]).
+
+    Raises:
+        MessageError: the message breaks the contract (a non-finite current included).
+    """
     k, v = _read_joint_state(
         "command", msg, Te_ns, COMMAND_NAMES, {"position": (0,), "velocity": (0,), "effort": (1,)}
     )
@@ -220,10 +347,17 @@ def read_command(msg: Any, Te_ns: int) -> tuple[int, float]:
 
 
 def nonfinite_command_index(msg: Any, Te_ns: int) -> int | None:
-    """k of a command message that is well formed but for a non-finite current, else None.
+    """The sample of a well-formed command whose only fault is a non-finite current.
 
-    read_command rejects such a message as a MessageError like any other; the plant and
-    the observer must tell it apart, to hold the last good command at that sample.
+    read_command rejects such a message like any other; the plant and the observer tell it apart
+    to hold the last good command at that sample.
+
+    Args:
+        msg: the message.
+        Te_ns: the sample period [ns].
+
+    Returns:
+        k, or None for any other message (a good one included).
     """
     try:
         if tuple(msg.name) != COMMAND_NAMES or len(msg.effort) != 1 or msg.position \
@@ -235,9 +369,19 @@ def nonfinite_command_index(msg: Any, Te_ns: int) -> int | None:
 
 
 def read_command_or_nonfinite(msg: Any, Te_ns: int) -> tuple[int, float]:
-    """(k, u [A]) of a command message as read_command gives them, or (k, nan) for one whose
-    only fault is a non-finite current (the plant and the observer hold the last good command
-    at that sample); any other fault raises read_command's MessageError."""
+    """Read a command message, letting a non-finite current through as nan.
+
+    Args:
+        msg: the message.
+        Te_ns: the sample period [ns].
+
+    Returns:
+        (k, u [A]) as read_command gives them, or (k, nan) for a command whose only fault is a
+        non-finite current (the plant and the observer hold the last good one at that sample).
+
+    Raises:
+        MessageError: any other fault.
+    """
     try:
         return read_command(msg, Te_ns)
     except MessageError:
@@ -248,5 +392,13 @@ def read_command_or_nonfinite(msg: Any, Te_ns: int) -> tuple[int, float]:
 
 
 def clock_msg(k: int, Te_ns: int) -> Clock:
-    """Simulated time t_k for /clock."""
+    """The simulated time t_k for /clock.
+
+    Args:
+        k: the sample index.
+        Te_ns: the sample period [ns].
+
+    Returns:
+        A Clock message.
+    """
     return Clock(clock=_time(k, Te_ns))

@@ -1,11 +1,8 @@
 """A parameter's value refused in one line: ParameterError, and the numeric checks behind it.
 
-Every layer refuses a bad value with the same exception and the same line, ``parameter 'Te' =
--1.0 is invalid: allowed a finite number > 0``: the cores when they are built, the node runtime
-when it declares a parameter, the strict loading of a scenario before a run. It sits in the
-contract, below all of them, so that each raises the one type the command line catches.
-
-A value may be a float or a numpy array (one value per run of a batch).
+The cores, the node runtime and the strict loading of a scenario all raise this one type, which
+the command line catches (docs/interfaces.md, "Parameters"). A value may be a float or a numpy
+array (one value per run of a batch).
 """
 
 from __future__ import annotations
@@ -24,7 +21,16 @@ DEFAULT_TE = 2e-5
 
 
 class ParameterError(ValueError):
-    """A parameter with a bad value; the message is one line naming it and what is allowed."""
+    """A parameter with a bad value.
+
+    The message is one line naming it and what is allowed: ``parameter 'Te' = -1.0 is invalid:
+    allowed a finite number > 0``.
+
+    Args:
+        name: the parameter's name (dotted, as declared).
+        value: the value refused.
+        allowed: what is allowed, as the line ends ("a finite number > 0").
+    """
 
     def __init__(self, name: str, value: object, allowed: str) -> None:
         super().__init__(f"parameter '{name}' = {value!r} is invalid: allowed {allowed}")
@@ -34,7 +40,18 @@ class ParameterError(ValueError):
 
 
 def as_scalar(name: str, value: Any) -> Scalar:
-    """Convert a parameter value to a float (or float array), rejecting non-numbers."""
+    """A parameter's value as a float (or a float array, for a batch).
+
+    Args:
+        name: the parameter's name, for the error.
+        value: the value.
+
+    Returns:
+        A float, or a float64 array for an array value.
+
+    Raises:
+        ParameterError: a bool, something that is not a number, or a non-finite value.
+    """
     if isinstance(value, bool):
         raise ParameterError(name, value, "a real number")
     try:
@@ -47,7 +64,18 @@ def as_scalar(name: str, value: Any) -> Scalar:
 
 
 def require_positive(name: str, value: Any) -> Scalar:
-    """A finite number > 0 (all elements, for a batch)."""
+    """A finite number > 0 (every element, for a batch).
+
+    Args:
+        name: the parameter's name, for the error.
+        value: the value.
+
+    Returns:
+        The value as :func:`as_scalar` gives it.
+
+    Raises:
+        ParameterError: the value is not a finite number > 0.
+    """
     v = as_scalar(name, value)
     if not np.all(np.asarray(v) > 0.0):
         raise ParameterError(name, value, "a finite number > 0")
@@ -55,7 +83,18 @@ def require_positive(name: str, value: Any) -> Scalar:
 
 
 def require_nonnegative(name: str, value: Any) -> Scalar:
-    """A finite number >= 0 (all elements, for a batch)."""
+    """A finite number >= 0 (every element, for a batch).
+
+    Args:
+        name: the parameter's name, for the error.
+        value: the value.
+
+    Returns:
+        The value as :func:`as_scalar` gives it.
+
+    Raises:
+        ParameterError: the value is not a finite number >= 0.
+    """
     v = as_scalar(name, value)
     if not np.all(np.asarray(v) >= 0.0):
         raise ParameterError(name, value, "a finite number >= 0")
@@ -63,7 +102,17 @@ def require_nonnegative(name: str, value: Any) -> Scalar:
 
 
 def sample_period(params: Mapping[str, Any]) -> float:
-    """The control period T_e [s] (20 us in the paper), checked."""
+    """The control period T_e, checked.
+
+    Args:
+        params: flat parameters; ``Te`` [s], DEFAULT_TE (the paper's 20 us) when absent.
+
+    Returns:
+        T_e [s].
+
+    Raises:
+        ParameterError: Te is not a finite number > 0, or an array (one Te serves all runs).
+    """
     te = require_positive("Te", params.get("Te", DEFAULT_TE))
     if np.ndim(te) != 0:
         raise ParameterError("Te", te, "one number shared by all runs")

@@ -1,36 +1,7 @@
-"""Quality-of-service profile of every topic, per timing mode, with the reason for each.
+"""Quality-of-service profile of every topic, per timing mode.
 
-Publishers and subscriptions of a topic must take their profile from here, with the same
-timing mode, so that they are always compatible: a BEST_EFFORT publisher and a RELIABLE
-subscription never match (rclpy reports an incompatible-QoS event and no sample flows).
-
-Lockstep (deterministic, the plant waits for the answer to each sample)
-    Control path (position, pressure difference, estimate, command): RELIABLE, VOLATILE,
-    KEEP_LAST(1000). Every sample must arrive: one lost sample leaves its consumer waiting for
-    a sample that never comes, and the whole loop deadlocks. The handshake allows at most one
-    unanswered sample per consumer in the loop (the plant publishes y_{k+1} only after u_k
-    arrived), but the recorder is not paced: a reliable writer resends a sample a reader missed
-    (a shared-memory transport drops what a CPU-starved process does not take in time) only
-    while its history holds it, so the history covers LOCKSTEP_DEPTH samples of a lagging
-    recorder (depth 10 lost ~60 samples of each topic after a 2 s stall of the recorder's
-    process; 1000 none). VOLATILE, not TRANSIENT_LOCAL: a late joiner must not be handed an
-    old sample and answer it; nodes wait for matched subscriptions before sample 0 instead.
-
-Realtime (the plant steps on the wall clock, zero-order hold on the latest command)
-    Control path: BEST_EFFORT, VOLATILE, KEEP_LAST(1), the sensor-data convention. A consumer
-    applies the newest sample only; a retransmitted old sample would arrive late and be applied
-    out of time, and retransmission adds latency jitter to every later sample (head-of-line
-    blocking). A lost or late sample is a real event on a rig, which this mode exists to
-    exercise, and the plant's watchdog handles it.
-
-Both modes
-    Truth: RELIABLE, VOLATILE, KEEP_LAST(1000). It is recorded for analysis, never used in the
-    loop, so it may lag but must not lose samples (the control path's reasoning).
-    /clock in lockstep: RELIABLE, VOLATILE, KEEP_LAST(1000), so that the bag has every sample's
-    time (a best-effort /clock lost ~70 samples at the recorder after a 2 s stall); a RELIABLE
-    writer serves the BEST_EFFORT KEEP_LAST(1) subscription of the ROS convention (rclcpp's
-    ClockQoS, rclpy's TimeSource for use_sim_time) as well. In realtime (not published by the
-    plant): that convention. The control path never reads /clock, it reads header.stamp.
+Publishers and subscriptions of a topic take their profile from here with the same timing mode,
+so that they always match (docs/controllers.md, "QoS"; docs/interfaces.md, "QoS").
 """
 
 from __future__ import annotations
@@ -65,8 +36,7 @@ TRUTH_DEPTH: Final = 1000
 
 RECORDING_DEPTH: Final = 50_000
 """History depth of a recorder's subscriptions: samples wait there while Python writes or its
-process waits for a CPU (1000 lost ~600 samples of each topic in a 2 s stall at ~800 loops/s;
-50 000 is 10 s at 5 k loops/s)."""
+process waits for a CPU (50 000 is 10 s at 5 k loops/s)."""
 
 CONTROL_PATH: Final[frozenset[str]] = frozenset(
     {topics.POSITION, topics.PRESSURE_DIFFERENCE, topics.ESTIMATE, topics.COMMAND}
@@ -96,9 +66,31 @@ def _check(topic: str, timing: str) -> None:
 
 
 def qos_for(topic: str, timing: str) -> QoSProfile:
-    """Return a new QoS profile for publishing or subscribing ``topic`` in ``timing`` mode.
+    """A new QoS profile for publishing or subscribing ``topic`` in ``timing`` mode.
 
-    Raises ValueError naming the allowed values for an unknown topic or timing mode.
+    Every policy is explicit: KEEP_LAST, VOLATILE, liveliness AUTOMATIC, and
+
+    - lockstep, control path and /clock: RELIABLE, depth LOCKSTEP_DEPTH. Every sample must
+      arrive, or its consumer waits for ever; the depth lets a writer resend what a lagging
+      recorder missed. A RELIABLE /clock also serves the BEST_EFFORT subscription of the ROS
+      convention (rclcpp's ClockQoS, rclpy's TimeSource).
+    - realtime, control path and /clock: BEST_EFFORT, depth 1 (the sensor-data convention). Only
+      the newest sample matters; a resent old one would be applied out of time and delay the
+      next ones; a loss is a real event the plant's watchdog handles.
+    - truth, both modes: RELIABLE, depth TRUTH_DEPTH: recorded, never fed back, so it may lag
+      but must not lose samples.
+
+    VOLATILE, not TRANSIENT_LOCAL: a late joiner must not be handed an old sample and answer it.
+
+    Args:
+        topic: a topic of :data:`hydro_msgs_py.topics.MESSAGE_TYPES`.
+        timing: LOCKSTEP or REALTIME.
+
+    Returns:
+        The profile.
+
+    Raises:
+        ValueError: an unknown topic or timing mode (the message names the allowed ones).
     """
     _check(topic, timing)
     if topic == topics.TRUTH:
@@ -111,11 +103,20 @@ def qos_for(topic: str, timing: str) -> QoSProfile:
 
 
 def recording_qos(topic: str, timing: str) -> QoSProfile:
-    """Return the profile of a recorder's subscription to ``topic``.
+    """The profile of a recorder's subscription to ``topic``.
 
-    It is compatible with :func:`qos_for` (same reliability and durability) and keeps
-    RECORDING_DEPTH samples, so that a recorder that is briefly slower than the loop buffers
-    them instead of overwriting them.
+    Compatible with :func:`qos_for` (same reliability and durability), it keeps RECORDING_DEPTH
+    samples, so that a recorder briefly slower than the loop buffers them instead of overwriting.
+
+    Args:
+        topic: a topic of :data:`hydro_msgs_py.topics.MESSAGE_TYPES`.
+        timing: LOCKSTEP or REALTIME.
+
+    Returns:
+        The profile.
+
+    Raises:
+        ValueError: an unknown topic or timing mode.
     """
     profile = qos_for(topic, timing)
     profile.depth = RECORDING_DEPTH

@@ -1,34 +1,8 @@
-"""Read and write ROS 2 parameter files the way rcl reads them.
+"""Read and write ROS 2 parameter files (scenarios) the way rcl reads them.
 
-A scenario is a ROS 2 parameter file, usable as ``--ros-args --params-file FILE``::
-
-    /**:
-      ros__parameters:
-        Te: 1.0e-4
-        model: {B: 1.0e9, S: 1.0e-3}
-    hydro_plant:
-      ros__parameters:
-        timing: lockstep
-
-The direct engine must see exactly the values the nodes see, so this module follows rcl's
-parser (rcl_yaml_param_parser, checked against rclpy in tests/msgs/test_scenario.py) rather
-than YAML 1.1:
-
-- A plain scalar is a bool (y, Y, yes, true, on, ... and n, N, no, false, off, ...), else an
-  int (C strtol, base 0: 010 is 8, 0x10 is 16), else a float (C strtod: 1e-4, 5., .5, inf,
-  nan, .inf, -.inf, .nan), else a string (``~``, ``null`` and ``1_000`` are strings). A quoted
-  scalar or one tagged ``!!str`` is a string.
-- A sequence is an array of one type; an empty or mixed array is an error (rcl rejects mixed
-  arrays, and an empty one has no type a node can declare).
-- Nested mappings under ``ros__parameters`` flatten to dotted names (``model.B``). Mappings
-  above it are namespaces: ``ns: {hydro_plant: {ros__parameters: ...}}`` is /ns/hydro_plant.
-- Node names are kept fully qualified (``/hydro_plant``; a leading '/' is optional in the
-  file) and may use rcl's wildcards: ``*`` is one name token, ``**`` any number of them.
-- A node receives every section whose name matches it, in file order, a later section's value
-  replacing an earlier one's (a repeated node name stays where it first appeared). With the
-  usual layout, ``/**`` first, the node's own section wins.
-
-Unlike rcl, a key repeated in one mapping is an error here rather than silently replaced.
+The direct engine must see exactly the values the nodes see, so :func:`load_params_file` follows
+rcl_yaml_param_parser rather than YAML 1.1 (tests/msgs/test_scenario.py checks it against rclpy;
+docs/interfaces.md, "Parameters").
 """
 
 from __future__ import annotations
@@ -153,7 +127,15 @@ def _qualified(name: str) -> str:
 
 
 def matches(pattern: str, fqn: str) -> bool:
-    """Whether rcl applies section ``pattern`` to node ``fqn`` ('*': one token, '**': any)."""
+    """Whether rcl applies a parameter file's section to a node.
+
+    Args:
+        pattern: the section's node name; ``*`` matches one name token, ``**`` any number.
+        fqn: the node's name ('/ns/name'; a leading '/' is optional).
+
+    Returns:
+        True when the section applies.
+    """
     fqn = _qualified(fqn)
     regex = "".join(
         "(?:/[A-Za-z0-9_]+)*" if t == "**" else "/[A-Za-z0-9_]+" if t == "*" else "/" + re.escape(t)
@@ -243,11 +225,30 @@ class _File:
 
 
 def load_params_file(path: str | Path) -> dict[str, dict[str, Value]]:
-    """Read a ROS 2 parameter file: fully qualified node name (or pattern) -> flat parameters.
+    """Read a ROS 2 parameter file as rcl reads it.
 
-    Sections keep file order, which decides precedence (see :func:`params_for`). Raises
-    ScenarioError naming the file, the key and the line for a file rcl would reject or a
-    node could not declare.
+    - A plain scalar is a bool (y, Y, yes, true, on, ... and n, N, no, false, off, ...), else an
+      int (C strtol, base 0: 010 is 8, 0x10 is 16), else a float (C strtod: 1e-4, 5., .5, inf,
+      nan, .inf, -.inf, .nan), else a string (``~``, ``null`` and ``1_000`` are strings). A
+      quoted scalar or one tagged ``!!str`` is a string.
+    - A sequence is an array of one type; an empty or mixed array is an error (rcl rejects mixed
+      arrays, and an empty one has no type a node can declare).
+    - Nested mappings under ``ros__parameters`` flatten to dotted names (``model.B``); mappings
+      above it are namespaces: ``ns: {hydro_plant: {ros__parameters: ...}}`` is /ns/hydro_plant.
+    - Node names are kept fully qualified (a leading '/' is optional in the file) and may use
+      rcl's wildcards (:func:`matches`).
+    - Unlike rcl, a key repeated in one mapping is an error rather than silently replaced.
+
+    Args:
+        path: the file.
+
+    Returns:
+        Fully qualified node name (or pattern) -> flat parameters, sections in file order, which
+        decides precedence (:func:`params_for`).
+
+    Raises:
+        ScenarioError: a file that cannot be read, or that rcl would reject or a node could not
+            declare; the line names the file, the key and the line.
     """
     path = Path(path)
     try:
@@ -274,10 +275,18 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Value]]:
 
 
 def params_for(node_name: str, file_params: Mapping[str, Mapping[str, Value]]) -> dict[str, Value]:
-    """Return the parameters a node named ``node_name`` ('/ns/name' or 'name') receives.
+    """The parameters a node receives from a parameter file.
 
-    Every section whose name matches the node applies, in the order of ``file_params`` (file
-    order), a later value replacing an earlier one, as rcl and rclpy apply them.
+    Every section whose name matches the node applies, in file order, a later section's value
+    replacing an earlier one's, as rcl and rclpy apply them: with ``/**`` first, the node's own
+    section wins.
+
+    Args:
+        node_name: '/ns/name' or 'name'.
+        file_params: as :func:`load_params_file` returns it.
+
+    Returns:
+        The node's flat parameters.
     """
     fqn = _qualified(node_name)
     merged: dict[str, Value] = {}
@@ -290,10 +299,19 @@ def params_for(node_name: str, file_params: Mapping[str, Mapping[str, Value]]) -
 def under_namespace(
     file_params: Mapping[str, Mapping[str, Value]], namespace: str
 ) -> dict[str, dict[str, Value]]:
-    """The sections of a parameter file (:func:`load_params_file`) for its nodes started under
-    ``namespace`` ('/rig1'): each section moves under the namespace ('/hydro_plant' ->
-    '/rig1/hydro_plant', '/*' -> '/rig1/*') but one that starts with '/**', which matches there
-    as it is. The same parameters then reach the same nodes."""
+    """The sections of a parameter file for its nodes started under a namespace.
+
+    Each section moves under the namespace ('/hydro_plant' -> '/rig1/hydro_plant', '/*' ->
+    '/rig1/*') but one that starts with '/**', which matches there as it is; the same parameters
+    then reach the same nodes.
+
+    Args:
+        file_params: as :func:`load_params_file` returns it.
+        namespace: '/rig1'.
+
+    Returns:
+        The moved sections, in the same order.
+    """
     def moved(pattern: str) -> str:
         name = _qualified(pattern)
         return name if name == "/**" or name.startswith("/**/") else namespace + name
@@ -359,11 +377,18 @@ _Dumper.add_representer(list, _Dumper.represent_list)
 
 
 def dump_params_file(per_node: Mapping[str, Mapping[str, Any]], path: str | Path) -> None:
-    """Write node name -> flat parameters as a ROS 2 parameter file, in the given order.
+    """Write flat parameters per node as a ROS 2 parameter file, in the given order.
 
-    Dotted names become nested mappings; :func:`load_params_file` (and rcl) read the file back
-    to the same names, types and values, floats bit for bit. Raises ScenarioError for a value
-    rcl could not read back as written (None, an empty or mixed array, an int beyond int64).
+    Dotted names become nested mappings; :func:`load_params_file` (and rcl) read the file back to
+    the same names, types and values, floats bit for bit.
+
+    Args:
+        per_node: node name -> flat parameters.
+        path: the file to write.
+
+    Raises:
+        ScenarioError: a value rcl could not read back as written (None, an empty or mixed array,
+            an int beyond int64).
     """
     path = Path(path)
     document = {

@@ -1,34 +1,8 @@
 """Topic names, message types, joint names and frame ids of the hydro-rig graph.
 
-The single source of these strings: nodes, the recorder and the bag tools import them from
-here and never spell a topic name themselves. Every header.stamp is the sample time
-t_k = k*Te (sim time); units are SI. The content of each topic (docs/interfaces.md):
-
-- /hydro/plant/position, sensor_msgs/JointState: name ['rod'], position [x3 m]; velocity
-  [x2 m/s] only with ideal_state_sensor.
-- /hydro/plant/pressure_difference, sensor_msgs/FluidPressure: fluid_pressure = x1 [Pa].
-- /hydro/plant/truth, sensor_msgs/JointState: name ['rod'], position [x3], velocity [x2],
-  effort [S*x1 N].
-- /hydro/observer/estimate, sensor_msgs/JointState: name ['rod', 'pressure_difference'],
-  position [z3 m, z1 Pa], velocity [z2 m/s, 0.0].
-- /hydro/controller/command, sensor_msgs/JointState: name ['servo_valve'], effort [u A];
-  header.frame_id is the fully qualified name of the controller node that sent it.
-- /hydro/controller/state, diagnostic_msgs/DiagnosticStatus (transient local): each managed
-  controller's lifecycle state, announced on every transition (hydro_msgs_py.arbitration).
-- /clock, rosgraph_msgs/Clock: lockstep only.
-
-x1 travels in Pa (never as S*x1) on the control path, so that the ROS graph is bit-identical
-to the direct engine.
-
-Namespaced rigs: the names here are those of a rig started without a namespace. A rig started
-under a namespace ('/rig1': ``hydro run --namespace /rig1``) has every name of RIG_TOPICS under
-it, /clock and /diagnostics included ('/rig1/hydro/plant/position', '/rig1/clock',
-'/rig1/diagnostics'), so that rigs side by side on one machine neither share a clock nor read
-each other's reports. The rig's nodes name their topics relative (:func:`relative`: the
-names here without the leading '/'), so the node namespace alone moves them, as in any ROS
-package: ``--ros-args -r __ns:=/rig1`` (:func:`namespace_arguments`), ``ros2 launch``'s
-namespace. The names here are what a rig without a namespace, and a bag, show.
-/parameter_events stays global (rcl's), and a recorder keeps only its own rig's events.
+The single source of these strings: nodes, the recorder and the bag tools import them from here.
+The names are those of a rig without a namespace (docs/interfaces.md, "Topics" and "Namespaced
+rigs").
 """
 
 from __future__ import annotations
@@ -109,8 +83,18 @@ _NAMESPACE = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")
 
 
 def check_namespace(namespace: str) -> str:
-    """``namespace`` in the form used here: '' for none ('' or '/'), else '/a' or '/a/b' (a
-    leading '/' added, a trailing one removed). Raises ValueError for anything else."""
+    """A rig namespace in the form used here.
+
+    Args:
+        namespace: '' or '/' for none, else 'a', '/a', '/a/b/' and the like.
+
+    Returns:
+        '' for none, else '/a' or '/a/b' (a leading '/' added, a trailing one removed).
+
+    Raises:
+        ValueError: not a valid ROS namespace (letters, digits, '_'; no token starting with a
+            digit).
+    """
     text = namespace.strip()
     if text in ("", "/"):
         return ""
@@ -122,19 +106,38 @@ def check_namespace(namespace: str) -> str:
 
 
 def namespaced(topic: str, namespace: str) -> str:
-    """The name that ``topic`` (an absolute name above) has in the rig under ``namespace``
-    (checked by :func:`check_namespace`; '' leaves it as it is)."""
+    """The name a topic has in a rig under a namespace.
+
+    Args:
+        topic: an absolute name of this module.
+        namespace: as :func:`check_namespace` returns it; '' leaves the topic as it is.
+
+    Returns:
+        The resolved name ('/rig1/hydro/plant/position').
+    """
     return f"{namespace}{topic}" if namespace else topic
 
 
 def relative(topic: str) -> str:
-    """The name a rig node gives its endpoint of ``topic``: relative for a rig topic
-    ('hydro/plant/position'), so that the node's namespace moves it (``-r __ns:=/rig1``: to
-    /rig1/hydro/plant/position); any other name as given."""
+    """The name a rig node gives its endpoint of a topic.
+
+    Args:
+        topic: an absolute name.
+
+    Returns:
+        A rig topic without its leading '/' ('hydro/plant/position'), so that the node's namespace
+        moves it (``-r __ns:=/rig1``); any other name as given.
+    """
     return topic[1:] if topic in RIG_TOPICS else topic
 
 
 def namespace_arguments(namespace: str) -> list[str]:
-    """ROS arguments (after ``--ros-args``) that start a rig node under ``namespace``: its
-    namespace, which moves its relative topic names (:func:`relative`); none for ''."""
+    """The ROS arguments (after ``--ros-args``) that start a rig node under a namespace.
+
+    Args:
+        namespace: as :func:`check_namespace` returns it.
+
+    Returns:
+        ``['-r', '__ns:=<namespace>']``, which moves the node's relative topic names; none for ''.
+    """
     return ["-r", f"__ns:={namespace}"] if namespace else []
