@@ -1,6 +1,7 @@
 """Which lifecycle transitions of the controllers the rig asked for: a controller that leaves
 'active' with no request of the rig's tools on topics.CONTROLLER_REQUESTS around it was changed
-from outside the rig (docs/safety.md, "Lifecycle calls from outside the rig"). Pure."""
+from outside the rig (docs/safety.md, "Lifecycle calls from outside the rig"). Pure.
+"""
 
 from __future__ import annotations
 

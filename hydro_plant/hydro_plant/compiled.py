@@ -1,27 +1,8 @@
 """The plant's cores compiled (numba), from their own source: one sample of Plant.step.
 
-The formulas are this package's plain functions, compiled as they are
-(numba.extending.register_jitable: Python callers keep the plain function, compiled callers
-get its machine code): RK4 under zero-order hold over eqs. (1)-(3) (model.rk4, rates,
-valve_root, leakage_flow), the saturation (model.saturate), the valve's rating
-(limits.rated), the sensor chain's bias, noise and quantization (faults.sensor_reading) and
-the float helpers of numeric. They take their parameters duck-typed: here named tuples with
-the dataclasses' field names (Servo, Dist, PlantImage), filled from the reference objects
-(derived constants such as m_t are read from their properties, never recomputed). Written
-here is only d(t) of the four disturbance kinds (disturbance_value, the compiled form of
-model.disturbance_at: a method call numba cannot make). The observer's and the controller's
-compiled cores (hydro_observer.compiled, hydro_controller.compiled) and the direct engine's
-loop (hydro_bringup.closed_loop.compiled) build on these.
-
-A node calls a kernel once per sample: the dispatch costs ~1 us with the parameters as one
-float64 array (a named tuple as an argument costs ~5 us to type), so each kernel takes the
-array (`flat`) and rebuilds the named tuples inside (`servo_at`, free in machine code).
-Bit identity with the Python cores (no fast-math, float64, libm's sqrt, sin and tanh):
-tests/bringup/test_compiled.py.
-
-Kernels are cached on disk (cache=True, __pycache__ beside the module that compiles them),
-keyed by a digest of the compiled sources (`keyed`), so an edit of a core recompiles.
-HYDRO_COMPILED=0, or numba missing, leaves the Python cores in use (`numba_module` is None).
+The plain functions of model, limits, faults and numeric compiled as they are (register_jitable)
+on named tuples of the dataclasses' fields; HYDRO_COMPILED=0, or numba missing, leaves the
+Python cores in use (docs/design.md, "Compiled from the same source").
 """
 
 from __future__ import annotations

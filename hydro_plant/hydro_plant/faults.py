@@ -1,45 +1,7 @@
-"""Fault injection for the rig: sensor faults on the published measurement, a coil fault on the
-valve current. Pure (no rclpy), seeded and deterministic, so the plant node and the direct engine
-apply the same code and give the same samples bit for bit.
+"""Fault injection: sensor faults on the published measurement, a coil fault on the valve current.
 
-Parameters (flattened ROS parameters of the hydro_plant node, all optional):
-
-=========================  ======  ======================================================  =======
-name                       unit    meaning                                                  default
-=========================  ======  ======================================================  =======
-faults.seed                -       seed of the random streams, an integer in [0, 2^63)     0
-faults.bias                m       constant offset added to the position                   0.0
-faults.noise_std           m       std of the Gaussian position noise, >= 0                0.0
-faults.quantization        m       encoder resolution q, >= 0; 0 = off                     0.0
-faults.delay_samples       sample  measurement delay d, an integer >= 0                    0
-faults.drop_probability    -       probability that a sample is not published, in [0, 1]   0.0
-faults.coil_open_at        s       from this time the valve current is 0; < 0 = never      -1.0
-faults.pressure_noise_std  Pa      std of the Gaussian pressure-difference noise, >= 0     0.0
-=========================  ======  ======================================================  =======
-
-Sensor chain, per sample k, in this order (each step skipped entirely when its fault is off):
-
-1. true values x3(t_k) [m] and x1(t_k) [Pa];
-2. bias: position + bias;
-3. noise: position + noise_std * n_pos, pressure + pressure_noise_std * n_prs (n ~ N(0, 1));
-4. quantization: position -> q * round(position / q), the nearest multiple of q, ties to even
-   (Python's `round`); the division's own rounding decides values within an ulp of a tie;
-5. delay: the pair (position, pressure) formed at sample max(0, k - d) is the one output at k,
-   i.e. before d samples exist the first sample (k = 0) is repeated;
-6. drop: with probability drop_probability the sample is not published (`measure` gives None).
-   A dropped sample still entered the delay line: the sensor sampled, the transport lost it.
-
-With every sensor fault off, `measure` returns the true values themselves (the same objects, no
-float operation applied), so a rig without faults equals the fault-free engine bit for bit.
-
-Determinism: each random fault has its own stream, a numpy Generator (PCG64) seeded with
-SeedSequence(faults.seed, spawn_key=(i,)): i = 0 position noise, 1 pressure noise, 2 drop. Per
-call of `measure`, each enabled stream draws exactly one number, in the fixed order position
-noise (one standard normal), pressure noise (one standard normal), drop (one uniform in [0, 1)),
-whether or not the sample is then dropped; a disabled fault draws nothing. As the streams are
-separate, one fault's sequence does not depend on which other faults are on (e.g. the position
-noise is the same whether the pressure is noisy or not). The plant node and the engine stay in
-step if both call `measure` once per sample k = 0, 1, 2, ... (enforced: another k raises).
+Pure, seeded and deterministic, so the plant node and the direct engine apply the same code and
+give the same samples bit for bit (docs/safety.md, "Fault injection").
 """
 
 from __future__ import annotations
@@ -215,7 +177,7 @@ class SensorChain:
 
     def measure(self, k: int, x3: float, x1: float) -> Measurement | None:
         """The measurement published for sample k from the true x3(t_k) [m], x1(t_k) [Pa],
-        or None when the sample is dropped. See the module docstring for the order and draws.
+        or None when the sample is dropped (docs/safety.md, "Fault injection").
         """
         if k != self._next:
             raise ValueError(f"SensorChain.measure: sample {k} out of order, expected "

@@ -1,11 +1,6 @@
-"""Who may drive the plant's valve, and the plant's status that follows (docs/safety.md,
-"Managed controllers and command arbitration").
-
-The plant node's guard: publishers in the ROS graph that are no confirmed controller (rogues on
-the command topic, intruders on the plant's own topics and the announcements), two controllers
-active at once, a controller impersonated (a second command for one sample under its name);
-the confirmations it republishes for the record, and the WARN/ERROR level with its reasons;
-and its intake of the command topic, through the arbitration and the guard.
+"""Who may drive the plant's valve, and the plant's status that follows: rogue publishers, two
+actives, an impersonation, and the intake of the command topic through the arbitration
+(docs/safety.md, "Managed controllers and command arbitration").
 """
 
 from __future__ import annotations
@@ -52,7 +47,14 @@ def _overdue(found: Sequence[T], since: dict[T, float], logged: set[T], now: flo
 
 
 class CommandGuard:
-    """The plant's guard over who commands it (see the module docstring)."""
+    """The plant's guard over who commands it.
+
+    It watches the ROS graph for publishers that are no confirmed controller (rogues on the
+    command topic, intruders on the plant's own topics and the announcements), two controllers
+    active at once and an impersonated controller (a second command for one sample under its
+    name); it republishes the confirmations for the record and sets the WARN/ERROR level with
+    its reasons.
+    """
 
     def __init__(self, node: Node, counters: Counters, arbitration: Arbitration,
                  diagnostics: Diagnostics, finished: Future, owned: Sequence[Any],

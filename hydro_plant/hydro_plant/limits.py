@@ -1,14 +1,5 @@
 """The servo's physical limits, whatever arrives: the valve's rated current, the stroke and the
-pressure range of a measurement (docs/safety.md, "Physical limits").
-
-- Rated current: the torque-motor coil and its amplifier cannot pass more than RATED_CURRENT.
-  The plant applies it always, before the paper's optional ``u_max`` (errata E16), so that no
-  command, however absurd, is integrated beyond it. The paper's laws command at most 116 mA
-  (fig3, the direct engine over config/fig2-fig7), so 1 A never acts in their runs.
-- Stroke: with the rod at x3 the chamber volumes are V_t/2 +- S x3 (x3 = 0 at mid-stroke), both
-  >= 0 only for |x3| <= V_t / (2 S) = 0.3 m with the paper's values. Beyond it eqs. (1)-(3) do
-  not describe a cylinder: the plant stops the run there, as for a non-finite state.
-- Pressure difference: P1, P2 lie between 0 and the supply P_s, so |x1| <= P_s.
+pressure range of a measurement (docs/safety.md, "Physical limits, whatever arrives").
 
 No rclpy: the plant, the observer and the controller nodes call these on what they receive.
 """
@@ -50,7 +41,7 @@ def physical(x1: float, x2: float, x3: float, half_stroke: float) -> bool:
 def physical_state(x: Any, servo: ServoParams) -> Any:
     """Whether each state x[..., 3] is finite with the rod within the stroke (per run)."""
     x = np.asarray(x)
-    if x.ndim == 1:  # one run: math on floats, ~10 x faster than numpy on a 50 kHz loop
+    if x.ndim == 1:  # one run: math on floats, faster than numpy on a scalar
         x1, x2, x3 = x.tolist()
         return physical(x1, x2, x3, stroke(servo))
     with np.errstate(invalid="ignore"):

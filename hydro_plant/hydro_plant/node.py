@@ -1,22 +1,7 @@
 """The plant node 'hydro_plant': owns simulated time, measures, and integrates under the command.
 
-Lockstep (default; DESIGN.md, Time): publish sample k (position y_k, pressure x1 if enabled,
-truth x_k, /clock t_k; hydro_plant.outputs), then integrate [t_k, t_k + Te] only once the
-command stamped k has arrived, exactly as hydro_bringup.closed_loop.engine.simulate does
-(plant.saturate, the coil fault, plant.step). Commands for other samples are counted and
-ignored; a non-finite one is counted and the last good one held. A sample the sensor fault
-drops is not published, nobody answers it, and it is integrated at once under the held command.
-After ``duration`` (round(duration/Te) samples) the node stops and completes ``finished``; the
-valve never gets more than its rated current (hydro_plant.limits), and a state that is not
-finite or has the rod beyond the stroke ends the run with an error (diverged_at).
-
-Realtime: a steady-clock timer at period Te steps the plant with the latest command it has
-(zero-order hold), counting missing and late commands and overruns (samples integrated
-unpublished when the plant is behind the wall clock; hydro_plant.pacing).
-
-Safety (docs/safety.md): the command watchdog (realtime) and lockstep.on_timeout decide in
-hydro_plant.watchdog; who may command the valve (arbitration, rogue publishers, two actives, an
-impersonation) in hydro_plant.guard. The parameters: hydro_plant.specs. No physics here.
+Lockstep and realtime timing: docs/interfaces.md, "Time"; the safety layer (limits, watchdog,
+arbitration, stamp window): docs/safety.md. The physics is in the cores (hydro_plant.model).
 """
 
 from __future__ import annotations
@@ -94,7 +79,19 @@ def build_plant(values: Mapping[str, Any]) -> PlantSetup:
 
 
 class PlantNode(RigNode):
-    """The simulated servo-cylinder (see the module docstring)."""
+    """The simulated servo-cylinder.
+
+    Lockstep: publish sample k (hydro_plant.outputs), then integrate [t_k, t_k + Te] once the
+    command stamped k has arrived, as the direct engine does (saturation, the coil fault,
+    Plant.step). Commands for other samples are counted and ignored; a non-finite one is counted
+    and the last good one held. A sample the sensor fault drops is not published, nobody answers
+    it, and it is integrated at once under the held command. After round(duration/Te) samples
+    it completes ``finished``; a state that is not finite or a rod beyond the stroke ends the run
+    with an error (``diverged_at``).
+
+    Realtime: a steady-clock timer at Te steps the plant with the latest command (zero-order
+    hold), counting missing and late commands and overruns (hydro_plant.pacing).
+    """
 
     plant: Plant
 

@@ -1,9 +1,6 @@
-"""Elementwise functions that take a float or an array and keep its kind.
-
-The cores are written once for one run (floats, fast enough for a 50 kHz ROS loop) and for a
-batch (numpy arrays over runs). numpy's ufuncs cost ~1 us on a scalar; these dispatch a float to
-`math` instead. sqrt and the arithmetic are correctly rounded either way; tanh may differ from
-numpy's in the last bit, so a batch and a single run agree bit for bit only for sign() laws.
+"""Elementwise functions that take a float or an array and keep its kind: a float goes to `math`,
+an array to numpy (docs/design.md, "One code path for one run and a batch"). tanh may differ
+from numpy's in the last bit, so a batch and a single run agree bit for bit only for sign() laws.
 """
 
 from __future__ import annotations

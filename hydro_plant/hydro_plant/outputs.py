@@ -1,6 +1,7 @@
 """What the plant node publishes for a sample: truth x_k and /clock t_k always (where enabled),
 the measurement y_k (position, and the pressure difference where enabled) through the sensor
-chain of the faults (hydro_plant.faults), which may drop it."""
+chain of the faults (hydro_plant.faults), which may drop it.
+"""
 
 from __future__ import annotations
 

@@ -1,9 +1,8 @@
 """Realtime pacing of the plant: the sample clock and the zero-order hold of the commands.
 
-Pure: wall times come in as floats (``time.monotonic()`` in the node, a loop's own clock in a
-composed rig), decisions go out as ints and bools; nothing here reads a clock or talks to DDS.
-Realtime keeps simulated time on the wall clock (docs/design.md, change 11): a tick that comes
-late integrates the samples it missed unpublished (``overruns``), so it never runs slow.
+Pure: wall times come in as floats, decisions go out as ints and bools. A tick that comes late
+integrates the samples it missed unpublished (``overruns``), so simulated time keeps to the wall
+clock (docs/interfaces.md, "Time").
 """
 
 from __future__ import annotations
@@ -38,8 +37,8 @@ class SampleClock:
         sample n's. rcl advances a timer by whole periods from its own start (absolute
         deadlines: lateness never accumulates), so a tick is behind only when it comes a whole
         period after its own deadline; anchored on the run's start instead, the time from it
-        to the timer's creation (publishing sample 0: 0.1-0.4 ms measured here) would be taken
-        from every tick's margin."""
+        to the timer's creation (publishing sample 0) would be taken from every tick's
+        margin."""
         self.start = now + until_first_tick - self.te
 
 
@@ -81,8 +80,8 @@ LATENCY_RING = 4096  # samples whose publish time is kept (a command older than 
 
 class CommandLatency:
     """Realtime: from the plant sending measurement k to the plant receiving command k, the
-    command path's whole round trip where its deadline is kept (issue #13: p99 < 1 ms at
-    1 kHz). Binned at LATENCY_BIN_S; each sample timed once, by its first command."""
+    command path's whole round trip, where a realtime deadline is kept. Binned at
+    LATENCY_BIN_S; each sample timed once, by its first command."""
 
     def __init__(self) -> None:
         self._sent_k = [-1] * LATENCY_RING  # the sample whose publish time is at k % ring

@@ -1,8 +1,7 @@
 """Physical parameters of the electrohydraulic servo, Section 2 of the paper, and their checks.
 
-Every field may be a float or a numpy array (one value per run of a batch): the cores broadcast
-over a leading "runs" axis, so one code path serves one run and a thousand. A bad value raises
-the contract's ParameterError (hydro_msgs_py.parameters), the one type every layer raises.
+Every field may be a float or a numpy array (one value per run of a batch). A bad value raises
+the contract's ParameterError (docs/safety.md, "Plausibility bounds, at start and live").
 """
 
 from __future__ import annotations

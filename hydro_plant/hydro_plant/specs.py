@@ -1,7 +1,7 @@
 """The plant node's parameters: one table, the bounds written once (Spec derives the one-line
 error's "allowed" text from them), the defaults taken from the cores' dataclasses.
 
-watchdog.* and lockstep.*: docs/safety.md; faults.*: hydro_plant.faults.
+watchdog.*, lockstep.* and faults.*: docs/safety.md.
 """
 
 from __future__ import annotations

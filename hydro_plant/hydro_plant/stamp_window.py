@@ -1,8 +1,8 @@
 """The stamp window: which samples a command may be for and still reach the valve, and the
 count of those outside it by sender (docs/safety.md, "The stamp window").
 
-Pure: the caller says which sample the plant published last; nothing here reads a clock,
-logs or talks to DDS, so the plant node and the composed rig's intake share it.
+Pure: the caller says which sample the plant published last, so the plant node and the composed
+rig's intake share it.
 """
 
 from __future__ import annotations

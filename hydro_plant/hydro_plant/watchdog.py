@@ -1,8 +1,8 @@
 """The plant's watch on missing commands: the realtime command watchdog and the lockstep
-no-answer policy (docs/safety.md), with the settings (watchdog.*, lockstep.*) they take.
+no-answer policy, with their settings (docs/safety.md, "Command watchdog (realtime)" and
+"Lockstep no-answer policy").
 
-Pure: the caller passes wall times as floats and applies the currents it is told; nothing here
-reads a clock, logs or talks to DDS, so the plant node and a composed rig's loop share it.
+Pure: wall times come in as floats, so the plant node and a composed rig's loop share it.
 """
 
 from __future__ import annotations
