@@ -1,12 +1,8 @@
 """The four laws compiled (numba), from their own source: one sample's command.
 
-The functions of hydro_controller.laws (linear_command, second_order_command, nested_command
-with invert_valve and limit_command) compiled as they are (register_jitable;
-hydro_plant.compiled says how and why), on the named tuple `LawImage`: the union of the
-laws' fields and properties (C2, C3, K1, K2 read from the law, never recomputed; a law's
-absent ones 0). `LawStep` gives a node one sample's command on floats, compiled where numba
-is and the Python functions themselves where it is not, bit for bit the same
-(tests/bringup/test_compiled.py).
+`LawStep` gives a node one sample's command, compiled where numba is and the Python functions of
+hydro_controller.laws where it is not, bit for bit the same (docs/design.md, "Compiled from the
+same source").
 """
 
 from __future__ import annotations

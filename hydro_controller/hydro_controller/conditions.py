@@ -1,9 +1,8 @@
 """The paper's gain conditions, evaluated for a built controller: (8), (11), (26), (30), (36);
 with the observer in the loop also (52) on L1 and (50') on W (docs/errata.md, E19, E20).
 
-Where a printed condition is dimensionally wrong (8, 36) both the printed and the derived one are
-reported; docs/errata.md says why. A violated condition is a warning, never silence, never an error:
-the rig exists to try gains that break them.
+A violated condition is a warning, never an error: the rig exists to try gains that break them
+(docs/errata.md, "Conditions our defaults violate, on purpose").
 """
 
 from __future__ import annotations

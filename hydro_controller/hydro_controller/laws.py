@@ -1,17 +1,8 @@
 """The paper's four sliding-mode position controllers as pure functions of a state estimate.
 
-Each law is a frozen dataclass holding gains and the nominal model; `command(xhat, y)` maps the
-state used for feedback xhat = [x1, x2, x3] (true state, or the observer's [z~1, z~2, z3]) and the
-measured rod position y to the valve current u. No law has internal state. Signs: sign(0) = 0.
-
-The formulas live in module-level functions of the components (`linear_command`, ...), taking
-the law as `g`: the methods call them on the dataclass, and hydro_bringup.closed_loop.compiled
-compiles the
-same functions with numba on a named tuple of the same fields (one source of truth).
-
-`u_max` > 0 is the valve's rating: the law limits its own command to +-u_max (the standard
-anti-windup arrangement), so the command the observer advances with is the current the valve
-gets (docs/errata.md, E16).
+Each law is a frozen dataclass of gains and the nominal model, without internal state; its
+formulas are module-level functions, compiled by hydro_controller.compiled (docs/design.md).
+``u_max`` > 0 limits the law's own command (docs/errata.md, E16).
 """
 
 from __future__ import annotations

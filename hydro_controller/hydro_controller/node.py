@@ -1,31 +1,7 @@
-"""The controller node 'hydro_controller': one of the paper's four sliding-mode laws.
+"""The controller node 'hydro_controller': one of the paper's four sliding-mode laws, managed.
 
-state_source 'observer': u_k = law.command(z~_k, y_k) from /hydro/observer/estimate and the
-measured position y_k (sigma_1 of (45) uses y). state_source 'full_state': u_k =
-law.command([x1, x2, x3]_k, x3_k) from the position topic (with its velocity, i.e. the plant's
-ideal_state_sensor) and /hydro/plant/pressure_difference. Inputs are paired by stamp; the
-command is stamped with the sample k it answers. The node never subscribes to
-/hydro/plant/truth. A measurement outside its physical range (the rod beyond the stroke, a
-pressure difference beyond +-P_s: hydro_plant.limits) is counted as 'out_of_range' and ignored.
-
-With `u_max` > 0 (the valve's rating, the plant's u_max) the law limits its own command to
-+-u_max: the anti-windup arrangement, so the observer advances with the current the valve gets.
-
-At start-up (and after a live change of variant, gains or bounds) the paper's gain conditions
-are evaluated for the configured design bounds: each VIOLATED one is logged as a warning with
-its margin, each holding one at info. A violated condition never stops the node.
-
-A managed (lifecycle) node: unconfigured it only holds its parameters; configure subscribes to
-its inputs; inactive (standby) it tracks the state, computing its law's command at every sample
-without publishing it, and watches the active controller's commands; active it publishes.
-``lifecycle.start`` says how far it goes on its own at start-up (default: active). Each
-transition is announced on /hydro/controller/state (hydro_msgs_py.arbitration), which is what
-the plant and the observer admit commands by; every command names this node in its frame_id.
-On activation the node answers the newest sample it tracked that no controller has answered yet
-(break-before-make switches lose no sample), and reports the handover on /diagnostics: the
-sample, the current just before (the previous controller's), the new law's first current, the
-jump between them and the new law's own step over the same samples (bumpless transfer: the jump
-is the new law's and nothing else, docs/safety.md).
+Its inputs, stamps and QoS: docs/controllers.md; its lifecycle, standby tracking and bumpless
+handover: docs/safety.md, "Managed controllers and command arbitration".
 """
 
 from __future__ import annotations
@@ -87,7 +63,20 @@ def build_controller(values: Mapping[str, Any]) -> ControllerSetup:
 
 
 class ControllerNode(LifecycleNodeMixin, RigNode):
-    """Answers each sample with the valve current u_k (see the module docstring)."""
+    """Answers each sample with the valve current u_k.
+
+    state_source 'observer': u_k = law.command(z~_k, y_k) from the estimate and the measured
+    position (sigma_1 of (45) uses y); 'full_state': u_k = law.command([x1, x2, x3]_k, x3_k) from
+    the position (with its velocity) and the pressure difference. Inputs are paired by stamp and
+    the command is stamped with the sample it answers; a measurement outside its physical range is
+    counted as 'out_of_range' and ignored. The gain conditions are evaluated at start and after a
+    live change; a violated one is a warning, never a stop.
+
+    Managed: configure subscribes; inactive it tracks the state, computing its law at every sample
+    without publishing; active it publishes. ``lifecycle.start`` says how far it goes on its own.
+    Each transition is announced on /hydro/controller/state. On activation it answers the newest
+    sample no controller has answered yet and reports the handover on /diagnostics.
+    """
 
     law: Controller
 
@@ -258,7 +247,7 @@ class ControllerNode(LifecycleNodeMixin, RigNode):
             self.seen_k, self.seen_u = got[1], got[2]
 
     def _record_handover(self, k: int, u: float) -> None:
-        """The handover figures (module docstring) at the first command after activation."""
+        """The handover figures (docs/safety.md) at the first command after activation."""
         self._handover_pending = False
         if self.seen_k < 0:  # nobody commanded before: a start, not a handover
             return

@@ -1,10 +1,8 @@
 """The observer's cores compiled (numba), from their own source: (37)-(40) for one sample.
 
-The functions of hydro_observer.smo (smo_rates, smo_estimate, smo_filtered, ...) compiled as
-they are (register_jitable; hydro_plant.compiled says how and why), on the named tuple
-`ObserverImage` of SlidingModeObserver's fields. `ObserverStep` gives a node one sample's
-estimate and advance on floats, compiled where numba is and the Python functions themselves
-where it is not, bit for bit the same (tests/bringup/test_compiled.py).
+`ObserverStep` gives a node one sample's estimate and advance, compiled where numba is and the
+Python functions of hydro_observer.smo where it is not, bit for bit the same (docs/design.md,
+"Compiled from the same source").
 """
 
 from __future__ import annotations

@@ -1,19 +1,8 @@
 """The observer node 'hydro_observer': the sliding-mode observer (37)-(40) on the graph.
 
-At sample k it needs the measurement y_k and, for k > 0, the command u_{k-1}; then, as
-hydro_bringup.closed_loop.engine.simulate does, state_k = obs.advance(state_{k-1}, u_{k-1},
-y_{k-1}, Te)
-and z~_k = obs.estimate(state_k, y_k), published on /hydro/observer/estimate stamped k.
-Messages may arrive in any order across the two topics: they are buffered by stamp.
-
-Lockstep waits for u_{k-1}; realtime uses the latest command it has (zero-order hold, like the
-plant). A sample without a measurement (dropped by the plant's sensor fault in lockstep, lost
-in realtime) is stepped over on the held y and u, as the engine does. A non-finite command is
-counted and the last good one held (as the plant does); a position outside the stroke
-(hydro_plant.limits) is counted as 'out_of_range' and ignored, a command beyond the valve's
-rated current advances the observer with the rated current (as the engine); a non-finite
-estimate ends the observer's run with an error. Commands are arbitrated as the plant arbitrates them
-(hydro_msgs_py.arbitration), and of two admitted commands for one sample the first is kept.
+At sample k it advances with u_{k-1}, y_{k-1} and publishes z~_k for y_k, as the direct engine
+does (docs/interfaces.md, "Time"); commands are arbitrated as the plant arbitrates them
+(docs/safety.md).
 """
 
 from __future__ import annotations
@@ -63,7 +52,16 @@ def build_observer(values: Mapping[str, Any]) -> ObserverSetup:
 
 
 class ObserverNode(RigNode):
-    """Estimates [z~1, z~2, z3] from the measured position and the commanded current."""
+    """Estimates [z~1, z~2, z3] from the measured position and the commanded current.
+
+    state_k = advance(state_{k-1}, u_{k-1}, y_{k-1}, Te), z~_k = estimate(state_k, y_k). Messages
+    of the two topics may arrive in any order: they are buffered by stamp. Lockstep waits for
+    u_{k-1}; realtime uses the latest command (zero-order hold). A sample without a measurement is
+    stepped over on the held y and u, as the engine does. A non-finite command is counted and the
+    last good one held; a position outside the stroke is counted as 'out_of_range' and ignored; a
+    command beyond the rated current advances the observer with the rated current; a non-finite
+    estimate ends the run with an error. Of two admitted commands for one sample the first is kept.
+    """
 
     obs: SlidingModeObserver
 

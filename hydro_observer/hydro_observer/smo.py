@@ -1,14 +1,8 @@
 """The step-by-step sliding-mode observer of eqs. (37)-(40).
 
-Observer state z = [z1, z2, z3] (last axis; leading axes are runs). It sees only the measured rod
-position y = x3 and the commanded valve current u. Its estimate for the controller is
-z~ = [z~1, z~2, z3] of eq. (40) (the paper writes z~ in (44)-(50) and z-bar in (37)-(40) for the
-same quantities; docs/errata.md, E8).
-
-The formulas live in module-level functions of the components (`smo_rates`, ...), taking the
-observer as `o`: the methods call them on the dataclass, and hydro_bringup.closed_loop.compiled
-compiles the
-same functions with numba on a named tuple of the same fields (one source of truth).
+Observer state z = [z1, z2, z3] (last axis; leading axes are runs); it sees only y = x3 and u,
+and gives the controller z~ = [z~1, z~2, z3] of eq. (40) (docs/errata.md, E8). The formulas are
+module-level functions, compiled by hydro_observer.compiled (docs/design.md).
 """
 
 from __future__ import annotations
