@@ -1,12 +1,7 @@
-"""hydro-rig node runtime: what the plant, observer and controller nodes share. The contract
-(hydro_msgs_py) stays below it; the node packages build on it and never on each other's nodes.
+"""hydro-rig node runtime: what the plant, observer and controller nodes share.
 
-One module per job (docs/design.md): ``specs`` (Spec, declare), ``live_parameters``,
-``start_gate`` (MatchGate), ``counters``, ``diagnostics``, ``arbitration`` (with
-``lifecycle_check``), ``stop`` (signals), ``overrides`` (the command line checked before a node
-exists), ``main`` (run_node_main), ``rig_node`` (RigNode) and ``run_parameters`` (what every
-node of a run takes: Te, duration, timing, the nominal model). The names the nodes use are
-importable from the package itself.
+It sits between the contract (hydro_msgs_py) and the node packages, which never build on each
+other's nodes (docs/design.md, "The house"). The names the nodes use are importable from here.
 """
 
 from hydro_node_common.arbitration import (

@@ -1,21 +1,6 @@
-"""CPUs kept awake for a realtime run: one SCHED_IDLE busy process per CPU (docs/performance.md,
-"Where the time goes"). No rclpy here.
-
-On a virtual machine an idle vCPU halts, and the host wakes it again for the next timer or
-packet only when it schedules the vCPU's thread: measured here (Firecracker, guest haltpoll
-off), a SCHED_FIFO thread sleeping to absolute 1 ms deadlines woke more than 1 ms late in
-0.44 % of its wake-ups, p99 528 us; with a SCHED_IDLE busy process on its CPU, 0.005 %, p99
-78 us. A SCHED_IDLE process runs only when nothing else on its CPU wants to (the kernel's
-lowest weight; a waking thread preempts it at once, as user code is always preemptible), so
-it keeps the CPU out of halt at almost no cost to the rig, which is what ``idle=poll`` or the
-guest's haltpoll do machine-wide. The pollers die with the process that started them
-(PR_SET_PDEATHSIG), whatever ends it.
-
-Off by default (``hydro run --keep-awake off``): on this VM the host charges the pollers' busy
-CPUs to the VM's share, and takes it back as stolen time in stalls of milliseconds. Measured
-2026-12-23, fig7 composed realtime, 60 s runs alternating: kept awake 13 385 overruns (0.45 %)
-with 60 jiffies of steal; not, 579 and 888 (0.02-0.03 %) with 3 each; fig5 at 1 kHz across
-processes, three pairs of 5 s runs: no better kept awake (11-64 missed against 0-19).
+"""CPUs kept awake for a realtime run: one SCHED_IDLE busy process per CPU, so that an idle vCPU
+does not halt and wake late (docs/performance.md, "Where the time goes"). Off by default
+(``hydro run --keep-awake``). The pollers die with the process that started them. No rclpy.
 """
 
 from __future__ import annotations

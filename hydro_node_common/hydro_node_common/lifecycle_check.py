@@ -1,18 +1,8 @@
 """Confirming a controller's announcement by its lifecycle state, as the ROS graph tells it.
 
-An announcement on topics.CONTROLLER_STATE is a message anyone can publish. A controller counts
-as what it announces only once the ROS graph confirms it (docs/safety.md, "Announcements that
-cannot be forged"): the announced node is in the graph, offers the lifecycle service
-``<node>/get_state`` (lifecycle_msgs/srv/GetState), and that service answers with the state.
-The check runs when an announcement says something else than the state already confirmed (a
-repeat costs nothing), asynchronously (a node's loop never waits on it), one request per
-controller at a time: a claim made while one is in flight is checked again after it. A node
-not discovered yet, a service not matched yet or a state in transition is tried again on a
-steady timer (for GIVE_UP_S at most); a request unanswered for REQUEST_TIMEOUT_S is given up
-and tried again.
-
-No physics and no arbitration here: :class:`LifecycleCheck` calls ``on_result(node, state)``
-with the confirmed state label, and the caller (hydro_node_common.arbitration.Arbitration) decides.
+:class:`LifecycleCheck` asks ``<node>/get_state`` asynchronously and calls ``on_result(node,
+state)``; the caller decides (docs/safety.md, "States that cannot be forged by a bare
+publisher").
 """
 
 from __future__ import annotations
@@ -41,7 +31,19 @@ def split_name(node: str) -> tuple[str, str]:
 
 
 class LifecycleCheck:
-    """Asks each announced controller's get_state service (see the module docstring)."""
+    """Asks each announced controller's get_state service and reports the state it answers.
+
+    A check runs when an announcement says something else than the state already confirmed (a
+    repeat costs nothing), asynchronously (a node's loop never waits on it), one request per
+    controller at a time: a claim made while one is in flight is checked again after it. A node
+    not discovered yet, a service not matched yet or a state in transition is tried again on a
+    steady timer (for GIVE_UP_S at most); a request unanswered for REQUEST_TIMEOUT_S is given up
+    and tried again.
+
+    Args:
+        node: the node whose graph and clients it uses.
+        on_result: called with (controller, confirmed state label).
+    """
 
     def __init__(self, node: Node, on_result: Callable[[str, str], None]) -> None:
         self._node = node

@@ -29,9 +29,8 @@ TEARDOWN_S = 10.0
 the kernel ends it (SIGALRM's default action, whatever holds the interpreter). Fast DDS 2.14
 can deadlock there: a discovery callback for a sibling's departing writer waits on a mutex
 while the main thread, destroying the participant, spins in DomainParticipant::set_listener
-until that callback ends. Found as an observer process at 83 % CPU for 15 minutes, orphaned
-by a test that killed its runner (tests/bringup/test_crash_bags.py); a live runner ends such a
-child itself (Children.stop), an orphan has nobody else."""
+until that callback ends. A live runner ends such a child itself (Children.stop); an orphan
+has nobody else."""
 
 
 def _one_line(text: str) -> str:

@@ -48,9 +48,8 @@ class RigNode(Node):
             self.destroy_node()
             raise
         # rclpy's logger takes its caller's frame info (inspect.getframeinfo), and the first
-        # such call of a process maps every loaded module to its file: 38 ms here, paid by the
-        # realtime plant's first warning in its tick (fig5 at 1 kHz: ~30 overruns in every
-        # run, one gap of 27-35 samples). Paid here, before any sample.
+        # such call of a process maps every loaded module to its file, long enough to overrun
+        # a realtime tick. Paid here, before any sample.
         inspect.getframeinfo(inspect.currentframe() or sys._getframe())
 
     # The rig's topics are relative names under the node's namespace (topics.relative): the

@@ -1,10 +1,7 @@
-"""The parameters every node of a run takes (the '/**' section of a scenario file): the sample
-period Te, the duration, the timing mode and the nominal model ``model.*`` (eqs. (1)-(3)), and
-each publisher's ``expected_subscribers.*`` start gate.
-
-The nominal model's fields come from the node (``common_specs(ServoParams)``): the runtime does
-not import hydro_plant, whose node imports the runtime (a circle between packages); Te, the
-duration and the timing are checked with the contract's parameter checks.
+"""The parameters every node of a run takes (the '/**' section of a scenario file): Te, the
+duration, the timing mode, the nominal model ``model.*`` and each publisher's
+``expected_subscribers.*`` start gate (docs/interfaces.md, "Parameters"). The model's fields
+come from the node (``common_specs(ServoParams)``): the runtime does not import hydro_plant.
 """
 
 from __future__ import annotations

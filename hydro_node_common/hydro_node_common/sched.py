@@ -1,11 +1,7 @@
 """Real-time scheduling of a rig process: SCHED_FIFO for the calling thread, set before
-``rclpy.init`` so that the DDS threads it creates, and the child processes it starts, inherit it
-(docs/design.md, "SCHED_FIFO"). No rclpy here.
-
-Linux applies ``sched_setscheduler(0, ...)`` to the calling thread only; threads and processes
-created afterwards inherit the policy. Where the policy is not permitted (no CAP_SYS_NICE, a
-zero RLIMIT_RTPRIO, a container without it) the run goes on under the normal policy with one
-warning line.
+``rclpy.init`` so that the DDS threads and child processes inherit it (docs/design.md,
+"SCHED_FIFO"). Where it is not permitted the run goes on under the normal policy with one
+warning line. No rclpy here.
 """
 
 from __future__ import annotations

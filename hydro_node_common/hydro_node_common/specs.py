@@ -1,11 +1,7 @@
-"""Declared parameters: a node's Spec table as ROS 2 parameters with descriptors.
-
-Parameters (demo_nodes_py's pattern): every parameter is declared explicitly with a descriptor
-(type, description, range, read_only); nodes are created with
-``automatically_declare_parameters_from_overrides=False``, so a params file may hold the
-parameters of every node and each node takes only its own. A bad value at start-up raises
-the contract's :class:`~hydro_msgs_py.parameters.ParameterError`, whose message is one line
-``parameter 'Te' = -1.0 is invalid: allowed a finite number > 0``.
+"""Declared parameters: a node's Spec table as ROS 2 parameters with descriptors (type,
+description, range, read_only), declared explicitly as demo_nodes_py does, so a params file may
+hold every node's parameters and each node takes only its own. A bad value raises the contract's
+ParameterError (docs/interfaces.md, "Parameters").
 """
 
 from __future__ import annotations
