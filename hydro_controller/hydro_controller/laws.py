@@ -47,7 +47,15 @@ class Controller(Protocol):
 
 
 def limit_command(u: Scalar, u_max: float) -> Scalar:
-    """u clipped to +-u_max, the valve's rating (u itself when u_max is 0: no limit)."""
+    """u clipped to +-u_max, the valve's rating.
+
+    Args:
+        u: the current [A].
+        u_max: the rating [A]; 0: no limit.
+
+    Returns:
+        The clipped current (u itself when u_max is 0).
+    """
     if u_max <= 0.0:
         return u
     if isinstance(u, float):
@@ -60,7 +68,15 @@ def invert_valve(n: Scalar, x1: Scalar, p: ServoParams) -> tuple[Scalar, Guard]:
 
     The branch follows the sign of N (u has the sign of N): sqrt(P_d - x1) when N >= 0,
     sqrt(P_d + x1) when N < 0. (9) prints "N <= 0" for the first case; see docs/errata.md, E1.
-    A non-positive root (|x1| >= P_d, possible with an estimate) is floored at 1 Pa^1/2, counted.
+
+    Args:
+        n: N(x).
+        x1: the (estimated) pressure difference [Pa].
+        p: the nominal parameters.
+
+    Returns:
+        (u [A], whether a guard acted: a non-positive root, possible with an estimate, is floored
+        at 1 Pa^1/2).
     """
     root, guarded = valve_root(x1, n, p.Pd)
     gain = 4.0 * p.B * p.S * p.k / p.Vt
@@ -96,7 +112,15 @@ class LinearSMC:
         return linear_surface(self, *components(xhat))
 
     def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
-        """u from (9) with N(x) of eq. (10)."""
+        """u from (9) with N(x) of eq. (10).
+
+        Args:
+            xhat: the state used for feedback [x1, x2, x3].
+            y: the measured position [m] (unused by this law).
+
+        Returns:
+            (u [A], whether the root guard acted).
+        """
         return linear_command(self, *components(xhat))
 
 
@@ -154,6 +178,13 @@ class SecondOrderSMC:
         """u of eq. (19): a2 u = -a1 - K1 z1 - K2 z2 - W1 sign z1 - W2 sign z2.
 
         a2 = 4BSk sqrt(P_d -+ x1) / (m_t V_t), so u = m_t (...) / ((4BSk/V_t) sqrt(...)).
+
+        Args:
+            xhat: the state used for feedback [x1, x2, x3].
+            y: the measured position [m] (unused by this law).
+
+        Returns:
+            (u [A], whether the root guard acted).
         """
         return second_order_command(self, *components(xhat))
 
@@ -226,7 +257,15 @@ class NestedSMC:
         return nested_surface(self, *components(xhat), y)
 
     def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
-        """u from (34) with N_d(x) of eq. (35), W4 = W3, the delta(sigma_1) term zero."""
+        """u from (34) with N_d(x) of eq. (35), W4 = W3, the delta(sigma_1) term zero.
+
+        Args:
+            xhat: the state used for feedback [x1, x2, x3].
+            y: the measured position [m], used by sigma_1 (45).
+
+        Returns:
+            (u [A], whether the root guard acted).
+        """
         return nested_command(self, *components(xhat), y)
 
 
@@ -275,7 +314,17 @@ DEFAULT_TANH_SLOPES = {"mu_e": 2000.0, "mu_sigma1": 50.0, "mu_sigma": 0.01}
 
 
 def state_source(params: Mapping[str, Any]) -> str:
-    """'state_source': the observer's estimates (45), (50), or the idealised full state."""
+    """The controller's ``state_source``.
+
+    Args:
+        params: flat parameters.
+
+    Returns:
+        'observer' (the estimates, (45) and (50); the default) or 'full_state'.
+
+    Raises:
+        ParameterError: any other value.
+    """
     source = params.get("state_source", "observer")
     if source not in STATE_SOURCES:
         raise ParameterError("state_source", source, f"one of {list(STATE_SOURCES)}")
@@ -285,8 +334,18 @@ def state_source(params: Mapping[str, Any]) -> str:
 def make_controller(params: Mapping[str, Any]) -> LinearSMC | SecondOrderSMC | NestedSMC:
     """Build the law named by 'variant' from flattened controller parameters.
 
-    Gains are read from '<variant>.<gain>'; missing gains keep the defaults above (the paper's
-    where it gives them: lambda = 50, h = 100).
+    Gains are read from '<variant>.<gain>'; missing gains keep the defaults (the paper's where
+    it gives them: lambda = 50, h = 100).
+
+    Args:
+        params: flat parameters: variant, x3_ref, u_max, model.*, '<variant>.<gain>'.
+
+    Returns:
+        The law.
+
+    Raises:
+        ParameterError: an unknown variant or gain, x3_ref beyond the stroke, or a gain that is
+            not a finite number > 0 or not plausible.
     """
     variant = params.get("variant", "nested_smc")
     if variant not in VARIANTS:

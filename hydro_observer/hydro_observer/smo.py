@@ -87,20 +87,45 @@ class SlidingModeObserver:
         return pack(dz1, dz2, dz3), guarded
 
     def start(self, z0: Array) -> ObserverState:
-        """The state at sample 0."""
+        """The state at sample 0.
+
+        Args:
+            z0: the initial estimate [z1 Pa, z2 m/s, z3 m] (z[..., 3] for a batch).
+
+        Returns:
+            The observer's state, the output filter at 0.
+        """
         z0 = np.asarray(z0, dtype=np.float64)
         return ObserverState(z0, 0.0 if z0.ndim == 1 else np.zeros(z0.shape[:-1]))
 
     def advance(
         self, state: ObserverState, u: Scalar, y: Scalar, te: float
     ) -> tuple[ObserverState, Guard]:
-        """From sample k to k+1 with u_k and y_k held over T_e."""
+        """From sample k to k+1 with u_k and y_k held over T_e (forward Euler).
+
+        Args:
+            state: the state at k.
+            u: the valve current u_k [A].
+            y: the measured position y_k [m].
+            te: the sample period [s].
+
+        Returns:
+            (the state at k+1, whether the square-root guard acted).
+        """
         z1, z2, z3, s_filtered, guarded = smo_advance(self, *components(state.z),
                                                       state.s_filtered, u, y, te)
         return ObserverState(pack(z1, z2, z3), s_filtered), guarded
 
     def estimate(self, state: ObserverState, y: Scalar) -> Array:
-        """z~ = [z~1, z~2, z3] for the controller, eqs. (40) and (44)."""
+        """z~ = [z~1, z~2, z3] for the controller, eqs. (40) and (44).
+
+        Args:
+            state: the state at k.
+            y: the measured position y_k [m].
+
+        Returns:
+            The estimate, of z's shape.
+        """
         return pack(*smo_estimate(self, *components(state.z), state.s_filtered, y))
 
 
@@ -178,7 +203,18 @@ def smo_estimate(
 
 
 def observer_from_params(params: Mapping[str, Any]) -> SlidingModeObserver:
-    """Build the observer from the hydro_observer node's flattened parameters."""
+    """Build the observer from the hydro_observer node's flattened parameters.
+
+    Args:
+        params: flat parameters (L1, L2, L3, output_filter_tau, model.*, ...); missing ones keep
+            their defaults.
+
+    Returns:
+        The observer.
+
+    Raises:
+        ParameterError: a value out of its range.
+    """
     gains = {name: float(require_positive(name, params.get(name, default)))
              for name, default in (("L1", 1000.0), ("L2", 100.0), ("L3", 1.0))}
     tau = float(require_nonnegative("output_filter_tau", params.get("output_filter_tau", 0.0)))

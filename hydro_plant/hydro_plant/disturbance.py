@@ -85,7 +85,18 @@ class Piecewise:
 
 
 def disturbance_from_params(params: Mapping[str, Any]) -> Disturbance:
-    """Build d(t) from the plant parameters 'disturbance.kind', 'disturbance.value', ..."""
+    """Build d(t) from the plant's parameters.
+
+    Args:
+        params: flat parameters 'disturbance.kind' (constant, step, sine, piecewise),
+            'disturbance.value', ...; missing ones keep their defaults.
+
+    Returns:
+        The disturbance.
+
+    Raises:
+        ParameterError: an unknown kind or a bad value.
+    """
     kind = params.get("disturbance.kind", "constant")
     if kind == "constant":
         return Constant(as_scalar("disturbance.value", params.get("disturbance.value", 0.1)))

@@ -35,24 +35,55 @@ SUGGESTED_RATED_CURRENT = 0.010
 
 
 def valve_root(x1: Scalar, u: Scalar, Pd: Scalar) -> tuple[Scalar, Guard]:
-    """sqrt(P_d - sign(u) x1) of eq. (1), and whether its argument was negative (guarded to 0).
+    """sqrt(P_d - sign(u) x1) of eq. (1), guarded.
 
     A negative argument means the load pressure exceeds the supply: physically flow reverses
-    through the valve, which the orifice law of (1) does not model, so it is clamped and counted.
+    through the valve, which the orifice law of (1) does not model, so it is clamped to 0 and
+    counted.
+
+    Args:
+        x1: the pressure difference [Pa].
+        u: the valve current [A] (its sign picks the branch).
+        Pd: the pressure drop P_s - P_r [Pa].
+
+    Returns:
+        (the root [Pa^1/2], whether the argument was negative).
     """
     arg, guarded = negative_part_clamped(Pd - sign(u) * x1)
     return sqrt(arg), guarded
 
 
 def leakage_flow(x1: Scalar, u: Scalar, p: ServoParams) -> Scalar:
-    """Internal valve leakage alpha x1 / (1 + gamma |u|), eq. (1) and [2]."""
+    """Internal valve leakage alpha x1 / (1 + gamma |u|), eq. (1) and [2].
+
+    Args:
+        x1: the pressure difference [Pa].
+        u: the valve current [A].
+        p: the servo's parameters.
+
+    Returns:
+        The leakage flow [m^3/s].
+    """
     return p.alpha * x1 / (1.0 + p.gamma * absolute(u))
 
 
 def rates(
     x1: Scalar, x2: Scalar, x3: Scalar, u: Scalar, d: Scalar, p: ServoParams, dk_l: Scalar
 ) -> tuple[Scalar, Scalar, Scalar, Guard]:
-    """Right-hand side of eqs. (1)-(3) on the state components, and the guard flag."""
+    """Right-hand side of eqs. (1)-(3) on the state components.
+
+    Args:
+        x1: the pressure difference [Pa].
+        x2: the rod velocity [m/s].
+        x3: the rod position [m].
+        u: the valve current [A].
+        d: the velocity perturbation d(t) [m/s].
+        p: the nominal parameters.
+        dk_l: the stiffness uncertainty [N/m].
+
+    Returns:
+        (dx1/dt, dx2/dt, dx3/dt, whether the valve root was guarded).
+    """
     root, guarded = valve_root(x1, u, p.Pd)
     dx1 = p.hydraulic_gain * (p.k * u * root - leakage_flow(x1, u, p) - p.S * x2)
     dx2 = (p.S * x1 - p.b * x2 - (p.kl + dk_l) * x3) / p.mt
@@ -62,7 +93,18 @@ def rates(
 def derivative(
     x: Array, u: Scalar, d: Scalar, p: ServoParams, dk_l: Scalar
 ) -> tuple[Array, Guard]:
-    """Eqs. (1)-(3) on a state array x[..., 3]: (dx/dt, guard mask)."""
+    """Eqs. (1)-(3) on a state array.
+
+    Args:
+        x: the state x[..., 3].
+        u: the valve current [A].
+        d: the velocity perturbation [m/s].
+        p: the nominal parameters.
+        dk_l: the stiffness uncertainty [N/m].
+
+    Returns:
+        (dx/dt of x's shape, the guard mask).
+    """
     dx1, dx2, dx3, guarded = rates(*components(x), u, d, p, dk_l)
     return pack(dx1, dx2, dx3), guarded
 
@@ -106,8 +148,17 @@ def dk_l_allowed(servo: ServoParams) -> str:
 
 
 def reachable_velocity(servo: ServoParams, rated_current: float) -> Scalar:
-    """The fastest the valve moves the rod, k I sqrt(P_s - P_r) / S at the rated current I
-    [m/s]: the bound of a plausible velocity perturbation |d| (docs/safety.md)."""
+    """The fastest the valve moves the rod, k I sqrt(P_s - P_r) / S.
+
+    The bound of a plausible velocity perturbation |d| (docs/safety.md, "Plausibility bounds").
+
+    Args:
+        servo: the nominal parameters.
+        rated_current: the valve's rated current I [A].
+
+    Returns:
+        The velocity [m/s] (per run for a batch).
+    """
     value: Scalar = servo.k * rated_current * np.sqrt(servo.Pd) / servo.S
     return value
 
@@ -151,26 +202,54 @@ class Plant:
         return self.u_max if 0.0 < self.u_max < self.rated_current else self.rated_current
 
     def saturate(self, u: Scalar) -> tuple[Scalar, Guard]:
-        """The current the valve really gets, and whether a saturation (u_max or the rated
-        current, always on) acted. A current within both comes back unchanged, bit for bit."""
+        """The current the valve really gets.
+
+        Args:
+            u: the commanded current [A].
+
+        Returns:
+            (u limited by u_max and by the rated current, always on; whether a limit acted). A
+            current within both comes back unchanged, bit for bit.
+        """
         return saturate(u, self.current_limit)
 
     def physical(self, x: Array) -> Any:
-        """Per run, whether state x[..., 3] is finite with the rod within the stroke: the run
-        fails at the first sample where it is not (hydro_plant.limits)."""
+        """Whether each state is finite with the rod within the stroke (hydro_plant.limits).
+
+        Args:
+            x: the state x[..., 3].
+
+        Returns:
+            A bool per run: the run fails at the first sample where it is False.
+        """
         return physical_state(x, self.servo)
 
     def step(self, x: Array, u: Scalar, t: float, te: float) -> tuple[Array, Scalar]:
         """Integrate [t, t + te] under the held current u: `substeps` classic RK4 steps.
 
-        Returns the new state and, per run, how many derivative evaluations hit the guard.
+        Args:
+            x: the state x[..., 3] at t.
+            u: the valve current [A], held over the step (already saturated).
+            t: the start time [s], t_k = k*te.
+            te: the step [s].
+
+        Returns:
+            (the state at t + te, per run how many derivative evaluations hit the guard).
         """
         x1, x2, x3, guards = rk4(self, *components(x), u, t, te)
         return pack(x1, x2, x3), guards
 
 
 def saturate(u: Scalar, limit: float) -> tuple[Scalar, Guard]:
-    """Plant.saturate for a given limit: u clipped to +-limit, and whether the clip acted."""
+    """Plant.saturate for a given limit.
+
+    Args:
+        u: the current [A].
+        limit: the limit [A].
+
+    Returns:
+        (u clipped to +-limit, whether the clip acted).
+    """
     if isinstance(u, float):
         clipped = min(max(u, -limit), limit)
         return clipped, clipped != u
@@ -217,7 +296,19 @@ def rk4(
 
 
 def plant_from_params(params: Mapping[str, Any]) -> Plant:
-    """Build the plant from the hydro_plant node's flattened parameters."""
+    """Build the plant from the hydro_plant node's flattened parameters.
+
+    Args:
+        params: flat parameters ('model.B', 'dk_l', 'disturbance.kind', 'u_max', ...); missing
+            ones keep their defaults.
+
+    Returns:
+        The plant.
+
+    Raises:
+        ParameterError: a value out of its range or bound (docs/safety.md, "Plausibility
+            bounds").
+    """
     substeps = params.get("substeps", 1)
     servo, rated = ServoParams.from_params(params), rated_current_param(params)
     reach = float(np.min(reachable_velocity(servo, rated)))
@@ -235,8 +326,19 @@ def plant_from_params(params: Mapping[str, Any]) -> Plant:
 
 
 def rated_current_param(params: Mapping[str, Any]) -> float:
-    """The ``rated_current`` parameter: a finite number in (0, RATED_CURRENT] (a valve's
-    rating may be lower than the rig's valve's, never above it; hydro_plant.limits)."""
+    """The ``rated_current`` parameter, checked.
+
+    A valve's rating may be lower than the rig's valve's, never above it (hydro_plant.limits).
+
+    Args:
+        params: flat parameters.
+
+    Returns:
+        The rated current [A], RATED_CURRENT when absent.
+
+    Raises:
+        ParameterError: not a finite number in (0, RATED_CURRENT].
+    """
     value = float(as_scalar("rated_current", params.get("rated_current", RATED_CURRENT)))
     if not 0.0 < value <= RATED_CURRENT:
         raise ParameterError("rated_current", value, f"a finite number in (0, {RATED_CURRENT:g}]")
@@ -244,7 +346,18 @@ def rated_current_param(params: Mapping[str, Any]) -> float:
 
 
 def initial_state(params: Mapping[str, Any], name: str = "initial_state") -> Array:
-    """x(0) (or z(0)) from a 3-element parameter list, [x1 Pa, x2 m/s, x3 m]."""
+    """x(0) (or z(0)) from a 3-element parameter list.
+
+    Args:
+        params: flat parameters.
+        name: the parameter's name.
+
+    Returns:
+        [x1 Pa, x2 m/s, x3 m] as a float64 array; zeros when absent.
+
+    Raises:
+        ParameterError: not a list of 3 finite numbers.
+    """
     value = params.get(name, [0.0, 0.0, 0.0])
     arr = np.asarray(as_scalar(name, value), dtype=np.float64)
     if arr.shape[-1:] != (3,):

@@ -24,8 +24,17 @@ PLAUSIBLE = 1e6
 
 
 def require_plausible(name: str, value: Scalar, reference: float, of: str) -> None:
-    """ParameterError unless ``value`` (positive, checked before) is at most PLAUSIBLE times
-    ``reference`` (``of``: whose value that is, for the message: "the paper's")."""
+    """Refuse a value beyond PLAUSIBLE times its reference.
+
+    Args:
+        name: the parameter's name, for the error.
+        value: the value, positive (checked before).
+        reference: the reference value.
+        of: whose reference that is, for the message ("the paper's").
+
+    Raises:
+        ParameterError: the value (any element, for a batch) is above PLAUSIBLE * reference.
+    """
     limit = PLAUSIBLE * reference
     if not np.all(np.asarray(value) <= limit):
         raise ParameterError(name, value, f"a finite number in (0, {limit:g}] "
@@ -82,7 +91,19 @@ class ServoParams:
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> ServoParams:
-        """Build from flattened ROS parameters 'model.B', ... (missing ones keep the paper's)."""
+        """Build from flattened ROS parameters.
+
+        Args:
+            params: flat parameters; those named 'model.<field>' are read, missing ones keep the
+                paper's values.
+
+        Returns:
+            The parameters.
+
+        Raises:
+            ParameterError: an unknown 'model.' name, a value that is not positive or not
+                plausible, or P_s <= P_r.
+        """
         names = {f.name for f in fields(cls)}
         unknown = sorted(
             key for key in params if key.startswith("model.") and key[6:] not in names
@@ -106,7 +127,17 @@ class DesignBounds:
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> DesignBounds:
-        """From 'bounds.d_max', ... (missing ones keep the defaults)."""
+        """Build from flattened ROS parameters.
+
+        Args:
+            params: flat parameters; 'bounds.d_max', ... are read, missing ones keep the defaults.
+
+        Returns:
+            The bounds.
+
+        Raises:
+            ParameterError: a bound that is not a finite number >= 0.
+        """
         values = {f.name: float(require_nonnegative(f"bounds.{f.name}",
                                                     params.get(f"bounds.{f.name}", f.default)))
                   for f in fields(cls)}
