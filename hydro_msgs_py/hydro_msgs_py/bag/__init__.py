@@ -1,20 +1,8 @@
 """rosbag2 (Jazzy) compatible MCAP bags, written and read without rosbag2.
 
 A bag is a directory holding ``<name>_0.mcap`` and ``metadata.yaml``, laid out as Jazzy's
-``ros2 bag record -s mcap`` lays them out, so that ``ros2 bag``, rosbags, Foxglove and
-PlotJuggler read our bags without our code. One module per concern:
-
-- ``layout``: names, versions, encodings, BagError;
-- ``cdr_size``: the CDR bytes of an in-process message (:func:`serialize`);
-- ``definitions``: message definitions and type hashes from the installed interfaces;
-- ``rosbag2_metadata``: rosbag2_bagfile_information (TypedDicts) and metadata.yaml;
-- ``run_records``: what the rig writes into the bag's metadata records (TypedDicts);
-- ``sealed_file``: the MCAP file kept complete and indexed on disk between chunks;
-- ``writer``: :class:`BagWriter`; ``reader``: :func:`read_messages` and the records;
-- ``integrity``: every chunk's and section's CRC checked (:func:`verify_bag`);
-- ``repair``: ``hydro repair`` (:func:`repair_bag`).
-
-bags/README.md describes a bag's layout and records.
+``ros2 bag record -s mcap`` lays them out, so that ros2 bag, rosbags, Foxglove and PlotJuggler
+read it without our code (bags/README.md, "The layout of a bag").
 """
 
 from hydro_msgs_py.bag.cdr_size import serialize

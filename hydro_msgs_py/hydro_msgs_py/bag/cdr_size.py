@@ -1,9 +1,8 @@
 """CDR bytes of an in-process rclpy message, cut to their serialized length.
 
-rclpy.serialization.serialize_message alone is not enough: it returns rmw's estimated buffer
-size, not the serialized length, so a message with an empty float64 array carries up to 8
-uninitialised trailing bytes. ROS and mcap_ros2 ignore them; rosbags refuses the message
-("CDR message size mismatch"). :func:`serialize` cuts them off; DDS delivers the exact length.
+rclpy's serialize_message returns rmw's estimated buffer size, so a message with an empty
+float64 array may carry up to 8 uninitialised trailing bytes, which rosbags refuses ("CDR
+message size mismatch"). :func:`serialize` cuts them off; DDS delivers the exact length.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """One MCAP chunk of messages given as CDR bytes, built in one pass (BagWriter's uncompressed
 path): the Message records laid end to end and their per-channel index, the same records
-mcap's ChunkBuilder writes for the same messages, at ~1 us a message instead of ~15-30 us
-through mcap's writer (docs/performance.md)."""
+mcap's ChunkBuilder writes for the same messages (docs/performance.md).
+"""
 
 from __future__ import annotations
 

@@ -1,9 +1,8 @@
 """rosbag2_bagfile_information (version 9): its schema, and metadata.yaml written and read.
 
-The same mapping goes to metadata.yaml (under ``rosbag2_bagfile_information``) and, serialized,
-to the MCAP ``rosbag2`` metadata record, as rosbag2_storage_mcap writes it on close. Both are
-``yaml.safe_dump`` text: rosbag2 parses them with yaml-cpp (rosbag2_storage/yaml.hpp), rosbags
-with ruamel's safe loader (bags/README.md says what was checked).
+The same mapping goes to metadata.yaml and, serialized, to the MCAP ``rosbag2`` metadata record,
+as rosbag2_storage_mcap writes it on close; both are ``yaml.safe_dump`` text (bags/README.md
+says what was checked).
 """
 
 from __future__ import annotations

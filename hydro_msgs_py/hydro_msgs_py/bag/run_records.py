@@ -1,18 +1,8 @@
 """What the rig writes into a bag's MCAP metadata records: one typed schema, read exactly.
 
-MCAP metadata maps strings to strings. Each record here is a TypedDict of typed values, and
-:func:`encode` / :func:`decode` turn one into the other by the field's type: a str as it is,
-an int as ``str``, a float as ``repr`` (``nan`` included), a bool, list or dict as JSON. Keys
-the schema does not name are never interpreted. The records (bags/README.md):
-
-- ``hydro_run`` (:class:`RunRecord`): how a rig ran (graph runner, ``hydro record``, composed);
-- ``parameters/<node>``: each node's resolved parameters, name -> JSON of the value;
-- ``hydro_summary`` (:class:`SummaryRecord`): the outcome, with ``report/<node>`` (JSON of that
-  node's last diagnostics report, string values) for a rig run;
-- ``hydro_config`` (:class:`ConfigRecord`) and ``hydro_params`` (node -> JSON of its flat
-  parameters): a bag written from the direct engine, or by ``hydro replay --redrive``;
-- ``hydro_redrive`` (:class:`RedriveRecord`): where a redrive bag's data came from;
-- the scenario's parameter file, as an attachment of media type :data:`CONFIG_MEDIA_TYPE`.
+Each record is a TypedDict; :func:`encode` / :func:`decode` turn it into MCAP's strings and back
+by the field's type (str as is, int as ``str``, float as ``repr``, the rest as JSON); keys the
+schema does not name are never interpreted (bags/README.md, "The layout of a bag").
 """
 
 from __future__ import annotations

@@ -1,17 +1,8 @@
 """The MCAP file of a bag being written, complete and indexed on disk between chunks.
 
-Crash safety: a run that dies must leave a bag that opens. The writer closes a chunk when it
-reaches ``chunk_size`` bytes and at least every ``flush_interval_s`` seconds; each chunk goes
-to the file followed at once by a provisional summary (the chunk indexes, statistics
-and footer of what is on disk, overwritten by the next chunk's), and metadata.yaml (written
-before, renamed in right after) counts the same messages. A process killed between chunks
-leaves a complete, indexed MCAP file that rosbags, the mcap reader and mcap_ros2 open as it
-is, with the counts of metadata.yaml (an unindexed file would not do: rosbags reads one only
-if its log times are in file order, and a late message breaks that). A process killed inside
-those writes leaves a torn file, which ``hydro repair BAG`` (hydro_msgs_py.bag.repair) turns
-back into a complete bag, losing only the chunk being written. This protects against the
-death of the process, not of the machine (the writer never calls fsync). A write that fails
-(a full disk) puts the previous summary back: the file stays the one of the last seal.
+Each chunk is followed at once by a provisional summary, so a process killed between chunks
+leaves a bag that opens, and a failed write puts the previous summary back (docs/interfaces.md,
+"Bags after a crash"; bags/README.md, "A bag a crash left behind", "A full disk").
 """
 
 from __future__ import annotations

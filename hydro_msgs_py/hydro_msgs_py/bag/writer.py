@@ -1,13 +1,8 @@
 """BagWriter: a rosbag2 directory with one MCAP file, written as the messages come.
 
-The MCAP file has profile ``ros2``; one schema per message type, encoding ``ros2msg``
-(hydro_msgs_py.bag.definitions); channels with message encoding ``cdr`` and metadata
-``offered_qos_profiles`` (the YAML rosbag2 writes) and ``topic_type_hash`` (RIHS01); a
-``rosbag2`` metadata record holding the serialized bag metadata, as rosbag2_storage_mcap writes
-it on close. Messages are written as the CDR bytes they arrived in (a raw subscription, or
-hydro_msgs_py.bag.cdr_size.serialize for a message built in-process): nothing is decoded and
-encoded again. Between chunks the file is complete and indexed (hydro_msgs_py.bag.sealed_file);
-a write that fails (a full disk) leaves the bag of the last seal and raises BagWriteError.
+Messages are written as the CDR bytes they arrived in, with the schemas, channels and metadata
+rosbag2_storage_mcap writes (bags/README.md, "The layout of a bag"); between chunks the file is
+complete and indexed (hydro_msgs_py.bag.sealed_file).
 """
 
 from __future__ import annotations
