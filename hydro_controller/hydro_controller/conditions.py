@@ -159,9 +159,18 @@ def check_conditions(
     c: Controller, bd: DesignBounds, *, observer_fed: bool = False,
     observer: ObserverGains | None = None, te: float = 0.0,
 ) -> list[GainCondition]:
-    """Every condition the paper states (or implies) for this law, evaluated; `observer_fed`:
-    the law is fed the observer's estimates; `observer` (and the sample period `te`): the
-    observer running beside, for (52) and its boundary layers."""
+    """Every condition the paper states (or implies) for this law, evaluated.
+
+    Args:
+        c: the law.
+        bd: the design bounds the conditions are stated for.
+        observer_fed: whether the law is fed the observer's estimates.
+        observer: the observer running beside, for (52) and its boundary layers; None: none.
+        te: the sample period [s], with ``observer``.
+
+    Returns:
+        The conditions; a violated one has a negative margin (never an error).
+    """
     if isinstance(c, LinearSMC):
         found = linear_conditions(c, bd)
     elif isinstance(c, SecondOrderSMC):

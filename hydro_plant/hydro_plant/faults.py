@@ -114,7 +114,14 @@ def _real(name: str, value: Any) -> float:
 def faults_from_params(params: Mapping[str, Any]) -> FaultConfig:
     """Build the fault configuration from the plant's flattened parameters 'faults.*'.
 
-    Missing parameters keep the defaults (fault off); an unknown 'faults.' name is an error.
+    Args:
+        params: flat parameters; missing 'faults.*' keep their defaults (fault off).
+
+    Returns:
+        The configuration.
+
+    Raises:
+        ParameterError: an unknown 'faults.' name or a value out of its range.
     """
     names = {f.name for f in fields(FaultConfig)}
     given = {key[len(PREFIX):]: value for key, value in params.items()
@@ -176,8 +183,18 @@ class SensorChain:
         return self._next
 
     def measure(self, k: int, x3: float, x1: float) -> Measurement | None:
-        """The measurement published for sample k from the true x3(t_k) [m], x1(t_k) [Pa],
-        or None when the sample is dropped (docs/safety.md, "Fault injection").
+        """The measurement published for sample k (docs/safety.md, "Fault injection").
+
+        Args:
+            k: the sample index; must be :attr:`next_sample`.
+            x3: the true position x3(t_k) [m].
+            x1: the true pressure difference x1(t_k) [Pa].
+
+        Returns:
+            The measurement, or None when the sample is dropped.
+
+        Raises:
+            ValueError: k out of order (call once per sample from k = 0, or reset()).
         """
         if k != self._next:
             raise ValueError(f"SensorChain.measure: sample {k} out of order, expected "
@@ -199,9 +216,18 @@ class SensorChain:
 def sensor_reading(
     c: Any, x3: float, x1: float, n_pos: float, n_prs: float
 ) -> tuple[float, float]:
-    """Steps 2-4 of the chain on the true x3, x1: bias, noise (n_pos, n_prs: the standard
-    normal draws of the streams, ignored for a noise that is off), quantization. `c` is the
-    FaultConfig (or the compiled loop's image of it, same field names)."""
+    """Steps 2-4 of the sensor chain: bias, noise, quantization.
+
+    Args:
+        c: the FaultConfig (or the compiled loop's image of it, same field names).
+        x3: the true position [m].
+        x1: the true pressure difference [Pa].
+        n_pos: the position stream's standard normal draw (ignored with that noise off).
+        n_prs: the pressure stream's standard normal draw (ignored with that noise off).
+
+    Returns:
+        (position [m], pressure difference [Pa]).
+    """
     position, pressure = x3, x1
     if c.bias != 0.0:
         position = position + c.bias
@@ -215,7 +241,15 @@ def sensor_reading(
 
 
 def quantize(value: float, q: float) -> float:
-    """The multiple of q nearest to value (ties to even), as an encoder of resolution q reads."""
+    """The multiple of q nearest to value (ties to even), as an encoder of resolution q reads.
+
+    Args:
+        value: the reading.
+        q: the resolution, > 0.
+
+    Returns:
+        The quantized reading.
+    """
     return q * round(value / q)
 
 
@@ -226,10 +260,14 @@ class ActuatorChain:
     config: FaultConfig
 
     def apply(self, t: float, u: Scalar) -> tuple[Scalar, bool]:
-        """(current the valve gets, whether the coil is open) at time t for the command u.
+        """The current the valve gets at time t for the command u.
 
-        t must be computed as the engine and node do, t_k = k * T_e, so both switch at the same
-        sample. With the fault off, u is returned unchanged.
+        Args:
+            t: t_k = k * T_e, computed as the engine and the node do, so both switch at one sample.
+            u: the current after the saturations [A].
+
+        Returns:
+            (the current, whether the coil is open); u unchanged with the fault off.
         """
         at = self.config.coil_open_at
         if at < 0.0 or t < at:

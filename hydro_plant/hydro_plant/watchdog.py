@@ -55,7 +55,17 @@ class Safety:
 
 
 def safety_from_params(values: Mapping[str, Any]) -> Safety:
-    """Safety from the parameter values (ParameterError: one line)."""
+    """The plant's safety settings from its parameters.
+
+    Args:
+        values: flat parameters watchdog.*, lockstep.*; missing ones keep the defaults.
+
+    Returns:
+        The settings.
+
+    Raises:
+        ParameterError: a value out of its range (docs/safety.md), in one line.
+    """
     d = Safety()
     watchdog = float(values.get("watchdog.timeout", d.watchdog_timeout))
     if not (math.isfinite(watchdog) and watchdog >= 0.0):
