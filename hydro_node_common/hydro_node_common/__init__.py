@@ -1,8 +1,7 @@
-"""hydro-rig node runtime: what the plant, observer and controller nodes share. The contract
-(hydro_msgs_py) stays below it; the node packages build on it and never on each other's nodes.
+"""hydro-rig node runtime: what the plant, observer and controller nodes share.
 
-One module per job (docs/design.md); the names the nodes use are importable from the package
-itself.
+It sits between the contract (hydro_msgs_py) and the node packages, which never build on each
+other's nodes (docs/design.md, "The house"). The names the nodes use are importable from here.
 """
 
 from hydro_node_common.arbitration import (

@@ -1,45 +1,7 @@
-"""Fault injection for the rig: sensor faults on the published measurement, a coil fault on the
-valve current. Pure (no rclpy), seeded and deterministic, so the plant node and the direct engine
-apply the same code and give the same samples bit for bit.
+"""Fault injection: sensor faults on the published measurement, a coil fault on the valve current.
 
-Parameters (flattened ROS parameters of the hydro_plant node, all optional):
-
-=========================  ======  ======================================================  =======
-name                       unit    meaning                                                  default
-=========================  ======  ======================================================  =======
-faults.seed                -       seed of the random streams, an integer in [0, 2^63)     0
-faults.bias                m       constant offset added to the position                   0.0
-faults.noise_std           m       std of the Gaussian position noise, >= 0                0.0
-faults.quantization        m       encoder resolution q, >= 0; 0 = off                     0.0
-faults.delay_samples       sample  measurement delay d, an integer >= 0                    0
-faults.drop_probability    -       probability that a sample is not published, in [0, 1]   0.0
-faults.coil_open_at        s       from this time the valve current is 0; < 0 = never      -1.0
-faults.pressure_noise_std  Pa      std of the Gaussian pressure-difference noise, >= 0     0.0
-=========================  ======  ======================================================  =======
-
-Sensor chain, per sample k, in this order (each step skipped entirely when its fault is off):
-
-1. true values x3(t_k) [m] and x1(t_k) [Pa];
-2. bias: position + bias;
-3. noise: position + noise_std * n_pos, pressure + pressure_noise_std * n_prs (n ~ N(0, 1));
-4. quantization: position -> q * round(position / q), the nearest multiple of q, ties to even
-   (Python's `round`); the division's own rounding decides values within an ulp of a tie;
-5. delay: the pair (position, pressure) formed at sample max(0, k - d) is the one output at k,
-   i.e. before d samples exist the first sample (k = 0) is repeated;
-6. drop: with probability drop_probability the sample is not published (`measure` gives None).
-   A dropped sample still entered the delay line: the sensor sampled, the transport lost it.
-
-With every sensor fault off, `measure` returns the true values themselves (the same objects, no
-float operation applied), so a rig without faults equals the fault-free engine bit for bit.
-
-Determinism: each random fault has its own stream, a numpy Generator (PCG64) seeded with
-SeedSequence(faults.seed, spawn_key=(i,)): i = 0 position noise, 1 pressure noise, 2 drop. Per
-call of `measure`, each enabled stream draws exactly one number, in the fixed order position
-noise (one standard normal), pressure noise (one standard normal), drop (one uniform in [0, 1)),
-whether or not the sample is then dropped; a disabled fault draws nothing. As the streams are
-separate, one fault's sequence does not depend on which other faults are on (e.g. the position
-noise is the same whether the pressure is noisy or not). The plant node and the engine stay in
-step if both call `measure` once per sample k = 0, 1, 2, ... (enforced: another k raises).
+Pure, seeded and deterministic, so the plant node and the direct engine apply the same code and
+give the same samples bit for bit (docs/safety.md, "Fault injection").
 """
 
 from __future__ import annotations
@@ -152,7 +114,14 @@ def _real(name: str, value: Any) -> float:
 def faults_from_params(params: Mapping[str, Any]) -> FaultConfig:
     """Build the fault configuration from the plant's flattened parameters 'faults.*'.
 
-    Missing parameters keep the defaults (fault off); an unknown 'faults.' name is an error.
+    Args:
+        params: flat parameters; missing 'faults.*' keep their defaults (fault off).
+
+    Returns:
+        The configuration.
+
+    Raises:
+        ParameterError: an unknown 'faults.' name or a value out of its range.
     """
     names = {f.name for f in fields(FaultConfig)}
     given = {key[len(PREFIX):]: value for key, value in params.items()
@@ -214,8 +183,18 @@ class SensorChain:
         return self._next
 
     def measure(self, k: int, x3: float, x1: float) -> Measurement | None:
-        """The measurement published for sample k from the true x3(t_k) [m], x1(t_k) [Pa],
-        or None when the sample is dropped. See the module docstring for the order and draws.
+        """The measurement published for sample k (docs/safety.md, "Fault injection").
+
+        Args:
+            k: the sample index; must be :attr:`next_sample`.
+            x3: the true position x3(t_k) [m].
+            x1: the true pressure difference x1(t_k) [Pa].
+
+        Returns:
+            The measurement, or None when the sample is dropped.
+
+        Raises:
+            ValueError: k out of order (call once per sample from k = 0, or reset()).
         """
         if k != self._next:
             raise ValueError(f"SensorChain.measure: sample {k} out of order, expected "
@@ -237,9 +216,18 @@ class SensorChain:
 def sensor_reading(
     c: Any, x3: float, x1: float, n_pos: float, n_prs: float
 ) -> tuple[float, float]:
-    """Steps 2-4 of the chain on the true x3, x1: bias, noise (n_pos, n_prs: the standard
-    normal draws of the streams, ignored for a noise that is off), quantization. `c` is the
-    FaultConfig (or the compiled loop's image of it, same field names)."""
+    """Steps 2-4 of the sensor chain: bias, noise, quantization.
+
+    Args:
+        c: the FaultConfig (or the compiled loop's image of it, same field names).
+        x3: the true position [m].
+        x1: the true pressure difference [Pa].
+        n_pos: the position stream's standard normal draw (ignored with that noise off).
+        n_prs: the pressure stream's standard normal draw (ignored with that noise off).
+
+    Returns:
+        (position [m], pressure difference [Pa]).
+    """
     position, pressure = x3, x1
     if c.bias != 0.0:
         position = position + c.bias
@@ -253,7 +241,15 @@ def sensor_reading(
 
 
 def quantize(value: float, q: float) -> float:
-    """The multiple of q nearest to value (ties to even), as an encoder of resolution q reads."""
+    """The multiple of q nearest to value (ties to even), as an encoder of resolution q reads.
+
+    Args:
+        value: the reading.
+        q: the resolution, > 0.
+
+    Returns:
+        The quantized reading.
+    """
     return q * round(value / q)
 
 
@@ -264,10 +260,14 @@ class ActuatorChain:
     config: FaultConfig
 
     def apply(self, t: float, u: Scalar) -> tuple[Scalar, bool]:
-        """(current the valve gets, whether the coil is open) at time t for the command u.
+        """The current the valve gets at time t for the command u.
 
-        t must be computed as the engine and node do, t_k = k * T_e, so both switch at the same
-        sample. With the fault off, u is returned unchanged.
+        Args:
+            t: t_k = k * T_e, computed as the engine and the node do, so both switch at one sample.
+            u: the current after the saturations [A].
+
+        Returns:
+            (the current, whether the coil is open); u unchanged with the fault off.
         """
         at = self.config.coil_open_at
         if at < 0.0 or t < at:

@@ -1,8 +1,8 @@
 """The plant's watch on missing commands: the realtime command watchdog and the lockstep
-no-answer policy (docs/safety.md), with the settings (watchdog.*, lockstep.*) they take.
+no-answer policy, with their settings (docs/safety.md, "Command watchdog (realtime)" and
+"Lockstep no-answer policy").
 
-Pure: the caller passes wall times as floats and applies the currents it is told; nothing here
-reads a clock, logs or talks to DDS, so the plant node and a composed rig's loop share it.
+Pure: wall times come in as floats, so the plant node and a composed rig's loop share it.
 """
 
 from __future__ import annotations
@@ -55,7 +55,17 @@ class Safety:
 
 
 def safety_from_params(values: Mapping[str, Any]) -> Safety:
-    """Safety from the parameter values (ParameterError: one line)."""
+    """The plant's safety settings from its parameters.
+
+    Args:
+        values: flat parameters watchdog.*, lockstep.*; missing ones keep the defaults.
+
+    Returns:
+        The settings.
+
+    Raises:
+        ParameterError: a value out of its range (docs/safety.md), in one line.
+    """
     d = Safety()
     watchdog = float(values.get("watchdog.timeout", d.watchdog_timeout))
     if not (math.isfinite(watchdog) and watchdog >= 0.0):
