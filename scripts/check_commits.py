@@ -15,6 +15,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE_FILE = ROOT / ".ci" / "commit-base"
+EXCEPTIONS_FILE = ROOT / ".ci" / "commit-exceptions"
+"""Commits merged before the check could stop them, one per line: the hash, then why."""
 SUBJECT_MAX = 72
 SUBJECT = re.compile(r"[A-Za-z0-9_./-]+(, [A-Za-z0-9_./-]+)*: \S.*")
 REVERT = re.compile(r'Revert "(.*)"')  # git's own subject for a revert of a commit
@@ -42,6 +44,19 @@ def problems(message: str) -> list[str]:
     return found
 
 
+def exceptions(text: str) -> list[str]:
+    """The commit hashes of an exceptions file (the first word of each line that is not a
+    comment; at least 7 hex digits each, or ValueError)."""
+    found = []
+    for line in text.splitlines():
+        word = line.split("#", 1)[0].split()
+        if word:
+            if not re.fullmatch(r"[0-9a-f]{7,40}", word[0]):
+                raise ValueError(f"{EXCEPTIONS_FILE.name}: {word[0]!r} is not a commit hash")
+            found.append(word[0])
+    return found
+
+
 def _git(*args: str) -> str:
     return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
                           check=True).stdout
@@ -59,8 +74,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"check_commits: base {base} is not in this clone (shallow?): nothing checked")
         return 0
     hashes = _git("rev-list", "--no-merges", f"{base}..HEAD").split()
+    excepted = exceptions(EXCEPTIONS_FILE.read_text() if EXCEPTIONS_FILE.exists() else "")
     bad = 0
     for commit in hashes:
+        if any(commit.startswith(e) for e in excepted):
+            continue
         found = problems(_git("log", "-1", "--format=%B", commit))
         if found:
             bad += 1

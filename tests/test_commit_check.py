@@ -20,3 +20,11 @@ BODY = "\n\nWhy it changed, the numbers, what stayed the same.\n"
 ])
 def test_each_rule_of_the_convention_is_checked(message: str, wanted: list[str]) -> None:
     assert problems(message) == wanted
+
+
+def test_the_exceptions_file_lists_hashes_only() -> None:
+    from check_commits import exceptions
+
+    assert exceptions("# why\n9ad65fbad  merged without a body\n\n") == ["9ad65fbad"]
+    with pytest.raises(ValueError, match="not a commit hash"):
+        exceptions("merged without a body\n")

@@ -1,7 +1,7 @@
 """hydro-rig node runtime: what the plant, observer and controller nodes share.
 
 It sits between the contract (hydro_msgs_py) and the node packages, which never build on each
-other's nodes (docs/design.md, "The house"). The names the nodes use are importable from here.
+other's nodes (docs/design.md, "The layers"). The names the nodes use are importable from here.
 """
 
 from hydro_node_common.arbitration import (
