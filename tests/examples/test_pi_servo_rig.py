@@ -43,6 +43,9 @@ def test_the_node_and_the_plugin_give_one_trajectory(tmp_path: Path) -> None:
     np.testing.assert_array_equal(node.x.view(np.uint64), plugin.x.view(np.uint64))
     builtin = _composed(FIG7, tmp_path / "builtin")
     assert builtin.u is not None and np.any(node.u != builtin.u)  # the example's law ran
+    # hydro report names what drove each run
+    assert (node.controller, plugin.controller, builtin.controller) == (
+        f"/{PI}", "plugin pi_servo", "nested_smc_tanh")
 
 
 def _composed(config: Path, out: Path) -> RunData:
@@ -74,3 +77,4 @@ def test_the_example_and_the_nested_smc_swap_at_runtime_both_ways(tmp_path: Path
     data = load_bag(out)
     assert [c[0] for c in data.controllers] == ["/hydro_controller", f"/{PI}",
                                                 "/hydro_controller"]
+    assert data.controller == f"nested_smc_tanh, /{PI}"

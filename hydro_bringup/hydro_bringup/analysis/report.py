@@ -117,6 +117,7 @@ def run_summary(run: RunData, tail: float = DEFAULT_TAIL) -> dict[str, Any]:
         "x3_ref": run.x3_ref,
         "u_max": run.u_max,
         "variant": run.variant,
+        "controller": run.controller,
         "state_source": run.state_source,
         "config_origin": run.config.origin,
         "tail_fraction": tail,
@@ -210,7 +211,7 @@ def _run_markdown(summary: dict[str, Any], images: dict[str, Path], out: Path) -
         f"- source: `{summary['source']}`",
         f"- samples: {summary['samples']} at Te = {summary['Te'] * 1e6:g} us "
         f"({summary['duration']:g} s)",
-        f"- controller: {summary['variant'] or 'unknown'}, state source "
+        f"- controller: {summary['controller']}, state source "
         f"{summary['state_source'] or 'unknown'}; x3ref = {summary['x3_ref'] * 100:g} cm; "
         f"valve saturation {saturation}",
         f"- configuration: {summary['config_origin']}",
@@ -314,7 +315,7 @@ def report_comparison(
     ]
     for name, s in zip(names, summaries, strict=True):
         lines.append(
-            f"| [{s['run']}]({name}/report.md) | `{s['source']}` | {s['variant']} | "
+            f"| [{s['run']}]({name}/report.md) | `{s['source']}` | {s['controller']} | "
             f"{s['state_source']} | {s['samples']} | {s['Te'] * 1e6:g} |"
         )
     lines += [
