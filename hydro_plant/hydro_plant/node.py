@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
@@ -21,7 +20,6 @@ from sensor_msgs.msg import JointState
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
 from hydro_node_common import (
-    CONTROLLER_STATE_QOS,
     Arbitration,
     Counters,
     Diagnostics,
@@ -33,8 +31,8 @@ from hydro_node_common import (
     run_settings,
 )
 from hydro_node_common.run_agreement import SHARED, RunAgreement
-from hydro_plant.audit import GRACE_S, Transition, TransitionAudit
 from hydro_plant.compiled import PlantStep
+from hydro_plant.controller_watch import ControllerWatch
 from hydro_plant.faults import (
     ActuatorChain,
     FaultConfig,
@@ -51,15 +49,12 @@ from hydro_plant.stamp_window import StampWindow
 from hydro_plant.watchdog import (
     ON_TIMEOUT_FAILSAFE,
     CommandWatchdog,
-    LockstepSupervision,
     Safety,
     realtime_current,
     safety_from_params,
 )
 
 NODE_NAME = "hydro_plant"
-SUPERVISE_PERIOD_S = 0.02  # lockstep: how often a waiting sample is looked at (steady clock)
-AUDIT_PERIOD_S = 0.25  # how often the controllers' transitions out of 'active' are judged
 
 
 @dataclass(frozen=True)
@@ -180,14 +175,6 @@ class PlantNode(RigNode):
         self.latency = CommandLatency()  # realtime: measurement k out -> command k in
         self._sample_wall = 0.0  # lockstep with a timeout policy: when sample k went out
         self._lockstep_timer: Any = None
-        self.supervision = LockstepSupervision(self.safety.no_controller_timeout)
-        self._active: tuple[str, ...] = ()  # the confirmed active controllers
-        self.audit = TransitionAudit()  # lifecycle changes the rig did not ask for
-        self.create_subscription(DiagnosticStatus, topics.CONTROLLER_REQUESTS,
-                                 lambda msg: self.audit.requested(str(msg.name), time.monotonic()),
-                                 CONTROLLER_STATE_QOS)
-        self.create_timer(AUDIT_PERIOD_S, self._settle_audit,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         t = self.timing
         self.outputs = PlantOutputs(self, values, t, self.te_ns, faults)
         # lockstep beside an observer outside the loop: sample k's command waits here for the
@@ -201,9 +188,12 @@ class PlantNode(RigNode):
         self.diagnostics = Diagnostics(self, self._report)
         self.arbitration = Arbitration(self, self.counters, self._readmitted,
                                        self._arbitration_changed, horizon=lambda: self.k)
+        self.watch = ControllerWatch(self, self.counters, self.arbitration, self.safety,
+                                     lambda: self.k, self._waiting, self.outputs.republish,
+                                     self._abort, lambda: self.guard.update_level())
         self.guard = CommandGuard(self, self.counters, self.arbitration, self.diagnostics,
                                   self.finished, self.outputs.publishers,
-                                  lambda: self.watchdog.tripped, self.audit)
+                                  lambda: self.watchdog.tripped, self.watch.audit)
         self.intake = intake = CommandIntake(
             self.te_ns, self.counters, self.arbitration, self.guard, lambda: self.hold.u,
             self._command, StampWindow(self.te, t == REALTIME), self._published_last)
@@ -214,7 +204,6 @@ class PlantNode(RigNode):
         self.gate = MatchGate(self, [(p, n) for p, n in self.outputs.expected if p is not None],
                               self._ready)
         self._timer: Any = None
-        self._supervise_timer: Any = None
         self.get_logger().info(
             f"{t}: {self.samples} samples of Te = {self.te:g} s, {faults.describe()}; waiting "
             "for subscribers: " + (", ".join(self.gate.missing()) or "none"))
@@ -280,26 +269,7 @@ class PlantNode(RigNode):
 
     def _arbitration_changed(self) -> None:
         self.guard.update_level()
-        active = self.arbitration.arbiter.active()
-        if active != self._active:
-            activated = bool(set(active) - set(self._active))
-            known = self.arbitration.arbiter.controllers
-            for name in sorted(set(self._active) - set(active)):
-                if name in known and not self.finished.done():  # not killed: a transition
-                    self.audit.left_active(Transition(name, known[name].state, self.k),
-                                           time.monotonic())
-            self._active = active
-            self.supervision.active(time.monotonic(), bool(active), activated, self._waiting())
-
-    def _settle_audit(self, final: bool = False) -> None:
-        """Judge the transitions out of 'active' whose grace is over (``final``: all of them,
-        for the run's last report)."""
-        for t in self.audit.settle(time.monotonic() + (GRACE_S if final else 0.0)):
-            self.counters.add("foreign_transitions", warn=f"{t.node} left 'active' for "
-                              f"'{t.state}' at sample {t.sample} on a lifecycle request from "
-                              "outside the rig (not hydro switch or the runner; any node on "
-                              f"the domain can call {t.node}/change_state)", error=True)
-            self.guard.update_level()
+        self.watch.confirmed(not self.finished.done())
 
     def _waiting(self) -> int | None:
         """Lockstep: the sample published and waiting for its command (None: none)."""
@@ -307,20 +277,6 @@ class PlantNode(RigNode):
                 or not self.fresh or self._answer is not None:
             return None
         return self.k
-
-    def _on_supervise(self) -> None:
-        """Lockstep: re-offer the waiting sample to a controller activated meanwhile; fail the
-        run once no controller has been active for lockstep.no_controller_timeout."""
-        waiting = self._waiting()
-        again, alone = self.supervision.due(time.monotonic(), waiting)
-        if again is not None:
-            self.counters.add("reoffered_samples")
-            self.get_logger().info(f"sample {again} published again for the controller "
-                                   f"activated while it waited ({', '.join(self._active)})")
-            self.outputs.republish()
-        if alone and self.safety.lockstep_waits and waiting is not None:
-            self._abort(f"no active controller for {alone:.1f} s while sample {waiting} waits "
-                        f"for its command: {self.arbitration.no_controller()}")
 
     def _on_lockstep_timer(self) -> None:
         """Lockstep with on_timeout hold/failsafe: integrate a sample nobody answered in time."""
@@ -347,10 +303,7 @@ class PlantNode(RigNode):
         self.check_command_publishers()
         self.clock.start = time.monotonic()
         if self.timing == LOCKSTEP:
-            self.supervision.active(self.clock.start, bool(self._active), False, None)
-            self._supervise_timer = self.create_timer(
-                SUPERVISE_PERIOD_S, self._on_supervise,
-                clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.watch.start_lockstep()
         if self.timing == LOCKSTEP and not self.safety.lockstep_waits:
             self._sample_wall = self.clock.start
             self._lockstep_timer = self.create_timer(
@@ -423,7 +376,7 @@ class PlantNode(RigNode):
 
     def _abort(self, text: str, k: int | None = None) -> None:
         """End the run as failed (exit 1), ``text`` in the log and the final status."""
-        self._settle_audit(final=True)
+        self.watch.settle(final=True)
         self.get_logger().error(text)
         self.exit_code = 1
         self._stop()
@@ -432,14 +385,15 @@ class PlantNode(RigNode):
             self.finished.set_result(self.k if k is None else k)
 
     def _stop(self) -> None:
-        for timer in (self._timer, self._lockstep_timer, self._supervise_timer):
+        for timer in (self._timer, self._lockstep_timer):
             if timer is not None:
                 self.destroy_timer(timer)
-        self._timer = self._lockstep_timer = self._supervise_timer = None
+        self._timer = self._lockstep_timer = None
+        self.watch.stop()
 
     def _finish(self) -> None:
         self._stop()
-        self._settle_audit(final=True)
+        self.watch.settle(final=True)
         self.guard.finish(f"finished: {self.samples} samples")
         self.diagnostics.publish(final=True)
         self.get_logger().info(

@@ -104,8 +104,8 @@ def test_a_guide_controller_swapped_in_mid_run_loses_no_sample(
     assert a.answered and b.answered and max(a.answered) <= min(b.answered)
     assert plant.counters.counts["reoffered_samples"] == 1
     assert plant.counters.counts["lockstep_timeouts"] == 0
-    assert wait_for(lambda: not plant.audit.pending, ros_executor, timeout=30)
-    assert plant.audit.foreign == []  # the switch told the plant before each transition
+    assert wait_for(lambda: not plant.watch.audit.pending, ros_executor, timeout=30)
+    assert plant.watch.audit.foreign == []  # the switch told the plant before each transition
 
 
 def test_a_publisher_that_is_no_managed_node_ends_a_lockstep_run_named(
@@ -150,9 +150,9 @@ def test_a_lifecycle_call_from_outside_the_rig_is_named_and_ends_a_lockstep_run(
     answer = client.call_async(request)
     assert wait_for(answer.done, ros_executor, timeout=30) and answer.result().success
     assert wait_for(plant.finished.done, ros_executor, timeout=30)
-    assert wait_for(lambda: not plant.audit.pending, ros_executor, timeout=30)
+    assert wait_for(lambda: not plant.watch.audit.pending, ros_executor, timeout=30)
     assert plant.exit_code == 1
-    assert [t.node for t in plant.audit.foreign] == ["/my_controller"]
+    assert [t.node for t in plant.watch.audit.foreign] == ["/my_controller"]
     assert plant.counters.counts["foreign_transitions"] == 1
     message = plant.diagnostics.message
     assert "no active controller for" in message and "/my_controller is inactive" in message
