@@ -1,14 +1,13 @@
 """A bag's MCAP file checked record by record: chunk CRCs, data section and summary CRCs.
 
-:func:`scan` walks the file once (the chunk indexes of a readable summary let it step over
-a record whose length was corrupted); :func:`verify` raises one BagError line for a file that
-is not intact. bags/README.md, "Integrity", says what is checked and what ``hydro repair`` keeps.
+:func:`walk` goes through the file once (stepping over a record whose length was corrupted to
+the next chunk the summary indexes); :func:`check` turns what it found into one BagError line.
+bags/README.md, "Integrity", says what is checked and what ``hydro repair`` keeps.
 """
 
 from __future__ import annotations
 
 import io
-import os
 import struct
 import zlib
 from collections.abc import Iterator
@@ -132,11 +131,24 @@ def _summary_crc_ok(stream: IO[bytes], size: int, footer: Footer) -> bool | None
     return crc == footer.summary_crc
 
 
-def walk(stream: IO[bytes], result: Scan, messages: bool = True) -> Iterator[Item]:
-    """Yield the records of ``stream`` outside chunks and (``messages``) the messages of its
-    intact chunks, noting in ``result`` what is corrupt; a record whose framing is broken is
-    stepped over to the next chunk the summary indexes, or ends the walk."""
-    offsets = _chunk_offsets(stream)
+def walk(stream: IO[bytes], result: Scan, messages: bool = True,
+         chunk_offsets: list[int] | None = None) -> Iterator[Item]:
+    """Yield the records of ``stream`` outside chunks and the records of its intact chunks.
+
+    A record whose framing is broken is stepped over to the next chunk the summary indexes, or
+    ends the walk; what is corrupt is noted in ``result``.
+
+    Args:
+        stream: the MCAP file, at its start.
+        result: filled in as the walk goes (its ``size`` given).
+        messages: yield the records inside intact chunks too (else their CRCs are checked only).
+        chunk_offsets: the chunk offsets of the file's summary, when the caller has read it
+            (default: read from ``stream``; none when its summary is unreadable).
+
+    Yields:
+        (byte offset, record): the record's own offset outside chunks, its chunk's inside.
+    """
+    offsets = _chunk_offsets(stream) if chunk_offsets is None else sorted(chunk_offsets)
     size = result.size
     magic = stream.read(len(MCAP0_MAGIC))
     if magic != MCAP0_MAGIC:
@@ -212,31 +224,19 @@ def _checked(chunk: Chunk) -> list[Any]:
     return []
 
 
-def scan(path: Path) -> Scan:
-    """Walk the MCAP file at ``path`` and say what is corrupt (OSError if it cannot be read)."""
-    result = Scan(size=os.stat(path).st_size)
-    with path.open("rb") as stream:
-        for _ in walk(stream, result, messages=False):
-            pass
-    return result
+def check(path: Path, result: Scan) -> None:
+    """Raise BagError unless a walk through a file found it intact.
 
+    Args:
+        path: the MCAP file walked (named in the message).
+        result: what the walk found.
 
-_VERIFIED: dict[tuple[str, int, int, int], None] = {}
-"""Files found intact, by path, inode, size and modification time (each is read once)."""
-
-
-def verify(path: Path) -> None:
-    """Raise BagError (one line) unless the MCAP file at ``path`` is intact: every chunk's
-    CRC, the data section's and the summary's CRCs, and a footer."""
-    st = os.stat(path)
-    key = (str(path.resolve()), st.st_ino, st.st_size, st.st_mtime_ns)
-    if key in _VERIFIED:
+    Raises:
+        BagError: one line naming every problem and what ``hydro repair`` would keep.
+    """
+    if result.intact:
         return
-    result = scan(path)
-    if not result.intact:
-        problems = result.problems()
-        bad = len(result.bad_chunks)
-        kept = (f"; `hydro repair {path.parent}` keeps the {result.chunks - bad} intact chunks"
-                f" of {result.chunks}" if bad else f"; see `hydro repair {path.parent}`")
-        raise BagError(f"{path}: corrupt bag: {'; '.join(problems)}{kept}")
-    _VERIFIED[key] = None
+    bad = len(result.bad_chunks)
+    kept = (f"; `hydro repair {path.parent}` keeps the {result.chunks - bad} intact chunks"
+            f" of {result.chunks}" if bad else f"; see `hydro repair {path.parent}`")
+    raise BagError(f"{path}: corrupt bag: {'; '.join(result.problems())}{kept}")

@@ -1,20 +1,24 @@
-"""The one reader of our bags: messages (CDR bytes and decoded), metadata records, attachments.
+"""The one reader of our bags: one pass through each storage file gives everything in it.
 
-Every message is decoded from the bag's own schema (mcap_ros2), so no interface package is
-needed to read a bag. A file that is not a finished MCAP (a recorder killed inside a write), or
-fails a CRC (hydro_msgs_py.bag.integrity), raises BagError naming ``hydro repair``.
+:func:`read_bag` opens each file once, walks it once checking every CRC
+(hydro_msgs_py.bag.integrity) and returns a :class:`BagView`: summary, metadata records,
+attachments and messages, decoded from the bag's own schemas. bags/README.md describes a bag.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from operator import attrgetter
 from pathlib import Path
 from typing import IO, Any, NamedTuple
 
 from mcap.reader import make_reader
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
+from mcap.summary import Summary
 from mcap_ros2.decoder import DecoderFactory
 
-from hydro_msgs_py.bag.integrity import verify
+from hydro_msgs_py.bag.integrity import Scan, check, walk
 from hydro_msgs_py.bag.layout import BagError
 from hydro_msgs_py.bag.rosbag2_metadata import bag_files, read_bag_info
 
@@ -38,73 +42,178 @@ class BagAttachment(NamedTuple):
     data: bytes
 
 
+@dataclass(frozen=True)
+class BagView:
+    """What one pass through a bag's storage files found.
+
+    files: the storage files, in the order read; summaries: each file's MCAP summary (None
+    for a file without one); metadata: the MCAP metadata records, name -> key/value
+    (rosbag2's own included; a later file's record of a name wins); attachments: in file
+    order; messages: those of the topics asked for, in log-time order within each file, the
+    files one after another; by_topic: the same messages by topic, each in that order.
+    """
+
+    files: tuple[Path, ...]
+    summaries: tuple[Summary | None, ...]
+    metadata: dict[str, dict[str, str]]
+    attachments: tuple[BagAttachment, ...]
+    messages: tuple[BagMessage, ...]
+    by_topic: Mapping[str, tuple[BagMessage, ...]]
+
+    def topic(self, name: str) -> tuple[BagMessage, ...]:
+        """The messages of topic ``name`` (none when the bag has none or they were not read)."""
+        return self.by_topic.get(name, ())
+
+
 def _unreadable(path: Path, exc: BaseException) -> BagError:
     return BagError(f"{path}: not a readable MCAP file ({exc}); run `hydro repair "
                     f"{path.parent}`")
 
 
-def _open_reader(path: Path, stream: IO[bytes]) -> Any:
+class _File:
+    """One storage file's records, gathered in one walk."""
+
+    def __init__(self) -> None:
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.messages: list[Message] = []
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.attachments: list[BagAttachment] = []
+
+    def add(self, record: Any) -> None:
+        if isinstance(record, Message):
+            self.messages.append(record)
+        elif isinstance(record, Channel):
+            self.channels[record.id] = record
+        elif isinstance(record, Schema):
+            self.schemas[record.id] = record
+        elif isinstance(record, Metadata):
+            self.metadata[record.name] = dict(record.metadata)
+        elif isinstance(record, Attachment):
+            self.attachments.append(BagAttachment(record.name, record.media_type,
+                                                  bytes(record.data)))
+
+    def decoded(self, path: Path, wanted: frozenset[str] | None) -> list[BagMessage]:
+        """The messages of the ``wanted`` topics (all: None), decoded, in log-time order (file
+        order among equal log times, as the mcap reader orders them)."""
+        factory = DecoderFactory()
+        decoders: dict[int, Any] = {}
+        out: list[BagMessage] = []
+        try:
+            for message in sorted(self.messages, key=attrgetter("log_time")):
+                channel = self.channels[message.channel_id]
+                if wanted is not None and channel.topic not in wanted:
+                    continue
+                schema = self.schemas.get(channel.schema_id)
+                decoder = decoders.get(channel.id)
+                if decoder is None:
+                    decoder = factory.decoder_for(channel.message_encoding, schema)
+                    if decoder is None:
+                        raise BagError(f"no decoder for encoding {channel.message_encoding!r}")
+                    decoders[channel.id] = decoder
+                out.append(BagMessage(channel.topic, schema.name if schema is not None else "",
+                                      message.log_time, decoder(message.data),
+                                      message.publish_time, bytes(message.data)))
+        except Exception as exc:  # noqa: BLE001 - a record or message that does not decode
+            raise _unreadable(path, exc) from None
+        return out
+
+
+def _read_file(path: Path, stream: IO[bytes], wanted: frozenset[str] | None
+               ) -> tuple[Summary | None, _File, list[BagMessage]]:
     try:
-        reader = make_reader(stream, validate_crcs=True, decoder_factories=[DecoderFactory()])
-        reader.get_summary()
+        summary = make_reader(stream, validate_crcs=True).get_summary()
     except Exception as exc:  # noqa: BLE001 - any failure here means the file is unfinished
         raise _unreadable(path, exc) from None
-    verify(path)
-    return reader
+    offsets = [] if summary is None else [i.chunk_start_offset for i in summary.chunk_indexes]
+    stream.seek(0, 2)
+    result = Scan(size=stream.tell())
+    stream.seek(0)
+    found = _File()
+    for _, record in walk(stream, result, messages=wanted != frozenset(),
+                          chunk_offsets=offsets):
+        found.add(record)
+    check(path, result)
+    return summary, found, found.decoded(path, wanted)
+
+
+def read_files(paths: Sequence[Path], topics: Iterable[str] | None = None) -> BagView:
+    """One pass through each of a bag's storage files.
+
+    Args:
+        paths: the MCAP files, in their order (a split bag has several).
+        topics: decode only these topics' messages (all when None; none when empty, which
+            still checks every CRC).
+
+    Returns:
+        The view of the files.
+
+    Raises:
+        BagError: one line, naming ``hydro repair``, for a file that is not a finished MCAP
+            file, fails a CRC, or holds a message that does not decode.
+        OSError: a file cannot be opened.
+    """
+    wanted = None if topics is None else frozenset(topics)
+    summaries: list[Summary | None] = []
+    metadata: dict[str, dict[str, str]] = {}
+    attachments: list[BagAttachment] = []
+    messages: list[BagMessage] = []
+    for path in paths:
+        with path.open("rb") as stream:
+            summary, found, decoded = _read_file(path, stream, wanted)
+        summaries.append(summary)
+        metadata.update(found.metadata)
+        attachments.extend(found.attachments)
+        messages.extend(decoded)
+    by_topic: dict[str, list[BagMessage]] = {}
+    for message in messages:
+        by_topic.setdefault(message.topic, []).append(message)
+    return BagView(tuple(paths), tuple(summaries), metadata, tuple(attachments),
+                   tuple(messages), {t: tuple(m) for t, m in by_topic.items()})
+
+
+def read_bag(directory: str | Path, topics: Iterable[str] | None = None) -> BagView:
+    """One pass through the storage files a bag's metadata.yaml lists (see :func:`read_files`).
+
+    Args:
+        directory: the bag directory.
+        topics: as for :func:`read_files`.
+
+    Returns:
+        The view of the bag.
+
+    Raises:
+        BagError: as :func:`read_files`; also for a metadata.yaml that cannot be read.
+        OSError: a storage file cannot be opened.
+    """
+    return read_files(bag_files(Path(directory)), topics)
 
 
 def verify_bag(directory: str | Path) -> None:
     """Raise BagError (one line) unless every storage file of the bag is a finished MCAP file
     whose chunk, data section and summary CRCs all hold (OSError if one cannot be opened)."""
-    for path in bag_files(Path(directory)):
-        with path.open("rb") as stream:
-            _open_reader(path, stream)
+    read_bag(directory, topics=())
 
 
 def read_messages(
     directory: str | Path, topics: Iterable[str] | None = None
 ) -> Iterator[BagMessage]:
-    """Yield the messages of a bag in log-time order.
+    """Yield the messages of a bag in log-time order (each file's, the files in order).
 
-    topics: only these topics (all when None). Raises BagError (one line) for a bag that cannot
-    be read, or a message that cannot be decoded; OSError for a storage file that cannot be
-    opened.
+    topics: only these topics (all when None). Raises as :func:`read_bag`, before the first
+    message.
     """
-    wanted = None if topics is None else list(topics)
-    for path in bag_files(Path(directory)):
-        with path.open("rb") as stream:
-            reader = _open_reader(path, stream)
-            try:
-                for schema, channel, message, decoded in reader.iter_decoded_messages(
-                    topics=wanted, log_time_order=True
-                ):
-                    yield BagMessage(channel.topic, schema.name if schema is not None else "",
-                                     message.log_time, decoded, message.publish_time,
-                                     bytes(message.data))
-            except BagError:
-                raise
-            except Exception as exc:  # noqa: BLE001 - a record or message that does not decode
-                raise _unreadable(path, exc) from None
+    yield from read_bag(directory, topics).messages
 
 
 def read_metadata(directory: str | Path) -> dict[str, dict[str, str]]:
     """Return the bag's MCAP metadata records, name -> key/value (rosbag2's own included)."""
-    records: dict[str, dict[str, str]] = {}
-    for path in bag_files(Path(directory)):
-        with path.open("rb") as stream:
-            for record in _open_reader(path, stream).iter_metadata():
-                records[record.name] = dict(record.metadata)
-    return records
+    return read_bag(directory, topics=()).metadata
 
 
 def read_attachments(directory: str | Path) -> list[BagAttachment]:
     """Return the bag's MCAP attachments, in file order."""
-    found: list[BagAttachment] = []
-    for path in bag_files(Path(directory)):
-        with path.open("rb") as stream:
-            for a in _open_reader(path, stream).iter_attachments():
-                found.append(BagAttachment(a.name, a.media_type, bytes(a.data)))
-    return found
+    return list(read_bag(directory, topics=()).attachments)
 
 
 def read_topics(directory: str | Path) -> dict[str, str]:

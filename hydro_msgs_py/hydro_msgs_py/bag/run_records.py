@@ -32,7 +32,7 @@ from typing import (
 )
 
 from hydro_msgs_py.bag.layout import BagError
-from hydro_msgs_py.bag.reader import BagAttachment, read_attachments, read_metadata
+from hydro_msgs_py.bag.reader import BagAttachment, read_bag
 
 RUN_RECORD: Final = "hydro_run"
 PARAMETERS_PREFIX: Final = "parameters/"
@@ -261,5 +261,6 @@ def decode_records(records: Mapping[str, Mapping[str, str]],
 
 def read_run_records(directory: str | Path) -> RunRecords:
     """The schema's records of the bag ``directory`` (BagError if it cannot be read)."""
-    return decode_records(read_metadata(directory), read_attachments(directory))
+    view = read_bag(directory, topics=())
+    return decode_records(view.metadata, view.attachments)
 
