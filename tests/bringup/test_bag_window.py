@@ -1,4 +1,4 @@
-"""The stamp window over a bag (hydro_bringup.analysis.applied_commands.Window): a command for
+"""The stamp window over a bag (hydro_bringup.analysis.bagdata.Window): a command for
 a sample the plant never published is never taken as applied; where the plant refused commands
 stamped ahead, neither is one that came in the bag's order before its sample."""
 
@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from hydro_bringup.analysis.applied_commands import Window, applied_commands
+from hydro_bringup.analysis.bagdata import Window, applied_commands
 from hydro_msgs_py import convert, topics
 
 TE_NS = 1_000_000

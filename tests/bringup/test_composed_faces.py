@@ -14,7 +14,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from hydro_bringup.analysis.applied_commands import applied_commands
+from hydro_bringup.analysis.bagdata import applied_commands
 from hydro_bringup.closed_loop.blocks import BlockLoop
 from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT, Scenario
 from hydro_bringup.composed.runner import ComposedRunner

@@ -1,18 +1,8 @@
-"""A rig run as numpy arrays indexed by sample k, from a bag.
+"""A rig run as numpy arrays indexed by sample k, built from one pass through its bag.
 
-A run recorded by the graph (or written from an engine run by engine_runs.write_engine_bag) is a
-rosbag2 directory holding MCAP. :func:`load_bag` reads its topics with the one bag reader
-(hydro_msgs_py.bag.read_messages) and the contract's readers (hydro_msgs_py.convert) and aligns
-them by sample index k = header.stamp / Te, not by arrival: sample k of every topic lands in
-row k, whatever order or delay the messages had. A sample a topic lacks is NaN in that topic's
-arrays (and counted in :attr:`RunData.missing`).
-
-Te comes from the run configuration stored in the bag when there is one (run_config, read
-from the bag's records exactly), else from the stamps (the greatest common divisor of their
-spacing). Whatever cannot be found is inferred where possible and said in
-:attr:`RunData.notes`. Truth x1 is effort / S of /hydro/plant/truth (S from the
-configuration): within one rounding of the plant's x1 (topics.py), far below anything a report
-shows.
+:func:`load_bag` reads the bag once (hydro_msgs_py.bag.read_bag), asks run_config once what
+the records say, and builds the arrays, the commands the plant applied and the status here.
+docs/analysis.md, "From a bag to arrays", says how samples are placed and what is inferred.
 """
 
 from __future__ import annotations
@@ -26,34 +16,27 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
-from hydro_bringup.analysis.applied_commands import PLANT_SAMPLES, Span, Window, applied_commands
-from hydro_bringup.analysis.counters import diagnostic_counters
 from hydro_bringup.analysis.run_config import (
     GUARD_COUNTS,
     DataError,
     RunConfig,
     config_from_records,
     config_of,
-    read_records,
+    diagnostic_counters,
     read_run_config,
-    run_status,
 )
 from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT
+from hydro_msgs_py import arbitration as arbitration_
 from hydro_msgs_py import bag, convert, topics
+from hydro_msgs_py.bag.run_records import RunRecords, decode_records
 from hydro_plant.params import ServoParams
 
 Array = NDArray[np.float64]
 
 REDRIVE_COMMAND: Final = topics.REDRIVE_COMMAND
 DIAGNOSTICS: Final = topics.DIAGNOSTICS
-_LOOP_TOPICS: Final = (
-    topics.TRUTH,
-    topics.POSITION,
-    topics.PRESSURE_DIFFERENCE,
-    topics.ESTIMATE,
-    topics.COMMAND,
-    REDRIVE_COMMAND,
-)
+_LOOP_TOPICS: Final = (topics.TRUTH, topics.POSITION, topics.PRESSURE_DIFFERENCE, topics.ESTIMATE,
+                       topics.COMMAND, REDRIVE_COMMAND)
 
 
 def check_bag(directory: str | Path) -> Path:
@@ -68,17 +51,6 @@ def check_bag(directory: str | Path) -> Path:
     if not (path / bag.METADATA_FILE).is_file():
         raise DataError(f"{path}: not a rosbag2 bag (no {bag.METADATA_FILE})")
     return path
-
-
-def sample_time_ns(message: bag.BagMessage) -> int:
-    """Sample time of a message: header.stamp, or Clock.clock, else its log time [ns]."""
-    decoded = message.message
-    stamp = getattr(getattr(decoded, "header", None), "stamp", None)
-    if stamp is None:
-        stamp = getattr(decoded, "clock", None)
-    if stamp is None:
-        return message.log_time_ns
-    return int(stamp.sec) * convert.NS_PER_S + int(stamp.nanosec)
 
 
 # --- the run as arrays -----------------------------------------------------------------------
@@ -146,6 +118,97 @@ class RunData:
         return np.clip(self.u, -self.u_max, self.u_max)
 
 
+# --- the commands the plant applied (the stamp window: docs/safety.md) -------------------
+
+Span = tuple[str, int, int]
+"""(controller node, first sample, last sample) it drove."""
+
+PLANT_SAMPLES = (topics.TRUTH, topics.POSITION)
+"""The topics whose messages say which sample the plant had published (the bag's order)."""
+
+
+class Window:
+    """The stamp window over a bag, in its order: a command for a sample beyond the plant's
+    last in the bag is never applied; with ``ordered`` (the plant refused commands stamped
+    ahead: its ``future_commands``), neither is one that came before its sample was
+    published. Counts the commands it leaves out by sender."""
+
+    def __init__(self, last_sample: int, ordered: bool) -> None:
+        self.last_sample, self.ordered = last_sample, ordered
+        self.published = -1  # the latest plant sample seen so far in the bag's order
+        self.refused: dict[str, int] = {}
+
+    def seen(self, k: int) -> None:
+        """The plant published sample ``k`` (its truth or measurement is next in the bag)."""
+        self.published = max(self.published, k)
+
+    def admits(self, sender: str, k: int) -> bool:
+        """Whether a command of ``sender`` for sample ``k``, next in the bag, is in the window."""
+        if k <= self.last_sample and (not self.ordered or k <= self.published):
+            return True
+        self.refused[sender] = self.refused.get(sender, 0) + 1
+        return False
+
+    def note(self, notes: list[str]) -> None:
+        """The commands left out, in the report's notes."""
+        if self.refused:
+            notes.append("commands not applied (stamped for a sample the plant had not "
+                         "measured): " + ", ".join(f"{n} from {sender!r}" for sender, n
+                                                  in sorted(self.refused.items())))
+
+
+def applied_commands(arbitration: list[tuple[str, Any]], te_ns: int, notes: list[str],
+                     window: Window | None = None
+                     ) -> tuple[list[tuple[Any, ...]], tuple[Span, ...]]:
+    """The commands the plant applied, from the controllers' recorded announcements
+    (/hydro/controller/state), the commands and the plant's samples (PLANT_SAMPLES) in the
+    bag's order: per sample the first of an admitted controller in the stamp window
+    (``window``), as the plant takes them (hydro_msgs_py.arbitration.replay). A command the
+    contract's reader refuses (a non-finite current, which the plant does not apply) is left
+    out. A bag without announcements (older, or written from the engine) keeps every command
+    in the window. Also returns which controller drove which samples: (node, first k, last k)
+    spans."""
+    events: list[arbitration_.Announcement | arbitration_.Command] = []
+    # the plant's confirmations, when the bag has them, not the claims anyone can publish
+    confirmed = any(t == topics.CONTROLLER_STATE and arbitration_.is_confirmation(m)
+                    for t, m in arbitration)
+    for topic, m in arbitration:
+        if topic in PLANT_SAMPLES:
+            if window is not None:
+                try:
+                    window.seen(convert.sample_index(m.header.stamp, te_ns))
+                except convert.MessageError:
+                    pass  # not a sample: the topic's own reader says so
+            continue
+        if topic == topics.CONTROLLER_STATE and confirmed \
+                and not arbitration_.is_confirmation(m):
+            continue
+        if topic == topics.CONTROLLER_STATE:
+            values = {kv.key: kv.value for kv in m.values}
+            events.append(arbitration_.Announcement(m.name, m.message,
+                                                    arbitration_.announcement_values(values)))
+        else:
+            try:
+                k, u = convert.read_command(m, te_ns)
+            except convert.MessageError:
+                notes.append(f"{topics.COMMAND}: a command the plant does not apply left out")
+                continue
+            if window is None or window.admits(m.header.frame_id, k):
+                events.append((m.header.frame_id, k, u))
+    if window is not None:
+        window.note(notes)
+    applied, refused = arbitration_.replay(events)
+    if refused:
+        notes.append("commands not applied (not from the active controller): " + ", ".join(
+            f"{n} from {sender!r}" for sender, n in sorted(refused.items())))
+    spans: list[Span] = []
+    for k, (_, sender) in sorted(applied.items()):
+        if spans and spans[-1][0] == sender:
+            spans[-1] = (sender, spans[-1][1], k)
+        else:
+            spans.append((sender, k, k))
+    return [(k, u) for k, (u, _) in sorted(applied.items())], tuple(spans)
+
 
 @dataclass
 class _Recorded:
@@ -159,22 +222,29 @@ class _Recorded:
     # (the announcements, the commands and the plant's samples: applied_commands)
 
 
-def _read_topics(path: Path, namespace: str) -> _Recorded:
-    recorded = _Recorded()
+def _read(path: Path) -> tuple[bag.BagView, RunRecords]:
+    """The bag's one pass and its schema's records (DataError, one line, if either fails)."""
     try:
-        for message in bag.read_messages(path):
-            topic = message.topic
-            if namespace and topic.startswith(namespace + "/"):  # a rig run under '/rig1'
-                topic = topic.removeprefix(namespace)
-            recorded.counts[topic] = recorded.counts.get(topic, 0) + 1
-            if topic in recorded.by_topic:
-                recorded.by_topic[topic].append(message.message)
-            if topic in (topics.CONTROLLER_STATE, topics.COMMAND, *PLANT_SAMPLES):
-                recorded.arbitration.append((topic, message.message))
+        view = bag.read_bag(path)
+        return view, decode_records(view.metadata, view.attachments)
     except bag.BagError as exc:
         raise DataError(str(exc)) from None
     except OSError as exc:
         raise DataError(f"{exc.filename or path}: cannot open: {exc.strerror or exc}") from None
+
+
+def _recorded(path: Path, view: bag.BagView, namespace: str) -> _Recorded:
+    recorded = _Recorded()
+    arbitration = (topics.CONTROLLER_STATE, topics.COMMAND, *PLANT_SAMPLES)
+    for message in view.messages:
+        topic = message.topic
+        if namespace and topic.startswith(namespace + "/"):  # a rig run under '/rig1'
+            topic = topic.removeprefix(namespace)
+        recorded.counts[topic] = recorded.counts.get(topic, 0) + 1
+        if topic in recorded.by_topic:
+            recorded.by_topic[topic].append(message.message)
+        if topic in arbitration:
+            recorded.arbitration.append((topic, message.message))
     if not any(recorded.by_topic[t] for t in _LOOP_TOPICS):
         raise DataError(
             f"{path}: no hydro-rig topics in the bag (found {sorted(recorded.counts) or 'none'})"
@@ -193,10 +263,9 @@ def _te_from_stamps(stamps: Iterable[int]) -> int:
     return step
 
 
-def _sample_period(path: Path, config: RunConfig, recorded: _Recorded,
+def _sample_period(path: Path, te_param: Any, recorded: _Recorded,
                    notes: list[str]) -> tuple[int, float]:
-    """(Te in ns, Te in s): the configuration's, else inferred from the stamps."""
-    te_param = config.value(PLANT, "Te")
+    """(Te in ns, Te in s): the configuration's ``te_param``, else inferred from the stamps."""
     if te_param is not None:
         return convert.period_ns(float(te_param)), float(te_param)
     stamps = (
@@ -304,39 +373,53 @@ class _Columns:
         return x
 
 
-def _servo_area(config: RunConfig) -> float:
-    value = config.value(PLANT, "model.S")
-    return float(value) if value is not None else float(ServoParams().S)
-
-
-def _guards(config: RunConfig, diagnostics: list[Any]) -> dict[str, int]:
-    """The summary's guard counts and the nodes' event counters, then the last ones on
-    /diagnostics."""
-    guards = {k: v for k, v in config.summary.items() if k in GUARD_COUNTS}
-    guards.update(config.counters)
-    guards.update(diagnostic_counters(diagnostics))
-    return guards
+def run_status(records: RunRecords, missing: Mapping[str, int], samples: int) -> str:
+    """The run's status line: the runner's (``hydro_summary``'s ``status_line``: every sample
+    of every rig topic accounted for, result.RunResult.status_line); for a bag without one
+    (killed before its end, older, the engine's) the samples it lacks between 0 and its last."""
+    summary = records.get("summary")
+    if summary and summary.get("status_line"):
+        return summary["status_line"]
+    if "run" in records and not summary:
+        return "FAILED: the run did not end (no summary in the bag: killed?)"
+    if missing:
+        return "DEGRADED: " + "; ".join(f"{topic} lost {n} of {samples} samples"
+                                        for topic, n in missing.items())
+    return "OK"
 
 
 def load_bag(
     directory: str | Path, name: str | None = None, x3_ref: float | None = None
 ) -> RunData:
-    """Read a rig bag into a RunData. Raises DataError (one line) for a missing/corrupt bag.
+    """Read a rig bag into a RunData, in one pass through it.
 
-    x3_ref: the reference, when the bag's configuration does not give it (or to override it).
+    Args:
+        directory: the bag directory (or its .mcap file).
+        name: the run's name (default: the directory's).
+        x3_ref: the reference, when the bag's configuration does not give it (or to override).
+
+    Returns:
+        The run; what was inferred or is missing is in its notes.
+
+    Raises:
+        DataError: one line, for a missing, unreadable, corrupt or foreign bag.
     """
     path = check_bag(directory)
-    notes: list[str] = []
-    records = read_records(path)
+    view, records = _read(path)
+    recorded = _recorded(path, view, records["run"]["namespace"] if "run" in records else "")
+    diagnostics = recorded.by_topic[DIAGNOSTICS]
+    # what the records say, in one go: the configuration, the rig nodes' parameters, counters
     config = config_of(records)
-    if not config.known:
-        notes.append("no run configuration in the bag: Te from the stamps, S and x3_ref defaults")
-    else:
-        notes.append(f"configuration: {config.origin}")
-    recorded = _read_topics(path, records["run"]["namespace"] if "run" in records else "")
-    te_ns, te = _sample_period(path, config, recorded, notes)
-    S = _servo_area(config)
-    guards = _guards(config, recorded.by_topic[DIAGNOSTICS])
+    plant, controller = config.node(PLANT), config.node(CONTROLLER)
+    counters = diagnostic_counters(diagnostics)
+    notes = [f"configuration: {config.origin}" if config.per_node else
+             "no run configuration in the bag: Te from the stamps, S and x3_ref defaults"]
+    te_ns, te = _sample_period(path, plant.get("Te"), recorded, notes)
+    S = float(plant["model.S"]) if plant.get("model.S") is not None else float(ServoParams().S)
+    # the summary's guard counts and the nodes' event counters, then the last on /diagnostics
+    guards = {k: v for k, v in config.summary.items() if k in GUARD_COUNTS}
+    guards.update(config.counters)
+    guards.update(counters)
     rows, controllers = _rows(path, recorded, te_ns, notes,
                               guards.get("plant_future_commands", 0) > 0)
     n = 1 + max(int(r[0]) for topic_rows in rows.values() for r in topic_rows)
@@ -365,11 +448,11 @@ def load_bag(
         if not present:
             notes.append(f"{topic} is not in the bag")
 
-    ref = x3_ref if x3_ref is not None else config.value(CONTROLLER, "x3_ref")
+    ref = x3_ref if x3_ref is not None else controller.get("x3_ref")
     if ref is None:
         ref = 0.2
         notes.append("x3_ref unknown: the default 0.2 m is assumed (give --x3-ref)")
-    u_max_param = config.value(PLANT, "u_max")
+    u_max_param = plant.get("u_max")
     u_max = float(u_max_param) if u_max_param is not None else None
     if u_max is None:
         notes.append("u_max unknown: time in saturation is not reported")
@@ -407,5 +490,6 @@ def load_bag(
     )
 
 
-__all__ = ["DIAGNOSTICS", "REDRIVE_COMMAND", "Array", "DataError", "RunConfig", "RunData",
-           "check_bag", "config_from_records", "load_bag", "read_run_config", "sample_time_ns"]
+__all__ = ["DIAGNOSTICS", "PLANT_SAMPLES", "REDRIVE_COMMAND", "Array", "DataError", "RunConfig",
+           "RunData", "Span", "Window", "applied_commands", "check_bag", "config_from_records",
+           "load_bag", "read_run_config", "run_status"]

@@ -28,7 +28,6 @@ from hydro_bringup.analysis.bagdata import (
     RunData,
     check_bag,
     load_bag,
-    sample_time_ns,
 )
 from hydro_bringup.closed_loop.engine import PLANT, Scenario
 from hydro_bringup.closed_loop.strict import load_scenario
@@ -44,6 +43,17 @@ from hydro_msgs_py.bag.run_records import (
     encode_json,
     write_summary,
 )
+
+
+def sample_time_ns(message: bag.BagMessage) -> int:
+    """Sample time of a message: header.stamp, or Clock.clock, else its log time [ns]."""
+    decoded = message.message
+    stamp = getattr(getattr(decoded, "header", None), "stamp", None)
+    if stamp is None:
+        stamp = getattr(decoded, "clock", None)
+    if stamp is None:
+        return message.log_time_ns
+    return int(stamp.sec) * convert.NS_PER_S + int(stamp.nanosec)
 
 
 def bag_topics(path: Path) -> dict[str, str]:

@@ -42,8 +42,8 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any, Final
 
-from hydro_bringup.analysis.bagdata import DataError, check_bag, read_run_config, sample_time_ns
-from hydro_bringup.analysis.redrive import bag_topics, redrive
+from hydro_bringup.analysis.bagdata import DataError, check_bag, read_run_config
+from hydro_bringup.analysis.redrive import bag_topics, redrive, sample_time_ns
 from hydro_bringup.closed_loop.engine import PLANT
 from hydro_bringup.usage import Subcommand, nonnegative_float, positive_float
 from hydro_msgs_py import bag, convert, qos, topics

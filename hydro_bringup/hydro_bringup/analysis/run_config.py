@@ -1,25 +1,19 @@
-"""The configuration and outcome a bag records, read from its schema's records exactly.
+"""What a bag records about its run besides the samples: configuration, summary, counters.
 
-Where the configuration is (hydro_msgs_py.bag.run_records):
-
-- a rig run (hydro run, hydro record, --composed): each node's resolved parameters in
-  ``parameters/<node>``, over the scenario's parameter file attached (its ``/**`` values);
-- a bag written from the direct engine or by a redrive: ``hydro_params`` (node -> its flat
-  parameters), over the file text in ``hydro_config``.
-
-Resolved per-node parameters win over the file (they are what the nodes ran with).
+Read from the schema's records exactly (hydro_msgs_py.bag.run_records); :func:`config_of` is
+the one call load_bag makes here. docs/analysis.md, "Configuration", says where each is found.
 """
 
 from __future__ import annotations
 
+import math
 import tempfile
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
-from hydro_bringup.analysis.counters import report_counters
-from hydro_bringup.closed_loop.engine import Scenario
+from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_msgs_py.bag import BagAttachment, BagError
 from hydro_msgs_py.bag.run_records import (
     CONFIG_RECORD,
@@ -32,6 +26,58 @@ from hydro_msgs_py.scenario import ScenarioError, load_params_file, params_for
 
 GUARD_COUNTS = ("plant_guards", "observer_guards", "controller_guards")
 """The guard counts of a summary written from the engine or by a redrive."""
+
+
+# --- the nodes' event counters: in the summary's reports, or on /diagnostics ---------------
+
+NODE_NAMES: Final = (PLANT, OBSERVER, CONTROLLER)
+EVENT_COUNTERS: Final = frozenset({
+    "guards", "saturated", "bad_messages", "stale_messages", "stale_commands", "late_commands",
+    "missing_commands", "rejected_commands", "nonfinite_commands", "overruns",
+    "future_commands", "watchdog_trips",
+})
+"""The diagnostics keys of the rig nodes that count events a report shows (among them the
+guards and the valve's saturation); the other keys are states, totals or names."""
+
+
+def counter_name(node: str | None, key: str) -> str:
+    """'<node>_<key>' without the 'hydro_' prefix ('plant_guards'); the key alone for a
+    reporter that is not a rig node."""
+    return f"{node.removeprefix('hydro_')}_{key}" if node else key
+
+
+def _count(raw: Any) -> int | None:
+    try:
+        number = float(raw)
+    except (TypeError, ValueError):
+        return None
+    return int(number) if math.isfinite(number) and number.is_integer() else None
+
+
+def report_counters(node: str, report: Mapping[str, str]) -> dict[str, int]:
+    """The event counters of a node's last diagnostics report (hydro_summary's report/<node>)."""
+    out: dict[str, int] = {}
+    for key, raw in report.items():
+        if key in EVENT_COUNTERS and (count := _count(raw)) is not None:
+            out[counter_name(node, key)] = count
+    return out
+
+
+def diagnostic_counters(messages: Iterable[Any]) -> dict[str, int]:
+    """The last value of every event counter on /diagnostics (DiagnosticArray messages), by
+    reporter: its hardware_id, the node's name."""
+    counts: dict[str, int] = {}
+    for msg in messages:
+        for status in msg.status:
+            owner = str(status.hardware_id or status.name)
+            node = owner if owner in NODE_NAMES else None
+            for item in status.values:
+                if item.key in EVENT_COUNTERS and (count := _count(item.value)) is not None:
+                    counts[counter_name(node, item.key)] = count
+    return counts
+
+
+# --- the configuration -------------------------------------------------------------------
 
 
 class DataError(ValueError):
@@ -164,18 +210,3 @@ def read_records(directory: str | Path) -> RunRecords:
 def read_run_config(directory: str | Path) -> RunConfig:
     """The run configuration stored in a bag (RunConfig.known is False when there is none)."""
     return config_of(read_records(directory))
-
-
-def run_status(records: RunRecords, missing: Mapping[str, int], samples: int) -> str:
-    """The run's status line: the runner's (``hydro_summary``'s ``status_line``: every sample
-    of every rig topic accounted for, result.RunResult.status_line); for a bag without one
-    (killed before its end, older, the engine's) the samples it lacks between 0 and its last."""
-    summary = records.get("summary")
-    if summary and summary.get("status_line"):
-        return summary["status_line"]
-    if "run" in records and not summary:
-        return "FAILED: the run did not end (no summary in the bag: killed?)"
-    if missing:
-        return "DEGRADED: " + "; ".join(f"{topic} lost {n} of {samples} samples"
-                                        for topic, n in missing.items())
-    return "OK"

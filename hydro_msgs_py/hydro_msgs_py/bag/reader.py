@@ -129,11 +129,11 @@ def _read_file(path: Path, stream: IO[bytes], wanted: frozenset[str] | None
     stream.seek(0, 2)
     result = Scan(size=stream.tell())
     stream.seek(0)
+    items = list(walk(stream, result, messages=wanted != frozenset(), chunk_offsets=offsets))
+    check(path, result)  # nothing of a file that is not intact is read
     found = _File()
-    for _, record in walk(stream, result, messages=wanted != frozenset(),
-                          chunk_offsets=offsets):
+    for _, record in items:
         found.add(record)
-    check(path, result)
     return summary, found, found.decoded(path, wanted)
 
 
