@@ -10,7 +10,7 @@ commands are never applied, and the observer advances with the recorded commands
 the recorded plant really received), so that different algorithms are compared on identical
 data. The recorded /hydro/controller/command stays in the new bag as the plant's input. With
 CONFIG equal to the recording's configuration the new estimate and command equal the recorded
-ones bit for bit (tests/bringup/test_replay.py).
+ones bit for bit (tests/bringup/analysis/test_replay.py).
 """
 
 from __future__ import annotations

@@ -28,9 +28,9 @@ from hydro_bringup.analysis import bagdata, engine_runs, replay
 from hydro_bringup.closed_loop.engine import Scenario, simulate
 from hydro_msgs_py import bag, qos, topics
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 CONFIG = ROOT / "config"
-FIXTURES = Path(__file__).resolve().parent / "fixtures"
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 DURATION = 0.005
 PLANT_TOPICS = (topics.CLOCK, topics.POSITION, topics.PRESSURE_DIFFERENCE, topics.TRUTH)
 

@@ -21,9 +21,9 @@ from hydro_bringup.analysis.metrics import observer_metrics, run_metrics, tail_v
 from hydro_bringup.closed_loop.engine import Scenario, Trajectory, simulate
 from hydro_msgs_py import bag, convert, topics
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 CONFIG = ROOT / "config"
-FIXTURES = Path(__file__).resolve().parent / "fixtures"
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 DURATION = 0.02  # fig7 first reaches its 10 mA rating at k = 769 (15 ms)
 

@@ -19,7 +19,7 @@ from hydro_bringup.analysis.bagdata import load_bag
 from hydro_bringup.analysis.report import run_summary
 from hydro_msgs_py import topics
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 REFERENCE = ROOT / "bags" / "reference"
 BAGS = sorted(p.name for p in REFERENCE.iterdir() if p.is_dir())
 LAYOUT = ROOT / "docs" / "foxglove" / "hydro_rig.json"
