@@ -123,9 +123,10 @@ def test_a_switch_mid_run_is_bumpless_and_is_the_engine_with_the_same_handover(
     assert loaded.u is not None
     np.testing.assert_array_equal(_bits(loaded.u), _bits(traj.u))
     assert loaded.controllers == ((f"/{CONTROLLER}", 0, k0 - 1), (f"/{B}", k0, result.samples - 1))
-    from hydro_bringup.analysis.report import _run_markdown, run_summary
+    from hydro_bringup.analysis.report import report_run
 
-    text = _run_markdown(run_summary(loaded), {}, tmp_path)
+    report_run(loaded, tmp_path / "report", with_plots=False)
+    text = (tmp_path / "report" / "report.md").read_text()
     assert f"| /{B} | {k0}-{result.samples - 1} |" in text
     truth = _series(out, topics.TRUTH, te, convert.read_truth)
     np.testing.assert_array_equal(_bits([truth[k][0] for k in range(result.samples)]),
