@@ -10,7 +10,7 @@ commands are never applied, and the observer advances with the recorded commands
 the recorded plant really received), so that different algorithms are compared on identical
 data. The recorded /hydro/controller/command stays in the new bag as the plant's input. With
 CONFIG equal to the recording's configuration the new estimate and command equal the recorded
-ones bit for bit (tests/bringup/test_replay.py).
+ones bit for bit (tests/bringup/analysis/test_replay.py).
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from hydro_bringup.analysis.bagdata import (
     RunData,
     check_bag,
     load_bag,
-    sample_time_ns,
 )
 from hydro_bringup.closed_loop.engine import PLANT, Scenario
 from hydro_bringup.closed_loop.strict import load_scenario
@@ -44,6 +43,17 @@ from hydro_msgs_py.bag.run_records import (
     encode_json,
     write_summary,
 )
+
+
+def sample_time_ns(message: bag.BagMessage) -> int:
+    """Sample time of a message: header.stamp, or Clock.clock, else its log time [ns]."""
+    decoded = message.message
+    stamp = getattr(getattr(decoded, "header", None), "stamp", None)
+    if stamp is None:
+        stamp = getattr(decoded, "clock", None)
+    if stamp is None:
+        return message.log_time_ns
+    return int(stamp.sec) * convert.NS_PER_S + int(stamp.nanosec)
 
 
 def bag_topics(path: Path) -> dict[str, str]:
