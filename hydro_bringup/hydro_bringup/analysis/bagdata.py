@@ -106,16 +106,8 @@ class RunData:
 
     @property
     def controller(self) -> str:
-        """What drove the valve: the composed rig's law plugin ('plugin pi_servo'), else each
-        controller node that did, in order, as its law's variant where it is ours (it has a
-        'variant' parameter), by its node name otherwise ('/pi_servo_controller')."""
-        law = self.config.value(PLANT, "composed.law")
-        if law:
-            return f"plugin {law}"
-        names = list(dict.fromkeys(node for node, _, _ in self.controllers)) \
-            or [f"/{CONTROLLER}"]
-        return ", ".join(str(self.config.value(n.rpartition("/")[2], "variant") or n)
-                         for n in names)
+        """What drove the valve (RunConfig.drove)."""
+        return self.config.drove([node for node, _, _ in self.controllers])
 
     @property
     def state_source(self) -> str | None:

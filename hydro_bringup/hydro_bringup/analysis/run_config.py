@@ -111,6 +111,16 @@ class RunConfig:
     def value(self, node: str, key: str, default: Any = None) -> Any:
         return self.node(node).get(key, default)
 
+    def drove(self, nodes: list[str]) -> str:
+        """What drove the valve: the composed rig's law plugin ('plugin pi_servo'), else each
+        of the controller ``nodes`` that did, in order, as its law's variant where it is ours
+        (it has a 'variant'), by its node name otherwise ('/pi_servo_controller')."""
+        law = self.value(PLANT, "composed.law")
+        if law:
+            return f"plugin {law}"
+        names = list(dict.fromkeys(nodes)) or [f"/{CONTROLLER}"]
+        return ", ".join(str(self.value(n.rpartition("/")[2], "variant") or n) for n in names)
+
     def scenario(self, duration: float | None = None) -> Scenario:
         """The direct engine's scenario for this configuration (raises DataError if unknown)."""
         if not self.per_node:
