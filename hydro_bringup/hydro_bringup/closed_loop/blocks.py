@@ -153,6 +153,11 @@ class BlockLoop:
         """The law commands again from the next sample on (a controller is active)."""
         self._pk = self._pk._replace(hold_from=-1, failsafe_from=-1)
 
+    def set_stiffness(self, dk_l: float) -> None:
+        """The plant's stiffness uncertainty dk_l [N/m] from the next step on (a step of the
+        load mid-run; the state goes on unchanged)."""
+        self._pk = self._pk._replace(dk_l=float(dk_l))
+
     @property
     def holding(self) -> bool:
         return self._pk.hold_from >= 0
