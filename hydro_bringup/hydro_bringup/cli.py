@@ -290,6 +290,8 @@ COMMANDS: dict[str, str] = {
     "bench": "hydro_bringup.benchmarks.bench",
     "switch": "hydro_bringup.running.switch",
     "record": "hydro_bringup.running.record",
+    "evaluate": "hydro_bringup.evaluation.evaluate_command",
+    "sweep": "hydro_bringup.evaluation.sweep_command",
 }
 """Subcommand -> the module whose ``SUBCOMMAND`` it is (imported when asked for)."""
 
