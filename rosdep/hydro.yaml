@@ -24,3 +24,18 @@ python3-numba-pip:
   ubuntu:
     pip:
       packages: [numba]
+# dask and distributed from PyPI: hydro sweep --scheduler (Debian's are older than the pins).
+python3-dask-pip:
+  debian:
+    pip:
+      packages: [dask]
+  ubuntu:
+    pip:
+      packages: [dask]
+python3-distributed-pip:
+  debian:
+    pip:
+      packages: [distributed]
+  ubuntu:
+    pip:
+      packages: [distributed]
