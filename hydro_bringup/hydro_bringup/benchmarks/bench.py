@@ -27,6 +27,7 @@ from hydro_bringup.benchmarks.bench_composed import composed_lockstep, composed_
 from hydro_bringup.benchmarks.bench_engine import bench_engine
 from hydro_bringup.benchmarks.bench_floor import TOPOLOGIES, measure_floor
 from hydro_bringup.benchmarks.bench_rigs import cost_point
+from hydro_bringup.benchmarks.bench_sweep import bench_sweep
 from hydro_bringup.closed_loop.engine import PLANT
 from hydro_bringup.closed_loop.strict import load_scenario
 from hydro_bringup.running.graph import RunResult, run_graph
@@ -148,6 +149,7 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
     no_fifo = [_realtime(work / f"rtn{i}", 1e-3, realtime_duration, paired=p, fifo="off")
                for i, p in enumerate((False, True))]
     engine = bench_engine(config, runs=batch_runs, duration=0.5, single_duration=duration)
+    swept = bench_sweep(config, runs=batch_runs, duration=0.5)
     composed = composed_lockstep(config, work / "composed", composed_duration)
     # each floor right after its graph rows: the ratio compares one moment of a shared machine
     one = _graph(config, work / "one", duration, processes=False)
@@ -161,6 +163,7 @@ def run_bench(config: Path, work: Path, duration: float, batch_runs: int,
     return {
         "config": str(config),
         "engine": dataclasses.asdict(engine),
+        "sweep": dataclasses.asdict(swept),
         "lockstep_one_process": dataclasses.asdict(one),
         "lockstep_three_processes": dataclasses.asdict(three),
         "lockstep_paired": dataclasses.asdict(paired),
@@ -208,6 +211,10 @@ def format_table(figures: dict[str, Any]) -> str:
         f"{e['batch_wall_s']:8.2f} s wall ({e['batch_sim_s_per_s']:.1f} sim-s/s)",
         f"  plain loop of runs       {e['loop_sim_s_per_s']:10.3f} sim-s/s "
         f"(batch of {e['batch_runs']} would take {e['loop_wall_s_extrapolated']:.0f} s)",
+        f"  sweep {figures['sweep']['runs']} x {figures['sweep']['duration_s']} s       "
+        f"{figures['sweep']['sweep_wall_s']:8.2f} s wall on {figures['sweep']['workers']} "
+        f"cores, plain loop of the same runs {figures['sweep']['plain_loop_wall_s']:.2f} s "
+        f"(ratio {figures['sweep']['ratio']:.2f})",
         f"  lockstep, one process    {one['loops_per_s']:10.0f} loops/s "
         f"({ratio['one_process']:.3f} x engine), recording on",
         f"  lockstep, 3 processes    {three['loops_per_s']:10.0f} loops/s "
