@@ -22,7 +22,7 @@ setup(
     # top-level requirements.txt); they are not listed here so that pip never looks
     # for a hydro_* name on a package index.
     install_requires=["numpy", "PyYAML", "matplotlib", "mcap", "mcap-ros2-support",
-                      "tqdm", "numba"],
+                      "tqdm", "numba", "foxglove-sdk"],
     zip_safe=True,
     maintainer="hydro-rig maintainers",
     maintainer_email="hydro-rig@example.com",

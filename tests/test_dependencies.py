@@ -36,6 +36,7 @@ THIRD_PARTY = {
     "mcap_ros2": ("python3-mcap-ros2-support-pip", "mcap-ros2-support"),
     "tqdm": ("python3-tqdm", "tqdm"),
     "numba": ("python3-numba-pip", "numba"),
+    "foxglove": ("python3-foxglove-sdk-pip", "foxglove-sdk"),
 }
 # ROS packages with no wheel here (so not in the venv's ament index): the launch file's.
 ROS_WITHOUT_WHEEL = {"launch", "launch_ros"}
