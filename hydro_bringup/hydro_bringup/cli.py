@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from hydro_bringup.closed_loop.engine import CONTROLLER
+from hydro_bringup.live.options import add_arguments as add_live_arguments
 from hydro_bringup.running.result import DEFAULT_MAX_MISSED
 from hydro_bringup.running.summary import format_summary
 from hydro_bringup.usage import (
@@ -110,6 +111,7 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="realtime: the share of samples that may miss their deadline (late "
                         "or missing command, overrun) with the run still OK; more is DEGRADED "
                         f"(default {100.0 * DEFAULT_MAX_MISSED:g} %%)")
+    add_live_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", action="store_true",
                         help="the nodes' info messages too (default: warnings and errors)")
@@ -174,7 +176,7 @@ def realtime_warning(te: float, processes: bool) -> str | None:
 
 def run(args: argparse.Namespace) -> int:
     from hydro_bringup.closed_loop.scenarios import ScenarioNotFound, resolve_scenario
-    from hydro_bringup.running.drive import drive
+    from hydro_bringup.live.attach import drive
     from hydro_bringup.running.graph import GraphRunner
     from hydro_msgs_py import topics
     from hydro_msgs_py.bag import BagError
@@ -246,7 +248,7 @@ def run(args: argparse.Namespace) -> int:
             return usage_error(str(exc))
         if warning is not None:
             print(f"hydro: {warning}", file=sys.stderr)
-        return drive(runner, out, args.quiet)
+        return drive(runner, out, args)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -290,6 +292,7 @@ COMMANDS: dict[str, str] = {
     "bench": "hydro_bringup.benchmarks.bench",
     "switch": "hydro_bringup.running.switch",
     "record": "hydro_bringup.running.record",
+    "live": "hydro_bringup.live.command",
 }
 """Subcommand -> the module whose ``SUBCOMMAND`` it is (imported when asked for)."""
 

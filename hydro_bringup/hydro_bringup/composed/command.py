@@ -13,7 +13,7 @@ def run_composed(args: argparse.Namespace, params: dict[str, Any], out: Path) ->
     """Run ``args.config`` composed into ``out``; the exit code (hydro run's; the caller
     holds and gives back the signal handlers, as for the topic graph)."""
     from hydro_bringup.composed.runner import ComposedRunner
-    from hydro_bringup.running.drive import drive
+    from hydro_bringup.live.attach import drive
     from hydro_msgs_py.scenario import ScenarioError
     from hydro_plant.params import ParameterError
 
@@ -36,4 +36,4 @@ def run_composed(args: argparse.Namespace, params: dict[str, Any], out: Path) ->
         check_new_directory(out)
     except ValueError as exc:
         return usage_error(str(exc))
-    return drive(runner, out, args.quiet)
+    return drive(runner, out, args)

@@ -193,6 +193,8 @@ class GraphRunner:
         self._children: Children | None = None  # processes, from start()
         self.parameters: dict[str, dict[str, Any]] = {}
         self.recorder: Recorder | None = None
+        self.live: Callable[[str, bytes, int], None] | None = None
+        """Set before start(): the recorder hands it every rig message (Recorder.live)."""
         self._fetch: ParameterFetch | None = None
         self._rig: ProcessRig | None = None
         self._plant: PlantView | None = None
@@ -260,7 +262,7 @@ class GraphRunner:
                                  self.scenario.te, context=self.context,
                                  samples=self.scenario.samples, namespace=self.namespace,
                                  x3_ref=self.scenario.controller.x3_ref,
-                                 tapped=self.topology.tapped)
+                                 tapped=self.topology.tapped, live=self.live)
         self._fetch = ParameterFetch(self.recorder, self._store_parameters)
         self._executor = EventsExecutor(context=self.context)
         self._executor.add_node(self.recorder)

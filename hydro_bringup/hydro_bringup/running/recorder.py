@@ -158,6 +158,7 @@ class Recorder(Node):
         window: int = WINDOW,
         x3_ref: float = 0.0,
         tapped: Collection[str] = (),
+        live: Callable[[str, bytes, int], None] | None = None,
     ) -> None:
         super().__init__(node_name, context=context, namespace=namespace,
                          start_parameter_services=False,
@@ -191,6 +192,9 @@ class Recorder(Node):
         self.first_at: float | None = None  # monotonic time of the first sample (x3_topic)
         self.last_at: float | None = None
         self.subscriptions_by_topic = {}
+        self.live = live
+        """Gets (topic, CDR bytes, stamp) of every rig message recorded: the live view's tap
+        (hydro_bringup.live.server.LiveServer.offer, which never waits)."""
         self.sinks: dict[str, Callable[[bytes], None]] = {}
         """The ``tapped`` topics' callbacks: the nodes in this process hand them what they
         publish (RigNode.taps), instead of a subscription."""
@@ -235,6 +239,7 @@ class Recorder(Node):
         x3_topic = self.x3_topic
         track = {x3_topic: self._track_x3, topics.COMMAND: self._track_command}.get(topic)
         first = topic == x3_topic  # times the run: on every sample, dropped or not
+        live = self.live
 
         def on_message(data: bytes) -> None:  # one argument: EventsExecutor's requirement
             counts[topic] += 1
@@ -254,6 +259,8 @@ class Recorder(Node):
                     self._bag_failed(exc)
             if track is not None:
                 track(data)
+            if live is not None:
+                live(topic, data, stamp)
             if first:
                 now = time.monotonic()
                 if self.first_at is None:
