@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -39,8 +39,8 @@ def live_view(runner: Any, port: int | None, rate: float = DEFAULT_RATE,
     try:
         if isinstance(runner, ComposedRunner):
             s = runner.scenario
-            feed = SampleFeed(server, lambda: None if runner.ros is None else runner.ros.latest,
-                              lambda: runner.sender, s.te, float(s.plant.servo.S),
+            feed = SampleFeed(server, _newest(runner), lambda: runner.sender, s.te,
+                              float(s.plant.servo.S),
                               bool(s.params[PLANT].get("ideal_state_sensor", False)),
                               runner.timing, rate)
         else:
@@ -50,6 +50,19 @@ def live_view(runner: Any, port: int | None, rate: float = DEFAULT_RATE,
         if feed is not None:
             feed.close()
         server.close()
+
+
+def _newest(runner: Any) -> Callable[[], Any]:
+    """The composed loop's newest sample (None: none yet), also once the run has closed its
+    faces (the feed's last look, at its close)."""
+    seen: list[Any] = []
+
+    def newest() -> Any:
+        if runner.ros is not None and not seen:
+            seen.append(runner.ros)
+        return seen[0].latest if seen else None
+
+    return newest
 
 
 def drive(runner: Any, out: Path, args: argparse.Namespace) -> int:

@@ -46,25 +46,30 @@ class SampleFeed:
         self._args = (convert.period_ns(te), S, ideal, timing)
         self._period = 1.0 / rate
         self.samples = 0  # samples served
+        self._last = -1  # the last sample served
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="hydro-live-feed", daemon=True)
         self._thread.start()
 
     def _run(self) -> None:
-        last = -1
         while not self._stop.wait(self._period):
-            sample = self._latest()
-            if sample is None or sample.k == last:
-                continue
-            last = sample.k
-            stamp = sample.k * self._args[0]
-            for topic, data in sample_messages(sample, *self._args, self._sender()):
-                self.server.send(topic, data, stamp)
-            self.samples += 1
+            self._serve_newest()
+
+    def _serve_newest(self) -> None:
+        sample = self._latest()
+        if sample is None or sample.k == self._last:
+            return
+        self._last = sample.k
+        stamp = sample.k * self._args[0]
+        for topic, data in sample_messages(sample, *self._args, self._sender()):
+            self.server.send(topic, data, stamp)
+        self.samples += 1
 
     def close(self) -> None:
+        """Stop, once the newest sample is served (a run shorter than a period has one)."""
         self._stop.set()
         self._thread.join()
+        self._serve_newest()
 
 
 __all__ = ["SampleFeed", "sample_messages"]
