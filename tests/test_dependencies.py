@@ -38,6 +38,7 @@ THIRD_PARTY = {
     "numba": ("python3-numba-pip", "numba"),
     "dask": ("python3-dask-pip", "dask"),
     "distributed": ("python3-distributed-pip", "distributed"),
+    "foxglove": ("python3-foxglove-sdk-pip", "foxglove-sdk"),
 }
 # ROS packages with no wheel here (so not in the venv's ament index): the launch file's.
 ROS_WITHOUT_WHEEL = {"launch", "launch_ros"}
