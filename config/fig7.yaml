@@ -47,6 +47,7 @@ hydro_observer:
     phi1: 1000000.0
     phi2: 0.1
     phi3: 0.0001
+    valve_blend: 0.0002
 hydro_controller:
   ros__parameters:
     variant: nested_smc_tanh

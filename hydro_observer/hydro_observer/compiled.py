@@ -19,7 +19,8 @@ from hydro_plant.params import Array
 
 CORES = (*plant_compiled.CORES, plant_compiled, smo)
 """The modules whose functions the kernels run, but this one (their sources key the cache)."""
-JITTED = (smo.smo_gate, smo.smo_switch3, smo.smo_corrected, smo.smo_rates, smo.smo_filtered,
+JITTED = (smo.smo_gate, smo.smo_switch3, smo.smo_corrected, smo.smo_valve_flow, smo.smo_rates,
+          smo.smo_filtered,
           smo.smo_advance, smo.smo_estimate)
 
 
@@ -35,6 +36,7 @@ class ObserverImage(NamedTuple):
     phi1: float
     phi2: float
     phi3: float
+    valve_blend: float
 
 
 def observer_of(o: smo.SlidingModeObserver) -> ObserverImage:
@@ -46,7 +48,7 @@ def observer_at(a: Array) -> ObserverImage:
     """The ObserverImage stored in a (flat's inverse, in a kernel)."""
     i = SERVO_SIZE
     return ObserverImage(servo_at(a, 0), a[i], a[i + 1], a[i + 2], a[i + 3], a[i + 4],
-                         a[i + 5], a[i + 6], a[i + 7])
+                         a[i + 5], a[i + 6], a[i + 7], a[i + 8])
 
 
 def _kernels(digest: str) -> tuple[Any, Any]:

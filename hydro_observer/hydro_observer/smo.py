@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from hydro_plant.model import Guard, components, leakage_flow, pack, valve_root
-from hydro_plant.numeric import sign, tanh
+from hydro_plant.numeric import negative_part_clamped, sign, sqrt, tanh
 from hydro_plant.params import (
     Array,
     ParameterError,
@@ -29,6 +29,9 @@ from hydro_plant.params import (
     require_nonnegative,
     require_positive,
 )
+
+VALVE_BLEND_MAX = 0.01
+"""The widest band of the valve model's blend [A]: the rating of a valve of this class."""
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,7 @@ class SlidingModeObserver:
     phi1: float = 0.0
     phi2: float = 0.0
     phi3: float = 0.0
+    valve_blend: float = 0.0
 
     def gate(self, e3: Scalar) -> Scalar:
         """E = 1 where the first step slides (or always, when gate_tolerance is 0)."""
@@ -144,21 +148,58 @@ def smo_rates(
     p = o.servo
     s3 = smo_switch3(o, y - z3)
     zbar1, zbar2, s2 = smo_corrected(o, z1, z2, z3, y, s3)
-    root, guarded = valve_root(zbar1, u, p.Pd)
+    flow, guarded = smo_valve_flow(o, zbar1, u)
     s1 = sign(zbar1 - z1) if o.phi1 == 0.0 else tanh((zbar1 - z1) / o.phi1)
-    dz1 = p.hydraulic_gain * (
-        p.k * u * root - leakage_flow(zbar1, u, p) - p.S * zbar2
-    ) + o.L1 * s1
+    dz1 = p.hydraulic_gain * (flow - p.S * zbar2) + o.L1 * s1
     dz2 = (p.S * z1 - p.b * zbar2 - p.kl * z3) / p.mt + o.L2 * s2
     dz3 = z2 + o.L3 * s3
     return dz1, dz2, dz3, guarded
 
 
+def smo_valve_flow(o: Any, zbar1: Scalar, u: Scalar) -> tuple[Scalar, Guard]:
+    """The observer's valve flow k u sqrt(P_d - sign(u) z-bar1) - leakage of (37), and the
+    square-root guard.
+
+    With ``valve_blend`` > 0 the two branches of (1) are blended within abs(u) < valve_blend:
+    sign(u) -> u/valve_blend in the root and abs(u) -> (u^2/valve_blend + valve_blend)/2 in
+    the leakage, so that the flow's slope in u is continuous at u = 0 (the leakage's abs(u)
+    otherwise jumps it by 2 alpha gamma z-bar1). Outside the band the flow is bit for bit
+    the unblended one.
+
+    Args:
+        o: the observer (or its compiled image, same fields).
+        zbar1: z-bar1 of (40) [Pa].
+        u: the valve current [A].
+
+    Returns:
+        (flow [m^3/s], whether the root's argument was negative and guarded to 0).
+    """
+    p = o.servo
+    if o.valve_blend == 0.0:
+        root, guarded = valve_root(zbar1, u, p.Pd)
+        return p.k * u * root - leakage_flow(zbar1, u, p), guarded
+    e = o.valve_blend
+    s: Scalar
+    a: Scalar
+    if isinstance(u, float):
+        inside = abs(u) < e
+        s = u / e if inside else sign(u)
+        a = 0.5 * (u * u / e + e) if inside else abs(u)
+    else:
+        inside_a = np.abs(u) < e
+        s = np.where(inside_a, u / e, np.sign(u))
+        a = np.where(inside_a, 0.5 * (u * u / e + e), np.abs(u))
+    arg, guarded = negative_part_clamped(p.Pd - s * zbar1)
+    flow: Scalar = p.k * u * sqrt(arg) - p.alpha * zbar1 / (1.0 + p.gamma * a)
+    return flow, guarded
+
+
 def smo_filtered(o: Any, s_filtered: Scalar, z3: Scalar, y: Scalar, te: float) -> Scalar:
-    """The output filter's next value (unchanged when output_filter_tau is 0)."""
+    """The output filter's next value (unchanged when output_filter_tau is 0): a first-order
+    low-pass of the injection of (39) as it acts, sign(e3) or tanh(e3/phi3)."""
     if o.output_filter_tau > 0.0:
         a = te / (o.output_filter_tau + te)
-        filtered: Scalar = s_filtered + a * (sign(y - z3) - s_filtered)
+        filtered: Scalar = s_filtered + a * (smo_switch3(o, y - z3) - s_filtered)
         return filtered
     return s_filtered
 
@@ -193,5 +234,8 @@ def observer_from_params(params: Mapping[str, Any]) -> SlidingModeObserver:
     gate = float(require_nonnegative("gate_tolerance", params.get("gate_tolerance", 0.0)))
     layers = {name: float(require_nonnegative(name, params.get(name, 0.0)))
               for name in ("phi1", "phi2", "phi3")}
+    blend = float(require_nonnegative("valve_blend", params.get("valve_blend", 0.0)))
+    if blend > VALVE_BLEND_MAX:
+        raise ParameterError("valve_blend", blend, f"a current in [0, {VALVE_BLEND_MAX:g}] A")
     return SlidingModeObserver(ServoParams.from_params(params), gate_tolerance=gate,
-                               output_filter_tau=tau, **gains, **layers)
+                               output_filter_tau=tau, valve_blend=blend, **gains, **layers)

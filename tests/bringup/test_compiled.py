@@ -28,6 +28,7 @@ from hydro_controller.compiled import LawStep
 from hydro_msgs_py.scenario import load_params_file
 from hydro_observer.compiled import ObserverStep
 from hydro_plant.compiled import PlantStep
+from hydro_plant.faults import FaultConfig
 from hydro_plant.limits import rated
 from hydro_plant.model import saturate
 
@@ -271,7 +272,9 @@ def assert_replayed(sc: Scenario) -> None:
 
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_every_scenario_step_by_step(name: str) -> None:
-    assert_replayed(scenario(name, STEP_DURATION))
+    # the replay measures y = x3: a scenario's sensor faults (fig7_encoder) are left out
+    sc = scenario(name, STEP_DURATION)
+    assert_replayed(dataclasses.replace(sc, faults=FaultConfig()))
 
 
 @pytest.mark.parametrize("kind", sorted(DISTURBANCES))
