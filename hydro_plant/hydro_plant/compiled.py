@@ -50,7 +50,8 @@ JITTED = (
     numeric.sign, numeric.sqrt, numeric.tanh, numeric.absolute, numeric.clamped,
     numeric.negative_part_clamped,
     faults.sensor_reading, faults.quantize, limits.rated,
-    model.valve_root, model.leakage_flow, model.rates, model.saturate, model.rk4,
+    model.valve_root, model.leakage_flow, model.rates, model.saturate, model.valve_current,
+    model.rk4_valve, model.rk4,
 )
 CONSTANT, STEP, SINE, PIECEWISE = 0, 1, 2, 3
 NO_TIMES = np.zeros(1)  # the Piecewise arrays of another disturbance
@@ -99,6 +100,7 @@ class PlantImage(NamedTuple):
     dk_l: float
     substeps: int
     disturbance: Dist
+    valve_bandwidth: float = 0.0
 
 
 def scalar_at(value: Any, index: tuple[int, ...] = (), shape: tuple[int, ...] = ()) -> float:
@@ -215,15 +217,15 @@ def _plant_step(digest: str) -> Any:
     cache key holds a closure's values: an edit of a core compiles anew)."""
 
     def step(a: Array, times: Array, values: Array, x1: float, x2: float, x3: float,
-             u: float, t: float, te: float) -> Any:
+             i_v: float, u: float, t: float, te: float) -> Any:
         i = SERVO_SIZE
         plant = PlantImage(servo_at(a, 0), a[i], int(a[i + 1]),
                            Dist(int(a[i + 2]), a[i + 3], a[i + 4], a[i + 5], a[i + 6],
-                                a[i + 7], times, values))
+                                a[i + 7], times, values), a[i + 8])
         if len(digest) == 0:  # a closure holds only the names its body uses
-            return x1, x2, x3, 0
-        y1, y2, y3, guards = model.rk4(plant, x1, x2, x3, u, t, te)
-        return y1, y2, y3, guards
+            return x1, x2, x3, i_v, 0
+        y1, y2, y3, i_next, guards = model.rk4_valve(plant, x1, x2, x3, i_v, u, t, te)
+        return y1, y2, y3, i_next, guards
 
     return step
 
@@ -243,22 +245,23 @@ class PlantStep:
 
     def __init__(self, plant: model.Plant) -> None:
         self.plant = plant
+        self.i_v = 0.0  # the valve's current (the spool lag's state), 0 at rest
         self.kernel = plant_kernel()
         d = dist_of(plant.disturbance) if self.kernel is not None else None
         if d is None:
             return
         image = PlantImage(servo_of(plant.servo), scalar_at(plant.dk_l), plant.substeps, d)
-        self.array = flat((*image[:3], *d[:6]))
+        self.array = flat((*image[:3], *d[:6], float(plant.valve_bandwidth)))
         self.times, self.values = d.times, d.values
         # compiled (or loaded from the disk cache) now, not at the node's first sample: a
         # first compile takes seconds, and a node that took them then missed its peers' waits
-        self.kernel(self.array, self.times, self.values, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-5)
+        self.kernel(self.array, self.times, self.values, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-5)
 
     def step(self, x1: float, x2: float, x3: float, u: float, t: float, te: float
              ) -> tuple[float, float, float, int]:
         if self.kernel is None:
-            y: Any = model.rk4(self.plant, x1, x2, x3, u, t, te)
-            return y[0], y[1], y[2], int(y[3])
-        out: tuple[float, float, float, int] = self.kernel(
-            self.array, self.times, self.values, x1, x2, x3, u, t, te)
-        return out
+            y: Any = model.rk4_valve(self.plant, x1, x2, x3, self.i_v, u, t, te)
+        else:
+            y = self.kernel(self.array, self.times, self.values, x1, x2, x3, self.i_v, u, t, te)
+        self.i_v = float(y[3])  # the spool lag's current, carried to the next sample
+        return y[0], y[1], y[2], int(y[4])

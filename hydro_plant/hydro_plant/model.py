@@ -82,6 +82,9 @@ def components(x: Array) -> tuple[Scalar, Scalar, Scalar]:
     return x[..., 0], x[..., 1], x[..., 2]
 
 
+VALVE_BANDWIDTH_MAX = 1.0e4
+"""The fastest spool lag [Hz] (1/(2 pi f) = 16 us, below T_e)."""
+
 DK_L_MULTIPLE = 10.0
 """The plausible stiffness uncertainty: -k_l < dk_l <= DK_L_MULTIPLE k_l (docs/safety.md,
 "Plausibility bounds"; the paper's is 0.2 k_l)."""
@@ -126,9 +129,14 @@ class Plant:
     substeps: int = 1
     u_max: float = 0.0
     rated_current: float = RATED_CURRENT
+    valve_bandwidth: float = 0.0
 
     def __post_init__(self) -> None:
         as_scalar("dk_l", self.dk_l)
+        if not (math.isfinite(self.valve_bandwidth)
+                and 0.0 <= self.valve_bandwidth <= VALVE_BANDWIDTH_MAX):
+            raise ParameterError("valve.bandwidth", self.valve_bandwidth,
+                                 f"a frequency in [0, {VALVE_BANDWIDTH_MAX:g}] Hz")
         kl = np.asarray(self.servo.kl)
         if not np.all((kl + self.dk_l > 0.0) & (self.dk_l <= DK_L_MULTIPLE * kl)):
             raise ParameterError("dk_l", self.dk_l, dk_l_allowed(self.servo))
@@ -169,6 +177,34 @@ class Plant:
         return pack(x1, x2, x3), guards
 
 
+def step_valve(plant: Plant, x: Array, i_v: Scalar, u: Scalar, t: float, te: float
+               ) -> tuple[Array, Scalar, Scalar]:
+    """Plant.step with the spool lag's state: the new state, the valve's current at t + te
+    and the guard hits (i_v: the valve's current at t; ignored without a lag)."""
+    x1, x2, x3, i_next, guards = rk4_valve(plant, *components(x), i_v, u, t, te)
+    return pack(x1, x2, x3), i_next, guards
+
+
+def valve_current(plant: Any, i_v: Scalar, u: Scalar, s: float) -> Scalar:
+    """The current through the valve s seconds into a sample that began at i_v under the held
+    command u: u itself without a lag (valve_bandwidth 0), else the first-order spool lag's
+    u + (i_v - u) exp(-2 pi f s).
+
+    Args:
+        plant: the Plant (or its compiled image, same field names).
+        i_v: the valve's current at the sample's start [A].
+        u: the held command [A].
+        s: the time into the sample [s].
+
+    Returns:
+        The valve's current [A].
+    """
+    if plant.valve_bandwidth == 0.0:
+        return u
+    current: Scalar = u + (i_v - u) * math.exp(-2.0 * math.pi * plant.valve_bandwidth * s)
+    return current
+
+
 def saturate(u: Scalar, limit: float) -> tuple[Scalar, Guard]:
     """Plant.saturate for a given limit: u clipped to +-limit, and whether the clip acted."""
     if isinstance(u, float):
@@ -196,24 +232,39 @@ def rk4(
     that zero overshoot it (0.5-3 % of P_d where the pressure saturates, with absurd gains far
     more), which a measurement check downstream (|x1| <= P_s) then refuses; a projection that
     acts is counted with the guard hits."""
+    y1, y2, y3, _, guards = rk4_valve(plant, x1, x2, x3, u, u, t, te)
+    return y1, y2, y3, guards
+
+
+def rk4_valve(
+    plant: Any, x1: Scalar, x2: Scalar, x3: Scalar, i_v: Scalar, u: Scalar, t: float,
+    te: float
+) -> tuple[Scalar, Scalar, Scalar, Scalar, Scalar]:
+    """rk4 with the spool lag: each stage evaluates (1) at the valve's current of that instant
+    (valve_current, exact for the lag under the held u); (x1, x2, x3, the valve's current at
+    t + te, guard hits). Without a lag the current is u and this is rk4 bit for bit."""
     h = te / plant.substeps
     p, dk, dist = plant.servo, plant.dk_l, plant.disturbance
     guards: Scalar = 0
     for i in range(plant.substeps):
         ti = t + i * h
+        s0 = i * h
         d_mid = disturbance_at(dist, ti + 0.5 * h)
-        a1, a2, a3, g1 = rates(x1, x2, x3, u, disturbance_at(dist, ti), p, dk)
+        u_mid = valve_current(plant, i_v, u, s0 + 0.5 * h)
+        a1, a2, a3, g1 = rates(x1, x2, x3, valve_current(plant, i_v, u, s0),
+                               disturbance_at(dist, ti), p, dk)
         b1, b2, b3, g2 = rates(x1 + 0.5 * h * a1, x2 + 0.5 * h * a2, x3 + 0.5 * h * a3,
-                               u, d_mid, p, dk)
+                               u_mid, d_mid, p, dk)
         c1, c2, c3, g3 = rates(x1 + 0.5 * h * b1, x2 + 0.5 * h * b2, x3 + 0.5 * h * b3,
-                               u, d_mid, p, dk)
-        e1, e2, e3, g4 = rates(x1 + h * c1, x2 + h * c2, x3 + h * c3, u,
+                               u_mid, d_mid, p, dk)
+        e1, e2, e3, g4 = rates(x1 + h * c1, x2 + h * c2, x3 + h * c3,
+                               valve_current(plant, i_v, u, s0 + h),
                                disturbance_at(dist, ti + h), p, dk)
         x1, g5 = clamped(x1 + (h / 6.0) * (a1 + 2.0 * b1 + 2.0 * c1 + e1), p.Pd)
         x2 = x2 + (h / 6.0) * (a2 + 2.0 * b2 + 2.0 * c2 + e2)
         x3 = x3 + (h / 6.0) * (a3 + 2.0 * b3 + 2.0 * c3 + e3)
         guards = guards + g1 + g2 + g3 + g4 + g5
-    return x1, x2, x3, guards
+    return x1, x2, x3, valve_current(plant, i_v, u, te), guards
 
 
 def plant_from_params(params: Mapping[str, Any]) -> Plant:
@@ -231,6 +282,7 @@ def plant_from_params(params: Mapping[str, Any]) -> Plant:
         substeps=substeps,
         u_max=float(require_nonnegative("u_max", params.get("u_max", 0.0))),
         rated_current=rated,
+        valve_bandwidth=float(as_scalar("valve.bandwidth", params.get("valve.bandwidth", 0.0))),
     )
 
 

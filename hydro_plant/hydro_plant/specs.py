@@ -14,7 +14,7 @@ from hydro_node_common import Spec, common_specs, expected_subscribers_spec
 from hydro_plant.disturbance import DISTURBANCE_KINDS
 from hydro_plant.faults import MAX_DELAY_SAMPLES, FaultConfig
 from hydro_plant.limits import RATED_CURRENT
-from hydro_plant.model import DK_L_MULTIPLE
+from hydro_plant.model import DK_L_MULTIPLE, VALVE_BANDWIDTH_MAX
 from hydro_plant.params import ServoParams
 from hydro_plant.watchdog import ON_TIMEOUT, Safety
 
@@ -45,6 +45,9 @@ PLANT_SPECS: Final[tuple[Spec, ...]] = (
     Spec("rated_current", RATED_CURRENT, "the valve's physical current limit [A], always "
          "applied before u_max; at most the rig valve's (docs/safety.md)", read_only=True,
          low=0.0, low_open=True, high=RATED_CURRENT),
+    Spec("valve.bandwidth", 0.0, "servo-valve dynamics: the bandwidth of a first-order spool "
+         "lag between the command and the current of (1) [Hz]; 0 = none (the paper)",
+         read_only=True, low=0.0, high=VALVE_BANDWIDTH_MAX),
     Spec("initial_state", [0.0, 0.0, 0.0], "x(0) = [x1 Pa, x2 m/s, x3 m]",
          "a list of 3 numbers [x1 Pa, x2 m/s, x3 m]", read_only=True),
     Spec("publish_pressure", False, "publish x1 on /hydro/plant/pressure_difference",

@@ -293,3 +293,15 @@ def test_the_replay_can_fail() -> None:
         steps = replay(other, True)
         for name, values in steps.items():
             assert np.array_equal(getattr(engine, name), values), f"{name}: first difference"
+
+
+@pytest.mark.parametrize("name", ["fig3", "fig7"])
+def test_a_lagging_valve_is_bit_identical_in_every_form(name: str) -> None:
+    """The spool lag (valve.bandwidth) in the Python loop, the compiled loop and the nodes'
+    kernels; a batch's compiled runs are the single runs."""
+    sc = scenario(name, STEP_DURATION, hydro_plant={"valve.bandwidth": 100.0})
+    assert sc.plant.valve_bandwidth == 100.0
+    assert_identical(simulate(sc, compiled=False), simulate(sc))
+    assert_replayed(sc)
+    lagged = simulate(sc)
+    assert not np.array_equal(lagged.x, simulate(scenario(name, STEP_DURATION)).x)

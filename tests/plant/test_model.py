@@ -10,7 +10,15 @@ import pytest
 
 from hydro_msgs_py.parameters import sample_period
 from hydro_plant.disturbance import Constant, Piecewise, Sine, Step, disturbance_from_params
-from hydro_plant.model import Plant, derivative, plant_from_params, valve_root
+from hydro_plant.model import (
+    Plant,
+    derivative,
+    plant_from_params,
+    rk4,
+    rk4_valve,
+    valve_current,
+    valve_root,
+)
 from hydro_plant.params import ParameterError, ServoParams
 
 P = ServoParams()
@@ -166,3 +174,19 @@ def test_bad_sample_period(te: object) -> None:
 def test_a_model_up_to_a_million_times_the_paper_s_is_accepted() -> None:
     params = ServoParams(S=1.5e-3 * 1e6, B=2.2e9 * 1e6)
     assert params.S == 1.5e3
+
+
+def test_the_spool_lag_is_a_first_order_lag_and_off_is_the_ideal_valve() -> None:
+    """valve.bandwidth f: the valve's current follows a held command as 1 - exp(-2 pi f t),
+    carried from sample to sample; 0 is the paper's ideal valve, bit for bit."""
+    ideal, lag = Plant(), Plant(valve_bandwidth=100.0)
+    te, x = 2e-5, (1e6, 0.01, 0.1)
+    assert rk4_valve(ideal, *x, 0.3e-3, 1e-3, 0.0, te)[:3] == rk4(ideal, *x, 1e-3, 0.0, te)[:3]
+    assert valve_current(ideal, 0.0, 1e-3, te) == 1e-3
+    i_v = 0.0
+    for k in range(500):  # 10 ms = one time constant and a half at 100 Hz
+        i_v = rk4_valve(lag, *x, i_v, 1e-3, k * te, te)[3]
+    assert i_v == pytest.approx(1e-3 * (1.0 - math.exp(-2.0 * math.pi * 100.0 * 0.01)),
+                                rel=1e-9)
+    with pytest.raises(ParameterError, match="valve.bandwidth"):
+        plant_from_params({"valve.bandwidth": -1.0})

@@ -82,7 +82,7 @@ class BlockLoop:
         x, z = np.asarray(scenario.x0, np.float64), np.asarray(scenario.z0, np.float64)
         y = x[2] if not self._pk.sensors else z[2]  # no measurement yet: z3(0), as the nodes
         zt = scenario.observer.estimate(scenario.observer.start(z), float(y))
-        self.state = np.array([*x, *z, 0.0, y, x[0], 0.0, *zt], dtype=np.float64)
+        self.state = np.array([*x, *z, 0.0, y, x[0], 0.0, *zt, 0.0], dtype=np.float64)
         self.counts = np.array([0, 0, 0, 0, -1], dtype=np.int64)
         m = self.capacity
         self._x, self._z = np.empty((m, 3)), np.empty((m, 3))

@@ -82,6 +82,7 @@ class PlantK(NamedTuple):
     hold_from: int = -1  # from this sample no law commands: the last command is held
     failsafe_from: int = -1  # from this sample the valve gets failsafe_current
     failsafe_current: float = 0.0
+    valve_bandwidth: float = 0.0  # the spool lag [Hz]; 0: none
 
 
 def _loop(
@@ -91,7 +92,7 @@ def _loop(
 ) -> None:
     """engine.simulate for samples k0..k1-1 of one run; st, cnt and line carry the state.
 
-    st = [x1 x2 x3, z1 z2 z3, s_filtered, y, pressure, u, z~1 z~2 z~3];
+    st = [x1 x2 x3, z1 z2 z3, s_filtered, y, pressure, u, z~1 z~2 z~3, the valve's current];
     cnt = [plant guards, observer guards, controller guards, saturated, diverged_at];
     draws[k] = [position noise, pressure noise, drop uniform]; line[k] = the sensor's sample k.
     Sample k goes to row k - base of xs, zs, us, uas, and of ms unless ms has no rows: the
@@ -100,7 +101,7 @@ def _loop(
     active controller: u held, as a plant holds the last command it got), from
     pk.failsafe_from on the valve gets pk.failsafe_current (the watchdog's fail-safe).
     """
-    x1, x2, x3, z1, z2, z3, s_f, y, pressure, u, zt1, zt2, zt3 = st
+    x1, x2, x3, z1, z2, z3, s_f, y, pressure, u, zt1, zt2, zt3, i_v = st
     for k in range(k0, k1):
         t = k * te
         fresh = True
@@ -137,8 +138,8 @@ def _loop(
         if ms.shape[0] > 0:
             ms[r, 0], ms[r, 1] = y, pressure
             ms[r, 2], ms[r, 3] = 1.0 if fresh else 0.0, 1.0 if commanded else 0.0
-        stepped: Any = model.rk4(pk, x1, x2, x3, u_applied, t, te)
-        x1, x2, x3, p_guard = stepped
+        stepped: Any = model.rk4_valve(pk, x1, x2, x3, i_v, u_applied, t, te)
+        x1, x2, x3, i_v, p_guard = stepped
         z1, z2, z3, s_f, o_guard = smo.smo_advance(obs, z1, z2, z3, s_f, limits.rated(u), y,
                                                    te)
         cnt[0] += p_guard
@@ -147,7 +148,7 @@ def _loop(
                     and abs(x3) <= pk.stroke)
         if cnt[4] < 0 and not physical:
             cnt[4] = k + 1
-    st[:] = (x1, x2, x3, z1, z2, z3, s_f, y, pressure, u, zt1, zt2, zt3)
+    st[:] = (x1, x2, x3, z1, z2, z3, s_f, y, pressure, u, zt1, zt2, zt3, i_v)
 
 
 def law_sample(law: Any, variant: int, k: int, x1: float, x2: float, x3: float, y: float
@@ -241,7 +242,7 @@ def plant_of(scenario: Scenario, index: tuple[int, ...], shape: tuple[int, ...])
         plant.substeps, dist_of(plant.disturbance, index, shape),
         float(plant.current_limit), float(limits.stroke(plant.servo)), f.coil_open_at,
         f.sensor_active, f.bias, f.noise_std, f.quantization, f.delay_samples,
-        f.drop_probability, f.pressure_noise_std,
+        f.drop_probability, f.pressure_noise_std, valve_bandwidth=float(plant.valve_bandwidth),
     )
 
 
@@ -305,7 +306,7 @@ def simulate(
             x, z = x0[index], z0[index]
             y = x[2] if not pk.sensors else z[2]  # no measurement yet: z3(0), as the nodes
             zt = scenario.observer.estimate(scenario.observer.start(z), float(y))
-            st = np.array([*x, *z, 0.0, y, x[0], 0.0, *zt], dtype=np.float64)
+            st = np.array([*x, *z, 0.0, y, x[0], 0.0, *zt, 0.0], dtype=np.float64)
             cnt = np.array([0, 0, 0, 0, -1], dtype=np.int64)
             for k0 in range(0, n, chunk):
                 k1 = min(n, k0 + chunk)

@@ -40,7 +40,7 @@ from hydro_observer.smo import SlidingModeObserver, observer_from_params
 from hydro_plant.disturbance import Constant
 from hydro_plant.faults import ActuatorChain, FaultConfig, SensorChain, faults_from_params
 from hydro_plant.limits import rated
-from hydro_plant.model import Plant, initial_state, plant_from_params
+from hydro_plant.model import Plant, initial_state, plant_from_params, step_valve
 from hydro_plant.params import (
     Array,
     DesignBounds,
@@ -209,6 +209,7 @@ def simulate(
     pressure: Any = x[..., 0]
     u: Any = np.zeros(batch_shape)
     z_hat = obs.estimate(ostate, y)
+    i_v: Any = np.zeros(batch_shape)  # the valve's current: the spool lag's state
     with np.errstate(all="ignore"):  # a diverging run is flagged in diverged_at, not warned
         for k in range(n):
             t = k * te
@@ -235,7 +236,7 @@ def simulate(
             if coil is not None:
                 u_applied, _ = coil.apply(t, u_applied)
             xs[k], zs[k], us[k], uas[k] = x, z_hat, u, u_applied
-            x, p_guard = plant.step(x, u_applied, t, te)
+            x, i_v, p_guard = step_valve(plant, x, i_v, u_applied, t, te)
             ostate, o_guard = obs.advance(ostate, rated(u), y, te)
             counts["p"] += p_guard
             counts["o"] += o_guard
