@@ -28,6 +28,7 @@ from hydro_controller.compiled import LawStep
 from hydro_msgs_py.scenario import load_params_file
 from hydro_observer.compiled import ObserverStep
 from hydro_plant.compiled import PlantStep
+from hydro_plant.faults import FaultConfig
 from hydro_plant.limits import rated
 from hydro_plant.model import saturate
 
@@ -271,7 +272,9 @@ def assert_replayed(sc: Scenario) -> None:
 
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_every_scenario_step_by_step(name: str) -> None:
-    assert_replayed(scenario(name, STEP_DURATION))
+    # the replay measures y = x3: a scenario's sensor faults (fig7_encoder) are left out
+    sc = scenario(name, STEP_DURATION)
+    assert_replayed(dataclasses.replace(sc, faults=FaultConfig()))
 
 
 @pytest.mark.parametrize("kind", sorted(DISTURBANCES))
@@ -290,3 +293,15 @@ def test_the_replay_can_fail() -> None:
         steps = replay(other, True)
         for name, values in steps.items():
             assert np.array_equal(getattr(engine, name), values), f"{name}: first difference"
+
+
+@pytest.mark.parametrize("name", ["fig3", "fig7"])
+def test_a_lagging_valve_is_bit_identical_in_every_form(name: str) -> None:
+    """The spool lag (valve.bandwidth) in the Python loop, the compiled loop and the nodes'
+    kernels; a batch's compiled runs are the single runs."""
+    sc = scenario(name, STEP_DURATION, hydro_plant={"valve.bandwidth": 100.0})
+    assert sc.plant.valve_bandwidth == 100.0
+    assert_identical(simulate(sc, compiled=False), simulate(sc))
+    assert_replayed(sc)
+    lagged = simulate(sc)
+    assert not np.array_equal(lagged.x, simulate(scenario(name, STEP_DURATION)).x)
