@@ -349,6 +349,7 @@ class PlantNode(RigNode):
         self.started = True
         self.check_command_publishers()
         self.clock.start = time.monotonic()
+        self.get_logger().info(f"{self.timing}: started, sample 0 of {self.samples}")
         if self.timing == LOCKSTEP:
             self.supervision.active(self.clock.start, bool(self._active), False, None)
             self._supervise_timer = self.create_timer(
