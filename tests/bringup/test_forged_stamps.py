@@ -143,8 +143,9 @@ def test_a_sigstopped_controller_is_a_hang_the_status_line_names(
     assert result.status == "DEGRADED" and not result.ok
     line = result.status_line()
     duration = (hang.recovered - hang.fed) * TE
-    assert (f"hang: {C} stopped answering at sample {hang.fed} (t = {hang.fed * TE:.6g} s) "
-            f"for {duration:.4g} s: the watchdog tripped at sample {hang.trip}") in line, line
+    assert (f"hang or lost link: {C} stopped answering at sample {hang.fed} "
+            f"(t = {hang.fed * TE:.6g} s) for {duration:.4g} s: the watchdog tripped at sample "
+            f"{hang.trip}") in line, line
     assert "  events        " in format_summary(result)
     assert bagdata.load_bag(out).status == line
 

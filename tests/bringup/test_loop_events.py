@@ -36,8 +36,9 @@ def _trips(trips: str, fed: str, recovered: str, senders: str, resumed: str) -> 
     (_trips("", "", "", "", ""), []),
     # a hang: the same controller answers again
     (_trips("350", "300", "2300", C, C),
-     [f"hang: {C} stopped answering at sample 300 (t = 0.3 s) for 2 s: the watchdog tripped "
-      "at sample 350 (t = 0.35 s) and applied the fail-safe current until sample 2300"]),
+     [f"hang or lost link: {C} stopped answering at sample 300 (t = 0.3 s) for 2 s: the "
+      "watchdog tripped at sample 350 (t = 0.35 s) and applied the fail-safe current until "
+      "sample 2300"]),
     # another controller took over (hydro switch after a kill)
     (_trips("350", "300", "800", C, "/standby"),
      [f"{C} stopped answering at sample 300 (t = 0.3 s): the watchdog tripped at sample 350 "
@@ -58,10 +59,12 @@ def _trips(trips: str, fed: str, recovered: str, senders: str, resumed: str) -> 
       "fail-safe current to the end of the run"]),
     # two trips, each its own clause
     (_trips("350 1400", "300 1350", "400 1500", f"{C} {C}", f"{C} {C}"),
-     [f"hang: {C} stopped answering at sample 300 (t = 0.3 s) for 0.1 s: the watchdog tripped "
-      "at sample 350 (t = 0.35 s) and applied the fail-safe current until sample 400",
-      f"hang: {C} stopped answering at sample 1350 (t = 1.35 s) for 0.15 s: the watchdog "
-      "tripped at sample 1400 (t = 1.4 s) and applied the fail-safe current until sample 1500"]),
+     [f"hang or lost link: {C} stopped answering at sample 300 (t = 0.3 s) for 0.1 s: the "
+      "watchdog tripped at sample 350 (t = 0.35 s) and applied the fail-safe current until "
+      "sample 400",
+      f"hang or lost link: {C} stopped answering at sample 1350 (t = 1.35 s) for 0.15 s: the "
+      "watchdog tripped at sample 1400 (t = 1.4 s) and applied the fail-safe current until "
+      "sample 1500"]),
     # the composed rig counts its trips only
     ({"watchdog_trips": "2"}, ["the watchdog tripped 2 times and applied the fail-safe current"]),
     # forged stamps refused
@@ -101,8 +104,8 @@ def test_a_failed_run_stays_failed_and_an_event_joins_the_other_reasons() -> Non
     late.max_missed = 0.005
     line = late.status_line()
     assert line.startswith("DEGRADED: realtime timing not held: 1000 missing commands")
-    assert line.endswith(f"; hang: {C} stopped answering at sample 300 (t = 0.3 s) for 2 s: "
-                         "the watchdog tripped at sample 350 (t = 0.35 s) and applied the "
+    assert line.endswith(f"; hang or lost link: {C} stopped answering at sample 300 (t = 0.3 s) "
+                         "for 2 s: the watchdog tripped at sample 350 (t = 0.35 s) and applied the "
                          "fail-safe current until sample 2300")
 
 

@@ -50,7 +50,7 @@ class WatchdogTrip:
         if self.resumed_by == DISABLED:
             return f"{stopped}: {trip} until the watchdog was disabled at sample {self.recovered}"
         if self.resumed_by in ("", self.sender):
-            return (f"hang: {stopped} for {lasted:.4g} s: {trip} until sample "
+            return (f"hang or lost link: {stopped} for {lasted:.4g} s: {trip} until sample "
                     f"{self.recovered}")
         return (f"{stopped}: {trip} until {self.resumed_by} commanded at sample "
                 f"{self.recovered}, {lasted:.4g} s later")
