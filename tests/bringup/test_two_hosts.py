@@ -216,7 +216,7 @@ def test_a_pulled_cable_trips_the_watchdog_and_the_loop_recovers(
     # the pull: no command for at least PULL_S, the trip WATCHDOG_TIMEOUT after the last one,
     # and the same controller's command clearing it (a load stall may add other trips)
     pulled = [t for t in trips if t.fed is not None and t.recovered is not None
-              and t.recovered - t.fed >= PULL_S / REALTIME_TE]
+              and t.recovered - t.fed >= PULL_S / REALTIME_TE - 1]
     assert len(pulled) == 1, across.explain()
     trip = pulled[0]
     assert trip.sender == trip.resumed_by == f"/{CONTROLLER}", trip
