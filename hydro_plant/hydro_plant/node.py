@@ -302,6 +302,7 @@ class PlantNode(RigNode):
         self.started = True
         self.check_command_publishers()
         self.clock.start = time.monotonic()
+        self.get_logger().info(f"{self.timing}: started, sample 0 of {self.samples}")
         if self.timing == LOCKSTEP:
             self.watch.start_lockstep()
         if self.timing == LOCKSTEP and not self.safety.lockstep_waits:
