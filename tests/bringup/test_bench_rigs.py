@@ -95,8 +95,12 @@ def test_the_table_shows_the_cost_curve_and_the_realtime_latency() -> None:
                               "realtime_factor": 1.0, "overruns": 25,
                               "overrun_fraction": 1e-4, "held": True},
         "composed_ratio_to_engine": 0.06,
+        "sweep": {"runs": 1000, "duration_s": 0.5, "workers": 2, "plain_loop_wall_s": 10.0,
+                  "sweep_wall_s": 6.0, "ratio": 0.6},
     }
     table = format_table(figures)
+    assert ("6.00 s wall on 2 cores, plain loop of the same runs 10.00 s (ratio 0.60)"
+            in table), table
     assert ("composed, lockstep           250000 loops/s (0.060 x engine, 40.0 x the "
             "one-process floor), recording on: 4.00 us/sample, of which the bag 3.50") in table
     assert ("composed, realtime            50000 Hz for 5.0 s: real-time factor 1.000, 25 "

@@ -30,6 +30,7 @@ from hydro_msgs_py import convert, topics
 from hydro_msgs_py.arbitration import ADMITTED, FOREIGN
 from hydro_msgs_py.convert import MessageError, nonfinite_command_index
 from hydro_plant.limits import RATED_CURRENT, MeasurementRanges
+from hydro_plant.stamp_window import FUTURE
 
 from support.fuzz_graph import DRIVER, STANDBY, TE_NS, FuzzGraph, fuzz_graph
 
@@ -180,7 +181,7 @@ def test_fuzzed_pressures(graph: FuzzGraph, data: Any) -> None:
 
 COMMAND_KEYS = ("bad_messages", "rejected_commands", "foreign_commands", "inactive_commands",
                 "stale_commands", "over_rated_commands", "readmitted_commands",
-                "repeated_commands")
+                "repeated_commands", "future_commands")
 
 
 def _check_command(graph: FuzzGraph, msg: JointState) -> None:
@@ -197,7 +198,11 @@ def _check_command(graph: FuzzGraph, msg: JointState) -> None:
         k, u = (-1, None) if bad_k is None else (bad_k, None)
         if bad_k is None:
             expected_plant, expected_obs, advances = {"bad_messages": 1}, {"bad_messages": 1}, 0
-    if k >= 0:
+    window = plant.intake.window
+    if k >= 0 and window is not None and window.classify(k, k_plant) == FUTURE:
+        # a sample the plant has not measured: refused before the arbitration (stamp window)
+        expected_plant, expected_obs, advances = {"future_commands": 1}, {}, 0
+    elif k >= 0:
         verdict = arbiter.admit(sender, k)
         if verdict != ADMITTED:
             name = "foreign_commands" if verdict == FOREIGN else "inactive_commands"
@@ -207,12 +212,13 @@ def _check_command(graph: FuzzGraph, msg: JointState) -> None:
             # command from then on)
             repeated = k in plant.guard._commanded.get(sender, ((), set()))[1]  # noqa: SLF001
             faulted = bool(plant.guard.impersonated) or repeated
-            expected_plant = {"rejected_commands": int(u is None),
+            advances = int(k == k_plant)
+            # behind the pending sample: told to the guard, counted stale, never delivered
+            expected_plant = {"rejected_commands": int(u is None and bool(advances)),
                               "repeated_commands": int(repeated)}
             expected_obs = {"rejected_commands": int(u is None)}
             over = int(u is not None and abs(u) > RATED_CURRENT)
             expected_obs["over_rated_commands"] = over
-            advances = int(k == k_plant)
             if advances:  # a rejected one: the plant integrates its held command
                 held = plant.hold.u if u is None else u
                 if faulted:

@@ -20,6 +20,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from hydro_bringup.cli import parse_param
+from hydro_bringup.closed_loop.plugins import PluginError
 from hydro_bringup.closed_loop.strict import ROS_OWN, checked_scenario, rig_specs
 from hydro_msgs_py.scenario import ScenarioError, Value, load_params_file, matches
 from hydro_plant.limits import MeasurementRanges
@@ -29,7 +30,7 @@ CONFIG = Path(__file__).resolve().parents[2] / "config"
 BASE = load_params_file(CONFIG / "fig7.yaml")
 SPECS = rig_specs()
 NAMES = sorted(set().union(*SPECS.values()))
-ERRORS = (ScenarioError, ParameterError)
+ERRORS = (ScenarioError, ParameterError, PluginError)  # each one line
 FUZZ = settings(max_examples=int(os.environ.get("HYPOTHESIS_EXAMPLES", "150")), deadline=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture,
                                        HealthCheck.too_slow])
