@@ -89,6 +89,8 @@ def cases(base: Mapping[str, Mapping[str, Any]]) -> list[Case]:
                     "model.Ps": _off("model.Ps", 0.9, base)}),
         Case("x3ref_05", "x3ref 5 cm", shared={"x3_ref": 0.05}),
         Case("x3ref_28", "x3ref 28 cm", shared={"x3_ref": 0.28}),
+        Case("valve_100hz", "a servo valve of 100 Hz: a first-order spool lag "
+             "(valve.bandwidth)", plant={"valve.bandwidth": 100.0}),
     ]
 
 

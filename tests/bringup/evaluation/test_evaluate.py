@@ -79,3 +79,14 @@ def test_the_sine_reference_reaches_plugin_and_built_in_law(laws: Path) -> None:
         fixed = runner.run_case(who, battery.Case("fixed", "x3ref 15 cm",
                                                   shared={"x3_ref": 0.15}), BASE, duration=0.1)
         assert not np.array_equal(record.u, fixed.u)
+
+
+def test_the_valve_case_runs_the_spool_lag(laws: Path) -> None:
+    """valve_100hz sets the plant's valve.bandwidth; the lag changes what the law achieves."""
+    (case,) = battery.case_named(BASE, ["valve_100hz"])
+    assert case.apply(BASE)["/hydro_plant"]["valve.bandwidth"] == 100.0
+    field = [contestants.paper_laws()[3]]
+    card = scorecard.evaluate(field, battery.case_named(BASE, ["fig7", "valve_100hz"]), BASE,
+                              duration=SHORT)
+    rows = card["results"]["nested_smc_tanh"]["cases"]
+    assert rows["valve_100hz"]["metrics"] != rows["fig7"]["metrics"]
