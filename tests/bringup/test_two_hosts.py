@@ -24,7 +24,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hydro_bringup.analysis.bagdata import load_bag, read_records, sample_time_ns
+from hydro_bringup.analysis.bagdata import load_bag
+from hydro_bringup.analysis.redrive import sample_time_ns
+from hydro_bringup.analysis.run_config import read_records
 from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.running.events import watchdog_trips
 from hydro_bringup.running.record import recording_overrides
