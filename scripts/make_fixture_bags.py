@@ -31,7 +31,8 @@ import shutil
 from pathlib import Path
 
 from hydro_bringup.analysis.engine_runs import write_engine_bag
-from hydro_bringup.closed_loop.engine import Scenario, simulate
+from hydro_bringup.closed_loop.engine import simulate
+from hydro_bringup.closed_loop.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 GRAPH_DURATION = 0.004

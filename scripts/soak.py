@@ -107,7 +107,7 @@ def recorded_counts(directory: Path) -> dict[str, int]:
 
 def samples_of(config: Path, duration: float) -> int:
     """The samples a run of ``config`` for ``duration`` makes (the scenario's own count)."""
-    from hydro_bringup.closed_loop.engine import Scenario
+    from hydro_bringup.closed_loop.scenario import Scenario
     from hydro_msgs_py.scenario import load_params_file
 
     return int(Scenario.from_params(load_params_file(config), duration).samples)

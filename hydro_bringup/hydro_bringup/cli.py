@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hydro_bringup.closed_loop.engine import CONTROLLER
+from hydro_bringup.closed_loop.scenario import CONTROLLER
 from hydro_bringup.live.options import add_arguments as add_live_arguments
 from hydro_bringup.running.result import DEFAULT_MAX_MISSED
 from hydro_bringup.running.summary import format_summary

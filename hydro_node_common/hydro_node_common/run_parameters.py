@@ -14,7 +14,7 @@ from hydro_msgs_py.parameters import DEFAULT_TE, ParameterError, require_positiv
 from hydro_msgs_py.qos import LOCKSTEP, TIMINGS
 from hydro_node_common.specs import Spec
 
-DEFAULT_DURATION = 0.5  # hydro_bringup.closed_loop.engine.Scenario's default
+DEFAULT_DURATION = 0.5  # hydro_bringup.closed_loop.scenario.Scenario's default
 
 
 def common_specs(nominal_model: Any) -> list[Spec]:

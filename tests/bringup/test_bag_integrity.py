@@ -22,7 +22,8 @@ from mcap.records import Message
 
 from hydro_bringup import cli
 from hydro_bringup.analysis import engine_runs, replay, report
-from hydro_bringup.closed_loop.engine import Scenario, simulate
+from hydro_bringup.closed_loop.engine import simulate
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_msgs_py import bag
 from hydro_msgs_py.bag.integrity import Scan, walk
 

@@ -10,7 +10,8 @@ import pytest
 
 from hydro_bringup.closed_loop import compiled
 from hydro_bringup.closed_loop.blocks import BlockLoop
-from hydro_bringup.closed_loop.engine import Scenario, simulate
+from hydro_bringup.closed_loop.engine import simulate
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_plant.faults import SensorChain
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"

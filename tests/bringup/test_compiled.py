@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 
 from hydro_bringup.closed_loop import compiled
-from hydro_bringup.closed_loop.engine import Scenario, Trajectory, simulate, sweep
+from hydro_bringup.closed_loop.engine import Trajectory, simulate, sweep
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_controller.compiled import LawStep
 from hydro_msgs_py.scenario import load_params_file
 from hydro_observer.compiled import ObserverStep

@@ -23,7 +23,7 @@ import pytest
 
 from hydro_bringup.analysis import bagdata
 from hydro_bringup.analysis.run_config import diagnostic_counters, report_counters
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.composed import runner as composed_runner
 from hydro_bringup.composed.pacing import Pacing
 from hydro_bringup.composed.runner import ComposedRunner

@@ -18,7 +18,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
 from hydro_bringup.closed_loop.blocks import BlockLoop
-from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT, Scenario
+from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT, Scenario
 from hydro_bringup.composed import faces
 from hydro_bringup.composed.runner import ComposedRunner
 from hydro_bringup.running.summary import format_summary

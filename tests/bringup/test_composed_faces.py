@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 
 from hydro_bringup.analysis.bagdata import applied_commands
 from hydro_bringup.closed_loop.blocks import BlockLoop
-from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT, Scenario
+from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT, Scenario
 from hydro_bringup.composed.runner import ComposedRunner
 from hydro_controller.laws import make_controller
 from hydro_msgs_py import bag, convert, topics

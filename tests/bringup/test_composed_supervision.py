@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from hydro_bringup.closed_loop.blocks import BlockLoop
-from hydro_bringup.closed_loop.engine import Scenario
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_bringup.composed.supervision import NoController
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"

@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hydro_bringup.closed_loop.engine import Scenario, simulate
+from hydro_bringup.closed_loop.engine import simulate
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_msgs_py.scenario import load_params_file
 from hydro_observer.smo import SlidingModeObserver, smo_valve_flow
 

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hydro_bringup.closed_loop.engine import Scenario, simulate, sweep
+from hydro_bringup.closed_loop.engine import simulate, sweep
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_plant.faults import faults_from_params
 from hydro_plant.params import ParameterError
 

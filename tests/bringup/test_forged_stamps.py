@@ -21,7 +21,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hydro_bringup.analysis import bagdata
-from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT
+from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT
 from hydro_bringup.composed.runner import ComposedRunner
 from hydro_bringup.running.events import watchdog_trips
 from hydro_bringup.running.graph import GraphRunner

@@ -17,14 +17,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hydro_bringup.closed_loop.engine import (
-    CONTROLLER,
-    OBSERVER,
-    PLANT,
-    Scenario,
-    Trajectory,
-    simulate,
-)
+from hydro_bringup.closed_loop.engine import Trajectory, simulate
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.running.graph import RECORDER, GraphRunner, run_graph
 from hydro_msgs_py import bag, convert, topics
 

@@ -45,7 +45,7 @@ def test_a_realtime_run_takes_the_latency_the_plant_measured(
 ) -> None:
     """In realtime the plant times each sample's round trip on its own clock and reports it;
     the run's latency is that (the recorder's receipts are a fourth party's)."""
-    from hydro_bringup.closed_loop.engine import PLANT
+    from hydro_bringup.closed_loop.scenario import PLANT
     from hydro_plant.pacing import reported_latency
 
     with GraphRunner(CONFIG.with_name("fig5.yaml"), None, duration=0.1, timing="realtime",

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from hydro_bringup.closed_loop.engine import PLANT
+from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.running.events import loop_events, watchdog_trips
 from hydro_bringup.running.result import RunResult
 from hydro_bringup.running.summary import format_summary

@@ -19,7 +19,8 @@ from mcap.reader import make_reader
 from rcl_interfaces.msg import ParameterEvent
 from rclpy.serialization import deserialize_message
 
-from hydro_bringup.closed_loop.engine import Scenario, simulate
+from hydro_bringup.closed_loop.engine import simulate
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_bringup.running.graph import GraphRunner, RunResult
 from hydro_msgs_py import cdr, topics
 from hydro_msgs_py.scenario import load_params_file, under_namespace

@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.running.graph import GraphRunner
 from hydro_bringup.running.summary import format_summary
 from hydro_node_common import sched

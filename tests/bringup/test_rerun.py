@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from hydro_bringup.closed_loop.engine import Scenario
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_bringup.running.rerun import rerun_config
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError, read_messages

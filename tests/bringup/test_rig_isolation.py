@@ -19,7 +19,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario, simulate
+from hydro_bringup.closed_loop.engine import simulate
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.running.graph import GraphRunner, RunResult
 from hydro_bringup.running.rig_lock import RigCollision, held
 from hydro_bringup.running.shm import (

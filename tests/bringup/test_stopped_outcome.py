@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hydro_bringup.closed_loop.engine import PLANT
+from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.running.ledger import SampleLedger
 from hydro_bringup.running.outcome import Outcome
 from hydro_msgs_py import topics

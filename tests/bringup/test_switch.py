@@ -23,7 +23,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hydro_bringup.analysis import bagdata
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario, simulate
+from hydro_bringup.closed_loop.engine import simulate
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.running.graph import GraphRunner, controller_params, run_graph
 from hydro_controller.laws import Controller, make_controller
 from hydro_msgs_py import bag, cdr, convert, topics

@@ -12,7 +12,7 @@ import pytest
 
 from hydro_bringup import cli
 from hydro_bringup.analysis.bagdata import load_bag
-from hydro_bringup.closed_loop.engine import PLANT
+from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.running.graph import run_graph
 from hydro_bringup.running.result import DEFAULT_MAX_MISSED, RunResult
 

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hydro_bringup.closed_loop.engine import Scenario, simulate, sweep
+from hydro_bringup.closed_loop.engine import simulate, sweep
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_controller.laws import (
     LinearSMC,
     NestedSMC,

@@ -22,7 +22,8 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from test_dependencies import required_key
 
-from hydro_bringup.closed_loop.engine import Scenario, simulate
+from hydro_bringup.closed_loop.engine import simulate
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, qos_for
 from pi_servo_controller.law import PARAMETERS, PiServoLaw, checked

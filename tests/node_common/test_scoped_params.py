@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER
 from hydro_bringup.running.topology import plan_run
 from hydro_msgs_py.scenario import ScenarioError
 from hydro_node_common.overrides import check_overrides, overridden_plain

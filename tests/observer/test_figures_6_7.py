@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from hydro_bringup.analysis.metrics import tail_length
-from hydro_bringup.closed_loop.engine import Scenario, Trajectory, simulate
+from hydro_bringup.closed_loop.engine import Trajectory, simulate
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_controller.laws import NestedSMC
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"

@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hydro_bringup.closed_loop.engine import Scenario, Trajectory, simulate
+from hydro_bringup.closed_loop.engine import Trajectory, simulate
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_observer.smo import SlidingModeObserver, observer_from_params
 from hydro_plant.params import ParameterError, ServoParams
 

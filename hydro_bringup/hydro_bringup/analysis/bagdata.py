@@ -25,7 +25,7 @@ from hydro_bringup.analysis.run_config import (
     diagnostic_counters,
     read_run_config,
 )
-from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT
+from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT
 from hydro_msgs_py import arbitration as arbitration_
 from hydro_msgs_py import bag, convert, topics
 from hydro_msgs_py.bag.run_records import RunRecords, decode_records

@@ -13,7 +13,8 @@ import numpy as np
 
 from hydro_bringup.analysis.bagdata import Array, DataError, RunConfig, RunData
 from hydro_bringup.analysis.run_config import GUARD_COUNTS
-from hydro_bringup.closed_loop.engine import PLANT, Scenario, Trajectory
+from hydro_bringup.closed_loop.engine import Trajectory
+from hydro_bringup.closed_loop.scenario import PLANT, Scenario
 from hydro_msgs_py import bag, convert, qos, topics
 from hydro_msgs_py.bag.run_records import (
     CONFIG_RECORD,

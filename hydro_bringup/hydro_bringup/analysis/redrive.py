@@ -3,7 +3,7 @@
 Feeds the recorded measurements (position y_k; for state_source full_state also the measured
 pressure difference and the ideal-sensor velocity) and the recorded commands u_k through the
 observer and controller cores built from CONFIG
-(hydro_bringup.closed_loop.engine.Scenario.from_file), and writes a new bag DIR with the
+(hydro_bringup.closed_loop.scenario.Scenario.from_file), and writes a new bag DIR with the
 recorded topics, the new estimate on /hydro/observer/estimate and the new controller output on
 /hydro/redrive/command. It is an OPEN-LOOP redrive: the plant is not re-simulated, the new
 commands are never applied, and the observer advances with the recorded commands (the current
@@ -29,7 +29,7 @@ from hydro_bringup.analysis.bagdata import (
     check_bag,
     load_bag,
 )
-from hydro_bringup.closed_loop.engine import PLANT, Scenario
+from hydro_bringup.closed_loop.scenario import PLANT, Scenario
 from hydro_bringup.closed_loop.strict import load_scenario
 from hydro_msgs_py import bag, convert, qos, topics
 from hydro_msgs_py.bag.run_records import (

@@ -28,7 +28,7 @@ from hydro_bringup.benchmarks.bench_engine import bench_engine
 from hydro_bringup.benchmarks.bench_floor import TOPOLOGIES, measure_floor
 from hydro_bringup.benchmarks.bench_rigs import cost_point
 from hydro_bringup.benchmarks.bench_sweep import bench_sweep
-from hydro_bringup.closed_loop.engine import PLANT
+from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.closed_loop.strict import load_scenario
 from hydro_bringup.running.graph import RunResult, run_graph
 from hydro_bringup.usage import (

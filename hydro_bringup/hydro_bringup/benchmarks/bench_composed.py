@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from hydro_bringup.closed_loop.engine import PLANT
+from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.composed.runner import ComposedRunner
 from hydro_msgs_py.bag.reader import read_metadata
 from hydro_msgs_py.bag.run_records import RunRecords, decode_records

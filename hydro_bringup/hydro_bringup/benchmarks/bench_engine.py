@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from hydro_bringup.closed_loop import compiled
-from hydro_bringup.closed_loop.engine import Scenario, simulate, sweep
+from hydro_bringup.closed_loop.engine import simulate, sweep
+from hydro_bringup.closed_loop.scenario import Scenario
 
 
 @dataclasses.dataclass(frozen=True)

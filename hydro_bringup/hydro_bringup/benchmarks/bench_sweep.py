@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hydro_bringup.closed_loop.engine import Scenario, simulate
+from hydro_bringup.closed_loop.engine import simulate
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_bringup.evaluation import distribute, grid, points
 
 

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from hydro_bringup.closed_loop import compiled
-from hydro_bringup.closed_loop.engine import Scenario
 from hydro_bringup.closed_loop.plugins import LawPlugin, PythonStep, image
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_controller.laws import Controller
 from hydro_plant.faults import FaultConfig
 from hydro_plant.params import Array

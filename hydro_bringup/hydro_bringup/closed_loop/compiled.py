@@ -49,7 +49,7 @@ from hydro_plant.faults import _stream as fault_stream
 from hydro_plant.params import Array
 
 if TYPE_CHECKING:
-    from hydro_bringup.closed_loop.engine import Scenario
+    from hydro_bringup.closed_loop.scenario import Scenario
 
 CORES = (*observer_cores.CORES, observer_cores, law_cores.laws, law_cores)
 """The modules whose functions the compiled loop runs (their sources key the cache)."""

@@ -10,8 +10,8 @@ every ``-p`` name a parameter of some node of the rig; the error names the close
 Each value then gets the checks its node would make at declaration (rclpy's types: 1.0 is a
 double, 1 an integer; the descriptor's range and choices; and finite, which every double of the
 rig must be), so that the direct engine never builds from a value a node would refuse. After the
-cores are built (:class:`hydro_bringup.closed_loop.engine.Scenario`) :func:`check_scenario` refuses
-what is
+cores are built (:class:`hydro_bringup.closed_loop.scenario.Scenario`) :func:`check_scenario`
+refuses what is
 valid per parameter but not as a run: fewer than one sample, a period below the 1 ns of the
 stamps, a run past the stamps' int32 seconds, a reference or an initial state outside the
 stroke or a pressure difference beyond the supply (hydro_plant.limits).
@@ -30,8 +30,8 @@ from typing import Any, Final
 
 import numpy as np
 
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.closed_loop.plugins import LawPlugin, scenario_law, with_values
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_msgs_py.convert import INT32_MAX, NS_PER_S
 from hydro_msgs_py.scenario import ScenarioError, Value, load_params_file, matches
 from hydro_node_common import ROS_OWN_PARAMETERS, TYPE_WORDS, Spec, unknown_parameter

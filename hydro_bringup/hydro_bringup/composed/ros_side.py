@@ -28,7 +28,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.composed.faces import (
     MONITOR_RATE,
     ControllerFace,

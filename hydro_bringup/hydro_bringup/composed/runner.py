@@ -28,8 +28,8 @@ import numpy as np
 from rclpy.context import Context
 
 from hydro_bringup.closed_loop.blocks import Block, BlockLoop
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.closed_loop.plugins import PluginError, check_realtime
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.composed.bag_process import BagProcess
 from hydro_bringup.composed.faces import Sample
 from hydro_bringup.composed.pacing import Pacing

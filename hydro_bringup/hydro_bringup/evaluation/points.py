@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 
 from hydro_bringup.analysis.metrics import tail_length, tail_variation
-from hydro_bringup.closed_loop.engine import Scenario, simulate
+from hydro_bringup.closed_loop.engine import simulate
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_bringup.evaluation.grid import PLANT_AXES, SENSOR_AXES
 from hydro_controller.conditions import check_conditions
 from hydro_plant.disturbance import Constant

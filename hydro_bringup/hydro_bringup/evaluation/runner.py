@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 
 from hydro_bringup.closed_loop.blocks import BlockLoop, copy_block, join_blocks
-from hydro_bringup.closed_loop.engine import Scenario
 from hydro_bringup.closed_loop.plugins import LawPlugin
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_bringup.evaluation.battery import DURATION, Case
 from hydro_bringup.evaluation.contestants import Contestant
 from hydro_plant.params import Array

@@ -12,7 +12,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from hydro_bringup.closed_loop.engine import PLANT
+from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.live.decimate import DEFAULT_RATE
 from hydro_bringup.live.feed import SampleFeed
 from hydro_bringup.live.options import DEFAULT_HOST

@@ -15,7 +15,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from hydro_bringup.closed_loop.engine import PLANT
+from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.live.node import LiveNode
 from hydro_bringup.live.options import DEFAULT_HOST, DEFAULT_PORT, add_rate, port_number
 from hydro_bringup.live.server import LiveError, LiveServer

@@ -65,7 +65,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT
+from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT
 from hydro_bringup.running.children import Children
 from hydro_bringup.running.nodes import NodeArguments, set_log_level, start_nodes
 from hydro_bringup.running.outcome import Outcome

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from hydro_bringup.analysis.metrics import run_metrics
-from hydro_bringup.closed_loop.engine import PLANT, Scenario
+from hydro_bringup.closed_loop.scenario import PLANT, Scenario
 from hydro_bringup.running.ledger import SampleLedger, losses
 from hydro_bringup.running.plant_view import PlantView
 from hydro_bringup.running.recorder import Recorder

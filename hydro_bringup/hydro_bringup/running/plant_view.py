@@ -13,7 +13,7 @@ from typing import Protocol
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 
-from hydro_bringup.closed_loop.engine import PLANT
+from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.running.children import Children
 from hydro_bringup.running.param_fetch import PARAM_RETRY_S, ParameterFetch
 from hydro_bringup.running.recorder import Recorder

@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.running.children import Children, ChildSpec
 from hydro_bringup.running.param_fetch import ParameterFetch
 from hydro_bringup.running.plant_view import ChildPlant, PlantRelease, PlantView

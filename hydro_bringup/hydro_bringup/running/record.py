@@ -25,7 +25,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.running.children import Children
 from hydro_bringup.running.graph import GraphRunner
 from hydro_bringup.running.ledger import losses

@@ -15,7 +15,7 @@ from typing import Any, Final, cast
 import numpy as np
 
 from hydro_bringup.analysis.metrics import RunMetrics
-from hydro_bringup.closed_loop.engine import PLANT, Scenario
+from hydro_bringup.closed_loop.scenario import PLANT, Scenario
 from hydro_bringup.running.events import loop_events
 from hydro_bringup.running.ledger import Loss
 from hydro_msgs_py.bag.run_records import REPORT_PREFIX, RunRecord, SummaryRecord, encode

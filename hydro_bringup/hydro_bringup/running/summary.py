@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
 from hydro_plant.pacing import reported_latency
 
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT, Scenario
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.closed_loop.strict import checked_scenario, rig_specs, split_scoped
 from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_bringup.running.result import DEFAULT_MAX_MISSED

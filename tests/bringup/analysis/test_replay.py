@@ -25,7 +25,8 @@ import numpy as np
 import pytest
 
 from hydro_bringup.analysis import bagdata, engine_runs, replay
-from hydro_bringup.closed_loop.engine import Scenario, simulate
+from hydro_bringup.closed_loop.engine import simulate
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_msgs_py import bag, qos, topics
 
 ROOT = Path(__file__).resolve().parents[3]

@@ -19,7 +19,8 @@ import pytest
 
 from hydro_bringup.analysis import bagdata, engine_runs, report
 from hydro_bringup.analysis.metrics import observer_metrics, run_metrics, tail_variation
-from hydro_bringup.closed_loop.engine import Scenario, Trajectory, simulate
+from hydro_bringup.closed_loop.engine import Trajectory, simulate
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_msgs_py import bag, convert, topics
 
 ROOT = Path(__file__).resolve().parents[3]

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from hydro_bringup.cli import main
-from hydro_bringup.closed_loop.engine import Scenario
+from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_bringup.evaluation import distribute, grid, points
 
 REPO = Path(__file__).resolve().parents[3]
