@@ -17,7 +17,7 @@ from __future__ import annotations
 import threading
 from collections import Counter
 from collections.abc import Callable, Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -27,14 +27,18 @@ from hydro_msgs_py import topics
 from hydro_msgs_py.arbitration import ACTIVE, CONFIRMED_PREFIX, LAST_ANSWERED_KEY
 from hydro_node_common import CONTROLLER_STATE_QOS
 
-if TYPE_CHECKING:
-    from hydro_bringup.composed.faces import ControllerFace
-
 UNCONFIGURED = "unconfigured"
 
 Recorder = Callable[[str, bytes], None]
 """Gets each message for the composed bag that no block holds: (rig topic, CDR bytes)
 (recording.EventLog.add)."""
+
+
+class Lifecycled(Protocol):
+    """What :meth:`StateTopic.confirm` reads of a controller face: its lifecycle state."""
+
+    @property
+    def lifecycle_state(self) -> str: ...
 
 
 class StateTopic:
@@ -74,7 +78,7 @@ class StateTopic:
             self.heard += 1
             self._record(topics.CONTROLLER_STATE, data)
 
-    def confirm(self, controllers: Mapping[str, ControllerFace], sender: str, k: int) -> None:
+    def confirm(self, controllers: Mapping[str, Lifecycled], sender: str, k: int) -> None:
         """Before sample ``k`` (a block boundary): confirm each controller whose state changed;
         ``sender``: the one whose law the loop ran until then."""
         for name, face in controllers.items():
