@@ -2,9 +2,9 @@
 it imports its subcommand modules (cli.COMMANDS), none of them imports it.
 
 Every absolute import of a hydro_* module is an edge, the ones inside functions too (a lazy
-import still closes a circle, only later), except those under ``if TYPE_CHECKING:`` (for mypy,
-never run); ``import a.b`` and ``from a import b`` name module a.b where it exists. A cycle is
-reported with its modules in order.
+import still closes a circle, only later) and those under ``if TYPE_CHECKING:`` (a type-only
+circle is still two modules that cannot be read apart); ``import a.b`` and ``from a import b``
+name module a.b where it exists. A cycle is reported with its modules in order.
 """
 
 from __future__ import annotations
@@ -45,11 +45,11 @@ def run_time_nodes(tree: ast.AST) -> list[ast.AST]:
 
 
 def import_graph() -> dict[str, set[str]]:
-    """Module -> the hydro_* modules it imports (anywhere in it)."""
+    """Module -> the hydro_* modules it imports (anywhere in it, type-only imports included)."""
     known = modules()
     graph: dict[str, set[str]] = {name: set() for name in known}
     for name, path in known.items():
-        for node in run_time_nodes(ast.parse(path.read_text(), str(path))):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
             targets: list[str] = []
             if isinstance(node, ast.Import):
                 targets = [alias.name for alias in node.names]
