@@ -294,8 +294,8 @@ def saturate(u: Scalar, limit: float) -> tuple[Scalar, Guard]:
 
 
 def disturbance_at(disturbance: Disturbance, t: float) -> Scalar:
-    """d(t) (hydro_bringup.closed_loop.compiled gives the compiled loop its own form of this one
-    call)."""
+    """d(t) (hydro_bringup.closed_loop.compiled_loop gives the compiled loop its own form of
+    this one call)."""
     return disturbance.value(t)
 
 

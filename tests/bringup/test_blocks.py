@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hydro_bringup.closed_loop import compiled
+from hydro_bringup.closed_loop import compiled_loop as compiled
 from hydro_bringup.closed_loop.blocks import BlockLoop
 from hydro_bringup.closed_loop.engine import simulate
 from hydro_bringup.closed_loop.scenario import Scenario

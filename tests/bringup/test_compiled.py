@@ -1,5 +1,5 @@
-"""The compiled cores (hydro_bringup.closed_loop.compiled) give the Python cores' samples bit for
-bit.
+"""The compiled cores (hydro_bringup.closed_loop.compiled_loop) give the Python cores' samples
+bit for bit.
 
 Every Trajectory field is compared exactly (states, estimates, commands, currents, guard and
 saturation counts, diverged_at): for every scenario in config/, with each disturbance kind and
@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from hydro_bringup.closed_loop import compiled
+from hydro_bringup.closed_loop import compiled_loop as compiled
 from hydro_bringup.closed_loop.engine import Trajectory, simulate, sweep
 from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_controller.compiled import LawStep

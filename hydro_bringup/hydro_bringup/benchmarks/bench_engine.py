@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hydro_bringup.closed_loop import compiled
+from hydro_bringup.closed_loop import compiled_loop as compiled
 from hydro_bringup.closed_loop.engine import simulate, sweep
 from hydro_bringup.closed_loop.scenario import Scenario
 

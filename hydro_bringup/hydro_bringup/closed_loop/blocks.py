@@ -1,7 +1,7 @@
 """The compiled closed loop in blocks of samples, its state carried from block to block.
 
 The composed rig's loop (docs/design.md, The composed rig): :class:`BlockLoop` runs the same
-compiled function as :func:`hydro_bringup.closed_loop.compiled.simulate` (sample k of a run
+compiled function as :func:`hydro_bringup.closed_loop.compiled_loop.simulate` (sample k of a run
 computed by blocks is bit for bit sample k of one call, tests/bringup/test_blocks.py), a block
 at a time, into buffers it reuses, and gives each block's samples back with the measurement the
 plant publishes (after the sensor chain). Between two blocks the caller may replace the law
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from hydro_bringup.closed_loop import compiled
+from hydro_bringup.closed_loop import compiled_loop as compiled
 from hydro_bringup.closed_loop.plugins import LawPlugin, PythonStep, image
 from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_controller.laws import Controller

@@ -14,9 +14,8 @@ sample k gives the observer and controller nothing new, so the controller's last
 after the saturation. The ROS plant node applies the same rules.
 
 The loop below is the readable reference; `simulate` runs the same cores compiled
-(hydro_bringup.closed_loop.compiled, bit for bit the same samples) unless told `compiled=False` or
-numba is
-unavailable (HYDRO_COMPILED=0).
+(hydro_bringup.closed_loop.compiled_loop, bit for bit the same samples) unless told
+`compiled=False` or numba is unavailable (HYDRO_COMPILED=0).
 """
 
 from __future__ import annotations
@@ -28,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from hydro_bringup.closed_loop import compiled as compiled_cores
+from hydro_bringup.closed_loop import compiled_loop as compiled_cores
 from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_plant.disturbance import Constant
 from hydro_plant.faults import ActuatorChain, SensorChain

@@ -11,7 +11,7 @@ from concurrent.futures import ProcessPoolExecutor
 from itertools import repeat
 from typing import Any
 
-from hydro_bringup.closed_loop import compiled
+from hydro_bringup.closed_loop import compiled_loop as compiled
 from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_bringup.evaluation.grid import Point
 from hydro_bringup.evaluation.points import run_points
