@@ -1,12 +1,12 @@
 """The ``hydro`` command: ``run`` and ``repair`` here, the other subcommands in their own modules.
 
-A subcommand is one :class:`~hydro_bringup.usage.Subcommand` (a name, a help line, a function
+A subcommand is one :class:`~hydro_bringup.cli_support.Subcommand` (a name, a help line, a function
 that adds its arguments to its argparse parser, a function that runs it and returns the exit
 code). A module that holds one names it ``SUBCOMMAND`` and is listed in :data:`COMMANDS`; this
 module imports it only when that subcommand (or the overall help) is asked for, so a slow or
 broken subcommand neither slows nor breaks the others. The subcommand modules never import this
 one: what they share with it (exit codes, argument types, one-line errors) is
-hydro_bringup.usage.
+hydro_bringup.cli_support.
 """
 
 from __future__ import annotations
@@ -24,11 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hydro_bringup.closed_loop.scenario import CONTROLLER
-from hydro_bringup.live.options import add_arguments as add_live_arguments
-from hydro_bringup.running.result import DEFAULT_MAX_MISSED
-from hydro_bringup.running.summary import format_summary
-from hydro_bringup.usage import (
+from hydro_bringup.cli_support import (
     EXIT_FAILED,
     EXIT_OK,
     EXIT_USAGE,
@@ -42,6 +38,10 @@ from hydro_bringup.usage import (
     positive_float,
     usage_error,
 )
+from hydro_bringup.closed_loop.scenario import CONTROLLER
+from hydro_bringup.live.options import add_arguments as add_live_arguments
+from hydro_bringup.running.result import DEFAULT_MAX_MISSED
+from hydro_bringup.running.summary import format_summary
 from hydro_node_common.keep_awake import KEEP_AWAKE_MODES
 from hydro_node_common.sched import DEFAULT_PRIORITY, FIFO_MODES
 

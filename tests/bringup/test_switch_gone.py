@@ -14,8 +14,8 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from hydro_bringup.cli_support import EXIT_FAILED
 from hydro_bringup.running.switch import Departures
-from hydro_bringup.usage import EXIT_FAILED
 from hydro_msgs_py import topics
 from hydro_msgs_py.qos import LOCKSTEP, qos_for
 from hydro_node_common import CONTROLLER_STATE_QOS

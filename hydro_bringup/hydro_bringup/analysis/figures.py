@@ -37,7 +37,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from hydro_bringup.analysis import plots  # noqa: E402
 from hydro_bringup.analysis.bagdata import DataError, RunData, load_bag  # noqa: E402
 from hydro_bringup.analysis.engine_runs import run_engine  # noqa: E402
-from hydro_bringup.usage import Subcommand, describe, positive_float  # noqa: E402
+from hydro_bringup.cli_support import Subcommand, describe, positive_float  # noqa: E402
 
 FIGURES: Final = (2, 3, 4, 5, 6, 7)
 HELP = "regenerate the paper's Figures 2-7 as PNG"

@@ -44,8 +44,8 @@ from typing import Any, Final
 
 from hydro_bringup.analysis.bagdata import DataError, check_bag, read_run_config
 from hydro_bringup.analysis.redrive import bag_topics, redrive, sample_time_ns
+from hydro_bringup.cli_support import Subcommand, nonnegative_float, positive_float
 from hydro_bringup.closed_loop.scenario import PLANT
-from hydro_bringup.usage import Subcommand, nonnegative_float, positive_float
 from hydro_msgs_py import bag, convert, qos, topics
 
 DISCOVERY_RANGE: Final = "ROS_AUTOMATIC_DISCOVERY_RANGE"

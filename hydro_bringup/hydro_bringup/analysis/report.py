@@ -40,7 +40,7 @@ from hydro_bringup.analysis.metrics import (
     run_metrics,
     tail_variation,
 )
-from hydro_bringup.usage import Subcommand, check_new_directory, finite_float, positive_float
+from hydro_bringup.cli_support import Subcommand, check_new_directory, finite_float, positive_float
 
 DEFAULT_TAIL = 0.1
 HELP = "metrics, plots and a Markdown report of recorded runs"

@@ -28,10 +28,7 @@ from hydro_bringup.benchmarks.bench_engine import bench_engine
 from hydro_bringup.benchmarks.bench_floor import TOPOLOGIES, measure_floor
 from hydro_bringup.benchmarks.bench_rigs import cost_point
 from hydro_bringup.benchmarks.bench_sweep import bench_sweep
-from hydro_bringup.closed_loop.scenario import PLANT
-from hydro_bringup.closed_loop.strict import load_scenario
-from hydro_bringup.running.graph import RunResult, run_graph
-from hydro_bringup.usage import (
+from hydro_bringup.cli_support import (
     EXIT_FAILED,
     EXIT_OK,
     Subcommand,
@@ -39,6 +36,9 @@ from hydro_bringup.usage import (
     positive_int,
     usage_error,
 )
+from hydro_bringup.closed_loop.scenario import PLANT
+from hydro_bringup.closed_loop.strict import load_scenario
+from hydro_bringup.running.graph import RunResult, run_graph
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import read_messages
 from hydro_msgs_py.scenario import ScenarioError

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from hydro_bringup.usage import check_new_directory, usage_error
+from hydro_bringup.cli_support import check_new_directory, usage_error
 
 
 def run_composed(args: argparse.Namespace, params: dict[str, Any], out: Path) -> int:

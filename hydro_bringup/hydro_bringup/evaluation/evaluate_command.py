@@ -10,7 +10,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from hydro_bringup.usage import (
+from hydro_bringup.cli_support import (
     EXIT_FAILED,
     EXIT_OK,
     Subcommand,

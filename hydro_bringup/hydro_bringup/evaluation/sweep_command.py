@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from hydro_bringup.usage import (
+from hydro_bringup.cli_support import (
     EXIT_OK,
     Subcommand,
     describe,

@@ -12,12 +12,12 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from hydro_bringup.cli_support import usage_error
 from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.live.decimate import DEFAULT_RATE
 from hydro_bringup.live.feed import SampleFeed
 from hydro_bringup.live.options import DEFAULT_HOST
 from hydro_bringup.live.server import LiveError, LiveServer
-from hydro_bringup.usage import usage_error
 
 
 @contextmanager

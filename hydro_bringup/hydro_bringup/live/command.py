@@ -15,6 +15,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from hydro_bringup.cli_support import EXIT_FAILED, EXIT_OK, Subcommand, usage_error
 from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.live.node import LiveNode
 from hydro_bringup.live.options import DEFAULT_HOST, DEFAULT_PORT, add_rate, port_number
@@ -27,7 +28,6 @@ from hydro_bringup.running.record import (
     find_rig,
     graph_nodes,
 )
-from hydro_bringup.usage import EXIT_FAILED, EXIT_OK, Subcommand, usage_error
 from hydro_msgs_py import topics
 from hydro_node_common import StopRequest
 

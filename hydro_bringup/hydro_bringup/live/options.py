@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import argparse
 
+from hydro_bringup.cli_support import positive_float
 from hydro_bringup.live.decimate import DEFAULT_RATE
-from hydro_bringup.usage import positive_float
 
 DEFAULT_PORT = 8765
 """Foxglove's default WebSocket port (ws://localhost:8765)."""

@@ -25,6 +25,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from hydro_bringup.cli_support import EXIT_FAILED, EXIT_OK, Subcommand, default_bag, usage_error
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.running.children import Children
 from hydro_bringup.running.graph import GraphRunner
@@ -39,7 +40,6 @@ from hydro_bringup.running.result import RunResult
 from hydro_bringup.running.rig_graph import GraphNode, controllers, is_ours
 from hydro_bringup.running.summary import format_summary
 from hydro_bringup.running.topology import NODE_MODULES, RunPlan, topology
-from hydro_bringup.usage import EXIT_FAILED, EXIT_OK, Subcommand, default_bag, usage_error
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError
 from hydro_msgs_py.bag.run_records import RunRecord

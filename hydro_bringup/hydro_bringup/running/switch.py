@@ -31,7 +31,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 
-from hydro_bringup.usage import (
+from hydro_bringup.cli_support import (
     EXIT_FAILED,
     EXIT_OK,
     EXIT_USAGE,
