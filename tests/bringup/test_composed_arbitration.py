@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 
 from hydro_bringup.closed_loop.blocks import BlockLoop
 from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT, Scenario
-from hydro_bringup.composed import faces
+from hydro_bringup.composed import node_faces as faces
 from hydro_bringup.composed.runner import ComposedRunner
 from hydro_bringup.running.summary import format_summary
 from hydro_controller import node as controller_node

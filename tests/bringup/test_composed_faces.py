@@ -1,4 +1,4 @@
-"""The composed rig's ROS faces (hydro_bringup.composed.faces, ros_side): the three nodes with
+"""The composed rig's ROS faces (hydro_bringup.composed.node_faces, ros_side): the three nodes with
 their parameters, lifecycle and topics, and a switch of controllers at a sample boundary."""
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ reaches the valve. The plant face listens there all the same, as the graph's pla
 a foreign publisher (a hand-started controller, a stray tool) does not go unnoticed:
 
 - a command one of the rig's controller faces published (its monitoring echo: byte for byte one
-  of the last ECHOES it sent, faces.Sent) is ignored, only counted (``echoed_commands``: the
+  of the last ECHOES it sent, node_faces.Sent) is ignored, only counted (``echoed_commands``: the
   intake hears the topic);
 - anything else is refused, and counted as the graph's plant counts it, by the graph's rule
   (CommandArbiter, told the faces' lifecycle states, which need no confirmation in-process):
@@ -58,7 +58,7 @@ from hydro_node_common import Counters
 from hydro_plant.stamp_window import FUTURE, OutsideWindow, StampWindow
 
 if TYPE_CHECKING:
-    from hydro_bringup.composed.faces import ControllerFace, Face
+    from hydro_bringup.composed.node_faces import ControllerFace, Face
 
 CHECK_PERIOD_S: Final = 0.5  # the graph plant's ARBITRATION_PERIOD_S
 POLL_S: Final = 0.05

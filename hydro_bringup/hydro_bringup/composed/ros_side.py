@@ -29,14 +29,14 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
-from hydro_bringup.composed.faces import (
+from hydro_bringup.composed.intake import CommandIntake
+from hydro_bringup.composed.node_faces import (
     MONITOR_RATE,
     ControllerFace,
     Face,
     Sample,
     monitor,
 )
-from hydro_bringup.composed.intake import CommandIntake
 from hydro_bringup.composed.states import Recorder, StateTopic
 from hydro_bringup.running.rig_lock import RigLock
 from hydro_msgs_py import convert, topics

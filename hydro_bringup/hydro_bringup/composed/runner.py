@@ -31,7 +31,7 @@ from hydro_bringup.closed_loop.blocks import Block, BlockLoop
 from hydro_bringup.closed_loop.plugins import PluginError, check_realtime
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.composed.bag_process import BagProcess
-from hydro_bringup.composed.faces import Sample
+from hydro_bringup.composed.node_faces import Sample
 from hydro_bringup.composed.pacing import Pacing
 from hydro_bringup.composed.recording import (
     COMMANDED,
@@ -89,7 +89,7 @@ class ComposedRunner:
     ) -> None:
         """Load and check the scenario as the graph runner does (ParameterError /
         ScenarioError: one line, nothing started). ``out``: the bag directory, None for no
-        bag. ``faces``: the rig's ROS nodes (faces.py; False: the loop and its bag alone).
+        bag. ``faces``: the rig's ROS nodes (node_faces.py; False: the loop and its bag alone).
         ``standby``: more controller nodes, inactive, for ``hydro switch``. ``context``: the
         rclpy Context of the faces (default: one of their own). ``fifo``, ``keep_awake``: as
         the graph runner's (SCHED_FIFO for the rig's threads and its bag process, CPUs kept

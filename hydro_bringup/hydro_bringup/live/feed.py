@@ -8,7 +8,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
-from hydro_bringup.composed.faces import Sample
+from hydro_bringup.composed.node_faces import Sample
 from hydro_bringup.live.server import LiveServer
 from hydro_msgs_py import bag, cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP
