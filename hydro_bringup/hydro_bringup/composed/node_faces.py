@@ -11,11 +11,11 @@ command from the controller (remembered, so that the plant face's intake knows i
 intake.py). The bag, not these topics, holds every sample (recording.py).
 
 Controllers are lifecycle nodes, as in the graph: they announce their state on
-/hydro/controller/state (states.py, with the plant face's confirmations), so ``hydro switch
---to NODE`` finds them and drives their lifecycle services. Activating one hands the loop its
-law at the next block boundary (ComposedRunner.switch_to: a switch at a sample boundary,
-bumpless as the laws hold no state of their own), and the commands carry its name from that
-sample on.
+/hydro/controller/state (controller_state.py, with the plant face's confirmations), so
+``hydro switch --to NODE`` finds them and drives their lifecycle services. Activating one
+hands the loop its law at the next block boundary (ComposedRunner.switch_to: a switch at a
+sample boundary, bumpless as the laws hold no state of their own), and the commands carry its
+name from that sample on.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import FluidPressure, JointState
 
-from hydro_bringup.composed.states import Recorder, StateTopic
+from hydro_bringup.composed.controller_state import Recorder, StateTopic
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import ACTIVE, INACTIVE
 from hydro_msgs_py.qos import LOCKSTEP, qos_for

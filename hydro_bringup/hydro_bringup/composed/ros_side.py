@@ -29,6 +29,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.composed.controller_state import Recorder, StateTopic
 from hydro_bringup.composed.intake import CommandIntake
 from hydro_bringup.composed.node_faces import (
     MONITOR_RATE,
@@ -37,7 +38,6 @@ from hydro_bringup.composed.node_faces import (
     Sample,
     monitor,
 )
-from hydro_bringup.composed.states import Recorder, StateTopic
 from hydro_bringup.running.rig_lock import RigLock
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.qos import REALTIME
@@ -151,7 +151,8 @@ class RosSide:
         return face
 
     def confirm(self, sender: str, k: int) -> None:
-        """The plant face's confirmations before sample ``k`` (states.StateTopic.confirm)."""
+        """The plant face's confirmations before sample ``k``
+        (controller_state.StateTopic.confirm)."""
         self.states.confirm(self.controllers, sender, k)
 
     @property

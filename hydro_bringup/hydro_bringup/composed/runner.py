@@ -30,9 +30,6 @@ from rclpy.context import Context
 from hydro_bringup.closed_loop.blocks import Block, BlockLoop
 from hydro_bringup.closed_loop.plugins import PluginError, check_realtime
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
-from hydro_bringup.composed.bag_process import BagProcess
-from hydro_bringup.composed.node_faces import Sample
-from hydro_bringup.composed.pacing import Pacing
 from hydro_bringup.composed.recording import (
     COMMANDED,
     PUBLISHED,
@@ -40,6 +37,9 @@ from hydro_bringup.composed.recording import (
     LocalBag,
     message_counts,
 )
+from hydro_bringup.composed.bag_process import BagProcess
+from hydro_bringup.composed.node_faces import Sample
+from hydro_bringup.composed.pacing import Pacing
 from hydro_bringup.composed.ros_side import RosSide
 from hydro_bringup.composed.series import SampleSeries
 from hydro_bringup.composed.supervision import NoController
