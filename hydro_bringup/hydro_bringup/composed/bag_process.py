@@ -31,7 +31,7 @@ from hydro_bringup.closed_loop.blocks import Block
 from hydro_msgs_py.bag import BagError, BagWriter
 
 if TYPE_CHECKING:
-    from hydro_bringup.composed.recording import EventLog
+    from hydro_bringup.composed.bag_blocks import EventLog
 
 SEND_BUFFER_BYTES = 64 << 20
 """The socket's send buffer: what the child may lag behind before the loop waits."""
@@ -65,7 +65,7 @@ def _unpack(data: bytes) -> tuple[Block, np.ndarray]:
 def serve(conn: Connection, directory: str, recorder_args: dict[str, Any],
           flush_interval_s: float) -> None:
     """The child: a bag at ``directory`` fed from ``conn`` until a 'close' call or EOF."""
-    from hydro_bringup.composed.recording import RECORDER_CALLS, BlockRecorder
+    from hydro_bringup.composed.bag_blocks import RECORDER_CALLS, BlockRecorder
 
     for sig in (signal.SIGINT, signal.SIGTERM):  # the loop's process says when to close
         signal.signal(sig, signal.SIG_IGN)
@@ -185,7 +185,7 @@ class BagProcess:
 
     def call(self, name: str, *args: Any) -> None:
         """BagWriter.<name>(*args) in the child (add_metadata, add_attachment), or the
-        recorder's (recording.RECORDER_CALLS), after the blocks recorded before it."""
+        recorder's (bag_blocks.RECORDER_CALLS), after the blocks recorded before it."""
         self._send_rows()
         self._send(_CALL + pickle.dumps((name, args)))
 

@@ -31,7 +31,7 @@ UNCONFIGURED = "unconfigured"
 
 Recorder = Callable[[str, bytes], None]
 """Gets each message for the composed bag that no block holds: (rig topic, CDR bytes)
-(recording.EventLog.add)."""
+(bag_blocks.EventLog.add)."""
 
 
 class Lifecycled(Protocol):

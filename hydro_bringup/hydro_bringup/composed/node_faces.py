@@ -8,7 +8,7 @@ and a final one; each report also to the bag), and its topics, published at a mo
 (the plant's ``composed.monitor_rate``, 1 kHz by default, of wall time) with the newest sample:
 truth, measurement, pressure and /clock from the plant, the estimate from the observer, the
 command from the controller (remembered, so that the plant face's intake knows its echoes:
-intake.py). The bag, not these topics, holds every sample (recording.py).
+intake.py). The bag, not these topics, holds every sample (bag_blocks.py).
 
 Controllers are lifecycle nodes, as in the graph: they announce their state on
 /hydro/controller/state (controller_state.py, with the plant face's confirmations), so

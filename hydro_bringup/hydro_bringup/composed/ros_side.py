@@ -58,7 +58,7 @@ class RosSide:
                  S: float, ideal: bool, reports: Reports, context: Context | None = None,
                  record: Recorder | None = None) -> None:
         """``overrides``: node -> the parameters the runner sets on top of the file;
-        ``record``: gets the messages for the bag that no block holds (recording.EventLog)."""
+        ``record``: gets the messages for the bag that no block holds (bag_blocks.EventLog)."""
         self._record = record
         self.timing, self.te_ns, self.S, self.ideal = timing, convert.period_ns(te), S, ideal
         self._owns_context = context is None

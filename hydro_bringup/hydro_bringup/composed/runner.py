@@ -4,7 +4,7 @@ sample of every rig topic in the bag.
 The ros2_control pattern (docs/design.md, The composed rig): the plant, the observer and the
 controller's law run in one compiled loop (:class:`~hydro_bringup.closed_loop.blocks.BlockLoop`)
 in blocks of samples; each block goes to the bag as one chunk
-(:class:`~hydro_bringup.composed.recording.BlockRecorder`), with the content the topic graph
+(:class:`~hydro_bringup.composed.bag_blocks.BlockRecorder`), with the content the topic graph
 records for the same configuration, sample for sample. Lockstep runs the blocks as fast as
 they go; realtime computes, at each tick, the samples due by the wall clock
 (:mod:`hydro_bringup.composed.pacing`) and counts the overruns, which make the run DEGRADED
@@ -30,7 +30,7 @@ from rclpy.context import Context
 from hydro_bringup.closed_loop.blocks import Block, BlockLoop
 from hydro_bringup.closed_loop.plugins import PluginError, check_realtime
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
-from hydro_bringup.composed.recording import (
+from hydro_bringup.composed.bag_blocks import (
     COMMANDED,
     PUBLISHED,
     EventLog,
