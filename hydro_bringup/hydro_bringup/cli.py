@@ -364,7 +364,7 @@ COMMANDS: dict[str, str] = {
     "figures": "hydro_bringup.analysis.figures",
     "bench": "hydro_bringup.benchmarks.bench",
     "switch": "hydro_bringup.running.switch",
-    "record": "hydro_bringup.running.record",
+    "record": "hydro_bringup.running.record_command",
     "evaluate": "hydro_bringup.evaluation.evaluate_command",
     "sweep": "hydro_bringup.evaluation.sweep_command",
     "live": "hydro_bringup.live.command",

@@ -23,7 +23,7 @@ import pytest
 
 from hydro_bringup.closed_loop.scenarios import resolve_scenario
 from hydro_bringup.running.graph import NODE_MODULES
-from hydro_bringup.running.record import recording_overrides
+from hydro_bringup.running.record_command import recording_overrides
 from hydro_msgs_py import topics
 from hydro_msgs_py.scenario import load_params_file
 

@@ -28,7 +28,7 @@ import pytest
 from hydro_bringup.analysis import replay
 from hydro_bringup.analysis.bagdata import load_bag, read_run_config
 from hydro_bringup.analysis.report import run_summary
-from hydro_bringup.running.record import recording_overrides
+from hydro_bringup.running.record_command import recording_overrides
 from hydro_msgs_py import bag, topics
 from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
 

@@ -1,6 +1,6 @@
 """``hydro live [--port P] [--namespace NS] [--rate HZ] [--wait S]``: the live view of a rig that
-something else started, joined as ``hydro record`` joins one (running.record.find_rig), served
-until the plant leaves the graph or Ctrl-C / SIGTERM; docs/foxglove/README.md.
+something else started, joined as ``hydro record`` joins one (running.record_command.find_rig),
+served until the plant leaves the graph or Ctrl-C / SIGTERM; docs/foxglove/README.md.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.live.node import LiveNode
 from hydro_bringup.live.options import DEFAULT_HOST, DEFAULT_PORT, add_rate, port_number
 from hydro_bringup.live.server import LiveError, LiveServer
-from hydro_bringup.running.record import (
+from hydro_bringup.running.record_command import (
     GONE_SCANS,
     SCAN_S,
     WAIT_S,

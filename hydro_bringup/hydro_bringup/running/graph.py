@@ -411,7 +411,7 @@ class GraphRunner:
 
     def _judge(self, result: RunResult, outcome: Outcome) -> None:
         """The last word on a collected result, before the bag's summary is written (a joined
-        rig's recorder says what it missed: hydro_bringup.running.record)."""
+        rig's recorder says what it missed: hydro_bringup.running.record_command)."""
 
     def _announcements_in(self) -> None:
         """Before the bag closes, however short the run: every announcement of the

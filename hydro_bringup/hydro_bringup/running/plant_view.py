@@ -68,7 +68,7 @@ class NodePlant:
 
 class ChildPlant:
     """The plant process of a run (``children`` has none for a rig this runner did not
-    start: hydro_bringup.running.record)."""
+    start: hydro_bringup.running.record_command)."""
 
     def __init__(self, children: Children, recorder: Recorder) -> None:
         self.children = children
