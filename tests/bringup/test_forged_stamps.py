@@ -24,8 +24,7 @@ from hydro_bringup.analysis import bagdata
 from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT
 from hydro_bringup.composed.runner import ComposedRunner
 from hydro_bringup.running.graph import GraphRunner
-from hydro_bringup.running.result import watchdog_trips
-from hydro_bringup.running.summary import format_summary
+from hydro_bringup.running.result import format_summary, watchdog_trips
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
 

@@ -9,8 +9,7 @@ from pathlib import Path
 import pytest
 
 from hydro_bringup.closed_loop.scenario import PLANT
-from hydro_bringup.running.result import RunResult, loop_events, watchdog_trips
-from hydro_bringup.running.summary import format_summary
+from hydro_bringup.running.result import RunResult, format_summary, loop_events, watchdog_trips
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig5.yaml"
 TE = 1e-3

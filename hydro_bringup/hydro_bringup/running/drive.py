@@ -11,9 +11,8 @@ from typing import Any, Protocol
 
 from hydro_bringup.cli_support import EXIT_FAILED, EXIT_OK, EXIT_USAGE, usage_error
 from hydro_bringup.running.progress import ProgressBar
-from hydro_bringup.running.result import RunResult
+from hydro_bringup.running.result import RunResult, format_summary
 from hydro_bringup.running.rig_lock import RigCollision
-from hydro_bringup.running.summary import format_summary
 from hydro_msgs_py.bag import BagError
 from hydro_plant.params import ParameterError
 

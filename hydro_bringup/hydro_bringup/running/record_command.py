@@ -36,9 +36,8 @@ from hydro_bringup.running.processes import ProcessRig
 from hydro_bringup.running.progress import ProgressBar
 from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_bringup.running.recorder import Recorder
-from hydro_bringup.running.result import RunResult
+from hydro_bringup.running.result import RunResult, format_summary
 from hydro_bringup.running.rig_graph import GraphNode, controllers, is_ours
-from hydro_bringup.running.summary import format_summary
 from hydro_bringup.running.topology import NODE_MODULES, RunPlan, topology
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError
