@@ -1,4 +1,4 @@
-"""hydro_bringup.running.ledger: which samples of a topic the recorder got, in memory that grows
+"""hydro_bringup.rig.ledger: which samples of a topic the recorder got, in memory that grows
 with the
 holes only, and the losses it gives against what a run should have recorded."""
 
@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import random
 
-from hydro_bringup.running.ledger import Loss, SampleLedger, losses
+from hydro_bringup.rig.ledger import Loss, SampleLedger, losses
 
 
 def _ledger(ks: list[int]) -> SampleLedger:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from hydro_bringup.closed_loop.scenario import PLANT
-from hydro_bringup.running.ledger import SampleLedger
+from hydro_bringup.rig.ledger import SampleLedger
 from hydro_bringup.running.outcome import Outcome
 from hydro_msgs_py import topics
 from hydro_msgs_py.qos import LOCKSTEP

@@ -43,7 +43,7 @@ from hydro_bringup.composed.pacing import Pacing
 from hydro_bringup.composed.ros_side import RosSide
 from hydro_bringup.composed.series import SampleSeries
 from hydro_bringup.composed.supervision import NoController
-from hydro_bringup.running.ledger import Loss
+from hydro_bringup.rig.ledger import Loss
 from hydro_bringup.running.result import DEFAULT_MAX_MISSED, RunResult, provenance, summary_metadata
 from hydro_bringup.running.topology import plan_run
 from hydro_bringup.running.watch import Progress

@@ -15,7 +15,7 @@ import numpy as np
 
 from hydro_bringup.analysis.metrics import run_metrics
 from hydro_bringup.closed_loop.scenario import PLANT, Scenario
-from hydro_bringup.running.ledger import SampleLedger, losses
+from hydro_bringup.rig.ledger import SampleLedger, losses
 from hydro_bringup.running.plant_view import PlantView
 from hydro_bringup.running.recorder import Recorder
 from hydro_bringup.running.result import RunResult

@@ -27,9 +27,9 @@ from rclpy.signals import SignalHandlerOptions
 
 from hydro_bringup.cli_support import EXIT_FAILED, EXIT_OK, Subcommand, default_bag, usage_error
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
+from hydro_bringup.rig.ledger import losses
 from hydro_bringup.running.children import Children
 from hydro_bringup.running.graph import GraphRunner
-from hydro_bringup.running.ledger import losses
 from hydro_bringup.running.outcome import Outcome
 from hydro_bringup.running.param_fetch import ParameterFetch
 from hydro_bringup.running.processes import ProcessRig

@@ -44,7 +44,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_bringup.analysis.metrics import RunningMetrics
-from hydro_bringup.running.ledger import SampleLedger
+from hydro_bringup.rig.ledger import SampleLedger
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import CONFIRMED_PREFIX, is_confirmation
 from hydro_msgs_py.bag import BagError, BagWriter

@@ -18,7 +18,7 @@ import numpy as np
 
 from hydro_bringup.analysis.metrics import RunMetrics
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
-from hydro_bringup.running.ledger import Loss
+from hydro_bringup.rig.ledger import Loss
 from hydro_msgs_py.bag.run_records import REPORT_PREFIX, RunRecord, SummaryRecord, encode
 from hydro_msgs_py.qos import REALTIME
 from hydro_plant.pacing import reported_latency
