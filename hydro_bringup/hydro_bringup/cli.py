@@ -40,7 +40,7 @@ from hydro_bringup.cli_support import (
 )
 from hydro_bringup.closed_loop.scenario import CONTROLLER
 from hydro_bringup.live.options import add_arguments as add_live_arguments
-from hydro_bringup.running.result import DEFAULT_MAX_MISSED, format_summary
+from hydro_bringup.rig.verdict import DEFAULT_MAX_MISSED, format_summary
 from hydro_node_common.keep_awake import KEEP_AWAKE_MODES
 from hydro_node_common.sched import DEFAULT_PRIORITY, FIFO_MODES
 

@@ -254,7 +254,7 @@ def test_the_compile_is_counted_in_the_summary(tmp_path: Path) -> None:
     so on a line of its own; the next run loads it from numba's disk cache and says that.
     A topic graph run has no such line."""
     from hydro_bringup.cli import format_summary
-    from hydro_bringup.running.result import RunResult
+    from hydro_bringup.rig.verdict import RunResult
 
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}  # a cold cache
     lines = []

@@ -21,7 +21,7 @@ from hydro_bringup.closed_loop.blocks import BlockLoop
 from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT, Scenario
 from hydro_bringup.composed import node_faces as faces
 from hydro_bringup.composed.runner import ComposedRunner
-from hydro_bringup.running.result import format_summary
+from hydro_bringup.rig.verdict import format_summary
 from hydro_controller import node as controller_node
 from hydro_msgs_py import bag, cdr, convert, topics
 from hydro_msgs_py.bag.rosbag2_metadata import read_bag_info

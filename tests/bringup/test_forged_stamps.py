@@ -23,8 +23,8 @@ from sensor_msgs.msg import JointState
 from hydro_bringup.analysis import bagdata
 from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT
 from hydro_bringup.composed.runner import ComposedRunner
+from hydro_bringup.rig.verdict import format_summary, watchdog_trips
 from hydro_bringup.running.graph import GraphRunner
-from hydro_bringup.running.result import format_summary, watchdog_trips
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
 

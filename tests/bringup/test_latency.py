@@ -26,7 +26,7 @@ def test_latency_percentiles_are_measured(tmp_path: Path, ros_context: Any) -> N
 def test_a_realtime_summary_shows_the_command_latency() -> None:
     """The issue's bound (p99 < 1 ms at 1 kHz) is read off the summary of a realtime run; a
     lockstep run waits for each command, so its latency is no timing figure and not shown."""
-    from hydro_bringup.running.result import RunResult, format_summary
+    from hydro_bringup.rig.verdict import RunResult, format_summary
 
     def summary(timing: str) -> str:
         result = RunResult(CONFIG.with_name("fig5.yaml"), None, timing, True, 1000, 1000, 1.0,

@@ -1,4 +1,4 @@
-"""What cut a run's loop off is in its verdict (hydro_bringup.running.result): every watchdog
+"""What cut a run's loop off is in its verdict (hydro_bringup.rig.verdict): every watchdog
 trip, a hang named with its node, sample and duration, and refused forged stamps make the run
 DEGRADED at least, whatever --max-missed allows, with the reason in the status line."""
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from hydro_bringup.closed_loop.scenario import PLANT
-from hydro_bringup.running.result import RunResult, format_summary, loop_events, watchdog_trips
+from hydro_bringup.rig.verdict import RunResult, format_summary, loop_events, watchdog_trips
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig5.yaml"
 TE = 1e-3

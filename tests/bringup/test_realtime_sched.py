@@ -15,8 +15,8 @@ from typing import Any
 import pytest
 
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.rig.verdict import format_summary
 from hydro_bringup.running.graph import GraphRunner
-from hydro_bringup.running.result import format_summary
 from hydro_node_common import sched
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig5.yaml"

@@ -13,8 +13,8 @@ import pytest
 from hydro_bringup import cli
 from hydro_bringup.analysis.bagdata import load_bag
 from hydro_bringup.closed_loop.scenario import PLANT
+from hydro_bringup.rig.verdict import DEFAULT_MAX_MISSED, RunResult
 from hydro_bringup.running.graph import run_graph
-from hydro_bringup.running.result import DEFAULT_MAX_MISSED, RunResult
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 

@@ -6,8 +6,8 @@ from pathlib import Path
 from typing import Any
 
 from hydro_bringup.composed.runner import ComposedRunner
+from hydro_bringup.rig.verdict import RunResult
 from hydro_bringup.running.graph import run_graph
-from hydro_bringup.running.result import RunResult
 
 
 def graph_and_composed(config: Path, tmp_path: Path, duration: float, ros_context: Any

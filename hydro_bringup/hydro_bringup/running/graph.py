@@ -14,7 +14,7 @@ recorder, runs ``duration`` of simulated time and stops everything cleanly:
 
 What it starts, with which parameters: hydro_bringup.running.topology; the children's
 parameters for the bag: hydro_bringup.running.param_fetch; when a run is over and what it did:
-hydro_bringup.running.outcome and hydro_bringup.running.result.
+hydro_bringup.running.outcome and hydro_bringup.rig.verdict.
 
 Stopping: :meth:`GraphRunner.request_stop` (a signal handler; ``hydro run`` installs it for
 SIGINT and SIGTERM) ends the run within TICK_S; the bag is closed with what was recorded.
@@ -66,6 +66,12 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT
+from hydro_bringup.rig.verdict import (
+    DEFAULT_MAX_MISSED,
+    RunResult,
+    run_record,
+    summary_record,
+)
 from hydro_bringup.running.children import Children
 from hydro_bringup.running.nodes import NodeArguments, set_log_level, start_nodes
 from hydro_bringup.running.outcome import Outcome
@@ -74,12 +80,6 @@ from hydro_bringup.running.plant_view import InProcessPlant, NodePlant, PlantVie
 from hydro_bringup.running.processes import ProcessRig
 from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_bringup.running.recorder import Recorder
-from hydro_bringup.running.result import (
-    DEFAULT_MAX_MISSED,
-    RunResult,
-    run_record,
-    summary_record,
-)
 from hydro_bringup.running.rig_lock import RigLock
 from hydro_bringup.running.shm import remove_orphans, shm_entries, sweep
 from hydro_bringup.running.switch import Switch, SwitchResult

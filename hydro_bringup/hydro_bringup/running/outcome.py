@@ -1,6 +1,6 @@
 """A run's outcome, read off the recorder and the plant: when the last messages are in (the
 drain after the plant's last sample, or after a stop), and what the run did (a
-:class:`~hydro_bringup.running.result.RunResult` filled in: completion, losses, metrics).
+:class:`~hydro_bringup.rig.verdict.RunResult` filled in: completion, losses, metrics).
 
 Every sample the run reports, of every accounted topic, must be in the bag: all of them in
 lockstep, the truth only in realtime (the control path is best effort there: a lost sample is
@@ -16,9 +16,9 @@ import numpy as np
 from hydro_bringup.analysis.metrics import run_metrics
 from hydro_bringup.closed_loop.scenario import PLANT, Scenario
 from hydro_bringup.rig.ledger import SampleLedger, losses
+from hydro_bringup.rig.verdict import RunResult
 from hydro_bringup.running.plant_view import PlantView
 from hydro_bringup.running.recorder import Recorder
-from hydro_bringup.running.result import RunResult
 from hydro_msgs_py import topics
 from hydro_msgs_py.qos import LOCKSTEP, REALTIME
 from hydro_plant.pacing import reported_latency

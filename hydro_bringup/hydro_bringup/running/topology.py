@@ -18,8 +18,8 @@ from typing import Any
 from hydro_bringup.cli_support import NODE_TOKEN
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.closed_loop.strict import checked_scenario, rig_specs, split_scoped
+from hydro_bringup.rig.verdict import DEFAULT_MAX_MISSED
 from hydro_bringup.running.recorder import NODE_NAME as RECORDER
-from hydro_bringup.running.result import DEFAULT_MAX_MISSED
 from hydro_controller.conditions import check_conditions
 from hydro_msgs_py import topics
 from hydro_msgs_py.arbitration import INACTIVE

@@ -1,7 +1,7 @@
-"""What a graph run did (:class:`RunResult`: completion, speed, counters, status, the recorded
-x3_k and u_k) and the records the runner writes about it into the bag, in the bag's schema
-(hydro_msgs_py.bag.run_records): how it ran and what made it (``hydro_run``,
-:func:`run_record`) and its outcome (``hydro_summary``, :func:`summary_record`)."""
+"""What a run did, for both runners: :class:`RunResult` (completion, speed, counters, losses,
+status), what cut its loop off (watchdog trips, forged stamps, outside lifecycle calls), its
+one-screen summary (:func:`format_summary`) and its records in the bag (``hydro_run``,
+``hydro_summary``: hydro_msgs_py.bag.run_records); docs/design.md, "The data's way"."""
 
 from __future__ import annotations
 
@@ -346,7 +346,7 @@ def where_measured(result: Any) -> str:
 
 
 def format_summary(result: Any) -> str:
-    """The one-screen summary of a graph run (a hydro_bringup.running.result.RunResult)."""
+    """The one-screen summary of a graph run (a hydro_bringup.rig.verdict.RunResult)."""
     r = result
     where = "three processes" if r.processes else "one process"
     where = "composed, one compiled loop" if getattr(r, "composed", False) else where
