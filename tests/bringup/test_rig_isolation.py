@@ -1,5 +1,5 @@
 """Rigs on one ROS domain: a second rig with the same node names is refused before it creates a
-node (hydro_bringup.running.rig_lock), and the first runs exactly as alone; a node that dies is
+node (hydro_bringup.rig.lock), and the first runs exactly as alone; a node that dies is
 named
 in the run's failure at once; nothing of a killed process is left in /dev/shm.
 
@@ -21,8 +21,8 @@ import pytest
 
 from hydro_bringup.closed_loop.engine import simulate
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
+from hydro_bringup.rig.lock import RigCollision, held
 from hydro_bringup.running.graph import GraphRunner, RunResult
-from hydro_bringup.running.rig_lock import RigCollision, held
 from hydro_bringup.running.shm import (
     SHM_DIR,
     YOUNG_S,

@@ -7,7 +7,7 @@ one reference swapped per block) and picks up a requested switch between blocks
 (:meth:`RosSide.take_switch`). In lockstep a timer of the ROS thread publishes the monitor; in
 realtime the loop's thread does, after a tick's samples (:meth:`RosSide.monitor_due`): the
 interpreter is shared, and a ROS thread publishing at 1 kHz held it when a tick began.
-Before any node exists, the rig claims its node names on its domain (running.rig_lock), as
+Before any node exists, the rig claims its node names on its domain (rig.lock), as
 the graph runner does.
 """
 
@@ -38,7 +38,7 @@ from hydro_bringup.composed.node_faces import (
     Sample,
     monitor,
 )
-from hydro_bringup.running.rig_lock import RigLock
+from hydro_bringup.rig.lock import RigLock
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.qos import REALTIME
 from hydro_node_common.overrides import rig_specs

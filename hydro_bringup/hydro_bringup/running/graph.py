@@ -26,7 +26,7 @@ __ns:=/rig1``), which moves the rig's topics, relative names in every node, ther
 by side in one ROS domain without cross-talk; the bag stores the resolved names.
 
 One rig per domain and namespace: before it creates a node, the runner claims its node names
-on its ROS domain (hydro_bringup.running.rig_lock, an flock the kernel releases when the runner
+on its ROS domain (hydro_bringup.rig.lock, an flock the kernel releases when the runner
 dies); a second rig with the same names on the same domain creates nothing and raises
 RigCollision, one line saying how to run beside it (``--namespace``, another domain).
 
@@ -66,6 +66,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT
+from hydro_bringup.rig.lock import RigLock
 from hydro_bringup.rig.verdict import (
     DEFAULT_MAX_MISSED,
     RunResult,
@@ -80,7 +81,6 @@ from hydro_bringup.running.plant_view import InProcessPlant, NodePlant, PlantVie
 from hydro_bringup.running.processes import ProcessRig
 from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_bringup.running.recorder import Recorder
-from hydro_bringup.running.rig_lock import RigLock
 from hydro_bringup.running.shm import remove_orphans, shm_entries, sweep
 from hydro_bringup.running.switch import Switch, SwitchResult
 from hydro_bringup.running.topology import (
@@ -108,7 +108,7 @@ ANNOUNCE_WAIT_S = 5.0  # longest wait for the announcements of the controllers s
 class GraphRunner:
     """One run of the graph; a context manager that always stops what it started."""
 
-    claims_rig = True  # claim the rig's names on its domain at start (rig_lock)
+    claims_rig = True  # claim the rig's names on its domain at start (rig.lock)
 
     def __init__(
         self,
@@ -282,7 +282,7 @@ class GraphRunner:
             self._plant = NodePlant(self._in_process_plant())
 
     def _claim(self) -> None:
-        """Claim this rig's node names on its domain (hydro_bringup.running.rig_lock);
+        """Claim this rig's node names on its domain (hydro_bringup.rig.lock);
         RigCollision (one line: how to run beside it) if another rig holds them."""
         if self.claims_rig:
             lock = RigLock(self.context.get_domain_id(), self.namespace,
