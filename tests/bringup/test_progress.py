@@ -11,7 +11,7 @@ import sys
 import termios
 from pathlib import Path
 
-from hydro_bringup.running.progress import ProgressBar
+from hydro_bringup.rig.progress import ProgressBar
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -11,8 +11,8 @@ from typing import Any, Protocol
 
 from hydro_bringup.cli_support import EXIT_FAILED, EXIT_OK, EXIT_USAGE, usage_error
 from hydro_bringup.rig.lock import RigCollision
+from hydro_bringup.rig.progress import ProgressBar
 from hydro_bringup.rig.verdict import RunResult, format_summary
-from hydro_bringup.running.progress import ProgressBar
 from hydro_msgs_py.bag import BagError
 from hydro_plant.params import ParameterError
 

@@ -28,13 +28,13 @@ from rclpy.signals import SignalHandlerOptions
 from hydro_bringup.cli_support import EXIT_FAILED, EXIT_OK, Subcommand, default_bag, usage_error
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.rig.ledger import losses
+from hydro_bringup.rig.progress import ProgressBar
 from hydro_bringup.rig.verdict import RunResult, format_summary
 from hydro_bringup.running.children import Children
 from hydro_bringup.running.graph import GraphRunner
 from hydro_bringup.running.outcome import Outcome
 from hydro_bringup.running.param_fetch import ParameterFetch
 from hydro_bringup.running.processes import ProcessRig
-from hydro_bringup.running.progress import ProgressBar
 from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_bringup.running.recorder import Recorder
 from hydro_bringup.running.rig_graph import GraphNode, controllers, is_ours
