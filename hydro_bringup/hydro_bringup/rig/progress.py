@@ -9,9 +9,13 @@ no carriage returns, only the run's summary.
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from typing import TextIO
 
 from tqdm import tqdm
+
+Progress = Callable[[int, int, float], None]
+"""progress(sample, samples, wall seconds since sample 0): what a runner calls as it goes."""
 
 
 class ProgressBar:

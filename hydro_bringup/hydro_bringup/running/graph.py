@@ -67,6 +67,7 @@ from rclpy.task import Future
 
 from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT
 from hydro_bringup.rig.lock import RigLock
+from hydro_bringup.rig.progress import Progress
 from hydro_bringup.rig.verdict import (
     DEFAULT_MAX_MISSED,
     RunResult,
@@ -90,7 +91,7 @@ from hydro_bringup.running.topology import (
     plan_run,
     topology,
 )
-from hydro_bringup.running.watch import Limits, Progress, Watch
+from hydro_bringup.running.watch import Limits, Watch
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError, BagWriter
 from hydro_msgs_py.bag.run_records import RunRecord, write_parameters, write_run, write_summary

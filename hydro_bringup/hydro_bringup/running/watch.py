@@ -11,13 +11,11 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
+from hydro_bringup.rig.progress import Progress
 from hydro_bringup.running.children import Children
 from hydro_bringup.running.plant_view import PlantView
 from hydro_bringup.running.recorder import Recorder
 from hydro_node_common import StopRequest
-
-Progress = Callable[[int, int, float], None]
-"""progress(sample, samples, wall seconds since sample 0)."""
 
 
 @dataclass(frozen=True)
@@ -110,4 +108,4 @@ def stall_reason(counts: Mapping[str, int], x3_topic: str,
     return f" ({'; '.join(parts)})" if parts else ""
 
 
-__all__ = ["Limits", "Progress", "Watch", "stall_reason"]
+__all__ = ["Limits", "Watch", "stall_reason"]
