@@ -45,6 +45,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_bringup.analysis.metrics import RunningMetrics
 from hydro_bringup.rig.ledger import SampleLedger
+from hydro_bringup.running.topology import RECORDER
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import CONFIRMED_PREFIX, is_confirmation
 from hydro_msgs_py.bag import BagError, BagWriter
@@ -59,7 +60,7 @@ from hydro_node_common import (
     status_values,
 )
 
-NODE_NAME = "hydro_recorder"
+NODE_NAME = RECORDER
 PARAMETER_EVENTS = "/parameter_events"
 KEEP_REFUSED = 100_000  # commands kept per unannounced sender, in case its 'active' comes late
 MESSAGE_CLASSES: dict[str, type] = {

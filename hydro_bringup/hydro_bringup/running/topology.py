@@ -19,7 +19,6 @@ from hydro_bringup.cli_support import NODE_TOKEN
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.closed_loop.strict import checked_scenario, rig_specs, split_scoped
 from hydro_bringup.rig.verdict import DEFAULT_MAX_MISSED
-from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_controller.conditions import check_conditions
 from hydro_msgs_py import topics
 from hydro_msgs_py.arbitration import INACTIVE
@@ -29,6 +28,8 @@ from hydro_plant.params import DesignBounds, GainCondition, ParameterError
 
 NODE_MODULES = {PLANT: "hydro_plant.node", OBSERVER: "hydro_observer.node",
                 CONTROLLER: "hydro_controller.node"}
+RECORDER = "hydro_recorder"
+"""The recorder node's name (running.recorder), which no further node may take."""
 
 
 TAPPED: dict[str, tuple[str, str]] = {
@@ -199,5 +200,5 @@ def plan_run(config: Path, *, duration: float | None = None, timing: str | None 
                    namespace, max_missed, tuple(conditions), outside, active)
 
 
-__all__ = ["NODE_MODULES", "TAPPED", "RunPlan", "Topology", "controller_params", "plan_run",
-           "topology"]
+__all__ = ["NODE_MODULES", "RECORDER", "TAPPED", "RunPlan", "Topology", "controller_params",
+           "plan_run", "topology"]
