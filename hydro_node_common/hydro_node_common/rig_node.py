@@ -21,7 +21,7 @@ class RigNode(Node):
     ``taps``: topic (as hydro_msgs_py.topics names it) -> a sink in this process that gets the
     CDR bytes of every message the node publishes on it, as it publishes them (`tap`). The
     graph runner's recorder, when it shares the nodes' process, takes the topics only it
-    reads this way instead of over DDS (running.topology.TAPPED); empty otherwise."""
+    reads this way instead of over DDS (hydro_bringup.rig.plan.TAPPED); empty otherwise."""
 
     default_name = "hydro_node"
 

@@ -131,7 +131,7 @@ def test_the_bag_holds_every_node_s_resolved_parameters_and_the_config(
 @pytest.mark.parametrize("name", ["fig7", "fig2"])
 def test_no_observer_or_controller_subscribes_to_the_truth(name: str, ros_context: Any) -> None:
     """The truth is recorded, never fed back; nobody subscribes to it in one
-    process (the recorder takes it in-process: topology.TAPPED), only the recorder across
+    process (the recorder takes it in-process: rig.plan.TAPPED), only the recorder across
     processes (test_three_processes_are_the_engine_bit_for_bit)."""
     with GraphRunner(CONFIG / f"{name}.yaml", duration=0.001, context=ros_context) as graph:
         graph.start()

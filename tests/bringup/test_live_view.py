@@ -168,7 +168,7 @@ def test_the_layout_reads_only_topics_the_live_view_serves() -> None:
     import json
     import re
 
-    from hydro_bringup.running.topology import plan_run
+    from hydro_bringup.rig.plan import plan_run
 
     layout = json.loads((ROOT / "docs" / "foxglove" / "hydro_rig.json").read_text())
     script_outputs = set()

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER
-from hydro_bringup.running.topology import plan_run
+from hydro_bringup.rig.plan import plan_run
 from hydro_msgs_py.scenario import ScenarioError
 from hydro_node_common.overrides import check_overrides, overridden_plain
 

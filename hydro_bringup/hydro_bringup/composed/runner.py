@@ -44,9 +44,9 @@ from hydro_bringup.composed.ros_side import RosSide
 from hydro_bringup.composed.series import SampleSeries
 from hydro_bringup.composed.supervision import NoController
 from hydro_bringup.rig.ledger import Loss
+from hydro_bringup.rig.plan import plan_run
 from hydro_bringup.rig.progress import Progress
 from hydro_bringup.rig.verdict import DEFAULT_MAX_MISSED, RunResult, provenance, summary_metadata
-from hydro_bringup.running.topology import plan_run
 from hydro_controller.laws import make_controller, state_source
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.bag import BagError

@@ -5,14 +5,14 @@ recorder, runs ``duration`` of simulated time and stops everything cleanly:
 
 - in one process (default): the three nodes and the recorder in ONE rclpy Context, spun by ONE
   EventsExecutor in the calling (main) thread; the recorder takes the topics only it reads
-  (topology.TAPPED: position, truth, /clock, estimate) in-process, from the publishing nodes
+  (rig.plan.TAPPED: position, truth, /clock, estimate) in-process, from the publishing nodes
   (RigNode.taps), and subscribes to the others;
 - with ``processes=True``: each node as its own OS process (hydro_bringup.running.children),
   the recorder in this process; the plant holds sample 0 until the runner releases it
   (hydro_bringup.running.plant_view.PlantRelease), and the run ends with its final
   /diagnostics report (or its exit).
 
-What it starts, with which parameters: hydro_bringup.running.topology; the children's
+What it starts, with which parameters: hydro_bringup.rig.plan; the children's
 parameters for the bag: hydro_bringup.running.param_fetch; when a run is over and what it did:
 hydro_bringup.running.outcome and hydro_bringup.rig.verdict.
 
@@ -67,6 +67,13 @@ from rclpy.task import Future
 
 from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT
 from hydro_bringup.rig.lock import RigLock
+from hydro_bringup.rig.plan import (
+    NODE_MODULES,
+    Topology,
+    controller_params,
+    plan_run,
+    topology,
+)
 from hydro_bringup.rig.progress import Progress
 from hydro_bringup.rig.verdict import (
     DEFAULT_MAX_MISSED,
@@ -84,13 +91,6 @@ from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_bringup.running.recorder import Recorder
 from hydro_bringup.running.shm import remove_orphans, shm_entries, sweep
 from hydro_bringup.running.switch import Switch, SwitchResult
-from hydro_bringup.running.topology import (
-    NODE_MODULES,
-    Topology,
-    controller_params,
-    plan_run,
-    topology,
-)
 from hydro_bringup.running.watch import Limits, Watch
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError, BagWriter

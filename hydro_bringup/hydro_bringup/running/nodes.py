@@ -16,8 +16,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.rig.plan import RunPlan
 from hydro_bringup.running.plant_view import InProcessPlant
-from hydro_bringup.running.topology import RunPlan
 from hydro_msgs_py import topics
 from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
 

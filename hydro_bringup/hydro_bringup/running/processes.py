@@ -10,12 +10,12 @@ from pathlib import Path
 from typing import Any
 
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.rig.plan import NODE_MODULES, RunPlan
 from hydro_bringup.running.children import Children, ChildSpec
 from hydro_bringup.running.param_fetch import ParameterFetch
 from hydro_bringup.running.plant_view import ChildPlant, PlantRelease, PlantView
 from hydro_bringup.running.recorder import Recorder
 from hydro_bringup.running.switch import Switch
-from hydro_bringup.running.topology import NODE_MODULES, RunPlan
 
 PAIRED_MODULE = "hydro_bringup.running.observer_controller"  # observer + controller
 

@@ -28,6 +28,7 @@ from rclpy.signals import SignalHandlerOptions
 from hydro_bringup.cli_support import EXIT_FAILED, EXIT_OK, Subcommand, default_bag, usage_error
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scenario
 from hydro_bringup.rig.ledger import losses
+from hydro_bringup.rig.plan import NODE_MODULES, RunPlan, topology
 from hydro_bringup.rig.progress import ProgressBar
 from hydro_bringup.rig.verdict import RunResult, format_summary
 from hydro_bringup.running.children import Children
@@ -38,7 +39,6 @@ from hydro_bringup.running.processes import ProcessRig
 from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_bringup.running.recorder import Recorder
 from hydro_bringup.running.rig_graph import GraphNode, controllers, is_ours
-from hydro_bringup.running.topology import NODE_MODULES, RunPlan, topology
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError
 from hydro_msgs_py.bag.run_records import RunRecord

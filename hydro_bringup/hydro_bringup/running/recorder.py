@@ -2,7 +2,7 @@
 
 Messages are written as the CDR bytes they arrived in (raw=True subscriptions, nothing decoded
 and re-encoded). Where the recorder shares the nodes' process, the topics only it reads
-(``tapped``: running.topology.TAPPED) come in-process instead, the same bytes handed over by
+(``tapped``: rig.plan.TAPPED) come in-process instead, the same bytes handed over by
 the publishing node as it publishes them (RigNode.taps, the recorder's ``sinks``): no DDS
 delivery, and the receive time is the publish time. Log time: in lockstep the message's own
 sample time (header.stamp, or the /clock time), so that a lockstep bag is the same from run
@@ -45,7 +45,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_bringup.analysis.metrics import RunningMetrics
 from hydro_bringup.rig.ledger import SampleLedger
-from hydro_bringup.running.topology import RECORDER
+from hydro_bringup.rig.plan import RECORDER
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import CONFIRMED_PREFIX, is_confirmation
 from hydro_msgs_py.bag import BagError, BagWriter

@@ -1,12 +1,7 @@
-"""What a run starts: its checked arguments (:class:`RunPlan`, :func:`plan_run`), and per node
-the parameters the runner adds to the scenario's file and the topics it records
-(:class:`Topology`; in one process the recorder takes TAPPED in-process, not over DDS:
-:meth:`Topology.in_process`).
-
-Start-up without sleeping: each node holds its first messages until its publishers have
-matched the subscriptions counted here (``expected_subscribers.*``), so sample 0 is published
-only when every consumer is matched.
-"""
+"""What a run starts, for either runner: its checked arguments (:class:`RunPlan`,
+:func:`plan_run`), the rig's node names, and per node the parameters the runner adds to the
+scenario's file and the topics it records (:class:`Topology`; TAPPED: taken in-process in one
+process); docs/design.md, "Start-up without sleeping"."""
 
 from __future__ import annotations
 
