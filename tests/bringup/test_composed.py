@@ -280,7 +280,7 @@ def test_a_run_longer_than_the_window_is_summarised_on_the_way() -> None:
     the engine's whole trajectory to rounding (sums in another order)."""
     from hydro_bringup.analysis.metrics import run_metrics
     from hydro_bringup.closed_loop.engine import simulate
-    from hydro_bringup.running.recorder import WINDOW
+    from hydro_bringup.rig.verdict import WINDOW
 
     with ComposedRunner(CONFIG / "fig7.yaml", None, duration=3.0, faces=False) as runner:
         result = runner.run()

@@ -7,7 +7,7 @@ import numpy as np
 
 from hydro_bringup.closed_loop.blocks import Block
 from hydro_bringup.composed.series import DEFERRED_LIMIT, TIDY_SAMPLES, SampleSeries
-from hydro_bringup.running.recorder import WINDOW
+from hydro_bringup.rig.verdict import WINDOW
 
 TE = 2e-5
 X3_REF = 0.2

@@ -8,7 +8,7 @@ import numpy as np
 
 from hydro_bringup.analysis.metrics import RunningMetrics, run_metrics
 from hydro_bringup.closed_loop.blocks import Block
-from hydro_bringup.running.recorder import WINDOW
+from hydro_bringup.rig.verdict import WINDOW
 
 SUMMARY_SAMPLES = 8192  # samples the running summary takes at once (beyond WINDOW)
 TIDY_SAMPLES = 2048  # deferred summary: the samples one tidy takes at least (~0.3 ms here)

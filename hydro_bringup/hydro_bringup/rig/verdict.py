@@ -31,6 +31,10 @@ command (none had come for the sample when the next tick came) or an overrun (a 
 plant integrated unpublished). A late command (its 'late_commands') is one that came after
 that tick: its sample is already among the missing, and adding the two counted it twice
 (fig5 at 1 kHz under load said '118 %' of its samples)."""
+WINDOW: Final = 1 << 17
+"""Samples of x3_k and u_k a run keeps for its RunResult (the recorder's window, the composed
+rig's series; 131 072, 2.6 s at Te = 20 us, ~4.5 MB): a longer run keeps its last WINDOW
+samples and summarises the rest on the way (metrics.RunningMetrics)."""
 DEFAULT_MAX_MISSED: Final = 0.005
 """The share of a realtime run's samples that may miss their deadline (MISSED_COUNTERS) with
 the run still OK: 0.5 %,

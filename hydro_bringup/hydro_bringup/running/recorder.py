@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Collection, Mapping
-from typing import Any, Final
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -46,6 +46,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from hydro_bringup.analysis.metrics import RunningMetrics
 from hydro_bringup.rig.ledger import SampleLedger
 from hydro_bringup.rig.plan import RECORDER
+from hydro_bringup.rig.verdict import WINDOW
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import CONFIRMED_PREFIX, is_confirmation
 from hydro_msgs_py.bag import BagError, BagWriter
@@ -68,11 +69,6 @@ MESSAGE_CLASSES: dict[str, type] = {
     "sensor_msgs/msg/FluidPressure": FluidPressure,
     "rosgraph_msgs/msg/Clock": Clock,
 }
-
-
-WINDOW: Final = 1 << 17
-"""Samples the recorder keeps per run (131 072, 2.6 s at Te = 20 us; ~4.5 MB): a longer run
-keeps its last WINDOW samples and summarises the rest on the way (metrics.RunningMetrics)."""
 
 
 class SampleWindow:
