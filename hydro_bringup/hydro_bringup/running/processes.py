@@ -1,19 +1,24 @@
 """The rig as node processes (``processes=True``), seen from the runner: which processes it
-starts (hydro_bringup.running.children runs them), the parameters it fetches from them, and
-the plant's release from sample 0 once the plant follows its controllers.
+starts (hydro_bringup.running.children runs them), the parameters it fetches from them, the
+plant process's answers (:class:`ChildPlant`) and its release from sample 0
+(:class:`PlantRelease`) once the plant follows its controllers.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+
 from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.rig.plan import NODE_MODULES, RunPlan
 from hydro_bringup.running.children import Children, ChildSpec
-from hydro_bringup.running.param_fetch import ParameterFetch
-from hydro_bringup.running.plant_view import ChildPlant, PlantRelease, PlantView
+from hydro_bringup.running.param_fetch import PARAM_RETRY_S, ParameterFetch
+from hydro_bringup.running.plant_view import PlantView
 from hydro_bringup.running.recorder import Recorder
 from hydro_bringup.running.switch import Switch
 
@@ -119,4 +124,71 @@ class ProcessRig:
         return ""
 
 
-__all__ = ["ProcessRig"]
+class ChildPlant:
+    """The plant process of a run (``children`` has none for a rig this runner did not
+    start: hydro_bringup.running.record_command)."""
+
+    def __init__(self, children: Children, recorder: Recorder) -> None:
+        self.children = children
+        self.recorder = recorder
+
+    def done(self) -> bool:
+        return PLANT in self.recorder.finals or self.exit_code() is not None
+
+    def failed(self) -> bool:
+        return self.exit_code() == 1
+
+    def exit_code(self) -> int | None:
+        return self.children.exit_code(PLANT)
+
+    def waiting(self) -> str:
+        return ""
+
+
+class PlantRelease:
+    """Processes: let the plant publish sample 0 (``start.hold`` false) once the recorder's
+    subscriptions have matched their publishers (their side of the match too: a reliable sample
+    sent before it is retransmitted only on the writer's next heartbeat, or lost past the
+    history), every fetched node's parameters are in (a standby's too: its services answer, so
+    a switch to it does not wait on its discovery) and the plant has confirmed what each
+    controller announces (:meth:`unconfirmed`). ``controllers()``: the fully qualified names of
+    the controllers to wait for."""
+
+    def __init__(self, recorder: Recorder, fetch: ParameterFetch, plant: str,
+                 controllers: Callable[[], list[str]],
+                 states: Callable[[], dict[str, str]] = dict) -> None:
+        self.recorder = recorder
+        self.fetch = fetch
+        self.plant = plant  # the plant's fully qualified name (its confirmations' sender)
+        self.controllers = controllers
+        self.states = states  # controllers the plant must have confirmed in these states
+        self._sent: tuple[Future, float] | None = None
+
+    def unconfirmed(self) -> list[str]:
+        """The controllers whose announced state the plant has not confirmed yet (its
+        confirmations on the announcements' topic): until it has, it refuses an active
+        controller's commands, and in realtime its watchdog trips at the start (a lost
+        get_state response costs lifecycle_check.REQUEST_TIMEOUT_S)."""
+        confirmed = self.recorder.confirmed.get(self.plant, {})
+        announced = self.recorder.announced
+        return [n for n in self.controllers() if confirmed.get(n, "") != announced.get(n)] \
+            + [n for n, state in self.states().items() if confirmed.get(n, "") != state]
+
+    def poll(self) -> None:
+        """Release the plant when it may start; ask again when a request is refused or lost."""
+        if self._sent is not None:
+            future, sent = self._sent
+            failed = future.done() and (future.result() is None
+                                        or not all(r.successful for r in future.result().results))
+            if failed or (not future.done() and time.monotonic() - sent > PARAM_RETRY_S):
+                self._sent = None  # refused or lost: ask again on the next tick
+            return
+        ready = all(s.get_publisher_count() >= 1
+                    for s in self.recorder.subscriptions_by_topic.values())
+        if ready and self.fetch.complete() and not self.unconfirmed():
+            request = self.fetch.clients[PLANT].set_parameters(
+                [Parameter("start.hold", value=False)])
+            self._sent = (request, time.monotonic())
+
+
+__all__ = ["ChildPlant", "PlantRelease", "ProcessRig"]
