@@ -7,7 +7,7 @@ recorder, runs ``duration`` of simulated time and stops everything cleanly:
   EventsExecutor in the calling (main) thread; the recorder takes the topics only it reads
   (rig.plan.TAPPED: position, truth, /clock, estimate) in-process, from the publishing nodes
   (RigNode.taps), and subscribes to the others;
-- with ``processes=True``: each node as its own OS process (hydro_bringup.running.children),
+- with ``processes=True``: each node as its own OS process (hydro_bringup.running.processes),
   the recorder in this process; the plant holds sample 0 until the runner releases it
   (hydro_bringup.running.plant_view.PlantRelease), and the run ends with its final
   /diagnostics report (or its exit).
@@ -81,12 +81,11 @@ from hydro_bringup.rig.verdict import (
     run_record,
     summary_record,
 )
-from hydro_bringup.running.children import Children
 from hydro_bringup.running.nodes import NodeArguments, set_log_level, start_nodes
 from hydro_bringup.running.outcome import Outcome
 from hydro_bringup.running.param_fetch import ParameterFetch
 from hydro_bringup.running.plant_view import InProcessPlant, NodePlant, PlantView
-from hydro_bringup.running.processes import ProcessRig
+from hydro_bringup.running.processes import Children, ProcessRig
 from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_bringup.running.recorder import Recorder
 from hydro_bringup.running.shm import remove_orphans, shm_entries, sweep

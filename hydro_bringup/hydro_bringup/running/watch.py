@@ -12,8 +12,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from hydro_bringup.rig.progress import Progress
-from hydro_bringup.running.children import Children
 from hydro_bringup.running.plant_view import PlantView
+from hydro_bringup.running.processes import Children
 from hydro_bringup.running.recorder import Recorder
 from hydro_node_common import StopRequest
 
