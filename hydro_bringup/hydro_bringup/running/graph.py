@@ -1,48 +1,8 @@
-"""The graph runner: our stand-in for ``ros2 launch`` (which has no wheel here).
-
-It starts the plant, the observer and the controller with a scenario's parameter file, and a
-recorder, runs ``duration`` of simulated time and stops everything cleanly:
-
-- in one process (default): the three nodes and the recorder in ONE rclpy Context, spun by ONE
-  EventsExecutor in the calling (main) thread; the recorder takes the topics only it reads
-  (rig.plan.TAPPED: position, truth, /clock, estimate) in-process, from the publishing nodes
-  (RigNode.taps), and subscribes to the others;
-- with ``processes=True``: each node as its own OS process (hydro_bringup.running.processes),
-  the recorder in this process; the plant holds sample 0 until the runner releases it
-  (hydro_bringup.running.plant_view.PlantRelease), and the run ends with its final
-  /diagnostics report (or its exit).
-
-What it starts, with which parameters: hydro_bringup.rig.plan; the children's
-parameters for the bag: hydro_bringup.running.param_fetch; when a run is over and what it did:
-hydro_bringup.running.outcome and hydro_bringup.rig.verdict.
-
-Stopping: :meth:`GraphRunner.request_stop` (a signal handler; ``hydro run`` installs it for
-SIGINT and SIGTERM) ends the run within TICK_S; the bag is closed with what was recorded.
-
-Namespaced rigs: ``namespace="/rig1"`` starts every node (the recorder too) under /rig1 (``-r
-__ns:=/rig1``), which moves the rig's topics, relative names in every node, there
-(hydro_msgs_py.topics.relative: /rig1/hydro/plant/position, /rig1/clock,
-/rig1/diagnostics) and the parameter file's node sections moved under it, so that rigs run side
-by side in one ROS domain without cross-talk; the bag stores the resolved names.
-
-One rig per domain and namespace: before it creates a node, the runner claims its node names
-on its ROS domain (hydro_bringup.rig.lock, an flock the kernel releases when the runner
-dies); a second rig with the same names on the same domain creates nothing and raises
-RigCollision, one line saying how to run beside it (``--namespace``, another domain).
-
-Deaths: a child that ends during the run, but by :meth:`GraphRunner.kill`, fails the run at the
-next tick (TICK_S), naming the node, its exit code or signal and the sample; close() removes the
-Fast DDS files a dead child left (hydro_bringup.running.shm), and start() those of a killed runner.
-
-Typical use::
-
-    from hydro_bringup.running.graph import run_graph
-    result = run_graph("config/fig7.yaml", "bags/fig7", duration=0.02)
-    print(result.loops_per_s, result.metrics)
-
-or, to look at the graph before running it, ``with GraphRunner(...) as g: g.start(); ...;
-result = g.run()``.
-"""
+"""The graph runner, our stand-in for ``ros2 launch``: it starts the plant, the observer, the
+controller and a recorder from a scenario's parameter file, in one process or as node processes,
+runs ``duration`` of simulated time and stops everything cleanly (``run_graph`` for one call,
+``with GraphRunner(...) as g: g.start(); ...; g.run()`` to look first); docs/design.md, "The
+three layouts" and "The graph runner", docs/interfaces.md for namespaces and the rig lock."""
 
 from __future__ import annotations
 
