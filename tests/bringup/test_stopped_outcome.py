@@ -13,7 +13,7 @@ import pytest
 
 from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.rig.ledger import SampleLedger
-from hydro_bringup.running.outcome import Outcome
+from hydro_bringup.running.drain import Outcome
 from hydro_msgs_py import topics
 from hydro_msgs_py.qos import LOCKSTEP
 

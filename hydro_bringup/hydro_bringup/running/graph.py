@@ -41,8 +41,8 @@ from hydro_bringup.rig.verdict import (
     run_record,
     summary_record,
 )
+from hydro_bringup.running.drain import Outcome
 from hydro_bringup.running.nodes import NodeArguments, set_log_level, start_nodes
-from hydro_bringup.running.outcome import Outcome
 from hydro_bringup.running.param_fetch import ParameterFetch
 from hydro_bringup.running.plant_view import InProcessPlant, NodePlant, PlantView
 from hydro_bringup.running.processes import Children, ProcessRig

@@ -31,8 +31,8 @@ from hydro_bringup.rig.ledger import losses
 from hydro_bringup.rig.plan import NODE_MODULES, RunPlan, topology
 from hydro_bringup.rig.progress import ProgressBar
 from hydro_bringup.rig.verdict import RunResult, format_summary
+from hydro_bringup.running.drain import Outcome
 from hydro_bringup.running.graph import GraphRunner
-from hydro_bringup.running.outcome import Outcome
 from hydro_bringup.running.param_fetch import ParameterFetch
 from hydro_bringup.running.processes import Children, ProcessRig
 from hydro_bringup.running.recorder import NODE_NAME as RECORDER

@@ -1,11 +1,8 @@
-"""A run's outcome, read off the recorder and the plant: when the last messages are in (the
-drain after the plant's last sample, or after a stop), and what the run did (a
-:class:`~hydro_bringup.rig.verdict.RunResult` filled in: completion, losses, metrics).
-
-Every sample the run reports, of every accounted topic, must be in the bag: all of them in
-lockstep, the truth only in realtime (the control path is best effort there: a lost sample is
-an event of the rig, which the plant counts as missing commands).
-"""
+"""The end of a graph run, read off the recorder and the plant: when the last messages are in
+(the drain after the plant's last sample, or after a stop), and the run's verdict filled in
+(a :class:`~hydro_bringup.rig.verdict.RunResult`: completion, losses, metrics). Every sample
+the run reports must be in the bag (in realtime the truth only: the control path is best
+effort there); docs/interfaces.md."""
 
 from __future__ import annotations
 
