@@ -1,10 +1,10 @@
-"""The rig's controllers by what they do in the graph (running.rig_graph), without ROS."""
+"""The rig's controllers by what they do in the graph (running.record_command), without ROS."""
 
 from __future__ import annotations
 
 import pytest
 
-from hydro_bringup.running.rig_graph import GET_STATE, GraphNode, controllers, is_ours
+from hydro_bringup.running.record_command import GET_STATE, GraphNode, controllers, is_ours
 
 
 def _node(name: str, *, pub: tuple[str, ...] = (), sub: tuple[str, ...] = (),

@@ -1,6 +1,6 @@
 """``hydro record --out DIR [--namespace NS] [--wait S]``: record a rig that something else
 started: the plant, the observer and whatever controllers are in it (any managed node that
-commands the valve, announces itself or takes the controllers' inputs: running.rig_graph),
+commands the valve, announces itself or takes the controllers' inputs: :func:`controllers`),
 each node's parameters fetched through its parameter services, into the bag layout ``hydro
 run`` writes. It ends with the plant's final report, a plant gone, Ctrl-C / SIGTERM, or no
 rig within ``--wait``, and always says what it recorded; docs/design.md, "hydro record".
@@ -13,7 +13,7 @@ import signal
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Iterable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -37,7 +37,6 @@ from hydro_bringup.running.param_fetch import ParameterFetch
 from hydro_bringup.running.processes import Children, ProcessRig
 from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_bringup.running.recorder import Recorder
-from hydro_bringup.running.rig_graph import GraphNode, controllers, is_ours
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError
 from hydro_msgs_py.bag.run_records import RunRecord
@@ -402,3 +401,53 @@ def main(args: argparse.Namespace) -> int:
 
 SUBCOMMAND = Subcommand(
     "record", "record a running rig (however it was started) to a bag", _arguments, main)
+
+
+GET_STATE = "lifecycle_msgs/srv/GetState"
+
+
+@dataclass(frozen=True)
+class GraphNode:
+    """One node of the graph: its fully qualified name, the topics it publishes and subscribes
+    to and its services (name, type), all fully qualified."""
+
+    name: str
+    publishes: frozenset[str] = frozenset()
+    subscribes: frozenset[str] = frozenset()
+    services: frozenset[tuple[str, str]] = frozenset()
+
+
+def is_controller(node: GraphNode, namespace: str, announced: Collection[str]) -> bool:
+    """Whether ``node`` is a controller of the rig under ``namespace``: it publishes on the
+    command topic, or it is a managed node (it offers ``<node>/get_state``) that announced
+    itself on the controllers' state topic (``announced``: fully qualified names) or takes the
+    controllers' inputs (the position or the estimate)."""
+    if topics.namespaced(topics.COMMAND, namespace) in node.publishes:
+        return True
+    if (f"{node.name}/get_state", GET_STATE) not in node.services:
+        return False
+    inputs = {topics.namespaced(t, namespace) for t in (topics.POSITION, topics.ESTIMATE)}
+    return node.name in announced or bool(inputs & node.subscribes)
+
+
+def controllers(nodes: Iterable[GraphNode], namespace: str, announced: Collection[str],
+                exclude: Collection[str]) -> list[str]:
+    """The names, relative to ``namespace``, of the controllers among ``nodes`` in that
+    namespace (not in it: another rig's), but those in ``exclude`` (relative names), sorted."""
+    prefix = f"{namespace}/"
+    found = []
+    for node in nodes:
+        if not node.name.startswith(prefix) or "/" in node.name[len(prefix):]:
+            continue
+        name = node.name[len(prefix):]
+        if name not in exclude and is_controller(node, namespace, announced):
+            found.append(name)
+    return sorted(found)
+
+
+def is_ours(parameters: Mapping[str, Any], declared: Collection[str]) -> bool:
+    """Whether a controller with these resolved ``parameters`` is hydro_controller (any name):
+    it has every parameter hydro_controller declares (``declared``: their names), the law's
+    ``variant`` among them."""
+    return "variant" in parameters and set(declared) <= set(parameters)
+
