@@ -2,11 +2,11 @@
 
 The composed rig's loop (docs/design.md, The composed rig): :class:`BlockLoop` runs the same
 compiled function as :func:`hydro_bringup.closed_loop.compiled_loop.simulate` (sample k of a run
-computed by blocks is bit for bit sample k of one call, tests/bringup/test_blocks.py), a block
-at a time, into buffers it reuses, and gives each block's samples back with the measurement the
-plant publishes (after the sensor chain). Between two blocks the caller may replace the law
-(:meth:`BlockLoop.set_controller`, a switch at a sample boundary) or the fault configuration
-(:meth:`BlockLoop.set_faults`): the loop's state goes on unchanged.
+computed by blocks is bit for bit sample k of one call, tests/bringup/closed_loop/test_blocks.py),
+a block at a time, into buffers it reuses, and gives each block's samples back with the
+measurement the plant publishes (after the sensor chain). Between two blocks the caller may
+replace the law (:meth:`BlockLoop.set_controller`, a switch at a sample boundary) or the fault
+configuration (:meth:`BlockLoop.set_faults`): the loop's state goes on unchanged.
 """
 
 from __future__ import annotations

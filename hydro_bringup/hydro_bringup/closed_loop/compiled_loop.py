@@ -8,7 +8,7 @@ on the same named-tuple images of the reference objects the nodes' kernels use. 
 here, as a copy of the reference code they mirror, are only the glue of the sample loop: the
 coil fault of ActuatorChain.apply, the SensorChain's delay line and drop (its random draws
 are drawn here from the chain's own streams, in its order, before the loop) and
-engine.simulate's bookkeeping. tests/bringup/test_compiled.py is the guard: compiled ==
+engine.simulate's bookkeeping. tests/bringup/closed_loop/test_compiled.py is the guard: compiled ==
 Python bit for bit for every config/ scenario, with each disturbance, every fault, guards,
 divergence and batches.
 

@@ -13,7 +13,7 @@ from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_plant.faults import faults_from_params
 from hydro_plant.params import ParameterError
 
-CONFIG = Path(__file__).resolve().parents[2] / "config"
+CONFIG = Path(__file__).resolve().parents[3] / "config"
 
 
 def test_batch_equals_single_runs_bit_for_bit() -> None:

@@ -19,7 +19,7 @@ from hydro_msgs_py import bag, convert, topics
 
 from support.law_plugins import installed_laws
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 FIG7 = (ROOT / "config" / "fig7.yaml").read_text()
 PLANT_SECTION = "hydro_plant:\n  ros__parameters:\n"
 DROPS = "    faults: {seed: 3, noise_std: 1.0e-05, drop_probability: 0.2}\n"

@@ -33,7 +33,7 @@ from hydro_plant.faults import FaultConfig
 from hydro_plant.limits import rated
 from hydro_plant.model import saturate
 
-CONFIG = Path(__file__).resolve().parents[2] / "config"
+CONFIG = Path(__file__).resolve().parents[3] / "config"
 SCENARIOS = sorted(p.stem for p in CONFIG.glob("fig*.yaml"))
 DURATION = 0.02  # 1000 samples at Te = 20 us
 

@@ -14,7 +14,7 @@ from hydro_bringup.closed_loop.engine import simulate
 from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_plant.faults import SensorChain
 
-CONFIG = Path(__file__).resolve().parents[2] / "config"
+CONFIG = Path(__file__).resolve().parents[3] / "config"
 FAULTS = ("    faults: {seed: 5, bias: 1.0e-04, noise_std: 1.0e-05, quantization: 1.0e-06, "
           "delay_samples: 3, drop_probability: 0.3, pressure_noise_std: 500.0, "
           "coil_open_at: 0.004}\n")

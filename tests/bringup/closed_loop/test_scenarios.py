@@ -12,7 +12,7 @@ import pytest
 
 from hydro_bringup.closed_loop.scenarios import ScenarioNotFound, config_directory, resolve_scenario
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SCENARIOS = sorted(p.stem for p in (ROOT / "config").glob("*.yaml"))
 
 

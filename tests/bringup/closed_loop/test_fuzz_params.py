@@ -25,7 +25,7 @@ from hydro_msgs_py.scenario import ScenarioError, Value, load_params_file, match
 from hydro_plant.limits import MeasurementRanges
 from hydro_plant.params import ParameterError
 
-CONFIG = Path(__file__).resolve().parents[2] / "config"
+CONFIG = Path(__file__).resolve().parents[3] / "config"
 BASE = load_params_file(CONFIG / "fig7.yaml")
 SPECS = rig_specs()
 NAMES = sorted(set().union(*SPECS.values()))

@@ -16,7 +16,7 @@ from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_msgs_py.scenario import load_params_file
 from hydro_observer.smo import SlidingModeObserver, smo_valve_flow
 
-CONFIG = Path(__file__).resolve().parents[2] / "config"
+CONFIG = Path(__file__).resolve().parents[3] / "config"
 GRID = list(itertools.product((0.0, 0.05, 0.1), (0.0, 25000.0, 50000.0), (0.05, 0.2, 0.28)))
 
 
