@@ -9,7 +9,7 @@ from hydro_bringup.closed_loop.blocks import BlockLoop
 from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_bringup.composed.supervision import NoController
 
-CONFIG = Path(__file__).resolve().parents[2] / "config"
+CONFIG = Path(__file__).resolve().parents[3] / "config"
 
 
 def test_realtime_holds_then_trips_where_the_timeout_ran_out() -> None:

@@ -25,7 +25,7 @@ from hydro_msgs_py.qos import qos_for
 
 from support.ros import poll_until
 
-CONFIG = Path(__file__).resolve().parents[2] / "config"
+CONFIG = Path(__file__).resolve().parents[3] / "config"
 STANDBY = "hydro_controller_b"
 
 

@@ -33,7 +33,7 @@ from hydro_node_common import DIAGNOSTICS, FINAL_KEY, status_values
 
 from support.twins import graph_and_composed
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 CONFIG = ROOT / "config"
 FAULTS = ("    faults: {seed: 3, bias: 1.0e-04, noise_std: 1.0e-05, quantization: 1.0e-06, "
           "delay_samples: 2, drop_probability: 0.2, pressure_noise_std: 1000.0}\n")

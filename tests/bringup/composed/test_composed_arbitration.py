@@ -31,7 +31,7 @@ from hydro_node_common import CONTROLLER_STATE_QOS, DIAGNOSTICS, state_announcem
 from support.ros import poll_until
 from support.twins import graph_and_composed
 
-CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig7.yaml"
+CONFIG = Path(__file__).resolve().parents[3] / "config" / "fig7.yaml"
 STANDBY = "hydro_controller_b"
 TE_NS = 20_000
 WARN = 1
