@@ -13,7 +13,7 @@ from pathlib import Path
 
 from hydro_bringup.rig.progress import ProgressBar
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 class Terminal(io.StringIO):

@@ -3,7 +3,7 @@ node (hydro_bringup.rig.lock), and the first runs exactly as alone; a node that 
 named
 in the run's failure at once; nothing of a killed process is left in /dev/shm.
 
-(Rigs under different namespaces on one domain: tests/bringup/test_namespace.py.)
+(Rigs under different namespaces on one domain: tests/bringup/running/test_namespace.py.)
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from hydro_bringup.running.shm import (
 
 from support.ros import shm_leaks
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 CONFIG = ROOT / "config" / "fig7.yaml"
 
 

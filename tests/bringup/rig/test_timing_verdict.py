@@ -16,7 +16,7 @@ from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.rig.verdict import DEFAULT_MAX_MISSED, RunResult
 from hydro_bringup.running.graph import run_graph
 
-CONFIG = Path(__file__).resolve().parents[2] / "config"
+CONFIG = Path(__file__).resolve().parents[3] / "config"
 
 
 def _result(timing: str, late: int, missing: int, overruns: int, samples: int = 1000,

@@ -11,7 +11,7 @@ import pytest
 from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.rig.verdict import RunResult, format_summary, loop_events, watchdog_trips
 
-CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig5.yaml"
+CONFIG = Path(__file__).resolve().parents[3] / "config" / "fig5.yaml"
 TE = 1e-3
 C = "/hydro_controller"
 
