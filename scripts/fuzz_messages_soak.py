@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""Soak of the message fuzzing (tests/bringup/test_fuzz_messages.py): ROUNDS runs of it, each on
-a fresh graph with new random seeds (hypothesis derandomize off), so that a long soak explores
-far more than the bounded examples CI runs. Exit 0 only if every round passed.
+"""Soak of the message fuzzing (tests/bringup/running/test_fuzz_messages.py): ROUNDS runs of it,
+each on a fresh graph with new random seeds (hypothesis derandomize off), so that a long soak
+explores far more than the bounded examples CI runs. Exit 0 only if every round passed.
 
     .venv/bin/python scripts/fuzz_messages_soak.py --rounds 50
 """

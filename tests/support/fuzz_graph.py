@@ -1,4 +1,4 @@
-"""A live rig graph for message fuzzing (tests/bringup/test_fuzz_messages.py,
+"""A live rig graph for message fuzzing (tests/bringup/running/test_fuzz_messages.py,
 scripts/fuzz_messages_soak.py): every node that subscribes a rig topic, one context, one
 executor, reused across examples.
 

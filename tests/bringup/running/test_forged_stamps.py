@@ -30,7 +30,7 @@ from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
 
 from support.ros import poll_until
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 FIG5 = ROOT / "config" / "fig5.yaml"
 FIG7 = ROOT / "config" / "fig7.yaml"
 TE = 1e-3  # fig5 at 1 kHz: a period the test machine keeps up with

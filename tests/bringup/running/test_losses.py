@@ -26,7 +26,7 @@ from hydro_msgs_py import bag, cdr, convert, topics
 
 from support.bags import metadata_counts
 
-CONFIG = Path(__file__).resolve().parents[2] / "config"
+CONFIG = Path(__file__).resolve().parents[3] / "config"
 RIG_TOPICS = (topics.POSITION, topics.PRESSURE_DIFFERENCE, topics.TRUTH, topics.ESTIMATE,
               topics.COMMAND, topics.CLOCK)
 

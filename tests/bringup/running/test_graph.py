@@ -22,7 +22,7 @@ from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT, Scen
 from hydro_bringup.running.graph import RECORDER, GraphRunner, run_graph
 from hydro_msgs_py import bag, convert, topics
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 CONFIG = ROOT / "config"
 
 

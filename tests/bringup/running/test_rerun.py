@@ -16,7 +16,7 @@ from hydro_msgs_py.bag import BagError, read_messages
 from hydro_msgs_py.bag.run_records import read_run_records
 from hydro_node_common import DIAGNOSTICS
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 RECORDED = ROOT / "tests" / "bringup" / "fixtures" / "graph_fig7"  # hydro run config/fig7.yaml
 
 

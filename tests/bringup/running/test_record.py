@@ -32,7 +32,7 @@ from hydro_bringup.running.record_command import recording_overrides
 from hydro_msgs_py import bag, topics
 from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 CONFIG = ROOT / "config" / "fig7.yaml"
 DURATION = 0.004  # 200 samples of Te = 20 us
 SAMPLES = 200

@@ -16,7 +16,7 @@ from hydro_msgs_py.bag import read_messages
 
 from ros_domain import free_domain_id
 
-CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig7.yaml"
+CONFIG = Path(__file__).resolve().parents[3] / "config" / "fig7.yaml"
 
 
 def test_killed_observer_process_keeps_the_bag(

@@ -31,7 +31,7 @@ from hydro_msgs_py import bag, cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, qos_for
 from hydro_msgs_py.scenario import load_params_file
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 CONFIG = ROOT / "config"
 B = "hydro_controller_b"
 

@@ -26,7 +26,7 @@ from hydro_plant.node import PlantNode
 from support.guide_controller import GuideController
 from support.ros import wait_for
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SAMPLES = 1000  # 0.02 s at Te = 20 us
 GUIDE = ROOT / "tests" / "support" / "guide_controller.py"
 

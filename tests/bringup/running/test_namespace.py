@@ -25,7 +25,7 @@ from hydro_bringup.running.graph import GraphRunner, RunResult
 from hydro_msgs_py import cdr, topics
 from hydro_msgs_py.scenario import load_params_file, under_namespace
 
-CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig7.yaml"
+CONFIG = Path(__file__).resolve().parents[3] / "config" / "fig7.yaml"
 DURATION = 0.005
 NAMESPACES = ("", "/rig1", "/rig2")
 

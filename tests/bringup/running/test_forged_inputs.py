@@ -29,7 +29,7 @@ from hydro_msgs_py.qos import LOCKSTEP, REALTIME, qos_for
 from hydro_node_common import CONTROLLER_STATE_QOS, status_values
 from hydro_plant.limits import stroke
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 CONFIG = ROOT / "config" / "fig7.yaml"
 DURATION = 0.01  # 500 samples
 ROGUE = "/rogue"

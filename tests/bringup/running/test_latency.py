@@ -7,7 +7,7 @@ from typing import Any
 
 from hydro_bringup.running.graph import GraphRunner
 
-CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig7.yaml"
+CONFIG = Path(__file__).resolve().parents[3] / "config" / "fig7.yaml"
 
 
 def test_latency_percentiles_are_measured(tmp_path: Path, ros_context: Any) -> None:
