@@ -121,7 +121,7 @@ class Outcome:
             result.diverged_at = 0  # diverged, but its report did not come through
         result.k, result.x3, result.u = rec.series(n)  # the window: a long run's last samples
         result.latency_s = reported_latency(result.reports.get(PLANT, {})) or rec.latency_s()
-        result.completed = self._completed(result, stopped_at)
+        result.completed = self.completed(result, stopped_at)
         # every sample the run reports, of every accounted topic, is in the bag: a finished run
         # all n of them, an ended one those before where it ended
         finished = (result.error is None and not result.interrupted and result.diverged_at < 0
@@ -139,7 +139,7 @@ class Outcome:
                 result.metrics = run_metrics(result.k * te, result.x3, result.u,
                                              result.x3_ref, te, saturated)
 
-    def _completed(self, result: RunResult, stopped_at: int | None) -> int:
+    def completed(self, result: RunResult, stopped_at: int | None) -> int:
         """The samples the run completed: contiguous from 0 (lockstep), or all recorded
         (realtime), or the plant's count where a dropped sample leaves a gap; a stopped run's,
         no further than every accounted topic has them without a hole."""

@@ -36,7 +36,7 @@ def _outcome(ledgers: dict[str, SampleLedger], report: dict[str, str]) -> Outcom
 
 def _completed(outcome: Outcome, truth: list[int], stopped_at: int) -> int:
     result: Any = SimpleNamespace(k=np.array(truth), counter=lambda *_: len(truth))
-    return outcome._completed(result, stopped_at)
+    return outcome.completed(result, stopped_at)
 
 
 @pytest.mark.parametrize(("estimates", "expected"), [([0, 1], 2), ([0], 1), ([], 0)])
