@@ -196,3 +196,15 @@ def test_the_layer_check_sees_an_upward_import() -> None:
     assert layers == [("top", ["a"]), ("bottom", ["b", "a.low"])]
     assert (layer_of("a.x", layers), layer_of("a.low.y", layers), layer_of("c", layers)) == \
         (0, 1, None)
+
+
+def test_the_two_runners_share_only_through_rig() -> None:
+    """The topic graph's runner (running/) and the composed rig (composed/) import nothing of
+    each other: what both use lives in hydro_bringup.rig."""
+    graph = import_graph()
+    runners = ("hydro_bringup.running", "hydro_bringup.composed")
+    across = sorted(
+        f"{name} -> {target}" for name, targets in graph.items() for target in targets
+        for mine, other in (runners, runners[::-1])
+        if name.startswith(mine + ".") and target.startswith(other + "."))
+    assert across == []
