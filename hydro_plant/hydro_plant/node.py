@@ -256,7 +256,7 @@ class PlantNode(RigNode):
         watchdog has not tripped; hydro_plant.watchdog.CommandWatchdog)."""
         verdict = self.watchdog.check(now, self.k, self.safety.watchdog_timeout)
         if verdict.recovered:  # disabled live while tripped
-            self._recovered("(disabled)")  # running.events.DISABLED
+            self._recovered("(disabled)")  # hydro_bringup.rig.verdict.DISABLED
         if verdict.tripped:
             self.trip_senders.append(self.intake.last_sender or "none")
             self.counters.add("watchdog_trips")

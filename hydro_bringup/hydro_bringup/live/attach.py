@@ -66,7 +66,7 @@ def _newest(runner: Any) -> Callable[[], Any]:
 
 
 def drive(runner: Any, out: Path, args: argparse.Namespace) -> int:
-    """running.drive.drive of ``runner`` with the live view ``args.live`` asks for (None: none);
+    """rig.drive.drive of ``runner`` with the live view ``args.live`` asks for (None: none);
     hydro run's exit code (a port it cannot listen on: a usage error, nothing run)."""
     from hydro_bringup.rig.drive import drive as drive_run
 

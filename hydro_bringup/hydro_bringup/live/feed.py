@@ -16,7 +16,7 @@ from hydro_msgs_py.qos import LOCKSTEP
 
 def sample_messages(sample: Sample, te_ns: int, S: float, ideal: bool, timing: str,
                     sender: str) -> list[tuple[str, bytes]]:
-    """(topic, CDR bytes) of ``sample`` as the faces publish it (composed.faces.monitor): truth
+    """(topic, CDR bytes) of ``sample`` as the faces publish it (composed.node_faces.monitor): truth
     and /clock (lockstep) always, the measurement, pressure, estimate and command of a sample
     the sensor gave (the command only where a controller commanded it)."""
     k = sample.k

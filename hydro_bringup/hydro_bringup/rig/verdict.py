@@ -137,7 +137,7 @@ class RunResult:
 
     @property
     def events(self) -> list[str]:
-        """What cut the loop off, from the plant's final report (running.events.loop_events):
+        """What cut the loop off, from the plant's final report (loop_events, below):
         each watchdog trip, with the hang or handover behind it, and refused forged stamps."""
         return loop_events(self.reports.get(PLANT, {}), self.te)
 
@@ -407,7 +407,7 @@ def format_summary(result: Any) -> str:
     if foreign or rogues != "none":
         lines.append(f"  arbitration   refused {foreign} commands of unannounced senders; rogue "
                      f"publishers: {rogues}")
-    for i, event in enumerate(r.events):  # what cut the loop off (running.events)
+    for i, event in enumerate(r.events):  # what cut the loop off (loop_events)
         lines.append(f"  {'events' if i == 0 else '':<14}{event}")
     if r.faults != "faults: off":
         lines.append(f"  faults        {r.faults.removeprefix('faults: ')}; dropped "

@@ -163,7 +163,8 @@ def test_without_compiled_cores_one_warning_and_the_python_cores(
         how: str, prefix: str, env: dict[str, str], warning: str) -> None:
     """HYDRO_COMPILED=0 or numba missing: one warning line, and the Python cores run."""
     code = (prefix + "import numpy as np; "
-            "from hydro_bringup.closed_loop.engine import Scenario, simulate; "
+            "from hydro_bringup.closed_loop.engine import simulate; "
+            "from hydro_bringup.closed_loop.scenario import Scenario; "
             f"sc = Scenario.from_file({str(CONFIG / 'fig7.yaml')!r}, duration=0.002); "
             "a, b = simulate(sc), simulate(sc, compiled=False); "
             "print(np.array_equal(a.x, b.x), a.x.shape)")
