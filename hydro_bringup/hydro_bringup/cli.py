@@ -247,7 +247,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, rerun_dir: Path | None) -> int:
-    from hydro_bringup.closed_loop.scenarios import ScenarioNotFound, resolve_scenario
+    from hydro_bringup.closed_loop.scenario_files import ScenarioNotFound, resolve_scenario
     from hydro_bringup.live.attach import drive
     from hydro_bringup.running.graph import GraphRunner
     from hydro_msgs_py import topics

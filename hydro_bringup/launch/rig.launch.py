@@ -37,7 +37,7 @@ from launch_ros.event_handlers import OnStateTransition
 from launch_ros.events.lifecycle import ChangeState
 from lifecycle_msgs.msg import Transition
 
-from hydro_bringup.closed_loop.scenarios import resolve_scenario
+from hydro_bringup.closed_loop.scenario_files import resolve_scenario
 from hydro_bringup.running.record_command import recording_overrides
 from hydro_msgs_py import topics
 from hydro_msgs_py.scenario import dump_params_file, load_params_file, under_namespace

@@ -21,7 +21,7 @@ from unittest import mock
 
 import pytest
 
-from hydro_bringup.closed_loop.scenarios import resolve_scenario
+from hydro_bringup.closed_loop.scenario_files import resolve_scenario
 from hydro_bringup.running.graph import NODE_MODULES
 from hydro_bringup.running.record_command import recording_overrides
 from hydro_msgs_py import topics

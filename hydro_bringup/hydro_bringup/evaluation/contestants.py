@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from hydro_bringup.closed_loop.plugins import LawPlugin, scenario_law, with_values
-from hydro_bringup.closed_loop.scenarios import resolve_scenario
+from hydro_bringup.closed_loop.scenario_files import resolve_scenario
 from hydro_bringup.evaluation.battery import CONTROLLER, Params
 from hydro_msgs_py.scenario import load_params_file
 

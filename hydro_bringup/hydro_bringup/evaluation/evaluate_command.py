@@ -52,7 +52,7 @@ def _json_safe(value: Any) -> Any:
 
 def evaluate(args: argparse.Namespace) -> int:
     from hydro_bringup.closed_loop.plugins import PluginError
-    from hydro_bringup.closed_loop.scenarios import resolve_scenario
+    from hydro_bringup.closed_loop.scenario_files import resolve_scenario
     from hydro_bringup.evaluation import battery, contestants, plots, scorecard
     from hydro_msgs_py.scenario import ScenarioError, load_params_file
     from hydro_plant.params import ParameterError

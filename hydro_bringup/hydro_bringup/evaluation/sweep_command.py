@@ -61,7 +61,7 @@ def write_table(rows: list[dict[str, Any]], out: Path) -> None:
 
 
 def sweep(args: argparse.Namespace) -> int:
-    from hydro_bringup.closed_loop.scenarios import resolve_scenario
+    from hydro_bringup.closed_loop.scenario_files import resolve_scenario
     from hydro_bringup.closed_loop.strict import load_scenario
     from hydro_bringup.evaluation import distribute, grid, heatmaps, points
     from hydro_msgs_py.scenario import ScenarioError

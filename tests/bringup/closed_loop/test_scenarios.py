@@ -10,7 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from hydro_bringup.closed_loop.scenarios import ScenarioNotFound, config_directory, resolve_scenario
+from hydro_bringup.closed_loop.scenario_files import (
+    ScenarioNotFound,
+    config_directory,
+    resolve_scenario,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
 SCENARIOS = sorted(p.stem for p in (ROOT / "config").glob("*.yaml"))
