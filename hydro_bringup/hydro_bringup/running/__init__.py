@@ -1,2 +1,2 @@
-"""Running a rig on ROS 2: the graph runner and its child supervision, the recorder and its
-ledger, lifecycle switching, recording a running rig, the rig lock and /dev/shm cleanup."""
+"""Running the topic graph on ROS 2: the graph runner, its node processes, the recorder, the end
+of a run, lifecycle switching, joining a rig (hydro record), /dev/shm cleanup; docs/design.md."""
