@@ -27,9 +27,9 @@ import pytest
 from hydro_bringup.analysis.bagdata import load_bag
 from hydro_bringup.analysis.redrive import sample_time_ns
 from hydro_bringup.analysis.run_config import read_records
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
-from hydro_bringup.running.events import watchdog_trips
-from hydro_bringup.running.record import recording_overrides
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.rig.verdict import watchdog_trips
+from hydro_bringup.running.record_command import recording_overrides
 from hydro_msgs_py import bag, topics
 from hydro_msgs_py.scenario import dump_params_file, load_params_file
 

@@ -7,7 +7,7 @@ one reference swapped per block) and picks up a requested switch between blocks
 (:meth:`RosSide.take_switch`). In lockstep a timer of the ROS thread publishes the monitor; in
 realtime the loop's thread does, after a tick's samples (:meth:`RosSide.monitor_due`): the
 interpreter is shared, and a ROS thread publishing at 1 kHz held it when a tick began.
-Before any node exists, the rig claims its node names on its domain (running.rig_lock), as
+Before any node exists, the rig claims its node names on its domain (rig.lock), as
 the graph runner does.
 """
 
@@ -28,17 +28,17 @@ from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
-from hydro_bringup.composed.faces import (
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.composed.controller_state import Recorder, StateTopic
+from hydro_bringup.composed.intake import CommandIntake
+from hydro_bringup.composed.node_faces import (
     MONITOR_RATE,
     ControllerFace,
     Face,
     Sample,
     monitor,
 )
-from hydro_bringup.composed.intake import CommandIntake
-from hydro_bringup.composed.states import Recorder, StateTopic
-from hydro_bringup.running.rig_lock import RigLock
+from hydro_bringup.rig.lock import RigLock
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.qos import REALTIME
 from hydro_node_common.overrides import rig_specs
@@ -58,7 +58,7 @@ class RosSide:
                  S: float, ideal: bool, reports: Reports, context: Context | None = None,
                  record: Recorder | None = None) -> None:
         """``overrides``: node -> the parameters the runner sets on top of the file;
-        ``record``: gets the messages for the bag that no block holds (recording.EventLog)."""
+        ``record``: gets the messages for the bag that no block holds (bag_blocks.EventLog)."""
         self._record = record
         self.timing, self.te_ns, self.S, self.ideal = timing, convert.period_ns(te), S, ideal
         self._owns_context = context is None
@@ -151,7 +151,8 @@ class RosSide:
         return face
 
     def confirm(self, sender: str, k: int) -> None:
-        """The plant face's confirmations before sample ``k`` (states.StateTopic.confirm)."""
+        """The plant face's confirmations before sample ``k``
+        (controller_state.StateTopic.confirm)."""
         self.states.confirm(self.controllers, sender, k)
 
     @property

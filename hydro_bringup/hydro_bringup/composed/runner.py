@@ -4,7 +4,7 @@ sample of every rig topic in the bag.
 The ros2_control pattern (docs/design.md, The composed rig): the plant, the observer and the
 controller's law run in one compiled loop (:class:`~hydro_bringup.closed_loop.blocks.BlockLoop`)
 in blocks of samples; each block goes to the bag as one chunk
-(:class:`~hydro_bringup.composed.recording.BlockRecorder`), with the content the topic graph
+(:class:`~hydro_bringup.composed.bag_blocks.BlockRecorder`), with the content the topic graph
 records for the same configuration, sample for sample. Lockstep runs the blocks as fast as
 they go; realtime computes, at each tick, the samples due by the wall clock
 (:mod:`hydro_bringup.composed.pacing`) and counts the overruns, which make the run DEGRADED
@@ -28,25 +28,25 @@ import numpy as np
 from rclpy.context import Context
 
 from hydro_bringup.closed_loop.blocks import Block, BlockLoop
-from hydro_bringup.closed_loop.engine import CONTROLLER, OBSERVER, PLANT
 from hydro_bringup.closed_loop.plugins import PluginError, check_realtime
-from hydro_bringup.composed.bag_process import BagProcess
-from hydro_bringup.composed.faces import Sample
-from hydro_bringup.composed.pacing import Pacing
-from hydro_bringup.composed.recording import (
+from hydro_bringup.closed_loop.scenario import CONTROLLER, OBSERVER, PLANT
+from hydro_bringup.composed.bag_blocks import (
     COMMANDED,
     PUBLISHED,
     EventLog,
     LocalBag,
     message_counts,
 )
+from hydro_bringup.composed.bag_process import BagProcess
+from hydro_bringup.composed.node_faces import Sample
+from hydro_bringup.composed.pacing import Pacing
 from hydro_bringup.composed.ros_side import RosSide
 from hydro_bringup.composed.series import SampleSeries
 from hydro_bringup.composed.supervision import NoController
-from hydro_bringup.running.ledger import Loss
-from hydro_bringup.running.result import DEFAULT_MAX_MISSED, RunResult, provenance, summary_metadata
-from hydro_bringup.running.topology import plan_run
-from hydro_bringup.running.watch import Progress
+from hydro_bringup.rig.ledger import Loss
+from hydro_bringup.rig.plan import plan_run
+from hydro_bringup.rig.progress import Progress
+from hydro_bringup.rig.verdict import DEFAULT_MAX_MISSED, RunResult, provenance, summary_metadata
 from hydro_controller.laws import make_controller, state_source
 from hydro_msgs_py import convert, topics
 from hydro_msgs_py.bag import BagError
@@ -89,7 +89,7 @@ class ComposedRunner:
     ) -> None:
         """Load and check the scenario as the graph runner does (ParameterError /
         ScenarioError: one line, nothing started). ``out``: the bag directory, None for no
-        bag. ``faces``: the rig's ROS nodes (faces.py; False: the loop and its bag alone).
+        bag. ``faces``: the rig's ROS nodes (node_faces.py; False: the loop and its bag alone).
         ``standby``: more controller nodes, inactive, for ``hydro switch``. ``context``: the
         rclpy Context of the faces (default: one of their own). ``fifo``, ``keep_awake``: as
         the graph runner's (SCHED_FIFO for the rig's threads and its bag process, CPUs kept

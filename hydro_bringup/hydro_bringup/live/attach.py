@@ -12,12 +12,12 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from hydro_bringup.closed_loop.engine import PLANT
+from hydro_bringup.cli_support import usage_error
+from hydro_bringup.closed_loop.scenario import PLANT
 from hydro_bringup.live.decimate import DEFAULT_RATE
 from hydro_bringup.live.feed import SampleFeed
 from hydro_bringup.live.options import DEFAULT_HOST
 from hydro_bringup.live.server import LiveError, LiveServer
-from hydro_bringup.usage import usage_error
 
 
 @contextmanager
@@ -66,9 +66,9 @@ def _newest(runner: Any) -> Callable[[], Any]:
 
 
 def drive(runner: Any, out: Path, args: argparse.Namespace) -> int:
-    """running.drive.drive of ``runner`` with the live view ``args.live`` asks for (None: none);
+    """rig.drive.drive of ``runner`` with the live view ``args.live`` asks for (None: none);
     hydro run's exit code (a port it cannot listen on: a usage error, nothing run)."""
-    from hydro_bringup.running.drive import drive as drive_run
+    from hydro_bringup.rig.drive import drive as drive_run
 
     try:
         with live_view(runner, args.live, args.live_rate):

@@ -1,48 +1,8 @@
-"""The graph runner: our stand-in for ``ros2 launch`` (which has no wheel here).
-
-It starts the plant, the observer and the controller with a scenario's parameter file, and a
-recorder, runs ``duration`` of simulated time and stops everything cleanly:
-
-- in one process (default): the three nodes and the recorder in ONE rclpy Context, spun by ONE
-  EventsExecutor in the calling (main) thread; the recorder takes the topics only it reads
-  (topology.TAPPED: position, truth, /clock, estimate) in-process, from the publishing nodes
-  (RigNode.taps), and subscribes to the others;
-- with ``processes=True``: each node as its own OS process (hydro_bringup.running.children),
-  the recorder in this process; the plant holds sample 0 until the runner releases it
-  (hydro_bringup.running.plant_view.PlantRelease), and the run ends with its final
-  /diagnostics report (or its exit).
-
-What it starts, with which parameters: hydro_bringup.running.topology; the children's
-parameters for the bag: hydro_bringup.running.param_fetch; when a run is over and what it did:
-hydro_bringup.running.outcome and hydro_bringup.running.result.
-
-Stopping: :meth:`GraphRunner.request_stop` (a signal handler; ``hydro run`` installs it for
-SIGINT and SIGTERM) ends the run within TICK_S; the bag is closed with what was recorded.
-
-Namespaced rigs: ``namespace="/rig1"`` starts every node (the recorder too) under /rig1 (``-r
-__ns:=/rig1``), which moves the rig's topics, relative names in every node, there
-(hydro_msgs_py.topics.relative: /rig1/hydro/plant/position, /rig1/clock,
-/rig1/diagnostics) and the parameter file's node sections moved under it, so that rigs run side
-by side in one ROS domain without cross-talk; the bag stores the resolved names.
-
-One rig per domain and namespace: before it creates a node, the runner claims its node names
-on its ROS domain (hydro_bringup.running.rig_lock, an flock the kernel releases when the runner
-dies); a second rig with the same names on the same domain creates nothing and raises
-RigCollision, one line saying how to run beside it (``--namespace``, another domain).
-
-Deaths: a child that ends during the run, but by :meth:`GraphRunner.kill`, fails the run at the
-next tick (TICK_S), naming the node, its exit code or signal and the sample; close() removes the
-Fast DDS files a dead child left (hydro_bringup.running.shm), and start() those of a killed runner.
-
-Typical use::
-
-    from hydro_bringup.running.graph import run_graph
-    result = run_graph("config/fig7.yaml", "bags/fig7", duration=0.02)
-    print(result.loops_per_s, result.metrics)
-
-or, to look at the graph before running it, ``with GraphRunner(...) as g: g.start(); ...;
-result = g.run()``.
-"""
+"""The graph runner, our stand-in for ``ros2 launch``: it starts the plant, the observer, the
+controller and a recorder from a scenario's parameter file, in one process or as node processes,
+runs ``duration`` of simulated time and stops everything cleanly (``run_graph`` for one call,
+``with GraphRunner(...) as g: g.start(); ...; g.run()`` to look first); docs/design.md, "The
+three layouts" and "The graph runner", docs/interfaces.md for namespaces and the rig lock."""
 
 from __future__ import annotations
 
@@ -65,32 +25,32 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from hydro_bringup.closed_loop.engine import CONTROLLER, PLANT
-from hydro_bringup.running.children import Children
-from hydro_bringup.running.nodes import NodeArguments, set_log_level, start_nodes
-from hydro_bringup.running.outcome import Outcome
-from hydro_bringup.running.param_fetch import ParameterFetch
-from hydro_bringup.running.plant_view import InProcessPlant, NodePlant, PlantView
-from hydro_bringup.running.processes import ProcessRig
-from hydro_bringup.running.recorder import NODE_NAME as RECORDER
-from hydro_bringup.running.recorder import Recorder
-from hydro_bringup.running.result import (
-    DEFAULT_MAX_MISSED,
-    RunResult,
-    run_record,
-    summary_record,
-)
-from hydro_bringup.running.rig_lock import RigLock
-from hydro_bringup.running.shm import remove_orphans, shm_entries, sweep
-from hydro_bringup.running.switch import Switch, SwitchResult
-from hydro_bringup.running.topology import (
+from hydro_bringup.closed_loop.scenario import CONTROLLER, PLANT
+from hydro_bringup.rig.lock import RigLock
+from hydro_bringup.rig.plan import (
     NODE_MODULES,
     Topology,
     controller_params,
     plan_run,
     topology,
 )
-from hydro_bringup.running.watch import Limits, Progress, Watch
+from hydro_bringup.rig.progress import Progress
+from hydro_bringup.rig.verdict import (
+    DEFAULT_MAX_MISSED,
+    RunResult,
+    run_record,
+    summary_record,
+)
+from hydro_bringup.running.drain import Outcome
+from hydro_bringup.running.nodes import NodeArguments, set_log_level, start_nodes
+from hydro_bringup.running.param_fetch import ParameterFetch
+from hydro_bringup.running.plant_view import InProcessPlant, NodePlant, PlantView
+from hydro_bringup.running.processes import Children, ProcessRig
+from hydro_bringup.running.recorder import NODE_NAME as RECORDER
+from hydro_bringup.running.recorder import Recorder
+from hydro_bringup.running.shm import remove_orphans, shm_entries, sweep
+from hydro_bringup.running.switch import Switch, SwitchResult
+from hydro_bringup.running.watch import Limits, Watch
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError, BagWriter
 from hydro_msgs_py.bag.run_records import RunRecord, write_parameters, write_run, write_summary
@@ -108,7 +68,7 @@ ANNOUNCE_WAIT_S = 5.0  # longest wait for the announcements of the controllers s
 class GraphRunner:
     """One run of the graph; a context manager that always stops what it started."""
 
-    claims_rig = True  # claim the rig's names on its domain at start (rig_lock)
+    claims_rig = True  # claim the rig's names on its domain at start (rig.lock)
 
     def __init__(
         self,
@@ -282,7 +242,7 @@ class GraphRunner:
             self._plant = NodePlant(self._in_process_plant())
 
     def _claim(self) -> None:
-        """Claim this rig's node names on its domain (hydro_bringup.running.rig_lock);
+        """Claim this rig's node names on its domain (hydro_bringup.rig.lock);
         RigCollision (one line: how to run beside it) if another rig holds them."""
         if self.claims_rig:
             lock = RigLock(self.context.get_domain_id(), self.namespace,
@@ -411,7 +371,7 @@ class GraphRunner:
 
     def _judge(self, result: RunResult, outcome: Outcome) -> None:
         """The last word on a collected result, before the bag's summary is written (a joined
-        rig's recorder says what it missed: hydro_bringup.running.record)."""
+        rig's recorder says what it missed: hydro_bringup.running.record_command)."""
 
     def _announcements_in(self) -> None:
         """Before the bag closes, however short the run: every announcement of the

@@ -2,7 +2,7 @@
 
 Messages are written as the CDR bytes they arrived in (raw=True subscriptions, nothing decoded
 and re-encoded). Where the recorder shares the nodes' process, the topics only it reads
-(``tapped``: running.topology.TAPPED) come in-process instead, the same bytes handed over by
+(``tapped``: rig.plan.TAPPED) come in-process instead, the same bytes handed over by
 the publishing node as it publishes them (RigNode.taps, the recorder's ``sinks``): no DDS
 delivery, and the receive time is the publish time. Log time: in lockstep the message's own
 sample time (header.stamp, or the /clock time), so that a lockstep bag is the same from run
@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Collection, Mapping
-from typing import Any, Final
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -44,7 +44,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_bringup.analysis.metrics import RunningMetrics
-from hydro_bringup.running.ledger import SampleLedger
+from hydro_bringup.rig.ledger import SampleLedger
+from hydro_bringup.rig.plan import RECORDER
+from hydro_bringup.rig.verdict import WINDOW
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import CONFIRMED_PREFIX, is_confirmation
 from hydro_msgs_py.bag import BagError, BagWriter
@@ -59,7 +61,7 @@ from hydro_node_common import (
     status_values,
 )
 
-NODE_NAME = "hydro_recorder"
+NODE_NAME = RECORDER
 PARAMETER_EVENTS = "/parameter_events"
 KEEP_REFUSED = 100_000  # commands kept per unannounced sender, in case its 'active' comes late
 MESSAGE_CLASSES: dict[str, type] = {
@@ -67,11 +69,6 @@ MESSAGE_CLASSES: dict[str, type] = {
     "sensor_msgs/msg/FluidPressure": FluidPressure,
     "rosgraph_msgs/msg/Clock": Clock,
 }
-
-
-WINDOW: Final = 1 << 17
-"""Samples the recorder keeps per run (131 072, 2.6 s at Te = 20 us; ~4.5 MB): a longer run
-keeps its last WINDOW samples and summarises the rest on the way (metrics.RunningMetrics)."""
 
 
 class SampleWindow:
