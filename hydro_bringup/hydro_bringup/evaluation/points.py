@@ -119,7 +119,7 @@ def run_point(base: Scenario, point: Mapping[str, float]) -> dict[str, Any]:
 
 def run_points(base: Scenario, points: Sequence[Mapping[str, float]]) -> list[dict[str, Any]]:
     """The rows of ``points`` in order (one chunk of a sweep: what a worker runs)."""
-    import logging
+    from hydro_bringup.evaluation.runner import conditions_quiet
 
-    logging.getLogger("hydro.engine").disabled = True
-    return [run_point(base, p) for p in points]
+    with conditions_quiet():
+        return [run_point(base, p) for p in points]

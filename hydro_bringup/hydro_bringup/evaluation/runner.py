@@ -7,9 +7,10 @@ x3_ref = x3ref(0) and sees y and z3 shifted by x3ref(t) - x3ref(0) (docs/analysi
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,12 +61,24 @@ def shifted(law: Any, shift: Callable[[int], float]) -> type:
     return Shifted
 
 
+@contextlib.contextmanager
+def conditions_quiet() -> Iterator[None]:
+    """Within: no warning for a violated gain condition when a scenario is built (the
+    scorecard and the sweep report the conditions themselves); the logger as it was after."""
+    log = logging.getLogger("hydro.engine")
+    was, log.disabled = log.disabled, True
+    try:
+        yield
+    finally:
+        log.disabled = was
+
+
 def scenario_of(contestant: Contestant, case: Case, per_node: Mapping[str, Any],
                 duration: float) -> Scenario:
     """The run's scenario: the case's file with the contestant's controller (a plugin commands
     from the observer's estimate, as the composed rig feeds it)."""
-    logging.getLogger("hydro.engine").disabled = True  # the conditions' warnings: scored
-    scenario = Scenario.from_params(per_node, duration)
+    with conditions_quiet():  # the conditions' warnings: scored
+        scenario = Scenario.from_params(per_node, duration)
     plugin = contestant.law(per_node)
     if plugin is None:
         return scenario

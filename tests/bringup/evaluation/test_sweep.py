@@ -4,7 +4,6 @@ processes; the classification of a known feasible and a known infeasible point."
 from __future__ import annotations
 
 import json
-import logging
 from pathlib import Path
 
 import pytest
@@ -12,10 +11,11 @@ import pytest
 from hydro_bringup.cli import main
 from hydro_bringup.closed_loop.scenario import Scenario
 from hydro_bringup.evaluation import distribute, grid, points
+from hydro_bringup.evaluation.runner import conditions_quiet
 
 REPO = Path(__file__).resolve().parents[3]
-logging.getLogger("hydro.engine").disabled = True
-BASE = Scenario.from_file(REPO / "config" / "fig7.yaml", duration=0.02)
+with conditions_quiet():
+    BASE = Scenario.from_file(REPO / "config" / "fig7.yaml", duration=0.02)
 POINTS = grid.grid({"dk_l": [0.0, 50000.0], "x3_ref": [0.05, 0.28], "noise_std": [0.0, 1e-6]})
 
 
