@@ -464,7 +464,7 @@ class PlantNode(RigNode):
         if conflict:
             self.guard.conflict_sample(self.k)
         trip = self._watchdog(now)
-        behind = self.clock.behind(now, self.k)
+        behind = self.clock.behind(now, self.k, self.samples)
         if behind:
             self.counters.add("overruns", behind, warn=f"the plant was {behind} samples behind "
                               "the wall clock; it integrates them without publishing (this "

@@ -26,10 +26,12 @@ class SampleClock:
         """The wall time at which sample ``k`` is due."""
         return self.start + k * self.te
 
-    def behind(self, now: float, k: int) -> int:
+    def behind(self, now: float, k: int, samples: int | None = None) -> int:
         """With sample ``k`` published last, how many samples a tick at ``now`` integrates
-        unpublished before it publishes the one that is due (0 when on time)."""
-        return max(self.sample_at(now) - (k + 1), 0)
+        unpublished before it publishes the one that is due (0 when on time); with
+        ``samples`` (the run's), none past its last sample ``samples - 1``."""
+        due = max(self.sample_at(now) - (k + 1), 0)
+        return due if samples is None else min(due, max(samples - 1 - k, 0))
 
     def anchor(self, now: float, until_first_tick: float) -> None:
         """Put the samples on the grid of a periodic timer whose first call is

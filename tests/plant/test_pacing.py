@@ -37,6 +37,18 @@ def test_a_late_tick_integrates_the_samples_it_missed(tick: float, k: int, behin
     assert SampleClock(TE, START).behind(at(tick), k) == behind
 
 
+@pytest.mark.parametrize(("tick", "k", "samples", "behind"), [
+    (64.5, 3, 100, 60),  # far from the end: all of them
+    (64.5, 3, 20, 16),  # the run ends at sample 19: samples 4..19 skipped, none past it
+    (64.5, 19, 20, 0),  # the last sample published: nothing left to skip
+])
+def test_a_late_tick_near_the_end_skips_no_sample_past_the_run(
+        tick: float, k: int, samples: int, behind: int) -> None:
+    """The overruns count samples of the run only (the truth in the bag is the samples less
+    the overruns)."""
+    assert SampleClock(TE, START).behind(at(tick), k, samples) == behind
+
+
 # tick times (in samples) of one run -> (the samples published, overruns): a stall between
 # 3.25 and 63.5 is caught up at once, and simulated time is the wall clock's again
 CATCH_UP: dict[str, tuple[list[float], list[int], int]] = {
