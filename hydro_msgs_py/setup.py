@@ -15,7 +15,7 @@ setup(
     # ROS and sibling hydro_* packages are declared in package.xml (and pinned in the
     # top-level requirements.txt); they are not listed here so that pip never looks
     # for a hydro_* name on a package index.
-    install_requires=["numpy", "PyYAML", "mcap", "mcap-ros2-support"],
+    install_requires=["numpy", "PyYAML", "mcap", "mcap-ros2-support", "zstandard", "lz4"],
     zip_safe=True,
     maintainer="hydro-rig maintainers",
     maintainer_email="hydro-rig@example.com",

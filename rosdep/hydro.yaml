@@ -46,3 +46,18 @@ python3-foxglove-sdk-pip:
   ubuntu:
     pip:
       packages: [foxglove-sdk]
+# zstandard and lz4 from PyPI: compressed bag chunks (Debian's are older than the pins).
+python3-zstandard-pip:
+  debian:
+    pip:
+      packages: [zstandard]
+  ubuntu:
+    pip:
+      packages: [zstandard]
+python3-lz4-pip:
+  debian:
+    pip:
+      packages: [lz4]
+  ubuntu:
+    pip:
+      packages: [lz4]

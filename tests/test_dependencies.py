@@ -39,6 +39,8 @@ THIRD_PARTY = {
     "dask": ("python3-dask-pip", "dask"),
     "distributed": ("python3-distributed-pip", "distributed"),
     "foxglove": ("python3-foxglove-sdk-pip", "foxglove-sdk"),
+    "zstandard": ("python3-zstandard-pip", "zstandard"),
+    "lz4": ("python3-lz4-pip", "lz4"),
 }
 # ROS packages with no wheel here (so not in the venv's ament index): the launch file's.
 ROS_WITHOUT_WHEEL = {"launch", "launch_ros"}
