@@ -20,7 +20,7 @@ Array = np.ndarray
 MESSAGE_OPCODE, CHUNK_OPCODE = Opcode.MESSAGE, Opcode.CHUNK
 MESSAGE_INDEX_OPCODE = Opcode.MESSAGE_INDEX  # 0x07 (0x04 is a Channel record)
 _PREFIX = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel id, sequence, log and publish time
-_CHUNK_HEAD = 1 + 8 + 8 + 8 + 8 + 4 + 4 + 8  # ... times, size, crc, compression, records size
+_CHUNK_HEAD = 1 + 8 + 8 + 8 + 8 + 4 + 4 + 8  # ... times, size, crc, compression '', records size
 _STAMP_AT = 4  # every rig message starts with a header: its stamp follows the encapsulation
 _PROBE_K, _PROBE_TE_NS = 3, 1_234_567  # a stamp whose bytes are unlikely elsewhere
 NS_PER_S = 1_000_000_000
@@ -89,26 +89,40 @@ class PreparedChunk:
     counts: dict[int, int]  # channel id -> messages in the chunk
     index: dict[int, tuple[Array, Array]]  # channel id -> (log times, offsets in records)
 
-    def write(self, at: int, prefix: bytes = b"") -> tuple[bytes, ChunkIndex]:
+    def write(self, at: int, prefix: bytes = b"", compression: str = ""
+              ) -> tuple[bytes, ChunkIndex]:
         """The chunk's records as they go into the file.
 
-        The records are copied once, into the result.
+        The records are copied once, into the result (uncompressed), or compressed once.
 
         Args:
             at: the file offset the Chunk record is written at.
             prefix: records (schemas, channels) that go in the chunk before the messages.
+            compression: '' (none), 'zstd' or 'lz4' (MCAP's names); the chunk's CRC is that
+                of the uncompressed records, as the MCAP specification has it.
 
         Returns:
             (the Chunk record and its MessageIndex records, the ChunkIndex that points at them).
+
+        Raises:
+            ValueError: an unknown compression.
         """
         records = (self.records.data if isinstance(self.records, np.ndarray)  # not copied
                    else memoryview(self.records))
         size = len(prefix) + records.nbytes
         crc = zlib.crc32(records, zlib.crc32(prefix))
-        length = _CHUNK_HEAD - 9 + size  # compression '' (an empty string)
-        head = struct.pack("<BQQQQIIQ", CHUNK_OPCODE, length, self.message_start_time,
-                           self.message_end_time, size, crc, 0, size)
-        chunk_length = len(head) + size
+        if compression:
+            stored: Sequence[bytes | memoryview] = (compress(compression, prefix, records),)
+        else:
+            stored = (prefix, records)
+        stored_size = sum(len(part) if isinstance(part, bytes) else part.nbytes
+                          for part in stored)
+        name = compression.encode()
+        length = _CHUNK_HEAD - 9 + len(name) + stored_size
+        head = (struct.pack("<BQQQQII", CHUNK_OPCODE, length, self.message_start_time,
+                            self.message_end_time, size, crc, len(name))
+                + name + struct.pack("<Q", stored_size))
+        chunk_length = len(head) + stored_size
         indexes, offsets = bytearray(), {}
         for channel, (times, positions) in self.index.items():
             offsets[channel] = at + chunk_length + len(indexes)
@@ -119,9 +133,41 @@ class PreparedChunk:
         index = ChunkIndex(
             message_start_time=self.message_start_time, message_end_time=self.message_end_time,
             chunk_start_offset=at, chunk_length=chunk_length, message_index_offsets=offsets,
-            message_index_length=len(indexes), compression="",
-            compressed_size=size, uncompressed_size=size)
-        return b"".join((head, prefix, records, indexes)), index
+            message_index_length=len(indexes), compression=compression,
+            compressed_size=stored_size, uncompressed_size=size)
+        return b"".join((head, *stored, indexes)), index
+
+
+_ZSTD_LEVEL = 1  # zstd's fast end: the bag process keeps up with a realtime rig
+_COMPRESSORS: dict[str, Callable[[bytes], bytes]] = {}
+
+
+def compressor(name: str) -> Callable[[bytes], bytes]:
+    """The compress function of MCAP compression ``name`` ('zstd', 'lz4'); one per process.
+
+    Raises:
+        ValueError: an unknown name.
+    """
+    found = _COMPRESSORS.get(name)
+    if found is None:
+        if name == "zstd":
+            import zstandard
+
+            found = zstandard.ZstdCompressor(level=_ZSTD_LEVEL).compress
+        elif name == "lz4":
+            import lz4.frame
+
+            found = lz4.frame.compress
+        else:
+            raise ValueError(f"compression must be '', 'zstd' or 'lz4'; got {name!r}")
+        _COMPRESSORS[name] = found
+    return found
+
+
+def compress(name: str, prefix: bytes, records: memoryview) -> bytes:
+    """``prefix`` and ``records`` as one compressed frame (MCAP compression ``name``)."""
+    data: bytes | memoryview = records if not prefix else prefix + records.tobytes()
+    return compressor(name)(data)  # type: ignore[arg-type]
 
 
 class ChunkBuilder:

@@ -29,10 +29,17 @@ them at once; a killed process loses them with the chunk being built, as before)
 
 COMPRESSION: Final = {
     None: CompressionType.NONE,
+    "none": CompressionType.NONE,
     "zstd": CompressionType.ZSTD,
     "lz4": CompressionType.LZ4,
 }
-"""MCAP chunk compressions by rosbag2's name (None: uncompressed)."""
+"""MCAP chunk compressions by rosbag2's name (None or 'none': uncompressed)."""
+
+COMPRESSIONS: Final = ("none", "lz4", "zstd")
+"""The choices of ``--compression``."""
+
+DEFAULT_COMPRESSION: Final = "zstd"
+"""``--compression``'s default (bags/README.md, "Compression")."""
 
 
 class BagError(RuntimeError):
