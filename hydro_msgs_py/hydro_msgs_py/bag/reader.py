@@ -49,8 +49,9 @@ class BagView:
     files: the storage files, in the order read; summaries: each file's MCAP summary (None
     for a file without one); metadata: the MCAP metadata records, name -> key/value
     (rosbag2's own included; a later file's record of a name wins); attachments: in file
-    order; messages: those of the topics asked for, in log-time order within each file, the
-    files one after another; by_topic: the same messages by topic, each in that order.
+    order, each once (a split bag's files repeat those added before them); messages: those
+    of the topics asked for, in log-time order within each file, the files one after
+    another; by_topic: the same messages by topic, each in that order.
     """
 
     files: tuple[Path, ...]
@@ -163,7 +164,7 @@ def read_files(paths: Sequence[Path], topics: Iterable[str] | None = None) -> Ba
             summary, found, decoded = _read_file(path, stream, wanted)
         summaries.append(summary)
         metadata.update(found.metadata)
-        attachments.extend(found.attachments)
+        attachments.extend(a for a in found.attachments if a not in attachments)
         messages.extend(decoded)
     by_topic: dict[str, list[BagMessage]] = {}
     for message in messages:

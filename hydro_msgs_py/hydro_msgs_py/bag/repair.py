@@ -158,36 +158,70 @@ class Repaired:
         return line
 
 
+def _storage_files(directory: Path) -> list[Path]:
+    """The files metadata.yaml lists and any other .mcap file of the bag (a split bag killed as
+    it began a file), in the order of their numbers."""
+    try:
+        listed = bag_files(directory)
+    except BagError:
+        listed = []
+    found = {p.name: p for p in [*listed, *directory.glob("*.mcap")] if p.exists()}
+
+    def number(path: Path) -> tuple[int, str]:
+        tail = path.stem.rpartition("_")[2]
+        return (int(tail) if tail.isdigit() else -1, path.name)
+
+    return sorted(found.values(), key=number)
+
+
 def repair(directory: str | Path) -> Repaired:
     """Make an interrupted or corrupt bag complete again.
 
-    Rewrites the MCAP file from its intact records when it lacks a summary (a run killed
+    Rewrites each MCAP file from its intact records when it lacks a summary (a run killed
     between chunks), is cut off (killed mid-chunk: that chunk is lost) or fails a CRC (the
-    chunks that fail theirs are left out, every other chunk is kept), then rebuilds
-    metadata.yaml from the file. An intact bag only gets its metadata.yaml rebuilt.
+    chunks that fail theirs are left out, every other chunk is kept; compressed chunks are
+    written with their compression again), then rebuilds metadata.yaml from the files (a
+    split bag's: every file, in order). An intact bag only gets its metadata.yaml rebuilt.
     Raises BagError (one line) when nothing can be recovered.
     """
     directory = Path(directory)
-    try:
-        files = bag_files(directory)
-    except BagError:
-        files = sorted(directory.glob("*.mcap"))
-    if len(files) != 1:
-        raise BagError(f"{directory}: expected one .mcap file, found {[f.name for f in files]}")
-    path = files[0]
-    with path.open("rb") as stream:
+    files = _storage_files(directory)
+    if not files:
+        raise BagError(f"{directory}: no .mcap file to repair")
+    listed: list[tuple[str, Counts]] = []
+    topics: dict[str, Topic] = {}
+    total = Counts()
+    rewritten, chunks, problems = False, 0, []
+    for path in files:
+        with path.open("rb") as stream:
+            try:
+                summary = make_reader(stream).get_summary()
+            except Exception:  # noqa: BLE001 - no valid footer: the file was cut off
+                summary = None
         try:
-            summary = make_reader(stream).get_summary()
-        except Exception:  # noqa: BLE001 - no valid footer: the file was cut off
-            summary = None
-    recovered, result = _recover(path)
-    rewrite = summary is None or not result.intact
-    if rewrite:
-        _rewrite(path, recovered)
-    topics, counts = _describe(recovered.schemas, recovered.channels, recovered.messages)
-    write_metadata_file(directory, bag_info(path.name, topics, counts))
-    problems = tuple(p for p in result.problems() if rewrite)
-    return Repaired(counts.total, rewrite, result.chunks, problems)
+            recovered, result = _recover(path)
+        except BagError:
+            if len(files) == 1:
+                raise
+            problems.append(f"{path.name}: no readable MCAP header (left out)")
+            continue
+        rewrite = summary is None or not result.intact
+        if rewrite:
+            _rewrite(path, recovered)
+            rewritten = True
+            problems += [p if len(files) == 1 else f"{path.name}: {p}"
+                         for p in result.problems()]
+        found, counts = _describe(recovered.schemas, recovered.channels, recovered.messages)
+        for topic in found:
+            topics.setdefault(topic.name, topic)
+        for name, count in counts.per_topic.items():
+            total.per_topic[name] = total.per_topic.get(name, 0) + count
+        if counts.total:
+            total.start, total.end = min(total.start, counts.start), max(total.end, counts.end)
+        listed.append((path.name, counts))
+        chunks += result.chunks
+    write_metadata_file(directory, bag_info(listed, list(topics.values()), total))
+    return Repaired(total.total, rewritten, chunks, tuple(problems))
 
 
 def repair_bag(directory: str | Path) -> int:

@@ -143,9 +143,25 @@ class Counts:
     def total(self) -> int:
         return sum(self.per_topic.values())
 
+    def total_span(self) -> int:
+        """end - start [ns], 0 before the first message."""
+        return self.end - self.start if self.end >= self.start else 0
 
-def bag_info(file_name: str, topics: Sequence[Topic], counts: Counts) -> BagInfo:
-    """The bag's rosbag2_bagfile_information for one storage file ``file_name``."""
+
+def bag_info(files: str | Sequence[tuple[str, Counts]], topics: Sequence[Topic],
+             counts: Counts) -> BagInfo:
+    """The bag's rosbag2_bagfile_information.
+
+    Args:
+        files: the storage file's name (one file holding ``counts``), or each storage file's
+            name and counts, in order (a split bag).
+        topics: the bag's topics.
+        counts: the whole bag's counts.
+
+    Returns:
+        The information, as metadata.yaml holds it.
+    """
+    listed = [(files, counts)] if isinstance(files, str) else list(files)
     start = counts.start if counts.total else NO_TIME
     span = counts.end - counts.start if counts.total else 0
     return BagInfo(  # no object twice: safe_dump would write it as a YAML anchor and alias
@@ -169,14 +185,16 @@ def bag_info(file_name: str, topics: Sequence[Topic], counts: Counts) -> BagInfo
         ],
         compression_format="",
         compression_mode="",
-        relative_file_paths=[file_name],
+        relative_file_paths=[name for name, _ in listed],
         files=[
             FileInformation(
-                path=file_name,
-                starting_time=TimePoint(nanoseconds_since_epoch=start),
-                duration=Nanoseconds(nanoseconds=span),
-                message_count=counts.total,
+                path=name,
+                starting_time=TimePoint(
+                    nanoseconds_since_epoch=held.start if held.total else NO_TIME),
+                duration=Nanoseconds(nanoseconds=held.end - held.start if held.total else 0),
+                message_count=held.total,
             )
+            for name, held in listed
         ],
         custom_data=None,
         ros_distro=ROS_DISTRO,

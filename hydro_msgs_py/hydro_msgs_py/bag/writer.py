@@ -1,4 +1,4 @@
-"""BagWriter: a rosbag2 directory with one MCAP file, written as the messages come.
+"""BagWriter: a rosbag2 directory of MCAP files (one, or split), written as the messages come.
 
 Messages are written as the CDR bytes they arrived in, with the schemas, channels and metadata
 rosbag2_storage_mcap writes (bags/README.md, "The layout of a bag"); between chunks the file is
@@ -61,28 +61,35 @@ class BagWriter:
         compression: str | None = None,
         chunk_size: int = CHUNK_SIZE,
         flush_interval_s: float | None = FLUSH_INTERVAL_S,
+        max_bag_size: int = 0,
+        max_bag_duration: float = 0.0,
     ) -> None:
         """Create ``directory`` (absent or empty) and start ``<directory name>_0.mcap`` in it.
 
-        compression: None, 'zstd' or 'lz4', for MCAP chunks (rosbag2's storage-level compression;
-        metadata.yaml's compression fields stay empty, as with ``ros2 bag record -s mcap``).
+        compression: None or 'none', 'zstd' or 'lz4', for MCAP chunks (rosbag2's storage-level
+        compression; metadata.yaml's compression fields stay empty, as with ``ros2 bag record
+        -s mcap``); the chunks are compressed as they are written (write_chunk).
         flush_interval_s: longest wall-clock time between chunks, None for size only.
+        max_bag_size, max_bag_duration: start the next file (``<name>_1.mcap``, ...) after the
+        chunk that brings a file to this many bytes, or this much log time [s]; 0: no limit.
+        Each file is complete in itself (schemas, channels, the metadata records and
+        attachments added so far); metadata.yaml lists them all (bags/README.md, "Split bags").
         """
         if compression not in COMPRESSION:
-            raise BagError(f"compression must be None, 'zstd' or 'lz4'; got {compression!r}")
+            raise BagError(f"compression must be 'none', 'zstd' or 'lz4'; got {compression!r}")
         self.directory = Path(directory)
         if self.directory.exists() and any(self.directory.iterdir()):
             raise BagError(f"{self.directory}: the bag directory exists and is not empty")
+        if max_bag_size < 0 or max_bag_duration < 0:
+            raise BagError("max_bag_size and max_bag_duration must not be negative")
         self.directory.mkdir(parents=True, exist_ok=True)
-        self.file_name = f"{self.directory.name}_0.mcap"
-        self._stream = SealedFile(self.directory / self.file_name)
-        self._writer = Writer(
-            cast(IO[Any], self._stream),
-            chunk_size=chunk_size,
-            compression=COMPRESSION[compression],
-        )
-        self._writer.start(profile="ros2", library=_LIBRARY)
-        self._summary = Summary(self._writer)
+        self._compression_type = COMPRESSION[compression]
+        self._max_size = int(max_bag_size)
+        self._max_duration_ns = round(max_bag_duration * 1e9)
+        self._finished: list[tuple[str, Counts]] = []  # the files before this one
+        self._records: list[tuple[str, tuple[Any, ...]]] = []  # metadata and attachments
+        self._chunk_size = chunk_size
+        self._open_file()
         self._topics: dict[str, Topic] = {}
         self._schemas: dict[str, int] = {}
         self._metadata_names: set[str] = set()
@@ -90,22 +97,45 @@ class BagWriter:
         self._flush_interval_s = flush_interval_s
         self._last_flush = time.monotonic()
         self._pending: list[tuple[Topic, bytes, int, int]] = []  # not yet given to the writer
-        # uncompressed: pending messages become one chunk of chunk_size bytes built in one pass
+        # pending messages become one chunk of chunk_size bytes built in one pass
         # (message_chunk), not message by message through the MCAP writer's builder
-        self._direct = compression is None
-        self._chunk_size = chunk_size
+        self._direct = True
+        self.compression = "" if compression in (None, "none") else str(compression)
         self._pending_bytes = 0
         self._closed = False
         self._last_seal = 0.0
         self._writes = 0
-        self._written: tuple[dict[int, int], Counts] = ({}, Counts())
+        self._base: dict[str, int] = {}  # each topic's count where this file starts
+        self._file = Counts()  # this file's log time range (per_topic unused)
+        self._written: tuple[dict[int, int], Counts, Counts] = ({}, Counts(), Counts())
         self._chunks_written = False  # write_chunk has written one
         self._sealed_total = 0  # messages in the file and metadata.yaml of the last seal
         # every state since the last seal that a seal could end at: (file offset, the counts
         # of _written, the data section's CRC), the last first-hand one being _written's
-        self._boundaries: list[tuple[int, tuple[dict[int, int], Counts], int]] = []
+        self._boundaries: list[tuple[int, tuple[dict[int, int], Counts, Counts], int]] = []
         self.failure: str | None = None  # why the bag stopped taking writes (a full disk)
         self._seal()
+
+    def _open_file(self) -> None:
+        """Start storage file number len(self._finished): its header, nothing more."""
+        self.file_name = f"{self.directory.name}_{len(self._finished)}.mcap"
+        self._stream = SealedFile(self.directory / self.file_name)
+        self._writer = Writer(
+            cast(IO[Any], self._stream),
+            chunk_size=self._chunk_size,
+            compression=self._compression_type,
+        )
+        self._writer.start(profile="ros2", library=_LIBRARY)
+        self._summary = Summary(self._writer)
+
+    @property
+    def file_names(self) -> list[str]:
+        """The bag's storage files so far, in order."""
+        return [name for name, _ in self._finished] + [self.file_name]
+
+    def _info(self, file_counts: Counts, total: Counts) -> Any:
+        return bag_info([*self._finished, (self.file_name, file_counts)],
+                        list(self._topics.values()), total)
 
     def __enter__(self) -> Self:
         return self
@@ -124,13 +154,13 @@ class BagWriter:
         describe the file but for one rename's time. A chunk closed by size less than
         flush_interval_s after the last seal waits for the next one (a long run has thousands
         of chunks, and each seal writes all their indexes)."""
-        counts, written = self._written
-        metadata = bag_info(self.file_name, list(self._topics.values()), written)
+        counts, in_file, written = self._written
+        metadata = self._info(in_file, written)
         temporary = self.directory / f".{METADATA_FILE}.tmp"
         try:
             temporary.write_text(metadata_file_text(metadata), encoding="utf-8")
             self._stream.seal(lambda data_end, crc: self._summary.trailer(
-                data_end, counts, written.start, written.end, crc))
+                data_end, counts, in_file.start, in_file.end, crc))
             os.replace(temporary, self.directory / METADATA_FILE)
         except OSError as exc:
             self._seal_what_fits(temporary)
@@ -147,15 +177,14 @@ class BagWriter:
             free = room.f_bavail * room.f_frsize
         except OSError:
             free = 0
-        topics = list(self._topics.values())
-        for end, (counts, written), crc in reversed(self._boundaries):
+        for end, (counts, in_file, written), crc in reversed(self._boundaries):
             if end >= self._stream.tell() or end - self._stream.sealed_end > free:
                 continue  # the state that failed, or more data than the disk has room for
             try:
-                temporary.write_text(metadata_file_text(bag_info(self.file_name, topics,
-                                                                 written)), encoding="utf-8")
+                temporary.write_text(metadata_file_text(self._info(in_file, written)),
+                                     encoding="utf-8")
                 self._stream.seal_prefix(end, crc, functools.partial(
-                    self._prefix_trailer, counts=counts, written=written))
+                    self._prefix_trailer, counts=counts, written=in_file))
                 os.replace(temporary, self.directory / METADATA_FILE)
             except OSError:
                 continue
@@ -291,7 +320,7 @@ class BagWriter:
             state = self._summary._state  # the MCAP writer's first chunk would hold them
             prefix = records(state["schemas"].values()) + records(state["channels"].values())
             self._chunks_written = True
-        data, index = chunk.write(self._stream.tell(), prefix)
+        data, index = chunk.write(self._stream.tell(), prefix, self.compression)
         self._stream.write(data)
         self._summary._state["chunk_indices"].append(index)
         stats = self._writer._Writer__statistics  # type: ignore[attr-defined]
@@ -304,6 +333,8 @@ class BagWriter:
             stats.message_end_time = max(stats.message_end_time, chunk.message_end_time)
             self._added.start = min(self._added.start, chunk.message_start_time)
             self._added.end = max(self._added.end, chunk.message_end_time)
+            self._file.start = min(self._file.start, chunk.message_start_time)
+            self._file.end = max(self._file.end, chunk.message_end_time)
         stats.message_count += total
         stats.chunk_count += 1
         for channel, count in chunk.counts.items():
@@ -312,6 +343,10 @@ class BagWriter:
             entry.count += count
             self._added.per_topic[entry.name] = entry.count
         self._chunk_closed()
+        if (self._max_size and self._stream.tell() >= self._max_size) or (
+                self._max_duration_ns and self._file.total_span() >= self._max_duration_ns):
+            self._next_file()
+            return
         if self._flush_interval_s is None or (
                 time.monotonic() - self._last_seal >= self._flush_interval_s):
             self._seal()
@@ -320,8 +355,12 @@ class BagWriter:
         """Every message added so far is in the data written (the chunk builder is empty):
         the counts the next seal writes."""
         self._writes = self._stream.writes
-        added = self._added
-        self._written = ({t.channel_id: t.count for t in self._topics.values() if t.count},
+        added, base = self._added, self._base
+        in_file = {t.name: t.count - base.get(t.name, 0) for t in self._topics.values()}
+        self._written = ({t.channel_id: in_file[t.name] for t in self._topics.values()
+                          if in_file[t.name]},
+                         Counts({n: c for n, c in in_file.items() if c}, self._file.start,
+                                self._file.end),
                          Counts(dict(added.per_topic), added.start, added.end))
         self._boundaries.append((self._stream.tell(), self._written, self._stream.crc))
 
@@ -339,6 +378,7 @@ class BagWriter:
         self._metadata_names.add(name)
         self._close_chunk()
         self._writer.add_metadata(name, dict(data))
+        self._records.append(("metadata", (name, dict(data))))
         self._after_write()
 
     def add_attachment(self, name: str, data: bytes, media_type: str) -> None:
@@ -348,6 +388,7 @@ class BagWriter:
         self._writer.add_attachment(
             create_time=0, log_time=0, name=name, media_type=media_type, data=bytes(data)
         )
+        self._records.append(("attachment", (name, bytes(data), media_type)))
         self._after_write()
 
     def _close_chunk(self) -> None:
@@ -372,22 +413,67 @@ class BagWriter:
         if self._pending:
             self._write_pending()
         self._closed = True
-        topics = list(self._topics.values())
-        metadata = bag_info(self.file_name, topics, self._added)
+        self._chunk_closed()
+        metadata = self._info(self._written[1], self._added)
         temporary = self.directory / f".{METADATA_FILE}.tmp"
         try:
-            try:
-                self._writer.add_metadata(ROSBAG2_RECORD, {"serialized_metadata": dump(metadata)})
-                self._writer.flush()  # the last chunk before the data section's CRC is taken
-                self._writer._Writer__data_section_crc = self._stream.crc  # type: ignore[attr-defined]
-                self._writer.finish()
-                self._stream.close()
-            except OSError:
-                self._seal_what_fits(temporary)
-                raise
-            finally:
-                self._stream.release()
+            self._finish_file(metadata, temporary)
             write_metadata_file(self.directory, metadata)
         except OSError as exc:
             raise self._failed(exc, temporary) from None
+
+    def _finish_file(self, metadata: Any, temporary: Path) -> None:
+        """Write the file's summary, with rosbag2's metadata record (OSError as it came)."""
+        try:
+            self._writer.add_metadata(ROSBAG2_RECORD, {"serialized_metadata": dump(metadata)})
+            self._writer.flush()  # the last chunk before the data section's CRC is taken
+            self._writer._Writer__data_section_crc = self._stream.crc  # type: ignore[attr-defined]
+            self._writer.finish()
+            self._stream.close()
+        except OSError:
+            self._seal_what_fits(temporary)
+            raise
+        finally:
+            self._stream.release()
+
+    def _next_file(self) -> None:
+        """Finish this storage file (complete, indexed) and go on in the next one, which
+        starts with the schemas, channels, metadata records and attachments added so far;
+        metadata.yaml lists it once it is sealed."""
+        in_file = self._written[1]
+        temporary = self.directory / f".{METADATA_FILE}.tmp"
+        try:
+            self._finish_file(self._info(in_file, self._written[2]), temporary)
+        except OSError as exc:
+            raise self._failed(exc, temporary) from None
+        self._finished.append((self.file_name, in_file))
+        self._open_file()
+        schemas: dict[str, int] = {}
+        for topic in self._topics.values():
+            if topic.type_name not in schemas:
+                schemas[topic.type_name] = self._writer.register_schema(
+                    name=topic.type_name, encoding=SCHEMA_ENCODING,
+                    data=message_definition(topic.type_name).encode())
+            channel_id = self._writer.register_channel(
+                topic=topic.name, message_encoding=SERIALIZATION_FORMAT,
+                schema_id=schemas[topic.type_name],
+                metadata={"offered_qos_profiles": dump(topic.qos),
+                          "topic_type_hash": topic.type_hash})
+            if channel_id != topic.channel_id or schemas[topic.type_name] != self._schemas[
+                    topic.type_name]:
+                raise BagError(f"{self.directory}: the next file numbers its channels anew")
+        self._writer.flush()
+        for kind, args in self._records:
+            if kind == "metadata":
+                self._writer.add_metadata(*args)
+            else:
+                name, data, media_type = args
+                self._writer.add_attachment(create_time=0, log_time=0, name=name,
+                                            media_type=media_type, data=data)
+        self._chunks_written = False
+        self._base = {t.name: t.count for t in self._topics.values()}
+        self._file = Counts()
+        self._boundaries.clear()
+        self._chunk_closed()
+        self._seal()
 
