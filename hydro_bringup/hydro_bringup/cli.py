@@ -42,6 +42,8 @@ from hydro_bringup.usage import (
     positive_float,
     usage_error,
 )
+from hydro_msgs_py.bag.options import add_arguments as add_bag_arguments
+from hydro_msgs_py.bag.options import bag_options
 from hydro_node_common.keep_awake import KEEP_AWAKE_MODES
 from hydro_node_common.sched import DEFAULT_PRIORITY, FIFO_MODES
 
@@ -156,6 +158,7 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
                         "or missing command, overrun) with the run still OK; more is DEGRADED "
                         f"(default {100.0 * DEFAULT_MAX_MISSED:g} %%)")
     add_live_arguments(parser)
+    add_bag_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", action="store_true",
                         help="the nodes' info messages too (default: warnings and errors)")
@@ -306,7 +309,8 @@ def _run(args: argparse.Namespace, rerun_dir: Path | None) -> int:
                                  standby=args.standby, namespace=namespace,
                                  max_missed=args.max_missed / 100.0, fifo=args.fifo,
                                  keep_awake=args.keep_awake, paired=args.paired,
-                                 external=args.controller_exe, active=args.active)
+                                 external=args.controller_exe, active=args.active,
+                                 bag_options=bag_options(args))
         except ScenarioError as exc:  # names its file already
             return usage_error(str(exc))
         except ParameterError as exc:
@@ -331,7 +335,7 @@ def _run(args: argparse.Namespace, rerun_dir: Path | None) -> int:
 
 
 def _repair_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("bag", type=Path, help="bag directory (metadata.yaml and one .mcap)")
+    parser.add_argument("bag", type=Path, help="bag directory (metadata.yaml and its .mcap files)")
 
 
 def repair(args: argparse.Namespace) -> int:

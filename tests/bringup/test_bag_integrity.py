@@ -171,12 +171,14 @@ def small_disk(tmp_path: Path) -> Iterator[Path]:
         subprocess.run(["umount", str(mount)], check=False)
 
 
+_NONE = ["--compression", "none"]  # the disk is sized for uncompressed chunks
 LAYOUTS = {
-    "one_process": ["--duration", "2"],
-    "processes": ["--duration", "2", "--processes"],
-    "graph_realtime": ["--duration", "30", "--mode", "realtime", "-p", "Te:=0.001"],
-    "composed": ["--duration", "2", "--composed"],
-    "composed_realtime": ["--duration", "2", "--composed", "--mode", "realtime"],
+    "one_process": ["--duration", "2", *_NONE],
+    "processes": ["--duration", "2", "--processes", *_NONE],
+    "graph_realtime": ["--duration", "30", "--mode", "realtime", "-p", "Te:=0.001", *_NONE],
+    "composed": ["--duration", "2", "--composed", *_NONE],
+    "composed_zstd": ["--duration", "2", "--composed", "--compression", "zstd"],
+    "composed_realtime": ["--duration", "2", "--composed", "--mode", "realtime", *_NONE],
 }
 
 

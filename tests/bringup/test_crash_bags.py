@@ -34,31 +34,42 @@ def _children(pid: int) -> list[int]:
         return []
 
 
-def _truth_on_disk(out: Path) -> int:
+def _listed(out: Path) -> list[str]:
+    info = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return list(info["relative_file_paths"])
+
+
+def _truth_on_disk(out: Path, files: int = 1) -> int:
     try:
-        return metadata_counts(out).get(topics.TRUTH, 0)
+        return metadata_counts(out).get(topics.TRUTH, 0) if len(_listed(out)) >= files else 0
     except (OSError, yaml.YAMLError, TypeError, KeyError):
         return 0
 
 
-@pytest.mark.parametrize("processes", [False, True], ids=["one_process", "processes"])
+@pytest.mark.parametrize(("processes", "bag_args"), [
+    (False, ["--compression", "zstd"]), (True, ["--compression", "zstd"]),
+    (False, ["--compression", "none"]),
+    (False, ["--compression", "zstd", "--max-bag-size", "60000"]),
+], ids=["one_process_zstd", "processes_zstd", "one_process_none", "one_process_split_zstd"])
 def test_a_killed_run_leaves_a_bag_that_every_reader_opens_as_metadata_says(
-    processes: bool, tmp_path: Path
+    processes: bool, bag_args: list[str], tmp_path: Path
 ) -> None:
     out = tmp_path / "run"
     before = shm_entries()
     args = [sys.executable, "-m", "hydro_bringup.cli", "run", str(CONFIG), "--out", str(out),
-            "--duration", "0.5", "--quiet", *(["--processes"] if processes else [])]
+            "--duration", "0.5", "--quiet", *(["--processes"] if processes else []), *bag_args]
     child = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                              start_new_session=True)
     nodes: list[int] = []
     try:
         deadline = time.monotonic() + 120
-        while _truth_on_disk(out) == 0 and child.poll() is None and time.monotonic() < deadline:
+        files = 2 if "--max-bag-size" in bag_args else 1
+        while (_truth_on_disk(out, files) == 0 and child.poll() is None
+               and time.monotonic() < deadline):
             nodes = _children(child.pid) or nodes
             time.sleep(0.05)  # polls the bag on disk; the run owes us no signal
         assert child.poll() is None, "the run ended before its first chunk reached the disk"
-        assert _truth_on_disk(out) > 0
+        assert _truth_on_disk(out, files) > 0
         child.send_signal(signal.SIGKILL)
         child.wait(timeout=30)
     finally:
@@ -73,6 +84,8 @@ def test_a_killed_run_leaves_a_bag_that_every_reader_opens_as_metadata_says(
     assert not [pid for pid in nodes if Path(f"/proc/{pid}").exists()]
     claimed = metadata_counts(out)
     assert claimed.get(topics.TRUTH, 0) > 0
+    if "--max-bag-size" in bag_args:  # killed once the bag had been split
+        assert len(_listed(out)) > 1
     assert reader_counts(out) == dict.fromkeys(READERS, claimed)
     ks = [convert.sample_index(m.message.header.stamp, 20_000)
           for m in bag.read_messages(out, [topics.TRUTH])]

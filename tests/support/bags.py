@@ -22,13 +22,17 @@ def metadata_counts(directory: Path) -> dict[str, int]:
 
 def reader_counts(directory: Path) -> dict[str, dict[str, int]]:
     """Topic -> messages read, by rosbags (AnyReader, over metadata.yaml), by the mcap reader
-    (in log-time order) and by mcap_ros2 (decoding each message); a reader that refuses the
-    bag raises."""
-    (mcap_file,) = directory.glob("*.mcap")
+    (in log-time order) and by mcap_ros2 (decoding each message), each file metadata.yaml
+    lists; a reader that refuses the bag raises."""
+    info = yaml.safe_load((directory / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    files = [directory / name for name in info["relative_file_paths"]]  # a split bag: several
     with AnyReader([directory]) as reader:
         rosbags = Counter(c.topic for c, _, _ in reader.messages())
-    with mcap_file.open("rb") as stream:
-        mcap = Counter(c.topic for _, c, _ in make_reader(stream).iter_messages(
-            log_time_order=True))
-    decoded = Counter(m.channel.topic for m in read_ros2_messages(str(mcap_file)))
+    mcap: Counter[str] = Counter()
+    decoded: Counter[str] = Counter()
+    for mcap_file in files:
+        with mcap_file.open("rb") as stream:
+            mcap.update(c.topic for _, c, _ in make_reader(stream).iter_messages(
+                log_time_order=True))
+        decoded.update(m.channel.topic for m in read_ros2_messages(str(mcap_file)))
     return {"rosbags": dict(rosbags), "mcap": dict(mcap), "mcap_ros2": dict(decoded)}

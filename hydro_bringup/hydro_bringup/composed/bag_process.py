@@ -63,15 +63,16 @@ def _unpack(data: bytes) -> tuple[Block, np.ndarray]:
 
 
 def serve(conn: Connection, directory: str, recorder_args: dict[str, Any],
-          flush_interval_s: float) -> None:
-    """The child: a bag at ``directory`` fed from ``conn`` until a 'close' call or EOF."""
+          flush_interval_s: float, bag_options: dict[str, Any] | None = None) -> None:
+    """The child: a bag at ``directory`` fed from ``conn`` until a 'close' call or EOF
+    (``bag_options``: BagWriter's compression and split limits; compressing is the child's)."""
     from hydro_bringup.composed.recording import RECORDER_CALLS, BlockRecorder
 
     for sig in (signal.SIGINT, signal.SIGTERM):  # the loop's process says when to close
         signal.signal(sig, signal.SIG_IGN)
     writer: BagWriter | None = None
     try:
-        writer = BagWriter(directory, flush_interval_s=flush_interval_s)
+        writer = BagWriter(directory, flush_interval_s=flush_interval_s, **(bag_options or {}))
         recorder = BlockRecorder(writer, **recorder_args)
         conn.send(("ready", None))
         while True:
@@ -129,15 +130,18 @@ class BagProcess:
     """A composed bag written by a child process (see the module docstring)."""
 
     def __init__(self, directory: Path, recorder_args: Mapping[str, Any],
-                 flush_interval_s: float, events: EventLog | None = None) -> None:
-        """``events``: the messages no block holds, sent with the blocks and at the end."""
+                 flush_interval_s: float, events: EventLog | None = None,
+                 bag_options: Mapping[str, Any] | None = None) -> None:
+        """``events``: the messages no block holds, sent with the blocks and at the end;
+        ``bag_options``: BagWriter's compression and split limits, used in the child."""
         self.events = events
         recorder_args = {**recorder_args, "events": events is not None}
         context = multiprocessing.get_context("spawn")
         self._conn, child = context.Pipe()
         enlarge_send_buffer(self._conn.fileno(), SEND_BUFFER_BYTES)
         self._process = context.Process(
-            target=serve, args=(child, str(directory), dict(recorder_args), flush_interval_s),
+            target=serve, args=(child, str(directory), dict(recorder_args), flush_interval_s,
+                                dict(bag_options or {})),
             name="hydro-composed-bag", daemon=True)
         self._process.start()
         child.close()

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from hydro_bringup.usage import check_new_directory, usage_error
+from hydro_msgs_py.bag.options import bag_options
 
 
 def run_composed(args: argparse.Namespace, params: dict[str, Any], out: Path) -> int:
@@ -27,7 +28,7 @@ def run_composed(args: argparse.Namespace, params: dict[str, Any], out: Path) ->
         runner = ComposedRunner(args.config, out, duration=args.duration, timing=args.mode,
                                 params=params, max_missed=args.max_missed / 100.0,
                                 standby=args.standby, fifo=args.fifo,
-                                keep_awake=args.keep_awake)
+                                keep_awake=args.keep_awake, bag_options=bag_options(args))
     except ScenarioError as exc:
         return usage_error(str(exc))
     except (ParameterError, ValueError, RuntimeError) as exc:

@@ -209,10 +209,12 @@ class LocalBag:
     """The bag in this process (lockstep): a BagWriter and its BlockRecorder."""
 
     def __init__(self, directory: Path, recorder: dict[str, Any],
-                 events: EventLog | None = None) -> None:
+                 events: EventLog | None = None,
+                 bag_options: Mapping[str, Any] | None = None) -> None:
         """``recorder``: BlockRecorder's arguments but the writer; ``events``: the messages
-        no block holds, written with each block and at the end."""
-        self.writer = BagWriter(directory)
+        no block holds, written with each block and at the end; ``bag_options``: BagWriter's
+        keyword arguments (compression, split limits)."""
+        self.writer = BagWriter(directory, **(bag_options or {}))
         self.recorder = BlockRecorder(self.writer, **recorder, events=events is not None)
         self.events = events
 

@@ -86,6 +86,7 @@ class ComposedRunner:
         context: Context | None = None,
         fifo: str = "auto",
         keep_awake: str = "off",
+        bag_options: Mapping[str, Any] | None = None,
     ) -> None:
         """Load and check the scenario as the graph runner does (ParameterError /
         ScenarioError: one line, nothing started). ``out``: the bag directory, None for no
@@ -93,8 +94,10 @@ class ComposedRunner:
         ``standby``: more controller nodes, inactive, for ``hydro switch``. ``context``: the
         rclpy Context of the faces (default: one of their own). ``fifo``, ``keep_awake``: as
         the graph runner's (SCHED_FIFO for the rig's threads and its bag process, CPUs kept
-        out of halt; 'auto': realtime runs)."""
+        out of halt; 'auto': realtime runs). ``bag_options``: BagWriter's compression and
+        split limits (hydro_msgs_py.bag.options; default: one uncompressed file)."""
         self.config = Path(config)
+        self.bag_options = dict(bag_options or {})
         self.plan = plan_run(self.config, duration=duration, timing=timing, params=params,
                              standby=standby, max_missed=max_missed)  # the graph runner's checks
         self.max_missed, self.params = max_missed, self.plan.params
@@ -175,9 +178,9 @@ class ComposedRunner:
                     "ideal": self._ideal, "S": float(s.plant.servo.S)}
         if self.timing == REALTIME:
             self._bag = BagProcess(self.out, {**recorder, "chunk_samples": REALTIME_CHUNK},
-                                   REALTIME_FLUSH_S, events)
+                                   REALTIME_FLUSH_S, events, self.bag_options)
         else:
-            self._bag = LocalBag(self.out, recorder, events)
+            self._bag = LocalBag(self.out, recorder, events, self.bag_options)
         bag = self._bag
         bag.call("add_attachment", self.config.name, self.config.read_bytes(),
                  "application/yaml")

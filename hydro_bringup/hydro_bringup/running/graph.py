@@ -133,6 +133,7 @@ class GraphRunner:
         paired: bool = False,
         external: Sequence[tuple[str, Sequence[str]]] = (),
         active: str = CONTROLLER,
+        bag_options: Mapping[str, Any] | None = None,
     ) -> None:
         """Load and check the scenario (ParameterError / ScenarioError: one line, nothing
         started). ``out``: the bag directory (absent or empty), None for no bag. ``params``:
@@ -153,7 +154,9 @@ class GraphRunner:
         (running.observer_controller). ``external``: (node name, command line) of controllers
         that are not ours, each started as a process of its own (``processes`` only) under
         that node name; ``active``: the controller that drives the valve from sample 0, ours
-        or one of them (ours then starts as a standby)."""
+        or one of them (ours then starts as a standby). ``bag_options``: BagWriter's
+        compression and split limits (hydro_msgs_py.bag.options; default: one uncompressed
+        file)."""
         if external and not processes:
             raise ValueError("a controller executable needs processes=True (--processes): "
                              "it runs as a process of its own")
@@ -167,6 +170,7 @@ class GraphRunner:
         self.topology, self.namespace = self.plan.topology, self.plan.namespace
         self.standby = list(self.plan.standby)
         self.out = None if out is None else Path(out)
+        self.bag_options = dict(bag_options or {})
         self.processes = processes
         if paired and not processes:
             raise ValueError("paired needs processes=True: in one process every node is paired")
@@ -255,7 +259,7 @@ class GraphRunner:
             self.nodes = start_nodes(self.plan, self.context, self._args.arguments(),
                                      self.log_level)
         if self.out is not None:
-            self._writer = BagWriter(self.out)
+            self._writer = BagWriter(self.out, **self.bag_options)
             write_run(self._writer, self._run_record(), self.config)
         set_log_level(self.namespace, RECORDER, self.log_level)
         self.recorder = Recorder(self._writer, self.topology.recorded, self.timing,

@@ -42,6 +42,8 @@ from hydro_bringup.running.topology import NODE_MODULES, RunPlan, topology
 from hydro_bringup.usage import EXIT_FAILED, EXIT_OK, Subcommand, default_bag, usage_error
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError
+from hydro_msgs_py.bag.options import add_arguments as add_bag_arguments
+from hydro_msgs_py.bag.options import bag_options
 from hydro_msgs_py.bag.run_records import RunRecord
 from hydro_msgs_py.qos import LOCKSTEP
 from hydro_msgs_py.scenario import ScenarioError, dump_params_file, load_params_file
@@ -346,6 +348,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", action="store_true",
                         help="the recorder's info messages too (default: warnings and errors)")
+    add_bag_arguments(parser)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -370,7 +373,8 @@ def main(args: argparse.Namespace) -> int:
             dump_params_file(rig.scenario(), config)
             try:
                 runner = RigRecorder(config, out, rig, context=context, namespace=namespace,
-                                     log_level=None if args.verbose else "warn")
+                                     log_level=None if args.verbose else "warn",
+                                     bag_options=bag_options(args))
             except (ParameterError, ScenarioError) as exc:
                 return usage_error(f"the rig's parameters: {exc}")
             bar = None if args.quiet else ProgressBar(runner.scenario.te)
