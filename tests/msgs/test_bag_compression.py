@@ -120,7 +120,8 @@ def split_bag(directory: Path, option: str = "zstd", **limits: Any) -> list[tupl
     """A bag split into several files, with a metadata record and an attachment added at its
     start and a metadata record at its end."""
     messages = sample_messages(1500, seed=9)
-    writer = bag.BagWriter(directory, compression=option, chunk_size=8 * 1024, **limits)
+    writer = bag.BagWriter(directory, compression=option, chunk_size=8 * 1024,
+                           flush_interval_s=None, **limits)  # chunks by size alone
     writer.add_metadata("hydro_run", {"config": "fig7.yaml"})
     writer.add_attachment("fig7.yaml", b"te: 2.0e-5\n", "application/yaml")
     from hydro_msgs_py import qos, topics
@@ -170,7 +171,9 @@ def test_a_split_bag_reads_as_one_bag(tmp_path: Path, limits: dict[str, Any],
 
 def test_a_split_bag_cut_in_its_last_file_is_repaired_across_files(tmp_path: Path) -> None:
     messages = split_bag(tmp_path / "run", "zstd", max_bag_size=40_000)
-    names = metadata(tmp_path / "run")["relative_file_paths"]
+    info = metadata(tmp_path / "run")
+    names = info["relative_file_paths"]
+    assert info["files"][-1]["message_count"] > 0
     last = tmp_path / "run" / names[-1]
     last.write_bytes(last.read_bytes()[: last.stat().st_size // 2])
     with pytest.raises(BagError, match="hydro repair"):

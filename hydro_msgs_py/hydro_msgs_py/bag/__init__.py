@@ -17,7 +17,6 @@ from hydro_msgs_py.bag.layout import (
     SCHEMA_ENCODING,
     SERIALIZATION_FORMAT,
     STORAGE_ID,
-    WRITE_BATCH,
     BagError,
     BagWriteError,
 )
@@ -46,7 +45,6 @@ __all__ = [
     "SCHEMA_ENCODING",
     "SERIALIZATION_FORMAT",
     "STORAGE_ID",
-    "WRITE_BATCH",
     "BagAttachment",
     "BagError",
     "BagMessage",

@@ -23,10 +23,6 @@ CHUNK_SIZE: Final = 256 * 1024
 FLUSH_INTERVAL_S: Final = 1.0
 """Default longest wall-clock time [s] between two chunks reaching the disk."""
 
-WRITE_BATCH: Final = 256
-"""Messages buffered before they go to the MCAP writer (flush, close and any other record write
-them at once; a killed process loses them with the chunk being built, as before)."""
-
 COMPRESSION: Final = {
     None: CompressionType.NONE,
     "none": CompressionType.NONE,

@@ -25,7 +25,6 @@ from hydro_msgs_py.bag.layout import (
     ROSBAG2_RECORD,
     SCHEMA_ENCODING,
     SERIALIZATION_FORMAT,
-    WRITE_BATCH,
     BagError,
     BagWriteError,
 )
@@ -99,7 +98,6 @@ class BagWriter:
         self._pending: list[tuple[Topic, bytes, int, int]] = []  # not yet given to the writer
         # pending messages become one chunk of chunk_size bytes built in one pass
         # (message_chunk), not message by message through the MCAP writer's builder
-        self._direct = True
         self.compression = "" if compression in (None, "none") else str(compression)
         self._pending_bytes = 0
         self._closed = False
@@ -254,40 +252,17 @@ class BagWriter:
         pending.append((entry, data, log_time_ns,
                         log_time_ns if publish_time_ns is None else publish_time_ns))
         self._pending_bytes += len(data)
-        if (self._pending_bytes >= self._chunk_size if self._direct
-                else len(pending) >= WRITE_BATCH) or (
+        if self._pending_bytes >= self._chunk_size or (
             self._flush_interval_s is not None
             and time.monotonic() - self._last_flush >= self._flush_interval_s
         ):
             self._write_pending()
 
     def _write_pending(self) -> None:
-        """Hand the buffered messages to the MCAP writer, in order (a batch runs the writer's
-        code hot: half the time per message of one call at a time, between DDS callbacks)."""
+        """The buffered messages, in order, as one chunk (built in one pass: message_chunk)."""
         pending, self._pending = self._pending, []
         self._pending_bytes = 0
-        if self._direct:
-            self._write_direct(pending)
-            return
-        added, add = self._added, self._writer.add_message
-        stream = self._stream
-        for entry, data, log_time_ns, publish_time_ns in pending:
-            add(channel_id=entry.channel_id, log_time=log_time_ns, data=data,
-                publish_time=publish_time_ns, sequence=entry.count % 2**32)
-            entry.count += 1
-            added.per_topic[entry.name] = entry.count
-            added.start = min(added.start, log_time_ns)
-            added.end = max(added.end, log_time_ns)
-            if stream.writes != self._writes:  # this message closed a chunk
-                self._chunk_closed()
-                if self._flush_interval_s is None or (
-                        time.monotonic() - self._last_seal >= self._flush_interval_s):
-                    self._seal()
-        if (
-            self._flush_interval_s is not None
-            and time.monotonic() - self._last_flush >= self._flush_interval_s
-        ):
-            self.flush()
+        self._write_direct(pending)
 
     def _write_direct(self, pending: list[tuple[Topic, bytes, int, int]]) -> None:
         """The messages as one chunk (write_chunk counts, indexes and seals it), each topic's
