@@ -39,6 +39,8 @@ from hydro_bringup.running.recorder import NODE_NAME as RECORDER
 from hydro_bringup.running.recorder import Recorder
 from hydro_msgs_py import topics
 from hydro_msgs_py.bag import BagError
+from hydro_msgs_py.bag.options import add_arguments as add_bag_arguments
+from hydro_msgs_py.bag.options import bag_options
 from hydro_msgs_py.bag.run_records import RunRecord
 from hydro_msgs_py.qos import LOCKSTEP
 from hydro_msgs_py.scenario import ScenarioError, dump_params_file, load_params_file
@@ -343,6 +345,7 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", action="store_true",
                         help="the recorder's info messages too (default: warnings and errors)")
+    add_bag_arguments(parser)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -367,7 +370,8 @@ def main(args: argparse.Namespace) -> int:
             dump_params_file(rig.scenario(), config)
             try:
                 runner = RigRecorder(config, out, rig, context=context, namespace=namespace,
-                                     log_level=None if args.verbose else "warn")
+                                     log_level=None if args.verbose else "warn",
+                                     bag_options=bag_options(args))
             except (ParameterError, ScenarioError) as exc:
                 return usage_error(f"the rig's parameters: {exc}")
             bar = None if args.quiet else ProgressBar(runner.scenario.te)
