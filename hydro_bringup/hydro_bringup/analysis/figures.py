@@ -1,22 +1,8 @@
-"""``hydro figures``: regenerate the paper's Figures 2-7 as PNG, from bags or the direct engine.
+"""``hydro figures``: the paper's Figures 2-7 as PNG, from bags or the direct engine.
 
     hydro figures --bags DIR [--out OUT] [--force]   # bags DIR/fig2 ... DIR/fig7
     hydro figures --from-engine config/ [--out OUT]  # runs config/fig2.yaml ... fig7.yaml
-
-Each figure goes to OUT/figN.png (default reports/figures/); a figure file that exists is
-not overwritten without ``--force`` (docs/figures/ holds the committed ones). Each shows what
-the paper's figure shows:
-
-- Figures 2-5 (the behaviour of the system under the four controllers): rod position x3 and
-  the reference x3ref, with a zoom of the steady state (the paper zooms in Figure 4), the load
-  pressure difference x1 and the valve current u;
-- Figures 6 and 7 (observer and system, state feedback and estimated-state feedback): x3 and
-  z3, x2 and z~2, x1 and z~1, each with its estimation error over the last 10 % zoomed, and
-  the valve current u with its tail zoomed (a band in the steady state reads as a band).
-
-Without ROS, ``--from-engine`` runs the direct engine (hydro_bringup.closed_loop.engine), which
-gives the
-same samples as the graph; ``--duration`` shortens the runs (the files say 0.5 s).
+What each figure shows, and the committed ones: docs/analysis.md, "Figures".
 """
 
 from __future__ import annotations

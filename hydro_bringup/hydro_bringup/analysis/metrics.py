@@ -1,14 +1,6 @@
-"""Run metrics a control engineer reads first, from sampled signals (pure numpy).
-
-Definitions (also in docs/analysis.md):
-- steady-state error: mean of x3 - x3ref over the last `tail` fraction of the run (default 10 %);
-- settling time (2 %, 5 %): first time after which |x3 - x3ref| stays within that fraction of the
-  step |x3ref - x3(0)|; NaN if it never settles;
-- overshoot: max(0, max over the run of (x3 - x3ref) sign(step)) / |step|, in percent;
-- chattering index: mean |u_k - u_{k-1}| over the tail divided by the tail's RMS current, i.e. the
-  relative sample-to-sample current jump (0 for a smooth current, 2 for a full-amplitude
-  bang-bang at every sample);
-- time in saturation: samples with the valve saturated, times Te.
+"""Run metrics from sampled signals (pure numpy): steady-state error, settling time, overshoot,
+chattering index, time in saturation, tail variation; definitions in docs/analysis.md,
+"Metric definitions".
 """
 
 from __future__ import annotations

@@ -1,9 +1,8 @@
 """PNG plots of one run or several overlaid (matplotlib, Agg backend: no display needed).
 
-Units as the paper plots them: position in cm, pressure difference in bar, current in mA,
-velocity in m/s, time in s. Every function takes a list of runs (one run: truth solid,
-estimate dashed; several: one colour per run), writes one PNG and returns its path, or None
-when no run has the data the plot needs (e.g. no estimate in the bag).
+Units as the paper plots them (cm, bar, mA, m/s, s); one run: truth solid, estimate dashed;
+several: one colour per run. Each ``*_plot`` writes one PNG and returns its path, or None when
+no run has the data it needs. The files a report holds: docs/analysis.md, "Reading a report".
 """
 
 from __future__ import annotations

@@ -1,16 +1,7 @@
 """``hydro replay BAG --redrive CONFIG --out DIR``: a recorded run offline through new cores.
 
-Feeds the recorded measurements (position y_k; for state_source full_state also the measured
-pressure difference and the ideal-sensor velocity) and the recorded commands u_k through the
-observer and controller cores built from CONFIG
-(hydro_bringup.closed_loop.scenario.Scenario.from_file), and writes a new bag DIR with the
-recorded topics, the new estimate on /hydro/observer/estimate and the new controller output on
-/hydro/redrive/command. It is an OPEN-LOOP redrive: the plant is not re-simulated, the new
-commands are never applied, and the observer advances with the recorded commands (the current
-the recorded plant really received), so that different algorithms are compared on identical
-data. The recorded /hydro/controller/command stays in the new bag as the plant's input. With
-CONFIG equal to the recording's configuration the new estimate and command equal the recorded
-ones bit for bit (tests/bringup/analysis/test_replay.py).
+Open loop: the recorded measurements and commands go through CONFIG's observer and controller
+into a new bag; the plant is not re-simulated. What that means: docs/analysis.md, "Redrive".
 """
 
 from __future__ import annotations

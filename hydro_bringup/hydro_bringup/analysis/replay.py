@@ -1,33 +1,8 @@
 """``hydro replay``: play a recorded run back live, or redrive it offline through new cores.
 
-Live replay::
-
-    hydro replay BAG [--topics T ...] [--rate R] [--loop] [--wait-for-subscribers S]
-                     [--step-on TOPIC [--step-timeout S]]
-
-republishes the recorded messages as the CDR bytes they were recorded in (rclpy's
-Publisher.publish accepts bytes and hands them to rmw as a serialized message: nothing is
-decoded and encoded again), each on a publisher of its recorded type and of the contract's QoS
-(hydro_msgs_py.qos, the bag's timing mode; history deepened to qos.RECORDING_DEPTH so that a
-fast replay loses nothing to a slow reader's acknowledgements). /clock is replayed from the bag
-with the rest, so nodes with use_sim_time follow the recorded time. Messages are paced by their
-sample time (header.stamp, or Clock.clock): R = 1 plays in real time, R = 2 twice as fast,
-R = 0 as fast as possible. To run a live observer and controller against the recorded plant,
-replay only the plant's topics, in lockstep with the live controller's answers::
-
-    hydro replay BAG --topics /hydro/plant/position --step-on /hydro/controller/command
-
-(--step-on TOPIC: before sample k+1, wait for TOPIC's message stamped k; without it a replay
-faster than the nodes overruns their lockstep history).
-
-DDS stays on this machine: ROS_AUTOMATIC_DISCOVERY_RANGE defaults to LOCALHOST here.
-
-Offline redrive (hydro_bringup.analysis.redrive)::
-
-    hydro replay BAG --redrive CONFIG --out DIR
-
-feeds the recorded measurements and commands through the observer and controller cores of
-CONFIG, open loop, into a new bag.
+    hydro replay BAG [--topics T ...] [--rate R] [--loop] [--step-on TOPIC]
+    hydro replay BAG --redrive CONFIG --out DIR      # hydro_bringup.analysis.redrive
+Raw CDR, the contract's QoS, /clock from the bag: docs/analysis.md, "Live replay".
 """
 
 from __future__ import annotations

@@ -1,20 +1,8 @@
 """``hydro report BAG... [--out DIR]``: metrics, plots and a Markdown report of recorded runs.
 
-One bag: OUT/metrics.json (the run's figures), OUT/report.md and OUT/<plot>.png (position with
-a zoom inset of the steady state, valve current, pressure difference and velocity, truth vs
-estimate, estimation errors). Several bags: the same for each run in OUT/<run>/, and in OUT a
-comparison table (report.md), metrics.json holding every run, and overlaid plots
-(compare_<plot>.png). ``--engine CONFIG`` adds a run of the direct engine (no ROS) for a
-parameter file, so a report also serves without a recording.
-
-The metrics are those of hydro_bringup.analysis.metrics (definitions in docs/analysis.md), computed
-from the truth topic: steady-state error, 2 % / 5 % settling time, overshoot, RMS and peak
-current, chattering index, time in saturation (needs u_max from the bag's configuration),
-observer errors against the truth, the guard counts the bag records, and over the tail the mean,
-peak to peak and sample-to-sample change (peak to peak, RMS) of the current, the position and
-each estimate (``tail_variation``).
-
-Exit status 0; 2 with one line on stderr for a missing or unreadable bag or bad arguments.
+One bag: OUT/metrics.json, OUT/report.md and the plots; several: one folder per run and a
+comparison in OUT. ``--engine CONFIG`` adds a direct-engine run. Exit 0; 2 with one line on
+stderr. The files and the metrics: docs/analysis.md, "Reading a report", "Metric definitions".
 """
 
 from __future__ import annotations
