@@ -1,14 +1,8 @@
-"""`hydro bench`: the speed figures of the rig, measured in one run on one machine.
+"""``hydro bench``: the rig's speed figures, measured in one run on one machine.
 
-Prints a table and writes JSON: lockstep loops per wall second in one process and in three
-(recording on), the recorder's throughput and the bag's bytes per simulated second, realtime
-mode across processes (the highest sample rate held, by the run's own verdict: missing
-commands and overruns within RunResult.max_missed; and the command latency at each rate), the
-cost curve of 1, 2, 4 namespaced rigs at once (one process per rig: aggregate and per-rig
-loops/s, max RSS; :mod:`hydro_bringup.benchmarks.bench_rigs`),
-and the direct engine (one run, a batch, a plain loop), with each ROS figure as a ratio to the
-engine measured in the same run. Timings on a shared 2-core machine are noisy: compare figures
-of one run with each other, not across runs.
+Prints a table and writes JSON: every layout in lockstep and realtime, the recorder, the bag,
+the cost curve of namespaced rigs and the direct engine, each ROS figure beside its rclpy
+floor. What each row is and what limits it: docs/performance.md.
 """
 
 from __future__ import annotations

@@ -1,28 +1,8 @@
 """The rclpy floor of the lockstep loop: the graph's own topics, QoS and messages, no work.
 
-Stand-in nodes forward CDR bytes exactly as the rig's nodes do (raw subscriptions, the
-EventsExecutor, Fast DDS, `config/fastdds_localhost.xml`), but compute nothing: the plant
-answers command k with sample k+1's messages, the observer answers position k with estimate
-k, the controller answers (position k, estimate k) with command k. Whatever loops/s this
-reaches is the most the rig can reach in rclpy with that topology, whatever its Python does;
-``hydro bench`` prints it beside the rig's figures (docs/performance.md, where the time goes).
-The loop latency is the plant's: command k received minus sample k published.
-
-Topologies (messages published, deliveries per sample):
-
-- ``rig``: the graph as recorded today: position, truth, /clock, estimate, command published;
-  position to observer, controller, recorder; estimate to controller, recorder; command to
-  plant, observer, recorder; truth and /clock to the recorder (5 publishes, 10 deliveries);
-- ``rig_tap``: the rig with a recorder that subscribes to the command topic only (truth and
-  /clock are still published, to nobody): what a recorder fed in-process with the other
-  topics would leave (5 publishes, 6 deliveries);
-- ``rig_no_recorder``: the same without the recorder and the topics only it reads (3, 5);
-- ``ring``: plant -> observer -> controller -> plant, one topic each (3, 3).
-
-``processes=True``: observer, controller and recorder each in a process of their own (``python
--m hydro_bringup.benchmarks.bench_floor --role ROLE --topology T``), the plant in the calling one:
-the
-layout of ``hydro run --processes`` (there the recorder is in the runner's process).
+Stand-in nodes forward CDR bytes as the rig's nodes do but compute nothing, so the loops/s
+reached is the most rclpy allows that topology (:data:`TOPOLOGIES`); ``hydro bench`` prints it
+beside the rig's figures (docs/performance.md, "What limits each figure").
 """
 
 from __future__ import annotations
@@ -51,6 +31,20 @@ from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.qos import LOCKSTEP, qos_for, recording_qos
 
 TOPOLOGIES: tuple[str, ...] = ("rig", "rig_tap", "rig_no_recorder", "ring")
+"""The topologies measured (messages published, deliveries per sample, as in COUNTS):
+
+- ``rig``: position, truth, /clock, estimate, command published; position to observer,
+  controller, recorder; estimate to controller, recorder; command to plant, observer, recorder;
+  truth and /clock to the recorder (5 publishes, 10 deliveries);
+- ``rig_tap``: the rig with a recorder that subscribes to the command topic only (truth and
+  /clock are still published, to nobody): what a recorder fed in-process with the other
+  topics leaves (5 publishes, 6 deliveries);
+- ``rig_no_recorder``: the same without the recorder and the topics only it reads (3, 5);
+- ``ring``: plant -> observer -> controller -> plant, one topic each (3, 3).
+
+The plant answers command k with sample k+1's messages, the observer answers position k with
+estimate k, the controller answers (position k, estimate k) with command k.
+"""
 COUNTS = {"rig": (5, 10), "rig_tap": (5, 6), "rig_no_recorder": (3, 5), "ring": (3, 3)}
 TE_NS = convert.period_ns(2e-5)
 MATCH_TIMEOUT_S = 20.0
@@ -211,7 +205,27 @@ def _child_env(ctx: Context) -> dict[str, str]:
 
 def measure_floor(topology: str, samples: int = 5000, context: Context | None = None,
                   processes: bool = False) -> FloorFigures:
-    """Run ``samples`` loops of ``topology`` (TOPOLOGIES) and time them."""
+    """Run ``samples`` loops of ``topology`` and time them.
+
+    The stand-ins use the rig's raw subscriptions, the EventsExecutor and Fast DDS with
+    ``config/fastdds_localhost.xml``. The loop latency is the plant's: command k received minus
+    sample k published.
+
+    Args:
+        topology: one of :data:`TOPOLOGIES`.
+        samples: loops to time.
+        context: an initialised rclpy context to use; None: one of its own, shut down at the end.
+        processes: observer, controller and recorder each in a process of their own (``python
+            -m hydro_bringup.benchmarks.bench_floor --role ROLE --topology T``), the plant in
+            the calling one: the layout of ``hydro run --processes``.
+
+    Returns:
+        The loops per second, the counts per sample and the latency's p50, p99 and max [us].
+
+    Raises:
+        ValueError: an unknown topology.
+        RuntimeError: the nodes did not match, or the loop stalled.
+    """
     if topology not in TOPOLOGIES:
         raise ValueError(f"topology must be one of {TOPOLOGIES}; got {topology!r}")
     own = context is None

@@ -1,14 +1,7 @@
 """The cost curve of namespaced rigs on one machine (``hydro bench --rigs 1,2,4``).
 
-N rigs run at once, each in its own OS process (the HIL case: one rig per process), each a
-one-process lockstep graph with its recorder, under /rig1 ... /rigN in the same ROS domain.
-Each rig process runs :func:`main` of this module and writes its figures to a JSON file, with
-its peak RSS (VmHWM of /proc/self/status at the end: the rig with all its nodes and its
-recorder; not ``ru_maxrss``, which for a child started from a large process counts that
-process's pages at the fork too). Sample times are CLOCK_MONOTONIC, the same clock in every
-process, so the rigs' windows compare: the aggregate rate is all the rigs' samples over the
-window from the first rig's sample 0 to the last rig's last sample, and ``overlap`` says how
-much of that window all N rigs were running (start-up skew makes it less than 1).
+N rigs at once, each a one-process lockstep graph with its recorder in its own OS process,
+under /rig1 ... /rigN in one ROS domain (docs/performance.md, "What limits each figure").
 """
 
 from __future__ import annotations
@@ -37,7 +30,13 @@ class RigFigures:
 
 @dataclasses.dataclass(frozen=True)
 class CostPoint:
-    """N rigs at once."""
+    """N rigs at once.
+
+    Sample times are CLOCK_MONOTONIC, the same clock in every process, so the rigs' windows
+    compare: the aggregate rate is all the rigs' samples over the window from the first rig's
+    sample 0 to the last rig's last sample, and ``overlap`` says how much of that window all N
+    rigs were running (start-up skew makes it less than 1).
+    """
 
     rigs: int
     aggregate_loops_per_s: float
@@ -98,9 +97,13 @@ def _point(per_rig: Sequence[RigFigures]) -> CostPoint:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """One rig process: ``python -m hydro_bringup.benchmarks.bench_rigs CONFIG OUT DURATION
-    NAMESPACE
-    FIGURES``; runs the rig and writes its figures (JSON) to FIGURES; exit 1 if it failed."""
+    """One rig process of a cost-curve point; runs the rig and writes its figures (JSON).
+
+    ``python -m hydro_bringup.benchmarks.bench_rigs CONFIG OUT DURATION NAMESPACE FIGURES``
+
+    Returns:
+        0; 1 if the run failed or its recorder missed its first or last sample.
+    """
     from hydro_bringup.running.graph import GraphRunner
 
     config, out, duration, namespace, figures = sys.argv[1:] if argv is None else argv
@@ -119,7 +122,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def peak_rss_mb() -> float:
-    """This process's peak resident set size [MiB] since its exec (VmHWM)."""
+    """This process's peak resident set size [MiB] since its exec (VmHWM).
+
+    VmHWM of /proc/self/status, not ``ru_maxrss``, which for a child started from a large
+    process counts that process's pages at the fork too.
+
+    Raises:
+        RuntimeError: /proc/self/status has no VmHWM line.
+    """
     for line in Path("/proc/self/status").read_text().splitlines():
         if line.startswith("VmHWM:"):
             return int(line.split()[1]) / 1024
