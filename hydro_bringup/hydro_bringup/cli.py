@@ -1,12 +1,8 @@
 """The ``hydro`` command: ``run`` and ``repair`` here, the other subcommands in their own modules.
 
-A subcommand is one :class:`~hydro_bringup.cli_support.Subcommand` (a name, a help line, a function
-that adds its arguments to its argparse parser, a function that runs it and returns the exit
-code). A module that holds one names it ``SUBCOMMAND`` and is listed in :data:`COMMANDS`; this
-module imports it only when that subcommand (or the overall help) is asked for, so a slow or
-broken subcommand neither slows nor breaks the others. The subcommand modules never import this
-one: what they share with it (exit codes, argument types, one-line errors) is
-hydro_bringup.cli_support.
+Each subcommand module names its :class:`~hydro_bringup.cli_support.Subcommand` ``SUBCOMMAND``
+and is listed in :data:`COMMANDS`, imported only when asked for, so a broken one breaks no
+other; what they share is hydro_bringup.cli_support (docs/design.md, "The layers").
 """
 
 from __future__ import annotations

@@ -1,12 +1,8 @@
 """What every ``hydro`` subcommand shares: exit codes, the :class:`Subcommand` record, one-line
 usage errors, argparse value types and output-directory checks.
 
-The command (hydro_bringup.cli) and its subcommand modules both import this module; the
-subcommands never import the command, which imports them (cli.COMMANDS).
-
-Exit codes: 0 done (also after Ctrl-C / SIGTERM, with the bag closed and kept), 1 the run failed
-(diverged, stalled, a node died) or is DEGRADED (samples missing from the bag), 2 bad usage,
-configuration or parameter (one line on stderr).
+Both the command (hydro_bringup.cli) and its subcommand modules import it; the subcommands never
+import the command (docs/design.md, "The layers").
 """
 
 from __future__ import annotations
@@ -23,13 +19,17 @@ from pathlib import Path
 from typing import Any
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+"""0 done (also after Ctrl-C / SIGTERM, with the bag closed and kept); 1 the run failed
+(diverged, stalled, a node died) or is DEGRADED (samples missing from the bag); 2 bad usage,
+configuration or parameter (one line on stderr)."""
 NODE_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 """rcl's rule for a node's name (and each token of a namespace)."""
 
 
 @dataclass(frozen=True)
 class Subcommand:
-    """One ``hydro <name>`` subcommand."""
+    """One ``hydro <name>`` subcommand: its name, its help line, a function that adds its
+    arguments to its argparse parser and a function that runs it and returns the exit code."""
 
     name: str
     help: str
