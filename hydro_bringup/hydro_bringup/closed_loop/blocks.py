@@ -1,12 +1,5 @@
-"""The compiled closed loop in blocks of samples, its state carried from block to block.
-
-The composed rig's loop (docs/design.md, The composed rig): :class:`BlockLoop` runs the same
-compiled function as :func:`hydro_bringup.closed_loop.compiled_loop.simulate` (sample k of a run
-computed by blocks is bit for bit sample k of one call, tests/bringup/closed_loop/test_blocks.py),
-a block at a time, into buffers it reuses, and gives each block's samples back with the
-measurement the plant publishes (after the sensor chain). Between two blocks the caller may
-replace the law (:meth:`BlockLoop.set_controller`, a switch at a sample boundary) or the fault
-configuration (:meth:`BlockLoop.set_faults`): the loop's state goes on unchanged.
+"""The compiled closed loop in blocks of samples, its state carried from block to block
+(:class:`BlockLoop`): the composed rig's loop, docs/design.md, "The composed rig".
 """
 
 from __future__ import annotations
@@ -43,13 +36,27 @@ class Block:
 
 
 def copy_block(block: Block) -> Block:
-    """A block that outlives the loop's next step."""
+    """A block that outlives the loop's next step.
+
+    Args:
+        block: a block as :meth:`BlockLoop.step` returns it (views of the loop's buffers).
+
+    Returns:
+        The same samples in arrays of their own.
+    """
     return Block(block.k0, block.x.copy(), block.z_hat.copy(), block.u.copy(),
                  block.u_applied.copy(), block.measured.copy())
 
 
 def join_blocks(blocks: list[Block]) -> Block:
-    """Consecutive blocks as one."""
+    """Consecutive blocks as one.
+
+    Args:
+        blocks: one block or more, each starting where the one before it ended.
+
+    Returns:
+        One block from the first's k0 (the block itself when there is one).
+    """
     if len(blocks) == 1:
         return blocks[0]
     return Block(blocks[0].k0, *(np.concatenate([getattr(b, name) for b in blocks])
@@ -57,11 +64,30 @@ def join_blocks(blocks: list[Block]) -> Block:
 
 
 class BlockLoop:
-    """One run of ``scenario``'s compiled loop, ``capacity`` samples at most per step."""
+    """One run of ``scenario``'s compiled loop, ``capacity`` samples at most per step.
+
+    The composed rig's loop (docs/design.md, "The composed rig"): the same compiled function as
+    :func:`hydro_bringup.closed_loop.compiled_loop.simulate`, a block at a time, into buffers it
+    reuses (sample k of a run computed by blocks is bit for bit sample k of one call), each
+    block's samples given back with the measurement the plant publishes (after the sensor
+    chain). Between two blocks the caller may replace the law (:meth:`set_controller`,
+    :meth:`set_plugin`), hold it, or change the faults or the load: the state goes on unchanged.
+    """
 
     def __init__(self, scenario: Scenario, capacity: int = 4096) -> None:
-        """``load_s``: how long the loop took to load or compile (numba, its import too);
-        ``compiled_now``: whether it was compiled here, not loaded from the disk cache."""
+        """Load (or compile) the loop and compute nothing yet but the initial estimate.
+
+        After it ``load_s`` is how long the loop took to load or compile (numba, its import
+        too) and ``compiled_now`` whether it was compiled here, not loaded from the disk cache.
+
+        Args:
+            scenario: the run: its cores, initial states, faults and length.
+            capacity: the most samples one :meth:`step` computes (the buffers' length).
+
+        Raises:
+            ValueError: the scenario holds a core of a type the compiled loop does not run.
+            RuntimeError: the compiled cores are unavailable (numba missing, HYDRO_COMPILED=0).
+        """
         t0 = time.monotonic()
         if not compiled.supports(scenario):
             raise ValueError("the composed loop runs the compiled cores only (a controller, "
@@ -117,7 +143,17 @@ class BlockLoop:
         return int(self.counts[4])
 
     def step(self, count: int) -> Block:
-        """Run the next ``count`` samples (at most ``capacity``, and no further than the run)."""
+        """Run the next samples.
+
+        Args:
+            count: how many; at most ``capacity`` are run, and none past the run's end.
+
+        Returns:
+            The samples run, as views valid until the next step (:func:`copy_block` keeps them).
+
+        Raises:
+            PluginError: a Python law plugin raised (one line).
+        """
         k0 = self.k
         k1 = min(self.samples, k0 + max(0, min(count, self.capacity)))
         self._loop(k0, k1, self.scenario.te, self._pk, self._law, self._variant,
@@ -130,16 +166,28 @@ class BlockLoop:
         return Block(k0, self._x[:n], self._z[:n], self._u[:n], self._ua[:n], self._ms[:n])
 
     def set_controller(self, controller: Controller) -> None:
-        """The law of the samples from the next step on (a switch at a sample boundary: the
-        laws hold no state of their own, so the new law's first command is bumpless as far as
-        the state it is fed allows)."""
+        """The law of the samples from the next step on.
+
+        A switch at a sample boundary: the laws hold no state of their own, so the new law's
+        first command is bumpless as far as the state it is fed allows.
+
+        Args:
+            controller: a built-in law of hydro_controller.laws; it replaces any plugin.
+        """
         self._law, self._variant = compiled.law_of(controller, (), ())
         self._python_law = None
         self.scenario = dataclasses.replace(self.scenario, controller=controller, law=None)
 
     def set_plugin(self, plugin: LawPlugin) -> None:
-        """A law plugin commands from the next step on (a new instance of its law, fed
-        (k, y, z~1, z~2, z3) of each commanded sample; closed_loop.plugins)."""
+        """A law plugin commands from the next step on.
+
+        Args:
+            plugin: the plugin; a new instance of its law is fed (k, y, z~1, z~2, z3) of each
+                commanded sample (hydro_bringup.closed_loop.plugins).
+
+        Raises:
+            PluginError: the plugin cannot be instantiated or its compiled step is unusable.
+        """
         self.plugin_law = plugin.make(self.scenario.te)  # the instance the loop calls
         self._law, self._python_law = image(plugin, self.plugin_law)
         self._variant = -1
@@ -152,7 +200,12 @@ class BlockLoop:
             self._pk = self._pk._replace(hold_from=self.k)
 
     def failsafe(self, k: int, current: float) -> None:
-        """From sample ``k`` (the next one at the earliest) the valve gets ``current``."""
+        """From sample ``k`` on the valve gets a fixed current.
+
+        Args:
+            k: the first sample; the next one at the earliest.
+            current: the valve's current [A].
+        """
         self._pk = self._pk._replace(failsafe_from=max(k, self.k), failsafe_current=current)
 
     def release(self) -> None:
@@ -160,8 +213,12 @@ class BlockLoop:
         self._pk = self._pk._replace(hold_from=-1, failsafe_from=-1)
 
     def set_stiffness(self, dk_l: float) -> None:
-        """The plant's stiffness uncertainty dk_l [N/m] from the next step on (a step of the
-        load mid-run; the state goes on unchanged)."""
+        """The plant's stiffness uncertainty from the next step on (a step of the load mid-run;
+        the state goes on unchanged).
+
+        Args:
+            dk_l: the stiffness uncertainty [N/m].
+        """
         self._pk = self._pk._replace(dk_l=float(dk_l))
 
     @property
@@ -174,6 +231,10 @@ class BlockLoop:
 
     def set_faults(self, faults: FaultConfig) -> None:
         """The fault configuration from the next step on (the sensor's delay line and random
-        streams restart with it, as a plant node's reconfigured SensorChain would)."""
+        streams restart with it, as a plant node's reconfigured SensorChain would).
+
+        Args:
+            faults: the new configuration.
+        """
         self.scenario = dataclasses.replace(self.scenario, faults=faults)
         self._prepare_faults(self.scenario)

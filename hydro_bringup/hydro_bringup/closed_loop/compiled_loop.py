@@ -1,27 +1,8 @@
 """The compiled cores: the direct engine's closed loop, one numba function call per run.
 
-One source of truth. The loop runs the packages' own plain functions, compiled where they are
-(hydro_plant.compiled: the plant's RK4 under zero-order hold over eqs. (1)-(3), its
-saturation, the valve's rating, the sensor chain's bias, noise and quantization and d(t);
-hydro_observer.compiled: the observer's (37)-(40); hydro_controller.compiled: the four laws),
-on the same named-tuple images of the reference objects the nodes' kernels use. Written
-here, as a copy of the reference code they mirror, are only the glue of the sample loop: the
-coil fault of ActuatorChain.apply, the SensorChain's delay line and drop (its random draws
-are drawn here from the chain's own streams, in its order, before the loop) and
-engine.simulate's bookkeeping. tests/bringup/closed_loop/test_compiled.py is the guard: compiled ==
-Python bit for bit for every config/ scenario, with each disturbance, every fault, guards,
-divergence and batches.
-
-Bit identity holds because numba never uses fast-math here (no FMA contraction, IEEE order of
-operations as written), everything is float64, sqrt is correctly rounded in both, and numba's
-math.tanh/math.sin are the C library's, as Python's math module (and np.sin on a Python float,
-as the Sine disturbance calls it). numpy's array tanh is not libm's: a batch (numpy arrays in
-the reference) agrees bit for bit with the compiled batch only for sign() laws and observers;
-compiled runs of a batch always equal the compiled single runs.
-
-The compiled loop is cached on disk (cache=True, __pycache__ beside this file); the cache key
-carries a digest of the compiled sources, so an edit of any core recompiles. HYDRO_COMPILED=0,
-or numba missing, runs the Python cores instead, with one warning.
+It runs the packages' own compiled functions (hydro_plant, hydro_observer, hydro_controller
+``compiled``); only the sample loop's glue is written here. Why it equals the Python cores bit
+for bit, and how it is cached: docs/design.md, "Decisions" (3).
 """
 
 from __future__ import annotations
@@ -272,8 +253,17 @@ def simulate(
     batch_shape: tuple[int, ...] = (),
     progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, Array]:
-    """engine.simulate's closed loop compiled, one call per run (per chunk with `progress`):
-    the Trajectory's arrays by name."""
+    """engine.simulate's closed loop compiled, one call per run (per chunk with `progress`).
+
+    Args:
+        scenario, batch_shape, progress: as for :func:`hydro_bringup.closed_loop.engine.simulate`.
+
+    Returns:
+        The Trajectory's arrays by name, all but ``t``.
+
+    Raises:
+        RuntimeError: the compiled cores are not available (:func:`available`).
+    """
     loop = compiled_loop()
     if loop is None:
         raise RuntimeError("the compiled cores are not available")

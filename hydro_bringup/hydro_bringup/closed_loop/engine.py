@@ -1,21 +1,8 @@
 """The direct engine: the closed loop of the core objects without DDS, for one run or a batch.
 
-It is the reference the ROS graph must match sample for sample. Per sample k (interfaces.md):
-the plant's position y_k = x3(t_k) is measured; the observer gives z~_k from z_k and y_k; the
-controller gives u_k from the chosen state source; the plant integrates [t_k, t_k + T_e] under u_k
-(zero-order hold, saturated at the valve's rated current, and at u_max if set); the observer
-advances z_k -> z_{k+1} with (u_k, y_k). With the controller's u_max set to the valve's rating
-the law limits u_k itself (anti-windup), so the observer's u_k is the valve's current. A state
-not finite or beyond the stroke is diverged_at.
-
-Faults (hydro_plant.faults): y_k and the pressure reading go through the sensor chain; a dropped
-sample k gives the observer and controller nothing new, so the controller's last command is held
-(u_k = u_{k-1}, 0 before the first) and the observer advances on its last y; the coil fault acts
-after the saturation. The ROS plant node applies the same rules.
-
-The loop below is the readable reference; `simulate` runs the same cores compiled
-(hydro_bringup.closed_loop.compiled_loop, bit for bit the same samples) unless told
-`compiled=False` or numba is unavailable (HYDRO_COMPILED=0).
+It is the reference the ROS graph must match sample for sample (:func:`simulate`; the order of
+a sample in docs/interfaces.md, "Time"); by default it runs the same cores compiled
+(hydro_bringup.closed_loop.compiled_loop), with bit for bit the same samples.
 """
 
 from __future__ import annotations
@@ -69,8 +56,19 @@ def sweep(
 ) -> tuple[Scenario, tuple[int, ...]]:
     """The scenario with parameters replaced by arrays, one element per run, and the batch shape.
 
-    `d` sweeps a constant perturbation; `gains` are fields of the controller dataclass (e.g.
-    W3=..., lam=...). All arrays broadcast to one batch shape.
+    Args:
+        scenario: the scenario to sweep.
+        dk_l: the plant's leakage coefficient, one value per run.
+        d: a constant perturbation, one value per run.
+        **gains: fields of the controller dataclass (e.g. W3=..., lam=...), one value per run.
+            All the arrays broadcast to one batch shape.
+
+    Returns:
+        The swept scenario and the batch shape, to pass to :func:`simulate`.
+
+    Raises:
+        ParameterError: a name in ``gains`` is not a field of the scenario's controller.
+        ValueError: the arrays do not broadcast to one shape.
     """
     named = {"dk_l": dk_l, "d": d, **gains}
     given = {k: np.asarray(v, dtype=np.float64) for k, v in named.items() if v is not None}
@@ -102,8 +100,30 @@ def simulate(
 ) -> Trajectory:
     """Run the closed loop for scenario.samples samples; batch_shape broadcasts the state.
 
-    `compiled`: the compiled cores where available (the Python loop below otherwise, warned)
-    and where the scenario holds the cores they compile (compiled.supports).
+    Per sample k (docs/interfaces.md, "Time"): the plant's position y_k = x3(t_k) is measured;
+    the observer gives z~_k from z_k and y_k; the controller gives u_k from the chosen state
+    source; the plant integrates [t_k, t_k + T_e] under u_k (zero-order hold, saturated at the
+    valve's rated current, and at u_max if set); the observer advances z_k -> z_{k+1} with
+    (u_k, y_k). A state not finite or beyond the stroke is diverged_at. With faults
+    (docs/safety.md, "Fault injection") y_k and the pressure reading go through the sensor
+    chain; a dropped sample gives the observer and controller nothing new, so the last command
+    is held (0 before the first) and the observer advances on its last y; the coil fault acts
+    after the saturation. The ROS plant node applies the same rules.
+
+    Args:
+        scenario: the cores, the initial states and the run's length.
+        batch_shape: run a batch of this shape at once (from :func:`sweep`); () for one run.
+        progress: called as progress(k, K) after each sample k of K.
+        compiled: run the compiled cores (hydro_bringup.closed_loop.compiled_loop, bit for bit
+            the same samples) where the scenario holds cores they compile
+            (compiled_loop.supports) and numba is available (not HYDRO_COMPILED=0); else this
+            Python loop, the readable reference.
+
+    Returns:
+        The samples of the run (or of each run of the batch), with its counters.
+
+    Raises:
+        ParameterError: a batch of a scenario with sensor faults or with a law plugin.
     """
     te, n = scenario.te, scenario.samples
     plant, obs, ctrl = scenario.plant, scenario.observer, scenario.controller

@@ -50,12 +50,22 @@ class PluginImage(NamedTuple):
 
 
 def installed() -> dict[str, EntryPoint]:
-    """The law plugins installed in this interpreter, by entry point name."""
+    """The law plugins installed in this interpreter.
+
+    Returns:
+        The entry points of group ``hydro_rig.laws``, by name.
+    """
     return {ep.name: ep for ep in entry_points(group=GROUP)}
 
 
 def law_class(name: str) -> Any:
     """The entry point ``name``'s object (the class ``Law``), checked for the interface.
+
+    Args:
+        name: the entry point's name, as ``composed.law`` gives it.
+
+    Returns:
+        The loaded object, with NODE_NAME, PARAMETERS (finite float defaults) and command.
 
     Raises:
         PluginError: not installed, does not load, or lacks NODE_NAME, PARAMETERS, command.
@@ -99,7 +109,13 @@ class LawPlugin:
         return dict(self.law.PARAMETERS)
 
     def make(self, te: float) -> Any:
-        """A new instance of the law for a run of sample period ``te``.
+        """A new instance of the law for a run.
+
+        Args:
+            te: the run's sample period [s].
+
+        Returns:
+            ``Law(values, te)``.
 
         Raises:
             PluginError: the law refused its parameters (its exception as one line).
@@ -118,8 +134,16 @@ class LawPlugin:
 
 def plugin_name(per_node: Mapping[str, Mapping[str, Any]],
                 overrides: Mapping[str, Any] | None = None) -> str:
-    """``composed.law`` of a loaded parameter file ('' when unset): ``-p`` first, then the
-    plant's section ('/**' merged in)."""
+    """``composed.law`` of a loaded parameter file: ``-p`` first, then the plant's section
+    ('/**' merged in).
+
+    Args:
+        per_node: the file's parameters by node name.
+        overrides: the ``-p`` values, by parameter name.
+
+    Returns:
+        The plugin's name; '' when unset (the built-in law).
+    """
     plant = {**params_for("hydro_plant", per_node), **(overrides or {})}
     return str(plant.get(LAW_KEY, ""))
 
@@ -127,9 +151,16 @@ def plugin_name(per_node: Mapping[str, Mapping[str, Any]],
 def scenario_law(per_node: Mapping[str, Mapping[str, Any]],
                  overrides: Mapping[str, Any] | None = None,
                  reserved: tuple[str, ...] = ()) -> LawPlugin | None:
-    """The plugin a loaded parameter file selects (None: the built-in law), its values not
-    yet read (:func:`with_values` once the file is checked). ``reserved``: node names the
-    law's section may not take (the rig's).
+    """The plugin a loaded parameter file selects, its values not yet read (:func:`with_values`
+    once the file is checked).
+
+    Args:
+        per_node: the file's parameters by node name.
+        overrides: the ``-p`` values, by parameter name.
+        reserved: node names the law's section may not take (the rig's).
+
+    Returns:
+        The plugin and the section of its parameters; None for the built-in law.
 
     Raises:
         PluginError: see :func:`law_class`; a section name that is a rig node's.
@@ -148,8 +179,20 @@ def scenario_law(per_node: Mapping[str, Mapping[str, Any]],
 
 def with_values(plugin: LawPlugin, per_node: Mapping[str, Mapping[str, Any]],
                 overrides: Mapping[str, Any] | None = None) -> LawPlugin:
-    """``plugin`` with its parameters' values: its section ('/**' merged in), ``-p`` on top,
-    the law's defaults for the rest (only the names in PARAMETERS)."""
+    """``plugin`` with its parameters' values.
+
+    Args:
+        plugin: as :func:`scenario_law` gives it.
+        per_node: the file's parameters by node name; the plugin's section ('/**' merged in).
+        overrides: the ``-p`` values, on top of the section.
+
+    Returns:
+        The plugin with a value for each name of PARAMETERS (the law's default where none is
+        given); other names are ignored.
+
+    Raises:
+        ValueError: a given value is not a number.
+    """
     given = {**params_for(plugin.node, per_node), **(overrides or {})}
     values = {key: float(given.get(key, default)) for key, default in plugin.defaults.items()}
     return LawPlugin(plugin.name, plugin.law, plugin.node, values)
@@ -197,8 +240,15 @@ def _signatures(numba: Any) -> tuple[Any, Any]:
 
 
 def image(plugin: LawPlugin, law: Any) -> tuple[PluginImage, PythonStep | None]:
-    """``law`` (an instance of ``plugin``'s law) as the compiled loop calls it, and for a law
-    without ``compiled()`` the PythonStep to :meth:`~PythonStep.check` after each call.
+    """A law instance as the compiled loop calls it.
+
+    Args:
+        plugin: the plugin the law is of.
+        law: an instance of ``plugin``'s law (:meth:`LawPlugin.make`).
+
+    Returns:
+        The PluginImage, and for a law without ``compiled()`` the PythonStep to
+        :meth:`~PythonStep.check` after each call (None for a compiled law).
 
     Raises:
         RuntimeError: numba is not available (the compiled loop needs it).
@@ -249,8 +299,21 @@ def _address_class(numba: Any) -> type:
 
 
 def per_call_s(plugin: LawPlugin, te: float, y: float, z: tuple[float, float, float]) -> float:
-    """The seconds one call of a fresh instance's ``command`` takes (the best of a few rounds
-    of calls on the scenario's initial values), through the same guard the loop calls."""
+    """The seconds one call of a fresh instance's ``command`` takes, through the same guard
+    the loop calls.
+
+    Args:
+        plugin: the plugin, with its values.
+        te: the sample period [s] the instance is made for.
+        y: the measured position the calls are given [m].
+        z: the estimate (z~1, z~2, z3) the calls are given.
+
+    Returns:
+        The best of PROBE_ROUNDS rounds of PROBE_CALLS calls, per call [s].
+
+    Raises:
+        PluginError: the law refused its parameters or its command raised.
+    """
     step = PythonStep(plugin.name, plugin.make(te).command)
     best = math.inf
     k = 0
@@ -267,6 +330,9 @@ def per_call_s(plugin: LawPlugin, te: float, y: float, z: tuple[float, float, fl
 def check_realtime(plugin: LawPlugin, te: float, y: float, z: tuple[float, float, float]
                    ) -> None:
     """Refuse a Python law too slow for realtime at ``te`` (:data:`REALTIME_SHARE`).
+
+    Args:
+        plugin, te, y, z: as for :func:`per_call_s`.
 
     Raises:
         PluginError: one line with the measured cost and the budget.

@@ -1,5 +1,5 @@
 """A scenario: everything one run needs (plant, observer, controller, faults, Te, duration),
-built from a ROS 2 parameter file, and the rig's node names; docs/design.md, "The closed loop".
+built from a ROS 2 parameter file, and the rig's node names; docs/design.md, "The layers".
 """
 
 from __future__ import annotations
@@ -51,7 +51,22 @@ class Scenario:
     def from_params(
         cls, per_node: Mapping[str, Mapping[str, Any]], duration: float | None = None
     ) -> Scenario:
-        """From node name -> parameters as a params file holds them ('/**' merged in)."""
+        """Build the cores of a run from a loaded parameter file.
+
+        A design condition of the law that does not hold is logged as a warning, never refused.
+
+        Args:
+            per_node: node name -> parameters as a params file holds them ('/**' merged in).
+            duration: the run's length [s]; None: the plant's ``duration`` (default 0.5 s).
+
+        Returns:
+            The scenario (its ``law`` None: :mod:`hydro_bringup.closed_loop.strict` adds a
+            plugin).
+
+        Raises:
+            ParameterError: a value a core refuses, a duration not > 0, or an observer's or
+                controller's Te other than the plant's.
+        """
         plant_p = params_for(PLANT, per_node)
         obs_p = params_for(OBSERVER, per_node)
         ctrl_p = params_for(CONTROLLER, per_node)
@@ -83,5 +98,18 @@ class Scenario:
 
     @classmethod
     def from_file(cls, path: str | Path, duration: float | None = None) -> Scenario:
-        """Load config/<name>.yaml."""
+        """Load a scenario file (config/<name>.yaml) unchecked; :func:`strict.load_scenario`
+        checks it first.
+
+        Args:
+            path: the parameter file.
+            duration: as for :meth:`from_params`.
+
+        Returns:
+            The scenario.
+
+        Raises:
+            ScenarioError: the file cannot be read or parsed (one line).
+            ParameterError: as for :meth:`from_params`.
+        """
         return cls.from_params(load_params_file(path), duration)

@@ -1,9 +1,5 @@
-"""Scenario files by name: `hydro run fig7` finds share/hydro_bringup/config/fig7.yaml.
-
-hydro_bringup installs the repository's config/*.yaml to share/hydro_bringup/config (setup.py's
-data_files; colcon copies them, scripts/setup.sh links them into the venv). A name is looked up
-there through the ament index (AMENT_PREFIX_PATH, where it is set), then in this interpreter's
-own prefix (a plain venv that nobody sourced anything in); a path that exists is taken as is.
+"""Scenario files by name: `hydro run fig7` finds share/hydro_bringup/config/fig7.yaml
+(:func:`config_directory` says where it looks); docs/design.md, "What is where".
 """
 
 from __future__ import annotations
@@ -19,7 +15,13 @@ class ScenarioNotFound(ValueError):
 
 
 def config_directory() -> Path | None:
-    """share/hydro_bringup/config of the installed package, or None when it is not installed."""
+    """share/hydro_bringup/config of the installed package, or None when it is not installed.
+
+    hydro_bringup installs the repository's config/*.yaml there (setup.py's data_files; colcon
+    copies them, scripts/setup.sh links them into the venv). It is looked up through the ament
+    index (AMENT_PREFIX_PATH, where it is set), then in this interpreter's own prefix (a plain
+    venv that nobody sourced anything in).
+    """
     from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
     candidates = []
@@ -35,15 +37,24 @@ def config_directory() -> Path | None:
 
 
 def installed_scenarios() -> list[str]:
-    """Names of the installed scenarios (fig2, fig3, ...), sorted."""
+    """Names of the installed scenarios (fig2, fig3, ...), sorted; empty when none are."""
     config = config_directory()
     return sorted(p.stem for p in config.glob("*.yaml")) if config is not None else []
 
 
 def resolve_scenario(given: Path) -> Path:
-    """The scenario file that ``given`` names: ``given`` itself unless it is a bare name ('fig7'
-    or 'fig7.yaml') that is no file here, which is then share/hydro_bringup/config/<name>.yaml.
-    Raises ScenarioNotFound, listing the installed scenarios, for a bare name found nowhere."""
+    """The scenario file that ``given`` names.
+
+    Args:
+        given: a path; or a bare name ('fig7' or 'fig7.yaml') that is no file here, which is
+            then share/hydro_bringup/config/<name>.yaml.
+
+    Returns:
+        ``given`` itself when it is a file or not a bare name; else the installed scenario.
+
+    Raises:
+        ScenarioNotFound: a bare name found nowhere (the line lists the installed scenarios).
+    """
     bare = given.parent == Path(".") and given.suffix in ("", ".yaml")
     if given.is_file() or not bare:
         return given

@@ -1,23 +1,8 @@
 """Strict parameters: a scenario is checked as a whole before any node starts.
 
-A typo must never pass silently: every section of a parameter file must apply to a
-node of the rig, every key must be a parameter that one of the nodes it applies to declares,
-every ``-p`` name a parameter of some node of the rig; the error names the closest known one
-(difflib)::
-
-    config/f.yaml: /hydro_plant watchdog.timout: unknown parameter; did you mean watchdog.timeout?
-
-Each value then gets the checks its node would make at declaration (rclpy's types: 1.0 is a
-double, 1 an integer; the descriptor's range and choices; and finite, which every double of the
-rig must be), so that the direct engine never builds from a value a node would refuse. After the
-cores are built (:class:`hydro_bringup.closed_loop.scenario.Scenario`) :func:`check_scenario`
-refuses what is
-valid per parameter but not as a run: fewer than one sample, a period below the 1 ns of the
-stamps, a run past the stamps' int32 seconds, a reference or an initial state outside the
-stroke or a pressure difference beyond the supply (hydro_plant.limits).
-
-Every refusal is a ScenarioError or a ParameterError: one line, which ``hydro run`` prints with
-exit code 2.
+Every section must reach a node of the rig, every key and ``-p`` name be a parameter one of
+them declares (the error names the closest known one), every value pass its node's checks;
+one line, exit 2 (docs/interfaces.md, "Parameters").
 """
 
 from __future__ import annotations
@@ -87,7 +72,9 @@ def check_names(path: object, file_params: Mapping[str, Mapping[str, Value]],
 
 def check_value(spec: Spec, value: Any) -> None:
     """The checks a node makes when it declares ``spec`` with ``value`` (type, finite, range,
-    choices); ParameterError (one line) where it would refuse it."""
+    choices); ParameterError (one line) where it would refuse it. Types are rclpy's: 1.0 is a
+    double, 1 an integer; every double of the rig must be finite, so that the direct engine
+    never builds from a value a node would refuse."""
     kind = spec.type.name
     scalar = kind.removesuffix("_ARRAY")
     items = value if isinstance(value, list) else [value]
@@ -209,12 +196,29 @@ def split_scoped(params: Mapping[str, Any], standby: Sequence[str] = ()) -> tupl
 def checked_scenario(path: object, per_node: dict[str, dict[str, Value]],
                      params: Mapping[str, Any] | None = None, duration: float | None = None,
                      standby: Sequence[str] = ()) -> Scenario:
-    """The Scenario of a loaded parameter file with ``params`` (``-p``) on top, checked by
-    :func:`check_file` before the cores are built and by :func:`check_scenario` after; a
-    law plugin the file selects (``composed.law``) goes into the Scenario with its values
-    (PluginError, one line, where it is not installed or refuses them).
-    ``params`` go into each rig node's own section of ``per_node`` (changed in place), so
-    that they win over the file as a ``-p`` of the runner's does."""
+    """The Scenario of a loaded parameter file with ``-p`` values on top, checked as a whole.
+
+    :func:`check_file` checks it before the cores are built and :func:`check_scenario` after;
+    a law plugin the file selects (``composed.law``) goes into the Scenario with its values.
+
+    Args:
+        path: the file's name, for the error lines.
+        per_node: the loaded file (:func:`hydro_msgs_py.scenario.load_params_file`); ``params``
+            go into each rig node's own section of it, changed in place, so that they win over
+            the file as a ``-p`` of the runner's does.
+        params: the ``-p`` values by name, plain or node-scoped (``node:name``).
+        duration: the run's length [s]; None: the file's.
+        standby: the names of standby controller nodes the file may hold sections for.
+
+    Returns:
+        The checked scenario.
+
+    Raises:
+        ScenarioError: an unknown section, key or ``-p`` name (with the closest known one), a
+            missing node section, or a ``-p`` value a node would refuse (one line).
+        ParameterError: a file's value a node or a core refuses, or a run refused as a whole.
+        PluginError: the selected law plugin is not installed or refuses its parameters.
+    """
     params, scoped = split_scoped(params or {}, standby)
     law = scenario_law(per_node, params, (PLANT, OBSERVER, CONTROLLER, *standby))
     check_file(path, per_node, params, standby, law)
@@ -232,5 +236,17 @@ def checked_scenario(path: object, per_node: dict[str, dict[str, Value]],
 
 
 def load_scenario(path: str | Path, duration: float | None = None) -> Scenario:
-    """A parameter file as a Scenario, checked as ``hydro run`` checks it (no ``-p``)."""
+    """A parameter file as a Scenario, checked as ``hydro run`` checks it (no ``-p``).
+
+    Args:
+        path: the parameter file.
+        duration: the run's length [s]; None: the file's.
+
+    Returns:
+        The checked scenario.
+
+    Raises:
+        ScenarioError, ParameterError, PluginError: as for :func:`checked_scenario`, and a
+            ScenarioError for a file that cannot be read or parsed.
+    """
     return checked_scenario(path, load_params_file(path), duration=duration)
