@@ -1,16 +1,6 @@
-"""Every sample of every rig topic of a composed run, one MCAP chunk per block of samples.
-
-The messages are those the topic graph's nodes publish for the same samples (the contract's
-encoders, hydro_msgs_py.cdr and convert, give the layouts; hydro_msgs_py.chunks lays a block
-out with numpy), so that a composed bag holds the topic graph's content sample for sample:
-truth x_k (S*x1 as effort), /clock t_k (lockstep), the measurement y_k and the pressure
-difference as the sensor chain gave them, the estimate z~_k, the command u_k under its
-sender's name. A sample the sensor dropped has no measurement, estimate or command (nobody
-answers it), as in the graph. Log time: t_k in lockstep (the recorder's sim time), the wall
-clock the sample was due at in realtime. What no block holds goes in too, as the graph's
-recorder logs it (:class:`EventLog`): the faces' /diagnostics reports, every message of
-/hydro/controller/state (the faces' announcements and confirmations, anyone else's), and the
-commands of other publishers that the plant face's intake refused (composed/intake.py).
+"""Every sample of every rig topic of a composed run, one MCAP chunk per block of samples
+(:class:`BlockRecorder`), with the topic graph's content sample for sample, and the messages no
+block holds (:class:`EventLog`); docs/design.md, "The composed rig".
 """
 
 from __future__ import annotations

@@ -1,16 +1,8 @@
 """The composed rig's bag in a process of its own (realtime): the loop never waits for it.
 
-Building a chunk costs ~2 us per sample of interpreter time; in a thread of the loop's process
-it holds the interpreter lock in the loop's ticks (measured: a tick late every chunk). Here a
-child process (spawned, under the loop's scheduling policy, which it inherits) owns the
-BagWriter and the BlockRecorder; the loop sends each block's arrays down a Unix socket (~5 KB
-per 1 ms tick; its send buffer enlarged to SEND_BUFFER_BYTES, ~12 s of fig7, where it had
-208 KB, ~40 ms: a child that paused longer, sealing the file or writing back pages, made the
-loop wait in its tick), and the records (metadata, attachments, the messages no block holds:
-recording.EventLog) as pickles. :meth:`BagProcess.close` waits for the child to close the bag
-and returns its counts; an error in the child comes back as a BagError. The child ignores
-SIGINT and SIGTERM (a Ctrl-C reaches the whole process group): the loop's process stops the
-run and has it close the bag, or the child closes it when that process is gone.
+A spawned child owns the BagWriter and the BlockRecorder; the loop sends it each block's arrays
+down a Unix socket and the other records as pickles; an error in the child comes back from
+:meth:`BagProcess.close` as a BagError. docs/design.md, "The composed rig".
 """
 
 from __future__ import annotations

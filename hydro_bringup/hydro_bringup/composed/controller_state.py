@@ -1,15 +1,6 @@
 """/hydro/controller/state in the composed rig: the controller faces' announcements, the plant
-face's confirmations, and the topic in the bag.
-
-The graph's plant confirms each announced state by the controller's lifecycle service and
-republishes it (arbitration.CONFIRMED_PREFIX: what a bag's analysis replays). The plant face
-confirms the state the loop takes, between blocks (:meth:`StateTopic.confirm`): each rig
-controller's lifecycle state when it changed, ``last_answered`` (for a controller that leaves
-'active') the sample before that block, the last the loop may have commanded under its name.
-
-The bag holds the topic as the graph's recorder records it: what the faces publish goes in as
-they publish it, what anyone else publishes (transient local: also before the rig started)
-through the plant face's subscription, which knows the faces' own messages by their bytes.
+face's confirmations (:class:`StateTopic`), and the topic in the bag; docs/safety.md,
+"Managed controllers and command arbitration".
 """
 
 from __future__ import annotations
@@ -42,7 +33,15 @@ class Lifecycled(Protocol):
 
 
 class StateTopic:
-    """The rig's side of /hydro/controller/state (see the module docstring)."""
+    """The rig's side of /hydro/controller/state.
+
+    The graph's plant confirms each announced state by the controller's lifecycle service and
+    republishes it (arbitration.CONFIRMED_PREFIX: what a bag's analysis replays). Here the plant
+    face confirms the state the loop takes, between blocks (:meth:`confirm`). The bag holds the
+    topic as the graph's recorder records it: what the faces publish goes in as they publish it,
+    what anyone else publishes (transient local: also before the rig started) through the plant
+    face's subscription, which knows the faces' own messages by their bytes.
+    """
 
     def __init__(self, plant: Node, record: Recorder | None) -> None:
         """``plant``: the plant face, which confirms and subscribes; ``record``: the bag."""
@@ -79,8 +78,16 @@ class StateTopic:
             self._record(topics.CONTROLLER_STATE, data)
 
     def confirm(self, controllers: Mapping[str, Lifecycled], sender: str, k: int) -> None:
-        """Before sample ``k`` (a block boundary): confirm each controller whose state changed;
-        ``sender``: the one whose law the loop ran until then."""
+        """Before sample ``k`` (a block boundary): confirm each controller whose state changed.
+
+        A controller that leaves 'active' is confirmed with ``last_answered`` the sample before
+        ``k``, the last the loop may have commanded under its name.
+
+        Args:
+            controllers: the rig's controller faces by fully qualified name.
+            sender: the one whose law the loop ran until then.
+            k: the next sample the loop computes.
+        """
         for name, face in controllers.items():
             state = face.lifecycle_state
             known = self._confirmed.get(name)

@@ -1,42 +1,6 @@
-"""The composed plant's intake of the command topic: the topic graph's command arbitration
-(hydro_msgs_py.arbitration; the plant's guard, hydro_plant.guard) in a rig that needs no command.
-
-The loop runs the active controller's law in-process, so nothing on /hydro/controller/command
-reaches the valve. The plant face listens there all the same, as the graph's plant does, so that
-a foreign publisher (a hand-started controller, a stray tool) does not go unnoticed:
-
-- a command one of the rig's controller faces published (its monitoring echo: byte for byte one
-  of the last ECHOES it sent, node_faces.Sent) is ignored, only counted (``echoed_commands``: the
-  intake hears the topic);
-- anything else is refused, and counted as the graph's plant counts it, by the graph's rule
-  (CommandArbiter, told the faces' lifecycle states, which need no confirmation in-process):
-  ``foreign_commands`` from a sender that is no controller of the rig (named in the plant's
-  status: "refused commands from '/x'"), ``inactive_commands`` under the name of one of them
-  not active for that sample, ``repeated_commands`` under the name of the active one, whose law
-  commanded that sample itself (someone publishes under its name: ``impersonated``), and
-  ``bad_messages`` for a message that is no command;
-- a command for a sample the loop has not reached yet (the stamp window,
-  hydro_plant.stamp_window: the graph plant refuses it before its arbitration, whoever sent it)
-  is counted as ``future_commands`` and its sender named (``future_senders``), not arbitrated;
-  before the loop's first sample the window is not applied (nothing is measured, and nothing
-  of the topic reaches the valve here in any case);
-- every publisher of the command topic whose node is none of the rig's controllers is a rogue
-  (``rogue_publishers``, looked for every CHECK_PERIOD_S and at the end);
-- every message but an echo goes to the bag (``record``), as the graph's recorder records every
-  message of the topic.
-
-The subscription is the plant's, but no executor serves it: the intake takes what waited every
-POLL_S (up to DEPTH messages). Served message by message, the echoes cost the ROS thread
-~50-100 us each, 1000 a second, and the loop's thread waits for the interpreter meanwhile
-(fig7 in realtime for 5 s: 0.49-0.60 s of the ROS thread's CPU against 0.06-0.09 s without the
-intake, and 5-10 times the overruns).
-
-The refused senders, the rogues and an impersonation make the plant's status WARN with the
-graph's reasons; the run's verdict stays the loop's, as the graph's stays OK with a rogue
-refused. Two differences from the graph, both because the rig knows its own law's commands: an
-impersonation is a WARN here (the graph's plant cannot tell the two apart, so it follows
-neither: fail-safe, ERROR), and a hand-started controller that announces itself active is still
-foreign (the loop runs only the laws it loaded; the graph's plant would follow it).
+"""The composed plant's intake of the command topic: the graph's command arbitration in a rig
+that needs no command (:class:`CommandIntake`), so that a foreign publisher does not go
+unnoticed; docs/safety.md, "Managed controllers and command arbitration".
 """
 
 from __future__ import annotations
@@ -69,7 +33,23 @@ COUNTERS: Final = ("foreign_commands", "inactive_commands", "repeated_commands",
 
 
 class CommandIntake:
-    """The plant face's subscription to the command topic (see the module docstring)."""
+    """The plant face's subscription to the command topic, judged by the graph plant's rule.
+
+    An echo (byte for byte one of the last ECHOES a controller face sent, node_faces.Sent) is
+    only counted (``echoes``); anything else is refused by CommandArbiter, told the faces'
+    lifecycle states (no confirmation needed in-process), and counted under the graph plant's
+    names: ``foreign_commands`` (a sender that is no controller of the rig), ``inactive_commands``,
+    ``repeated_commands`` under the active one's name (``impersonated``: its law commanded that
+    sample itself), ``bad_messages``. A command for a sample the loop has not reached (the
+    stamp window) is ``future_commands``, its sender named, not arbitrated; before the loop's
+    first sample no window applies. Every publisher whose node is none of the rig's
+    controllers is a rogue (``rogue_publishers``, looked for every CHECK_PERIOD_S and at the
+    end). Every message but an echo goes to ``record``.
+
+    No executor serves the subscription: :meth:`poll` takes what waited every POLL_S (up to
+    DEPTH messages), since the echoes, served one by one in the ROS thread, would hold the
+    interpreter while the loop's thread needs it.
+    """
 
     def __init__(self, plant: Face, controllers: Mapping[str, ControllerFace], te_ns: int,
                  timing: str, record: Callable[[bytes], None] | None = None,

@@ -1,21 +1,6 @@
 """The composed rig's ROS faces: the plant, the observer and the controller as ROS 2 nodes of
-the rig process, while their cores run in the compiled loop.
-
-Each face is the node a user of the topic graph knows, under the same name: its parameters
-(declared from its node's own spec table, from the same parameter file, so `ros2 param get`
-answers as it would), its /diagnostics report (the loop's counters for that node, every second
-and a final one; each report also to the bag), and its topics, published at a monitoring rate
-(the plant's ``composed.monitor_rate``, 1 kHz by default, of wall time) with the newest sample:
-truth, measurement, pressure and /clock from the plant, the estimate from the observer, the
-command from the controller (remembered, so that the plant face's intake knows its echoes:
-intake.py). The bag, not these topics, holds every sample (bag_blocks.py).
-
-Controllers are lifecycle nodes, as in the graph: they announce their state on
-/hydro/controller/state (controller_state.py, with the plant face's confirmations), so
-``hydro switch --to NODE`` finds them and drives their lifecycle services. Activating one
-hands the loop its law at the next block boundary (ComposedRunner.switch_to: a switch at a
-sample boundary, bumpless as the laws hold no state of their own), and the commands carry its
-name from that sample on.
+the rig process (:class:`Face`, :class:`ControllerFace`), while their cores run in the compiled
+loop; docs/design.md, "The composed rig".
 """
 
 from __future__ import annotations
@@ -83,7 +68,14 @@ class Sent:
 
 
 class Face(RigNode):
-    """One rig node of the composed rig (see the module docstring)."""
+    """One rig node of the composed rig, under the name it has in the topic graph.
+
+    Its parameters are declared from its node's own spec table and the same parameter file, so
+    ``ros2 param get`` answers as in the graph; its /diagnostics report holds the loop's
+    counters for that node (every second and a final one; each report also to the bag); its
+    topics carry the newest sample at the monitoring rate (the plant's
+    ``composed.monitor_rate`` of wall time). The bag, not these topics, holds every sample.
+    """
 
     def __init__(self, name: str, specs: Sequence[Spec], report: Callable[[], Mapping[str, Any]],
                  *, context: Any, cli_args: Sequence[str],
@@ -111,7 +103,14 @@ class Face(RigNode):
 
 class ControllerFace(LifecycleNodeMixin, Face):
     """A controller of the composed rig: a lifecycle node whose activation gives the loop its
-    law (``on_active(face)``); its announcements go through ``states``."""
+    law (``on_active(face)``); its announcements go through ``states``.
+
+    As in the graph it announces its state on /hydro/controller/state, so ``hydro switch --to
+    NODE`` finds it and drives its lifecycle services. An activation hands the loop its law at
+    the next block boundary (ComposedRunner.switch_to) and the commands carry its name from
+    that sample on; the commands it publishes are remembered (``sent``), so that the plant
+    face's intake knows its echoes.
+    """
 
     def __init__(self, name: str, specs: Sequence[Spec], report: Callable[[], Mapping[str, Any]],
                  on_active: Callable[[ControllerFace], None], states: StateTopic, *,

@@ -1,12 +1,6 @@
-"""Realtime pacing of the composed loop: which samples are due, and which missed their deadline.
-
-Sample k is due at t0 + k Te on the monotonic clock. At each tick (TICK_S = 1 ms, from t0)
-the rig computes every sample due by then, in blocks, and records them. A sample is computed at
-the first tick at or after it is due, and its deadline is the tick after that one: the samples
-of one tick must be computed before the next (a HIL rig's I/O at the tick rate sees each of
-them by then). A sample computed after its deadline is an overrun; simulated time stays the
-wall clock's (no sample is skipped: a late one is computed late, and counted).
-Pure arithmetic on times given by the caller, so that it is tested without a clock.
+"""Realtime pacing of the composed loop: which samples are due, and which missed their deadline
+(:class:`Pacing`). Pure arithmetic on times given by the caller, so that it is tested without a
+clock; docs/design.md, "The composed rig".
 """
 
 from __future__ import annotations
@@ -20,7 +14,14 @@ TICK_S = 1e-3
 
 @dataclass(frozen=True)
 class Pacing:
-    """The schedule of a realtime run of ``samples`` samples at period ``te`` from ``t0``."""
+    """The schedule of a realtime run of ``samples`` samples at period ``te`` from ``t0``.
+
+    Sample k is due at t0 + k Te on the monotonic clock. A sample is computed at the first tick
+    at or after it is due, and its deadline is the tick after that one: the samples of one tick
+    must be computed before the next (a HIL rig's I/O at the tick rate sees each of them by
+    then). A sample computed after its deadline is an overrun, computed late and counted,
+    never skipped.
+    """
 
     t0: float
     te: float

@@ -1,14 +1,6 @@
-"""The ROS side of a composed run: the faces (faces.py) in one rclpy Context, spun in a thread
-of the rig process, the monitor timer, the switches the controllers ask for, and the plant
-face's intake of the command topic (intake.py: the arbitration).
-
-The loop's thread never waits for it: it hands over the newest sample (:attr:`RosSide.latest`,
-one reference swapped per block) and picks up a requested switch between blocks
-(:meth:`RosSide.take_switch`). In lockstep a timer of the ROS thread publishes the monitor; in
-realtime the loop's thread does, after a tick's samples (:meth:`RosSide.monitor_due`): the
-interpreter is shared, and a ROS thread publishing at 1 kHz held it when a tick began.
-Before any node exists, the rig claims its node names on its domain (rig.lock), as
-the graph runner does.
+"""The ROS side of a composed run (:class:`RosSide`): the faces in one rclpy Context, spun in a
+thread of the rig process, the monitor, the switches the controllers ask for, and the plant
+face's intake of the command topic; docs/design.md, "The composed rig".
 """
 
 from __future__ import annotations
@@ -51,7 +43,15 @@ Reports = Callable[[str], Mapping[str, Any]]
 
 
 class RosSide:
-    """The faces of one composed run (see the module docstring)."""
+    """The faces of one composed run, in one rclpy Context spun in a thread of the rig process.
+
+    The loop's thread never waits for it: it hands over the newest sample (:attr:`latest`, one
+    reference swapped per block) and picks up a requested switch between blocks
+    (:meth:`take_switch`). In lockstep a timer of the ROS thread publishes the monitor; in
+    realtime the loop's thread does, after a tick's samples (:meth:`monitor_due`), so that a
+    ROS thread publishing at the monitor rate does not hold the interpreter when a tick
+    begins. Before any node exists the rig claims its node names on its domain (rig.lock).
+    """
 
     def __init__(self, config: Path, overrides: Mapping[str, Mapping[str, Any]],
                  standby: Sequence[str], recorded: Sequence[str], timing: str, te: float,

@@ -1,15 +1,7 @@
-"""The composed rig (``hydro run CONFIG --composed``): one process, one compiled loop, every
-sample of every rig topic in the bag.
-
-The ros2_control pattern (docs/design.md, The composed rig): the plant, the observer and the
-controller's law run in one compiled loop (:class:`~hydro_bringup.closed_loop.blocks.BlockLoop`)
-in blocks of samples; each block goes to the bag as one chunk
-(:class:`~hydro_bringup.composed.bag_blocks.BlockRecorder`), with the content the topic graph
-records for the same configuration, sample for sample. Lockstep runs the blocks as fast as
-they go; realtime computes, at each tick, the samples due by the wall clock
-(:mod:`hydro_bringup.composed.pacing`) and counts the overruns, which make the run DEGRADED
-beyond ``max_missed``. Between blocks the run's hooks (:attr:`ComposedRunner.between_blocks`:
-the ROS faces, a switch, a fault) act at a sample boundary.
+"""The composed rig (``hydro run CONFIG --composed``): one process, one compiled loop
+(:class:`~hydro_bringup.closed_loop.blocks.BlockLoop`), every sample of every rig topic in the
+bag, lockstep or paced in realtime; the run's hooks act between blocks, at a sample boundary.
+docs/design.md, "The composed rig".
 """
 
 from __future__ import annotations
