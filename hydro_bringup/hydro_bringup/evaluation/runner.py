@@ -1,9 +1,6 @@
-"""One case of the battery for one contestant, on the compiled loop (closed_loop.blocks).
-
-The events a parameter file cannot state: a step of dk_l (the plant's stiffness replaced at a
-sample boundary) and a sinusoidal reference. A built-in law takes x3ref(t) by block
-(REFERENCE_BLOCK samples: its x3_ref replaced, the laws keep no state); a plugin keeps its
-x3_ref = x3ref(0) and sees y and z3 shifted by x3ref(t) - x3ref(0) (docs/analysis.md)."""
+"""One case of the battery for one contestant, on the compiled loop (closed_loop.blocks):
+:func:`run_case`; the cases in docs/analysis.md, "Scorecard".
+"""
 
 from __future__ import annotations
 
@@ -82,7 +79,13 @@ def scenario_of(contestant: Contestant, case: Case, per_node: Mapping[str, Any],
 
 def run_case(contestant: Contestant, case: Case, base: Mapping[str, Any],
              duration: float = DURATION) -> Record:
-    """Run ``case`` (applied to the battery's ``base`` file) with ``contestant``."""
+    """Run ``case`` (applied to the battery's ``base`` file) with ``contestant``.
+
+    The events a parameter file cannot state are applied between blocks: a step of dk_l (the
+    plant's stiffness replaced at a sample boundary) and a sinusoidal reference, which a
+    built-in law takes by block (REFERENCE_BLOCK samples: its x3_ref replaced, the laws keep
+    no state) and a plugin through :func:`shifted`.
+    """
     per_node = contestant.params(case.apply(base))
     scenario = scenario_of(contestant, case, per_node, duration)
     n, te = scenario.samples, scenario.te
