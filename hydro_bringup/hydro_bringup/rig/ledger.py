@@ -1,10 +1,5 @@
-"""Which samples k of a topic the recorder got: the accounting behind "no silent loss".
-
-A :class:`SampleLedger` per rig topic takes each recorded message's sample k and keeps the
-samples it has not seen as ranges, so its memory grows with the number of holes, not with the
-run (a clean run holds none). A late sample fills its hole; a second copy is counted, not
-recorded twice in the accounts. :func:`losses` compares the ledgers with what the run should
-have recorded (the topology and the plant's counters say which samples were never published).
+"""Which samples k of a topic the recorder got (:class:`SampleLedger`), and :func:`losses`, what
+the run should have recorded and did not: docs/interfaces.md, "Every sample accounted".
 """
 
 from __future__ import annotations
@@ -16,7 +11,11 @@ from dataclasses import dataclass, field
 
 @dataclass
 class SampleLedger:
-    """The samples seen of one topic: every k < ``next`` but those in ``holes`` ([a, b))."""
+    """The samples seen of one topic: every k < ``next`` but those in ``holes`` ([a, b)).
+
+    Memory grows with the number of holes, not with the run (a clean run holds none). A late
+    sample fills its hole; a second copy is counted (``duplicates``), not recorded twice.
+    """
 
     next: int = 0
     holes: list[tuple[int, int]] = field(default_factory=list)

@@ -1,20 +1,5 @@
-"""One rig per ROS domain and namespace on this machine: the claim a runner holds while it runs.
-
-Two rigs with the same node names on one domain would share every topic: each plant would admit
-the other rig's commands (both controllers are '/hydro_controller', both announce 'active'),
-each controller answer the other plant's measurements. The runner therefore claims its names
-before it creates a node: an exclusive flock on ``<LOCK_DIR>/domain<d><namespace>.lock``. A
-second runner with the same names on the same domain cannot take it, creates nothing and
-refuses with one line saying how to run beside the first (``--namespace``, another domain).
-
-Why a lock and not discovery: a ROS graph shows another rig's nodes only after discovery (a few
-hundred ms here, more under load), so a check of the graph at start would need a wait and would
-still let two rigs that start together both run; the lock is atomic (of two rigs that start
-together exactly one gets it), costs nothing, and the kernel releases it when its holder dies,
-SIGKILL included, so a crashed rig never blocks the next. Its reach is this machine, which is
-DDS discovery's reach here too (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST). Nodes started by hand
-(``ros2 run``) take no claim: the plant still refuses commands of unannounced controllers
-(hydro_msgs_py.arbitration).
+"""One rig per ROS domain and namespace on this machine: the claim a runner holds while it runs
+(:class:`RigLock`). Why a lock and not discovery: docs/interfaces.md, "Namespaced rigs".
 """
 
 from __future__ import annotations
@@ -44,7 +29,9 @@ def lock_path(domain: int, namespace: str) -> Path:
 
 
 class RigLock:
-    """The claim of one runner (see the module docstring); ``acquire`` raises RigCollision."""
+    """The claim of one runner: an exclusive flock on :func:`lock_path`, taken before it
+    creates a node and released by the kernel when its holder dies; ``acquire`` raises
+    RigCollision, one line saying how to run beside the holder."""
 
     def __init__(self, domain: int, namespace: str, nodes: list[str], config: str) -> None:
         self.domain, self.namespace, self.nodes, self.config = domain, namespace, nodes, config

@@ -1,9 +1,5 @@
-"""The progress bar of a run (``hydro run``, ``hydro record``): tqdm on stderr.
-
-``12%|##        | 2400/20000 [00:01<00:08, 2.1ksample/s, t=0.0480/0.4000 s, RTF 0.042]``
-
-Silent when the stream is not a terminal (tqdm's ``disable=None``): a log file or a pipe gets
-no carriage returns, only the run's summary.
+"""The progress bar of a run (``hydro run``, ``hydro record``): tqdm on stderr
+(:class:`ProgressBar`); docs/design.md, "The layers".
 """
 
 from __future__ import annotations
@@ -20,7 +16,13 @@ Progress = Callable[[int, int, float], None]
 
 class ProgressBar:
     """Called as the graph runner's ``progress(sample, samples, wall_s)``; :meth:`end` closes
-    the bar (its last state stays on the terminal)."""
+    the bar (its last state stays on the terminal).
+
+    ``12%|##        | 2400/20000 [00:01<00:08, 2.1ksample/s, t=0.0480/0.4000 s, RTF 0.042]``
+
+    Silent when the stream is not a terminal (tqdm's ``disable=None``): a log file or a pipe
+    gets no carriage returns, only the run's summary.
+    """
 
     def __init__(self, te: float, stream: TextIO | None = None) -> None:
         self.te = te
