@@ -1,14 +1,7 @@
 """The observer and the controller in one OS process, spun by one executor (the graph runner's
-``processes="paired"`` layout; docs/design.md, "Observer and controller in one process").
+``processes="paired"`` layout: :class:`PairedController`); docs/design.md, "Decisions" (12).
 
-``python -m hydro_bringup.running.observer_controller --ros-args --params-file CONFIG ...``:
-the same nodes, names, parameters, topics and exit codes as ``hydro_observer.node`` and
-``hydro_controller.node`` started apart, but the estimate goes from the observer to the
-controller as a call (the observer's tap, ControllerNode.take_estimate) as it is published,
-with no DDS delivery: a sample crosses DDS twice (measurement out of the plant's process,
-command back) instead of four times (three with the estimate delivered inside the process,
-before). The observer publishes the estimate for the recorder as ever; the paired controller
-does not subscribe to it (running.processes lowers the observer's expected subscribers).
+``python -m hydro_bringup.running.observer_controller --ros-args --params-file CONFIG ...``
 """
 
 from __future__ import annotations
@@ -26,7 +19,10 @@ from hydro_observer.node import ObserverNode
 
 
 class PairedController(ControllerNode):
-    """The controller of the pair: its estimates come from the observer's tap."""
+    """The controller of the pair: its estimates come from the observer's tap
+    (ControllerNode.take_estimate, called as the estimate is published), with no DDS delivery;
+    it does not subscribe to the estimate, which the observer still publishes for the recorder
+    (running.processes lowers the observer's expected subscribers)."""
 
     estimate_in_process = True
 

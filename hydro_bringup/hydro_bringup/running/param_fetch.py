@@ -1,10 +1,5 @@
-"""The resolved parameters of nodes in other processes, from their parameter services.
-
-For each node, once its services are up: list_parameters, get_parameter_types (a declared
-parameter without a value makes get_parameters answer nothing), get_parameters. A request not
-answered within PARAM_RETRY_S is sent again from the start (a response can be lost while the
-service's side of the match is not complete). Polled from the runner's tick: nothing here
-blocks the executor.
+"""The resolved parameters of nodes in other processes, from their parameter services
+(:class:`ParameterFetch`), for the bag; docs/design.md, "Decisions" (15).
 """
 
 from __future__ import annotations
@@ -25,7 +20,14 @@ PARAM_RETRY_S = 2.0  # a parameter request unanswered this long is sent again
 
 class ParameterFetch:
     """Each added node's parameters, fetched once; ``on_values(node, values)`` gets them
-    (name -> plain value, sorted by name)."""
+    (name -> plain value, sorted by name).
+
+    For each node, once its services are up: list_parameters, get_parameter_types (a declared
+    parameter without a value makes get_parameters answer nothing), get_parameters. A request
+    not answered within PARAM_RETRY_S is sent again from the start (a response can be lost
+    while the service's side of the match is not complete). Polled from the runner's tick:
+    nothing here blocks the executor.
+    """
 
     def __init__(self, node: Node, on_values: Callable[[str, dict[str, Any]], None]) -> None:
         self._node = node

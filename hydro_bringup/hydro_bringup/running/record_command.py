@@ -1,9 +1,5 @@
 """``hydro record --out DIR [--namespace NS] [--wait S]``: record a rig that something else
-started: the plant, the observer and whatever controllers are in it (any managed node that
-commands the valve, announces itself or takes the controllers' inputs: :func:`controllers`),
-each node's parameters fetched through its parameter services, into the bag layout ``hydro
-run`` writes. It ends with the plant's final report, a plant gone, Ctrl-C / SIGTERM, or no
-rig within ``--wait``, and always says what it recorded; docs/design.md, "hydro record".
+started, into the bag layout ``hydro run`` writes; docs/design.md, "hydro record".
 """
 
 from __future__ import annotations

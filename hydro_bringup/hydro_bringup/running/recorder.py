@@ -1,31 +1,8 @@
 """A minimal recorder node 'hydro_recorder': raw subscriptions into a rosbag2/MCAP BagWriter.
 
-Messages are written as the CDR bytes they arrived in (raw=True subscriptions, nothing decoded
-and re-encoded). Where the recorder shares the nodes' process, the topics only it reads
-(``tapped``: rig.plan.TAPPED) come in-process instead, the same bytes handed over by
-the publishing node as it publishes them (RigNode.taps, the recorder's ``sinks``): no DDS
-delivery, and the receive time is the publish time. Log time: in lockstep the message's own
-sample time (header.stamp, or the /clock time), so that a lockstep bag is the same from run
-to run, as ``ros2 bag record --use-sim-time`` would stamp it; in realtime the receive time on
-the system clock.
-
-For the run's progress and summary the recorder also reads x3 per sample (from the truth, or the
-measured position when there is no truth) and u per sample from the command, straight from the
-CDR bytes (:mod:`hydro_msgs_py.cdr`, no message objects), into a window
-kept for the last WINDOW samples (:class:`SampleWindow`, numpy ring buffers, no Python object
-per sample); a longer run is summarised on the way (metrics.RunningMetrics), so memory stays
-flat however long the run. It keeps the last /diagnostics report of
-every node.
-
-Event topics, /diagnostics (each node's health and counters, about 1 Hz of wall time and a final
-report) and /parameter_events (every declaration and live change of a parameter), are recorded
-too, raw, with the log time of the latest sample seen in lockstep. Their content carries
-wall-clock stamps and their number depends on wall time, so a lockstep bag is deterministic on
-the rig topics (topics.ALL_TOPICS), not on these two.
-
-Under a rig namespace ('/rig1') the recorder node lives there too and subscribes to its rig's
-names (topics.namespaced: /rig1/hydro/plant/position, /rig1/diagnostics, ...), which the bag
-stores; of the global /parameter_events it keeps the events of its own namespace's nodes.
+It records the CDR bytes as they came, keeps a window of x3 and u for the run's summary and the
+last /diagnostics report of every node. Log times and what is deterministic: docs/design.md,
+"Decisions" (9); under a rig namespace: docs/interfaces.md, "Namespaced rigs".
 """
 
 from __future__ import annotations

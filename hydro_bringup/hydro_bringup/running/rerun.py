@@ -1,9 +1,5 @@
-"""`hydro run --from-bag BAG`: a bag alone is enough to run it again.
-
-The graph runner stores each node's resolved parameters in the bag (MCAP metadata records
-'parameters/<node>', values JSON-encoded) and the run's settings ('hydro_run'). This module turns
-them back into a ROS 2 parameter file, one section per node, so the rerun starts from exactly the
-parameters the recorded run had, -p overrides included.
+"""`hydro run --from-bag BAG`: a bag alone is enough to run it again (:func:`rerun_config`);
+docs/design.md, "The data's way".
 """
 
 from __future__ import annotations
@@ -33,7 +29,17 @@ class RecordedRun:
 
 
 def rerun_config(bag: Path, dest: Path) -> RecordedRun:
-    """Write the recorded run's parameters to the parameter file `dest`; return its settings."""
+    """Write the recorded run's parameters to the parameter file `dest`; return its settings.
+
+    The graph runner stores each node's resolved parameters in the bag (MCAP metadata records
+    'parameters/<node>', values JSON-encoded) and the run's settings ('hydro_run'); the file
+    gets one section per node, so the rerun starts from exactly the parameters the recorded run
+    had, ``-p`` overrides included.
+
+    Raises:
+        BagError: the bag holds no recorded parameters or run settings (not a bag written by
+            hydro run).
+    """
     records = read_run_records(bag)
     if "parameters" not in records or "run" not in records:
         raise BagError(f"{bag}: no recorded parameters (not a bag written by hydro run)")

@@ -1,14 +1,6 @@
-"""Fast DDS shared-memory files in /dev/shm: which exist, which a live process maps, whose
-owner is dead, and the removal of those a killed process left behind (Fast DDS removes its
-files on a clean exit only).
-
-Fast DDS 2.x (the shared-memory transport) creates, per participant, segments ``fastrtps_<id>``
-and ports ``fastrtps_port<n>``; each has a lock file ``<name>_el`` that its owner holds with
-flock(LOCK_EX) while it lives (the kernel drops the lock when the owner dies, SIGKILL included),
-and each port a semaphore ``sem.<name>_mutex``. Another participant that talks to the owner
-maps the segment too, and keeps it mapped until it notices the death (~2.5-3 s) or its context
-is shut down: "mapped by a live process" is therefore no proof that the owner lives; an
-unlocked ``_el`` is (measured: /proc/locks while a node runs, and after its SIGKILL).
+"""Fast DDS shared-memory files in /dev/shm: which exist, which a live process maps, whose owner
+is dead (:func:`owner_state`), and the removal of those a killed process left behind (Fast DDS
+removes its files on a clean exit only); docs/design.md, "Decisions" (14, 15).
 """
 
 from __future__ import annotations
@@ -81,7 +73,16 @@ def process_tree(root: int | None = None) -> set[int]:
 
 def owner_state(base: str) -> str:
     """'alive' (its ``_el`` lock is held), 'dead' (the lock file is there and free), 'young'
-    (the lock file is too new to tell) or 'none' (no lock file)."""
+    (the lock file is too new to tell) or 'none' (no lock file).
+
+    Fast DDS's shared-memory transport creates, per participant, segments ``fastrtps_<id>``
+    and ports ``fastrtps_port<n>``; each has a lock file ``<name>_el`` that its owner holds
+    with flock(LOCK_EX) while it lives (the kernel drops the lock when the owner dies, SIGKILL
+    included), and each port a semaphore ``sem.<name>_mutex``. Another participant that talks
+    to the owner maps the segment too, and keeps it mapped until it notices the death or its
+    context is shut down: "mapped by a live process" is no proof that the owner lives; an
+    unlocked ``_el`` is.
+    """
     lock = SHM_DIR / f"{base}_el"
     try:
         fd = os.open(lock, os.O_RDONLY)

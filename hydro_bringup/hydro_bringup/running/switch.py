@@ -1,18 +1,6 @@
-"""Switch the active controller at runtime: ``hydro switch --to NODE``.
-
-Only the standard lifecycle services are used (``<node>/get_state``, ``<node>/change_state``),
-so ``ros2 lifecycle set`` does the same from any ROS install. The order is break-before-make:
-every other active controller is deactivated first, then the target is configured (if it was
-unconfigured) and activated. In lockstep the plant waits for the next command meanwhile, so the
-switch falls on a sample boundary and loses no sample; in realtime the gap is one service round
-trip (the plant holds the last command, and its watchdog covers a longer gap). The new
-controller has tracked the state in standby and answers the first unanswered sample
-(hydro_controller.node), and it reports the handover (jump and own step) on /diagnostics.
-
-:class:`Switch` runs on any node's executor without blocking it (the graph runner uses it from
-its own recorder node, between samples); the command below wraps it in a node of its own, and
-finds the controllers in the ROS graph: the managed nodes on the command topic, and those
-announced on /hydro/controller/state.
+"""Switch the active controller at runtime: ``hydro switch --to NODE`` (:class:`Switch`), through
+the standard lifecycle services only; docs/safety.md, "Managed controllers and command
+arbitration" ("Switching").
 """
 
 from __future__ import annotations
@@ -71,7 +59,13 @@ def fully_qualified(name: str) -> str:
 class Switch:
     """One break-before-make switch to ``target`` among ``controllers`` (node names);
     ``standby_only``: only configure ``target`` (if unconfigured), leaving it inactive and the
-    others as they are."""
+    others as they are.
+
+    Every other active controller is deactivated first, then the target is configured (if it
+    was unconfigured) and activated, through the standard lifecycle services only. It runs on
+    any node's executor without blocking it (the graph runner uses it from its own recorder
+    node, between samples).
+    """
 
     def __init__(self, node: Node, target: str, controllers: Sequence[str],
                  timeout_s: float = 10.0, standby_only: bool = False) -> None:
@@ -251,6 +245,9 @@ def _arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def switch(args: argparse.Namespace) -> int:
+    """``hydro switch``: a :class:`Switch` in a node of its own, among the controllers it finds
+    in the ROS graph (the managed nodes on the command topic, and those announced on
+    /hydro/controller/state)."""
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
