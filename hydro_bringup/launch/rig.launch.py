@@ -1,23 +1,8 @@
 """The rig: plant, observer and controller (a lifecycle node) with one scenario parameter file.
 
-    ros2 launch hydro_bringup rig.launch.py                          # fig7, no namespace
-    ros2 launch hydro_bringup rig.launch.py params_file:=fig4 namespace:=/rig1
-    ros2 launch hydro_bringup rig.launch.py params_file:=/path/to/my.yaml
-
-params_file: a path, or the name of an installed scenario (share/hydro_bringup/config/<name>.yaml).
-namespace: the rig's namespace; its nodes, topics and the file's node sections move there, as
-`hydro run --namespace` does (the moved file lives in a temporary folder of this launch,
-removed when the launch shuts down).
-record: true makes the rig wait for `hydro record --out DIR [--namespace NS]`: each publisher
-counts the recorder among its subscribers and the plant holds sample 0 until the recorder
-releases it, so that a lockstep bag has every sample.
-controller: PACKAGE/EXECUTABLE of a controller of one's own (docs/controllers.md) in place of
-hydro_controller, named controller_name, given the scenario file and controller_params_file;
-launch configures and activates it.
-
-    ros2 launch hydro_bringup rig.launch.py \
-        controller:=pi_servo_controller/pi_servo_controller_node \
-        controller_name:=pi_servo_controller controller_params_file:=/path/to/pi_servo.yaml
+    ros2 launch hydro_bringup rig.launch.py params_file:=fig4 namespace:=/rig1 record:=true
+    ros2 launch hydro_bringup rig.launch.py controller:=PACKAGE/EXECUTABLE controller_name:=NAME
+Every argument (--show-args): docs/interfaces.md, "Namespaced rigs" ("The launch file").
 """
 
 from __future__ import annotations
