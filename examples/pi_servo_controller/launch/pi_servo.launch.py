@@ -1,11 +1,8 @@
-"""pi_servo_controller's node, beside a rig started elsewhere (docs/controllers.md).
+"""pi_servo_controller's node, beside a rig started elsewhere (docs/controllers.md, "By hand").
 
     ros2 launch pi_servo_controller pi_servo.launch.py scenario:=/path/to/fig7.yaml
-    ros2 launch pi_servo_controller pi_servo.launch.py scenario:=... namespace:=/rig1
-
-scenario: the rig's parameter file (its '/**' gives Te, timing and x3_ref); the package's
-config/pi_servo.yaml gives the gains. autostart: configure and activate on start (default
-true); false leaves the node unconfigured for a lifecycle manager or `hydro switch --to`.
+``scenario`` gives Te, timing and x3_ref, the package's config/pi_servo.yaml the gains;
+``autostart:=false`` leaves the node unconfigured for a lifecycle manager or ``hydro switch``.
 """
 
 from __future__ import annotations
