@@ -1,12 +1,8 @@
 """The ``hydro`` command: ``run`` and ``repair`` here, the other subcommands in their own modules.
 
-A subcommand is one :class:`~hydro_bringup.cli_support.Subcommand` (a name, a help line, a function
-that adds its arguments to its argparse parser, a function that runs it and returns the exit
-code). A module that holds one names it ``SUBCOMMAND`` and is listed in :data:`COMMANDS`; this
-module imports it only when that subcommand (or the overall help) is asked for, so a slow or
-broken subcommand neither slows nor breaks the others. The subcommand modules never import this
-one: what they share with it (exit codes, argument types, one-line errors) is
-hydro_bringup.cli_support.
+Each subcommand module names its :class:`~hydro_bringup.cli_support.Subcommand` ``SUBCOMMAND``
+and is listed in :data:`COMMANDS`, imported only when asked for, so a broken one breaks no
+other; what they share is hydro_bringup.cli_support (docs/design.md, "The layers").
 """
 
 from __future__ import annotations
@@ -41,6 +37,8 @@ from hydro_bringup.cli_support import (
 from hydro_bringup.closed_loop.scenario import CONTROLLER
 from hydro_bringup.live.options import add_arguments as add_live_arguments
 from hydro_bringup.rig.verdict import DEFAULT_MAX_MISSED, format_summary
+from hydro_msgs_py.bag.options import add_arguments as add_bag_arguments
+from hydro_msgs_py.bag.options import bag_options
 from hydro_node_common.keep_awake import KEEP_AWAKE_MODES
 from hydro_node_common.sched import DEFAULT_PRIORITY, FIFO_MODES
 
@@ -155,6 +153,7 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
                         "or missing command, overrun) with the run still OK; more is DEGRADED "
                         f"(default {100.0 * DEFAULT_MAX_MISSED:g} %%)")
     add_live_arguments(parser)
+    add_bag_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--verbose", action="store_true",
                         help="the nodes' info messages too (default: warnings and errors)")
@@ -305,7 +304,8 @@ def _run(args: argparse.Namespace, rerun_dir: Path | None) -> int:
                                  standby=args.standby, namespace=namespace,
                                  max_missed=args.max_missed / 100.0, fifo=args.fifo,
                                  keep_awake=args.keep_awake, paired=args.paired,
-                                 external=args.controller_exe, active=args.active)
+                                 external=args.controller_exe, active=args.active,
+                                 bag_options=bag_options(args))
         except ScenarioError as exc:  # names its file already
             return usage_error(str(exc))
         except ParameterError as exc:
@@ -330,7 +330,7 @@ def _run(args: argparse.Namespace, rerun_dir: Path | None) -> int:
 
 
 def _repair_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("bag", type=Path, help="bag directory (metadata.yaml and one .mcap)")
+    parser.add_argument("bag", type=Path, help="bag directory (metadata.yaml and its .mcap files)")
 
 
 def repair(args: argparse.Namespace) -> int:

@@ -1,16 +1,8 @@
 """The composed rig's bag in a process of its own (realtime): the loop never waits for it.
 
-Building a chunk costs ~2 us per sample of interpreter time; in a thread of the loop's process
-it holds the interpreter lock in the loop's ticks (measured: a tick late every chunk). Here a
-child process (spawned, under the loop's scheduling policy, which it inherits) owns the
-BagWriter and the BlockRecorder; the loop sends each block's arrays down a Unix socket (~5 KB
-per 1 ms tick; its send buffer enlarged to SEND_BUFFER_BYTES, ~12 s of fig7, where it had
-208 KB, ~40 ms: a child that paused longer, sealing the file or writing back pages, made the
-loop wait in its tick), and the records (metadata, attachments, the messages no block holds:
-recording.EventLog) as pickles. :meth:`BagProcess.close` waits for the child to close the bag
-and returns its counts; an error in the child comes back as a BagError. The child ignores
-SIGINT and SIGTERM (a Ctrl-C reaches the whole process group): the loop's process stops the
-run and has it close the bag, or the child closes it when that process is gone.
+A spawned child owns the BagWriter and the BlockRecorder; the loop sends it each block's arrays
+down a Unix socket and the other records as pickles; an error in the child comes back from
+:meth:`BagProcess.close` as a BagError. docs/design.md, "The composed rig".
 """
 
 from __future__ import annotations
@@ -63,15 +55,16 @@ def _unpack(data: bytes) -> tuple[Block, np.ndarray]:
 
 
 def serve(conn: Connection, directory: str, recorder_args: dict[str, Any],
-          flush_interval_s: float) -> None:
-    """The child: a bag at ``directory`` fed from ``conn`` until a 'close' call or EOF."""
+          flush_interval_s: float, bag_options: dict[str, Any] | None = None) -> None:
+    """The child: a bag at ``directory`` fed from ``conn`` until a 'close' call or EOF
+    (``bag_options``: BagWriter's compression and split limits; compressing is the child's)."""
     from hydro_bringup.composed.bag_blocks import RECORDER_CALLS, BlockRecorder
 
     for sig in (signal.SIGINT, signal.SIGTERM):  # the loop's process says when to close
         signal.signal(sig, signal.SIG_IGN)
     writer: BagWriter | None = None
     try:
-        writer = BagWriter(directory, flush_interval_s=flush_interval_s)
+        writer = BagWriter(directory, flush_interval_s=flush_interval_s, **(bag_options or {}))
         recorder = BlockRecorder(writer, **recorder_args)
         conn.send(("ready", None))
         while True:
@@ -129,15 +122,18 @@ class BagProcess:
     """A composed bag written by a child process (see the module docstring)."""
 
     def __init__(self, directory: Path, recorder_args: Mapping[str, Any],
-                 flush_interval_s: float, events: EventLog | None = None) -> None:
-        """``events``: the messages no block holds, sent with the blocks and at the end."""
+                 flush_interval_s: float, events: EventLog | None = None,
+                 bag_options: Mapping[str, Any] | None = None) -> None:
+        """``events``: the messages no block holds, sent with the blocks and at the end;
+        ``bag_options``: BagWriter's compression and split limits, used in the child."""
         self.events = events
         recorder_args = {**recorder_args, "events": events is not None}
         context = multiprocessing.get_context("spawn")
         self._conn, child = context.Pipe()
         enlarge_send_buffer(self._conn.fileno(), SEND_BUFFER_BYTES)
         self._process = context.Process(
-            target=serve, args=(child, str(directory), dict(recorder_args), flush_interval_s),
+            target=serve, args=(child, str(directory), dict(recorder_args), flush_interval_s,
+                                dict(bag_options or {})),
             name="hydro-composed-bag", daemon=True)
         self._process.start()
         child.close()

@@ -1,15 +1,7 @@
-"""The composed rig (``hydro run CONFIG --composed``): one process, one compiled loop, every
-sample of every rig topic in the bag.
-
-The ros2_control pattern (docs/design.md, The composed rig): the plant, the observer and the
-controller's law run in one compiled loop (:class:`~hydro_bringup.closed_loop.blocks.BlockLoop`)
-in blocks of samples; each block goes to the bag as one chunk
-(:class:`~hydro_bringup.composed.bag_blocks.BlockRecorder`), with the content the topic graph
-records for the same configuration, sample for sample. Lockstep runs the blocks as fast as
-they go; realtime computes, at each tick, the samples due by the wall clock
-(:mod:`hydro_bringup.composed.pacing`) and counts the overruns, which make the run DEGRADED
-beyond ``max_missed``. Between blocks the run's hooks (:attr:`ComposedRunner.between_blocks`:
-the ROS faces, a switch, a fault) act at a sample boundary.
+"""The composed rig (``hydro run CONFIG --composed``): one process, one compiled loop
+(:class:`~hydro_bringup.closed_loop.blocks.BlockLoop`), every sample of every rig topic in the
+bag, lockstep or paced in realtime; the run's hooks act between blocks, at a sample boundary.
+docs/design.md, "The composed rig".
 """
 
 from __future__ import annotations
@@ -86,6 +78,7 @@ class ComposedRunner:
         context: Context | None = None,
         fifo: str = "auto",
         keep_awake: str = "off",
+        bag_options: Mapping[str, Any] | None = None,
     ) -> None:
         """Load and check the scenario as the graph runner does (ParameterError /
         ScenarioError: one line, nothing started). ``out``: the bag directory, None for no
@@ -93,8 +86,10 @@ class ComposedRunner:
         ``standby``: more controller nodes, inactive, for ``hydro switch``. ``context``: the
         rclpy Context of the faces (default: one of their own). ``fifo``, ``keep_awake``: as
         the graph runner's (SCHED_FIFO for the rig's threads and its bag process, CPUs kept
-        out of halt; 'auto': realtime runs)."""
+        out of halt; 'auto': realtime runs). ``bag_options``: BagWriter's compression and
+        split limits (hydro_msgs_py.bag.options; default: one uncompressed file)."""
         self.config = Path(config)
+        self.bag_options = dict(bag_options or {})
         self.plan = plan_run(self.config, duration=duration, timing=timing, params=params,
                              standby=standby, max_missed=max_missed)  # the graph runner's checks
         self.max_missed, self.params = max_missed, self.plan.params
@@ -175,9 +170,9 @@ class ComposedRunner:
                     "ideal": self._ideal, "S": float(s.plant.servo.S)}
         if self.timing == REALTIME:
             self._bag = BagProcess(self.out, {**recorder, "chunk_samples": REALTIME_CHUNK},
-                                   REALTIME_FLUSH_S, events)
+                                   REALTIME_FLUSH_S, events, self.bag_options)
         else:
-            self._bag = LocalBag(self.out, recorder, events)
+            self._bag = LocalBag(self.out, recorder, events, self.bag_options)
         bag = self._bag
         bag.call("add_attachment", self.config.name, self.config.read_bytes(),
                  "application/yaml")
