@@ -171,7 +171,8 @@ class JoinedRig(ProcessRig):
         self.plant = self.reported
         self.found = found
         self._scanned = 0.0
-        self._missed = 0  # scans in a row without the plant
+        self._missed = 0  # scans in a row without the plant, once the graph shows the rig
+        self._warm = False  # the recorder's own graph has shown a node of the rig
 
     @property
     def log_dir(self) -> Path | None:
@@ -194,9 +195,15 @@ class JoinedRig(ProcessRig):
     def scan(self) -> None:
         nodes = graph_nodes(self.recorder, self.plan.namespace)
         names = {n.name for n in nodes}
-        # found by the probe: gone once missing from GONE_SCANS scans in a row (one scan may
-        # miss a node the graph is still updating)
-        self._missed = 0 if f"{self.plan.namespace}/{PLANT}" in names else self._missed + 1
+        # found by the probe, but the recorder is a participant of its own whose graph may not
+        # show the rig yet: the plant is gone once that graph shows another node of the rig
+        # and misses the plant GONE_SCANS scans in a row (one scan may miss a node the graph
+        # is still updating)
+        ns = self.plan.namespace
+        present = f"{ns}/{PLANT}" in names
+        self._warm = self._warm or present or bool(
+            names & {f"{ns}/{n}" for n in RIG_NODES if n != PLANT})
+        self._missed = 0 if present or not self._warm else self._missed + 1
         self.reported.gone = self._missed >= GONE_SCANS
         for name in controllers(nodes, self.plan.namespace, self.recorder.announced,
                                 (*RIG_NODES, RECORDER, PROBE)):

@@ -184,8 +184,13 @@ def test_ctrl_c_closes_the_bag_with_what_was_recorded(tmp_path: Path) -> None:
                                  stderr=stderr, text=True)
         os.close(stderr)
         seen, deadline = "", time.monotonic() + 60
-        while _progress(seen) < 0.002 and time.monotonic() < deadline:  # 100 samples in
-            seen += os.read(terminal, 4096).decode(errors="replace")
+        try:
+            while _progress(seen) < 0.002 and time.monotonic() < deadline:  # 100 samples in
+                seen += os.read(terminal, 4096).decode(errors="replace")
+        except OSError:  # the terminal closed: hydro record ended before the signal
+            out_text, _ = child.communicate(timeout=60)
+            raise AssertionError(f"hydro record ended early:\n{seen[-2000:]}\n{out_text}"
+                                 ) from None
         child.send_signal(signal.SIGINT)
         while True:  # drain the terminal, so that the child never blocks on it
             try:
