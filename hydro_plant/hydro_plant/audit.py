@@ -23,6 +23,11 @@ class Transition:
     sample: int
 
     def describe(self) -> str:
+        """One line for a log.
+
+        Returns:
+            'NODE -> STATE at sample K'.
+        """
         return f"{self.node} -> {self.state} at sample {self.sample}"
 
 
@@ -35,16 +40,34 @@ class TransitionAudit:
     foreign: list[Transition] = field(default_factory=list)
 
     def requested(self, node: str, now: float) -> None:
-        """A rig tool asked ``node`` for a transition at wall time ``now``."""
+        """A rig tool asked ``node`` for a transition at wall time ``now``.
+
+        Args:
+            node: The fully qualified name of the controller asked.
+            now: The wall time of the request [s].
+        """
         self.requests[node] = now
 
     def left_active(self, transition: Transition, now: float) -> None:
-        """``transition`` was confirmed at ``now``; judged by :meth:`settle`."""
+        """``transition`` was confirmed at ``now``; judged by :meth:`settle`.
+
+        Args:
+            transition: The controller, the state it went to and the sample.
+            now: The wall time the transition was confirmed [s].
+        """
         self.pending.append((transition, now))
 
     def settle(self, now: float) -> list[Transition]:
         """The pending transitions found foreign at ``now`` (no request within the window
-        before them, none in the grace after); those requested are dropped."""
+        before them, none in the grace after); those requested are dropped.
+
+        Args:
+            now: The wall time [s].
+
+        Returns:
+            The transitions newly found foreign, in the order they were confirmed (also
+            added to ``foreign``); those still within the grace stay pending.
+        """
         found, left = [], []
         for transition, at in self.pending:
             asked = self.requests.get(transition.node)

@@ -85,18 +85,49 @@ class PlantImage(NamedTuple):
 
 
 def scalar_at(value: Any, index: tuple[int, ...] = (), shape: tuple[int, ...] = ()) -> float:
-    """One run's value of a parameter that is a float or an array over a batch."""
+    """One run's value of a parameter that is a float or an array over a batch.
+
+    Args:
+        value: A float or an array over the batch.
+        index: The run's index in the batch.
+        shape: The batch's shape, ``value`` is broadcast to it.
+
+    Returns:
+        The run's value as a float.
+    """
     if isinstance(value, np.ndarray):
         return float(np.broadcast_to(value, shape)[index])
     return float(value)
 
 
 def servo_of(p: ServoParams, index: tuple[int, ...] = (), shape: tuple[int, ...] = ()) -> Servo:
+    """The compiled image of the servo parameters for one run of a batch.
+
+    Args:
+        p: The servo parameters (floats or arrays over the batch).
+        index: The run's index in the batch.
+        shape: The batch's shape.
+
+    Returns:
+        The servo's fields as floats.
+    """
     return Servo(*(scalar_at(getattr(p, name), index, shape) for name in Servo._fields))
 
 
 def dist_of(d: Disturbance, index: tuple[int, ...] = (), shape: tuple[int, ...] = ()) -> Dist:
-    """The compiled image of a disturbance (TypeError for a kind it does not know)."""
+    """The compiled image of a disturbance (TypeError for a kind it does not know).
+
+    Args:
+        d: The disturbance.
+        index: The run's index in the batch.
+        shape: The batch's shape.
+
+    Returns:
+        The kind and the values of the disturbance.
+
+    Raises:
+        TypeError: ``d`` is none of Constant, Step, Sine, Piecewise.
+    """
     if isinstance(d, Constant):
         return Dist(CONSTANT, scalar_at(d.level, index, shape), 0.0, 0.0, 0.0, 0.0,
                     NO_TIMES, NO_TIMES)
@@ -112,7 +143,15 @@ def dist_of(d: Disturbance, index: tuple[int, ...] = (), shape: tuple[int, ...] 
 
 
 def disturbance_value(d: Dist, t: float) -> float:
-    """model.disturbance_at compiled: Constant, Step, Sine, Piecewise .value."""
+    """model.disturbance_at compiled: Constant, Step, Sine, Piecewise .value.
+
+    Args:
+        d: The compiled image of the disturbance.
+        t: The simulated time [s].
+
+    Returns:
+        d(t) [m/s].
+    """
     if d.kind == CONSTANT:
         return d.level
     if d.kind == STEP:
@@ -129,14 +168,29 @@ def _disturbance_at(disturbance, t):  # type: ignore[no-untyped-def]
 
 
 def servo_at(a: Array, i: int) -> Servo:
-    """The Servo stored at a[i:i + SERVO_SIZE] (the inverse of `flat`, in a kernel)."""
+    """The Servo stored at a[i:i + SERVO_SIZE] (the inverse of `flat`, in a kernel).
+
+    Args:
+        a: A kernel's parameter array.
+        i: Where the servo starts in it.
+
+    Returns:
+        The servo parameters.
+    """
     return Servo(a[i], a[i + 1], a[i + 2], a[i + 3], a[i + 4], a[i + 5], a[i + 6], a[i + 7],
                  a[i + 8], a[i + 9], a[i + 10], a[i + 11], a[i + 12], a[i + 13], a[i + 14])
 
 
 def flat(values: Sequence[Any]) -> Array:
     """A named tuple of floats (named tuples nested in it first, in field order) as one
-    float64 array: a kernel's parameters."""
+    float64 array: a kernel's parameters.
+
+    Args:
+        values: Floats and named tuples of floats.
+
+    Returns:
+        A 1-d float64 array.
+    """
     out: list[float] = []
     for v in values:
         out.extend(flat(v).tolist() if isinstance(v, tuple) else [float(v)])
@@ -149,7 +203,11 @@ _REGISTERED: set[Any] = set()
 @functools.cache
 def numba_module() -> ModuleType | None:
     """numba with this package's cores registered as jitable, or None (one warning) when
-    HYDRO_COMPILED=0 or numba is not importable: the callers then run the Python cores."""
+    HYDRO_COMPILED=0 or numba is not importable: the callers then run the Python cores.
+
+    Returns:
+        The numba module, or None.
+    """
     if os.environ.get("HYDRO_COMPILED", "1") == "0":
         LOG.warning("HYDRO_COMPILED=0: the engine and the nodes run the Python cores "
                     "(~100x slower)")
@@ -177,7 +235,14 @@ def _register(*functions: Any) -> None:
 
 def register(*functions: Any) -> ModuleType | None:
     """numba_module's numba with ``functions`` registered as jitable too (once each), or
-    None: the observer's, the laws' and the engine's kernels build on this package's."""
+    None: the observer's, the laws' and the engine's kernels build on this package's.
+
+    Args:
+        functions: Plain Python functions the kernels call.
+
+    Returns:
+        The numba module, or None without numba.
+    """
     numba = numba_module()
     if numba is not None:
         _register(*functions)
@@ -186,7 +251,18 @@ def register(*functions: Any) -> ModuleType | None:
 
 def digest(modules: Sequence[ModuleType], *files: str) -> str:
     """sha256 of the modules' and files' sources: a kernel's cache key (numba checks only the
-    file of the function it compiles, not those of the functions it calls)."""
+    file of the function it compiles, not those of the functions it calls).
+
+    Args:
+        modules: Modules whose source files count.
+        files: Further file paths.
+
+    Returns:
+        The hex digest.
+
+    Raises:
+        OSError: A file cannot be read.
+    """
     h = hashlib.sha256()
     for path in (*(str(m.__file__) for m in modules), *files):
         h.update(Path(path).read_bytes())
@@ -213,7 +289,11 @@ def _plant_step(digest: str) -> Any:
 
 @functools.cache
 def plant_kernel() -> Any:
-    """The compiled step (cached on disk), or None without numba."""
+    """The compiled step (cached on disk), or None without numba.
+
+    Returns:
+        The numba dispatcher of the plant's step, or None.
+    """
     numba = numba_module()
     if numba is None:
         return None
@@ -240,6 +320,19 @@ class PlantStep:
 
     def step(self, x1: float, x2: float, x3: float, u: float, t: float, te: float
              ) -> tuple[float, float, float, int]:
+        """One sample of the plant; the valve's current carries over to the next call.
+
+        Args:
+            x1: The pressure difference at ``t`` [Pa].
+            x2: The velocity [m/s].
+            x3: The position [m].
+            u: The held command [A].
+            t: The time at the start of the step [s].
+            te: The step [s].
+
+        Returns:
+            x1, x2, x3 at ``t + te`` and the number of guard hits.
+        """
         if self.kernel is None:
             y: Any = model.rk4_valve(self.plant, x1, x2, x3, self.i_v, u, t, te)
         else:

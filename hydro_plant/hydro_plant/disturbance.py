@@ -16,7 +16,16 @@ DISTURBANCE_KINDS = ("constant", "step", "sine", "piecewise")
 class Disturbance(Protocol):
     """d(t) [m/s]; `bound` is d_max with |d(t)| <= d_max, as used by the gain conditions."""
 
-    def value(self, t: float) -> Scalar: ...
+    def value(self, t: float) -> Scalar:
+        """d(t), the perturbation at time ``t``.
+
+        Args:
+            t: The simulated time [s].
+
+        Returns:
+            d(t) [m/s], a float or a 0-d array (the parameters' scalar type).
+        """
+        ...
 
     @property
     def bound(self) -> Scalar: ...
@@ -29,6 +38,14 @@ class Constant:
     level: Scalar = 0.1
 
     def value(self, t: float) -> Scalar:
+        """d(t) = level at every time.
+
+        Args:
+            t: The simulated time [s] (unused).
+
+        Returns:
+            ``level`` [m/s].
+        """
         return self.level
 
     @property
@@ -44,6 +61,14 @@ class Step:
     t_step: float
 
     def value(self, t: float) -> Scalar:
+        """d(t) = level from ``t_step`` on, 0 before.
+
+        Args:
+            t: The simulated time [s].
+
+        Returns:
+            d(t) [m/s].
+        """
         return self.level if t >= self.t_step else 0.0 * self.level
 
     @property
@@ -60,6 +85,14 @@ class Sine:
     offset: Scalar = 0.0
 
     def value(self, t: float) -> Scalar:
+        """d(t) = offset + amplitude * sin(2 pi frequency t).
+
+        Args:
+            t: The simulated time [s].
+
+        Returns:
+            d(t) [m/s].
+        """
         value: Scalar = self.offset + self.amplitude * np.sin(2.0 * np.pi * self.frequency * t)
         return value
 
@@ -76,6 +109,14 @@ class Piecewise:
     values: tuple[float, ...]
 
     def value(self, t: float) -> Scalar:
+        """d(t) = the value of the last break time <= ``t``, 0 before the first.
+
+        Args:
+            t: The simulated time [s].
+
+        Returns:
+            d(t) [m/s].
+        """
         i = int(np.searchsorted(self.times, t, side="right")) - 1
         return 0.0 if i < 0 else self.values[i]
 

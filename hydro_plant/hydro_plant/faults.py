@@ -70,7 +70,11 @@ class FaultConfig:
             or self.drop_probability > 0.0
 
     def describe(self) -> str:
-        """One line for a log or the bag metadata: 'faults: off' or the active faults."""
+        """One line for a log or the bag metadata: 'faults: off' or the active faults.
+
+        Returns:
+            'faults: off', or 'faults: ' and the active faults with their units.
+        """
         if not is_active(self):
             return "faults: off"
         parts = [f"seed={self.seed}"] if self.random else []
@@ -92,7 +96,11 @@ class FaultConfig:
 
     def as_params(self) -> dict[str, Any]:
         """The flattened parameters 'faults.seed', ... (all of them); the inverse of
-        `faults_from_params`, for the bag metadata."""
+        `faults_from_params`, for the bag metadata.
+
+        Returns:
+            Every field under its 'faults.' name, mapped to its value.
+        """
         return {PREFIX + f.name: getattr(self, f.name) for f in fields(self)}
 
 
@@ -134,7 +142,14 @@ def faults_from_params(params: Mapping[str, Any]) -> FaultConfig:
 
 
 def is_active(config: FaultConfig) -> bool:
-    """Whether any fault is on; False means the rig is the fault-free one."""
+    """Whether any fault is on; False means the rig is the fault-free one.
+
+    Args:
+        config: The fault configuration.
+
+    Returns:
+        True when a sensor or an actuator fault is on.
+    """
     return config.sensor_active or config.actuator_active
 
 

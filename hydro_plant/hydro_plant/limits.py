@@ -107,6 +107,14 @@ class MeasurementRanges:
 
     @classmethod
     def of(cls, servo: ServoParams) -> MeasurementRanges:
+        """The ranges of the servo ``servo``.
+
+        Args:
+            servo: The servo parameters.
+
+        Returns:
+            The half stroke [m] and the supply pressure P_s [Pa] as floats.
+        """
         return cls(float(stroke(servo)), float(servo.Ps))
 
     def position_error(self, x3: float) -> str | None:

@@ -110,14 +110,30 @@ def derivative(
 
 
 def pack(a: Scalar, b: Scalar, c: Scalar) -> Array:
-    """The inverse of `components`: one array with the three components on its last axis."""
+    """The inverse of `components`: one array with the three components on its last axis.
+
+    Args:
+        a: x1 [Pa], a float or an array.
+        b: x2 [m/s], likewise.
+        c: x3 [m], likewise.
+
+    Returns:
+        Shape (3,) for floats, else the broadcast shape + (3,).
+    """
     if isinstance(a, float) and isinstance(b, float) and isinstance(c, float):
         return np.array((a, b, c))
     return np.stack(np.broadcast_arrays(a, b, c), axis=-1)
 
 
 def components(x: Array) -> tuple[Scalar, Scalar, Scalar]:
-    """(x1, x2, x3) of a state array: Python floats for one run, arrays for a batch."""
+    """(x1, x2, x3) of a state array: Python floats for one run, arrays for a batch.
+
+    Args:
+        x: The state, shape (3,) or (..., 3).
+
+    Returns:
+        x1 [Pa], x2 [m/s], x3 [m].
+    """
     if x.ndim == 1:
         a, b, c = x.tolist()
         return a, b, c
@@ -144,7 +160,14 @@ def _reach_text(reach: float) -> str:
 
 
 def dk_l_allowed(servo: ServoParams) -> str:
-    """The one-line error's "allowed" text of dk_l, with this servo's k_l."""
+    """The one-line error's "allowed" text of dk_l, with this servo's k_l.
+
+    Args:
+        servo: The servo parameters (k_l may be an array: its largest value is used).
+
+    Returns:
+        The allowed range of dk_l [N/m] as text.
+    """
     kl = float(np.max(np.asarray(servo.kl)))
     return (f"a finite number in (-model.kl, {DK_L_MULTIPLE:g} model.kl] = "
             f"({-kl:g}, {DK_L_MULTIPLE * kl:g}]")
@@ -251,7 +274,20 @@ class Plant:
 def step_valve(plant: Plant, x: Array, i_v: Scalar, u: Scalar, t: float, te: float
                ) -> tuple[Array, Scalar, Scalar]:
     """Plant.step with the spool lag's state: the new state, the valve's current at t + te
-    and the guard hits (i_v: the valve's current at t; ignored without a lag)."""
+    and the guard hits (i_v: the valve's current at t; ignored without a lag).
+
+    Args:
+        plant: The plant.
+        x: The state at ``t``, shape (3,) or (..., 3).
+        i_v: The valve's current at ``t`` [A].
+        u: The held command [A].
+        t: The time at the start of the step [s].
+        te: The step [s].
+
+    Returns:
+        The state at ``t + te`` (shape of ``x``), the valve's current then [A] and the number
+        of guard hits.
+    """
     x1, x2, x3, i_next, guards = rk4_valve(plant, *components(x), i_v, u, t, te)
     return pack(x1, x2, x3), i_next, guards
 
@@ -295,7 +331,15 @@ def saturate(u: Scalar, limit: float) -> tuple[Scalar, Guard]:
 
 def disturbance_at(disturbance: Disturbance, t: float) -> Scalar:
     """d(t) (hydro_bringup.closed_loop.compiled_loop gives the compiled loop its own form of
-    this one call)."""
+    this one call).
+
+    Args:
+        disturbance: The perturbation.
+        t: The simulated time [s].
+
+    Returns:
+        d(t) [m/s].
+    """
     return disturbance.value(t)
 
 
@@ -310,7 +354,20 @@ def rk4(
     P_r and P_s, so |P1 - P2| <= P_d, where the valve root of (1) is zero. RK4 steps toward
     that zero overshoot it (0.5-3 % of P_d where the pressure saturates, with absurd gains far
     more), which a measurement check downstream (|x1| <= P_s) then refuses; a projection that
-    acts is counted with the guard hits."""
+    acts is counted with the guard hits.
+
+    Args:
+        plant: The plant or its compiled image.
+        x1: The pressure difference at ``t`` [Pa].
+        x2: The velocity [m/s].
+        x3: The position [m].
+        u: The held current [A].
+        t: The time at the start of the step [s].
+        te: The step [s].
+
+    Returns:
+        x1, x2, x3 at ``t + te`` and the number of guard hits.
+    """
     y1, y2, y3, _, guards = rk4_valve(plant, x1, x2, x3, u, u, t, te)
     return y1, y2, y3, guards
 
@@ -321,7 +378,21 @@ def rk4_valve(
 ) -> tuple[Scalar, Scalar, Scalar, Scalar, Scalar]:
     """rk4 with the spool lag: each stage evaluates (1) at the valve's current of that instant
     (valve_current, exact for the lag under the held u); (x1, x2, x3, the valve's current at
-    t + te, guard hits). Without a lag the current is u and this is rk4 bit for bit."""
+    t + te, guard hits). Without a lag the current is u and this is rk4 bit for bit.
+
+    Args:
+        plant: The plant or its compiled image.
+        x1: The pressure difference at ``t`` [Pa].
+        x2: The velocity [m/s].
+        x3: The position [m].
+        i_v: The valve's current at ``t`` [A].
+        u: The held command [A].
+        t: The time at the start of the step [s].
+        te: The step [s].
+
+    Returns:
+        x1, x2, x3 and the valve's current [A] at ``t + te``, and the number of guard hits.
+    """
     h = te / plant.substeps
     p, dk, dist = plant.servo, plant.dk_l, plant.disturbance
     guards: Scalar = 0

@@ -19,17 +19,40 @@ class SampleClock:
     start: float = 0.0  # wall time of sample 0 [s] (set when the run starts)
 
     def sample_at(self, t: float) -> int:
-        """The sample the wall clock is in at time ``t``."""
+        """The sample the wall clock is in at time ``t``.
+
+        Args:
+            t: The wall time [s].
+
+        Returns:
+            ``int((t - start) / te)`` (negative before the start).
+        """
         return int((t - self.start) / self.te)
 
     def deadline(self, k: int) -> float:
-        """The wall time at which sample ``k`` is due."""
+        """The wall time at which sample ``k`` is due.
+
+        Args:
+            k: The sample.
+
+        Returns:
+            ``start + k te`` [s of wall time].
+        """
         return self.start + k * self.te
 
     def behind(self, now: float, k: int, samples: int | None = None) -> int:
         """With sample ``k`` published last, how many samples a tick at ``now`` integrates
         unpublished before it publishes the one that is due (0 when on time); with
-        ``samples`` (the run's), none past its last sample ``samples - 1``."""
+        ``samples`` (the run's), none past its last sample ``samples - 1``.
+
+        Args:
+            now: The wall time of the tick [s].
+            k: The sample published last.
+            samples: The run's number of samples, None for no end.
+
+        Returns:
+            The number of samples to integrate unpublished (>= 0).
+        """
         due = max(self.sample_at(now) - (k + 1), 0)
         return due if samples is None else min(due, max(samples - 1 - k, 0))
 
@@ -40,7 +63,12 @@ class SampleClock:
         deadlines: lateness never accumulates), so a tick is behind only when it comes a whole
         period after its own deadline; anchored on the run's start instead, the time from it
         to the timer's creation (publishing sample 0) would be taken from every tick's
-        margin."""
+        margin.
+
+        Args:
+            now: The wall time [s].
+            until_first_tick: The time from ``now`` to the timer's first call [s].
+        """
         self.start = now + until_first_tick - self.te
 
 
@@ -64,6 +92,15 @@ class CommandHold:
 
         ``fresh=False`` (a non-finite command replaced by the held one) holds without feeding
         the watchdog. A command for an older sample than the held one is not held.
+
+        Args:
+            k: The sample the command answers.
+            u: The valve current [A].
+            now_k: The sample the plant is at.
+            fresh: False for a replacement that must not feed the watchdog.
+
+        Returns:
+            Whether the command feeds the watchdog and whether it came late.
         """
         receipt = Receipt(fresh=fresh and k > self.k, late=k < now_k)
         if k >= self.k:
@@ -71,7 +108,15 @@ class CommandHold:
         return receipt
 
     def missing(self, k: int, published: bool) -> bool:
-        """Whether published sample ``k`` went without its command until the next tick."""
+        """Whether published sample ``k`` went without its command until the next tick.
+
+        Args:
+            k: The sample.
+            published: Whether sample ``k`` was published.
+
+        Returns:
+            True when it was published and the held command is not for it.
+        """
         return published and self.k != k
 
 
@@ -93,12 +138,22 @@ class CommandLatency:
         self.max_s = 0.0
 
     def sent(self, k: int, t: float) -> None:
-        """Measurement ``k`` goes out at ``t`` (monotonic s)."""
+        """Measurement ``k`` goes out at ``t`` (monotonic s).
+
+        Args:
+            k: The sample.
+            t: The monotonic time it was published [s].
+        """
         slot = k % LATENCY_RING
         self._sent_k[slot], self._sent_t[slot] = k, t
 
     def received(self, k: int, t: float) -> None:
-        """A command for sample ``k`` came at ``t``; only the first of sample k is timed."""
+        """A command for sample ``k`` came at ``t``; only the first of sample k is timed.
+
+        Args:
+            k: The sample the command answers.
+            t: The monotonic time the command came [s].
+        """
         slot = k % LATENCY_RING
         if self._sent_k[slot] != k:
             return
@@ -109,7 +164,14 @@ class CommandLatency:
         self.max_s = max(self.max_s, latency)
 
     def percentile(self, q: float) -> float:
-        """The q-th percentile [s], as the upper edge of its bin (0 before any command)."""
+        """The q-th percentile [s], as the upper edge of its bin (0 before any command).
+
+        Args:
+            q: The percentile, 0 to 100.
+
+        Returns:
+            The latency [s], at most the largest measured.
+        """
         if not self.count:
             return 0.0
         rank = q / 100.0 * self.count
@@ -122,7 +184,12 @@ class CommandLatency:
         return self.max_s
 
     def report(self) -> dict[str, float | int]:
-        """The plant report's keys (microseconds), none before the first timed command."""
+        """The plant report's keys (microseconds), none before the first timed command.
+
+        Returns:
+            ``latency_samples`` and ``latency_p50_us``, ``latency_p99_us``, ``latency_max_us``
+            [us, rounded to 0.1], or an empty dict.
+        """
         if not self.count:
             return {}
         return {"latency_samples": self.count,
@@ -133,7 +200,14 @@ class CommandLatency:
 
 def reported_latency(report: Mapping[str, str]) -> dict[str, float]:
     """p50, p99, max [s] from a plant report's values (:meth:`CommandLatency.report`, as
-    strings in its /diagnostics); empty if it has none."""
+    strings in its /diagnostics); empty if it has none.
+
+    Args:
+        report: The report's key-value pairs.
+
+    Returns:
+        ``{'p50': s, 'p99': s, 'max': s}``, empty when a key is missing or unreadable.
+    """
     try:
         return {name: float(report[f"latency_{name}_us"]) * 1e-6 for name in ("p50", "p99", "max")}
     except (KeyError, ValueError):

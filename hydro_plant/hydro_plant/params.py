@@ -163,7 +163,11 @@ class GainCondition:
         return self.margin > 0.0
 
     def describe(self) -> str:
-        """One line for a log: the equation, the statement and the margin."""
+        """One line for a log: the equation, the statement and the margin.
+
+        Returns:
+            'EQUATION STATEMENT: LHS > RHS holds|VIOLATED (margin M)'.
+        """
         verdict = "holds" if self.holds else "VIOLATED"
         return (f"{self.equation} {self.statement}: {self.lhs:.6g} > {self.rhs:.6g} {verdict} "
                 f"(margin {self.margin:+.3g})")

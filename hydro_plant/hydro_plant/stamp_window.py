@@ -60,29 +60,63 @@ class OutsideWindow:
 
     def refuse(self, sender: str, verdict: str) -> bool:
         """Count one refused command; True when it is the first of its sender and verdict
-        (the caller logs it once)."""
+        (the caller logs it once).
+
+        Args:
+            sender: The command's frame_id (empty counts as '(unnamed)').
+            verdict: Why it was refused, ``FUTURE`` or ``STALE``.
+
+        Returns:
+            True for the first refusal of this sender with this verdict.
+        """
         by_verdict = self.counts.setdefault(sender or "(unnamed)", {})
         by_verdict[verdict] = by_verdict.get(verdict, 0) + 1
         return by_verdict[verdict] == 1
 
     def senders(self, verdict: str) -> dict[str, int]:
-        """Sender -> its commands refused with ``verdict``."""
+        """Sender -> its commands refused with ``verdict``.
+
+        Args:
+            verdict: ``FUTURE`` or ``STALE``.
+
+        Returns:
+            The senders with at least one such refusal and their counts, sorted by sender.
+        """
         return {s: v[verdict] for s, v in sorted(self.counts.items()) if v.get(verdict)}
 
     def report(self) -> dict[str, Any]:
         """The report's keys: ``future_senders`` and ``stale_senders``, each
-        'SENDER:COUNT ...' or 'none'."""
+        'SENDER:COUNT ...' or 'none'.
+
+        Returns:
+            ``future_senders`` and ``stale_senders``, each as :func:`describe_senders`
+            writes it.
+        """
         return {f"{verdict}_senders": describe_senders(self.senders(verdict))
                 for verdict in (FUTURE, STALE)}
 
 
 def describe_senders(senders: dict[str, int]) -> str:
-    """'SENDER:COUNT SENDER:COUNT' (a report value), 'none' for none."""
+    """'SENDER:COUNT SENDER:COUNT' (a report value), 'none' for none.
+
+    Args:
+        senders: Sender -> count.
+
+    Returns:
+        The entries joined by spaces, or 'none' when empty.
+    """
     return " ".join(f"{s}:{n}" for s, n in senders.items()) or "none"
 
 
 def parse_senders(value: str) -> dict[str, int]:
-    """The inverse of :func:`describe_senders` (an unreadable entry is left out)."""
+    """The inverse of :func:`describe_senders` (an unreadable entry is left out).
+
+    Args:
+        value: A report value such as 'a:3 /ns/b:1' or 'none'.
+
+    Returns:
+        Sender -> count ('none' gives an empty dict).
+    """
     out: dict[str, int] = {}
     for entry in value.split():
         sender, _, count = entry.rpartition(":")

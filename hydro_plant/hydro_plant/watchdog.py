@@ -45,12 +45,27 @@ class Safety:
 
     def lockstep_expired(self, published_at: float, now: float) -> bool:
         """Whether a sample published at wall time ``published_at`` has waited out the
-        timeout at ``now``."""
+        timeout at ``now``.
+
+        Args:
+            published_at: The wall time the sample was published [s].
+            now: The wall time [s].
+
+        Returns:
+            True once ``now - published_at`` has reached ``lockstep_timeout``.
+        """
         return not now - published_at < self.lockstep_timeout
 
     def unanswered_current(self, held: float) -> float:
         """The current an expired, unanswered sample is integrated under: 'failsafe' the
-        fail-safe current, 'hold' the last command received (``held``)."""
+        fail-safe current, 'hold' the last command received (``held``).
+
+        Args:
+            held: The last command received [A].
+
+        Returns:
+            The valve current [A] to integrate the sample under.
+        """
         return self.failsafe_current if self.on_timeout == ON_TIMEOUT_FAILSAFE else held
 
 
@@ -110,7 +125,14 @@ class LockstepSupervision:
     def active(self, now: float, any_active: bool, activated: bool, waiting: int | None) -> None:
         """The confirmed active controllers changed at ``now``: ``any_active`` whether one is
         active, ``activated`` whether one became active, ``waiting`` the sample waiting for
-        its command (None: none)."""
+        its command (None: none).
+
+        Args:
+            now: The wall time [s].
+            any_active: Whether a controller is confirmed active now.
+            activated: Whether one became active with this change.
+            waiting: The sample waiting for its command, None when none is.
+        """
         self.since = None if any_active else (now if self.since is None else self.since)
         if activated and waiting is not None:
             self.reoffer = (waiting, now + REOFFER_S)
@@ -118,7 +140,16 @@ class LockstepSupervision:
     def due(self, now: float, waiting: int | None) -> tuple[int | None, float]:
         """At ``now`` with sample ``waiting`` unanswered (None: none): (the sample to publish
         again now, or None; for how long no controller has been active once that reached the
-        timeout, else 0)."""
+        timeout, else 0).
+
+        Args:
+            now: The wall time [s].
+            waiting: The sample waiting for its command, None when none is.
+
+        Returns:
+            ``(again, alone)``: the sample to publish again now (None: none) and how long no
+            controller has been active [s] once that reached ``no_controller_timeout`` (else 0).
+        """
         again = None
         if self.reoffer is not None:
             k, at = self.reoffer
@@ -162,7 +193,14 @@ class CommandWatchdog:
     recovered_samples: list[int] = field(default_factory=list)
 
     def feed(self, now: float) -> bool:
-        """A fresh command at wall time ``now``; True when it cleared a trip."""
+        """A fresh command at wall time ``now``; True when it cleared a trip.
+
+        Args:
+            now: The wall time the command came [s].
+
+        Returns:
+            True when the watchdog was tripped and this feed cleared it.
+        """
         self.fed = now
         recovered, self.tripped = self.tripped, False
         if recovered:
@@ -170,7 +208,12 @@ class CommandWatchdog:
         return recovered
 
     def report(self) -> dict[str, Any]:
-        """The watchdog's keys of the plant's /diagnostics status (docs/safety.md)."""
+        """The watchdog's keys of the plant's /diagnostics status (docs/safety.md).
+
+        Returns:
+            ``watchdog_tripped`` (bool) and the trip, fed and recovered samples, each as
+            space-separated sample numbers.
+        """
         return {"watchdog_tripped": self.tripped,
                 "watchdog_trip_samples": " ".join(map(str, self.trip_samples)),
                 "watchdog_fed_samples": " ".join(map(str, self.fed_samples)),
@@ -178,7 +221,17 @@ class CommandWatchdog:
 
     def check(self, now: float, k: int, timeout: float) -> Verdict:
         """A tick at wall time ``now`` with sample ``k`` published last; ``timeout`` <= 0
-        disables the watchdog (and clears a trip, as a feed would)."""
+        disables the watchdog (and clears a trip, as a feed would).
+
+        Args:
+            now: The wall time of the tick [s].
+            k: The sample published last.
+            timeout: The watchdog timeout [s]; <= 0 disables it.
+
+        Returns:
+            The sample from which the fail-safe current applies (None: not tripped), whether this
+            check tripped it and whether it cleared a trip.
+        """
         if timeout <= 0.0:
             return Verdict(None, recovered=self.feed(now) if self.tripped else False)
         fed = max(self.fed, self.clock.start)
@@ -195,7 +248,18 @@ def realtime_current(k: int, held: float, failsafe: float, failsafe_from: int | 
                      conflict: bool) -> float:
     """The current realtime sample ``k`` is integrated under: the fail-safe current while two
     controllers conflict (or one is impersonated) and from the watchdog's trip sample on, the
-    held command otherwise."""
+    held command otherwise.
+
+    Args:
+        k: The sample integrated.
+        held: The held command [A].
+        failsafe: The fail-safe current [A].
+        failsafe_from: The watchdog's trip sample, None when not tripped.
+        conflict: Whether two controllers conflict or one is impersonated.
+
+    Returns:
+        The valve current [A] for sample ``k``.
+    """
     if conflict or (failsafe_from is not None and k >= failsafe_from):
         return failsafe
     return held
