@@ -59,13 +59,32 @@ class LawImage(NamedTuple):
 
 def law_of(c: Any, index: tuple[int, ...] = (), shape: tuple[int, ...] = ()
            ) -> tuple[LawImage, int]:
-    """The image of a law (of one run of a batch: ``index`` in ``shape``) and its variant."""
+    """The image of a law (of one run of a batch: ``index`` in ``shape``) and its variant.
+
+    Args:
+        c: A LinearSMC, SecondOrderSMC or NestedSMC (gains floats or arrays).
+        index: The run's index in the batch.
+        shape: The batch's shape.
+
+    Returns:
+        The image (gains a law lacks are 0) and the variant number.
+
+    Raises:
+        KeyError: ``c`` is none of the three laws.
+    """
     values = [scalar_at(getattr(c, name, 0.0), index, shape) for name in LawImage._fields[1:]]
     return LawImage(servo_of(c.servo, index, shape), *values), LAW_VARIANTS[type(c)]
 
 
 def law_at(a: Array) -> LawImage:
-    """The LawImage stored in a (flat's inverse, in a kernel)."""
+    """The LawImage stored in a (flat's inverse, in a kernel).
+
+    Args:
+        a: The kernel's parameter array.
+
+    Returns:
+        The law's image.
+    """
     i = SERVO_SIZE
     return LawImage(servo_at(a, 0), a[i], a[i + 1], a[i + 2], a[i + 3], a[i + 4], a[i + 5],
                     a[i + 6], a[i + 7], a[i + 8], a[i + 9], a[i + 10], a[i + 11], a[i + 12],
@@ -73,7 +92,19 @@ def law_at(a: Array) -> LawImage:
 
 
 def law_command(g: Any, variant: int, x1: Any, x2: Any, x3: Any, y: Any) -> Any:
-    """Controller.command of the law `variant` on the feedback (x1, x2, x3) and y."""
+    """Controller.command of the law `variant` on the feedback (x1, x2, x3) and y.
+
+    Args:
+        g: The law or its image.
+        variant: LINEAR, SECOND_ORDER or NESTED.
+        x1: The pressure difference (estimate) [Pa].
+        x2: The velocity (estimate) [m/s].
+        x3: The position (estimate) [m].
+        y: The measured position [m].
+
+    Returns:
+        u [A] and the guard.
+    """
     if variant == LINEAR:
         return laws.linear_command(g, x1, x2, x3)
     if variant == SECOND_ORDER:
@@ -96,7 +127,11 @@ def _kernel(digest: str) -> Any:
 
 @functools.cache
 def command_kernel() -> Any:
-    """The compiled command (cached on disk), or None without numba."""
+    """The compiled command (cached on disk), or None without numba.
+
+    Returns:
+        The numba dispatcher of the command, or None.
+    """
     numba = register(*JITTED, law_at, law_command)
     if numba is None:
         return None
@@ -116,6 +151,17 @@ class LawStep:
             self.kernel(self.array, self.variant, 0.0, 0.0, 0.0, 0.0)  # now (PlantStep)
 
     def command(self, x1: float, x2: float, x3: float, y: float) -> tuple[float, int]:
+        """One sample's command, compiled where numba is.
+
+        Args:
+            x1: The pressure difference (estimate) [Pa].
+            x2: The velocity (estimate) [m/s].
+            x3: The position (estimate) [m].
+            y: The measured position [m].
+
+        Returns:
+            u [A] and whether the root guard acted (0 or 1).
+        """
         if self.kernel is not None:
             out: tuple[float, int] = self.kernel(self.array, self.variant, x1, x2, x3, y)
             return out

@@ -17,12 +17,27 @@ from hydro_plant.params import DesignBounds, GainCondition, ServoParams
 
 
 def leakage_bound(p: ServoParams) -> float:
-    """max |4BS/V_t alpha x1| over |x1| <= P_d: the leakage the laws neglect or overestimate."""
+    """max |4BS/V_t alpha x1| over |x1| <= P_d: the leakage the laws neglect or overestimate.
+
+    Args:
+        p: The servo parameters.
+
+    Returns:
+        The bound [N/s].
+    """
     return float(4.0 * p.B * p.S / p.Vt * p.alpha * p.Pd)
 
 
 def linear_conditions(c: LinearSMC, bd: DesignBounds) -> list[GainCondition]:
-    """(8) printed and derived, (11)."""
+    """(8) printed and derived, (11).
+
+    Args:
+        c: The linear law.
+        bd: The design bounds (d_max, dk_max, x3_max, v_max).
+
+    Returns:
+        The conditions, each with its two sides and whether it holds.
+    """
     p = c.servo
     c2, c3 = float(c.C2), float(c.C3)
     vt, s, mt = float(p.Vt), float(p.S), float(p.mt)
@@ -39,7 +54,15 @@ def linear_conditions(c: LinearSMC, bd: DesignBounds) -> list[GainCondition]:
 
 
 def second_order_uncertainty_bound(c: SecondOrderSMC, bd: DesignBounds) -> float:
-    """max |Delta a1| of (16) plus the leakage-model mismatch of a1, over the design bounds."""
+    """max |Delta a1| of (16) plus the leakage-model mismatch of a1, over the design bounds.
+
+    Args:
+        c: The second-order law.
+        bd: The design bounds (d_max, dk_max, x3_max, v_max).
+
+    Returns:
+        The bound [m/s^3].
+    """
     p = c.servo
     mt = float(p.mt)
     return (abs(c.h / mt - float(p.b) / mt**2) * bd.dk_max * bd.x3_max
@@ -49,7 +72,15 @@ def second_order_uncertainty_bound(c: SecondOrderSMC, bd: DesignBounds) -> float
 
 
 def lyapunov_p(k1: float, k2: float) -> np.ndarray:
-    """P with A_K^T P + P A_K = -I for A_K of (21), in closed form."""
+    """P with A_K^T P + P A_K = -I for A_K of (21), in closed form.
+
+    Args:
+        k1: K1 of the law.
+        k2: K2 of the law.
+
+    Returns:
+        P, a symmetric 2 x 2 array.
+    """
     p12 = 1.0 / (2.0 * k1)
     p22 = (1.0 + 2.0 * p12) / (2.0 * k2)
     p11 = k2 * p12 + k1 * p22
@@ -57,7 +88,15 @@ def lyapunov_p(k1: float, k2: float) -> np.ndarray:
 
 
 def second_order_conditions(c: SecondOrderSMC, bd: DesignBounds) -> list[GainCondition]:
-    """P22 W1 = P12 W2 and (26), with Q = I; and the reaching condition W1 > max|Delta a1|."""
+    """P22 W1 = P12 W2 and (26), with Q = I; and the reaching condition W1 > max|Delta a1|.
+
+    Args:
+        c: The second-order law.
+        bd: The design bounds (d_max, dk_max, x3_max, v_max).
+
+    Returns:
+        The conditions, each with its two sides and whether it holds.
+    """
     p_mat = lyapunov_p(c.K1, c.K2)
     a_w = np.array([[0.0, 0.0], [-c.W1, -c.W2]])
     pa_w = p_mat @ a_w
@@ -73,7 +112,15 @@ def second_order_conditions(c: SecondOrderSMC, bd: DesignBounds) -> list[GainCon
 
 
 def pressure_offset_bound(p: ServoParams, bd: DesignBounds) -> float:
-    """max |z~1 - x1| = |b d - dk_l x3|/S of (49) (E11) over the design bounds [Pa]."""
+    """max |z~1 - x1| = |b d - dk_l x3|/S of (49) (E11) over the design bounds [Pa].
+
+    Args:
+        p: The servo parameters.
+        bd: The design bounds (d_max, dk_max, x3_max, v_max).
+
+    Returns:
+        The bound [Pa].
+    """
     return (float(p.b) * bd.d_max + bd.dk_max * bd.x3_max) / float(p.S)
 
 
@@ -97,7 +144,15 @@ class ObserverGains(Protocol):
 def boundary_layer_conditions(obs: ObserverGains, te: float) -> list[GainCondition]:
     """Forward Euler at T_e inside a boundary layer tanh(s/phi): the injection's slope L/phi
     must satisfy L T_e/phi < 2, or the sampled observer oscillates inside its layer (E18).
-    Only for the layers in use (phi > 0)."""
+    Only for the layers in use (phi > 0).
+
+    Args:
+        obs: The observer's gains and layers.
+        te: The sample period T_e [s].
+
+    Returns:
+        The conditions, each with its two sides and whether it holds.
+    """
     layers = (("phi1", obs.L1, obs.phi1), ("phi2", obs.L2, obs.phi2), ("phi3", obs.L3, obs.phi3))
     return [GainCondition(f"(E18) {name}", f"L T_e/{name} < 2 (forward Euler in the layer)",
                           2.0, gain * te / phi)
@@ -111,6 +166,14 @@ def observer_conditions(L1: float, p: ServoParams, bd: DesignBounds) -> list[Gai
     (4B/V_t)(S d + alpha (z-bar1 - x1)/(1 + gamma |u|)) plus the valve term
     k u (sqrt(P_d -+ x1) - sqrt(P_d -+ z-bar1)), small at the holding current (~0.5 mA: 3 % of
     the first term in Figure 7). The printed L1 = 1000 is six orders of magnitude short.
+
+    Args:
+        L1: The observer's first gain.
+        p: The servo parameters.
+        bd: The design bounds (d_max, dk_max, x3_max, v_max).
+
+    Returns:
+        The conditions, each with its two sides and whether it holds.
     """
     hg = 4.0 * float(p.B) / float(p.Vt)
     bound = hg * (float(p.S) * bd.d_max + float(p.alpha) * pressure_offset_bound(p, bd))
@@ -126,6 +189,13 @@ def estimate_feedback_bound(p: ServoParams, bd: DesignBounds) -> float:
     - S z~2) with z~2 = x2 + d, while the plant's flow balances at x2. The mismatch is
     (4BS/V_t)(S d r + alpha z~1 - alpha x1 r/(1 + gamma |u|)), r = sqrt(P_d -+ z~1)/sqrt(P_d -+ x1)
     (0.97 in Figure 7, <= 1 for a negative offset), bounded by 4BS^2 d_max/V_t + 4BS alpha P_d/V_t.
+
+    Args:
+        p: The servo parameters.
+        bd: The design bounds (d_max, dk_max, x3_max, v_max).
+
+    Returns:
+        The bound [N/s].
     """
     return float(4.0 * p.B * p.S**2 / p.Vt * bd.d_max) + leakage_bound(p)
 
@@ -134,7 +204,16 @@ def nested_conditions(
     c: NestedSMC, bd: DesignBounds, observer_fed: bool = False
 ) -> list[GainCondition]:
     """(30), (36) printed and derived, the reaching condition of (28), and with the observer's
-    estimates in (45)/(50) the condition (50') of estimate feedback."""
+    estimates in (45)/(50) the condition (50') of estimate feedback.
+
+    Args:
+        c: The nested law.
+        bd: The design bounds (d_max, dk_max, x3_max, v_max).
+        observer_fed: Whether the law runs on the observer's estimates (adds (50')).
+
+    Returns:
+        The conditions, each with its two sides and whether it holds.
+    """
     p = c.servo
     mt, b, kl, vt, s = float(p.mt), float(p.b), float(p.kl), float(p.Vt), float(p.S)
     printed = (abs(b * vt / (s * mt) * bd.dk_max) + abs(vt / s * c.W3 * bd.dk_max)

@@ -42,7 +42,15 @@ class Controller(Protocol):
     def x3_ref(self) -> float: ...
 
     def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
-        """Valve current u [A] (a float for one run) and whether the root guard acted."""
+        """Valve current u [A] (a float for one run) and whether the root guard acted.
+
+        Args:
+            xhat: The state (estimate) (x1 [Pa], x2 [m/s], x3 [m]), shape (3,) or (..., 3).
+            y: The measured position [m].
+
+        Returns:
+            u [A] and the guard (arrays over a batch).
+        """
         ...
 
 
@@ -108,7 +116,14 @@ class LinearSMC:
         return self.lam**2 * self.servo.mt - self.servo.kl
 
     def surface(self, xhat: Array) -> Scalar:
-        """sigma(x) = S x1 + C2 x2 + C3 (x3 - x3ref) - k_l x3ref, eq. (5)."""
+        """sigma(x) = S x1 + C2 x2 + C3 (x3 - x3ref) - k_l x3ref, eq. (5).
+
+        Args:
+            xhat: The state (estimate) (x1 [Pa], x2 [m/s], x3 [m]), shape (3,) or (..., 3).
+
+        Returns:
+            sigma [N].
+        """
         return linear_surface(self, *components(xhat))
 
     def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
@@ -125,14 +140,34 @@ class LinearSMC:
 
 
 def linear_surface(g: Any, x1: Scalar, x2: Scalar, x3: Scalar) -> Scalar:
-    """LinearSMC.surface on the components; g is the law (or its compiled image)."""
+    """LinearSMC.surface on the components; g is the law (or its compiled image).
+
+    Args:
+        g: The law or its compiled image.
+        x1: The pressure difference (estimate) [Pa].
+        x2: The velocity (estimate) [m/s].
+        x3: The position (estimate) [m].
+
+    Returns:
+        sigma [N].
+    """
     p, r = g.servo, g.x3_ref
     sigma: Scalar = p.S * x1 + g.C2 * x2 + g.C3 * (x3 - r) - p.kl * r
     return sigma
 
 
 def linear_command(g: Any, x1: Scalar, x2: Scalar, x3: Scalar) -> tuple[Scalar, Guard]:
-    """LinearSMC.command on the components: u from (9) with N(x) of eq. (10)."""
+    """LinearSMC.command on the components: u from (9) with N(x) of eq. (10).
+
+    Args:
+        g: The law or its compiled image.
+        x1: The pressure difference (estimate) [Pa].
+        x2: The velocity (estimate) [m/s].
+        x3: The position (estimate) [m].
+
+    Returns:
+        The valve current u [A], limited to +-u_max, and whether the root guard acted.
+    """
     p = g.servo
     n = (
         -g.W * sign(linear_surface(g, x1, x2, x3))
@@ -167,11 +202,25 @@ class SecondOrderSMC:
         return 2.0 * self.lam
 
     def sliding_variables(self, xhat: Array) -> tuple[Scalar, Scalar]:
-        """z1 = sigma_h (14) and z2 = its nominal time derivative (d and dk_l unknown)."""
+        """z1 = sigma_h (14) and z2 = its nominal time derivative (d and dk_l unknown).
+
+        Args:
+            xhat: The state (estimate) (x1 [Pa], x2 [m/s], x3 [m]), shape (3,) or (..., 3).
+
+        Returns:
+            z1 [m/s] and z2 [m/s^2].
+        """
         return second_order_sliding(self, *components(xhat))
 
     def drift(self, xhat: Array) -> Scalar:
-        """a1(x, t) of eq. (16): the known part of the second derivative of sigma_h."""
+        """a1(x, t) of eq. (16): the known part of the second derivative of sigma_h.
+
+        Args:
+            xhat: The state (estimate) (x1 [Pa], x2 [m/s], x3 [m]), shape (3,) or (..., 3).
+
+        Returns:
+            a1 [m/s^3].
+        """
         return second_order_drift(self, *components(xhat))
 
     def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
@@ -190,7 +239,17 @@ class SecondOrderSMC:
 
 
 def second_order_sliding(g: Any, x1: Scalar, x2: Scalar, x3: Scalar) -> tuple[Scalar, Scalar]:
-    """SecondOrderSMC.sliding_variables on the components."""
+    """SecondOrderSMC.sliding_variables on the components.
+
+    Args:
+        g: The law or its compiled image.
+        x1: The pressure difference (estimate) [Pa].
+        x2: The velocity (estimate) [m/s].
+        x3: The position (estimate) [m].
+
+    Returns:
+        z1 [m/s] and z2 [m/s^2].
+    """
     p = g.servo
     z1 = g.h * (x3 - g.x3_ref) + x2
     z2 = g.h * x2 + (p.S * x1 - p.b * x2 - p.kl * x3) / p.mt
@@ -198,7 +257,17 @@ def second_order_sliding(g: Any, x1: Scalar, x2: Scalar, x3: Scalar) -> tuple[Sc
 
 
 def second_order_drift(g: Any, x1: Scalar, x2: Scalar, x3: Scalar) -> Scalar:
-    """SecondOrderSMC.drift on the components: a1(x, t) of eq. (16)."""
+    """SecondOrderSMC.drift on the components: a1(x, t) of eq. (16).
+
+    Args:
+        g: The law or its compiled image.
+        x1: The pressure difference (estimate) [Pa].
+        x2: The velocity (estimate) [m/s].
+        x3: The position (estimate) [m].
+
+    Returns:
+        a1 [m/s^3].
+    """
     p = g.servo
     a1: Scalar = (
         -4.0 * p.B * p.S / (p.mt * p.Vt) * (p.alpha * x1 + p.S * x2)
@@ -209,7 +278,17 @@ def second_order_drift(g: Any, x1: Scalar, x2: Scalar, x3: Scalar) -> Scalar:
 
 
 def second_order_command(g: Any, x1: Scalar, x2: Scalar, x3: Scalar) -> tuple[Scalar, Guard]:
-    """SecondOrderSMC.command on the components: u of eq. (19)."""
+    """SecondOrderSMC.command on the components: u of eq. (19).
+
+    Args:
+        g: The law or its compiled image.
+        x1: The pressure difference (estimate) [Pa].
+        x2: The velocity (estimate) [m/s].
+        x3: The position (estimate) [m].
+
+    Returns:
+        The valve current u [A], limited to +-u_max, and whether the root guard acted.
+    """
     z1, z2 = second_order_sliding(g, x1, x2, x3)
     v = (
         -second_order_drift(g, x1, x2, x3)
@@ -249,11 +328,26 @@ class NestedSMC:
         """sigma_1 = x2 + W3 (x3 - x3ref) + W2 sign(x3 - x3ref), eqs. (31) and (45).
 
         The position is the measured y, as in (45); with full-state feedback y = x3.
+
+        Args:
+            xhat: The state (estimate) (x1 [Pa], x2 [m/s], x3 [m]), shape (3,) or (..., 3).
+            y: The measured position [m].
+
+        Returns:
+            sigma_1 [m/s].
         """
         return nested_sigma1(self, components(xhat)[1], y)
 
     def surface(self, xhat: Array, y: Scalar) -> Scalar:
-        """sigma = S x1 + (m_t W3 - b) x2 - k_l x3 + m_t W1 sign(sigma_1), eqs. (33) and (50)."""
+        """sigma = S x1 + (m_t W3 - b) x2 - k_l x3 + m_t W1 sign(sigma_1), eqs. (33) and (50).
+
+        Args:
+            xhat: The state (estimate) (x1 [Pa], x2 [m/s], x3 [m]), shape (3,) or (..., 3).
+            y: The measured position [m].
+
+        Returns:
+            sigma [N].
+        """
         return nested_surface(self, *components(xhat), y)
 
     def command(self, xhat: Array, y: Scalar) -> tuple[Scalar, Guard]:
@@ -270,19 +364,47 @@ class NestedSMC:
 
 
 def switch(mu: float, s: Scalar) -> Scalar:
-    """sign(s) when mu is 0, else tanh(mu s): NestedSMC's switching function."""
+    """sign(s) when mu is 0, else tanh(mu s): NestedSMC's switching function.
+
+    Args:
+        mu: The slope of the tanh, 0 for sign.
+        s: The switched variable.
+
+    Returns:
+        A value in [-1, 1], of the kind of ``s``.
+    """
     return sign(s) if mu == 0.0 else tanh(mu * s)
 
 
 def nested_sigma1(g: Any, x2: Scalar, y: Scalar) -> Scalar:
-    """NestedSMC.sigma1 on the components."""
+    """NestedSMC.sigma1 on the components.
+
+    Args:
+        g: The law or its compiled image.
+        x2: The velocity (estimate) [m/s].
+        y: The measured position [m].
+
+    Returns:
+        sigma_1 [m/s].
+    """
     e = y - g.x3_ref
     sigma: Scalar = x2 + g.W3 * e + g.W2 * switch(g.mu_e, e)
     return sigma
 
 
 def nested_surface(g: Any, x1: Scalar, x2: Scalar, x3: Scalar, y: Scalar) -> Scalar:
-    """NestedSMC.surface on the components."""
+    """NestedSMC.surface on the components.
+
+    Args:
+        g: The law or its compiled image.
+        x1: The pressure difference (estimate) [Pa].
+        x2: The velocity (estimate) [m/s].
+        x3: The position (estimate) [m].
+        y: The measured position [m].
+
+    Returns:
+        sigma [N].
+    """
     p = g.servo
     s1 = switch(g.mu_sigma1, nested_sigma1(g, x2, y))
     sigma: Scalar = p.S * x1 + (p.mt * g.W3 - p.b) * x2 - p.kl * x3 + p.mt * g.W1 * s1
@@ -292,7 +414,18 @@ def nested_surface(g: Any, x1: Scalar, x2: Scalar, x3: Scalar, y: Scalar) -> Sca
 def nested_command(
     g: Any, x1: Scalar, x2: Scalar, x3: Scalar, y: Scalar
 ) -> tuple[Scalar, Guard]:
-    """NestedSMC.command on the components: u from (34) with N_d(x) of eq. (35)."""
+    """NestedSMC.command on the components: u from (34) with N_d(x) of eq. (35).
+
+    Args:
+        g: The law or its compiled image.
+        x1: The pressure difference (estimate) [Pa].
+        x2: The velocity (estimate) [m/s].
+        x3: The position (estimate) [m].
+        y: The measured position [m].
+
+    Returns:
+        The valve current u [A], limited to +-u_max, and whether the root guard acted.
+    """
     p = g.servo
     n = (
         -g.W * switch(g.mu_sigma, nested_surface(g, x1, x2, x3, y))
