@@ -38,12 +38,27 @@ class ObserverImage(NamedTuple):
 
 
 def observer_of(o: smo.SlidingModeObserver) -> ObserverImage:
+    """The compiled image of an observer.
+
+    Args:
+        o: The observer (gains and servo parameters floats, not arrays).
+
+    Returns:
+        Its servo and gains as floats.
+    """
     return ObserverImage(servo_of(o.servo),
                          *(float(getattr(o, n)) for n in ObserverImage._fields[1:]))
 
 
 def observer_at(a: Array) -> ObserverImage:
-    """The ObserverImage stored in a (flat's inverse, in a kernel)."""
+    """The ObserverImage stored in a (flat's inverse, in a kernel).
+
+    Args:
+        a: The kernel's parameter array.
+
+    Returns:
+        The observer's image.
+    """
     i = SERVO_SIZE
     return ObserverImage(servo_at(a, 0), a[i], a[i + 1], a[i + 2], a[i + 3], a[i + 4],
                          a[i + 5], a[i + 6], a[i + 7], a[i + 8])
@@ -72,7 +87,11 @@ def _kernels(digest: str) -> tuple[Any, Any]:
 
 @functools.cache
 def observer_kernels() -> tuple[Any, Any] | None:
-    """The compiled (estimate, advance) (cached on disk), or None without numba."""
+    """The compiled (estimate, advance) (cached on disk), or None without numba.
+
+    Returns:
+        The numba dispatchers of (estimate, advance), or None.
+    """
     numba = register(*JITTED, observer_at)
     if numba is None:
         return None
@@ -97,7 +116,18 @@ class ObserverStep:
 
     def estimate(self, z1: float, z2: float, z3: float, s_filtered: float, y: float
                  ) -> tuple[float, float, float]:
-        """z~ = (z~1, z~2, z3), eqs. (40) and (44)."""
+        """z~ = (z~1, z~2, z3), eqs. (40) and (44).
+
+        Args:
+            z1: The observer's z1 [Pa].
+            z2: z2 [m/s].
+            z3: z3 [m].
+            s_filtered: The output filter's value (the filtered injection of (39)).
+            y: The measured position [m].
+
+        Returns:
+            z~1 [Pa], z~2 [m/s], z3 [m].
+        """
         if self._estimate is None:
             zt: Any = smo.smo_estimate(self.observer, z1, z2, z3, s_filtered, y)
             return zt[0], zt[1], zt[2]
@@ -107,7 +137,20 @@ class ObserverStep:
     def advance(self, z1: float, z2: float, z3: float, s_filtered: float, u: float, y: float,
                 te: float) -> tuple[float, float, float, float, int]:
         """From sample k to k+1 with u_k and y_k held over T_e: (z1, z2, z3, s_filtered,
-        guard hits), as SlidingModeObserver.advance (forward Euler)."""
+        guard hits), as SlidingModeObserver.advance (forward Euler).
+
+        Args:
+            z1: The observer's z1 [Pa].
+            z2: z2 [m/s].
+            z3: z3 [m].
+            s_filtered: The output filter's value (the filtered injection of (39)).
+            u: The valve current applied [A].
+            y: The measured position [m].
+            te: The sample period T_e [s].
+
+        Returns:
+            z1 [Pa], z2 [m/s], z3 [m], s_filtered at k+1 and the guard hits.
+        """
         if self._advance is None:
             n: Any = smo.smo_advance(self.observer, z1, z2, z3, s_filtered, u, y, te)
             return n[0], n[1], n[2], n[3], int(n[4])

@@ -68,11 +68,25 @@ class SlidingModeObserver:
     valve_blend: float = 0.0
 
     def gate(self, e3: Scalar) -> Scalar:
-        """E = 1 where the first step slides (or always, when gate_tolerance is 0)."""
+        """E = 1 where the first step slides (or always, when gate_tolerance is 0).
+
+        Args:
+            e3: The output error y - z3 [m].
+
+        Returns:
+            1.0 or 0.0 (an array of them for an array).
+        """
         return smo_gate(self, e3)
 
     def switch3(self, e3: Scalar) -> Scalar:
-        """The injection of (39): sign(e3), or tanh(e3/phi3) in its boundary layer."""
+        """The injection of (39): sign(e3), or tanh(e3/phi3) in its boundary layer.
+
+        Args:
+            e3: The output error y - z3 [m].
+
+        Returns:
+            s3 in [-1, 1].
+        """
         return smo_switch3(self, e3)
 
     def corrected(self, z: Array, y: Scalar, s3: Scalar) -> tuple[Scalar, Scalar, Scalar]:
@@ -82,11 +96,28 @@ class SlidingModeObserver:
         s2 = sign(z-bar2 - z2) = sign(E L3 s3) = E s3 for a raw sign and L3 > 0; for the filtered
         sign the same expression is its equivalent value; with phi2 > 0 it is
         tanh((z-bar2 - z2)/phi2).
+
+        Args:
+            z: The observer state (z1 [Pa], z2 [m/s], z3 [m]), shape (3,) or (..., 3).
+            y: The measured position [m].
+            s3: The injection of (39), in [-1, 1].
+
+        Returns:
+            z-bar1 [Pa], z-bar2 [m/s] and s2 in [-1, 1].
         """
         return smo_corrected(self, *components(z), y, s3)
 
     def derivative(self, z: Array, u: Scalar, y: Scalar) -> tuple[Array, Guard]:
-        """Right-hand side of (37)-(39), and where the square-root guard acted."""
+        """Right-hand side of (37)-(39), and where the square-root guard acted.
+
+        Args:
+            z: The observer state (z1 [Pa], z2 [m/s], z3 [m]), shape (3,) or (..., 3).
+            u: The valve current applied [A].
+            y: The measured position [m].
+
+        Returns:
+            dz/dt (dz1 [Pa/s], dz2 [m/s^2], dz3 [m/s]) in the shape of ``z``, and the guard.
+        """
         dz1, dz2, dz3, guarded = smo_rates(self, *components(z), u, y)
         return pack(dz1, dz2, dz3), guarded
 
@@ -134,7 +165,15 @@ class SlidingModeObserver:
 
 
 def smo_gate(o: Any, e3: Scalar) -> Scalar:
-    """SlidingModeObserver.gate; o is the observer (or its compiled image, same fields)."""
+    """SlidingModeObserver.gate; o is the observer (or its compiled image, same fields).
+
+    Args:
+        o: The observer or its compiled image.
+        e3: The output error y - z3 [m].
+
+    Returns:
+        1.0 or 0.0 (an array of them for an array).
+    """
     if o.gate_tolerance == 0.0:
         return 1.0
     if isinstance(e3, float):
@@ -143,14 +182,34 @@ def smo_gate(o: Any, e3: Scalar) -> Scalar:
 
 
 def smo_switch3(o: Any, e3: Scalar) -> Scalar:
-    """SlidingModeObserver.switch3."""
+    """SlidingModeObserver.switch3.
+
+    Args:
+        o: The observer or its compiled image.
+        e3: The output error y - z3 [m].
+
+    Returns:
+        s3 in [-1, 1].
+    """
     return sign(e3) if o.phi3 == 0.0 else tanh(e3 / o.phi3)
 
 
 def smo_corrected(
     o: Any, z1: Scalar, z2: Scalar, z3: Scalar, y: Scalar, s3: Scalar
 ) -> tuple[Scalar, Scalar, Scalar]:
-    """SlidingModeObserver.corrected on the components: (z-bar1, z-bar2, s2)."""
+    """SlidingModeObserver.corrected on the components: (z-bar1, z-bar2, s2).
+
+    Args:
+        o: The observer or its compiled image.
+        z1: The observer's z1 [Pa].
+        z2: z2 [m/s].
+        z3: z3 [m].
+        y: The measured position [m].
+        s3: The injection of (39), in [-1, 1].
+
+    Returns:
+        z-bar1 [Pa], z-bar2 [m/s] and s2 in [-1, 1].
+    """
     p = o.servo
     e3 = y - z3
     gate = smo_gate(o, e3)
@@ -163,7 +222,19 @@ def smo_corrected(
 def smo_rates(
     o: Any, z1: Scalar, z2: Scalar, z3: Scalar, u: Scalar, y: Scalar
 ) -> tuple[Scalar, Scalar, Scalar, Guard]:
-    """SlidingModeObserver.derivative on the components: (dz1, dz2, dz3, guard)."""
+    """SlidingModeObserver.derivative on the components: (dz1, dz2, dz3, guard).
+
+    Args:
+        o: The observer or its compiled image.
+        z1: The observer's z1 [Pa].
+        z2: z2 [m/s].
+        z3: z3 [m].
+        u: The valve current applied [A].
+        y: The measured position [m].
+
+    Returns:
+        dz1 [Pa/s], dz2 [m/s^2], dz3 [m/s] and the guard.
+    """
     p = o.servo
     s3 = smo_switch3(o, y - z3)
     zbar1, zbar2, s2 = smo_corrected(o, z1, z2, z3, y, s3)
@@ -215,7 +286,18 @@ def smo_valve_flow(o: Any, zbar1: Scalar, u: Scalar) -> tuple[Scalar, Guard]:
 
 def smo_filtered(o: Any, s_filtered: Scalar, z3: Scalar, y: Scalar, te: float) -> Scalar:
     """The output filter's next value (unchanged when output_filter_tau is 0): a first-order
-    low-pass of the injection of (39) as it acts, sign(e3) or tanh(e3/phi3)."""
+    low-pass of the injection of (39) as it acts, sign(e3) or tanh(e3/phi3).
+
+    Args:
+        o: The observer or its compiled image.
+        s_filtered: The output filter's value (the filtered injection of (39)).
+        z3: z3 [m].
+        y: The measured position [m].
+        te: The sample period T_e [s].
+
+    Returns:
+        The filter's value at k+1.
+    """
     if o.output_filter_tau > 0.0:
         a = te / (o.output_filter_tau + te)
         filtered: Scalar = s_filtered + a * (smo_switch3(o, y - z3) - s_filtered)
@@ -228,7 +310,21 @@ def smo_advance(
     te: float
 ) -> tuple[Scalar, Scalar, Scalar, Scalar, Guard]:
     """SlidingModeObserver.advance on the components, forward Euler over T_e:
-    (z1, z2, z3, s_filtered) at k+1 and the guard."""
+    (z1, z2, z3, s_filtered) at k+1 and the guard.
+
+    Args:
+        o: The observer or its compiled image.
+        z1: The observer's z1 [Pa].
+        z2: z2 [m/s].
+        z3: z3 [m].
+        s_filtered: The output filter's value (the filtered injection of (39)).
+        u: The valve current applied [A].
+        y: The measured position [m].
+        te: The sample period T_e [s].
+
+    Returns:
+        z1 [Pa], z2 [m/s], z3 [m], s_filtered at k+1 and the guard.
+    """
     dz1, dz2, dz3, guarded = smo_rates(o, z1, z2, z3, u, y)
     s_next = smo_filtered(o, s_filtered, z3, y, te)
     return z1 + te * dz1, z2 + te * dz2, z3 + te * dz3, s_next, guarded
@@ -237,7 +333,19 @@ def smo_advance(
 def smo_estimate(
     o: Any, z1: Scalar, z2: Scalar, z3: Scalar, s_filtered: Scalar, y: Scalar
 ) -> tuple[Scalar, Scalar, Scalar]:
-    """SlidingModeObserver.estimate on the components: (z~1, z~2, z3)."""
+    """SlidingModeObserver.estimate on the components: (z~1, z~2, z3).
+
+    Args:
+        o: The observer or its compiled image.
+        z1: The observer's z1 [Pa].
+        z2: z2 [m/s].
+        z3: z3 [m].
+        s_filtered: The output filter's value (the filtered injection of (39)).
+        y: The measured position [m].
+
+    Returns:
+        z~1 [Pa], z~2 [m/s], z3 [m].
+    """
     s3 = s_filtered if o.output_filter_tau > 0.0 else smo_switch3(o, y - z3)
     zt1, zt2, _ = smo_corrected(o, z1, z2, z3, y, s3)
     return zt1, zt2, z3
