@@ -137,7 +137,20 @@ def law_sample(law: Any, variant: int, k: int, x1: float, x2: float, x3: float, 
     """Sample k's command and guard hits: a built-in law (a LawImage: law_command) or a
     plugin (a PluginImage: its step on (k, y, x1, x2, x3), x the feedback, the observer's
     z~1, z~2, z3 as the estimate topic carries them). Compiled by its overload below, which
-    picks the branch by the type of ``law``."""
+    picks the branch by the type of ``law``.
+
+    Args:
+        law: A LawImage or a PluginImage.
+        variant: The built-in law's variant (unused for a plugin).
+        k: The sample.
+        x1: The feedback's x1 (z~1 [Pa]).
+        x2: x2 (z~2 [m/s]).
+        x3: x3 (z3 [m]).
+        y: The measured position [m].
+
+    Returns:
+        u_k [A] and the guard hits (0 for a plugin).
+    """
     if isinstance(law, PluginImage):
         if law.state.size or law.params.size or not hasattr(law.step, "__wrapper_address__"):
             return float(law.step(law.state, law.params, k, y, x1, x2, x3)), 0
@@ -184,7 +197,11 @@ def _keyed(digest: str) -> Callable[..., None]:
 @functools.cache
 def compiled_loop() -> Callable[..., None] | None:
     """The compiled loop (cached on disk), or None, with one warning, when HYDRO_COMPILED=0 or
-    numba is not installed: the caller then runs the Python cores."""
+    numba is not installed: the caller then runs the Python cores.
+
+    Returns:
+        The numba dispatcher of the loop, or None.
+    """
     numba = register(*JITTED, _loop)
     if numba is None:
         return None
@@ -197,7 +214,14 @@ def compiled_loop() -> Callable[..., None] | None:
 
 def cache_misses(dispatcher: Any) -> int:
     """How many signatures a numba ``dispatcher`` compiled in this process rather than load
-    from its disk cache (0 for anything else)."""
+    from its disk cache (0 for anything else).
+
+    Args:
+        dispatcher: A numba dispatcher, or anything.
+
+    Returns:
+        The number of signatures compiled here, 0 when none or not a dispatcher.
+    """
     misses = getattr(getattr(dispatcher, "stats", None), "cache_misses", None)
     return sum(misses.values()) if misses else 0
 
@@ -210,13 +234,24 @@ def _overload_law_sample(numba: Any) -> None:
 
 
 def available() -> bool:
-    """Whether the direct engine runs compiled (warns once when it cannot)."""
+    """Whether the direct engine runs compiled (warns once when it cannot).
+
+    Returns:
+        True when numba is there and HYDRO_COMPILED is not 0.
+    """
     return compiled_loop() is not None
 
 
 def supports(scenario: Scenario) -> bool:
     """Whether the scenario's cores are the ones compiled here: the Controller protocol admits
-    any object with a `command` (a test's law switching mid-run, say), run as Python."""
+    any object with a `command` (a test's law switching mid-run, say), run as Python.
+
+    Args:
+        scenario: The scenario.
+
+    Returns:
+        True when its law, observer, plant and disturbance have a compiled form.
+    """
     return (type(scenario.controller) in LAW_VARIANTS
             and type(scenario.observer) is smo.SlidingModeObserver
             and type(scenario.plant) is model.Plant
@@ -224,6 +259,19 @@ def supports(scenario: Scenario) -> bool:
 
 
 def plant_of(scenario: Scenario, index: tuple[int, ...], shape: tuple[int, ...]) -> PlantK:
+    """The compiled image of the scenario's plant and faults for one run of a batch.
+
+    Args:
+        scenario: The scenario.
+        index: The run's index in the batch.
+        shape: The batch's shape.
+
+    Returns:
+        The plant's image.
+
+    Raises:
+        TypeError: The disturbance has no compiled form.
+    """
     plant, f = scenario.plant, scenario.faults
     return PlantK(
         servo_of(plant.servo, index, shape), scalar_at(plant.dk_l, index, shape),
@@ -236,7 +284,16 @@ def plant_of(scenario: Scenario, index: tuple[int, ...], shape: tuple[int, ...])
 
 def sensor_draws(scenario: Scenario, n: int) -> Array:
     """SensorChain's random numbers for samples 0..n-1, from its streams (one draw per sample
-    and enabled fault, as SensorChain.measure takes them)."""
+    and enabled fault, as SensorChain.measure takes them).
+
+    Args:
+        scenario: The scenario (its fault configuration).
+        n: The number of samples.
+
+    Returns:
+        Shape (n, 3): position noise, pressure noise (standard normal) and drop draws in
+        [0, 1); the columns of faults that are off stay 0.
+    """
     f = scenario.faults
     draws = np.zeros((n, 3))
     if f.noise_std > 0.0:

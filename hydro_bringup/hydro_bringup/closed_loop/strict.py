@@ -35,7 +35,15 @@ def rig_specs(standby: Iterable[str] = (), law: LawPlugin | None = None
               ) -> dict[str, dict[str, Spec]]:
     """Fully qualified node name -> its declared parameters, for the rig's nodes (and the
     standby controllers, which declare the controller's; a law plugin's node its
-    PARAMETERS, doubles)."""
+    PARAMETERS, doubles).
+
+    Args:
+        standby: The names of the standby controllers.
+        law: The composed rig's law plugin, None for none.
+
+    Returns:
+        Fully qualified node name -> parameter name -> its Spec.
+    """
     nodes = {f"/{n}": {s.name: s for s in specs} for n, specs in node_specs().items()}
     nodes.update({f"/{name.strip('/')}": nodes[f"/{CONTROLLER}"] for name in standby})
     if law is not None:
@@ -53,7 +61,18 @@ def check_names(path: object, file_params: Mapping[str, Mapping[str, Value]],
                 nodes: Mapping[str, Collection[str]], overrides: Iterable[str] = ()) -> None:
     """Refuse a section of ``file_params`` (:func:`hydro_msgs_py.scenario.load_params_file`)
     that applies to none of ``nodes`` (fully qualified name -> declared names), a key that no
-    node it applies to declares, and an ``overrides`` name (``-p``) that no node declares."""
+    node it applies to declares, and an ``overrides`` name (``-p``) that no node declares.
+
+    Args:
+        path: The scenario file, for the message.
+        file_params: Section pattern -> its ros__parameters, as the file gives them.
+        nodes: Fully qualified node name -> its declared parameter names.
+        overrides: The names given with ``-p``.
+
+    Raises:
+        ScenarioError: A section, key or override name that no node takes (one line, with
+            the nearest name where there is one).
+    """
     for pattern, params in file_params.items():
         applies = [fqn for fqn in nodes if matches(pattern, fqn)]
         if not applies:
@@ -74,7 +93,15 @@ def check_value(spec: Spec, value: Any) -> None:
     """The checks a node makes when it declares ``spec`` with ``value`` (type, finite, range,
     choices); ParameterError (one line) where it would refuse it. Types are rclpy's: 1.0 is a
     double, 1 an integer; every double of the rig must be finite, so that the direct engine
-    never builds from a value a node would refuse."""
+    never builds from a value a node would refuse.
+
+    Args:
+        spec: The parameter's declaration.
+        value: The value given (a list for an array type).
+
+    Raises:
+        ParameterError: The type, finiteness, range or choice does not fit.
+    """
     kind = spec.type.name
     scalar = kind.removesuffix("_ARRAY")
     items = value if isinstance(value, list) else [value]
@@ -97,7 +124,17 @@ def check_values(file_params: Mapping[str, Mapping[str, Value]],
                  nodes: Mapping[str, Mapping[str, Spec]],
                  overrides: Mapping[str, Any] | None = None) -> None:
     """Each value of ``file_params`` and ``overrides`` (``-p``, ScenarioError) checked as every
-    node it reaches would check it at declaration (:func:`check_value`)."""
+    node it reaches would check it at declaration (:func:`check_value`).
+
+    Args:
+        file_params: Section pattern -> its ros__parameters, as the file gives them.
+        nodes: Fully qualified node name -> parameter name -> its Spec.
+        overrides: The ``-p`` name -> value pairs, None for none.
+
+    Raises:
+        ParameterError: A file value a node would refuse.
+        ScenarioError: An override a node would refuse.
+    """
     for pattern, params in file_params.items():
         for fqn, specs in nodes.items():
             if matches(pattern, fqn):
@@ -116,7 +153,16 @@ def check_values(file_params: Mapping[str, Mapping[str, Value]],
 def check_sections(path: object, file_params: Mapping[str, Mapping[str, Value]],
                    needed: Sequence[str]) -> None:
     """Refuse a file without its own section for each node in ``needed`` (the rig's nodes):
-    a run that would start a node on defaults alone is not the scenario the file describes."""
+    a run that would start a node on defaults alone is not the scenario the file describes.
+
+    Args:
+        path: The scenario file, for the message.
+        file_params: Section pattern -> its ros__parameters, as the file gives them.
+        needed: The node names that must have a section.
+
+    Raises:
+        ScenarioError: A node of ``needed`` has no section of its own.
+    """
     own = {k.strip("/") for k in file_params}
     missing = [n for n in needed if n not in own]
     if missing:
@@ -128,7 +174,19 @@ def check_file(path: object, file_params: Mapping[str, Mapping[str, Value]],
                overrides: Mapping[str, Any] | None = None, standby: Sequence[str] = (),
                law: LawPlugin | None = None) -> None:
     """Everything :mod:`strict` checks before the cores are built: names, sections, values
-    (a law plugin's section as the node it names would take it)."""
+    (a law plugin's section as the node it names would take it).
+
+    Args:
+        path: The scenario file, for the message.
+        file_params: Section pattern -> its ros__parameters, as the file gives them.
+        overrides: The ``-p`` name -> value pairs, None for none.
+        standby: The names of the standby controllers.
+        law: The composed rig's law plugin, None for none.
+
+    Raises:
+        ScenarioError: An unknown name, a missing section or a refused override.
+        ParameterError: A file value a node would refuse.
+    """
     nodes = rig_specs(standby, law)
     check_names(path, file_params, nodes, overrides or {})
     check_sections(path, file_params, (PLANT, OBSERVER, CONTROLLER))
@@ -148,7 +206,14 @@ def check_scenario(scenario: Scenario) -> None:
     """What is refused of a scenario whose every parameter is valid: fewer than one sample, a
     period below the stamps' 1 ns, stamps past int32 seconds, an initial state out of the
     stroke V_t/(2 S), a pressure difference beyond P_s (hydro_plant.limits); an x3_ref out of
-    the stroke the law refuses itself (hydro_controller.laws.make_controller, live too)."""
+    the stroke the law refuses itself (hydro_controller.laws.make_controller, live too).
+
+    Args:
+        scenario: The scenario built from valid parameters.
+
+    Raises:
+        ParameterError: One of the refusals above (one line).
+    """
     te, duration = scenario.te, scenario.duration
     if round(te * NS_PER_S) < 1:
         raise ParameterError("Te", te, "a sample period >= 1e-09 s (stamps count nanoseconds)")
@@ -168,7 +233,19 @@ def split_scoped(params: Mapping[str, Any], standby: Sequence[str] = ()) -> tupl
         dict[str, Any], dict[str, dict[str, Any]]]:
     """The plain ``-p`` values, and rcl's node-scoped ``-p node:name:=value`` ones per node
     name (each checked: a node of the rig, a parameter it declares, a value it would take;
-    ScenarioError, one line)."""
+    ScenarioError, one line).
+
+    Args:
+        params: The ``-p`` name -> value pairs, names plain or 'node:name'.
+        standby: The names of the standby controllers.
+
+    Returns:
+        The plain pairs, and node name (without the leading '/') -> its scoped pairs.
+
+    Raises:
+        ScenarioError: A scoped value for no node of the rig, for a parameter its node does
+            not declare, or one it would refuse.
+    """
     plain: dict[str, Any] = {}
     scoped: dict[str, dict[str, Any]] = {}
     nodes = rig_specs(standby)
