@@ -10,7 +10,7 @@ from __future__ import annotations
 import functools
 from typing import Any, NamedTuple
 
-from hydro_controller import laws
+from hydro_controller import laws, valve
 from hydro_plant import compiled as plant_compiled
 from hydro_plant.compiled import (
     SERVO_SIZE,
@@ -25,7 +25,7 @@ from hydro_plant.compiled import (
 from hydro_plant.model import pack
 from hydro_plant.params import Array
 
-CORES = (*plant_compiled.CORES, plant_compiled, laws)
+CORES = (*plant_compiled.CORES, plant_compiled, valve, laws)
 """The modules whose functions the kernel runs, but this one (their sources key the cache)."""
 JITTED = (laws.invert_valve, laws.limit_command, laws.switch, laws.linear_surface,
           laws.linear_command, laws.second_order_sliding, laws.second_order_drift,

@@ -17,6 +17,7 @@ import numpy as np
 from hydro_bringup.closed_loop import plugins
 from hydro_bringup.closed_loop.plugins import PluginImage, PythonStep
 from hydro_controller import compiled as law_cores
+from hydro_controller import valve as law_valve
 from hydro_controller.compiled import LAW_VARIANTS, LawImage, law_command, law_of
 from hydro_observer import compiled as observer_cores
 from hydro_observer import smo
@@ -32,7 +33,7 @@ from hydro_plant.params import Array
 if TYPE_CHECKING:
     from hydro_bringup.closed_loop.scenario import Scenario
 
-CORES = (*observer_cores.CORES, observer_cores, law_cores.laws, law_cores)
+CORES = (*observer_cores.CORES, observer_cores, law_cores.laws, law_valve, law_cores)
 """The modules whose functions the compiled loop runs (their sources key the cache)."""
 JITTED = (*plant_cores.JITTED, *observer_cores.JITTED, *law_cores.JITTED, law_command,
           plant_cores.disturbance_value, plant_cores.servo_at, observer_cores.observer_at,
