@@ -165,7 +165,19 @@ def compressor(name: str) -> Callable[[bytes], bytes]:
 
 
 def compress(name: str, prefix: bytes, records: memoryview) -> bytes:
-    """``prefix`` and ``records`` as one compressed frame (MCAP compression ``name``)."""
+    """``prefix`` and ``records`` as one compressed frame (MCAP compression ``name``).
+
+    Args:
+        name: The MCAP compression, 'zstd' or 'lz4'.
+        prefix: Bytes to put before ``records`` (b"" for none).
+        records: The chunk's uncompressed records.
+
+    Returns:
+        The compressed frame.
+
+    Raises:
+        ValueError: an unknown compression name (also '').
+    """
     data: bytes | memoryview = records if not prefix else prefix + records.tobytes()
     return compressor(name)(data)  # type: ignore[arg-type]
 

@@ -64,6 +64,15 @@ def serialize(msg: Any) -> bytes:
 
     rclpy.serialization.serialize_message, cut to the serialized length (4 bytes of
     encapsulation header and the CDR body), so that every bag reader accepts it.
+
+    Args:
+        msg: An rclpy message instance.
+
+    Returns:
+        The encapsulation header and the CDR body, without rmw's trailing padding.
+
+    Raises:
+        BagError: a field type that cannot be sized (wide strings).
     """
     return bytes(serialize_message(msg)[: 4 + _message_end(msg, 0)])
 

@@ -54,7 +54,18 @@ def _dependencies(text: str, package: str) -> list[str]:
 
 
 def message_definition(type_name: str) -> str:
-    """Return the full ros2msg definition of ``type_name`` the way rosbag2 stores it in MCAP."""
+    """Return the full ros2msg definition of ``type_name`` the way rosbag2 stores it in MCAP.
+
+    Args:
+        type_name: A message type name, ``pkg/msg/Type`` or ``pkg/Type``.
+
+    Returns:
+        The .msg text followed by each dependency's, each after the 80 '=' delimiter line.
+
+    Raises:
+        BagError: a name that is not a type name, a package not in the ament index, or a .msg
+            file (of the type or a dependency) that cannot be read.
+    """
     seen: set[str] = set()
 
     def text_with_dependencies(name: str) -> str:
@@ -73,7 +84,18 @@ def message_definition(type_name: str) -> str:
 
 
 def type_description_hash(type_name: str) -> str:
-    """Return the RIHS01 type hash of ``type_name`` from its installed .json description."""
+    """Return the RIHS01 type hash of ``type_name`` from its installed .json description.
+
+    Args:
+        type_name: A message type name, ``pkg/msg/Type`` or ``pkg/Type``.
+
+    Returns:
+        The ``RIHS01_...`` hash string, or "" when the .json description is missing, unreadable
+        or lists no hash for the type.
+
+    Raises:
+        BagError: a name that is not a type name, or a package not in the ament index.
+    """
     package, _, name = type_name.partition("/")
     qualified = f"{package}/msg/{name.split('/')[-1]}"
     try:

@@ -19,7 +19,18 @@ Message = tuple[int, int, int, int, bytes]
 
 
 def message_chunk(messages: Sequence[Message]) -> PreparedChunk:
-    """The chunk of ``messages`` (at least one), in the order given."""
+    """The chunk of ``messages`` (at least one), in the order given.
+
+    Args:
+        messages: (channel id, sequence, log time [ns], publish time [ns], CDR bytes) each.
+
+    Returns:
+        The chunk's records, its first and last log time, messages per channel and the
+        per-channel index of log times and record offsets.
+
+    Raises:
+        ValueError: ``messages`` is empty.
+    """
     parts: list[bytes] = []
     times: dict[int, list[int]] = {}
     offsets: dict[int, list[int]] = {}

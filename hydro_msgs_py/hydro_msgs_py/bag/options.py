@@ -30,7 +30,11 @@ def _non_negative_float(text: str) -> float:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add --compression, --max-bag-size and --max-bag-duration to ``parser``."""
+    """Add --compression, --max-bag-size and --max-bag-duration to ``parser``.
+
+    Args:
+        parser: The parser to add the options to (modified in place).
+    """
     parser.add_argument("--compression", choices=COMPRESSIONS, default=DEFAULT_COMPRESSION,
                         help="the bag's MCAP chunk compression (default: %(default)s)")
     parser.add_argument("--max-bag-size", type=_non_negative_int, default=0, metavar="BYTES",
@@ -42,6 +46,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def bag_options(args: argparse.Namespace) -> dict[str, Any]:
-    """BagWriter's keyword arguments from parsed :func:`add_arguments` options."""
+    """BagWriter's keyword arguments from parsed :func:`add_arguments` options.
+
+    Args:
+        args: The parsed namespace, holding ``compression``, ``max_bag_size`` and
+            ``max_bag_duration``.
+
+    Returns:
+        ``compression``, ``max_bag_size`` and ``max_bag_duration`` keyword arguments.
+    """
     return {"compression": args.compression, "max_bag_size": args.max_bag_size,
             "max_bag_duration": args.max_bag_duration}
