@@ -63,6 +63,11 @@ class BadChunk:
     why: str
 
     def describe(self) -> str:
+        """The chunk as one phrase of a BagError line.
+
+        Returns:
+            ``chunk N (byte OFFSET: WHY)``, as :meth:`Scan.problems` lists it.
+        """
         return f"chunk {self.number} (byte {self.offset}: {self.why})"
 
 
@@ -86,7 +91,11 @@ class Scan:
                 and self.data_crc_ok is not False and self.summary_crc_ok is not False)
 
     def problems(self) -> list[str]:
-        """What is wrong, in file order of kind: bad chunks, bad records, CRCs, the end."""
+        """What is wrong, in file order of kind: bad chunks, bad records, CRCs, the end.
+
+        Returns:
+            One phrase per problem; empty when the walk found none.
+        """
         found = [c.describe() for c in self.bad_chunks] + list(self.bad_records)
         if self.data_crc_ok is False and not self.bad_chunks and not self.bad_records:
             found.append("the data section fails its CRC outside every chunk (a metadata "

@@ -62,7 +62,14 @@ class BagView:
     by_topic: Mapping[str, tuple[BagMessage, ...]]
 
     def topic(self, name: str) -> tuple[BagMessage, ...]:
-        """The messages of topic ``name`` (none when the bag has none or they were not read)."""
+        """The messages of topic ``name`` (none when the bag has none or they were not read).
+
+        Args:
+            name: The topic name.
+
+        Returns:
+            The topic's messages in the view's order; () when there are none.
+        """
         return self.by_topic.get(name, ())
 
 
@@ -191,8 +198,16 @@ def read_bag(directory: str | Path, topics: Iterable[str] | None = None) -> BagV
 
 
 def verify_bag(directory: str | Path) -> None:
-    """Raise BagError (one line) unless every storage file of the bag is a finished MCAP file
-    whose chunk, data section and summary CRCs all hold (OSError if one cannot be opened)."""
+    """Check that every storage file of the bag is a finished MCAP file whose chunk, data
+    section and summary CRCs all hold.
+
+    Args:
+        directory: The bag directory.
+
+    Raises:
+        BagError: a storage file that is not intact, or a metadata.yaml that cannot be read.
+        OSError: a storage file cannot be opened.
+    """
     read_bag(directory, topics=())
 
 
@@ -201,24 +216,67 @@ def read_messages(
 ) -> Iterator[BagMessage]:
     """Yield the messages of a bag in log-time order (each file's, the files in order).
 
-    topics: only these topics (all when None). Raises as :func:`read_bag`, before the first
-    message.
+    Args:
+        directory: The bag directory.
+        topics: Only these topics' messages (all when None).
+
+    Yields:
+        Each message as a BagMessage.
+
+    Raises:
+        BagError: as :func:`read_bag`, before the first message.
+        OSError: a storage file cannot be opened.
     """
     yield from read_bag(directory, topics).messages
 
 
 def read_metadata(directory: str | Path) -> dict[str, dict[str, str]]:
-    """Return the bag's MCAP metadata records, name -> key/value (rosbag2's own included)."""
+    """Return the bag's MCAP metadata records, name -> key/value (rosbag2's own included).
+
+    Args:
+        directory: The bag directory.
+
+    Returns:
+        Record name -> its key/value mapping (a later file's record of a name wins).
+
+    Raises:
+        BagError: as :func:`read_bag`.
+        OSError: a storage file cannot be opened.
+    """
     return read_bag(directory, topics=()).metadata
 
 
 def read_attachments(directory: str | Path) -> list[BagAttachment]:
-    """Return the bag's MCAP attachments, in file order."""
+    """Return the bag's MCAP attachments, in file order.
+
+    Args:
+        directory: The bag directory.
+
+    Returns:
+        Each attachment once, as a BagAttachment.
+
+    Raises:
+        BagError: as :func:`read_bag`.
+        OSError: a storage file cannot be opened.
+    """
     return list(read_bag(directory, topics=()).attachments)
 
 
 def read_topics(directory: str | Path) -> dict[str, str]:
-    """Topic -> type name ('sensor_msgs/msg/JointState'), as metadata.yaml lists them."""
+    """Topic -> type name ('sensor_msgs/msg/JointState'), as metadata.yaml lists them.
+
+    The storage files are not opened.
+
+    Args:
+        directory: The bag directory.
+
+    Returns:
+        Topic name -> type name.
+
+    Raises:
+        BagError: a metadata.yaml that cannot be read, or a topic entry without its name or
+            type; the message names ``hydro repair``.
+    """
     info = read_bag_info(Path(directory))
     try:
         return {t["topic_metadata"]["name"]: t["topic_metadata"]["type"]

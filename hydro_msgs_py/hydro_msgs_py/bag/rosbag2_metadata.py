@@ -105,7 +105,14 @@ def _duration(nanoseconds: int) -> Duration:
 
 
 def qos_profile(profile: QoSProfile) -> QosProfile:
-    """A QoS profile in metadata version 9 form."""
+    """A QoS profile in metadata version 9 form.
+
+    Args:
+        profile: An rclpy QoS profile.
+
+    Returns:
+        Its policies lower-cased by name; a zero or infinite duration as RMW_DURATION_INFINITE.
+    """
     return QosProfile(
         history=profile.history.name.lower(),
         depth=int(profile.depth),
@@ -144,7 +151,11 @@ class Counts:
         return sum(self.per_topic.values())
 
     def total_span(self) -> int:
-        """end - start [ns], 0 before the first message."""
+        """end - start [ns], 0 before the first message.
+
+        Returns:
+            The span of the log times [ns].
+        """
         return self.end - self.start if self.end >= self.start else 0
 
 
@@ -208,25 +219,60 @@ writes metadata.yaml up to once a second, in its executor's thread)."""
 
 
 def dump(value: Any) -> str:
-    """yaml.safe_dump text of ``value`` (block style, keys in their order, no final newline)."""
+    """yaml.safe_dump text of ``value`` (block style, keys in their order, no final newline).
+
+    Args:
+        value: Plain data (mappings, lists, strings, numbers, booleans, None).
+
+    Returns:
+        The YAML text.
+
+    Raises:
+        yaml.representer.RepresenterError: a value safe_dump cannot represent.
+    """
     return yaml.dump(value, Dumper=_SAFE_DUMPER, sort_keys=False,
                      default_flow_style=False).rstrip("\n")
 
 
 def metadata_file_text(info: BagInfo) -> str:
-    """The text of metadata.yaml."""
+    """The text of metadata.yaml.
+
+    Args:
+        info: The bag's rosbag2_bagfile_information.
+
+    Returns:
+        The YAML text, under ``rosbag2_bagfile_information``, with a final newline.
+    """
     return dump({"rosbag2_bagfile_information": info}) + "\n"
 
 
 def write_metadata_file(directory: Path, info: BagInfo) -> None:
-    """Replace metadata.yaml atomically: a reader never sees half a file."""
+    """Replace metadata.yaml atomically: a reader never sees half a file.
+
+    Args:
+        directory: The bag directory.
+        info: The bag's rosbag2_bagfile_information.
+
+    Raises:
+        OSError: the temporary file cannot be written or renamed.
+    """
     temporary = directory / f".{METADATA_FILE}.tmp"
     temporary.write_text(metadata_file_text(info), encoding="utf-8")
     os.replace(temporary, directory / METADATA_FILE)
 
 
 def read_bag_info(directory: Path) -> BagInfo:
-    """The rosbag2_bagfile_information of metadata.yaml (BagError naming ``hydro repair``)."""
+    """The rosbag2_bagfile_information of metadata.yaml (BagError naming ``hydro repair``).
+
+    Args:
+        directory: The bag directory.
+
+    Returns:
+        The mapping under ``rosbag2_bagfile_information``, not validated further.
+
+    Raises:
+        BagError: a metadata.yaml that is missing, not YAML, or without that mapping.
+    """
     try:
         info = yaml.safe_load((directory / METADATA_FILE).read_text(encoding="utf-8"))
         found = info["rosbag2_bagfile_information"]
@@ -241,7 +287,18 @@ def read_bag_info(directory: Path) -> BagInfo:
 
 
 def bag_files(directory: Path) -> list[Path]:
-    """The storage files metadata.yaml lists."""
+    """The storage files metadata.yaml lists.
+
+    Args:
+        directory: The bag directory.
+
+    Returns:
+        The paths in ``directory`` of the files in ``relative_file_paths``, in that order.
+
+    Raises:
+        BagError: a metadata.yaml that cannot be read or lists no storage files; the message
+            names ``hydro repair``.
+    """
     try:
         names = read_bag_info(directory)["relative_file_paths"]
         return [directory / Path(name).name for name in names]
