@@ -151,7 +151,11 @@ class Repaired:
     problems: tuple[str, ...]
 
     def describe(self) -> str:
-        """One line for ``hydro repair``."""
+        """One line for ``hydro repair``.
+
+        Returns:
+            The messages the bag holds and, when something was left out, what.
+        """
         line = f"holds {self.messages} messages; metadata.yaml counts them"
         if self.problems:
             line += f"; rewritten without: {'; '.join(self.problems)}"
@@ -182,7 +186,17 @@ def repair(directory: str | Path) -> Repaired:
     chunks that fail theirs are left out, every other chunk is kept; compressed chunks are
     written with their compression again), then rebuilds metadata.yaml from the files (a
     split bag's: every file, in order). An intact bag only gets its metadata.yaml rebuilt.
-    Raises BagError (one line) when nothing can be recovered.
+
+    Args:
+        directory: The bag directory.
+
+    Returns:
+        What was done: messages held, whether a file was rewritten, chunks met, problems found.
+
+    Raises:
+        BagError: a directory without .mcap files, or a one-file bag whose file has no readable
+            MCAP header (a split bag's such file is left out instead).
+        OSError: a file cannot be read, rewritten or replaced.
     """
     directory = Path(directory)
     files = _storage_files(directory)
@@ -225,5 +239,16 @@ def repair(directory: str | Path) -> Repaired:
 
 
 def repair_bag(directory: str | Path) -> int:
-    """:func:`repair`; return how many messages the bag holds."""
+    """:func:`repair`; return how many messages the bag holds.
+
+    Args:
+        directory: The bag directory.
+
+    Returns:
+        The messages the repaired bag holds.
+
+    Raises:
+        BagError: as :func:`repair`.
+        OSError: as :func:`repair`.
+    """
     return repair(directory).messages

@@ -41,8 +41,19 @@ class Summary:
 
     def trailer(self, data_end: int, counts: Mapping[int, int], start: int, end: int,
                 data_crc: int = 0) -> bytes:
-        """The end of a file whose data ends at ``data_end``, holding ``counts`` messages per
-        channel logged from ``start`` to ``end``; ``data_crc``: the data section's CRC-32."""
+        """The end of a file whose data ends at ``data_end``: what Writer.finish writes there.
+
+        Args:
+            data_end: The file offset where the data section ends.
+            counts: Channel id -> messages of that channel in the data.
+            start: The first log time [ns] (ignored without messages).
+            end: The last log time [ns] (ignored without messages).
+            data_crc: The data section's CRC-32 (0: none).
+
+        Returns:
+            DataEnd, the summary section of the chunks, attachments and metadata records before
+            ``data_end``, the summary offsets, Footer and the closing magic.
+        """
         state = self._state
         chunk_indices = state["chunk_indices"]
         n = len(chunk_indices)  # those of the data up to data_end (fewer: a failed seal's)
@@ -89,7 +100,14 @@ class Summary:
 
 
 def records(items: Iterable[Any]) -> bytes:
-    """The serialized bytes of MCAP records."""
+    """The serialized bytes of MCAP records.
+
+    Args:
+        items: mcap records (anything with ``write(builder)``).
+
+    Returns:
+        Their records laid end to end, in the order given.
+    """
     builder = RecordBuilder()
     for record in items:
         record.write(builder)
@@ -134,6 +152,14 @@ class SealedFile:
         self.crc = 0  # CRC-32 of everything written so far (the data section, until finish)
 
     def write(self, data: bytes) -> int:
+        """Buffer ``data`` until the next seal, adding it to the CRC-32.
+
+        Args:
+            data: Bytes the MCAP writer writes.
+
+        Returns:
+            ``len(data)``: all of it is taken.
+        """
         if data:
             self._buffer += data
             self.crc = zlib.crc32(data, self.crc)
@@ -142,6 +168,11 @@ class SealedFile:
         return len(data)
 
     def tell(self) -> int:
+        """The stream position: the sealed data and what is buffered after it.
+
+        Returns:
+            The file offset the next write would start at.
+        """
         return self._end + len(self._buffer)
 
     @property
@@ -185,13 +216,32 @@ class SealedFile:
             pass
 
     def seal(self, trailer: Callable[[int, int], bytes]) -> None:
-        """Write the buffered data followed by ``trailer(end of the data, its CRC-32)``."""
+        """Write the buffered data followed by ``trailer(end of the data, its CRC-32)``.
+
+        Args:
+            trailer: Called with the data's end offset and CRC-32; returns the bytes to put after
+                the data (:meth:`Summary.trailer`).
+
+        Raises:
+            OSError: a write failed (a full disk); the last seal's trailer is put back and the
+                buffer kept.
+        """
         self._write_at_end(trailer(self.tell(), self.crc))
 
     def seal_prefix(self, upto: int, crc: int, trailer: Callable[[int, int], bytes]) -> None:
         """Write the buffered data up to file offset ``upto`` (whose data section CRC-32 is
         ``crc``), followed by ``trailer(upto, crc)``, and drop the rest of the buffer: what a
-        failed :meth:`seal` can still keep."""
+        failed :meth:`seal` can still keep.
+
+        Args:
+            upto: The file offset the kept data ends at, within the buffered data.
+            crc: The data section's CRC-32 up to ``upto``.
+            trailer: Called with ``upto`` and ``crc``; returns the bytes to put after the data.
+
+        Raises:
+            ValueError: ``upto`` outside the buffered data.
+            OSError: a write failed; the last seal's trailer is put back.
+        """
         if not self._end <= upto <= self.tell():
             raise ValueError(f"offset {upto} is outside the buffered data")
         self._write_at_end(trailer(upto, crc), upto)
@@ -199,7 +249,11 @@ class SealedFile:
     def close(self) -> None:
         """Write what is buffered (Writer.finish's own summary and footer) and close; a write
         that fails leaves the file open (:meth:`seal_prefix` may keep part of the buffer, then
-        :meth:`release`)."""
+        :meth:`release`).
+
+        Raises:
+            OSError: a write failed; the file stays open and the last seal's trailer is put back.
+        """
         self._write_at_end(b"")
         self.release()
 
