@@ -137,30 +137,79 @@ def _encode_value(value: Any) -> str:
 
 
 def encode(record: Mapping[str, Any]) -> dict[str, str]:
-    """A record of the schema as MCAP metadata (strings)."""
+    """A record of the schema as MCAP metadata (strings).
+
+    Args:
+        record: Key -> str, int, float, bool, list or dict.
+
+    Returns:
+        Key -> text: strings as they are, ints and floats as Python writes them, the rest as JSON.
+
+    Raises:
+        BagError: a value of another type.
+    """
     return {key: _encode_value(value) for key, value in record.items()}
 
 
 def encode_json(values: Mapping[str, Any]) -> dict[str, str]:
-    """``parameters/<node>`` and ``hydro_params``: each value as JSON."""
+    """``parameters/<node>`` and ``hydro_params``: each value as JSON.
+
+    Args:
+        values: Key -> a JSON-serializable value.
+
+    Returns:
+        Key -> the value's JSON text.
+
+    Raises:
+        TypeError: a value JSON cannot represent.
+    """
     return {key: json.dumps(value) for key, value in values.items()}
 
 
 def write_run(writer: MetadataWriter, run: RunRecord, parameter_file: Path | None = None) -> None:
-    """Write ``hydro_run`` (and attach the scenario's parameter file) to a bag being recorded."""
+    """Write ``hydro_run`` (and attach the scenario's parameter file) to a bag being recorded.
+
+    Args:
+        writer: The bag being recorded.
+        run: The ``hydro_run`` record.
+        parameter_file: The scenario's parameter file to attach (none when None).
+
+    Raises:
+        BagError: a value :func:`encode` refuses, or the writer's own.
+        OSError: the parameter file cannot be read.
+    """
     if parameter_file is not None:
         writer.add_attachment(parameter_file.name, parameter_file.read_bytes(), CONFIG_MEDIA_TYPE)
     writer.add_metadata(RUN_RECORD, encode(run))
 
 
 def write_parameters(writer: MetadataWriter, node: str, values: Mapping[str, Any]) -> None:
-    """Write ``parameters/<node>``: the node's resolved parameters."""
+    """Write ``parameters/<node>``: the node's resolved parameters.
+
+    Args:
+        writer: The bag being recorded.
+        node: The node's name.
+        values: Parameter name -> value.
+
+    Raises:
+        TypeError: a value JSON cannot represent.
+        BagError: the writer's own.
+    """
     writer.add_metadata(PARAMETERS_PREFIX + node, encode_json(values))
 
 
 def write_summary(writer: MetadataWriter, summary: SummaryRecord,
                   reports: Mapping[str, Mapping[str, str]] | None = None) -> None:
-    """Write ``hydro_summary``, with each node's last diagnostics report as report/<node>."""
+    """Write ``hydro_summary``, with each node's last diagnostics report as report/<node>.
+
+    Args:
+        writer: The bag being recorded.
+        summary: The ``hydro_summary`` record.
+        reports: Node -> its last diagnostics report, key -> value (none when None).
+
+    Raises:
+        BagError: a value :func:`encode` refuses, or the writer's own.
+    """
     entries = encode(summary)
     for node, report in (reports or {}).items():
         entries[REPORT_PREFIX + node] = json.dumps(dict(report), sort_keys=True)
@@ -184,7 +233,16 @@ def _decode_value(kind: Any, text: str) -> Any:
 def decode(schema: Any, name: str, entries: Mapping[str, str]) -> Any:
     """Record ``name`` read as the TypedDict ``schema``: its keys typed, others left out.
 
-    Raises BagError naming the record and key for a missing required key or a bad value.
+    Args:
+        schema: The record's TypedDict.
+        name: The record's name (in the messages).
+        entries: The record's key -> text.
+
+    Returns:
+        The schema's keys found in ``entries``, each decoded to its annotated type.
+
+    Raises:
+        BagError: a missing required key, or a value that does not decode to its type.
     """
     out: dict[str, Any] = {}
     # NotRequired read from the hints: under postponed annotations Python 3.11's
@@ -223,7 +281,19 @@ def _json_mapping(name: str, key: str, text: str) -> dict[str, Any]:
 def decode_records(records: Mapping[str, Mapping[str, str]],
                    attachments: list[BagAttachment] | tuple[BagAttachment, ...] = ()
                    ) -> RunRecords:
-    """The schema's records among a bag's MCAP metadata records and attachments."""
+    """The schema's records among a bag's MCAP metadata records and attachments.
+
+    Args:
+        records: The bag's metadata records, name -> key/value.
+        attachments: The bag's attachments (the first parameter file is kept).
+
+    Returns:
+        The records found; absent ones are left out.
+
+    Raises:
+        BagError: a record that does not decode (:func:`decode`), or a parameters, report or
+            ``hydro_params`` value that is not JSON (an object).
+    """
     out = RunRecords()
     if RUN_RECORD in records:
         out["run"] = decode(RunRecord, RUN_RECORD, records[RUN_RECORD])
@@ -250,7 +320,18 @@ def decode_records(records: Mapping[str, Mapping[str, str]],
 
 
 def read_run_records(directory: str | Path) -> RunRecords:
-    """The schema's records of the bag ``directory`` (BagError if it cannot be read)."""
+    """The schema's records of the bag ``directory``.
+
+    Args:
+        directory: The bag directory.
+
+    Returns:
+        The records, as :func:`decode_records` gives them.
+
+    Raises:
+        BagError: as :func:`hydro_msgs_py.bag.reader.read_bag` and :func:`decode_records`.
+        OSError: a storage file cannot be opened.
+    """
     view = read_bag(directory, topics=())
     return decode_records(view.metadata, view.attachments)
 
