@@ -205,9 +205,16 @@ class BagWriter:
     def add_topic(self, name: str, type_name: str, offered_qos: Sequence[QoSProfile] = ()) -> None:
         """Declare a topic before its first message.
 
-        ``type_name`` is like 'sensor_msgs/msg/JointState'.
+        Args:
+            name: The topic name.
+            type_name: The message type, like 'sensor_msgs/msg/JointState'.
+            offered_qos: The publishers' profiles, recorded for ``ros2 bag play`` to offer again.
 
-        offered_qos: the publishers' profiles, recorded for ``ros2 bag play`` to offer again.
+        Raises:
+            BagError: a closed bag, a topic already added, or a type whose definition cannot be
+                found (:func:`message_definition`).
+            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
+                what its last seal wrote.
         """
         self._check_open()
         if name in self._topics:
@@ -237,8 +244,16 @@ class BagWriter:
     ) -> None:
         """Append one message's CDR bytes (from a raw subscription or :func:`serialize`).
 
-        log time: when it was received (the recorder's clock); publish time: when it was sent
-        (the log time unless given).
+        Args:
+            topic: An added topic.
+            serialized_cdr: The message's CDR bytes.
+            log_time_ns: When it was received [ns] (the recorder's clock); not negative.
+            publish_time_ns: When it was sent [ns] (the log time when None).
+
+        Raises:
+            BagError: a closed bag, a topic not added, or a negative log time.
+            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
+                what its last seal wrote.
         """
         if self._closed:  # _check_open, inline: this runs for every message of a run
             raise BagError(f"{self.directory}: the bag is closed")
@@ -279,7 +294,17 @@ class BagWriter:
         self.write_chunk(message_chunk(messages))
 
     def channel_id(self, topic: str) -> int:
-        """The MCAP channel id of an added topic (for :meth:`write_chunk`)."""
+        """The MCAP channel id of an added topic (for :meth:`write_chunk`).
+
+        Args:
+            topic: An added topic.
+
+        Returns:
+            Its channel id.
+
+        Raises:
+            BagError: a topic not added.
+        """
         entry = self._topics.get(topic)
         if entry is None:
             raise BagError(f"{self.directory}: topic {topic!r} was not added")
@@ -287,7 +312,16 @@ class BagWriter:
 
     def write_chunk(self, chunk: PreparedChunk) -> None:
         """Append a chunk of messages built outside the MCAP writer (hydro_msgs_py.chunks),
-        counted, indexed and sealed as the writer's own chunks."""
+        counted, indexed and sealed as the writer's own chunks.
+
+        Args:
+            chunk: The chunk's records, times, counts and index, on channels of added topics.
+
+        Raises:
+            BagError: a closed bag.
+            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
+                what its last seal wrote.
+        """
         self._check_open()
         self._close_chunk()
         prefix = b""
@@ -344,7 +378,17 @@ class BagWriter:
             self._seal()
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
-        """Add an MCAP metadata record (e.g. the scenario, the versions) named ``name``."""
+        """Add an MCAP metadata record (e.g. the scenario, the versions) named ``name``.
+
+        Args:
+            name: The record's name; not ``rosbag2`` nor one already added.
+            data: Key -> value, both strings.
+
+        Raises:
+            BagError: a closed bag, a reserved or taken name, or a key or value not a string.
+            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
+                what its last seal wrote.
+        """
         self._check_open()
         if name == ROSBAG2_RECORD or name in self._metadata_names:
             raise BagError(f"{self.directory}: metadata name {name!r} is reserved or taken")
@@ -357,7 +401,18 @@ class BagWriter:
         self._after_write()
 
     def add_attachment(self, name: str, data: bytes, media_type: str) -> None:
-        """Add an MCAP attachment (e.g. the scenario file, media type 'application/yaml')."""
+        """Add an MCAP attachment (e.g. the scenario file, media type 'application/yaml').
+
+        Args:
+            name: The attachment's name.
+            data: Its bytes.
+            media_type: Its media type.
+
+        Raises:
+            BagError: a closed bag.
+            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
+                what its last seal wrote.
+        """
         self._check_open()
         self._close_chunk()
         self._writer.add_attachment(
@@ -376,13 +431,26 @@ class BagWriter:
         self._last_flush = time.monotonic()
 
     def flush(self) -> None:
-        """Close the current chunk and bring the file and metadata.yaml up to date on disk."""
+        """Close the current chunk and bring the file and metadata.yaml up to date on disk.
+
+        Raises:
+            BagError: a closed bag.
+            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
+                what its last seal wrote.
+        """
         self._check_open()
         self._close_chunk()
         self._after_write()
 
     def close(self) -> None:
-        """Finish the MCAP file (summary, indexes) and write the final metadata.yaml."""
+        """Finish the MCAP file (summary, indexes) and write the final metadata.yaml.
+
+        Closing a closed bag does nothing.
+
+        Raises:
+            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
+                what its last seal wrote.
+        """
         if self._closed:
             return
         if self._pending:
