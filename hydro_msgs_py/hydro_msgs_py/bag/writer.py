@@ -48,10 +48,9 @@ _LIBRARY: Final = f"hydro_msgs_py bag writer; {LIBRARY_IDENTIFIER}"
 
 
 class BagWriter:
-    """Writes a rosbag2 directory with one MCAP file; use as a context manager.
-
-    Not thread-safe: call it from one thread (the recorder's executor thread).
-    """
+    """Writes a rosbag2 directory of MCAP files; use as a context manager. Not thread-safe:
+    call it from one thread. A write the storage refuses (a full disk) raises BagWriteError
+    and closes the bag, holding what its last seal wrote (bags/README.md, "A full disk")."""
 
     def __init__(
         self,
@@ -63,16 +62,14 @@ class BagWriter:
         max_bag_size: int = 0,
         max_bag_duration: float = 0.0,
     ) -> None:
-        """Create ``directory`` (absent or empty) and start ``<directory name>_0.mcap`` in it.
+        """Create ``directory`` (absent or empty), starting ``<directory name>_0.mcap``.
 
-        compression: None or 'none', 'zstd' or 'lz4', for MCAP chunks (rosbag2's storage-level
-        compression; metadata.yaml's compression fields stay empty, as with ``ros2 bag record
-        -s mcap``); the chunks are compressed as they are written (write_chunk).
+        compression: None or 'none', 'zstd' or 'lz4', for MCAP chunks (storage-level, as
+        rosbag2's MCAP storage: metadata.yaml's compression fields stay empty).
         flush_interval_s: longest wall-clock time between chunks, None for size only.
         max_bag_size, max_bag_duration: start the next file (``<name>_1.mcap``, ...) after the
-        chunk that brings a file to this many bytes, or this much log time [s]; 0: no limit.
-        Each file is complete in itself (schemas, channels, the metadata records and
-        attachments added so far); metadata.yaml lists them all (bags/README.md, "Split bags").
+        chunk that brings a file to this many bytes or this much log time [s]; 0: no limit
+        (bags/README.md, "Split bags").
         """
         if compression not in COMPRESSION:
             raise BagError(f"compression must be 'none', 'zstd' or 'lz4'; got {compression!r}")
@@ -209,12 +206,9 @@ class BagWriter:
             name: The topic name.
             type_name: The message type, like 'sensor_msgs/msg/JointState'.
             offered_qos: The publishers' profiles, recorded for ``ros2 bag play`` to offer again.
-
         Raises:
-            BagError: a closed bag, a topic already added, or a type whose definition cannot be
-                found (:func:`message_definition`).
-            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
-                what its last seal wrote.
+            BagError: a closed bag, a topic already added, a type without a definition.
+            BagWriteError: a write the storage refused (the class docstring).
         """
         self._check_open()
         if name in self._topics:
@@ -249,11 +243,9 @@ class BagWriter:
             serialized_cdr: The message's CDR bytes.
             log_time_ns: When it was received [ns] (the recorder's clock); not negative.
             publish_time_ns: When it was sent [ns] (the log time when None).
-
         Raises:
             BagError: a closed bag, a topic not added, or a negative log time.
-            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
-                what its last seal wrote.
+            BagWriteError: a write the storage refused (the class docstring).
         """
         if self._closed:  # _check_open, inline: this runs for every message of a run
             raise BagError(f"{self.directory}: the bag is closed")
@@ -298,10 +290,8 @@ class BagWriter:
 
         Args:
             topic: An added topic.
-
         Returns:
             Its channel id.
-
         Raises:
             BagError: a topic not added.
         """
@@ -311,16 +301,13 @@ class BagWriter:
         return entry.channel_id
 
     def write_chunk(self, chunk: PreparedChunk) -> None:
-        """Append a chunk of messages built outside the MCAP writer (hydro_msgs_py.chunks),
-        counted, indexed and sealed as the writer's own chunks.
+        """Append a chunk built outside the MCAP writer (chunks.py), as the writer's own.
 
         Args:
             chunk: The chunk's records, times, counts and index, on channels of added topics.
-
         Raises:
             BagError: a closed bag.
-            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
-                what its last seal wrote.
+            BagWriteError: a write the storage refused (the class docstring).
         """
         self._check_open()
         self._close_chunk()
@@ -383,11 +370,9 @@ class BagWriter:
         Args:
             name: The record's name; not ``rosbag2`` nor one already added.
             data: Key -> value, both strings.
-
         Raises:
             BagError: a closed bag, a reserved or taken name, or a key or value not a string.
-            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
-                what its last seal wrote.
+            BagWriteError: a write the storage refused (the class docstring).
         """
         self._check_open()
         if name == ROSBAG2_RECORD or name in self._metadata_names:
@@ -407,11 +392,9 @@ class BagWriter:
             name: The attachment's name.
             data: Its bytes.
             media_type: Its media type.
-
         Raises:
             BagError: a closed bag.
-            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
-                what its last seal wrote.
+            BagWriteError: a write the storage refused (the class docstring).
         """
         self._check_open()
         self._close_chunk()
@@ -432,24 +415,19 @@ class BagWriter:
 
     def flush(self) -> None:
         """Close the current chunk and bring the file and metadata.yaml up to date on disk.
-
         Raises:
             BagError: a closed bag.
-            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
-                what its last seal wrote.
+            BagWriteError: a write the storage refused (the class docstring).
         """
         self._check_open()
         self._close_chunk()
         self._after_write()
 
     def close(self) -> None:
-        """Finish the MCAP file (summary, indexes) and write the final metadata.yaml.
-
-        Closing a closed bag does nothing.
-
+        """Finish the MCAP file (summary, indexes) and write the final metadata.yaml; closing
+        a closed bag does nothing.
         Raises:
-            BagWriteError: a write the storage refused (a full disk); the bag is closed, holding
-                what its last seal wrote.
+            BagWriteError: a write the storage refused (the class docstring).
         """
         if self._closed:
             return
