@@ -45,6 +45,10 @@ ARBITRATION_GRACE_S: Final = 1.0
 DISCOVERY_PERIOD_S: Final = 0.5
 """How often the command topic's publishers are looked up for controllers not yet known."""
 
+RECHECK_S: Final = 0.2
+"""How long after a check contradicts a claim it is checked again (the contradiction is
+logged only if that claim is still the controller's latest then)."""
+
 GUIDE: Final = "docs/controllers.md"
 """Where the controller contract is written (named in the refusal of a non-managed sender)."""
 
@@ -88,6 +92,9 @@ class Arbitration:
         self._horizon = horizon or (lambda: -1)
         self._events: dict[str, Any] = {}  # controller -> its transition_event subscription
         self._probed: set[str] = set()  # nodes asked once because they publish or command
+        self._doubted: dict[str, Announcement] = {}  # claims a check contradicted once
+        self._recheck: dict[str, float] = {}  # node -> when to check its doubted claim again
+        self._named_doubts: set[str] = set()  # controllers whose forged claim was logged
         self._keep = keep
         self._counters = counters
         self._on_admitted = on_admitted
@@ -108,7 +115,13 @@ class Arbitration:
         node.create_timer(DISCOVERY_PERIOD_S, self.discover, clock=steady)
 
     def discover(self) -> None:
-        """Ask the lifecycle state of each publisher of the command topic not known yet."""
+        """Ask the lifecycle state of each publisher of the command topic not known yet, and
+        again of each controller whose claim a check contradicted (RECHECK_S ago)."""
+        now = time.monotonic()
+        for name, due in list(self._recheck.items()):
+            if now >= due:
+                del self._recheck[name]
+                self.check.request(name)
         for info in self._node.get_publishers_info_by_topic(topics.COMMAND):
             if "_NODE_NAME_UNKNOWN_" not in info.node_name:
                 self.probe(f"{info.node_namespace.rstrip('/')}/{info.node_name}")
@@ -189,10 +202,23 @@ class Arbitration:
         claim = self.claims.get(node)
         known = self.arbiter.controllers.get(node)
         if claim is not None and claim.state != state:
-            self._counters.add("unconfirmed_announcements", warn=f"{node} was announced "
-                               f"'{claim.state}' on {topics.CONTROLLER_STATE}, but its "
-                               f"lifecycle state is '{state}': a forged announcement? The "
-                               "lifecycle state counts")
+            # a controller's own claim may be a moment behind its state (its 'inactive' of
+            # configure, checked once it is active): counted at once, but named only when the
+            # same claim is still contradicted at a second check, RECHECK_S later
+            if self._doubted.get(node) is claim:
+                del self._doubted[node]
+                if node not in self._named_doubts:
+                    self._named_doubts.add(node)
+                    self._node.get_logger().warning(
+                        f"{node} was announced '{claim.state}' on {topics.CONTROLLER_STATE}, "
+                        f"but its lifecycle state is '{state}': a forged announcement? The "
+                        "lifecycle state counts (counted as 'unconfirmed_announcements')")
+            else:
+                self._counters.add("unconfirmed_announcements")
+                self._doubted[node] = claim
+                self._recheck[node] = time.monotonic() + RECHECK_S
+        else:
+            self._doubted.pop(node, None)
         if known is not None and known.state == state:
             self._update_conflict()
             return
