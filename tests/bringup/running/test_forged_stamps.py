@@ -120,7 +120,7 @@ def test_a_sigstopped_controller_is_a_hang_the_status_line_names(
         r.children[CONTROLLER].send_signal(signal.SIGCONT)
 
     out = tmp_path / "bag"
-    with GraphRunner(FIG5, out, duration=1.5, timing=REALTIME, processes=True,
+    with GraphRunner(FIG5, out, duration=2.5, timing=REALTIME, processes=True,
                      params={"Te": TE}, max_missed=1.0, context=own_domain_context,
                      log_dir=tmp_path / "logs") as runner:
         runner.at(300, stop)
