@@ -45,6 +45,15 @@ ARBITRATION_GRACE_S: Final = 1.0
 DISCOVERY_PERIOD_S: Final = 0.5
 """How often the command topic's publishers are looked up for controllers not yet known."""
 
+REPROBE_S: Final = 20.0
+"""How long after its last check a sender that is no confirmed controller is checked again (a
+managed node whose services were discovered late is confirmed then)."""
+
+FOLLOW_CHECKS: Final = 2
+"""Checks of a controller once its transition_event subscription has matched (one per
+DISCOVERY_PERIOD_S): a transition before the match, or before the controller's writer matched
+back, is seen by them; it is checked each period until the match too."""
+
 RECHECK_S: Final = 0.2
 """How long after a check contradicts a claim it is checked again (the contradiction is
 logged only if that claim is still the controller's latest then)."""
@@ -91,7 +100,8 @@ class Arbitration:
         self._node = node
         self._horizon = horizon or (lambda: -1)
         self._events: dict[str, Any] = {}  # controller -> its transition_event subscription
-        self._probed: set[str] = set()  # nodes asked once because they publish or command
+        self._probed: dict[str, float] = {}  # node -> when last asked (it publishes/commands)
+        self._unfollowed: dict[str, int] = {}  # controller -> FOLLOW_CHECKS still due
         self._doubted: dict[str, Announcement] = {}  # claims a check contradicted once
         self._recheck: dict[str, float] = {}  # node -> when to check its doubted claim again
         self._named_doubts: set[str] = set()  # controllers whose forged claim was logged
@@ -122,20 +132,34 @@ class Arbitration:
             if now >= due:
                 del self._recheck[name]
                 self.check.request(name)
+        for name, left in list(self._unfollowed.items()):
+            self.check.request(name)
+            if self._events[name].get_publisher_count() > 0:
+                if left > 1:
+                    self._unfollowed[name] = left - 1
+                else:
+                    del self._unfollowed[name]
         for info in self._node.get_publishers_info_by_topic(topics.COMMAND):
             if "_NODE_NAME_UNKNOWN_" not in info.node_name:
                 self.probe(f"{info.node_namespace.rstrip('/')}/{info.node_name}")
 
     def probe(self, name: str) -> None:
-        """Check ``name``'s lifecycle state once, unless it is known or being checked."""
-        if name and name not in self._probed and name not in self.arbiter.controllers:
-            self._probed.add(name)
-            self.check.request(name)
+        """Check ``name``'s lifecycle state, unless it is a known controller, being checked
+        or checked less than REPROBE_S ago."""
+        if not name or name in self.arbiter.controllers:
+            return
+        now = time.monotonic()
+        asked = self._probed.get(name)
+        if asked is not None and (now - asked < REPROBE_S or self.check.checking(name)):
+            return
+        self._probed[name] = now
+        self.check.request(name)
 
     def forget(self, name: str) -> None:
         """``name`` left the ROS graph: no longer a controller, checked or watched."""
         self.check.forget(name)
-        self._probed.discard(name)
+        self._probed.pop(name, None)
+        self._unfollowed.pop(name, None)
         sub = self._events.pop(name, None)
         if sub is not None:
             self._node.destroy_subscription(sub)
@@ -232,8 +256,10 @@ class Arbitration:
         self._confirmed(Announcement(node, state, last))
 
     def _watch(self, controller: str) -> None:
-        """Check ``controller`` again at each of its lifecycle transitions."""
+        """Check ``controller`` again at each of its lifecycle transitions (and FOLLOW_CHECKS
+        times once their subscription has matched: :meth:`discover`)."""
         if controller not in self._events:
+            self._unfollowed[controller] = FOLLOW_CHECKS
             def changed(_event: TransitionEvent) -> None:
                 self.check.request(controller)
 
