@@ -18,6 +18,8 @@ from hydro_node_common.diagnostics import (
     Diagnostics,
     status_values,
 )
+from hydro_node_common.graph_names import endpoint_nodes
+from hydro_node_common.lifecycle_check import split_name
 from hydro_node_common.live_parameters import LiveParameters
 from hydro_node_common.main import run_node_main
 from hydro_node_common.overrides import (
@@ -52,7 +54,7 @@ __all__ = [
     "FINAL_KEY", "FINITE", "NONNEGATIVE", "PARENT_PID_ENV", "POSITIVE", "ROS_OWN_PARAMETERS",
     "TYPE_WORDS", "Arbitration", "Counters", "Diagnostics", "LiveParameters", "MatchGate",
     "RigNode", "RunSettings", "Spec", "StopRequest", "check_overrides", "common_specs",
-    "declare", "expected_subscribers_spec", "plain", "resolved_parameters", "rig_specs",
-    "ros_args_params_files", "run_node_main", "run_settings", "state_announcement",
-    "status_values", "unknown_parameter",
+    "declare", "endpoint_nodes", "expected_subscribers_spec", "plain", "resolved_parameters",
+    "rig_specs", "ros_args_params_files", "run_node_main", "run_settings", "split_name",
+    "state_announcement", "status_values", "unknown_parameter",
 ]

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Final
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -28,6 +28,7 @@ from hydro_msgs_py.arbitration import (
 )
 from hydro_node_common.counters import Counters
 from hydro_node_common.diagnostics import status_values
+from hydro_node_common.graph_names import endpoint_nodes
 from hydro_node_common.lifecycle_check import LifecycleCheck
 
 CONTROLLER_STATE_QOS: Final = QoSProfile(
@@ -92,11 +93,12 @@ class Arbitration:
                  on_admitted: Callable[[int, float, float], None],
                  on_change: Callable[[], None] | None = None, keep: int = 1,
                  topic: str | None = topics.CONTROLLER_STATE,
-                 horizon: Callable[[], int] | None = None) -> None:
+                 horizon: Callable[[], int] | None = None, own_discovery: bool = True) -> None:
         """``topic``: the announcements' topic to subscribe to; None: the node already takes
         them (the recorder records them) and hands each to :meth:`on_state`. ``horizon``: the
         newest sample this node has seen (the in-flight bound of a controller that announces
-        nothing); None: -1."""
+        nothing); None: -1. ``own_discovery``: call :meth:`discover` every DISCOVERY_PERIOD_S;
+        False: the node does (the plant, which lists the command topic's publishers anyway)."""
         self._node = node
         self._horizon = horizon or (lambda: -1)
         self._events: dict[str, Any] = {}  # controller -> its transition_event subscription
@@ -122,11 +124,17 @@ class Arbitration:
                                      CONTROLLER_STATE_QOS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         node.create_timer(ARBITRATION_GRACE_S, self._warn_foreign, clock=steady)
-        node.create_timer(DISCOVERY_PERIOD_S, self.discover, clock=steady)
+        if own_discovery:
+            node.create_timer(DISCOVERY_PERIOD_S, self.discover, clock=steady)
 
-    def discover(self) -> None:
+    def discover(self, infos: Sequence[Any] | None = None) -> None:
         """Ask the lifecycle state of each publisher of the command topic not known yet, and
-        again of each controller whose claim a check contradicted (RECHECK_S ago)."""
+        again of each controller whose claim a check contradicted (RECHECK_S ago).
+
+        Args:
+            infos: the command topic's publishers (rclpy TopicEndpointInfo) where the caller
+                has just listed them; None: listed here.
+        """
         now = time.monotonic()
         for name, due in list(self._recheck.items()):
             if now >= due:
@@ -139,9 +147,10 @@ class Arbitration:
                     self._unfollowed[name] = left - 1
                 else:
                     del self._unfollowed[name]
-        for info in self._node.get_publishers_info_by_topic(topics.COMMAND):
-            if "_NODE_NAME_UNKNOWN_" not in info.node_name:
-                self.probe(f"{info.node_namespace.rstrip('/')}/{info.node_name}")
+        if infos is None:
+            infos = self._node.get_publishers_info_by_topic(topics.COMMAND)
+        for name in endpoint_nodes(infos):
+            self.probe(name)
 
     def probe(self, name: str) -> None:
         """Check ``name``'s lifecycle state, unless it is a known controller, being checked

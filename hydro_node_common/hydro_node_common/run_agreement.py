@@ -13,6 +13,8 @@ from rcl_interfaces.srv import GetParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from hydro_node_common.graph_names import endpoint_nodes
+
 SHARED: Final = ("Te", "duration", "timing")
 ASK_S: Final = 1.0
 """How long a node's parameter services may take to be found and answer; one that does not is
@@ -71,9 +73,8 @@ class RunAgreement:
         """Add the subscribers the graph shows; True once it shows every matched one."""
         infos = self._node.get_subscriptions_info_by_topic(self._position.topic_name)
         me = self._node.get_fully_qualified_name()
-        for info in infos:
-            name = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
-            if "_NODE_NAME_UNKNOWN_" not in name and name != me and name not in self._clients:
+        for name in endpoint_nodes(infos):
+            if name != me and name not in self._clients:
                 self._clients[name] = self._node.create_client(GetParameters,
                                                                f"{name}/get_parameters")
         return bool(len(infos) >= self._position.get_subscription_count())

@@ -26,6 +26,7 @@ from hydro_node_common import (
     Arbitration,
     Counters,
     Diagnostics,
+    endpoint_nodes,
 )
 from hydro_plant.audit import TransitionAudit
 from hydro_plant.stamp_window import FUTURE, IN_WINDOW, OutsideWindow, StampWindow
@@ -221,8 +222,8 @@ class CommandGuard:
             node.get_logger().warning(f"controller {name} left the ROS graph without a word "
                                       "(killed?); it is no longer admitted")
         infos = node.get_publishers_info_by_topic(topics.COMMAND)
-        names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos
-                 if "_NODE_NAME_UNKNOWN_" not in i.node_name]  # not discovered in full yet
+        self.arbitration.discover(infos)
+        names = endpoint_nodes(infos)
         rogues = self.arbitration.arbiter.rogues(names)
         self._rogues_logged &= set(rogues)
         overdue = _overdue(rogues, self._rogue_since, self._rogues_logged, time.monotonic())
@@ -246,10 +247,9 @@ class CommandGuard:
         owned = [p.topic_name for p in self.owned if p is not None]
         for topic in [*owned, topics.CONTROLLER_STATE]:
             allowed = {me} if topic in owned else {me, *confirmed}
-            for info in self.node.get_publishers_info_by_topic(topic):
-                name = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
-                if "_NODE_NAME_UNKNOWN_" not in name and name not in allowed:
-                    found.append((topic, name))
+            found += [(topic, name) for name in
+                      endpoint_nodes(self.node.get_publishers_info_by_topic(topic))
+                      if name not in allowed]
         intruders = tuple(sorted(set(found)))
         # logged once seen for ARBITRATION_GRACE_S: a controller's announcement is confirmed a
         # moment after its first one (no false alarm at start)

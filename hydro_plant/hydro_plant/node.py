@@ -187,7 +187,8 @@ class PlantNode(RigNode):
                                      qos_for(topics.ESTIMATE, t), raw=True)
         self.diagnostics = Diagnostics(self, self._report)
         self.arbitration = Arbitration(self, self.counters, self._readmitted,
-                                       self._arbitration_changed, horizon=lambda: self.k)
+                                       self._arbitration_changed, horizon=lambda: self.k,
+                                       own_discovery=False)  # the guard's count discovers
         self.watch = ControllerWatch(self, self.counters, self.arbitration, self.safety,
                                      lambda: self.k, self._waiting, self.outputs.republish,
                                      self._abort, lambda: self.guard.update_level())

@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState
 from hydro_msgs_py import cdr, convert, topics
 from hydro_msgs_py.arbitration import FOREIGN, NOT_ACTIVE, Announcement, CommandArbiter
 from hydro_msgs_py.qos import REALTIME, qos_for
-from hydro_node_common import Counters
+from hydro_node_common import Counters, endpoint_nodes
 from hydro_plant.stamp_window import FUTURE, OutsideWindow, StampWindow
 
 if TYPE_CHECKING:
@@ -161,8 +161,7 @@ class CommandIntake:
         """Count the publishers of the command topic; those of no rig controller are rogues
         (logged once each)."""
         infos = self.plant.get_publishers_info_by_topic(topics.COMMAND)
-        names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos
-                 if "_NODE_NAME_UNKNOWN_" not in i.node_name}  # not discovered in full yet
+        names = set(endpoint_nodes(infos))
         rogues = tuple(sorted(names - set(self.controllers)))
         for name in sorted(set(rogues) - self._logged):
             self.plant.get_logger().warning(

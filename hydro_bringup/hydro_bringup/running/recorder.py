@@ -35,6 +35,7 @@ from hydro_node_common import (
     FINAL_KEY,
     Arbitration,
     Counters,
+    endpoint_nodes,
     status_values,
 )
 
@@ -336,8 +337,7 @@ class Recorder(Node):
         if not wanted:
             return []
         name = topics.namespaced(topics.CONTROLLER_STATE, self.namespace)
-        publishing = {f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                      for i in self.get_publishers_info_by_topic(name)}
+        publishing = set(endpoint_nodes(self.get_publishers_info_by_topic(name)))
         return sorted(c for c, states in wanted.items() if c in publishing and (
             not self.announced_states.get(c) or not states <= self.announced_states[c]))
 

@@ -28,7 +28,7 @@ from hydro_bringup.cli_support import (
     positive_float,
 )
 from hydro_msgs_py import topics
-from hydro_node_common import CONTROLLER_STATE_QOS
+from hydro_node_common import CONTROLLER_STATE_QOS, endpoint_nodes, split_name
 
 POLL_S = 0.01
 REQUEST_MATCH_S = 2.0  # how long a switch waits for the plant to hear its requests
@@ -178,11 +178,10 @@ class ControllerStates:
     def managed_publishers(self) -> list[str]:
         """The command topic's publishers that offer ``<node>/get_state``."""
         found = []
-        for info in self.node.get_publishers_info_by_topic(topics.COMMAND):
-            name = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+        for name in endpoint_nodes(self.node.get_publishers_info_by_topic(topics.COMMAND)):
+            namespace, base = split_name(name)
             try:
-                services = self.node.get_service_names_and_types_by_node(
-                    info.node_name, info.node_namespace)
+                services = self.node.get_service_names_and_types_by_node(base, namespace)
             except Exception:  # noqa: BLE001 - rclpy's NodeNameNonExistentError: it left
                 continue
             if any(s == f"{name}/get_state" for s, _ in services):
