@@ -175,7 +175,11 @@ def test_a_split_bag_cut_in_its_last_file_is_repaired_across_files(tmp_path: Pat
     names = info["relative_file_paths"]
     assert info["files"][-1]["message_count"] > 0
     last = tmp_path / "run" / names[-1]
-    last.write_bytes(last.read_bytes()[: last.stat().st_size // 2])
+    with last.open("rb") as stream:  # cut inside its last chunk (of messages: the close's)
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    chunk = max(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    last.write_bytes(last.read_bytes()[: chunk.chunk_start_offset + chunk.chunk_length // 2])
     with pytest.raises(BagError, match="hydro repair"):
         bag.verify_bag(tmp_path / "run")
     held = bag.repair_bag(tmp_path / "run")
