@@ -7,10 +7,12 @@ leaves a bag that opens, and a failed write puts the previous summary back (docs
 
 from __future__ import annotations
 
+import bisect
 import os
 import struct
+import tempfile
 import zlib
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, Final
 
@@ -21,26 +23,68 @@ from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC, Writer
 
 from hydro_msgs_py.bag.layout import BagError
 
+Trailer = Callable[[], Iterable[bytes]]
+"""What follows the data of a file: its parts in order, made anew at each call."""
+
 
 class Summary:
     """DataEnd, the summary section (schemas, channels, statistics, chunk, attachment and
     metadata indexes, summary offsets), Footer and magic of the chunks written so far: what
     Writer.finish writes, for a file that goes on. Readers then use the indexes (rosbags needs
     them where log times are not in file order: a late message of a topic). The chunk indexes,
-    the one group that grows with the run, are serialized once each."""
+    the one group that grows with the run, are serialized once each into an unnamed file beside
+    the bag and streamed from there, so that a long run's memory stays flat."""
 
-    def __init__(self, writer: Writer) -> None:
+    def __init__(self, writer: Writer, directory: Path) -> None:
+        """Args:
+            writer: The file's mcap Writer (its schemas, channels and indexes are read; its
+                chunk indexes are moved out of it as they come).
+            directory: Where the file of chunk indexes lives (unnamed: nothing is left).
+        """
         try:
             self._state: dict[str, Any] = {name: getattr(writer, f"_Writer__{name}")
                                            for name in _WRITER_STATE}
         except AttributeError:
             raise BagError(f"{LIBRARY_IDENTIFIER} hides the writer's indexes (mcap 1.6 has "
                            "them)") from None
-        self._chunk_indexes = bytearray()
-        self._chunks = 0
+        self._indexes = tempfile.TemporaryFile(dir=directory, buffering=0)
+        # (chunk start offset, chunks, index bytes) after each chunk a trailer may still end
+        # at: from the last one before the last seal's data end on
+        self._marks: list[tuple[int, int, int]] = [(-1, 0, 0)]
+
+    def _move_indexes(self) -> None:
+        """The chunk indexes the writer added since the last call, into the file (OSError: a
+        write failed; they stay with the writer and are tried again)."""
+        indices = self._state["chunk_indices"]
+        if not indices:
+            return
+        builder = RecordBuilder()
+        marks = []
+        _, chunks, length = self._marks[-1]
+        for n, index in enumerate(indices, chunks + 1):
+            index.write(builder)
+            marks.append((index.chunk_start_offset, n, length + builder.count))
+        os.lseek(self._indexes.fileno(), length, os.SEEK_SET)  # after the last whole write
+        _write_all(self._indexes.fileno(), builder.end())
+        self._marks += marks
+        indices.clear()
+
+    def _upto(self, data_end: int) -> tuple[int, int]:
+        """(chunks, index bytes) of the chunks that start before ``data_end``."""
+        at = bisect.bisect_left(self._marks, data_end, key=lambda m: m[0]) - 1
+        return self._marks[at][1], self._marks[at][2]
+
+    def sealed(self, data_end: int) -> None:
+        """A trailer for ``data_end`` was written: no later one ends before it.
+
+        Args:
+            data_end: The data end of that trailer.
+        """
+        at = bisect.bisect_left(self._marks, data_end, key=lambda m: m[0]) - 1
+        del self._marks[:at]
 
     def trailer(self, data_end: int, counts: Mapping[int, int], start: int, end: int,
-                data_crc: int = 0) -> bytes:
+                data_crc: int = 0) -> Trailer:
         """The end of a file whose data ends at ``data_end``: what Writer.finish writes there.
 
         Args:
@@ -51,52 +95,59 @@ class Summary:
             data_crc: The data section's CRC-32 (0: none).
 
         Returns:
-            DataEnd, the summary section of the chunks, attachments and metadata records before
-            ``data_end``, the summary offsets, Footer and the closing magic.
+            Its parts: DataEnd, the summary section of the chunks, attachments and metadata
+            records before ``data_end``, the summary offsets, Footer and the closing magic.
+
+        Raises:
+            OSError: the chunk indexes could not be written to their file.
         """
+        self._move_indexes()
         state = self._state
-        chunk_indices = state["chunk_indices"]
-        n = len(chunk_indices)  # those of the data up to data_end (fewer: a failed seal's)
-        while n and chunk_indices[n - 1].chunk_start_offset >= data_end:
-            n -= 1
-        if self._chunks < n:
-            builder = RecordBuilder()
-            for index in chunk_indices[self._chunks : n]:
-                index.write(builder)
-            self._chunk_indexes += builder.end()
-            self._chunks = n
-        chunk_indexes = (bytes(self._chunk_indexes) if n == self._chunks
-                         else records(chunk_indices[:n]))
+        chunks, length = self._upto(data_end)
         attachments = [a for a in state["attachment_indexes"] if a.offset < data_end]
         metadata = [m for m in state["metadata_indexes"] if m.offset < data_end]
         total = sum(counts.values())
         statistics = Statistics(
             attachment_count=len(attachments),
             channel_count=len(state["channels"]), channel_message_counts=dict(counts),
-            chunk_count=n, message_count=total,
+            chunk_count=chunks, message_count=total,
             message_end_time=end if total else 0, message_start_time=start if total else 0,
             metadata_count=len(metadata), schema_count=len(state["schemas"]))
-        groups: list[tuple[Opcode, bytes]] = [
-            (Opcode.SCHEMA, records(state["schemas"].values())),
-            (Opcode.CHANNEL, records(state["channels"].values())),
-            (Opcode.STATISTICS, records([statistics])),
-            (Opcode.CHUNK_INDEX, chunk_indexes),
-            (Opcode.ATTACHMENT_INDEX, records(attachments)),
-            (Opcode.METADATA_INDEX, records(metadata)),
-        ]
+        before = [(Opcode.SCHEMA, records(state["schemas"].values())),
+                  (Opcode.CHANNEL, records(state["channels"].values())),
+                  (Opcode.STATISTICS, records([statistics]))]
+        after = [(Opcode.ATTACHMENT_INDEX, records(attachments)),
+                 (Opcode.METADATA_INDEX, records(metadata))]
         head = records([DataEnd(data_section_crc=data_crc)])
         summary_start = data_end + len(head)
         offsets, position = [], summary_start
-        for opcode, data in groups:
+        for opcode, size in [*((o, len(d)) for o, d in before), (Opcode.CHUNK_INDEX, length),
+                             *((o, len(d)) for o, d in after)]:
             offsets.append(SummaryOffset(group_opcode=opcode, group_start=position,
-                                         group_length=len(data)))
-            position += len(data)
-        summary = b"".join(data for _, data in groups) + records(offsets)
-        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, position),
-                         zlib.crc32(summary))
-        footer = records([Footer(summary_start=summary_start, summary_offset_start=position,
-                                  summary_crc=crc)])
-        return head + summary + footer + MCAP0_MAGIC
+                                         group_length=size))
+            position += size
+        first = b"".join(d for _, d in before)
+        last = b"".join(d for _, d in after) + records(offsets)
+        fd = self._indexes.fileno()
+
+        def parts() -> Iterator[bytes]:
+            crc = zlib.crc32(first)
+            yield head + first
+            for offset in range(0, length, _BLOCK):
+                block = os.pread(fd, min(_BLOCK, length - offset), offset)
+                crc = zlib.crc32(block, crc)
+                yield block
+            crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, position),
+                             zlib.crc32(last, crc))
+            yield last + records([Footer(summary_start=summary_start,
+                                         summary_offset_start=position, summary_crc=crc)])
+            yield MCAP0_MAGIC
+
+        return parts
+
+    def release(self) -> None:
+        """Close the file of chunk indexes (it disappears)."""
+        self._indexes.close()
 
 
 def records(items: Iterable[Any]) -> bytes:
@@ -117,6 +168,16 @@ def records(items: Iterable[Any]) -> bytes:
 _WRITER_STATE: Final = ("schemas", "channels", "chunk_indices", "attachment_indexes",
                         "metadata_indexes")
 """The mcap Writer's records (its private attributes, mcap 1.6) that its summary is made of."""
+_BLOCK: Final = 1 << 20
+"""The chunk indexes are copied into a trailer this many bytes at a time."""
+
+
+def _write_all(fd: int, data: bytes | bytearray | memoryview) -> None:
+    """Write all of ``data`` at ``fd``'s position (a short write goes on)."""
+    with memoryview(data) as view:
+        done = 0
+        while done < len(view):
+            done += os.write(fd, view[done:])
 
 
 def _pwrite_all(fd: int, data: memoryview, offset: int) -> int:
@@ -145,7 +206,7 @@ class SealedFile:
         self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         self._end = 0  # data on disk (the summary after it is replaced by the next seal)
         self._size = 0  # the file's size
-        self._trailer = b""  # what follows the data on disk (the last seal's summary)
+        self._trailer: Trailer = tuple  # what follows the data on disk (the last seal's)
         self._buffer = bytearray()
         self.dirty = False
         self.writes = 0  # how many writes the MCAP writer made (a new one: a chunk or a record)
@@ -183,9 +244,9 @@ class SealedFile:
     def flush(self) -> None:
         """Nothing: what the writer wrote reaches the file with the next seal or close."""
 
-    def _write_at_end(self, trailer: bytes, upto: int | None = None) -> None:
-        """The buffered data (up to file offset ``upto``: the rest is dropped), then
-        ``trailer``, over the last trailer."""
+    def _write_at_end(self, trailer: Trailer, upto: int | None = None) -> None:
+        """The buffered data (up to file offset ``upto``: the rest is dropped), then the parts
+        of ``trailer``, over the last trailer."""
         offset = self._end
         length = len(self._buffer) if upto is None else upto - self._end
         try:
@@ -193,7 +254,8 @@ class SealedFile:
             # (tens of MB a second from the composed rig)
             with memoryview(self._buffer) as whole, whole[:length] as buffered:
                 offset = _pwrite_all(self._fd, buffered, offset)
-            offset = _pwrite_all(self._fd, memoryview(trailer), offset)
+            for part in trailer():
+                offset = _pwrite_all(self._fd, memoryview(part), offset)
             if offset < self._size:
                 os.ftruncate(self._fd, offset)
         except OSError:
@@ -209,17 +271,19 @@ class SealedFile:
         """The last seal's trailer back after the data it ended (its bytes were on disk, so no
         new space is needed), the file cut there: the file of the last seal."""
         try:
-            offset = _pwrite_all(self._fd, memoryview(self._trailer), self._end)
+            offset = self._end
+            for part in self._trailer():
+                offset = _pwrite_all(self._fd, memoryview(part), offset)
             os.ftruncate(self._fd, offset)
             self._size = offset
         except OSError:  # nothing more can be done: hydro repair reads what is there
             pass
 
-    def seal(self, trailer: Callable[[int, int], bytes]) -> None:
+    def seal(self, trailer: Callable[[int, int], Trailer]) -> None:
         """Write the buffered data followed by ``trailer(end of the data, its CRC-32)``.
 
         Args:
-            trailer: Called with the data's end offset and CRC-32; returns the bytes to put after
+            trailer: Called with the data's end offset and CRC-32; returns what to put after
                 the data (:meth:`Summary.trailer`).
 
         Raises:
@@ -228,7 +292,7 @@ class SealedFile:
         """
         self._write_at_end(trailer(self.tell(), self.crc))
 
-    def seal_prefix(self, upto: int, crc: int, trailer: Callable[[int, int], bytes]) -> None:
+    def seal_prefix(self, upto: int, crc: int, trailer: Callable[[int, int], Trailer]) -> None:
         """Write the buffered data up to file offset ``upto`` (whose data section CRC-32 is
         ``crc``), followed by ``trailer(upto, crc)``, and drop the rest of the buffer: what a
         failed :meth:`seal` can still keep.
@@ -236,7 +300,7 @@ class SealedFile:
         Args:
             upto: The file offset the kept data ends at, within the buffered data.
             crc: The data section's CRC-32 up to ``upto``.
-            trailer: Called with ``upto`` and ``crc``; returns the bytes to put after the data.
+            trailer: Called with ``upto`` and ``crc``; returns what to put after the data.
 
         Raises:
             ValueError: ``upto`` outside the buffered data.
@@ -245,17 +309,6 @@ class SealedFile:
         if not self._end <= upto <= self.tell():
             raise ValueError(f"offset {upto} is outside the buffered data")
         self._write_at_end(trailer(upto, crc), upto)
-
-    def close(self) -> None:
-        """Write what is buffered (Writer.finish's own summary and footer) and close; a write
-        that fails leaves the file open (:meth:`seal_prefix` may keep part of the buffer, then
-        :meth:`release`).
-
-        Raises:
-            OSError: a write failed; the file stays open and the last seal's trailer is put back.
-        """
-        self._write_at_end(b"")
-        self.release()
 
     def release(self) -> None:
         """Close the file (once)."""

@@ -37,7 +37,7 @@ from hydro_msgs_py.bag.rosbag2_metadata import (
     qos_profile,
     write_metadata_file,
 )
-from hydro_msgs_py.bag.sealed_file import SealedFile, Summary, records
+from hydro_msgs_py.bag.sealed_file import SealedFile, Summary, Trailer, records
 
 if TYPE_CHECKING:
     from rclpy.qos import QoSProfile
@@ -121,7 +121,7 @@ class BagWriter:
             compression=self._compression_type,
         )
         self._writer.start(profile="ros2", library=_LIBRARY)
-        self._summary = Summary(self._writer)
+        self._summary = Summary(self._writer, self.directory)
 
     @property
     def file_names(self) -> list[str]:
@@ -160,6 +160,7 @@ class BagWriter:
         except OSError as exc:
             self._seal_what_fits(temporary)
             raise self._failed(exc, temporary) from None
+        self._summary.sealed(self._stream.sealed_end)
         self._sealed_total = written.total
         self._boundaries.clear()
         self._last_seal = time.monotonic()
@@ -183,11 +184,12 @@ class BagWriter:
                 os.replace(temporary, self.directory / METADATA_FILE)
             except OSError:
                 continue
+            self._summary.sealed(end)
             self._sealed_total = written.total
             return
 
     def _prefix_trailer(self, data_end: int, data_crc: int, *, counts: dict[int, int],
-                        written: Counts) -> bytes:
+                        written: Counts) -> Trailer:
         return self._summary.trailer(data_end, counts, written.start, written.end, data_crc)
 
     def _failed(self, exc: OSError, temporary: Path) -> BagWriteError:
@@ -319,23 +321,14 @@ class BagWriter:
         data, index = chunk.write(self._stream.tell(), prefix, self.compression)
         self._stream.write(data)
         self._summary._state["chunk_indices"].append(index)
-        stats = self._writer._Writer__statistics  # type: ignore[attr-defined]
         by_channel = {t.channel_id: t for t in self._topics.values()}
-        total = sum(chunk.counts.values())
-        if total:
-            first = stats.message_count == 0
-            stats.message_start_time = chunk.message_start_time if first else min(
-                stats.message_start_time, chunk.message_start_time)
-            stats.message_end_time = max(stats.message_end_time, chunk.message_end_time)
+        if sum(chunk.counts.values()):
             self._added.start = min(self._added.start, chunk.message_start_time)
             self._added.end = max(self._added.end, chunk.message_end_time)
             self._file.start = min(self._file.start, chunk.message_start_time)
             self._file.end = max(self._file.end, chunk.message_end_time)
-        stats.message_count += total
-        stats.chunk_count += 1
         for channel, count in chunk.counts.items():
             entry = by_channel[channel]
-            stats.channel_message_counts[channel] += count
             entry.count += count
             self._added.per_topic[entry.name] = entry.count
         self._chunk_closed()
@@ -444,18 +437,19 @@ class BagWriter:
             raise self._failed(exc, temporary) from None
 
     def _finish_file(self, metadata: Any, temporary: Path) -> None:
-        """Write the file's summary, with rosbag2's metadata record (OSError as it came)."""
+        """Write rosbag2's metadata record and the file's summary (OSError as it came)."""
+        counts, in_file, _ = self._written
         try:
             self._writer.add_metadata(ROSBAG2_RECORD, {"serialized_metadata": dump(metadata)})
-            self._writer.flush()  # the last chunk before the data section's CRC is taken
-            self._writer._Writer__data_section_crc = self._stream.crc  # type: ignore[attr-defined]
-            self._writer.finish()
-            self._stream.close()
+            self._writer.flush()
+            self._stream.seal(lambda data_end, crc: self._summary.trailer(
+                data_end, counts, in_file.start, in_file.end, crc))
         except OSError:
             self._seal_what_fits(temporary)
             raise
         finally:
             self._stream.release()
+            self._summary.release()
 
     def _next_file(self) -> None:
         """Finish this storage file (complete, indexed) and go on in the next one, which
