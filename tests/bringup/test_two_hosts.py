@@ -32,6 +32,7 @@ from hydro_bringup.rig.verdict import watchdog_trips
 from hydro_bringup.running.record_command import recording_overrides
 from hydro_msgs_py import bag, topics
 from hydro_msgs_py.scenario import dump_params_file, load_params_file
+from hydro_node_common import sched
 
 from support import netns
 
@@ -88,14 +89,17 @@ def scenario(tmp: Path, **values: object) -> Path:
     return out
 
 
-def host_env(hosts: netns.TwoHosts, host: netns.Host, tmp: Path) -> dict[str, str]:
+def host_env(hosts: netns.TwoHosts, host: netns.Host, tmp: Path, realtime: bool
+             ) -> dict[str, str]:
     """A host's environment, as docs/deployment.md sets it: the two-host profile filled in
-    for it, discovery left to the profile (SUBNET), this run's domain."""
+    for it, discovery left to the profile (SUBNET), this run's domain; realtime, SCHED_FIFO
+    for the nodes (HYDRO_RT_PRIORITY, as ``hydro run`` takes it for a realtime run)."""
     profile = netns.fastdds_profile(host, hosts.peer(host), tmp / f"fastdds_{host.ns}.xml")
     env = dict(os.environ)
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", FASTRTPS_DEFAULT_PROFILES_FILE=str(profile),
                FASTDDS_DEFAULT_PROFILES_FILE=str(profile), PYTHONUNBUFFERED="1")
     env.pop("ROS_STATIC_PEERS", None)
+    env[sched.PRIORITY_ENV] = str(sched.DEFAULT_PRIORITY if realtime else 0)
     return env
 
 
@@ -106,7 +110,8 @@ def run_across(hosts: netns.TwoHosts, tmp: Path, config: Path, duration: float,
     logs = tmp / "logs"
     logs.mkdir()
     host = {"a": hosts.a, "b": hosts.b}
-    env = {h.ns: host_env(hosts, h, tmp) for h in (hosts.a, hosts.b)}
+    realtime = load_params_file(config)["/**"].get("timing") == "realtime"
+    env = {h.ns: host_env(hosts, h, tmp, realtime) for h in (hosts.a, hosts.b)}
     for name, params in recording_overrides(config, duration).items():
         module, where = NODES[name]
         overrides = tmp / f"overrides_{name}.yaml"
