@@ -276,9 +276,11 @@ def test_every_start_order_ends_with_a_true_statement(order: str, tmp_path: Path
     finally:
         _stop(children + ([rec] if rec is not None else []))  # type: ignore[list-item]
     said = stdout + stderr
-    if "no complete rig" in stderr:  # the plant had ended before the recorder looked
+    if "no complete rig" in stderr:  # the plant had ended before the recorder saw it: a
+        # plant not held runs its 200 samples as soon as its own subscribers match, which may
+        # be before the recorder's discovery shows it, whoever started first
         assert rec.returncode == 1 and HINT in stderr and not out.exists(), said
-        assert order == "nodes first, then the recorder", said
+        assert "+hold" not in "".join(ORDERS[order]), said
         return
     summary = bag.read_metadata(out)["hydro_summary"]
     truth = {m.log_time_ns for m in bag.read_messages(out, [topics.TRUTH])}
