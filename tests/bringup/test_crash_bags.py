@@ -13,14 +13,13 @@ from pathlib import Path
 
 import pytest
 import yaml
-from mcap.reader import make_reader
 
 from hydro_bringup import cli
 from hydro_bringup.analysis.bagdata import DataError, load_bag
 from hydro_bringup.running.shm import remove_orphans, shm_entries
 from hydro_msgs_py import bag, convert, qos, topics
 
-from support.bags import metadata_counts, reader_counts
+from support.bags import chunk_indexes, metadata_counts, reader_counts
 
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "fig7.yaml"
 READERS = ("rosbags", "mcap", "mcap_ros2")
@@ -106,10 +105,7 @@ def test_a_torn_bag_names_hydro_repair_and_opens_after_it(
             writer.write(topics.COMMAND, bag.serialize(convert.command_msg(k, 20_000, k / 8)),
                          k * 20_000)
     path = out / "run_0.mcap"
-    with path.open("rb") as stream:
-        summary = make_reader(stream).get_summary()
-    assert summary is not None
-    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    chunks = chunk_indexes(path)
     assert len(chunks) > 4
     torn = chunks[3]
     os.truncate(path, torn.chunk_start_offset + torn.chunk_length // 2)  # killed mid-write

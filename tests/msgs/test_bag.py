@@ -37,7 +37,7 @@ import hydro_msgs_py
 from hydro_msgs_py import bag, convert, qos, topics
 from hydro_msgs_py.bag import BagError, BagWriter
 
-from support.bags import metadata_counts, reader_counts
+from support.bags import chunk_indexes, metadata_counts, reader_counts
 
 TE_NS = 100_000
 S = 1.1309733552923255e-3
@@ -443,10 +443,7 @@ def test_file_cut_mid_chunk_is_repaired_to_the_complete_chunks(tmp_path: Path) -
     messages = sample_messages(400, seed=5)
     write_bag(tmp_path / "run", messages, chunk_size=8 * 1024).close()
     path = tmp_path / "run" / "run_0.mcap"
-    with path.open("rb") as stream:
-        summary = make_reader(stream).get_summary()
-    assert summary is not None
-    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    chunks = chunk_indexes(path)
     assert len(chunks) > 4, "the test needs several chunks"
     cut = chunks[3]
     with path.open("r+b") as stream:
@@ -575,10 +572,7 @@ def test_a_bag_fails_its_crc_where_one_bit_of_a_chunk_flips(tmp_path: Path) -> N
     """The reader checks the chunk CRCs (the mcap reader alone reads the bit as data)."""
     write_bag(tmp_path / "run", sample_messages(300, seed=2), chunk_size=8 * 1024).close()
     path = tmp_path / "run" / "run_0.mcap"
-    with path.open("rb") as stream:
-        summary = make_reader(stream).get_summary()
-    assert summary is not None
-    chunk = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)[2]
+    chunk = chunk_indexes(path)[2]
     data = bytearray(path.read_bytes())
     data[chunk.chunk_start_offset + chunk.chunk_length // 2] ^= 1
     path.write_bytes(bytes(data))

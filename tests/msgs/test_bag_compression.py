@@ -18,6 +18,8 @@ from hydro_msgs_py.bag.options import add_arguments, bag_options
 from hydro_msgs_py.bag.reader import read_files
 from hydro_msgs_py.bag.repair import repair
 
+from support.bags import chunk_indexes
+
 COMPRESSIONS = [("none", ""), ("lz4", "lz4"), ("zstd", "zstd")]
 
 
@@ -36,10 +38,7 @@ def mcap_messages(directory: Path) -> list[tuple[str, Any]]:
 
 
 def chunk_compressions(path: Path) -> set[str]:
-    with path.open("rb") as stream:
-        summary = make_reader(stream).get_summary()
-    assert summary is not None
-    return {c.compression for c in summary.chunk_indexes}
+    return {c.compression for c in chunk_indexes(path)}
 
 
 def metadata(directory: Path) -> dict[str, Any]:
@@ -78,10 +77,7 @@ def test_repair_of_a_torn_compressed_chunk_keeps_the_others(tmp_path: Path, opti
     messages = sample_messages(600, seed=5)
     write_bag(tmp_path / "run", messages, compression=option, chunk_size=8 * 1024).close()
     path = tmp_path / "run" / "run_0.mcap"
-    with path.open("rb") as stream:
-        summary = make_reader(stream).get_summary()
-    assert summary is not None
-    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    chunks = chunk_indexes(path)
     assert len(chunks) > 4, "the test needs several chunks"
     cut = chunks[3]
     with path.open("r+b") as stream:
@@ -102,10 +98,7 @@ def test_a_bit_flipped_in_a_compressed_chunk_is_a_bad_chunk(tmp_path: Path) -> N
     write_bag(tmp_path / "run", sample_messages(600, seed=4), compression="zstd",
               chunk_size=8 * 1024).close()
     path = tmp_path / "run" / "run_0.mcap"
-    with path.open("rb") as stream:
-        summary = make_reader(stream).get_summary()
-    assert summary is not None
-    chunk = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)[2]
+    chunk = chunk_indexes(path)[2]
     data = bytearray(path.read_bytes())
     data[chunk.chunk_start_offset + chunk.chunk_length - 20] ^= 0x10
     path.write_bytes(bytes(data))
@@ -175,10 +168,7 @@ def test_a_split_bag_cut_in_its_last_file_is_repaired_across_files(tmp_path: Pat
     names = info["relative_file_paths"]
     assert info["files"][-1]["message_count"] > 0
     last = tmp_path / "run" / names[-1]
-    with last.open("rb") as stream:  # cut inside its last chunk (of messages: the close's)
-        summary = make_reader(stream).get_summary()
-    assert summary is not None
-    chunk = max(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    chunk = chunk_indexes(last)[-1]  # cut inside its last chunk (of messages: the close's)
     last.write_bytes(last.read_bytes()[: chunk.chunk_start_offset + chunk.chunk_length // 2])
     with pytest.raises(BagError, match="hydro repair"):
         bag.verify_bag(tmp_path / "run")

@@ -16,6 +16,8 @@ from mcap_ros2.decoder import DecoderFactory
 from hydro_msgs_py import bag, convert, qos, topics
 from hydro_msgs_py.bag import BagError, BagWriter
 
+from support.bags import chunk_indexes
+
 TE_NS = 100_000
 
 
@@ -78,10 +80,7 @@ def test_topics_pick_the_messages_decoded_and_none_still_checks_every_crc(
     bare = bag.read_bag(tmp_path / "run", topics=())
     assert bare.messages == () and bare.metadata == commands.metadata
     path = tmp_path / "run" / "run_0.mcap"
-    with path.open("rb") as stream:
-        summary = make_reader(stream).get_summary()
-    assert summary is not None
-    chunk = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)[1]
+    chunk = chunk_indexes(path)[1]
     data = bytearray(path.read_bytes())
     data[chunk.chunk_start_offset + chunk.chunk_length // 2] ^= 1
     path.write_bytes(bytes(data))

@@ -4,11 +4,20 @@ from __future__ import annotations
 
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
 from rosbags.highlevel import AnyReader
+
+
+def chunk_indexes(path: Path) -> list[Any]:
+    """The chunk indexes of the MCAP file ``path``'s summary, in file order."""
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None, f"{path}: no summary"
+    return sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
 
 
 def metadata_counts(directory: Path) -> dict[str, int]:
