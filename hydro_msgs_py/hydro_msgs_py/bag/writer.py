@@ -67,9 +67,9 @@ class BagWriter:
         compression: None or 'none', 'zstd' or 'lz4', for MCAP chunks (storage-level, as
         rosbag2's MCAP storage: metadata.yaml's compression fields stay empty).
         flush_interval_s: longest wall-clock time between chunks, None for size only.
-        max_bag_size, max_bag_duration: start the next file (``<name>_1.mcap``, ...) after the
-        chunk that brings a file to this many bytes or this much log time [s]; 0: no limit
-        (bags/README.md, "Split bags").
+        max_bag_size, max_bag_duration: the chunk after the one that brings a file to this many
+        bytes or this much log time [s] starts the next file (``<name>_1.mcap``, ...); 0: no
+        limit (bags/README.md, "Split bags").
         """
         if compression not in COMPRESSION:
             raise BagError(f"compression must be 'none', 'zstd' or 'lz4'; got {compression!r}")
@@ -313,6 +313,8 @@ class BagWriter:
         """
         self._check_open()
         self._close_chunk()
+        if self._file_full():  # the next file begins with a chunk: none ends empty
+            self._next_file()
         prefix = b""
         if not self._chunks_written:  # the schemas and channels in the data section too, as
             state = self._summary._state  # the MCAP writer's first chunk would hold them
@@ -332,13 +334,14 @@ class BagWriter:
             entry.count += count
             self._added.per_topic[entry.name] = entry.count
         self._chunk_closed()
-        if (self._max_size and self._stream.tell() >= self._max_size) or (
-                self._max_duration_ns and self._file.total_span() >= self._max_duration_ns):
-            self._next_file()
-            return
         if self._flush_interval_s is None or (
                 time.monotonic() - self._last_seal >= self._flush_interval_s):
             self._seal()
+
+    def _file_full(self) -> bool:
+        """Whether this file has reached max_bag_size or max_bag_duration."""
+        return bool((self._max_size and self._stream.tell() >= self._max_size) or (
+            self._max_duration_ns and self._file.total_span() >= self._max_duration_ns))
 
     def _chunk_closed(self) -> None:
         """Every message added so far is in the data written (the chunk builder is empty):
