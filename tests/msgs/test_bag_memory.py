@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import gc
 import tracemalloc
+from itertools import pairwise
 from pathlib import Path
 
 from mcap.reader import make_reader
@@ -26,19 +27,22 @@ def _heap_after(writer: BagWriter, chunks: int, first: int) -> int:
 
 
 def test_the_writer_heap_does_not_grow_with_its_chunks(tmp_path: Path) -> None:
-    """Between chunk 300 and chunk 2300 the heap may not grow by more than 16 bytes a chunk
-    (the chunk indexes alone, held as mcap records and their bytes, take about 600)."""
+    """Over 1000 chunks (300 to 1300, or 1300 to 2300) the heap may not grow by more than 16
+    bytes a chunk (the chunk indexes alone, held as mcap records and their bytes, take about
+    600, in both spans). The better span is taken: a one-off resize of a process-wide table
+    (the interned strings, grown by earlier tests) can fall in either, but not a slope."""
     out = tmp_path / "long"
     tracemalloc.start()
     try:
         with BagWriter(out, flush_interval_s=None) as writer:
             for topic in TOPICS:
                 writer.add_topic(topic, "std_msgs/msg/String")
-            before = _heap_after(writer, 300, 0)
-            after = _heap_after(writer, 2000, 300)
+            marks = [_heap_after(writer, 300, 0), _heap_after(writer, 1000, 300),
+                     _heap_after(writer, 1000, 1300)]
     finally:
         tracemalloc.stop()
-    assert after - before < 16 * 2000, f"+{(after - before) / 2000:.0f} B per chunk"
+    growth = min(b - a for a, b in pairwise(marks))
+    assert growth < 16 * 1000, f"+{growth / 1000:.0f} B per chunk"
     assert list(out.iterdir()) == [out / "long_0.mcap", out / "metadata.yaml"]  # nothing left
     with (out / "long_0.mcap").open("rb") as stream:
         summary = make_reader(stream).get_summary()
