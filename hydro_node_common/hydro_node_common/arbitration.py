@@ -127,13 +127,13 @@ class Arbitration:
         if own_discovery:
             node.create_timer(DISCOVERY_PERIOD_S, self.discover, clock=steady)
 
-    def discover(self, infos: Sequence[Any] | None = None) -> None:
+    def discover(self, publishers: Sequence[str] | None = None) -> None:
         """Ask the lifecycle state of each publisher of the command topic not known yet, and
         again of each controller whose claim a check contradicted (RECHECK_S ago).
 
         Args:
-            infos: the command topic's publishers (rclpy TopicEndpointInfo) where the caller
-                has just listed them; None: listed here.
+            publishers: the command topic's publishers (fully qualified node names) where the
+                caller has just listed them; None: listed here.
         """
         now = time.monotonic()
         for name, due in list(self._recheck.items()):
@@ -147,9 +147,9 @@ class Arbitration:
                     self._unfollowed[name] = left - 1
                 else:
                     del self._unfollowed[name]
-        if infos is None:
-            infos = self._node.get_publishers_info_by_topic(topics.COMMAND)
-        for name in endpoint_nodes(infos):
+        if publishers is None:
+            publishers = endpoint_nodes(self._node.get_publishers_info_by_topic(topics.COMMAND))
+        for name in publishers:
             self.probe(name)
 
     def probe(self, name: str) -> None:

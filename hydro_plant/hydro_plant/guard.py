@@ -222,8 +222,8 @@ class CommandGuard:
             node.get_logger().warning(f"controller {name} left the ROS graph without a word "
                                       "(killed?); it is no longer admitted")
         infos = node.get_publishers_info_by_topic(topics.COMMAND)
-        self.arbitration.discover(infos)
         names = endpoint_nodes(infos)
+        self.arbitration.discover(names)
         rogues = self.arbitration.arbiter.rogues(names)
         self._rogues_logged &= set(rogues)
         overdue = _overdue(rogues, self._rogue_since, self._rogues_logged, time.monotonic())
