@@ -64,15 +64,13 @@ class Summary:
         for n, index in enumerate(indices, chunks + 1):
             index.write(builder)
             marks.append((index.chunk_start_offset, n, length + builder.count))
-        os.lseek(self._indexes.fileno(), length, os.SEEK_SET)  # after the last whole write
-        _write_all(self._indexes.fileno(), builder.end())
+        _pwrite_all(self._indexes.fileno(), memoryview(builder.end()), length)
         self._marks += marks
         indices.clear()
 
-    def _upto(self, data_end: int) -> tuple[int, int]:
-        """(chunks, index bytes) of the chunks that start before ``data_end``."""
-        at = bisect.bisect_left(self._marks, data_end, key=lambda m: m[0]) - 1
-        return self._marks[at][1], self._marks[at][2]
+    def _last_before(self, data_end: int) -> int:
+        """The index in _marks of the last chunk that starts before ``data_end``."""
+        return bisect.bisect_left(self._marks, data_end, key=lambda m: m[0]) - 1
 
     def sealed(self, data_end: int) -> None:
         """A trailer for ``data_end`` was written: no later one ends before it.
@@ -80,8 +78,7 @@ class Summary:
         Args:
             data_end: The data end of that trailer.
         """
-        at = bisect.bisect_left(self._marks, data_end, key=lambda m: m[0]) - 1
-        del self._marks[:at]
+        del self._marks[:self._last_before(data_end)]
 
     def trailer(self, data_end: int, counts: Mapping[int, int], start: int, end: int,
                 data_crc: int = 0) -> Trailer:
@@ -103,7 +100,7 @@ class Summary:
         """
         self._move_indexes()
         state = self._state
-        chunks, length = self._upto(data_end)
+        _, chunks, length = self._marks[self._last_before(data_end)]
         attachments = [a for a in state["attachment_indexes"] if a.offset < data_end]
         metadata = [m for m in state["metadata_indexes"] if m.offset < data_end]
         total = sum(counts.values())
@@ -170,14 +167,6 @@ _WRITER_STATE: Final = ("schemas", "channels", "chunk_indices", "attachment_inde
 """The mcap Writer's records (its private attributes, mcap 1.6) that its summary is made of."""
 _BLOCK: Final = 1 << 20
 """The chunk indexes are copied into a trailer this many bytes at a time."""
-
-
-def _write_all(fd: int, data: bytes | bytearray | memoryview) -> None:
-    """Write all of ``data`` at ``fd``'s position (a short write goes on)."""
-    with memoryview(data) as view:
-        done = 0
-        while done < len(view):
-            done += os.write(fd, view[done:])
 
 
 def _pwrite_all(fd: int, data: memoryview, offset: int) -> int:
