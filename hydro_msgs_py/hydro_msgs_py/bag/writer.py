@@ -154,8 +154,7 @@ class BagWriter:
         temporary = self.directory / f".{METADATA_FILE}.tmp"
         try:
             temporary.write_text(metadata_file_text(metadata), encoding="utf-8")
-            self._stream.seal(lambda data_end, crc: self._summary.trailer(
-                data_end, counts, in_file.start, in_file.end, crc))
+            self._stream.seal(functools.partial(self._trailer, counts=counts, written=in_file))
             os.replace(temporary, self.directory / METADATA_FILE)
         except OSError as exc:
             self._seal_what_fits(temporary)
@@ -180,7 +179,7 @@ class BagWriter:
                 temporary.write_text(metadata_file_text(self._info(in_file, written)),
                                      encoding="utf-8")
                 self._stream.seal_prefix(end, crc, functools.partial(
-                    self._prefix_trailer, counts=counts, written=in_file))
+                    self._trailer, counts=counts, written=in_file))
                 os.replace(temporary, self.directory / METADATA_FILE)
             except OSError:
                 continue
@@ -188,8 +187,9 @@ class BagWriter:
             self._sealed_total = written.total
             return
 
-    def _prefix_trailer(self, data_end: int, data_crc: int, *, counts: dict[int, int],
-                        written: Counts) -> Trailer:
+    def _trailer(self, data_end: int, data_crc: int, *, counts: dict[int, int],
+                 written: Counts) -> Trailer:
+        """What ends the file after ``data_end``, for a seal of these counts."""
         return self._summary.trailer(data_end, counts, written.start, written.end, data_crc)
 
     def _failed(self, exc: OSError, temporary: Path) -> BagWriteError:
@@ -445,8 +445,7 @@ class BagWriter:
         try:
             self._writer.add_metadata(ROSBAG2_RECORD, {"serialized_metadata": dump(metadata)})
             self._writer.flush()
-            self._stream.seal(lambda data_end, crc: self._summary.trailer(
-                data_end, counts, in_file.start, in_file.end, crc))
+            self._stream.seal(functools.partial(self._trailer, counts=counts, written=in_file))
         except OSError:
             self._seal_what_fits(temporary)
             raise
